@@ -17,3 +17,24 @@ mod spaces;
 pub use distortion::RadialDistortion;
 pub use homography::Homography;
 pub use spaces::{ColorPx, Pt, RectPx, Space, ThermalPx};
+
+/// One point correspondence between the two cameras (raw pixels unless a function says
+/// otherwise): the same scene point seen in colour and in thermal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Correspondence {
+    pub color: Pt<ColorPx>,
+    pub thermal: Pt<ThermalPx>,
+}
+
+impl Correspondence {
+    pub fn new(xc: f64, yc: f64, xt: f64, yt: f64) -> Self {
+        Correspondence {
+            color: Pt::new(xc, yc),
+            thermal: Pt::new(xt, yt),
+        }
+    }
+
+    pub fn is_finite(&self) -> bool {
+        self.color.is_finite() && self.thermal.is_finite()
+    }
+}
