@@ -1,7 +1,60 @@
-//! The `thermovis` command-line tool: argument parsing, file formats and progress around the
-//! `thermovis` library. The commands are as in `CONTRACT.md`.
+//! The `thermovis` command-line tool: argument parsing, file formats, progress and reports
+//! around the `thermovis` library. Commands and formats are those of `CONTRACT.md`.
+//!
+//! Raw arguments are validated into typed values here, in one place; each command module
+//! then works with checked inputs. `anyhow` is used only in this binary.
 
-fn main() {
-    eprintln!("thermovis: no command yet");
-    std::process::exit(2);
+mod commands;
+mod io;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "thermovis",
+    version,
+    about = "Segment people by fusing a visible-light and a thermal camera (Zhao & Cheung 2012)"
+)]
+struct Cli {
+    /// Hide progress output on stderr.
+    #[arg(long, global = true)]
+    quiet: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Calibrate the rig from point correspondences (CSV).
+    Calibrate(commands::calibrate::Args),
+    /// Score a calibration on correspondences it did not see.
+    CheckCalib(commands::check_calib::Args),
+    /// Synthetic experiments and scenes.
+    #[command(subcommand)]
+    Simulate(commands::simulate::SimulateCommand),
+}
+
+/// Options every command shares.
+#[derive(Debug, Clone, Copy)]
+pub struct Global {
+    pub quiet: bool,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let global = Global { quiet: cli.quiet };
+    let result = match cli.command {
+        Command::Calibrate(args) => commands::calibrate::run(args, global),
+        Command::CheckCalib(args) => commands::check_calib::run(args, global),
+        Command::Simulate(cmd) => commands::simulate::run(cmd, global),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // One line, the whole causal chain: "cannot read x.csv: line 4: ...".
+            eprintln!("thermovis: error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
 }

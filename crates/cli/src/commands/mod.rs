@@ -1,0 +1,5 @@
+//! One module per command.
+
+pub mod calibrate;
+pub mod check_calib;
+pub mod simulate;

@@ -1,0 +1,194 @@
+//! File formats and safe writing: the correspondence CSV, sizes, and atomic output files.
+
+use anyhow::{bail, Context, Result};
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use thermovis::geom::Correspondence;
+
+/// Correspondences read from a CSV, with the optional `frame` column kept for grouping.
+#[derive(Debug, Clone)]
+pub struct PointTable {
+    pub points: Vec<Correspondence>,
+    /// Per point, the `frame` column's value (empty when the file has none).
+    pub frames: Vec<String>,
+}
+
+/// Reads a CSV whose header includes `x_color,y_color,x_thermal,y_thermal` (other columns,
+/// e.g. `frame`, are kept or ignored). Every bad row is an error naming the file and line.
+pub fn read_points_csv(path: &Path) -> Result<PointTable> {
+    let text =
+        fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    parse_points_csv(&text).with_context(|| format!("in {}", path.display()))
+}
+
+pub fn parse_points_csv(text: &str) -> Result<PointTable> {
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty() && !l.trim_start().starts_with('#'));
+    let Some((_, header)) = lines.next() else {
+        bail!("the file is empty (expected a header with x_color,y_color,x_thermal,y_thermal)");
+    };
+    let names: Vec<String> = header
+        .split(',')
+        .map(|s| s.trim().trim_matches('"').to_ascii_lowercase())
+        .collect();
+    let col = |name: &str| names.iter().position(|n| n == name);
+    let wanted = ["x_color", "y_color", "x_thermal", "y_thermal"];
+    let missing: Vec<&str> = wanted
+        .iter()
+        .copied()
+        .filter(|n| col(n).is_none())
+        .collect();
+    if !missing.is_empty() {
+        bail!(
+            "missing column(s) {} in the header '{}'",
+            missing.join(", "),
+            header.trim()
+        );
+    }
+    let idx: Vec<usize> = wanted.iter().filter_map(|n| col(n)).collect();
+    let frame_col = col("frame");
+    let mut table = PointTable {
+        points: Vec::new(),
+        frames: Vec::new(),
+    };
+    for (lineno, line) in lines {
+        let fields: Vec<&str> = line.split(',').map(|s| s.trim()).collect();
+        let mut v = [0.0f64; 4];
+        for (k, &i) in idx.iter().enumerate() {
+            let raw = fields
+                .get(i)
+                .with_context(|| format!("line {}: missing field {}", lineno + 1, wanted[k]))?;
+            let x: f64 = raw.parse().with_context(|| {
+                format!(
+                    "line {}: {} = '{raw}' is not a number",
+                    lineno + 1,
+                    wanted[k]
+                )
+            })?;
+            if !x.is_finite() {
+                bail!("line {}: {} = {raw} is not finite", lineno + 1, wanted[k]);
+            }
+            v[k] = x;
+        }
+        table
+            .points
+            .push(Correspondence::new(v[0], v[1], v[2], v[3]));
+        table.frames.push(
+            frame_col
+                .and_then(|i| fields.get(i))
+                .map(|s| s.to_string())
+                .unwrap_or_default(),
+        );
+    }
+    Ok(table)
+}
+
+/// Parses `WxH` (e.g. `640x480`).
+pub fn parse_size(s: &str) -> Result<[u32; 2], String> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("'{s}' is not a size like 640x480"))?;
+    let w: u32 = w
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}': width '{w}' is not a whole number"))?;
+    let h: u32 = h
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}': height '{h}' is not a whole number"))?;
+    if w == 0 || h == 0 {
+        return Err(format!("'{s}': width and height must be positive"));
+    }
+    Ok([w, h])
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder and a rename, so an
+/// interrupted run never leaves a half-written file. Refuses to replace an existing file
+/// unless `force`, and never replaces one of `inputs`.
+pub fn write_atomic(path: &Path, bytes: &[u8], force: bool, inputs: &[&Path]) -> Result<()> {
+    for input in inputs {
+        if same_file(path, input) {
+            bail!(
+                "refusing to write {}: it is one of the inputs",
+                path.display()
+            );
+        }
+    }
+    if path.exists() && !force {
+        bail!(
+            "{} already exists (use --force to replace it)",
+            path.display()
+        );
+    }
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    if !dir.is_dir() {
+        bail!(
+            "cannot write {}: folder {} does not exist",
+            path.display(),
+            dir.display()
+        );
+    }
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let result = (|| -> std::io::Result<()> {
+        let mut f = fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        fs::rename(&tmp, path)
+    })();
+    if let Err(e) = result {
+        let _ = fs::remove_file(&tmp);
+        return Err(e).with_context(|| format!("cannot write {}", path.display()));
+    }
+    Ok(())
+}
+
+fn same_file(a: &Path, b: &Path) -> bool {
+    match (fs::canonicalize(a), fs::canonicalize(b)) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => false,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn csv_with_extra_columns_and_any_order() {
+        let t = parse_points_csv("frame,y_color,x_color,x_thermal,y_thermal,extra\nf1,2,1,3,4,z\n")
+            .unwrap();
+        assert_eq!(t.points.len(), 1);
+        assert_eq!(t.points[0], Correspondence::new(1.0, 2.0, 3.0, 4.0));
+        assert_eq!(t.frames[0], "f1");
+    }
+
+    #[test]
+    fn csv_errors_name_the_line_and_column() {
+        let e = parse_points_csv("x_color,y_color,x_thermal\n1,2,3\n").unwrap_err();
+        assert!(format!("{e:#}").contains("y_thermal"), "{e:#}");
+        let e = parse_points_csv("x_color,y_color,x_thermal,y_thermal\n1,2,3,4\n1,NaN,3,4\n")
+            .unwrap_err();
+        assert!(format!("{e:#}").contains("line 3"), "{e:#}");
+        let e = parse_points_csv("x_color,y_color,x_thermal,y_thermal\n1,2,abc,4\n").unwrap_err();
+        assert!(format!("{e:#}").contains("x_thermal"), "{e:#}");
+        assert!(parse_points_csv("").is_err());
+    }
+
+    #[test]
+    fn sizes() {
+        assert_eq!(parse_size("640x480"), Ok([640, 480]));
+        assert!(parse_size("640").is_err());
+        assert!(parse_size("0x3").is_err());
+        assert!(parse_size("axb").is_err());
+    }
+}
