@@ -17,6 +17,7 @@
 
 pub mod calib;
 pub mod error;
+pub mod eval;
 pub mod geom;
 pub mod pair;
 pub mod rng;
