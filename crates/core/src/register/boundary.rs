@@ -1,0 +1,190 @@
+//! A blob's boundary as straight segments along pixel edges ("crack" edges, between a
+//! foreground pixel and a background one), ready to be mapped into the rectified frame.
+//!
+//! Why crack edges and not a contour through pixel centres: a centre contour sits half a pixel
+//! inside the region on every side, and the colour and thermal pixels differ in size (a thermal
+//! pixel can be four rectified pixels wide), so the left and right edges would be biased by
+//! different amounts in the two views and split the disparity histogram into two peaks. Pixel
+//! edges are where the region really ends, in either view.
+//!
+//! Only the endpoints of segments are mapped (through undistortion and the rectifying
+//! homography), never whole images. Runs are cut at [`MAX_RUN_PX`] so that a straight segment
+//! stays a good approximation of its image under lens distortion.
+
+use crate::geom::{Pt, Space};
+
+/// Longest merged run of unit edges, in source pixels.
+pub const MAX_RUN_PX: u32 = 8;
+
+/// A straight boundary segment in space `S`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Segment<S: Space> {
+    pub a: Pt<S>,
+    pub b: Pt<S>,
+}
+
+/// All boundary segments of one region (outer boundary and the boundaries of any holes).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BoundarySegments<S: Space> {
+    pub segments: Vec<Segment<S>>,
+}
+
+impl<S: Space> BoundarySegments<S> {
+    /// Boundary of the pixels `inside(x, y)` within the box `[x0, x0 + w) × [y0, y0 + h)`;
+    /// pixels outside the box count as background. Pixel (x, y) covers
+    /// `[x − ½, x + ½] × [y − ½, y + ½]` (origin at the top-left pixel's centre).
+    pub fn from_region(
+        x0: u32,
+        y0: u32,
+        w: u32,
+        h: u32,
+        inside: impl Fn(u32, u32) -> bool,
+    ) -> Self {
+        let at = |x: i64, y: i64| -> bool {
+            x >= x0 as i64
+                && y >= y0 as i64
+                && x < (x0 + w) as i64
+                && y < (y0 + h) as i64
+                && inside(x as u32, y as u32)
+        };
+        let mut segments = Vec::new();
+        let (x0, y0, x1, y1) = (x0 as i64, y0 as i64, (x0 + w) as i64, (y0 + h) as i64);
+        // Horizontal edges: between row y-1 and row y, at height y - 0.5.
+        for y in y0..=y1 {
+            let mut run: Option<(i64, bool)> = None; // (start x, foreground is below)
+            for x in x0..=x1 {
+                let edge = if x < x1 {
+                    let (above, below) = (at(x, y - 1), at(x, y));
+                    (above != below).then_some(below)
+                } else {
+                    None
+                };
+                match (run, edge) {
+                    (Some((s, side)), Some(e)) if e == side && x - s < MAX_RUN_PX as i64 => {}
+                    _ => {
+                        if let Some((s, _)) = run {
+                            let yy = y as f64 - 0.5;
+                            segments.push(Segment {
+                                a: Pt::new(s as f64 - 0.5, yy),
+                                b: Pt::new(x as f64 - 0.5, yy),
+                            });
+                        }
+                        run = edge.map(|e| (x, e));
+                    }
+                }
+            }
+        }
+        // Vertical edges: between column x-1 and column x, at x - 0.5.
+        for x in x0..=x1 {
+            let mut run: Option<(i64, bool)> = None;
+            for y in y0..=y1 {
+                let edge = if y < y1 {
+                    let (left, right) = (at(x - 1, y), at(x, y));
+                    (left != right).then_some(right)
+                } else {
+                    None
+                };
+                match (run, edge) {
+                    (Some((s, side)), Some(e)) if e == side && y - s < MAX_RUN_PX as i64 => {}
+                    _ => {
+                        if let Some((s, _)) = run {
+                            let xx = x as f64 - 0.5;
+                            segments.push(Segment {
+                                a: Pt::new(xx, s as f64 - 0.5),
+                                b: Pt::new(xx, y as f64 - 0.5),
+                            });
+                        }
+                        run = edge.map(|e| (y, e));
+                    }
+                }
+            }
+        }
+        BoundarySegments { segments }
+    }
+
+    /// Maps every endpoint; segments with an endpoint that does not map are dropped.
+    pub fn map<T: Space>(&self, f: impl Fn(Pt<S>) -> Option<Pt<T>>) -> BoundarySegments<T> {
+        BoundarySegments {
+            segments: self
+                .segments
+                .iter()
+                .filter_map(|s| {
+                    Some(Segment {
+                        a: f(s.a)?,
+                        b: f(s.b)?,
+                    })
+                })
+                .collect(),
+        }
+    }
+
+    /// Vertical extent `(min y, max y)`, or `None` when empty.
+    pub fn y_range(&self) -> Option<(f64, f64)> {
+        let mut it = self.segments.iter().flat_map(|s| [s.a.y, s.b.y]);
+        let first = it.next()?;
+        Some(it.fold((first, first), |(lo, hi), y| (lo.min(y), hi.max(y))))
+    }
+
+    /// Sorted x positions where the horizontal line at `y` crosses the boundary. Half-open
+    /// rule (a segment counts for `min(ya, yb) <= y < max(ya, yb)`) so that a line through a
+    /// vertex is counted once and a closed boundary always gives an even count.
+    pub fn crossings(&self, y: f64, out: &mut Vec<f64>) {
+        out.clear();
+        for s in &self.segments {
+            let (p, q) = if s.a.y <= s.b.y {
+                (s.a, s.b)
+            } else {
+                (s.b, s.a)
+            };
+            if p.y <= y && y < q.y {
+                out.push(p.x + (y - p.y) * (q.x - p.x) / (q.y - p.y));
+            }
+        }
+        out.sort_by(|a, b| a.total_cmp(b));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::ColorPx;
+
+    #[test]
+    fn rectangle_boundary_crossings_are_its_pixel_edges() {
+        // Pixels x in 2..=5, y in 1..=3 inside a 10x10 box.
+        let b = BoundarySegments::<ColorPx>::from_region(0, 0, 10, 10, |x, y| {
+            (2..=5).contains(&x) && (1..=3).contains(&y)
+        });
+        let mut xs = Vec::new();
+        b.crossings(2.0, &mut xs);
+        assert_eq!(xs, vec![1.5, 5.5]);
+        b.crossings(0.4, &mut xs);
+        assert!(xs.is_empty());
+        assert_eq!(b.y_range(), Some((0.5, 3.5)));
+        // Perimeter: 2 * (4 + 3) unit edges, merged into runs.
+        let len: f64 = b.segments.iter().map(|s| s.a.dist(&s.b)).sum();
+        assert_eq!(len, 14.0);
+    }
+
+    #[test]
+    fn hole_and_u_shape_give_even_counts() {
+        // A ring: 5x5 square with the centre pixel missing.
+        let b = BoundarySegments::<ColorPx>::from_region(0, 0, 5, 5, |x, y| !(x == 2 && y == 2));
+        let mut xs = Vec::new();
+        b.crossings(2.0, &mut xs);
+        assert_eq!(xs, vec![-0.5, 1.5, 2.5, 4.5]);
+        for k in 0..50 {
+            b.crossings(-1.0 + 0.13 * k as f64, &mut xs);
+            assert_eq!(xs.len() % 2, 0);
+        }
+    }
+
+    #[test]
+    fn long_runs_are_cut() {
+        let b = BoundarySegments::<ColorPx>::from_region(0, 0, 40, 1, |_, _| true);
+        assert!(b
+            .segments
+            .iter()
+            .all(|s| s.a.dist(&s.b) <= MAX_RUN_PX as f64));
+    }
+}

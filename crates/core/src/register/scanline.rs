@@ -1,0 +1,293 @@
+//! Algorithm 1 of the paper (§5): one disparity per blob pair from horizontal scan lines over
+//! the two rectified boundaries.
+//!
+//! On each scan line the boundary crossings of the colour and thermal blobs are paired in
+//! order. A line whose crossing counts differ between the views is dropped (occlusion,
+//! shadow, segmentation defects: the red line of Fig. 6); a pair whose disparity lies outside
+//! the calibrated range is dropped (the blue line). The estimate is the statistical mode of
+//! what remains.
+//!
+//! Readings of the paper: the mode is taken on a histogram of [`ScanLineConfig::bin_px`] bins
+//! smoothed with a [1 2 1] kernel, then refined to sub-pixel by a few mean-shift steps (the mean
+//! of the samples within 1.5 bins of the current peak), which is both robust to the outliers
+//! that survive the two filters and not limited to the bin grid. Scan lines are spaced
+//! [`ScanLineConfig::line_step_px`] apart in the rectified frame, offset by half a step from
+//! the top of the overlap.
+
+use super::boundary::BoundarySegments;
+use crate::calib::DisparityRange;
+use crate::geom::RectPx;
+
+/// Parameters of Algorithm 1.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ScanLineConfig {
+    /// Spacing of scan lines, rectified px.
+    pub line_step_px: f64,
+    /// Histogram bin width for the mode, rectified px.
+    pub bin_px: f64,
+    /// Fewest surviving disparity samples for an estimate; below it the caller falls back to
+    /// the tracker's prediction.
+    pub min_samples: usize,
+    /// A secondary mode must hold at least this fraction of the samples (§8 split).
+    pub min_mode_fraction: f64,
+    /// Modes closer than this are one mode, rectified px.
+    pub min_mode_separation_px: f64,
+}
+
+impl Default for ScanLineConfig {
+    fn default() -> Self {
+        ScanLineConfig {
+            line_step_px: 1.0,
+            bin_px: 0.5,
+            min_samples: 6,
+            min_mode_fraction: 0.2,
+            min_mode_separation_px: 3.0,
+        }
+    }
+}
+
+/// One surviving correspondence: scan line `y`, colour crossing `x_color`, disparity `d`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DisparitySample {
+    pub y: f64,
+    pub x_color: f64,
+    pub d: f64,
+}
+
+/// The result of Algorithm 1 for one blob pair.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DisparityEstimate {
+    /// The mode, rectified px (`x'_t − x'_c`).
+    pub disparity: f64,
+    /// Samples within 1.5 bins of the mode.
+    pub support: usize,
+    /// Scan lines over the vertical overlap of the two blobs.
+    pub lines: usize,
+    /// Lines dropped because the crossing counts differed.
+    pub lines_count_mismatch: usize,
+    /// Crossing pairs dropped for a disparity outside the range.
+    pub pairs_out_of_range: usize,
+    /// Every surviving sample.
+    pub samples: Vec<DisparitySample>,
+}
+
+/// One mode of the disparity distribution (for splitting merged blobs, §8).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DisparityMode {
+    pub disparity: f64,
+    pub support: usize,
+}
+
+/// Runs Algorithm 1. `None` when fewer than `cfg.min_samples` samples survive (the caller then
+/// uses the tracker's prediction, as the paper does).
+pub fn estimate_disparity(
+    color: &BoundarySegments<RectPx>,
+    thermal: &BoundarySegments<RectPx>,
+    range: DisparityRange,
+    cfg: &ScanLineConfig,
+) -> Option<DisparityEstimate> {
+    let (yc0, yc1) = color.y_range()?;
+    let (yt0, yt1) = thermal.y_range()?;
+    let (y0, y1) = (yc0.max(yt0), yc1.min(yt1));
+    let step = if cfg.line_step_px > 0.0 {
+        cfg.line_step_px
+    } else {
+        1.0
+    };
+    if !(y1 > y0) {
+        return None;
+    }
+    let lines = ((y1 - y0) / step).floor() as usize;
+    let (mut xc, mut xt) = (Vec::new(), Vec::new());
+    let mut est = DisparityEstimate {
+        disparity: f64::NAN,
+        support: 0,
+        lines,
+        lines_count_mismatch: 0,
+        pairs_out_of_range: 0,
+        samples: Vec::new(),
+    };
+    for k in 0..lines {
+        let y = y0 + (k as f64 + 0.5) * step;
+        color.crossings(y, &mut xc);
+        thermal.crossings(y, &mut xt);
+        if xc.len() != xt.len() {
+            est.lines_count_mismatch += 1;
+            continue;
+        }
+        for (a, b) in xc.iter().zip(&xt) {
+            let d = b - a;
+            if d < range.min || d > range.max {
+                est.pairs_out_of_range += 1;
+            } else {
+                est.samples.push(DisparitySample { y, x_color: *a, d });
+            }
+        }
+    }
+    if est.samples.len() < cfg.min_samples.max(1) {
+        return None;
+    }
+    let modes = histogram_modes(&est.samples, range, cfg);
+    let best = modes.first()?;
+    est.disparity = best.disparity;
+    est.support = best.support;
+    Some(est)
+}
+
+/// All significant modes of an estimate's samples, strongest first (§8: two people at
+/// different depths merged into one blob give two modes).
+pub fn disparity_modes(
+    est: &DisparityEstimate,
+    range: DisparityRange,
+    cfg: &ScanLineConfig,
+) -> Vec<DisparityMode> {
+    let n = est.samples.len();
+    histogram_modes(&est.samples, range, cfg)
+        .into_iter()
+        .enumerate()
+        .filter(|(i, m)| *i == 0 || m.support as f64 >= cfg.min_mode_fraction * n as f64)
+        .map(|(_, m)| m)
+        .collect()
+}
+
+fn histogram_modes(
+    samples: &[DisparitySample],
+    range: DisparityRange,
+    cfg: &ScanLineConfig,
+) -> Vec<DisparityMode> {
+    let bin = if cfg.bin_px > 0.0 { cfg.bin_px } else { 0.5 };
+    let nbins = (((range.max - range.min) / bin).ceil() as usize).clamp(1, 1 << 16);
+    let mut hist = vec![0.0f64; nbins + 2];
+    for s in samples {
+        let b = (((s.d - range.min) / bin) as usize).min(nbins - 1);
+        hist[b + 1] += 1.0;
+    }
+    let smooth: Vec<f64> = (1..=nbins)
+        .map(|i| hist[i - 1] + 2.0 * hist[i] + hist[i + 1])
+        .collect();
+    // Local maxima, strongest first; plateaus keep their first bin.
+    let mut peaks: Vec<usize> = (0..nbins)
+        .filter(|&i| {
+            let l = if i > 0 { smooth[i - 1] } else { 0.0 };
+            let r = if i + 1 < nbins { smooth[i + 1] } else { 0.0 };
+            smooth[i] > 0.0 && smooth[i] > l && smooth[i] >= r
+        })
+        .collect();
+    peaks.sort_by(|&a, &b| smooth[b].total_cmp(&smooth[a]).then(a.cmp(&b)));
+    let mut modes: Vec<DisparityMode> = Vec::new();
+    for p in peaks {
+        let mut c = range.min + (p as f64 + 0.5) * bin;
+        let mut support = 0;
+        for _ in 0..5 {
+            let (mut sum, mut n) = (0.0, 0usize);
+            for s in samples {
+                if (s.d - c).abs() <= 1.5 * bin {
+                    sum += s.d;
+                    n += 1;
+                }
+            }
+            if n == 0 {
+                break;
+            }
+            c = sum / n as f64;
+            support = n;
+        }
+        if support > 0
+            && modes
+                .iter()
+                .all(|m| (m.disparity - c).abs() >= cfg.min_mode_separation_px)
+        {
+            modes.push(DisparityMode {
+                disparity: c,
+                support,
+            });
+        }
+    }
+    modes.sort_by(|a, b| b.support.cmp(&a.support));
+    modes
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::{Pt, RectPx};
+
+    fn rect_blob(x0: u32, y0: u32, w: u32, h: u32) -> BoundarySegments<RectPx> {
+        BoundarySegments::from_region(x0, y0, w, h, |_, _| true)
+    }
+
+    const RANGE: DisparityRange = DisparityRange {
+        min: -60.0,
+        max: -1.0,
+    };
+
+    #[test]
+    fn shifted_silhouette_gives_the_shift() {
+        let c = rect_blob(100, 20, 30, 80);
+        let t = rect_blob(100, 20, 30, 80).map(|p| Some(Pt::<RectPx>::new(p.x - 17.25, p.y)));
+        let e = estimate_disparity(&c, &t, RANGE, &ScanLineConfig::default()).unwrap();
+        assert!((e.disparity + 17.25).abs() < 1e-9, "{}", e.disparity);
+        assert_eq!(e.lines_count_mismatch, 0);
+        assert_eq!(e.samples.len(), 2 * e.lines);
+    }
+
+    #[test]
+    fn mismatched_lines_and_out_of_range_pairs_are_dropped() {
+        // Colour blob with a "shadow" attached low on the right: those lines have 4 crossings
+        // in colour and 2 in thermal, so they are dropped; a shifted right edge out of range too.
+        let inside =
+            |x: u32, y: u32| (100..130).contains(&x) || ((140..150).contains(&x) && y >= 80);
+        let c = BoundarySegments::<RectPx>::from_region(100, 20, 60, 80, inside);
+        let t = rect_blob(100, 20, 30, 80).map(|p| Some(Pt::<RectPx>::new(p.x - 10.0, p.y)));
+        let e = estimate_disparity(&c, &t, RANGE, &ScanLineConfig::default()).unwrap();
+        assert_eq!(e.lines_count_mismatch, 20);
+        assert!((e.disparity + 10.0).abs() < 1e-9);
+        let narrow = DisparityRange {
+            min: -5.0,
+            max: -1.0,
+        };
+        assert!(estimate_disparity(&c, &t, narrow, &ScanLineConfig::default()).is_none());
+    }
+
+    #[test]
+    fn mode_resists_a_minority_of_wrong_samples() {
+        // Thermal silhouette is wider on its right side for a third of the rows.
+        let t_inside = |x: u32, y: u32| (90..120).contains(&x) || (x == 120 && y < 47);
+        let t = BoundarySegments::<RectPx>::from_region(80, 20, 60, 80, t_inside);
+        let c = rect_blob(100, 20, 30, 80);
+        let e = estimate_disparity(&c, &t, RANGE, &ScanLineConfig::default()).unwrap();
+        assert!((e.disparity + 10.0).abs() < 0.05, "{}", e.disparity);
+    }
+
+    #[test]
+    fn two_people_at_two_depths_give_two_modes() {
+        // One merged blob in each view: the far person (left, disparity -8) partly behind the
+        // near one (right, disparity -20). Left edges pair with -8, right edges with -20.
+        let c = rect_blob(100, 0, 60, 100);
+        let t =
+            BoundarySegments::<RectPx>::from_region(80, 0, 80, 100, |x, _| (92..140).contains(&x));
+        let e = estimate_disparity(&c, &t, RANGE, &ScanLineConfig::default()).unwrap();
+        let modes = disparity_modes(&e, RANGE, &ScanLineConfig::default());
+        assert_eq!(modes.len(), 2, "{modes:?}");
+        let mut ds: Vec<f64> = modes.iter().map(|m| m.disparity).collect();
+        ds.sort_by(f64::total_cmp);
+        assert!(
+            (ds[0] + 20.0).abs() < 1e-9 && (ds[1] + 8.0).abs() < 1e-9,
+            "{ds:?}"
+        );
+        // A single person is unimodal.
+        let single = rect_blob(100, 0, 30, 100).map(|p| Some(Pt::<RectPx>::new(p.x - 8.0, p.y)));
+        let e = estimate_disparity(
+            &rect_blob(100, 0, 30, 100),
+            &single,
+            RANGE,
+            &ScanLineConfig::default(),
+        )
+        .unwrap();
+        assert_eq!(
+            disparity_modes(&e, RANGE, &ScanLineConfig::default()).len(),
+            1
+        );
+    }
+}
