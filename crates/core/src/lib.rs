@@ -22,6 +22,7 @@ pub mod geom;
 pub mod pair;
 pub mod register;
 pub mod rng;
+pub mod track;
 
 pub use error::{Error, Result};
 pub use pair::Pair;
