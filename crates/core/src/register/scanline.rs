@@ -95,7 +95,7 @@ pub fn estimate_disparity(
     } else {
         1.0
     };
-    if !(y1 > y0) {
+    if y1.partial_cmp(&y0) != Some(std::cmp::Ordering::Greater) {
         return None;
     }
     let lines = ((y1 - y0) / step).floor() as usize;
@@ -204,7 +204,7 @@ fn histogram_modes(
             });
         }
     }
-    modes.sort_by(|a, b| b.support.cmp(&a.support));
+    modes.sort_by_key(|m| std::cmp::Reverse(m.support));
     modes
 }
 
