@@ -20,6 +20,7 @@ pub mod error;
 pub mod eval;
 pub mod geom;
 pub mod pair;
+pub mod privacy;
 pub mod register;
 pub mod rng;
 pub mod track;
