@@ -6,6 +6,7 @@
 
 mod commands;
 mod io;
+mod sequence;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -30,6 +31,8 @@ enum Command {
     Calibrate(commands::calibrate::Args),
     /// Score a calibration on correspondences it did not see.
     CheckCalib(commands::check_calib::Args),
+    /// Score predicted masks against ground truth.
+    Eval(commands::eval::Args),
     /// Synthetic experiments and scenes.
     #[command(subcommand)]
     Simulate(commands::simulate::SimulateCommand),
@@ -47,6 +50,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Calibrate(args) => commands::calibrate::run(args, global),
         Command::CheckCalib(args) => commands::check_calib::run(args, global),
+        Command::Eval(args) => commands::eval::run(args, global),
         Command::Simulate(cmd) => commands::simulate::run(cmd, global),
     };
     match result {

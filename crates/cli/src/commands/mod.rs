@@ -2,4 +2,5 @@
 
 pub mod calibrate;
 pub mod check_calib;
+pub mod eval;
 pub mod simulate;

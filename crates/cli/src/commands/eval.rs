@@ -1,0 +1,106 @@
+//! `thermovis eval`: scores predicted masks against ground truth, pooled over all frames
+//! (pixels summed, as the contract says) and per frame. Masks pair by file stem; a
+//! ground-truth frame with no prediction is an error naming it (a missing prediction must not
+//! silently improve or worsen the score).
+
+use crate::io::write_atomic;
+use crate::sequence::{list_frames, stem};
+use crate::Global;
+use anyhow::{bail, Context, Result};
+use std::path::PathBuf;
+use thermovis::eval::Counts;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Folder of predicted masks (0 = background, non-zero = foreground).
+    #[arg(long)]
+    pred: PathBuf,
+    /// Folder of ground-truth masks (0, 255; other values are "don't care").
+    #[arg(long)]
+    gt: PathBuf,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+    /// Also write per-frame scores to this CSV file.
+    #[arg(long)]
+    per_frame: Option<PathBuf>,
+    /// Replace an existing --per-frame file.
+    #[arg(long)]
+    force: bool,
+}
+
+pub fn run(args: Args, global: Global) -> Result<()> {
+    let gts = list_frames(&args.gt)?;
+    if gts.is_empty() {
+        bail!("no ground-truth masks in {}", args.gt.display());
+    }
+    let preds = list_frames(&args.pred)?;
+    let mut total = Counts::default();
+    let mut rows = String::from("stem,tp,fp,fn,tn,dont_care,precision,recall,f1,iou\n");
+    let mut missing = Vec::new();
+    for g in &gts {
+        let s = stem(g);
+        let Some(p) = preds.iter().find(|p| stem(p) == s) else {
+            missing.push(s);
+            continue;
+        };
+        let gt = read_mask(g)?;
+        let pred = read_mask(p)?;
+        let c = Counts::of(&pred, &gt)
+            .with_context(|| format!("{} against {}", p.display(), g.display()))?;
+        let sc = c.scores();
+        rows += &format!(
+            "{s},{},{},{},{},{},{:.6},{:.6},{:.6},{:.6}\n",
+            c.tp, c.fp, c.fn_, c.tn, c.dont_care, sc.precision, sc.recall, sc.f1, sc.iou
+        );
+        total += c;
+    }
+    if !missing.is_empty() {
+        bail!(
+            "{} ground-truth frame(s) have no predicted mask in {}: {}",
+            missing.len(),
+            args.pred.display(),
+            missing
+                .iter()
+                .take(5)
+                .cloned()
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+    }
+    if let Some(path) = &args.per_frame {
+        write_atomic(path, rows.as_bytes(), args.force, &[])?;
+    }
+    let s = total.scores();
+    if args.json {
+        let v = serde_json::json!({
+            "frames": gts.len(), "tp": total.tp, "fp": total.fp, "fn": total.fn_, "tn": total.tn,
+            "precision": s.precision, "recall": s.recall, "f1": s.f1, "fnr": s.fnr, "fpr": s.fpr, "iou": s.iou,
+        });
+        println!("{v}");
+    } else if !global.quiet {
+        println!(
+            "{} frames: precision {:.4}  recall {:.4}  F1 {:.4}  FNR {:.2} %  FPR {:.2} %  IoU {:.4}",
+            gts.len(),
+            s.precision,
+            s.recall,
+            s.f1,
+            100.0 * s.fnr,
+            100.0 * s.fpr,
+            s.iou
+        );
+    }
+    Ok(())
+}
+
+fn read_mask(path: &std::path::Path) -> Result<image::GrayImage> {
+    let img = image::open(path).with_context(|| format!("cannot read mask {}", path.display()))?;
+    match img {
+        image::DynamicImage::ImageLuma8(m) => Ok(m),
+        other => bail!(
+            "{} is not an 8-bit single-channel mask (found {:?})",
+            path.display(),
+            other.color()
+        ),
+    }
+}
