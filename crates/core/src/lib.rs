@@ -18,6 +18,7 @@
 pub mod calib;
 pub mod error;
 pub mod eval;
+pub mod fuse;
 pub mod geom;
 pub mod pair;
 pub mod privacy;

@@ -1,0 +1,234 @@
+//! The rig geometry the per-frame pipeline needs (paper §3.4, eq. 4): raw pixels of either
+//! camera into the rectified frame, and per object the blob homography that, for that
+//! object's disparity d̄, takes colour pixels to the thermal pixels that see the same point.
+//!
+//! The pipeline works in the colour view (the contract's reference), so the map it applies is
+//! colour → thermal: `x_t,ideal ~ H_t⁻¹ · [1 0 d̄; 0 1 0; 0 0 1] · H_c · x_c,ideal`, the inverse
+//! of the paper's thermal → colour blob homography `H = H_c⁻¹ [1 0 d̄; 0 1 0; 0 0 1] H_t`,
+//! with lens distortion undone before and applied after (the file's radial model).
+//!
+//! `Registered` streams (most public RGB-thermal datasets) are already pixel-aligned: the
+//! rectification is the identity, and the disparity range is a small window around 0 so that
+//! a residual misalignment of a few pixels is still estimated per object.
+
+use crate::calib::{Calibration, DisparityRange};
+use crate::geom::{ColorPx, Homography, Pt, RadialDistortion, RectPx, ThermalPx};
+use crate::{Error, Result};
+use nalgebra::Matrix3;
+
+/// Half-width of the disparity window used for registered streams, pixels.
+pub const REGISTERED_DISPARITY_WINDOW_PX: f64 = 6.0;
+
+/// How the two cameras relate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RigGeometry {
+    pub color_size: [u32; 2],
+    pub thermal_size: [u32; 2],
+    h_color: Homography<ColorPx, RectPx>,
+    h_thermal: Homography<ThermalPx, RectPx>,
+    h_thermal_inv: Homography<RectPx, ThermalPx>,
+    distortion_color: Option<RadialDistortion>,
+    distortion_thermal: Option<RadialDistortion>,
+    pub disparity: DisparityRange,
+    registered: bool,
+}
+
+impl RigGeometry {
+    /// From a calibration file's contents.
+    pub fn calibrated(c: &Calibration) -> Result<Self> {
+        let h_thermal_inv = c.h_thermal.inverse().ok_or_else(|| {
+            Error::degenerate("the thermal rectifying homography is not invertible")
+        })?;
+        Ok(RigGeometry {
+            color_size: c.color_size,
+            thermal_size: c.thermal_size,
+            h_color: c.h_color,
+            h_thermal: c.h_thermal,
+            h_thermal_inv,
+            distortion_color: c.distortion.color.clone(),
+            distortion_thermal: c.distortion.thermal.clone(),
+            disparity: c.disparity,
+            registered: false,
+        })
+    }
+
+    /// Pixel-aligned streams of one size.
+    pub fn registered(size: [u32; 2]) -> Self {
+        RigGeometry {
+            color_size: size,
+            thermal_size: size,
+            h_color: Homography::identity(),
+            h_thermal: Homography::identity(),
+            h_thermal_inv: Homography::identity(),
+            distortion_color: None,
+            distortion_thermal: None,
+            disparity: DisparityRange {
+                min: -REGISTERED_DISPARITY_WINDOW_PX,
+                max: REGISTERED_DISPARITY_WINDOW_PX,
+            },
+            registered: true,
+        }
+    }
+
+    pub fn is_registered(&self) -> bool {
+        self.registered
+    }
+
+    /// Errors unless the frames have the sizes this geometry was made for.
+    pub fn check_sizes(&self, color: (u32, u32), thermal: (u32, u32)) -> Result<()> {
+        for (what, got, want) in [
+            ("colour frame", color, self.color_size),
+            ("thermal frame", thermal, self.thermal_size),
+        ] {
+            if [got.0, got.1] != want {
+                return Err(Error::SizeMismatch {
+                    what: format!("{what} (the calibration is for {}x{})", want[0], want[1]),
+                    got_w: got.0,
+                    got_h: got.1,
+                    want_w: want[0],
+                    want_h: want[1],
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// Raw colour pixel into the rectified frame.
+    pub fn color_to_rect(&self, p: Pt<ColorPx>) -> Option<Pt<RectPx>> {
+        let (x, y) = match &self.distortion_color {
+            Some(d) => d.undistort(p.x, p.y),
+            None => (p.x, p.y),
+        };
+        self.h_color.apply(Pt::new(x, y))
+    }
+
+    /// Raw thermal pixel into the rectified frame.
+    pub fn thermal_to_rect(&self, p: Pt<ThermalPx>) -> Option<Pt<RectPx>> {
+        let (x, y) = match &self.distortion_thermal {
+            Some(d) => d.undistort(p.x, p.y),
+            None => (p.x, p.y),
+        };
+        self.h_thermal.apply(Pt::new(x, y))
+    }
+
+    /// The colour → thermal map of one object at disparity `d` (see the module doc).
+    pub fn object_map(&self, d: f64) -> ObjectMap<'_> {
+        let shift = Matrix3::new(1.0, 0.0, d, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        let m = self.h_thermal_inv.matrix() * shift * self.h_color.matrix();
+        ObjectMap {
+            m,
+            undistort: self.distortion_color.as_ref(),
+            distort: self.distortion_thermal.as_ref(),
+        }
+    }
+
+    /// The paper's blob homography (eq. 4) for disparity `d`, thermal → colour, on
+    /// undistorted pixels. With the contract's `d = x'_t − x'_c` the rectified shift from the
+    /// thermal to the colour point is `−d`; the paper's `[1 0 d]` is written for the opposite
+    /// sign convention.
+    pub fn blob_homography(&self, d: f64) -> Option<Homography<ThermalPx, ColorPx>> {
+        let shift = Matrix3::new(1.0, 0.0, -d, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        let h_c_inv = self.h_color.inverse()?;
+        Some(Homography::from_matrix_unchecked(
+            h_c_inv.matrix() * shift * self.h_thermal.matrix(),
+        ))
+    }
+}
+
+/// Colour raw pixel → thermal raw pixel for one object's disparity.
+#[derive(Debug, Clone, Copy)]
+pub struct ObjectMap<'a> {
+    m: Matrix3<f64>,
+    undistort: Option<&'a RadialDistortion>,
+    distort: Option<&'a RadialDistortion>,
+}
+
+impl ObjectMap<'_> {
+    pub fn apply(&self, x: f64, y: f64) -> Option<(f64, f64)> {
+        let (x, y) = match self.undistort {
+            Some(d) => d.undistort(x, y),
+            None => (x, y),
+        };
+        let m = &self.m;
+        let w = m[(2, 0)] * x + m[(2, 1)] * y + m[(2, 2)];
+        if w.abs() < 1e-12 {
+            return None;
+        }
+        let tx = (m[(0, 0)] * x + m[(0, 1)] * y + m[(0, 2)]) / w;
+        let ty = (m[(1, 0)] * x + m[(1, 1)] * y + m[(1, 2)]) / w;
+        match self.distort {
+            Some(d) => d.distort(tx, ty),
+            None => Some((tx, ty)),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calib::CalibrationQuality;
+    use crate::Pair;
+
+    fn calib() -> Calibration {
+        // Thermal at half resolution, rectified frame = colour pixels.
+        Calibration {
+            color_size: [320, 240],
+            thermal_size: [160, 120],
+            rectified_size: [320, 240],
+            fundamental: Matrix3::zeros(),
+            h_color: Homography::identity(),
+            h_thermal: Homography::from_matrix(Matrix3::new(
+                2.0, 0.0, 0.0, 0.0, 2.0, 0.0, 0.0, 0.0, 1.0,
+            ))
+            .unwrap(),
+            disparity: DisparityRange {
+                min: -60.0,
+                max: -2.0,
+            },
+            distortion: Pair::new(
+                None,
+                Some(RadialDistortion::new([80.0, 60.0], vec![2e-6]).unwrap()),
+            ),
+            quality: CalibrationQuality::default(),
+        }
+    }
+
+    #[test]
+    fn object_map_lands_on_the_same_rectified_point_shifted_by_d() {
+        let g = RigGeometry::calibrated(&calib()).unwrap();
+        let map = g.object_map(-20.0);
+        for (x, y) in [(100.0, 50.0), (10.0, 200.0), (300.0, 120.0)] {
+            let (tx, ty) = map.apply(x, y).unwrap();
+            let rt = g.thermal_to_rect(Pt::new(tx, ty)).unwrap();
+            let rc = g.color_to_rect(Pt::new(x, y)).unwrap();
+            assert!(
+                (rt.x - rc.x + 20.0).abs() < 1e-6 && (rt.y - rc.y).abs() < 1e-6,
+                "{rt:?} {rc:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn blob_homography_inverts_the_object_map_without_distortion() {
+        let mut c = calib();
+        c.distortion = Pair::new(None, None);
+        let g = RigGeometry::calibrated(&c).unwrap();
+        let h = g.blob_homography(-12.0).unwrap();
+        let (tx, ty) = g.object_map(-12.0).apply(150.0, 90.0).unwrap();
+        let back = h.apply(Pt::new(tx, ty)).unwrap();
+        assert!((back.x - 150.0).abs() < 1e-9 && (back.y - 90.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn sizes_are_checked_with_a_clear_message() {
+        let g = RigGeometry::calibrated(&calib()).unwrap();
+        assert!(g.check_sizes((320, 240), (160, 120)).is_ok());
+        let e = g
+            .check_sizes((640, 480), (160, 120))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("640x480") && e.contains("320x240"), "{e}");
+        let r = RigGeometry::registered([100, 80]);
+        assert_eq!(r.object_map(0.0).apply(5.0, 6.0), Some((5.0, 6.0)));
+    }
+}

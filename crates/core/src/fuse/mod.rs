@@ -1,0 +1,6 @@
+//! Fusion (paper §5–6): the rig geometry used per frame, the joint thermal-colour background
+//! subtraction of Algorithm 2 and the two-tier pipeline.
+
+mod geometry;
+
+pub use geometry::{ObjectMap, RigGeometry, REGISTERED_DISPARITY_WINDOW_PX};
