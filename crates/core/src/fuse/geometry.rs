@@ -93,6 +93,26 @@ impl RigGeometry {
         Ok(())
     }
 
+    /// Raw colour pixel to undistorted colour pixel.
+    pub fn undistort_color(&self, x: f64, y: f64) -> (f64, f64) {
+        self.distortion_color.as_ref().map_or((x, y), |d| d.undistort(x, y))
+    }
+
+    /// Raw thermal pixel to undistorted thermal pixel.
+    pub fn undistort_thermal(&self, x: f64, y: f64) -> (f64, f64) {
+        self.distortion_thermal.as_ref().map_or((x, y), |d| d.undistort(x, y))
+    }
+
+    /// Undistorted colour pixel to raw colour pixel.
+    pub fn distort_color(&self, x: f64, y: f64) -> Option<(f64, f64)> {
+        self.distortion_color.as_ref().map_or(Some((x, y)), |d| d.distort(x, y))
+    }
+
+    /// Undistorted thermal pixel to raw thermal pixel.
+    pub fn distort_thermal(&self, x: f64, y: f64) -> Option<(f64, f64)> {
+        self.distortion_thermal.as_ref().map_or(Some((x, y)), |d| d.distort(x, y))
+    }
+
     /// Raw colour pixel into the rectified frame.
     pub fn color_to_rect(&self, p: Pt<ColorPx>) -> Option<Pt<RectPx>> {
         let (x, y) = match &self.distortion_color {
