@@ -6,6 +6,7 @@
 
 mod commands;
 mod io;
+mod progress;
 mod sequence;
 
 use clap::{Parser, Subcommand};
@@ -31,6 +32,8 @@ enum Command {
     Calibrate(commands::calibrate::Args),
     /// Score a calibration on correspondences it did not see.
     CheckCalib(commands::check_calib::Args),
+    /// Segment a sequence directory.
+    Segment(commands::segment::Args),
     /// Score predicted masks against ground truth.
     Eval(commands::eval::Args),
     /// Synthetic experiments and scenes.
@@ -50,6 +53,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Calibrate(args) => commands::calibrate::run(args, global),
         Command::CheckCalib(args) => commands::check_calib::run(args, global),
+        Command::Segment(args) => commands::segment::run(args, global),
         Command::Eval(args) => commands::eval::run(args, global),
         Command::Simulate(cmd) => commands::simulate::run(cmd, global),
     };

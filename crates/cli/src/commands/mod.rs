@@ -3,4 +3,5 @@
 pub mod calibrate;
 pub mod check_calib;
 pub mod eval;
+pub mod segment;
 pub mod simulate;

@@ -42,6 +42,9 @@ pub struct Calibration {
     /// Optional radial distortion per camera, applied before the rectifying homography.
     pub distortion: Pair<Option<RadialDistortion>>,
     pub quality: CalibrationQuality,
+    /// One global thermal → colour homography fitted to the calibration points (raw pixels):
+    /// the usual image-warping approach, kept as a baseline (`--method warp`).
+    pub warp: Option<Homography<ThermalPx, ColorPx>>,
 }
 
 impl Calibration {
@@ -85,6 +88,9 @@ impl Calibration {
                 })
             },
             quality: Some(self.quality),
+            warp: self.warp.map(|h| WarpFile {
+                homography: rows(h.matrix()),
+            }),
         };
         // Serialising plain numbers and arrays cannot fail.
         toml::to_string(&file).unwrap_or_default()
@@ -146,7 +152,18 @@ impl Calibration {
                 }
             }
         }
+        let warp = match &file.warp {
+            Some(w) => {
+                let m = matrix(&w.homography, "warp.homography").map_err(parse_err)?;
+                Some(
+                    Homography::from_matrix(m)
+                        .map_err(|e| parse_err(format!("warp.homography: {e}")))?,
+                )
+            }
+            None => None,
+        };
         Ok(Calibration {
+            warp,
             color_size: file.color_size,
             thermal_size: file.thermal_size,
             rectified_size: file.rectified_size,
@@ -173,6 +190,13 @@ struct CalibrationFile {
     distortion: Option<DistortionFile>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     quality: Option<CalibrationQuality>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    warp: Option<WarpFile>,
+}
+
+#[derive(Serialize, Deserialize)]
+struct WarpFile {
+    homography: [[f64; 3]; 3],
 }
 
 #[derive(Serialize, Deserialize)]
@@ -231,6 +255,10 @@ mod tests {
                 inliers: 97,
                 rms_epipolar_px: 0.21,
             },
+            warp: Some(
+                Homography::from_matrix(Matrix3::new(4.0, 0.1, -3.0, 0.0, 4.0, 2.0, 0.0, 0.0, 1.0))
+                    .unwrap(),
+            ),
         }
     }
 

@@ -95,22 +95,30 @@ impl RigGeometry {
 
     /// Raw colour pixel to undistorted colour pixel.
     pub fn undistort_color(&self, x: f64, y: f64) -> (f64, f64) {
-        self.distortion_color.as_ref().map_or((x, y), |d| d.undistort(x, y))
+        self.distortion_color
+            .as_ref()
+            .map_or((x, y), |d| d.undistort(x, y))
     }
 
     /// Raw thermal pixel to undistorted thermal pixel.
     pub fn undistort_thermal(&self, x: f64, y: f64) -> (f64, f64) {
-        self.distortion_thermal.as_ref().map_or((x, y), |d| d.undistort(x, y))
+        self.distortion_thermal
+            .as_ref()
+            .map_or((x, y), |d| d.undistort(x, y))
     }
 
     /// Undistorted colour pixel to raw colour pixel.
     pub fn distort_color(&self, x: f64, y: f64) -> Option<(f64, f64)> {
-        self.distortion_color.as_ref().map_or(Some((x, y)), |d| d.distort(x, y))
+        self.distortion_color
+            .as_ref()
+            .map_or(Some((x, y)), |d| d.distort(x, y))
     }
 
     /// Undistorted thermal pixel to raw thermal pixel.
     pub fn distort_thermal(&self, x: f64, y: f64) -> Option<(f64, f64)> {
-        self.distortion_thermal.as_ref().map_or(Some((x, y)), |d| d.distort(x, y))
+        self.distortion_thermal
+            .as_ref()
+            .map_or(Some((x, y)), |d| d.distort(x, y))
     }
 
     /// Raw colour pixel into the rectified frame.
@@ -210,6 +218,7 @@ mod tests {
                 Some(RadialDistortion::new([80.0, 60.0], vec![2e-6]).unwrap()),
             ),
             quality: CalibrationQuality::default(),
+            warp: None,
         }
     }
 

@@ -1,0 +1,303 @@
+//! `thermovis segment`: runs the pipeline over a sequence directory, streaming frame by frame
+//! (memory stays flat however long the sequence), and writes the contract's outputs.
+
+use crate::commands::check_calib::load_calibration;
+use crate::io::write_atomic;
+use crate::sequence::{list_frames, pair_dirs, read_color, read_thermal, FramePaths, ThermalImage};
+use crate::Global;
+use anyhow::{bail, Context, Result};
+use image::RgbImage;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use thermovis::bgs::{
+    CodebookConfig, CodebookModel, ColorFrame, ThermalConfig, ThermalFrame, ThermalModel,
+};
+use thermovis::fuse::{FrameOutput, FusionConfig, Method, Pipeline, RigGeometry};
+use thermovis::privacy::{apply_privacy, PrivacyMode};
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum MethodArg {
+    Fused,
+    Color,
+    Thermal,
+    Warp,
+}
+
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum PrivacyArg {
+    Fill,
+    Remove,
+    Blur,
+    Pixelate,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Sequence directory (color/, thermal/, optional background/).
+    pub seq: PathBuf,
+    /// Calibration file (TOML).
+    #[arg(
+        long,
+        conflicts_with = "registered",
+        required_unless_present = "registered"
+    )]
+    pub calib: Option<PathBuf>,
+    /// The two streams are already pixel-aligned (same size).
+    #[arg(long)]
+    pub registered: bool,
+    /// Output folder (must be new or empty unless --force).
+    #[arg(long)]
+    pub out: PathBuf,
+    #[arg(long, value_enum, default_value = "fused")]
+    pub method: MethodArg,
+    /// Also write privacy-rendered colour frames.
+    #[arg(long, value_enum)]
+    pub privacy: Option<PrivacyArg>,
+    /// Frames used to train the background models when the sequence has no background/.
+    #[arg(long, default_value_t = 30)]
+    pub train_frames: usize,
+    /// Skip frames that have no partner in the other camera.
+    #[arg(long)]
+    pub allow_unpaired: bool,
+    /// Write into an existing non-empty output folder.
+    #[arg(long)]
+    pub force: bool,
+}
+
+pub fn method(m: MethodArg) -> Method {
+    match m {
+        MethodArg::Fused => Method::Fused,
+        MethodArg::Color => Method::Color,
+        MethodArg::Thermal => Method::Thermal,
+        MethodArg::Warp => Method::Warp,
+    }
+}
+
+pub fn privacy_mode(p: PrivacyArg) -> PrivacyMode {
+    match p {
+        PrivacyArg::Fill => PrivacyMode::default(),
+        PrivacyArg::Remove => PrivacyMode::Remove,
+        PrivacyArg::Blur => PrivacyMode::Blur { radius: 8 },
+        PrivacyArg::Pixelate => PrivacyMode::Pixelate { block: 12 },
+    }
+}
+
+fn thermal_frame(t: &ThermalImage) -> ThermalFrame<'_> {
+    match t {
+        ThermalImage::U8(i) => ThermalFrame::U8(i),
+        ThermalImage::U16(i) => ThermalFrame::U16(i),
+    }
+}
+
+/// Refuses an output folder that is an input or is non-empty (unless `force`), then creates it.
+pub fn prepare_out(out: &Path, inputs: &[&Path], force: bool) -> Result<()> {
+    for input in inputs {
+        if let (Ok(a), Ok(b)) = (out.canonicalize(), input.canonicalize()) {
+            if a == b || b.starts_with(&a) || a.starts_with(&b) {
+                bail!(
+                    "refusing to write into {}: it overlaps the input {}",
+                    out.display(),
+                    input.display()
+                );
+            }
+        }
+    }
+    if out.exists() {
+        if !out.is_dir() {
+            bail!("--out {} exists and is not a folder", out.display());
+        }
+        let non_empty = std::fs::read_dir(out)
+            .with_context(|| format!("cannot read {}", out.display()))?
+            .next()
+            .is_some();
+        if non_empty && !force {
+            bail!(
+                "--out {} is not empty (use --force to write into it)",
+                out.display()
+            );
+        }
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))
+}
+
+/// Trained models: from `background/` when present, else from the first frames.
+pub fn train_models(
+    seq: &Path,
+    pairs: &[FramePaths],
+    n: usize,
+    allow_unpaired: bool,
+) -> Result<(CodebookModel, ThermalModel)> {
+    let bg_c = seq.join("background/color");
+    let bg_t = seq.join("background/thermal");
+    let training: Vec<FramePaths> =
+        if bg_c.is_dir() && bg_t.is_dir() && !list_frames(&bg_c)?.is_empty() {
+            pair_dirs(&bg_c, &bg_t, allow_unpaired)?
+        } else {
+            pairs.iter().take(n.max(1)).cloned().collect()
+        };
+    if training.is_empty() {
+        bail!(
+            "no frames to train the background models on in {}",
+            seq.display()
+        );
+    }
+    let colors: Vec<RgbImage> = training
+        .iter()
+        .map(|p| read_color(&p.color))
+        .collect::<Result<_>>()?;
+    let thermals: Vec<ThermalImage> = training
+        .iter()
+        .map(|p| read_thermal(&p.thermal))
+        .collect::<Result<_>>()?;
+    let cf: Vec<ColorFrame> = colors.iter().map(ColorFrame::Rgb).collect();
+    let tf: Vec<ThermalFrame> = thermals.iter().map(thermal_frame).collect();
+    let codebook = CodebookModel::train(CodebookConfig::default(), &cf)
+        .context("cannot train the colour model")?;
+    let thermal = ThermalModel::train(ThermalConfig::default(), &tf)
+        .context("cannot train the thermal model")?;
+    Ok((codebook, thermal))
+}
+
+fn png(path: &Path, img: &image::GrayImage) -> Result<Vec<u8>> {
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .with_context(|| format!("cannot encode {}", path.display()))?;
+    Ok(bytes)
+}
+
+fn png_rgb(path: &Path, img: &RgbImage) -> Result<Vec<u8>> {
+    let mut bytes = Vec::new();
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .with_context(|| format!("cannot encode {}", path.display()))?;
+    Ok(bytes)
+}
+
+pub fn run(args: Args, global: Global) -> Result<()> {
+    let color_dir = args.seq.join("color");
+    let thermal_dir = args.seq.join("thermal");
+    if !args.seq.is_dir() {
+        bail!("sequence folder {} does not exist", args.seq.display());
+    }
+    let pairs = pair_dirs(&color_dir, &thermal_dir, args.allow_unpaired)?;
+    if pairs.is_empty() {
+        bail!("no frame pairs in {}", args.seq.display());
+    }
+    let first_c = read_color(&pairs[0].color)?;
+    let first_t = read_thermal(&pairs[0].thermal)?;
+    let geometry = if args.registered {
+        let (cs, ts) = (first_c.dimensions(), first_t.dimensions());
+        if cs != ts {
+            bail!(
+                "--registered needs frames of one size, but {} is {}x{} and {} is {}x{}",
+                pairs[0].color.display(),
+                cs.0,
+                cs.1,
+                pairs[0].thermal.display(),
+                ts.0,
+                ts.1
+            );
+        }
+        RigGeometry::registered([cs.0, cs.1])
+    } else {
+        let path = args
+            .calib
+            .as_ref()
+            .context("give --calib FILE or --registered")?;
+        let calib = load_calibration(path)?;
+        let g = RigGeometry::calibrated(&calib)?;
+        g.check_sizes(first_c.dimensions(), first_t.dimensions())
+            .with_context(|| {
+                format!(
+                    "{} does not fit the frames of {}",
+                    path.display(),
+                    args.seq.display()
+                )
+            })?;
+        g
+    };
+    prepare_out(&args.out, &[args.seq.as_path()], args.force)?;
+    let (codebook, thermal) =
+        train_models(&args.seq, &pairs, args.train_frames, args.allow_unpaired)?;
+    let method = method(args.method);
+    let mut pipeline = Pipeline::new(
+        FusionConfig::default(),
+        method,
+        geometry,
+        codebook,
+        thermal,
+        None,
+    )?;
+    let dirs = ["mask", "mask_color", "mask_thermal"]
+        .into_iter()
+        .chain(args.privacy.map(|_| "privacy"))
+        .map(|d| {
+            let p = args.out.join(d);
+            std::fs::create_dir_all(&p)
+                .with_context(|| format!("cannot create {}", p.display()))?;
+            Ok(p)
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let bar = crate::progress::bar(pairs.len() as u64, "segment", global.quiet);
+    let mut tracks = String::new();
+    let started = Instant::now();
+    for fp in &pairs {
+        let c = read_color(&fp.color)?;
+        let t = read_thermal(&fp.thermal)?;
+        let out: FrameOutput = pipeline
+            .process(ColorFrame::Rgb(&c), thermal_frame(&t))
+            .with_context(|| format!("frame {}", fp.stem))?;
+        let name = format!("{}.png", fp.stem);
+        for (dir, m) in dirs.iter().zip([&out.mask, &out.color, &out.thermal]) {
+            let p = dir.join(&name);
+            write_atomic(&p, &png(&p, m.as_gray())?, true, &[])?;
+        }
+        if let Some(mode) = args.privacy {
+            let mut frame = c.clone();
+            let bg = pipeline.background_image();
+            apply_privacy(
+                &mut frame,
+                out.mask.as_gray(),
+                privacy_mode(mode),
+                Some(&bg),
+            )?;
+            let p = dirs[3].join(&name);
+            write_atomic(&p, &png_rgb(&p, &frame)?, true, &[])?;
+        }
+        let line = serde_json::json!({ "stem": fp.stem, "objects": out.objects });
+        tracks += &line.to_string();
+        tracks.push('\n');
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let seconds = started.elapsed().as_secs_f64();
+    write_atomic(&args.out.join("tracks.jsonl"), tracks.as_bytes(), true, &[])?;
+    let summary = serde_json::json!({
+        "frames": pairs.len(), "seconds": seconds, "fps": pairs.len() as f64 / seconds.max(1e-9),
+        "method": method.name(),
+    });
+    write_atomic(
+        &args.out.join("summary.json"),
+        summary.to_string().as_bytes(),
+        true,
+        &[],
+    )?;
+    if !global.quiet {
+        let mut e = std::io::stderr();
+        let _ = writeln!(
+            e,
+            "segmented {} frames in {:.2} s ({:.1} frames/s); wrote {}",
+            pairs.len(),
+            seconds,
+            pairs.len() as f64 / seconds.max(1e-9),
+            args.out.display()
+        );
+    }
+    Ok(())
+}
