@@ -15,11 +15,15 @@
 //!   where corresponding points share y; disparity `d = x'_t - x'_c` in rectified pixels.
 //! - Masks: 0 = background, 255 = foreground; other values in ground truth are "don't care".
 
+pub mod bgs;
+pub mod blobs;
 pub mod calib;
 pub mod error;
 pub mod geom;
+pub mod mask;
 pub mod pair;
 pub mod rng;
 
 pub use error::{Error, Result};
+pub use mask::Mask;
 pub use pair::Pair;

@@ -1,0 +1,1111 @@
+//! Colour background model, paper §6.2 eq. 9: the codebook model of Kim, Chalidabhongse,
+//! Harwood & Davis, "Real-time foreground–background segmentation using codebook model"
+//! (Real-Time Imaging 11, 2005), implemented completely: training with the maximum
+//! negative run-length (MNRL) filter, detection, and the layered update with a cache
+//! codebook.
+//!
+//! ## Choices where the papers differ or are vague
+//! - Colour distortion: the seed paper prints sqrt(‖x‖² − ⟨v,x⟩/‖v‖²), missing the square
+//!   on the inner product; we use Kim's formula colordist = sqrt(‖x‖² − ⟨x,v⟩²/‖v‖²), the
+//!   distance of x from the line through the origin and v (zero for a pure brightness
+//!   change). For v = 0 it is ‖x‖.
+//! - Brightness: Kim's I = ‖x‖ (the seed paper names luminance 0.3R+0.59G+0.11B, but the
+//!   bounds of Kim only make sense for the norm that the colour distortion decomposes).
+//!   A codeword with brightness range [Ǐ, Î] accepts I_lo ≤ I ≤ I_hi with I_lo = αÎ and
+//!   I_hi = min(βÎ, Ǐ/α).
+//! - Thresholds: ε₁ ([`CodebookConfig::eps_train`]) in training, ε₂ of Kim = ε₃ of the seed
+//!   paper ([`CodebookConfig::eps_detect`]) in detection.
+//! - Layered update (Kim §"layered modeling"), while learning: a pixel matching no
+//!   background codeword is foreground and its colour goes to the cache H (matched and
+//!   updated, or a new codeword); cache codewords not seen for T_H frames are deleted;
+//!   those older than T_add frames (first seen more than T_add frames ago, and kept alive)
+//!   move into the background; background codewords not matched for T_delete frames are
+//!   deleted (checked in a sweep every [`DELETE_SWEEP_PERIOD`] frames, so deletion happens
+//!   up to that many frames late). Capacity is bounded per pixel; a full cache replaces
+//!   its least recently seen codeword, a full background its least recently matched one.
+//! - Algorithm 2's relaxed brightness range: the seed paper's experiments used OpenCV's
+//!   codebook with "I' = 10 and I' = 20"; OpenCV's bounds are additive margins below and
+//!   above a learnt range, so we expand [I_lo, I_hi] to
+//!   [I_lo − relaxed_below, I_hi + relaxed_above] ([`CodebookModel::classify_relaxed`]).
+//! - Grey frames are replicated to RGB (then colour distortion is ~0 and only the
+//!   brightness test discriminates).
+//!
+//! ## Layout
+//! Codewords live in fixed slots per pixel, slot-major (`slot * pixels + pixel`), split in
+//! a hot part read by detection (colour, ‖v‖², squared brightness bounds) and a cold part
+//! (Ǐ, Î, frequency, λ, first and last access). Detection reads slot 0 of consecutive
+//! pixels contiguously, and needs no square root or division.
+
+use image::{GrayImage, Rgb, RgbImage};
+
+use super::{check_size, ByteReader, ByteWriter, Learning};
+use crate::mask::Mask;
+use crate::{Error, Result};
+
+/// Default α (Kim: 0.4–0.7). Low enough to accept shadows darkening to about half.
+pub const ALPHA: f32 = 0.5;
+/// Default β (Kim: 1.1–1.5).
+pub const BETA: f32 = 1.3;
+/// Default ε₁, colour-distortion threshold in training (8-bit units).
+pub const EPS_TRAIN: f32 = 10.0;
+/// Default ε₂ (Kim) = ε₃ (seed paper), colour-distortion threshold in detection.
+pub const EPS_DETECT: f32 = 12.0;
+/// Default Algorithm 2 margin below the brightness range (seed paper §7: I' = 10).
+pub const RELAXED_BELOW: f32 = 10.0;
+/// Default Algorithm 2 margin above the brightness range (seed paper §7: I' = 20).
+pub const RELAXED_ABOVE: f32 = 20.0;
+/// Kim's MNRL filter keeps codewords with λ ≤ N · this fraction (Kim: N/2).
+pub const MNRL_FRACTION: f32 = 0.5;
+/// Default background codewords per pixel.
+pub const MAX_CODEWORDS: u8 = 6;
+/// Default cache codewords per pixel.
+pub const MAX_CACHE: u8 = 3;
+/// Default T_H: cache codewords not seen for this many frames are deleted.
+pub const CACHE_TIMEOUT: u32 = 20;
+/// Default T_add: cache codewords kept this many frames join the background (~5 s at 30 Hz).
+pub const CACHE_ADD: u32 = 150;
+/// Default T_delete: background codewords not matched for this many frames are deleted.
+pub const BACKGROUND_DELETE: u32 = 1000;
+/// Frames between sweeps that delete stale background codewords.
+pub const DELETE_SWEEP_PERIOD: u32 = 8;
+/// Codewords per pixel kept during training before the MNRL filter.
+const TRAIN_MAX_CODEWORDS: usize = 48;
+
+const MAGIC: &[u8; 4] = b"TVCB";
+const VERSION: u32 = 1;
+
+/// One colour frame: RGB, or grey (replicated to RGB).
+#[derive(Debug, Clone, Copy)]
+pub enum ColorFrame<'a> {
+    Rgb(&'a RgbImage),
+    Gray(&'a GrayImage),
+}
+
+impl<'a> ColorFrame<'a> {
+    pub fn dimensions(&self) -> (u32, u32) {
+        match self {
+            ColorFrame::Rgb(i) => i.dimensions(),
+            ColorFrame::Gray(i) => i.dimensions(),
+        }
+    }
+    fn pixel(&self, i: usize) -> [f32; 3] {
+        match self {
+            ColorFrame::Rgb(img) => {
+                let r = &img.as_raw()[3 * i..3 * i + 3];
+                [r[0] as f32, r[1] as f32, r[2] as f32]
+            }
+            ColorFrame::Gray(img) => [img.as_raw()[i] as f32; 3],
+        }
+    }
+}
+
+impl<'a> From<&'a RgbImage> for ColorFrame<'a> {
+    fn from(i: &'a RgbImage) -> Self {
+        ColorFrame::Rgb(i)
+    }
+}
+
+impl<'a> From<&'a GrayImage> for ColorFrame<'a> {
+    fn from(i: &'a GrayImage) -> Self {
+        ColorFrame::Gray(i)
+    }
+}
+
+/// Parameters of the codebook model; `Default` holds Kim's / the seed paper's values.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CodebookConfig {
+    /// α: lower brightness bound I_lo = αÎ, upper Ǐ/α (0 < α < 1).
+    pub alpha: f32,
+    /// β: upper brightness bound βÎ (β ≥ 1).
+    pub beta: f32,
+    /// ε₁: colour distortion accepted when training.
+    pub eps_train: f32,
+    /// ε₂ (Kim) / ε₃ (seed paper): colour distortion accepted when detecting.
+    pub eps_detect: f32,
+    /// Algorithm 2: brightness margin below I_lo (seed paper Ǐ').
+    pub relaxed_below: f32,
+    /// Algorithm 2: brightness margin above I_hi (seed paper Î').
+    pub relaxed_above: f32,
+    /// MNRL filter: keep codewords with λ ≤ N · `mnrl_fraction` (Kim: 1/2).
+    pub mnrl_fraction: f32,
+    /// Background codewords per pixel (1–32).
+    pub max_codewords: u8,
+    /// Cache codewords per pixel (1–32).
+    pub max_cache: u8,
+    /// T_H, frames.
+    pub cache_timeout: u32,
+    /// T_add, frames.
+    pub cache_add: u32,
+    /// T_delete, frames.
+    pub background_delete: u32,
+}
+
+impl Default for CodebookConfig {
+    fn default() -> Self {
+        CodebookConfig {
+            alpha: ALPHA,
+            beta: BETA,
+            eps_train: EPS_TRAIN,
+            eps_detect: EPS_DETECT,
+            relaxed_below: RELAXED_BELOW,
+            relaxed_above: RELAXED_ABOVE,
+            mnrl_fraction: MNRL_FRACTION,
+            max_codewords: MAX_CODEWORDS,
+            max_cache: MAX_CACHE,
+            cache_timeout: CACHE_TIMEOUT,
+            cache_add: CACHE_ADD,
+            background_delete: BACKGROUND_DELETE,
+        }
+    }
+}
+
+impl CodebookConfig {
+    pub fn validate(&self) -> Result<()> {
+        let bad = |what: &str, v: f32, why: &str| {
+            Err(Error::invalid(format!("codebook {what}"), format!("{v}; {why}")))
+        };
+        if !(self.alpha.is_finite() && self.alpha > 0.0 && self.alpha < 1.0) {
+            return bad("alpha", self.alpha, "must be in (0, 1)");
+        }
+        if !(self.beta.is_finite() && self.beta >= 1.0) {
+            return bad("beta", self.beta, "must be >= 1");
+        }
+        for (what, v) in [
+            ("eps_train", self.eps_train),
+            ("eps_detect", self.eps_detect),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(what, v, "must be finite and > 0");
+            }
+        }
+        for (what, v) in [
+            ("relaxed_below", self.relaxed_below),
+            ("relaxed_above", self.relaxed_above),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(what, v, "must be finite and >= 0");
+            }
+        }
+        if !(self.mnrl_fraction.is_finite() && self.mnrl_fraction > 0.0 && self.mnrl_fraction <= 1.0)
+        {
+            return bad("mnrl_fraction", self.mnrl_fraction, "must be in (0, 1]");
+        }
+        for (what, v) in [
+            ("max_codewords", self.max_codewords),
+            ("max_cache", self.max_cache),
+        ] {
+            if !(1..=32).contains(&v) {
+                return Err(Error::invalid(
+                    format!("codebook {what}"),
+                    format!("{v}; must be in 1..=32"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Squared brightness bounds (I_lo², I_hi²) of a range [Ǐ, Î].
+    fn bounds2(&self, i_min: f32, i_max: f32) -> (f32, f32) {
+        let lo = self.alpha * i_max;
+        let hi = (self.beta * i_max).min(i_min / self.alpha);
+        (lo * lo, hi * hi)
+    }
+}
+
+/// The detection-side data of a codeword.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Hot {
+    v: [f32; 3],
+    /// ‖v‖².
+    vv: f32,
+    /// I_lo², I_hi².
+    lo2: f32,
+    hi2: f32,
+}
+
+/// The bookkeeping of a codeword (Kim's aux tuple).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Cold {
+    i_min: f32,
+    i_max: f32,
+    /// Frequency f.
+    f: u32,
+    /// Maximum negative run-length λ.
+    lambda: u32,
+    /// First access p, last access q (frame numbers, training starts at 1).
+    p: u32,
+    q: u32,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Codeword {
+    hot: Hot,
+    cold: Cold,
+}
+
+impl Codeword {
+    fn new(x: [f32; 3], t: u32, cfg: &CodebookConfig) -> Self {
+        let i = norm(x);
+        let mut c = Codeword {
+            hot: Hot {
+                v: x,
+                ..Hot::default()
+            },
+            cold: Cold {
+                i_min: i,
+                i_max: i,
+                f: 1,
+                lambda: t.saturating_sub(1),
+                p: t,
+                q: t,
+            },
+        };
+        c.refresh(cfg);
+        c
+    }
+
+    fn refresh(&mut self, cfg: &CodebookConfig) {
+        let v = self.hot.v;
+        self.hot.vv = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+        let (lo2, hi2) = cfg.bounds2(self.cold.i_min, self.cold.i_max);
+        self.hot.lo2 = lo2;
+        self.hot.hi2 = hi2;
+    }
+
+    /// Kim's update of a matched codeword at time t.
+    fn update(&mut self, x: [f32; 3], t: u32, cfg: &CodebookConfig) {
+        let f = self.cold.f as f32;
+        for (vk, xk) in self.hot.v.iter_mut().zip(x) {
+            *vk = (f * *vk + xk) / (f + 1.0);
+        }
+        let i = norm(x);
+        let c = &mut self.cold;
+        c.i_min = c.i_min.min(i);
+        c.i_max = c.i_max.max(i);
+        c.f = c.f.saturating_add(1);
+        c.lambda = c.lambda.max(t.saturating_sub(c.q));
+        c.q = t;
+        self.refresh(cfg);
+    }
+}
+
+fn norm(x: [f32; 3]) -> f32 {
+    (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt()
+}
+
+/// colordist(x, v) ≤ ε without division or root: ‖x‖² − ⟨x,v⟩²/‖v‖² ≤ ε².
+#[inline(always)]
+fn color_ok(xx: f32, dot: f32, vv: f32, eps2: f32) -> bool {
+    // If ‖x‖ ≤ ε the distortion (≤ ‖x‖) is within ε whatever v is; otherwise v = 0 gives
+    // colordist = ‖x‖ > ε, which the strict inequality rejects (0 < 0 is false).
+    xx <= eps2 || (xx - eps2) * vv < dot * dot
+}
+
+#[inline(always)]
+fn matches(h: &Hot, x: [f32; 3], xx: f32, eps2: f32) -> bool {
+    let dot = h.v[0] * x[0] + h.v[1] * x[1] + h.v[2] * x[2];
+    xx >= h.lo2 && xx <= h.hi2 && color_ok(xx, dot, h.vv, eps2)
+}
+
+/// Builds a codebook model from training frames one at a time (Kim's construction).
+#[derive(Debug, Clone)]
+pub struct CodebookTrainer {
+    config: CodebookConfig,
+    width: u32,
+    height: u32,
+    t: u32,
+    books: Vec<Vec<Codeword>>,
+}
+
+impl CodebookTrainer {
+    pub fn new(config: CodebookConfig, width: u32, height: u32) -> Result<Self> {
+        config.validate()?;
+        let n = width as usize * height as usize;
+        Ok(CodebookTrainer {
+            config,
+            width,
+            height,
+            t: 0,
+            books: vec![Vec::new(); n],
+        })
+    }
+
+    /// Adds one training frame.
+    pub fn add(&mut self, frame: ColorFrame<'_>) -> Result<()> {
+        check_size(
+            &format!("codebook training frame {}", self.t),
+            frame.dimensions(),
+            (self.width, self.height),
+        )?;
+        self.t += 1;
+        let t = self.t;
+        let cfg = self.config;
+        let eps2 = cfg.eps_train * cfg.eps_train;
+        for (i, book) in self.books.iter_mut().enumerate() {
+            let x = frame.pixel(i);
+            let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
+            if let Some(c) = book.iter_mut().find(|c| matches(&c.hot, x, xx, eps2)) {
+                c.update(x, t, &cfg);
+            } else if book.len() < TRAIN_MAX_CODEWORDS {
+                book.push(Codeword::new(x, t, &cfg));
+            } else if let Some(stale) = book.iter_mut().min_by_key(|c| c.cold.q) {
+                *stale = Codeword::new(x, t, &cfg);
+            }
+        }
+        Ok(())
+    }
+
+    /// Frames added so far.
+    pub fn frames(&self) -> u32 {
+        self.t
+    }
+
+    /// Applies the MNRL filter and returns the model (learning on).
+    pub fn finish(self) -> Result<CodebookModel> {
+        let n_frames = self.t;
+        if n_frames == 0 {
+            return Err(Error::NotEnough {
+                what: "codebook training frames",
+                needed: 1,
+                got: 0,
+            });
+        }
+        let cfg = self.config;
+        let t_m = (n_frames as f32 * cfg.mnrl_fraction).floor() as u32;
+        let n = self.books.len();
+        let k = cfg.max_codewords as usize;
+        let mut m = CodebookModel::empty(cfg, self.width, self.height);
+        m.t = n_frames;
+        for (i, mut book) in self.books.into_iter().enumerate() {
+            for c in book.iter_mut() {
+                // Wrap around: the run before the first and after the last access.
+                let wrap = (n_frames - c.cold.q + c.cold.p).saturating_sub(1);
+                c.cold.lambda = c.cold.lambda.max(wrap);
+            }
+            book.retain(|c| c.cold.lambda <= t_m);
+            // Most frequent first: detection usually stops at slot 0.
+            book.sort_by(|a, b| b.cold.f.cmp(&a.cold.f));
+            book.truncate(k);
+            for (s, c) in book.iter().enumerate() {
+                m.hot[s * n + i] = c.hot;
+                m.cold[s * n + i] = c.cold;
+            }
+            m.n_bg[i] = book.len() as u8;
+        }
+        Ok(m)
+    }
+}
+
+/// The codebook background model with its cache layer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CodebookModel {
+    config: CodebookConfig,
+    width: u32,
+    height: u32,
+    learning: Learning,
+    /// Current frame number (training frames are 1..=N).
+    t: u32,
+    n_bg: Vec<u8>,
+    hot: Vec<Hot>,
+    cold: Vec<Cold>,
+    n_cache: Vec<u8>,
+    cache: Vec<Codeword>,
+}
+
+impl CodebookModel {
+    fn empty(config: CodebookConfig, width: u32, height: u32) -> Self {
+        let n = width as usize * height as usize;
+        let k = config.max_codewords as usize;
+        let kc = config.max_cache as usize;
+        let blank = Codeword {
+            hot: Hot::default(),
+            cold: Cold::default(),
+        };
+        CodebookModel {
+            config,
+            width,
+            height,
+            learning: Learning::On,
+            t: 0,
+            n_bg: vec![0; n],
+            hot: vec![Hot::default(); n * k],
+            cold: vec![Cold::default(); n * k],
+            n_cache: vec![0; n],
+            cache: vec![blank; n * kc],
+        }
+    }
+
+    /// Trains on frames of one size (Kim's construction plus MNRL filter).
+    pub fn train(config: CodebookConfig, frames: &[ColorFrame<'_>]) -> Result<Self> {
+        let first = frames.first().ok_or(Error::NotEnough {
+            what: "codebook training frames",
+            needed: 1,
+            got: 0,
+        })?;
+        let (w, h) = first.dimensions();
+        let mut tr = CodebookTrainer::new(config, w, h)?;
+        for f in frames {
+            tr.add(*f)?;
+        }
+        tr.finish()
+    }
+
+    pub fn config(&self) -> &CodebookConfig {
+        &self.config
+    }
+    pub fn dimensions(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+    pub fn learning(&self) -> Learning {
+        self.learning
+    }
+    pub fn set_learning(&mut self, learning: Learning) {
+        self.learning = learning;
+    }
+    /// Frame counter (frames trained plus frames applied while learning).
+    pub fn frame_count(&self) -> u32 {
+        self.t
+    }
+    fn pixels(&self) -> usize {
+        self.n_bg.len()
+    }
+    /// Background codewords at a pixel.
+    pub fn codewords_at(&self, x: u32, y: u32) -> usize {
+        self.index(x, y).map_or(0, |i| self.n_bg[i] as usize)
+    }
+    /// Cache codewords at a pixel.
+    pub fn cache_at(&self, x: u32, y: u32) -> usize {
+        self.index(x, y).map_or(0, |i| self.n_cache[i] as usize)
+    }
+    /// Background codewords in the whole model.
+    pub fn total_codewords(&self) -> usize {
+        self.n_bg.iter().map(|&c| c as usize).sum()
+    }
+
+    fn index(&self, x: u32, y: u32) -> Option<usize> {
+        (x < self.width && y < self.height).then(|| y as usize * self.width as usize + x as usize)
+    }
+
+    fn check(&self, frame: &ColorFrame<'_>, out: &Mask) -> Result<()> {
+        check_size("colour frame", frame.dimensions(), self.dimensions())?;
+        check_size("colour output mask", out.dimensions(), self.dimensions())
+    }
+
+    /// Eq. 9 segmentation; while learning, Kim's layered update (module doc).
+    pub fn apply(&mut self, frame: ColorFrame<'_>, out: &mut Mask) -> Result<()> {
+        self.check(&frame, out)?;
+        match self.learning {
+            Learning::Frozen => self.detect_frozen(frame, out.as_raw_mut()),
+            Learning::On => self.detect_learning(frame, out.as_raw_mut()),
+        }
+        Ok(())
+    }
+
+    /// Eq. 9 without any update (same as `apply` while frozen).
+    pub fn classify(&self, frame: ColorFrame<'_>, out: &mut Mask) -> Result<()> {
+        self.check(&frame, out)?;
+        self.detect_frozen(frame, out.as_raw_mut());
+        Ok(())
+    }
+
+    fn detect_frozen(&self, frame: ColorFrame<'_>, out: &mut [u8]) {
+        let eps2 = self.config.eps_detect * self.config.eps_detect;
+        let n = self.pixels();
+        let run = |i: usize, x: [f32; 3]| -> u8 {
+            let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
+            let nb = self.n_bg[i] as usize;
+            for s in 0..nb {
+                if matches(&self.hot[s * n + i], x, xx, eps2) {
+                    return 0;
+                }
+            }
+            255
+        };
+        match frame {
+            ColorFrame::Rgb(img) => {
+                for (i, (px, o)) in img.as_raw().chunks_exact(3).zip(out.iter_mut()).enumerate() {
+                    *o = run(i, [px[0] as f32, px[1] as f32, px[2] as f32]);
+                }
+            }
+            ColorFrame::Gray(img) => {
+                for (i, (&g, o)) in img.as_raw().iter().zip(out.iter_mut()).enumerate() {
+                    *o = run(i, [g as f32; 3]);
+                }
+            }
+        }
+    }
+
+    fn detect_learning(&mut self, frame: ColorFrame<'_>, out: &mut [u8]) {
+        self.t = self.t.saturating_add(1);
+        let t = self.t;
+        let cfg = self.config;
+        let eps2 = cfg.eps_detect * cfg.eps_detect;
+        let n = self.pixels();
+        let kc = cfg.max_cache as usize;
+        for (i, o) in out.iter_mut().enumerate() {
+            let x = frame.pixel(i);
+            let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
+            let nb = self.n_bg[i] as usize;
+            let hit = (0..nb).find(|&s| matches(&self.hot[s * n + i], x, xx, eps2));
+            if let Some(s) = hit {
+                *o = 0;
+                let mut c = Codeword {
+                    hot: self.hot[s * n + i],
+                    cold: self.cold[s * n + i],
+                };
+                c.update(x, t, &cfg);
+                self.hot[s * n + i] = c.hot;
+                self.cold[s * n + i] = c.cold;
+            } else {
+                *o = 255;
+                let nc = self.n_cache[i] as usize;
+                let cache = &mut self.cache[i * kc..i * kc + kc];
+                if let Some(h) = cache[..nc].iter_mut().find(|h| matches(&h.hot, x, xx, eps2)) {
+                    h.update(x, t, &cfg);
+                } else if nc < kc {
+                    cache[nc] = Codeword::new(x, t, &cfg);
+                    self.n_cache[i] += 1;
+                } else if let Some(old) = cache.iter_mut().min_by_key(|h| h.cold.q) {
+                    *old = Codeword::new(x, t, &cfg);
+                }
+            }
+            if self.n_cache[i] > 0 {
+                self.maintain_cache(i, t);
+            }
+        }
+        if t % DELETE_SWEEP_PERIOD == 0 {
+            self.sweep_background(t);
+        }
+    }
+
+    /// Drops cache codewords unseen for T_H; promotes those older than T_add.
+    fn maintain_cache(&mut self, i: usize, t: u32) {
+        let cfg = self.config;
+        let kc = cfg.max_cache as usize;
+        let n = self.pixels();
+        let mut s = 0;
+        while s < self.n_cache[i] as usize {
+            let h = self.cache[i * kc + s];
+            let stale = t - h.cold.q > cfg.cache_timeout;
+            let promote = !stale && t - h.cold.p > cfg.cache_add;
+            if promote {
+                let nb = self.n_bg[i] as usize;
+                let slot = if nb < cfg.max_codewords as usize {
+                    self.n_bg[i] += 1;
+                    nb
+                } else {
+                    (0..nb)
+                        .min_by_key(|&k| self.cold[k * n + i].q)
+                        .unwrap_or(0)
+                };
+                self.hot[slot * n + i] = h.hot;
+                self.cold[slot * n + i] = h.cold;
+            }
+            if stale || promote {
+                let last = self.n_cache[i] as usize - 1;
+                self.cache[i * kc + s] = self.cache[i * kc + last];
+                self.n_cache[i] -= 1;
+            } else {
+                s += 1;
+            }
+        }
+    }
+
+    /// Deletes background codewords not matched for T_delete frames.
+    fn sweep_background(&mut self, t: u32) {
+        let n = self.pixels();
+        let limit = self.config.background_delete;
+        for i in 0..n {
+            let nb = self.n_bg[i] as usize;
+            let mut w = 0;
+            for s in 0..nb {
+                if t - self.cold[s * n + i].q <= limit {
+                    if w != s {
+                        self.hot[w * n + i] = self.hot[s * n + i];
+                        self.cold[w * n + i] = self.cold[s * n + i];
+                    }
+                    w += 1;
+                }
+            }
+            self.n_bg[i] = w as u8;
+        }
+    }
+
+    /// Whether `rgb` at (x, y) matches a background codeword (eq. 9); `false` outside.
+    pub fn matches_background(&self, x: u32, y: u32, rgb: [u8; 3]) -> bool {
+        self.match_at(x, y, rgb, None)
+    }
+
+    /// Algorithm 2's colour test at one pixel: eq. 9 with the relaxed brightness range.
+    pub fn matches_background_relaxed(&self, x: u32, y: u32, rgb: [u8; 3]) -> bool {
+        self.match_at(
+            x,
+            y,
+            rgb,
+            Some((self.config.relaxed_below, self.config.relaxed_above)),
+        )
+    }
+
+    fn match_at(&self, x: u32, y: u32, rgb: [u8; 3], relax: Option<(f32, f32)>) -> bool {
+        let Some(i) = self.index(x, y) else {
+            return false;
+        };
+        let px = [rgb[0] as f32, rgb[1] as f32, rgb[2] as f32];
+        self.match_index(i, px, relax)
+    }
+
+    fn match_index(&self, i: usize, x: [f32; 3], relax: Option<(f32, f32)>) -> bool {
+        let n = self.pixels();
+        let eps2 = self.config.eps_detect * self.config.eps_detect;
+        let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
+        (0..self.n_bg[i] as usize).any(|s| {
+            let h = &self.hot[s * n + i];
+            match relax {
+                None => matches(h, x, xx, eps2),
+                Some((below, above)) => {
+                    let c = &self.cold[s * n + i];
+                    let (lo2, hi2) = self.config.bounds2(c.i_min, c.i_max);
+                    let lo = (lo2.sqrt() - below).max(0.0);
+                    let hi = hi2.sqrt() + above;
+                    let dot = h.v[0] * x[0] + h.v[1] * x[1] + h.v[2] * x[2];
+                    xx >= lo * lo && xx <= hi * hi && color_ok(xx, dot, h.vv, eps2)
+                }
+            }
+        })
+    }
+
+    /// Algorithm 2's colour segmentation (relaxed brightness range); never changes the model.
+    pub fn classify_relaxed(&self, frame: ColorFrame<'_>, out: &mut Mask) -> Result<()> {
+        self.check(&frame, out)?;
+        let relax = Some((self.config.relaxed_below, self.config.relaxed_above));
+        for (i, o) in out.as_raw_mut().iter_mut().enumerate() {
+            *o = if self.match_index(i, frame.pixel(i), relax) {
+                0
+            } else {
+                255
+            };
+        }
+        Ok(())
+    }
+
+    /// Background image: per pixel the colour of the most used background codeword
+    /// (black where a pixel has none).
+    pub fn background_image(&self) -> RgbImage {
+        let n = self.pixels();
+        let mut img = RgbImage::new(self.width, self.height);
+        for (i, px) in img.pixels_mut().enumerate() {
+            let best = (0..self.n_bg[i] as usize).max_by_key(|&s| self.cold[s * n + i].f);
+            if let Some(s) = best {
+                let v = self.hot[s * n + i].v;
+                *px = Rgb(v.map(|c| c.round().clamp(0.0, 255.0) as u8));
+            }
+        }
+        img
+    }
+
+    /// Versioned binary form: magic "TVCB", version, width, height, config, learning flag,
+    /// frame counter, then per pixel the background and cache codewords.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut w = ByteWriter::new(MAGIC, VERSION);
+        w.u32(self.width);
+        w.u32(self.height);
+        let c = &self.config;
+        for v in [
+            c.alpha,
+            c.beta,
+            c.eps_train,
+            c.eps_detect,
+            c.relaxed_below,
+            c.relaxed_above,
+            c.mnrl_fraction,
+        ] {
+            w.f32(v);
+        }
+        w.u8(c.max_codewords);
+        w.u8(c.max_cache);
+        w.u32(c.cache_timeout);
+        w.u32(c.cache_add);
+        w.u32(c.background_delete);
+        w.u8((self.learning == Learning::Frozen) as u8);
+        w.u32(self.t);
+        let n = self.pixels();
+        let kc = c.max_cache as usize;
+        let put = |w: &mut ByteWriter, h: &Hot, c: &Cold| {
+            for v in h.v {
+                w.f32(v);
+            }
+            w.f32(c.i_min);
+            w.f32(c.i_max);
+            for v in [c.f, c.lambda, c.p, c.q] {
+                w.u32(v);
+            }
+        };
+        for i in 0..n {
+            w.u8(self.n_bg[i]);
+            for s in 0..self.n_bg[i] as usize {
+                put(&mut w, &self.hot[s * n + i], &self.cold[s * n + i]);
+            }
+            w.u8(self.n_cache[i]);
+            for h in &self.cache[i * kc..i * kc + self.n_cache[i] as usize] {
+                put(&mut w, &h.hot, &h.cold);
+            }
+        }
+        w.0
+    }
+
+    /// Reads [`CodebookModel::to_bytes`] output; errors on a wrong magic or version,
+    /// truncated or trailing bytes, or out-of-range values.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+        let mut r = ByteReader::new(bytes, "codebook model", MAGIC, VERSION)?;
+        let width = r.u32("width")?;
+        let height = r.u32("height")?;
+        let config = CodebookConfig {
+            alpha: r.f32_finite("alpha")?,
+            beta: r.f32_finite("beta")?,
+            eps_train: r.f32_finite("eps_train")?,
+            eps_detect: r.f32_finite("eps_detect")?,
+            relaxed_below: r.f32_finite("relaxed_below")?,
+            relaxed_above: r.f32_finite("relaxed_above")?,
+            mnrl_fraction: r.f32_finite("mnrl_fraction")?,
+            max_codewords: r.u8("max_codewords")?,
+            max_cache: r.u8("max_cache")?,
+            cache_timeout: r.u32("cache_timeout")?,
+            cache_add: r.u32("cache_add")?,
+            background_delete: r.u32("background_delete")?,
+        };
+        config
+            .validate()
+            .map_err(|e| r.err(format!("stored config: {e}")))?;
+        let learning = match r.u8("learning flag")? {
+            0 => Learning::On,
+            1 => Learning::Frozen,
+            v => return Err(r.err(format!("learning flag {v}, expected 0 or 1"))),
+        };
+        let t = r.u32("frame counter")?;
+        let n = (width as usize)
+            .checked_mul(height as usize)
+            .ok_or_else(|| r.err(format!("size {width}x{height} too large")))?;
+        // Every pixel needs at least its two count bytes.
+        if r.remaining() < 2 * n {
+            return Err(r.err(format!(
+                "size {width}x{height} needs at least {} bytes, found {}",
+                2 * n,
+                r.remaining()
+            )));
+        }
+        let mut m = CodebookModel::empty(config, width, height);
+        m.learning = learning;
+        m.t = t;
+        let kc = config.max_cache as usize;
+        let get = |r: &mut ByteReader| -> Result<Codeword> {
+            let v = [r.f32_finite("colour")?, r.f32_finite("colour")?, r.f32_finite("colour")?];
+            let i_min = r.f32_finite("brightness")?;
+            let i_max = r.f32_finite("brightness")?;
+            let mut c = Codeword {
+                hot: Hot {
+                    v,
+                    ..Hot::default()
+                },
+                cold: Cold {
+                    i_min,
+                    i_max,
+                    f: r.u32("frequency")?,
+                    lambda: r.u32("lambda")?,
+                    p: r.u32("first access")?,
+                    q: r.u32("last access")?,
+                },
+            };
+            if c.cold.q > t || c.cold.p > c.cold.q {
+                return Err(r.err(format!(
+                    "codeword access times p={} q={} inconsistent with frame counter {t}",
+                    c.cold.p, c.cold.q
+                )));
+            }
+            c.refresh(&config);
+            Ok(c)
+        };
+        for i in 0..n {
+            let nb = r.u8("codeword count")?;
+            if nb > config.max_codewords {
+                return Err(r.err(format!(
+                    "pixel {i} has {nb} codewords, max_codewords is {}",
+                    config.max_codewords
+                )));
+            }
+            for s in 0..nb as usize {
+                let c = get(&mut r)?;
+                m.hot[s * n + i] = c.hot;
+                m.cold[s * n + i] = c.cold;
+            }
+            m.n_bg[i] = nb;
+            let nc = r.u8("cache count")?;
+            if nc > config.max_cache {
+                return Err(r.err(format!(
+                    "pixel {i} has {nc} cache codewords, max_cache is {}",
+                    config.max_cache
+                )));
+            }
+            for s in 0..nc as usize {
+                m.cache[i * kc + s] = get(&mut r)?;
+            }
+            m.n_cache[i] = nc;
+        }
+        r.finish()?;
+        Ok(m)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    fn solid(w: u32, h: u32, c: [u8; 3]) -> RgbImage {
+        RgbImage::from_pixel(w, h, Rgb(c))
+    }
+
+    fn noisy(w: u32, h: u32, c: [f64; 3], sigma: f64, rng: &mut Rng) -> RgbImage {
+        RgbImage::from_fn(w, h, |_, _| {
+            Rgb(c.map(|v| (v + sigma * rng.normal()).round().clamp(0.0, 255.0) as u8))
+        })
+    }
+
+    #[test]
+    fn color_distortion_is_kims_formula() {
+        // x = (3, 4, 0), v = (1, 0, 0): colordist = sqrt(25 − 9) = 4 (the misprinted
+        // formula would give sqrt(25 − 3) ≈ 4.69).
+        let (xx, dot, vv) = (25.0, 3.0, 1.0);
+        assert!(color_ok(xx, dot, vv, 4.01 * 4.01));
+        assert!(!color_ok(xx, dot, vv, 3.99 * 3.99));
+        // v = 0: colordist = ‖x‖ = 5.
+        assert!(!color_ok(25.0, 0.0, 0.0, 4.9 * 4.9));
+        assert!(color_ok(25.0, 0.0, 0.0, 5.1 * 5.1));
+        // A pure scaling of v has zero distortion.
+        let v = [100.0f32, 50.0, 20.0];
+        let x = v.map(|c| c * 0.6);
+        let xx: f32 = x.iter().map(|c| c * c).sum();
+        let dot: f32 = x.iter().zip(&v).map(|(a, b)| a * b).sum();
+        let vv: f32 = v.iter().map(|c| c * c).sum();
+        assert!(color_ok(xx, dot, vv, 0.5));
+    }
+
+    #[test]
+    fn brightness_bounds_follow_kim() {
+        let cfg = CodebookConfig::default();
+        // Ǐ = 80, Î = 100: I_lo = 50, I_hi = min(130, 160) = 130.
+        let (lo2, hi2) = cfg.bounds2(80.0, 100.0);
+        assert!((lo2.sqrt() - 50.0).abs() < 1e-3 && (hi2.sqrt() - 130.0).abs() < 1e-3);
+        // Ǐ = 60, Î = 100: I_hi = min(130, 120) = 120.
+        let (_, hi2) = cfg.bounds2(60.0, 100.0);
+        assert!((hi2.sqrt() - 120.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn shadows_and_highlights_are_background_colour_changes_are_not() {
+        let mut rng = Rng::new(1);
+        let bg = [150.0, 120.0, 90.0];
+        let frames: Vec<RgbImage> = (0..30).map(|_| noisy(4, 4, bg, 2.0, &mut rng)).collect();
+        let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
+        let m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
+        let p = |c: [f64; 3]| c.map(|v| v.round() as u8);
+        assert!(m.matches_background(0, 0, p(bg)));
+        assert!(m.matches_background(0, 0, p(bg.map(|v| v * 0.6)))); // shadow
+        assert!(m.matches_background(0, 0, p(bg.map(|v| v * 1.2)))); // highlight
+        assert!(!m.matches_background(0, 0, p(bg.map(|v| v * 0.3)))); // too dark
+        assert!(!m.matches_background(0, 0, p(bg.map(|v| v * 1.6)))); // too bright
+        assert!(!m.matches_background(0, 0, [90, 120, 150])); // another hue
+        // Relaxed range (Algorithm 2) accepts a little more: 0.47 · 212 ≈ 100 is below
+        // I_lo = 0.5 · Î ≈ 107 but above I_lo − 10.
+        let dark = p(bg.map(|v| v * 0.47));
+        assert!(!m.matches_background(0, 0, dark));
+        assert!(m.matches_background_relaxed(0, 0, dark));
+        // Background image is the trained colour.
+        let b = m.background_image();
+        for (got, want) in b.get_pixel(1, 1).0.iter().zip(bg) {
+            assert!((*got as f64 - want).abs() <= 2.0);
+        }
+    }
+
+    #[test]
+    fn mnrl_filter_drops_transient_foreground_from_training() {
+        // 40 frames: background (100, 100, 200); frames 10..20 a red object passes.
+        let frames: Vec<RgbImage> = (0..40)
+            .map(|t| {
+                if (10..20).contains(&t) {
+                    solid(2, 2, [200, 30, 30])
+                } else {
+                    solid(2, 2, [100, 100, 200])
+                }
+            })
+            .collect();
+        let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
+        let m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
+        assert_eq!(m.codewords_at(0, 0), 1);
+        assert!(!m.matches_background(0, 0, [200, 30, 30]));
+        // Two backgrounds alternating (waving tree) both stay.
+        let frames: Vec<RgbImage> = (0..40)
+            .map(|t| {
+                if t % 3 == 0 {
+                    solid(2, 2, [40, 160, 40])
+                } else {
+                    solid(2, 2, [100, 100, 200])
+                }
+            })
+            .collect();
+        let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
+        let m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
+        assert_eq!(m.codewords_at(1, 1), 2);
+    }
+
+    #[test]
+    fn layered_update_absorbs_a_moved_object_and_forgets_transients() {
+        let cfg = CodebookConfig {
+            cache_timeout: 5,
+            cache_add: 30,
+            background_delete: 100,
+            ..CodebookConfig::default()
+        };
+        let bg = solid(2, 1, [100, 100, 200]);
+        let obj = solid(2, 1, [200, 30, 30]);
+        let refs = vec![ColorFrame::Rgb(&bg); 20];
+        let mut m = CodebookModel::train(cfg, &refs).unwrap();
+        let mut mask = Mask::new(2, 1);
+        // A transient: 3 frames of object, then background: cache entry expires.
+        for _ in 0..3 {
+            m.apply((&obj).into(), &mut mask).unwrap();
+            assert_eq!(mask.count_foreground(), 2);
+        }
+        assert_eq!(m.cache_at(0, 0), 1);
+        for _ in 0..10 {
+            m.apply((&bg).into(), &mut mask).unwrap();
+            assert_eq!(mask.count_foreground(), 0);
+        }
+        assert_eq!(m.cache_at(0, 0), 0);
+        // An object left in place: foreground until T_add, then background.
+        let mut became_bg = None;
+        for k in 0..60 {
+            m.apply((&obj).into(), &mut mask).unwrap();
+            if mask.count_foreground() == 0 && became_bg.is_none() {
+                became_bg = Some(k);
+            }
+        }
+        let k = became_bg.expect("object never absorbed");
+        assert!((29..=33).contains(&k), "absorbed after {k} frames");
+        assert_eq!(m.codewords_at(0, 0), 2);
+        // The old background is still known; after T_delete without use it is dropped.
+        for _ in 0..120 {
+            m.apply((&obj).into(), &mut mask).unwrap();
+        }
+        assert_eq!(m.codewords_at(0, 0), 1);
+        assert!(!m.matches_background(0, 0, [100, 100, 200]));
+    }
+
+    #[test]
+    fn slow_illumination_drift_is_absorbed() {
+        let mut rng = Rng::new(9);
+        let base = [120.0, 100.0, 80.0];
+        let frames: Vec<RgbImage> = (0..30).map(|_| noisy(6, 6, base, 2.0, &mut rng)).collect();
+        let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
+        let mut m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
+        let mut mask = Mask::new(6, 6);
+        // Brightness ramps +80 % over 400 frames: far beyond β = 1.3 of the trained range.
+        let mut fg = 0;
+        for k in 0..400 {
+            let g = 1.0 + 0.8 * k as f64 / 400.0;
+            let f = noisy(6, 6, base.map(|v| v * g), 2.0, &mut rng);
+            m.apply((&f).into(), &mut mask).unwrap();
+            fg += mask.count_foreground();
+        }
+        assert!(fg < 36 * 400 / 100, "foreground pixels during drift: {fg}");
+        // The frozen model would have rejected the final brightness.
+        let frozen = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
+        let last = base.map(|v| (v * 1.8).round() as u8);
+        assert!(!frozen.matches_background(0, 0, last));
+        assert!(m.matches_background(0, 0, last));
+    }
+
+    #[test]
+    fn frozen_means_frozen_and_bytes_round_trip() {
+        let mut rng = Rng::new(4);
+        let frames: Vec<RgbImage> =
+            (0..20).map(|_| noisy(8, 5, [90.0, 140.0, 60.0], 3.0, &mut rng)).collect();
+        let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
+        let mut m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
+        let mut mask = Mask::new(8, 5);
+        // Some learning first so the cache is not empty.
+        for _ in 0..5 {
+            let f = noisy(8, 5, [200.0, 20.0, 20.0], 3.0, &mut rng);
+            m.apply((&f).into(), &mut mask).unwrap();
+        }
+        let b = m.to_bytes();
+        let back = CodebookModel::from_bytes(&b).unwrap();
+        assert_eq!(back, m);
+        m.set_learning(Learning::Frozen);
+        let before = m.to_bytes();
+        for k in 0..30 {
+            let c = if k % 2 == 0 { [90.0, 140.0, 60.0] } else { [10.0, 10.0, 250.0] };
+            let f = noisy(8, 5, c, 3.0, &mut rng);
+            m.apply((&f).into(), &mut mask).unwrap();
+        }
+        assert_eq!(m.to_bytes(), before);
+        // Errors: truncation, version, magic, trailing bytes, size.
+        for cut in [0, 5, 30, b.len() / 2, b.len() - 1] {
+            assert!(matches!(
+                CodebookModel::from_bytes(&b[..cut]),
+                Err(Error::Parse { .. })
+            ));
+        }
+        let mut v = b.clone();
+        v[4] = 2;
+        assert!(CodebookModel::from_bytes(&v).unwrap_err().to_string().contains("version 2"));
+        let mut g = b.clone();
+        g[1] = b'?';
+        assert!(CodebookModel::from_bytes(&g).unwrap_err().to_string().contains("magic"));
+        let mut t = b.clone();
+        t.push(1);
+        assert!(CodebookModel::from_bytes(&t).unwrap_err().to_string().contains("trailing"));
+        let mut s = b.clone();
+        s[8] = 9; // width 8 -> 9
+        assert!(CodebookModel::from_bytes(&s).is_err());
+    }
+
+    #[test]
+    fn grey_frames_are_accepted() {
+        let g = GrayImage::from_pixel(3, 3, image::Luma([100]));
+        let refs = vec![ColorFrame::Gray(&g); 10];
+        let mut m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
+        let mut mask = Mask::new(3, 3);
+        let shadow = GrayImage::from_pixel(3, 3, image::Luma([60]));
+        m.apply((&shadow).into(), &mut mask).unwrap();
+        assert_eq!(mask.count_foreground(), 0);
+        let bright = GrayImage::from_pixel(3, 3, image::Luma([200]));
+        m.apply((&bright).into(), &mut mask).unwrap();
+        assert_eq!(mask.count_foreground(), 9);
+    }
+
+    #[test]
+    fn bad_inputs_are_typed_errors() {
+        assert!(matches!(
+            CodebookModel::train(CodebookConfig::default(), &[]),
+            Err(Error::NotEnough { got: 0, .. })
+        ));
+        let a = solid(5, 4, [1, 2, 3]);
+        let b = solid(4, 4, [1, 2, 3]);
+        let e = CodebookModel::train(CodebookConfig::default(), &[(&a).into(), (&b).into()])
+            .unwrap_err();
+        assert!(matches!(e, Error::SizeMismatch { got_w: 4, want_w: 5, .. }), "{e}");
+        let mut m = CodebookModel::train(CodebookConfig::default(), &[(&a).into()]).unwrap();
+        let mut mask = Mask::new(5, 4);
+        assert!(matches!(
+            m.apply((&b).into(), &mut mask),
+            Err(Error::SizeMismatch { .. })
+        ));
+        let mut small = Mask::new(2, 2);
+        assert!(m.apply((&a).into(), &mut small).is_err());
+        let cfg = CodebookConfig {
+            alpha: 1.5,
+            ..CodebookConfig::default()
+        };
+        assert!(CodebookModel::train(cfg, &[(&a).into()]).unwrap_err().to_string().contains("alpha"));
+    }
+}

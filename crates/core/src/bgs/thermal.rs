@@ -1,0 +1,630 @@
+//! Thermal background model, paper §6.2 eq. 8: a Gaussian per pixel for the ambient
+//! temperature, mean μ and standard deviation σ estimated from background frames; a pixel
+//! is foreground where (T − μ)² > ε₂ σ².
+//!
+//! ## Reading of ε₂
+//! The paper uses ε₂ = 2 in the first tier and ε₂' = 3 in Algorithm 2 (§7). Taken
+//! literally, (T − μ)² > 2 σ² is |z| > 1.41, which flags ~16 % of pure-noise pixels, and
+//! the joint threshold 3 would be |z| > 1.73 — neither is a "negligible" false-alarm
+//! rate and neither removes warmed furniture. We read ε₂ as a threshold on |z| (the usual
+//! "k-sigma" test), i.e. eq. 8 becomes (T − μ)² > ε₂² σ²: [`ThermalConfig::z_threshold`]
+//! = 2 and [`ThermalConfig::z_threshold_joint`] = 3 hold the paper's numbers under this
+//! reading. Anyone wanting the literal form sets `z_threshold = sqrt(ε₂)`.
+//!
+//! ## Other choices
+//! - σ has a floor (in the frame's grey levels, one per bit depth): a pixel that never
+//!   varied in training (quantised or saturated) would otherwise flag every change of one
+//!   grey level.
+//! - 8- and 16-bit frames are modelled in their own units (no down-conversion); a model
+//!   remembers the depth it was trained on and refuses the other.
+//! - Optional slow adaptation (paper: offline model; we add an exponential update of μ and
+//!   σ² on pixels classified background, rate [`ThermalConfig::learning_rate`]) so that
+//!   slow ambient drift does not turn into foreground. Foreground pixels (people, warm
+//!   chairs) never feed the model.
+
+use image::{GrayImage, ImageBuffer, Luma};
+
+use super::{check_size, BitDepth, ByteReader, ByteWriter, Learning};
+use crate::mask::Mask;
+use crate::{Error, Result};
+
+/// A 16-bit grey image (raw radiometric thermal frames).
+pub type Gray16Image = ImageBuffer<Luma<u16>, Vec<u16>>;
+
+/// Default |z| threshold of the first tier (paper §7: ε₂ = 2; see the module doc).
+pub const Z_THRESHOLD: f32 = 2.0;
+/// Default |z| threshold of Algorithm 2 (paper §7: ε₂' = 3).
+pub const Z_THRESHOLD_JOINT: f32 = 3.0;
+/// Default σ floor for 8-bit frames, grey levels.
+pub const SIGMA_FLOOR_8BIT: f32 = 1.0;
+/// Default σ floor for 16-bit frames, raw counts (a Lepton-class core has ~5–10 counts of
+/// temporal noise; 1 grey level of an 8-bit stretch is ~16–64 counts).
+pub const SIGMA_FLOOR_16BIT: f32 = 4.0;
+/// Default adaptation rate on background pixels (per frame; 0 = offline model as in the paper).
+pub const LEARNING_RATE: f32 = 0.005;
+
+const MAGIC: &[u8; 4] = b"TVTM";
+const VERSION: u32 = 1;
+
+/// One thermal frame, 8- or 16-bit.
+#[derive(Debug, Clone, Copy)]
+pub enum ThermalFrame<'a> {
+    U8(&'a GrayImage),
+    U16(&'a Gray16Image),
+}
+
+impl<'a> ThermalFrame<'a> {
+    pub fn dimensions(&self) -> (u32, u32) {
+        match self {
+            ThermalFrame::U8(i) => i.dimensions(),
+            ThermalFrame::U16(i) => i.dimensions(),
+        }
+    }
+    pub fn depth(&self) -> BitDepth {
+        match self {
+            ThermalFrame::U8(_) => BitDepth::Eight,
+            ThermalFrame::U16(_) => BitDepth::Sixteen,
+        }
+    }
+}
+
+impl<'a> From<&'a GrayImage> for ThermalFrame<'a> {
+    fn from(i: &'a GrayImage) -> Self {
+        ThermalFrame::U8(i)
+    }
+}
+
+impl<'a> From<&'a Gray16Image> for ThermalFrame<'a> {
+    fn from(i: &'a Gray16Image) -> Self {
+        ThermalFrame::U16(i)
+    }
+}
+
+/// Parameters of the thermal model; `Default` holds the paper's values (module doc).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ThermalConfig {
+    /// First-tier threshold on |T − μ| / σ (paper ε₂ = 2, read on |z|).
+    pub z_threshold: f32,
+    /// Algorithm 2 threshold on |z| (paper ε₂' = 3).
+    pub z_threshold_joint: f32,
+    /// Floor on σ for 8-bit models, grey levels.
+    pub sigma_floor_8bit: f32,
+    /// Floor on σ for 16-bit models, raw counts.
+    pub sigma_floor_16bit: f32,
+    /// Exponential adaptation rate of μ, σ² on background pixels while learning; 0 = none.
+    pub learning_rate: f32,
+}
+
+impl Default for ThermalConfig {
+    fn default() -> Self {
+        ThermalConfig {
+            z_threshold: Z_THRESHOLD,
+            z_threshold_joint: Z_THRESHOLD_JOINT,
+            sigma_floor_8bit: SIGMA_FLOOR_8BIT,
+            sigma_floor_16bit: SIGMA_FLOOR_16BIT,
+            learning_rate: LEARNING_RATE,
+        }
+    }
+}
+
+impl ThermalConfig {
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("thermal z_threshold", self.z_threshold),
+            ("thermal z_threshold_joint", self.z_threshold_joint),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::invalid(name, format!("{v}; must be finite and > 0")));
+            }
+        }
+        for (name, v) in [
+            ("thermal sigma_floor_8bit", self.sigma_floor_8bit),
+            ("thermal sigma_floor_16bit", self.sigma_floor_16bit),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::invalid(name, format!("{v}; must be finite and >= 0")));
+            }
+        }
+        let r = self.learning_rate;
+        if !(r.is_finite() && (0.0..1.0).contains(&r)) {
+            return Err(Error::invalid(
+                "thermal learning_rate",
+                format!("{r}; must be in [0, 1)"),
+            ));
+        }
+        Ok(())
+    }
+
+    fn sigma_floor(&self, depth: BitDepth) -> f32 {
+        match depth {
+            BitDepth::Eight => self.sigma_floor_8bit,
+            BitDepth::Sixteen => self.sigma_floor_16bit,
+        }
+    }
+}
+
+/// The per-pixel Gaussian ambient-temperature model of eq. 8.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ThermalModel {
+    config: ThermalConfig,
+    width: u32,
+    height: u32,
+    depth: BitDepth,
+    learning: Learning,
+    mean: Vec<f32>,
+    var: Vec<f32>,
+    /// Cached z_threshold² · max(σ², floor²), the right-hand side of eq. 8.
+    thr: Vec<f32>,
+}
+
+impl ThermalModel {
+    /// Estimates μ and σ per pixel from background frames (all of one size and depth).
+    pub fn train(config: ThermalConfig, frames: &[ThermalFrame<'_>]) -> Result<Self> {
+        config.validate()?;
+        let first = frames.first().ok_or(Error::NotEnough {
+            what: "thermal training frames",
+            needed: 1,
+            got: 0,
+        })?;
+        let (w, h) = first.dimensions();
+        let depth = first.depth();
+        let n = w as usize * h as usize;
+        let mut sum = vec![0f64; n];
+        let mut sum2 = vec![0f64; n];
+        for (k, f) in frames.iter().enumerate() {
+            check_size(&format!("thermal training frame {k}"), f.dimensions(), (w, h))?;
+            if f.depth() != depth {
+                return Err(Error::invalid(
+                    format!("thermal training frame {k}"),
+                    format!(
+                        "{}-bit, but frame 0 is {}-bit",
+                        f.depth().bits(),
+                        depth.bits()
+                    ),
+                ));
+            }
+            let mut acc = |v: f64, i: usize| {
+                sum[i] += v;
+                sum2[i] += v * v;
+            };
+            match f {
+                ThermalFrame::U8(img) => img
+                    .as_raw()
+                    .iter()
+                    .enumerate()
+                    .for_each(|(i, &v)| acc(v as f64, i)),
+                ThermalFrame::U16(img) => img
+                    .as_raw()
+                    .iter()
+                    .enumerate()
+                    .for_each(|(i, &v)| acc(v as f64, i)),
+            }
+        }
+        let k = frames.len() as f64;
+        let mean: Vec<f32> = sum.iter().map(|s| (s / k) as f32).collect();
+        let var: Vec<f32> = sum
+            .iter()
+            .zip(&sum2)
+            .map(|(s, s2)| {
+                let m = s / k;
+                (s2 / k - m * m).max(0.0) as f32
+            })
+            .collect();
+        let mut m = ThermalModel {
+            config,
+            width: w,
+            height: h,
+            depth,
+            learning: Learning::On,
+            mean,
+            var,
+            thr: Vec::new(),
+        };
+        m.refresh_thresholds();
+        Ok(m)
+    }
+
+    fn refresh_thresholds(&mut self) {
+        let z2 = self.config.z_threshold * self.config.z_threshold;
+        let f = self.config.sigma_floor(self.depth);
+        let f2 = f * f;
+        self.thr = self.var.iter().map(|&v| z2 * v.max(f2)).collect();
+    }
+
+    pub fn config(&self) -> &ThermalConfig {
+        &self.config
+    }
+    pub fn dimensions(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+    pub fn depth(&self) -> BitDepth {
+        self.depth
+    }
+    pub fn learning(&self) -> Learning {
+        self.learning
+    }
+    pub fn set_learning(&mut self, learning: Learning) {
+        self.learning = learning;
+    }
+    /// Per-pixel mean μ, row-major, in the frame's units.
+    pub fn mean(&self) -> &[f32] {
+        &self.mean
+    }
+    /// σ at (x, y) after the floor, or `None` outside the image.
+    pub fn sigma_at(&self, x: u32, y: u32) -> Option<f32> {
+        let i = self.index(x, y)?;
+        let f = self.config.sigma_floor(self.depth);
+        Some(self.var[i].sqrt().max(f))
+    }
+
+    fn index(&self, x: u32, y: u32) -> Option<usize> {
+        (x < self.width && y < self.height)
+            .then(|| y as usize * self.width as usize + x as usize)
+    }
+
+    /// z = (T − μ) / σ at (x, y) for a temperature value in the model's units.
+    pub fn z_score_at(&self, x: u32, y: u32, value: f32) -> Option<f32> {
+        let i = self.index(x, y)?;
+        Some((value - self.mean[i]) / self.sigma_at(x, y)?)
+    }
+
+    /// Eq. 8 at one pixel with an arbitrary |z| threshold; `false` outside the image.
+    pub fn is_foreground_at(&self, x: u32, y: u32, value: f32, z_threshold: f32) -> bool {
+        self.z_score_at(x, y, value)
+            .is_some_and(|z| z.abs() > z_threshold)
+    }
+
+    /// Algorithm 2's thermal test at one pixel (threshold ε₂' = `z_threshold_joint`).
+    pub fn is_foreground_joint(&self, x: u32, y: u32, value: f32) -> bool {
+        self.is_foreground_at(x, y, value, self.config.z_threshold_joint)
+    }
+
+    fn check_frame(&self, frame: &ThermalFrame<'_>, out: &Mask) -> Result<()> {
+        check_size("thermal frame", frame.dimensions(), self.dimensions())?;
+        check_size("thermal output mask", out.dimensions(), self.dimensions())?;
+        if frame.depth() != self.depth {
+            return Err(Error::invalid(
+                "thermal frame",
+                format!(
+                    "{}-bit frame given to a model trained on {}-bit frames",
+                    frame.depth().bits(),
+                    self.depth.bits()
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// First-tier segmentation (eq. 8 with `z_threshold`); adapts on background pixels
+    /// when learning is on and the rate is non-zero.
+    pub fn apply(&mut self, frame: ThermalFrame<'_>, out: &mut Mask) -> Result<()> {
+        self.check_frame(&frame, out)?;
+        let rate = self.config.learning_rate;
+        if self.learning == Learning::Frozen || rate == 0.0 {
+            classify(frame, &self.mean, &self.thr, 1.0, out.as_raw_mut());
+            return Ok(());
+        }
+        let z2 = self.config.z_threshold * self.config.z_threshold;
+        let f = self.config.sigma_floor(self.depth);
+        let f2 = f * f;
+        let o = out.as_raw_mut();
+        match frame {
+            ThermalFrame::U8(img) => adapt(img.as_raw(), self, rate, z2, f2, o),
+            ThermalFrame::U16(img) => adapt(img.as_raw(), self, rate, z2, f2, o),
+        }
+        Ok(())
+    }
+
+    /// Eq. 8 with another |z| threshold (e.g. Algorithm 2's); never changes the model.
+    pub fn classify_with(
+        &self,
+        frame: ThermalFrame<'_>,
+        z_threshold: f32,
+        out: &mut Mask,
+    ) -> Result<()> {
+        self.check_frame(&frame, out)?;
+        if !(z_threshold.is_finite() && z_threshold > 0.0) {
+            return Err(Error::invalid(
+                "thermal z threshold",
+                format!("{z_threshold}; must be finite and > 0"),
+            ));
+        }
+        let s = z_threshold / self.config.z_threshold;
+        classify(frame, &self.mean, &self.thr, s * s, out.as_raw_mut());
+        Ok(())
+    }
+
+    /// Algorithm 2's thermal segmentation (`z_threshold_joint`); never changes the model.
+    pub fn classify_joint(&self, frame: ThermalFrame<'_>, out: &mut Mask) -> Result<()> {
+        self.classify_with(frame, self.config.z_threshold_joint, out)
+    }
+
+    /// Versioned binary form: magic "TVTM", version, width, height, depth, config,
+    /// learning flag, then μ and σ² per pixel (little-endian f32).
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let mut w = ByteWriter::new(MAGIC, VERSION);
+        w.u32(self.width);
+        w.u32(self.height);
+        w.u8(self.depth.bits() as u8);
+        let c = &self.config;
+        for v in [
+            c.z_threshold,
+            c.z_threshold_joint,
+            c.sigma_floor_8bit,
+            c.sigma_floor_16bit,
+            c.learning_rate,
+        ] {
+            w.f32(v);
+        }
+        w.u8((self.learning == Learning::Frozen) as u8);
+        for &v in self.mean.iter().chain(&self.var) {
+            w.f32(v);
+        }
+        w.0
+    }
+
+    /// Reads [`ThermalModel::to_bytes`] output; errors on a wrong magic or version,
+    /// truncated or oversized data, or invalid values.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self> {
+        let mut r = ByteReader::new(bytes, "thermal model", MAGIC, VERSION)?;
+        let width = r.u32("width")?;
+        let height = r.u32("height")?;
+        let depth = match r.u8("bit depth")? {
+            8 => BitDepth::Eight,
+            16 => BitDepth::Sixteen,
+            d => return Err(r.err(format!("bit depth {d}, expected 8 or 16"))),
+        };
+        let config = ThermalConfig {
+            z_threshold: r.f32_finite("z_threshold")?,
+            z_threshold_joint: r.f32_finite("z_threshold_joint")?,
+            sigma_floor_8bit: r.f32_finite("sigma_floor_8bit")?,
+            sigma_floor_16bit: r.f32_finite("sigma_floor_16bit")?,
+            learning_rate: r.f32_finite("learning_rate")?,
+        };
+        config
+            .validate()
+            .map_err(|e| r.err(format!("stored config: {e}")))?;
+        let learning = match r.u8("learning flag")? {
+            0 => Learning::On,
+            1 => Learning::Frozen,
+            v => return Err(r.err(format!("learning flag {v}, expected 0 or 1"))),
+        };
+        let n = width as usize * height as usize;
+        let need = n.checked_mul(8).ok_or_else(|| {
+            r.err(format!("size {width}x{height} too large"))
+        })?;
+        if r.remaining() != need {
+            return Err(r.err(format!(
+                "size {width}x{height} needs {need} bytes of statistics, found {}",
+                r.remaining()
+            )));
+        }
+        let mut mean = Vec::with_capacity(n);
+        for _ in 0..n {
+            mean.push(r.f32_finite("mean")?);
+        }
+        let mut var = Vec::with_capacity(n);
+        for _ in 0..n {
+            let v = r.f32_finite("variance")?;
+            if v < 0.0 {
+                return Err(r.err(format!("negative variance {v}")));
+            }
+            var.push(v);
+        }
+        r.finish()?;
+        let mut m = ThermalModel {
+            config,
+            width,
+            height,
+            depth,
+            learning,
+            mean,
+            var,
+            thr: Vec::new(),
+        };
+        m.refresh_thresholds();
+        Ok(m)
+    }
+}
+
+/// The frozen hot loop: fg where (T − μ)² > scale · thr. Branch-free so it vectorises.
+fn classify(frame: ThermalFrame<'_>, mean: &[f32], thr: &[f32], scale: f32, out: &mut [u8]) {
+    fn run<T: Copy + Into<f32>>(px: &[T], mean: &[f32], thr: &[f32], scale: f32, out: &mut [u8]) {
+        for (((&t, &m), &th), o) in px.iter().zip(mean).zip(thr).zip(out.iter_mut()) {
+            let d = t.into() - m;
+            *o = ((d * d > scale * th) as u8).wrapping_neg();
+        }
+    }
+    match frame {
+        ThermalFrame::U8(img) => run(img.as_raw(), mean, thr, scale, out),
+        ThermalFrame::U16(img) => run(img.as_raw(), mean, thr, scale, out),
+    }
+}
+
+/// Classify and adapt μ, σ² on background pixels (exponential forgetting).
+fn adapt<T: Copy + Into<f32>>(
+    px: &[T],
+    m: &mut ThermalModel,
+    rate: f32,
+    z2: f32,
+    f2: f32,
+    out: &mut [u8],
+) {
+    for ((((&t, mu), var), th), o) in px
+        .iter()
+        .zip(m.mean.iter_mut())
+        .zip(m.var.iter_mut())
+        .zip(m.thr.iter_mut())
+        .zip(out.iter_mut())
+    {
+        let d = t.into() - *mu;
+        let d2 = d * d;
+        let fg = d2 > *th;
+        *o = (fg as u8).wrapping_neg();
+        let r = if fg { 0.0 } else { rate };
+        *mu += r * d;
+        *var += r * (d2 - *var);
+        *th = z2 * var.max(f2);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::Rng;
+
+    fn noisy_u8(w: u32, h: u32, base: f64, sigma: f64, rng: &mut Rng) -> GrayImage {
+        GrayImage::from_fn(w, h, |_, _| {
+            Luma([(base + sigma * rng.normal()).round().clamp(0.0, 255.0) as u8])
+        })
+    }
+
+    #[test]
+    fn mean_sigma_and_eq8() {
+        // Two frames 10 and 20 at every pixel: μ = 15, σ = 5.
+        let a = GrayImage::from_pixel(3, 2, Luma([10]));
+        let b = GrayImage::from_pixel(3, 2, Luma([20]));
+        let m = ThermalModel::train(ThermalConfig::default(), &[(&a).into(), (&b).into()])
+            .unwrap();
+        assert_eq!(m.mean()[0], 15.0);
+        assert_eq!(m.sigma_at(0, 0), Some(5.0));
+        // |z| > 2 ⇔ |T − 15| > 10.
+        assert!(!m.is_foreground_at(0, 0, 25.0, 2.0));
+        assert!(m.is_foreground_at(0, 0, 25.5, 2.0));
+        assert!(m.is_foreground_at(0, 0, 4.0, 2.0));
+        assert!(!m.is_foreground_joint(0, 0, 29.0));
+        assert!(m.is_foreground_joint(0, 0, 30.5));
+        let mut mask = Mask::new(3, 2);
+        let f = GrayImage::from_fn(3, 2, |x, _| Luma([[15, 26, 31][x as usize]]));
+        m.classify_with((&f).into(), 2.0, &mut mask).unwrap();
+        assert_eq!(&mask.as_raw()[..3], &[0, 255, 255]);
+        m.classify_joint((&f).into(), &mut mask).unwrap();
+        assert_eq!(&mask.as_raw()[..3], &[0, 0, 255]);
+    }
+
+    #[test]
+    fn sigma_floor_applies_to_constant_pixels() {
+        let a = GrayImage::from_pixel(2, 2, Luma([100]));
+        let m = ThermalModel::train(ThermalConfig::default(), &[(&a).into()]).unwrap();
+        assert_eq!(m.sigma_at(1, 1), Some(SIGMA_FLOOR_8BIT));
+        assert!(!m.is_foreground_at(0, 0, 101.0, 2.0));
+        assert!(m.is_foreground_at(0, 0, 103.0, 2.0));
+    }
+
+    #[test]
+    fn sixteen_bit_keeps_full_precision() {
+        // Values that collide after a down-conversion to 8 bits (all >> 8 == 39).
+        let a = Gray16Image::from_pixel(2, 1, Luma([10_000]));
+        let b = Gray16Image::from_pixel(2, 1, Luma([10_010]));
+        let m = ThermalModel::train(ThermalConfig::default(), &[(&a).into(), (&b).into()])
+            .unwrap();
+        assert_eq!(m.mean()[0], 10_005.0);
+        assert_eq!(m.sigma_at(0, 0), Some(5.0));
+        let f = Gray16Image::from_fn(2, 1, |x, _| Luma([[10_012, 10_020][x as usize]]));
+        let mut mask = Mask::new(2, 1);
+        let mut m2 = m.clone();
+        m2.set_learning(Learning::Frozen);
+        m2.apply((&f).into(), &mut mask).unwrap();
+        assert_eq!(mask.as_raw(), &[0, 255]);
+    }
+
+    #[test]
+    fn bad_inputs_are_typed_errors() {
+        assert!(matches!(
+            ThermalModel::train(ThermalConfig::default(), &[]),
+            Err(Error::NotEnough { got: 0, .. })
+        ));
+        let a = GrayImage::new(4, 3);
+        let mut m = ThermalModel::train(ThermalConfig::default(), &[(&a).into()]).unwrap();
+        let mut mask = Mask::new(4, 3);
+        let small = GrayImage::new(3, 3);
+        let e = m.apply((&small).into(), &mut mask).unwrap_err();
+        assert!(matches!(e, Error::SizeMismatch { got_w: 3, want_w: 4, .. }), "{e}");
+        let deep = Gray16Image::new(4, 3);
+        let e = m.apply((&deep).into(), &mut mask).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("16-bit") && msg.contains("8-bit"), "{msg}");
+        let e = ThermalModel::train(ThermalConfig::default(), &[(&a).into(), (&deep).into()])
+            .unwrap_err();
+        assert!(e.to_string().contains("16-bit"), "{e}");
+        let mut bad = ThermalConfig::default();
+        bad.learning_rate = 1.5;
+        assert!(ThermalModel::train(bad, &[(&a).into()]).is_err());
+        assert!(m.classify_with((&a).into(), f32::NAN, &mut mask).is_err());
+    }
+
+    #[test]
+    fn bytes_round_trip_and_errors() {
+        let mut rng = Rng::new(3);
+        let frames: Vec<GrayImage> = (0..5).map(|_| noisy_u8(6, 4, 80.0, 2.0, &mut rng)).collect();
+        let refs: Vec<ThermalFrame> = frames.iter().map(|f| f.into()).collect();
+        let m = ThermalModel::train(ThermalConfig::default(), &refs).unwrap();
+        let b = m.to_bytes();
+        assert_eq!(ThermalModel::from_bytes(&b).unwrap(), m);
+        // Truncation, wrong version, wrong magic, inconsistent size.
+        for cut in [0, 3, 7, 20, b.len() - 1] {
+            let e = ThermalModel::from_bytes(&b[..cut]).unwrap_err();
+            assert!(matches!(e, Error::Parse { .. }), "{e}");
+        }
+        let mut v = b.clone();
+        v[4] = 9;
+        assert!(ThermalModel::from_bytes(&v).unwrap_err().to_string().contains("version 9"));
+        let mut g = b.clone();
+        g[0] = b'X';
+        assert!(ThermalModel::from_bytes(&g).unwrap_err().to_string().contains("magic"));
+        let mut s = b.clone();
+        s[8] = 7; // width 6 -> 7
+        assert!(ThermalModel::from_bytes(&s).unwrap_err().to_string().contains("7x4"));
+        let mut t = b.clone();
+        t.push(0);
+        assert!(ThermalModel::from_bytes(&t).is_err());
+    }
+
+    #[test]
+    fn frozen_model_does_not_change_and_learning_adapts() {
+        let mut rng = Rng::new(5);
+        let frames: Vec<GrayImage> = (0..20).map(|_| noisy_u8(8, 8, 80.0, 2.0, &mut rng)).collect();
+        let refs: Vec<ThermalFrame> = frames.iter().map(|f| f.into()).collect();
+        let mut m = ThermalModel::train(ThermalConfig::default(), &refs).unwrap();
+        let mut mask = Mask::new(8, 8);
+        m.set_learning(Learning::Frozen);
+        let before = m.to_bytes();
+        for _ in 0..10 {
+            let f = noisy_u8(8, 8, 82.0, 2.0, &mut rng);
+            m.apply((&f).into(), &mut mask).unwrap();
+        }
+        assert_eq!(m.to_bytes(), before);
+        // Learning: a slow drift of +3 levels is absorbed on background pixels.
+        m.set_learning(Learning::On);
+        for _ in 0..1500 {
+            let f = noisy_u8(8, 8, 83.0, 2.0, &mut rng);
+            m.apply((&f).into(), &mut mask).unwrap();
+        }
+        let mean: f32 = m.mean().iter().sum::<f32>() / 64.0;
+        assert!((mean - 83.0).abs() < 0.5, "mean {mean}");
+    }
+
+    #[test]
+    fn noise_false_alarm_rate_matches_z_reading() {
+        // With Gaussian noise σ = 3 and 100 training frames, |z| > 2 flags ≈ 4.6 % and
+        // |z| > 3 ≈ 0.27 % of background pixels.
+        let mut rng = Rng::new(11);
+        let frames: Vec<GrayImage> =
+            (0..100).map(|_| noisy_u8(50, 40, 100.0, 3.0, &mut rng)).collect();
+        let refs: Vec<ThermalFrame> = frames.iter().map(|f| f.into()).collect();
+        let m = ThermalModel::train(ThermalConfig::default(), &refs).unwrap();
+        let mut mask = Mask::new(50, 40);
+        let (mut n2, mut n3, mut tot) = (0, 0, 0);
+        for _ in 0..20 {
+            let f = noisy_u8(50, 40, 100.0, 3.0, &mut rng);
+            m.classify_with((&f).into(), 2.0, &mut mask).unwrap();
+            n2 += mask.count_foreground();
+            m.classify_joint((&f).into(), &mut mask).unwrap();
+            n3 += mask.count_foreground();
+            tot += mask.len();
+        }
+        let (r2, r3) = (n2 as f64 / tot as f64, n3 as f64 / tot as f64);
+        assert!((0.03..0.07).contains(&r2), "rate at z>2: {r2}");
+        assert!(r3 < 0.01, "rate at z>3: {r3}");
+    }
+}

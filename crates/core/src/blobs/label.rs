@@ -1,0 +1,182 @@
+//! Connected-component labelling by runs (paper §6: foreground blobs for the trackers).
+//!
+//! Each row is cut into runs of foreground pixels; a run is joined (union-find with path
+//! halving) to every run of the previous row it touches — with 8-connectivity a run
+//! touches runs that overlap it after widening by one pixel. A person-sized mask has a few
+//! hundred runs, so this is far cheaper than per-pixel labelling, and the runs are exactly
+//! the per-row spans that scan-line disparity needs.
+
+use crate::mask::Mask;
+
+/// Pixel adjacency used to join foreground pixels into one component.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Connectivity {
+    Four,
+    #[default]
+    Eight,
+}
+
+/// A horizontal run of foreground pixels: row `y`, columns `x0..=x1`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Span {
+    pub y: u32,
+    pub x0: u32,
+    pub x1: u32,
+}
+
+impl Span {
+    pub fn len(&self) -> u32 {
+        self.x1 - self.x0 + 1
+    }
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+}
+
+/// Reusable labelling buffers.
+#[derive(Debug, Clone, Default)]
+pub struct Labeler {
+    runs: Vec<Span>,
+    parent: Vec<u32>,
+    comp: Vec<u32>,
+}
+
+impl Labeler {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Labels `mask`; calls `visit(component, spans)` once per component, components in
+    /// raster order of their first pixel, spans in raster order.
+    pub fn label(
+        &mut self,
+        mask: &Mask,
+        conn: Connectivity,
+        mut visit: impl FnMut(usize, &mut dyn Iterator<Item = Span>),
+    ) -> usize {
+        self.find_runs(mask);
+        self.join(conn);
+        // Root → component id, in raster order of roots (a root is its set's first run).
+        let n = self.runs.len();
+        self.comp.clear();
+        self.comp.resize(n, u32::MAX);
+        let mut n_comp = 0u32;
+        for i in 0..n {
+            let r = find(&mut self.parent, i as u32) as usize;
+            if self.comp[r] == u32::MAX {
+                self.comp[r] = n_comp;
+                n_comp += 1;
+            }
+            self.comp[i] = self.comp[r];
+        }
+        // Group runs by component with a counting sort (stable, keeps raster order).
+        let mut start = vec![0usize; n_comp as usize + 1];
+        for &c in &self.comp {
+            start[c as usize + 1] += 1;
+        }
+        for k in 0..n_comp as usize {
+            start[k + 1] += start[k];
+        }
+        let mut order = vec![0usize; n];
+        let mut fill = start.clone();
+        for (i, &c) in self.comp.iter().enumerate() {
+            order[fill[c as usize]] = i;
+            fill[c as usize] += 1;
+        }
+        for k in 0..n_comp as usize {
+            let runs = &self.runs;
+            let mut it = order[start[k]..start[k + 1]].iter().map(|&i| runs[i]);
+            visit(k, &mut it);
+        }
+        n_comp as usize
+    }
+
+    fn find_runs(&mut self, mask: &Mask) {
+        self.runs.clear();
+        let w = mask.width() as usize;
+        if w == 0 {
+            return;
+        }
+        for (y, row) in mask.as_raw().chunks_exact(w).enumerate() {
+            let mut x = 0;
+            while x < w {
+                // Skip background eight bytes at a time.
+                if x + 8 <= w {
+                    let mut b = [0u8; 8];
+                    b.copy_from_slice(&row[x..x + 8]);
+                    if u64::from_ne_bytes(b) == 0 {
+                        x += 8;
+                        continue;
+                    }
+                }
+                if row[x] == 0 {
+                    x += 1;
+                    continue;
+                }
+                let x0 = x;
+                while x < w && row[x] != 0 {
+                    x += 1;
+                }
+                self.runs.push(Span {
+                    y: y as u32,
+                    x0: x0 as u32,
+                    x1: (x - 1) as u32,
+                });
+            }
+        }
+    }
+
+    fn join(&mut self, conn: Connectivity) {
+        let n = self.runs.len();
+        self.parent.clear();
+        self.parent.extend(0..n as u32);
+        let grow = (conn == Connectivity::Eight) as u32;
+        // prev = runs of the previous row, cur = runs of this row.
+        let mut prev = 0..0;
+        let mut i = 0;
+        while i < n {
+            let y = self.runs[i].y;
+            let mut j = i;
+            while j < n && self.runs[j].y == y {
+                j += 1;
+            }
+            let cur = i..j;
+            if prev.end > prev.start && self.runs[prev.start].y + 1 == y {
+                let mut p = prev.start;
+                for c in cur.clone() {
+                    let (cx0, cx1) = (self.runs[c].x0, self.runs[c].x1);
+                    // Skip previous runs wholly left of this one.
+                    while p < prev.end && self.runs[p].x1 + grow < cx0 {
+                        p += 1;
+                    }
+                    let mut q = p;
+                    while q < prev.end && self.runs[q].x0 <= cx1 + grow {
+                        union(&mut self.parent, q as u32, c as u32);
+                        q += 1;
+                    }
+                }
+            }
+            prev = cur;
+            i = j;
+        }
+    }
+}
+
+fn find(parent: &mut [u32], mut i: u32) -> u32 {
+    while parent[i as usize] != i {
+        let g = parent[parent[i as usize] as usize];
+        parent[i as usize] = g;
+        i = g;
+    }
+    i
+}
+
+/// Joins two sets; the smaller index (earlier run) becomes the root.
+fn union(parent: &mut [u32], a: u32, b: u32) {
+    let (ra, rb) = (find(parent, a), find(parent, b));
+    if ra < rb {
+        parent[rb as usize] = ra;
+    } else if rb < ra {
+        parent[ra as usize] = rb;
+    }
+}
