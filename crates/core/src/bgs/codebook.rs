@@ -162,7 +162,10 @@ impl Default for CodebookConfig {
 impl CodebookConfig {
     pub fn validate(&self) -> Result<()> {
         let bad = |what: &str, v: f32, why: &str| {
-            Err(Error::invalid(format!("codebook {what}"), format!("{v}; {why}")))
+            Err(Error::invalid(
+                format!("codebook {what}"),
+                format!("{v}; {why}"),
+            ))
         };
         if !(self.alpha.is_finite() && self.alpha > 0.0 && self.alpha < 1.0) {
             return bad("alpha", self.alpha, "must be in (0, 1)");
@@ -186,7 +189,9 @@ impl CodebookConfig {
                 return bad(what, v, "must be finite and >= 0");
             }
         }
-        if !(self.mnrl_fraction.is_finite() && self.mnrl_fraction > 0.0 && self.mnrl_fraction <= 1.0)
+        if !(self.mnrl_fraction.is_finite()
+            && self.mnrl_fraction > 0.0
+            && self.mnrl_fraction <= 1.0)
         {
             return bad("mnrl_fraction", self.mnrl_fraction, "must be in (0, 1]");
         }
@@ -560,7 +565,10 @@ impl CodebookModel {
                 *o = 255;
                 let nc = self.n_cache[i] as usize;
                 let cache = &mut self.cache[i * kc..i * kc + kc];
-                if let Some(h) = cache[..nc].iter_mut().find(|h| matches(&h.hot, x, xx, eps2)) {
+                if let Some(h) = cache[..nc]
+                    .iter_mut()
+                    .find(|h| matches(&h.hot, x, xx, eps2))
+                {
                     h.update(x, t, &cfg);
                 } else if nc < kc {
                     cache[nc] = Codeword::new(x, t, &cfg);
@@ -594,9 +602,7 @@ impl CodebookModel {
                     self.n_bg[i] += 1;
                     nb
                 } else {
-                    (0..nb)
-                        .min_by_key(|&k| self.cold[k * n + i].q)
-                        .unwrap_or(0)
+                    (0..nb).min_by_key(|&k| self.cold[k * n + i].q).unwrap_or(0)
                 };
                 self.hot[slot * n + i] = h.hot;
                 self.cold[slot * n + i] = h.cold;
@@ -798,7 +804,11 @@ impl CodebookModel {
         m.t = t;
         let kc = config.max_cache as usize;
         let get = |r: &mut ByteReader| -> Result<Codeword> {
-            let v = [r.f32_finite("colour")?, r.f32_finite("colour")?, r.f32_finite("colour")?];
+            let v = [
+                r.f32_finite("colour")?,
+                r.f32_finite("colour")?,
+                r.f32_finite("colour")?,
+            ];
             let i_min = r.f32_finite("brightness")?;
             let i_max = r.f32_finite("brightness")?;
             let mut c = Codeword {
@@ -914,8 +924,8 @@ mod tests {
         assert!(!m.matches_background(0, 0, p(bg.map(|v| v * 0.3)))); // too dark
         assert!(!m.matches_background(0, 0, p(bg.map(|v| v * 1.6)))); // too bright
         assert!(!m.matches_background(0, 0, [90, 120, 150])); // another hue
-        // Relaxed range (Algorithm 2) accepts a little more: 0.47 · 212 ≈ 100 is below
-        // I_lo = 0.5 · Î ≈ 107 but above I_lo − 10.
+                                                              // Relaxed range (Algorithm 2) accepts a little more: 0.47 · 212 ≈ 100 is below
+                                                              // I_lo = 0.5 · Î ≈ 107 but above I_lo − 10.
         let dark = p(bg.map(|v| v * 0.47));
         assert!(!m.matches_background(0, 0, dark));
         assert!(m.matches_background_relaxed(0, 0, dark));
@@ -1027,8 +1037,9 @@ mod tests {
     #[test]
     fn frozen_means_frozen_and_bytes_round_trip() {
         let mut rng = Rng::new(4);
-        let frames: Vec<RgbImage> =
-            (0..20).map(|_| noisy(8, 5, [90.0, 140.0, 60.0], 3.0, &mut rng)).collect();
+        let frames: Vec<RgbImage> = (0..20)
+            .map(|_| noisy(8, 5, [90.0, 140.0, 60.0], 3.0, &mut rng))
+            .collect();
         let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
         let mut m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
         let mut mask = Mask::new(8, 5);
@@ -1043,7 +1054,11 @@ mod tests {
         m.set_learning(Learning::Frozen);
         let before = m.to_bytes();
         for k in 0..30 {
-            let c = if k % 2 == 0 { [90.0, 140.0, 60.0] } else { [10.0, 10.0, 250.0] };
+            let c = if k % 2 == 0 {
+                [90.0, 140.0, 60.0]
+            } else {
+                [10.0, 10.0, 250.0]
+            };
             let f = noisy(8, 5, c, 3.0, &mut rng);
             m.apply((&f).into(), &mut mask).unwrap();
         }
@@ -1057,13 +1072,22 @@ mod tests {
         }
         let mut v = b.clone();
         v[4] = 2;
-        assert!(CodebookModel::from_bytes(&v).unwrap_err().to_string().contains("version 2"));
+        assert!(CodebookModel::from_bytes(&v)
+            .unwrap_err()
+            .to_string()
+            .contains("version 2"));
         let mut g = b.clone();
         g[1] = b'?';
-        assert!(CodebookModel::from_bytes(&g).unwrap_err().to_string().contains("magic"));
+        assert!(CodebookModel::from_bytes(&g)
+            .unwrap_err()
+            .to_string()
+            .contains("magic"));
         let mut t = b.clone();
         t.push(1);
-        assert!(CodebookModel::from_bytes(&t).unwrap_err().to_string().contains("trailing"));
+        assert!(CodebookModel::from_bytes(&t)
+            .unwrap_err()
+            .to_string()
+            .contains("trailing"));
         let mut s = b.clone();
         s[8] = 9; // width 8 -> 9
         assert!(CodebookModel::from_bytes(&s).is_err());
@@ -1093,7 +1117,17 @@ mod tests {
         let b = solid(4, 4, [1, 2, 3]);
         let e = CodebookModel::train(CodebookConfig::default(), &[(&a).into(), (&b).into()])
             .unwrap_err();
-        assert!(matches!(e, Error::SizeMismatch { got_w: 4, want_w: 5, .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                Error::SizeMismatch {
+                    got_w: 4,
+                    want_w: 5,
+                    ..
+                }
+            ),
+            "{e}"
+        );
         let mut m = CodebookModel::train(CodebookConfig::default(), &[(&a).into()]).unwrap();
         let mut mask = Mask::new(5, 4);
         assert!(matches!(
@@ -1106,6 +1140,9 @@ mod tests {
             alpha: 1.5,
             ..CodebookConfig::default()
         };
-        assert!(CodebookModel::train(cfg, &[(&a).into()]).unwrap_err().to_string().contains("alpha"));
+        assert!(CodebookModel::train(cfg, &[(&a).into()])
+            .unwrap_err()
+            .to_string()
+            .contains("alpha"));
     }
 }

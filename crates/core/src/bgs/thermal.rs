@@ -122,7 +122,10 @@ impl ThermalConfig {
             ("thermal sigma_floor_16bit", self.sigma_floor_16bit),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(Error::invalid(name, format!("{v}; must be finite and >= 0")));
+                return Err(Error::invalid(
+                    name,
+                    format!("{v}; must be finite and >= 0"),
+                ));
             }
         }
         let r = self.learning_rate;
@@ -172,7 +175,11 @@ impl ThermalModel {
         let mut sum = vec![0f64; n];
         let mut sum2 = vec![0f64; n];
         for (k, f) in frames.iter().enumerate() {
-            check_size(&format!("thermal training frame {k}"), f.dimensions(), (w, h))?;
+            check_size(
+                &format!("thermal training frame {k}"),
+                f.dimensions(),
+                (w, h),
+            )?;
             if f.depth() != depth {
                 return Err(Error::invalid(
                     format!("thermal training frame {k}"),
@@ -258,8 +265,7 @@ impl ThermalModel {
     }
 
     fn index(&self, x: u32, y: u32) -> Option<usize> {
-        (x < self.width && y < self.height)
-            .then(|| y as usize * self.width as usize + x as usize)
+        (x < self.width && y < self.height).then(|| y as usize * self.width as usize + x as usize)
     }
 
     /// z = (T − μ) / σ at (x, y) for a temperature value in the model's units.
@@ -390,9 +396,9 @@ impl ThermalModel {
             v => return Err(r.err(format!("learning flag {v}, expected 0 or 1"))),
         };
         let n = width as usize * height as usize;
-        let need = n.checked_mul(8).ok_or_else(|| {
-            r.err(format!("size {width}x{height} too large"))
-        })?;
+        let need = n
+            .checked_mul(8)
+            .ok_or_else(|| r.err(format!("size {width}x{height} too large")))?;
         if r.remaining() != need {
             return Err(r.err(format!(
                 "size {width}x{height} needs {need} bytes of statistics, found {}",
@@ -484,8 +490,7 @@ mod tests {
         // Two frames 10 and 20 at every pixel: μ = 15, σ = 5.
         let a = GrayImage::from_pixel(3, 2, Luma([10]));
         let b = GrayImage::from_pixel(3, 2, Luma([20]));
-        let m = ThermalModel::train(ThermalConfig::default(), &[(&a).into(), (&b).into()])
-            .unwrap();
+        let m = ThermalModel::train(ThermalConfig::default(), &[(&a).into(), (&b).into()]).unwrap();
         assert_eq!(m.mean()[0], 15.0);
         assert_eq!(m.sigma_at(0, 0), Some(5.0));
         // |z| > 2 ⇔ |T − 15| > 10.
@@ -516,8 +521,7 @@ mod tests {
         // Values that collide after a down-conversion to 8 bits (all >> 8 == 39).
         let a = Gray16Image::from_pixel(2, 1, Luma([10_000]));
         let b = Gray16Image::from_pixel(2, 1, Luma([10_010]));
-        let m = ThermalModel::train(ThermalConfig::default(), &[(&a).into(), (&b).into()])
-            .unwrap();
+        let m = ThermalModel::train(ThermalConfig::default(), &[(&a).into(), (&b).into()]).unwrap();
         assert_eq!(m.mean()[0], 10_005.0);
         assert_eq!(m.sigma_at(0, 0), Some(5.0));
         let f = Gray16Image::from_fn(2, 1, |x, _| Luma([[10_012, 10_020][x as usize]]));
@@ -539,7 +543,17 @@ mod tests {
         let mut mask = Mask::new(4, 3);
         let small = GrayImage::new(3, 3);
         let e = m.apply((&small).into(), &mut mask).unwrap_err();
-        assert!(matches!(e, Error::SizeMismatch { got_w: 3, want_w: 4, .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                Error::SizeMismatch {
+                    got_w: 3,
+                    want_w: 4,
+                    ..
+                }
+            ),
+            "{e}"
+        );
         let deep = Gray16Image::new(4, 3);
         let e = m.apply((&deep).into(), &mut mask).unwrap_err();
         let msg = e.to_string();
@@ -556,7 +570,9 @@ mod tests {
     #[test]
     fn bytes_round_trip_and_errors() {
         let mut rng = Rng::new(3);
-        let frames: Vec<GrayImage> = (0..5).map(|_| noisy_u8(6, 4, 80.0, 2.0, &mut rng)).collect();
+        let frames: Vec<GrayImage> = (0..5)
+            .map(|_| noisy_u8(6, 4, 80.0, 2.0, &mut rng))
+            .collect();
         let refs: Vec<ThermalFrame> = frames.iter().map(|f| f.into()).collect();
         let m = ThermalModel::train(ThermalConfig::default(), &refs).unwrap();
         let b = m.to_bytes();
@@ -568,13 +584,22 @@ mod tests {
         }
         let mut v = b.clone();
         v[4] = 9;
-        assert!(ThermalModel::from_bytes(&v).unwrap_err().to_string().contains("version 9"));
+        assert!(ThermalModel::from_bytes(&v)
+            .unwrap_err()
+            .to_string()
+            .contains("version 9"));
         let mut g = b.clone();
         g[0] = b'X';
-        assert!(ThermalModel::from_bytes(&g).unwrap_err().to_string().contains("magic"));
+        assert!(ThermalModel::from_bytes(&g)
+            .unwrap_err()
+            .to_string()
+            .contains("magic"));
         let mut s = b.clone();
         s[8] = 7; // width 6 -> 7
-        assert!(ThermalModel::from_bytes(&s).unwrap_err().to_string().contains("7x4"));
+        assert!(ThermalModel::from_bytes(&s)
+            .unwrap_err()
+            .to_string()
+            .contains("7x4"));
         let mut t = b.clone();
         t.push(0);
         assert!(ThermalModel::from_bytes(&t).is_err());
@@ -583,7 +608,9 @@ mod tests {
     #[test]
     fn frozen_model_does_not_change_and_learning_adapts() {
         let mut rng = Rng::new(5);
-        let frames: Vec<GrayImage> = (0..20).map(|_| noisy_u8(8, 8, 80.0, 2.0, &mut rng)).collect();
+        let frames: Vec<GrayImage> = (0..20)
+            .map(|_| noisy_u8(8, 8, 80.0, 2.0, &mut rng))
+            .collect();
         let refs: Vec<ThermalFrame> = frames.iter().map(|f| f.into()).collect();
         let mut m = ThermalModel::train(ThermalConfig::default(), &refs).unwrap();
         let mut mask = Mask::new(8, 8);
@@ -609,8 +636,9 @@ mod tests {
         // With Gaussian noise σ = 3 and 100 training frames, |z| > 2 flags ≈ 4.6 % and
         // |z| > 3 ≈ 0.27 % of background pixels.
         let mut rng = Rng::new(11);
-        let frames: Vec<GrayImage> =
-            (0..100).map(|_| noisy_u8(50, 40, 100.0, 3.0, &mut rng)).collect();
+        let frames: Vec<GrayImage> = (0..100)
+            .map(|_| noisy_u8(50, 40, 100.0, 3.0, &mut rng))
+            .collect();
         let refs: Vec<ThermalFrame> = frames.iter().map(|f| f.into()).collect();
         let m = ThermalModel::train(ThermalConfig::default(), &refs).unwrap();
         let mut mask = Mask::new(50, 40);

@@ -2,5 +2,7 @@
 //! subtraction of Algorithm 2 and the two-tier pipeline.
 
 mod geometry;
+mod pipeline;
 
 pub use geometry::{ObjectMap, RigGeometry, REGISTERED_DISPARITY_WINDOW_PX};
+pub use pipeline::{FrameOutput, FusionConfig, Method, ObjectReport, Pipeline};

@@ -78,7 +78,7 @@ pub struct FusionConfig {
 impl Default for FusionConfig {
     fn default() -> Self {
         FusionConfig {
-            morphology: StructuringElement::Square { radius: 1 },
+            morphology: StructuringElement::Square(1),
             blobs: BlobConfig::default(),
             tracker: LocalTrackerConfig::default(),
             disparity: DisparityTrackerConfig::default(),
@@ -135,7 +135,6 @@ pub struct Pipeline {
     morph: Morphology,
     extractor: BlobExtractor,
     raw: Pair<Mask>,
-    scratch: Mask,
 }
 
 impl Pipeline {
@@ -152,7 +151,10 @@ impl Pipeline {
         let (tw, th) = thermal.dimensions();
         geometry.check_sizes((cw, ch), (tw, th))?;
         if method == Method::Warp && warp.is_none() {
-            return Err(Error::invalid("method warp", "needs the global homography of the calibration"));
+            return Err(Error::invalid(
+                "method warp",
+                "needs the global homography of the calibration",
+            ));
         }
         Ok(Pipeline {
             cfg,
@@ -161,13 +163,15 @@ impl Pipeline {
             codebook,
             thermal,
             warp,
-            trackers: Pair::new(LocalTracker::new(cfg.tracker), LocalTracker::new(cfg.tracker)),
+            trackers: Pair::new(
+                LocalTracker::new(cfg.tracker),
+                LocalTracker::new(cfg.tracker),
+            ),
             fused_tracker: LocalTracker::new(cfg.tracker),
             objects: Vec::new(),
             morph: Morphology::new(cfg.morphology)?,
             extractor: BlobExtractor::new(cfg.blobs),
             raw: Pair::new(Mask::new(cw, ch), Mask::new(tw, th)),
-            scratch: Mask::new(cw, ch),
         })
     }
 
@@ -185,8 +189,13 @@ impl Pipeline {
     }
 
     /// Processes one frame pair.
-    pub fn process(&mut self, color: ColorFrame<'_>, thermal: ThermalFrame<'_>) -> Result<FrameOutput> {
-        self.geometry.check_sizes(color.dimensions(), thermal.dimensions())?;
+    pub fn process(
+        &mut self,
+        color: ColorFrame<'_>,
+        thermal: ThermalFrame<'_>,
+    ) -> Result<FrameOutput> {
+        self.geometry
+            .check_sizes(color.dimensions(), thermal.dimensions())?;
         let (cw, ch) = color.dimensions();
         let (tw, th) = thermal.dimensions();
 
@@ -203,7 +212,10 @@ impl Pipeline {
         self.extractor.extract(&local_t, &mut blobs_t)?;
 
         if self.method == Method::Color {
-            let obs: Vec<Observation> = blobs_c.iter().map(|b| observation(b, Some(color))).collect();
+            let obs: Vec<Observation> = blobs_c
+                .iter()
+                .map(|b| observation(b, Some(color)))
+                .collect();
             let ids = self.trackers.color.update(&obs);
             let objects = reports(&self.trackers.color, &ids, |_| None);
             return Ok(FrameOutput {
@@ -218,7 +230,10 @@ impl Pipeline {
         let saved = self.trackers.clone();
         let obs_t: Vec<Observation> = blobs_t.iter().map(|b| observation(b, None)).collect();
         let ids_t = self.trackers.thermal.update(&obs_t);
-        let obs_c: Vec<Observation> = blobs_c.iter().map(|b| observation(b, Some(color))).collect();
+        let obs_c: Vec<Observation> = blobs_c
+            .iter()
+            .map(|b| observation(b, Some(color)))
+            .collect();
         self.trackers.color.update(&obs_c);
 
         let rect_c: Vec<BoundarySegments<RectPx>> = blobs_c
@@ -234,11 +249,15 @@ impl Pipeline {
         let range = self.geometry.disparity;
         let mut registered: Vec<(usize, Vec<usize>, f64, u32)> = Vec::new();
         for (ti, rt) in rect_t.iter().enumerate() {
-            let Some((ty0, ty1)) = rt.y_range() else { continue };
+            let Some((ty0, ty1)) = rt.y_range() else {
+                continue;
+            };
             let (tx0, tx1) = x_range(rt);
             let mut matched = Vec::new();
             for (ci, rc) in rect_c.iter().enumerate() {
-                let Some((cy0, cy1)) = rc.y_range() else { continue };
+                let Some((cy0, cy1)) = rc.y_range() else {
+                    continue;
+                };
                 let overlap = ty1.min(cy1) - ty0.max(cy0);
                 let shorter = (ty1 - ty0).min(cy1 - cy0).max(1e-9);
                 if overlap / shorter < self.cfg.min_row_overlap {
@@ -252,13 +271,20 @@ impl Pipeline {
                 }
                 matched.push(ci);
             }
-            let mut union = BoundarySegments { segments: Vec::new() };
+            let mut union = BoundarySegments {
+                segments: Vec::new(),
+            };
             for &ci in &matched {
                 union.segments.extend_from_slice(&rect_c[ci].segments);
             }
-            let d_hat = estimate_disparity(&union, rt, range, &self.cfg.scanline).map(|e| e.disparity);
+            let d_hat =
+                estimate_disparity(&union, rt, range, &self.cfg.scanline).map(|e| e.disparity);
             let track_id = ids_t[ti].first().copied().unwrap_or(0);
-            let obj = match self.objects.iter_mut().find(|o| o.thermal_track == track_id) {
+            let obj = match self
+                .objects
+                .iter_mut()
+                .find(|o| o.thermal_track == track_id)
+            {
                 Some(o) => o,
                 None => {
                     self.objects.push(FusedObject {
@@ -274,7 +300,13 @@ impl Pipeline {
                 registered.push((ti, matched, d_bar, track_id));
             }
         }
-        let alive: Vec<u32> = self.trackers.thermal.tracks().iter().map(|t| t.id).collect();
+        let alive: Vec<u32> = self
+            .trackers
+            .thermal
+            .tracks()
+            .iter()
+            .map(|t| t.id)
+            .collect();
         self.objects.retain(|o| alive.contains(&o.thermal_track));
         self.trackers = saved;
 
@@ -285,7 +317,11 @@ impl Pipeline {
             Method::Warp => self.warp_fuse(color, &local_t, &mut out)?,
             _ => {
                 for (ti, matched, d_bar, track_id) in &registered {
-                    let roi = self.object_roi(&blobs_t[*ti], matched.iter().map(|&ci| &blobs_c[ci]), *d_bar);
+                    let roi = self.object_roi(
+                        &blobs_t[*ti],
+                        matched.iter().map(|&ci| &blobs_c[ci]),
+                        *d_bar,
+                    );
                     let Some(roi) = roi else { continue };
                     self.fuse_object(color, thermal, &local_t, roi, *d_bar, &mut out);
                     disparity_of.push((*track_id, *d_bar));
@@ -300,7 +336,10 @@ impl Pipeline {
         self.extractor.extract(&fused, &mut blobs_f)?;
         self.trackers.thermal.update(&obs_t);
         self.trackers.color.update(&obs_c);
-        let obs_f: Vec<Observation> = blobs_f.iter().map(|b| observation(b, Some(color))).collect();
+        let obs_f: Vec<Observation> = blobs_f
+            .iter()
+            .map(|b| observation(b, Some(color)))
+            .collect();
         let ids_f = self.fused_tracker.update(&obs_f);
         // Each fused blob takes the disparity of the object whose thermal blob, mapped into
         // colour, it overlaps most.
@@ -327,7 +366,11 @@ impl Pipeline {
     }
 
     fn clean(&mut self, color: bool, out: &mut Mask) -> Result<()> {
-        let raw = if color { &self.raw.color } else { &self.raw.thermal };
+        let raw = if color {
+            &self.raw.color
+        } else {
+            &self.raw.thermal
+        };
         let mut tmp = Mask::new(raw.width(), raw.height());
         self.morph.open(raw, &mut tmp)?;
         self.morph.close(&tmp, out)
@@ -350,8 +393,12 @@ impl Pipeline {
             let (cx, cy) = self.geometry.distort_color(p.x, p.y)?;
             pts.push((cx, cy));
         }
-        let (x0, x1) = pts.iter().fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p.0), a.1.max(p.0)));
-        let (y0, y1) = pts.iter().fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p.1), a.1.max(p.1)));
+        let (x0, x1) = pts
+            .iter()
+            .fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p.0), a.1.max(p.0)));
+        let (y0, y1) = pts
+            .iter()
+            .fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p.1), a.1.max(p.1)));
         Some(BBox::new(x0, y0, x1 - x0, y1 - y0))
     }
 
@@ -389,7 +436,9 @@ impl Pipeline {
         let (tw, th) = thermal.dimensions();
         for y in roi[1]..roi[3] {
             for x in roi[0]..roi[2] {
-                let Some((tx, ty)) = map.apply(x as f64, y as f64) else { continue };
+                let Some((tx, ty)) = map.apply(x as f64, y as f64) else {
+                    continue;
+                };
                 let (ix, iy) = (tx.round(), ty.round());
                 if ix < 0.0 || iy < 0.0 || ix >= tw as f64 || iy >= th as f64 {
                     continue;
@@ -400,7 +449,11 @@ impl Pipeline {
                     _ => {
                         let value = sample_thermal(thermal, tx, ty);
                         self.thermal.is_foreground_joint(ix, iy, value)
-                            && !self.codebook.matches_background_relaxed(x, y, color_rgb(color, x, y))
+                            && !self.codebook.matches_background_relaxed(
+                                x,
+                                y,
+                                color_rgb(color, x, y),
+                            )
                     }
                 };
                 if fg {
@@ -414,21 +467,30 @@ impl Pipeline {
     /// relaxed colour test.
     fn warp_fuse(&self, color: ColorFrame<'_>, local_t: &Mask, out: &mut Mask) -> Result<()> {
         let Some(inv) = self.warp.and_then(|h| h.inverse()) else {
-            return Err(Error::invalid("method warp", "the global homography is not invertible"));
+            return Err(Error::invalid(
+                "method warp",
+                "the global homography is not invertible",
+            ));
         };
         let (cw, ch) = color.dimensions();
         let (tw, th) = local_t.dimensions();
         for y in 0..ch {
             for x in 0..cw {
                 let (ux, uy) = self.geometry.undistort_color(x as f64, y as f64);
-                let Some(t) = inv.apply(Pt::new(ux, uy)) else { continue };
-                let Some((tx, ty)) = self.geometry.distort_thermal(t.x, t.y) else { continue };
+                let Some(t) = inv.apply(Pt::new(ux, uy)) else {
+                    continue;
+                };
+                let Some((tx, ty)) = self.geometry.distort_thermal(t.x, t.y) else {
+                    continue;
+                };
                 let (ix, iy) = (tx.round(), ty.round());
                 if ix < 0.0 || iy < 0.0 || ix >= tw as f64 || iy >= th as f64 {
                     continue;
                 }
                 if local_t.get(ix as u32, iy as u32)
-                    && !self.codebook.matches_background_relaxed(x, y, color_rgb(color, x, y))
+                    && !self
+                        .codebook
+                        .matches_background_relaxed(x, y, color_rgb(color, x, y))
                 {
                     out.set(x, y, true);
                 }
@@ -495,7 +557,8 @@ fn observation(b: &Blob, color: Option<ColorFrame<'_>>) -> Observation {
         for s in &b.spans {
             for x in s.x0..=s.x1 {
                 let [r, g, bl] = color_rgb(frame, x, s.y);
-                hist[((r >> 6) as usize) << 4 | ((g >> 6) as usize) << 2 | (bl >> 6) as usize] += 1.0;
+                hist[((r >> 6) as usize) << 4 | ((g >> 6) as usize) << 2 | (bl >> 6) as usize] +=
+                    1.0;
                 n += 1.0;
             }
         }
@@ -510,7 +573,11 @@ fn observation(b: &Blob, color: Option<ColorFrame<'_>>) -> Observation {
     }
 }
 
-fn reports(tracker: &LocalTracker, ids: &[Vec<u32>], disparity: impl Fn(usize) -> Option<f64>) -> Vec<ObjectReport> {
+fn reports(
+    tracker: &LocalTracker,
+    ids: &[Vec<u32>],
+    disparity: impl Fn(usize) -> Option<f64>,
+) -> Vec<ObjectReport> {
     let mut out = Vec::new();
     for (k, owners) in ids.iter().enumerate() {
         let d = disparity(k);
@@ -526,4 +593,133 @@ fn reports(tracker: &LocalTracker, ids: &[Vec<u32>], disparity: impl Fn(usize) -
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bgs::{CodebookConfig, ThermalConfig};
+    use crate::eval::Counts;
+    use crate::rng::Rng;
+    use image::{GrayImage, Luma, Rgb};
+
+    const W: u32 = 96;
+    const H: u32 = 72;
+
+    fn background(rng: &mut Rng) -> (RgbImage, GrayImage) {
+        let c = RgbImage::from_fn(W, H, |x, y| {
+            let n = (rng.normal() * 2.0) as i32;
+            let v = (100 + ((x / 8 + y / 8) % 2) as i32 * 30 + n).clamp(0, 255) as u8;
+            Rgb([v, v, (v as i32 + 20).min(255) as u8])
+        });
+        let t = GrayImage::from_fn(W, H, |_, _| {
+            Luma([(60.0 + rng.normal() * 1.5).round() as u8])
+        });
+        (c, t)
+    }
+
+    /// A person (colour + warm) at x0, shifted by `d` in thermal, a shadow beside them in
+    /// colour only and a warm chair in thermal only.
+    fn frame(rng: &mut Rng, x0: u32, d: i32) -> (RgbImage, GrayImage, GrayImage, GrayImage) {
+        let (mut c, mut t) = background(rng);
+        let mut gt = GrayImage::new(W, H);
+        let mut shadow = GrayImage::new(W, H);
+        for y in 20..60 {
+            for x in x0..x0 + 12 {
+                c.put_pixel(x, y, Rgb([200, 40, 40]));
+                gt.put_pixel(x, y, Luma([255]));
+                let tx = x as i32 + d;
+                t.put_pixel(tx as u32, y, Luma([120]));
+            }
+            for x in x0 + 12..x0 + 22 {
+                if y >= 50 {
+                    let p = c.get_pixel(x, y).0;
+                    c.put_pixel(x, y, Rgb(p.map(|v| (v as f32 * 0.6) as u8)));
+                    shadow.put_pixel(x, y, Luma([255]));
+                }
+            }
+        }
+        for y in 45..60 {
+            for x in 80..92 {
+                t.put_pixel(x, y, Luma([90]));
+            }
+        }
+        (c, t, gt, shadow)
+    }
+
+    fn pipeline(method: Method) -> Pipeline {
+        let mut rng = Rng::new(5);
+        let bgs: Vec<(RgbImage, GrayImage)> = (0..20).map(|_| background(&mut rng)).collect();
+        let cf: Vec<ColorFrame> = bgs.iter().map(|(c, _)| ColorFrame::Rgb(c)).collect();
+        let tf: Vec<ThermalFrame> = bgs.iter().map(|(_, t)| ThermalFrame::U8(t)).collect();
+        let cb = CodebookModel::train(CodebookConfig::default(), &cf).unwrap();
+        let th = ThermalModel::train(ThermalConfig::default(), &tf).unwrap();
+        Pipeline::new(
+            FusionConfig::default(),
+            method,
+            RigGeometry::registered([W, H]),
+            cb,
+            th,
+            None,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn fused_mask_keeps_the_person_and_drops_shadow_and_warm_chair() {
+        let mut p = pipeline(Method::Fused);
+        let mut rng = Rng::new(9);
+        let mut counts = Counts::default();
+        let mut shadow_fg = 0;
+        let mut last_d = None;
+        for f in 0..12 {
+            let (c, t, gt, shadow) = frame(&mut rng, 20 + 2 * f, -3);
+            let out = p
+                .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                .unwrap();
+            if f >= 3 {
+                counts += Counts::of(out.mask.as_gray(), &gt).unwrap();
+                shadow_fg += out
+                    .mask
+                    .as_raw()
+                    .iter()
+                    .zip(shadow.as_raw())
+                    .filter(|(m, s)| **m != 0 && **s != 0)
+                    .count();
+                for y in 45..60 {
+                    for x in 80..92 {
+                        assert!(!out.mask.get(x, y), "warm chair survived at {x},{y}");
+                    }
+                }
+                last_d = out.objects.iter().find_map(|o| o.disparity_px);
+            }
+        }
+        let s = counts.scores();
+        assert!(s.f1 > 0.95, "{s:?}");
+        assert_eq!(shadow_fg, 0);
+        let d = last_d.expect("the person has a disparity");
+        assert!((d + 3.0).abs() < 0.5, "disparity {d}");
+    }
+
+    #[test]
+    fn color_method_returns_the_local_colour_mask() {
+        let mut p = pipeline(Method::Color);
+        let mut rng = Rng::new(9);
+        let (c, t, _, _) = frame(&mut rng, 30, -3);
+        let out = p
+            .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+            .unwrap();
+        assert_eq!(out.mask.as_raw(), out.color.as_raw());
+    }
+
+    #[test]
+    fn frames_of_the_wrong_size_are_an_error() {
+        let mut p = pipeline(Method::Fused);
+        let c = RgbImage::new(W + 1, H);
+        let t = GrayImage::new(W, H);
+        let e = p
+            .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+            .unwrap_err();
+        assert!(matches!(e, Error::SizeMismatch { .. }), "{e}");
+    }
 }
