@@ -25,7 +25,7 @@ use crate::bgs::{CodebookModel, ColorFrame, ThermalFrame, ThermalModel};
 use crate::blobs::{Blob, BlobConfig, BlobExtractor, Morphology, StructuringElement};
 use crate::geom::{ColorPx, Homography, Pt, RectPx, ThermalPx};
 use crate::mask::Mask;
-use crate::register::{estimate_disparity, BoundarySegments, ScanLineConfig};
+use crate::register::{disparity_modes, estimate_disparity, BoundarySegments, ScanLineConfig};
 use crate::track::{
     Appearance, BBox, DisparityTracker, DisparityTrackerConfig, LocalTracker, LocalTrackerConfig,
     Observation, TrackState,
@@ -73,6 +73,15 @@ pub struct FusionConfig {
     pub min_row_overlap: f64,
     /// Margin around each object's region in which Algorithm 2 runs, colour px.
     pub roi_margin_px: u32,
+    /// Width of the boundary band in which colour alone decides, colour px (0 = the paper's AND).
+    pub edge_band_px: u32,
+    /// Camouflage rule: a trusted track whose fused pixels are fewer than this fraction of its
+    /// thermal pixels keeps its thermal pixels.
+    pub camouflage_ratio: f64,
+    /// A track is trusted once it has moved this many of its own widths from where it appeared...
+    pub camouflage_min_travel: f64,
+    /// ... and is at least this many times taller than wide (person-shaped).
+    pub camouflage_min_aspect: f64,
 }
 
 impl Default for FusionConfig {
@@ -85,6 +94,10 @@ impl Default for FusionConfig {
             scanline: ScanLineConfig::default(),
             min_row_overlap: 0.5,
             roi_margin_px: 6,
+            edge_band_px: 2,
+            camouflage_ratio: 0.5,
+            camouflage_min_travel: 1.0,
+            camouflage_min_aspect: 1.3,
         }
     }
 }
@@ -117,7 +130,60 @@ pub struct FrameOutput {
 struct FusedObject {
     thermal_track: u32,
     disparity: DisparityTracker,
-    seen: u32,
+    /// Where the track was first seen (thermal px), and the farthest it has been from there.
+    origin: [f64; 2],
+    travelled: f64,
+}
+
+/// One registered part of a thermal blob: the thermal track it belongs to (0 for an
+/// unclaimed mode) and its disparity d̄.
+#[derive(Debug, Clone, Copy)]
+struct Part {
+    track: u32,
+    d: f64,
+}
+
+/// Tier-1 registration of one thermal blob.
+#[derive(Debug, Clone)]
+struct Registered {
+    thermal_blob: usize,
+    color_blobs: Vec<usize>,
+    parts: Vec<Part>,
+    /// Algorithm 1 samples (rectified y, rectified colour x, part) when there are several parts.
+    samples: Vec<(f64, f64, usize)>,
+    /// A moving, person-shaped warm track (the camouflage rule may apply).
+    trusted: bool,
+}
+
+/// Samples bucketed by rectified row, to find the part nearest a pixel.
+struct SampleRows {
+    rows: std::collections::BTreeMap<i64, Vec<(f64, usize)>>,
+}
+
+impl SampleRows {
+    fn new(samples: &[(f64, f64, usize)]) -> Self {
+        let mut rows: std::collections::BTreeMap<i64, Vec<(f64, usize)>> = Default::default();
+        for &(y, x, k) in samples {
+            rows.entry(y.round() as i64).or_default().push((x, k));
+        }
+        SampleRows { rows }
+    }
+
+    /// The part of the sample nearest in x on the nearest row that has samples (within 8 rows).
+    fn nearest(&self, y: f64, x: f64) -> Option<usize> {
+        let r = y.round() as i64;
+        for dy in 0..=8 {
+            for row in [r - dy, r + dy] {
+                if let Some(v) = self.rows.get(&row) {
+                    return v
+                        .iter()
+                        .min_by(|a, b| (a.0 - x).abs().total_cmp(&(b.0 - x).abs()))
+                        .map(|s| s.1);
+                }
+            }
+        }
+        None
+    }
 }
 
 /// The two-tier pipeline. Holds the trained models, the trackers and reusable buffers.
@@ -130,7 +196,6 @@ pub struct Pipeline {
     /// Thermal → colour global homography for [`Method::Warp`].
     warp: Option<Homography<ThermalPx, ColorPx>>,
     trackers: Pair<LocalTracker>,
-    fused_tracker: LocalTracker,
     objects: Vec<FusedObject>,
     morph: Morphology,
     extractor: BlobExtractor,
@@ -167,7 +232,6 @@ impl Pipeline {
                 LocalTracker::new(cfg.tracker),
                 LocalTracker::new(cfg.tracker),
             ),
-            fused_tracker: LocalTracker::new(cfg.tracker),
             objects: Vec::new(),
             morph: Morphology::new(cfg.morphology)?,
             extractor: BlobExtractor::new(cfg.blobs),
@@ -210,14 +274,15 @@ impl Pipeline {
         let mut blobs_t = Vec::new();
         self.extractor.extract(&local_c, &mut blobs_c)?;
         self.extractor.extract(&local_t, &mut blobs_t)?;
+        let obs_c: Vec<Observation> = blobs_c
+            .iter()
+            .map(|b| observation(b, Some(color)))
+            .collect();
+        let obs_t: Vec<Observation> = blobs_t.iter().map(|b| observation(b, None)).collect();
 
         if self.method == Method::Color {
-            let obs: Vec<Observation> = blobs_c
-                .iter()
-                .map(|b| observation(b, Some(color)))
-                .collect();
-            let ids = self.trackers.color.update(&obs);
-            let objects = reports(&self.trackers.color, &ids, |_| None);
+            let ids = self.trackers.color.update(&obs_c);
+            let objects = color_reports(&self.trackers.color, &ids);
             return Ok(FrameOutput {
                 mask: local_c.clone(),
                 color: local_c,
@@ -228,103 +293,38 @@ impl Pipeline {
 
         // 3. Tier 1: trackers on the local blobs (restored afterwards).
         let saved = self.trackers.clone();
-        let obs_t: Vec<Observation> = blobs_t.iter().map(|b| observation(b, None)).collect();
         let ids_t = self.trackers.thermal.update(&obs_t);
-        let obs_c: Vec<Observation> = blobs_c
-            .iter()
-            .map(|b| observation(b, Some(color)))
-            .collect();
         self.trackers.color.update(&obs_c);
-
-        let rect_c: Vec<BoundarySegments<RectPx>> = blobs_c
-            .iter()
-            .map(|b| boundary::<ColorPx>(b).map(|p| self.geometry.color_to_rect(p)))
-            .collect();
-        let rect_t: Vec<BoundarySegments<RectPx>> = blobs_t
-            .iter()
-            .map(|b| boundary::<ThermalPx>(b).map(|p| self.geometry.thermal_to_rect(p)))
-            .collect();
-
-        // Per thermal blob: matching colour blobs, Algorithm 1, eq. 7.
-        let range = self.geometry.disparity;
-        let mut registered: Vec<(usize, Vec<usize>, f64, u32)> = Vec::new();
-        for (ti, rt) in rect_t.iter().enumerate() {
-            let Some((ty0, ty1)) = rt.y_range() else {
-                continue;
-            };
-            let (tx0, tx1) = x_range(rt);
-            let mut matched = Vec::new();
-            for (ci, rc) in rect_c.iter().enumerate() {
-                let Some((cy0, cy1)) = rc.y_range() else {
-                    continue;
-                };
-                let overlap = ty1.min(cy1) - ty0.max(cy0);
-                let shorter = (ty1 - ty0).min(cy1 - cy0).max(1e-9);
-                if overlap / shorter < self.cfg.min_row_overlap {
-                    continue;
-                }
-                // The colour blob's x extent, shifted by some disparity in range, must meet the
-                // thermal blob's.
-                let (cx0, cx1) = x_range(rc);
-                if cx0 + range.max < tx0 - 1.0 || cx1 + range.min > tx1 + 1.0 {
-                    continue;
-                }
-                matched.push(ci);
-            }
-            let mut union = BoundarySegments {
-                segments: Vec::new(),
-            };
-            for &ci in &matched {
-                union.segments.extend_from_slice(&rect_c[ci].segments);
-            }
-            let d_hat =
-                estimate_disparity(&union, rt, range, &self.cfg.scanline).map(|e| e.disparity);
-            let track_id = ids_t[ti].first().copied().unwrap_or(0);
-            let obj = match self
-                .objects
-                .iter_mut()
-                .find(|o| o.thermal_track == track_id)
-            {
-                Some(o) => o,
-                None => {
-                    self.objects.push(FusedObject {
-                        thermal_track: track_id,
-                        disparity: DisparityTracker::new(range.max, self.cfg.disparity),
-                        seen: 0,
-                    });
-                    self.objects.last_mut().expect("just pushed")
-                }
-            };
-            obj.seen += 1;
-            if let Some(d_bar) = obj.disparity.update(d_hat) {
-                registered.push((ti, matched, d_bar, track_id));
-            }
-        }
-        let alive: Vec<u32> = self
-            .trackers
-            .thermal
-            .tracks()
-            .iter()
-            .map(|t| t.id)
-            .collect();
-        self.objects.retain(|o| alive.contains(&o.thermal_track));
+        let registered = self.register(&blobs_c, &blobs_t, &ids_t);
         self.trackers = saved;
 
         // 4. Algorithm 2 (or a baseline) per registered object.
         let mut out = Mask::new(cw, ch);
-        let mut disparity_of: Vec<(u32, f64)> = Vec::new();
-        match self.method {
-            Method::Warp => self.warp_fuse(color, &local_t, &mut out)?,
-            _ => {
-                for (ti, matched, d_bar, track_id) in &registered {
-                    let roi = self.object_roi(
-                        &blobs_t[*ti],
-                        matched.iter().map(|&ci| &blobs_c[ci]),
-                        *d_bar,
-                    );
-                    let Some(roi) = roi else { continue };
-                    self.fuse_object(color, thermal, &local_t, roi, *d_bar, &mut out);
-                    disparity_of.push((*track_id, *d_bar));
+        let mut boxes: Vec<(u32, [u32; 4], f64)> = Vec::new();
+        if self.method == Method::Warp {
+            self.warp_fuse(color, &local_t, &mut out)?;
+        } else {
+            for reg in &registered {
+                let parts: Vec<f64> = reg.parts.iter().map(|p| p.d).collect();
+                let mut roi_box: Option<BBox> = None;
+                for &d in &parts {
+                    if let Some(b) = self.thermal_box_in_color(&blobs_t[reg.thermal_blob], d) {
+                        roi_box = Some(roi_box.map_or(b, |r| r.union(&b)));
+                    }
+                }
+                let Some(mut roi_box) = roi_box else { continue };
+                for &ci in &reg.color_blobs {
+                    roi_box = roi_box.union(&bbox_of(&blobs_c[ci]));
+                }
+                let Some(roi) = self.roi(roi_box) else {
+                    continue;
+                };
+                let part_boxes = self.fuse_object(color, thermal, &local_t, roi, reg, &mut out);
+                for (k, pb) in part_boxes.into_iter().enumerate() {
+                    let part = &reg.parts[k];
+                    if let (Some(pb), true) = (pb, part.track != 0) {
+                        boxes.push((part.track, pb, part.d));
+                    }
                 }
             }
         }
@@ -334,35 +334,201 @@ impl Pipeline {
         // 5. Tier 2: trackers updated with the improved blobs.
         let mut blobs_f = Vec::new();
         self.extractor.extract(&fused, &mut blobs_f)?;
-        self.trackers.thermal.update(&obs_t);
-        self.trackers.color.update(&obs_c);
         let obs_f: Vec<Observation> = blobs_f
             .iter()
             .map(|b| observation(b, Some(color)))
             .collect();
-        let ids_f = self.fused_tracker.update(&obs_f);
-        // Each fused blob takes the disparity of the object whose thermal blob, mapped into
-        // colour, it overlaps most.
-        let objects = reports(&self.fused_tracker, &ids_f, |k| {
-            let b = &blobs_f[k];
-            registered
+        self.trackers.thermal.update(&obs_t);
+        let ids_f = self.trackers.color.update(&obs_f);
+        let objects = if self.method == Method::Warp {
+            color_reports(&self.trackers.color, &ids_f)
+        } else {
+            boxes
                 .iter()
-                .filter_map(|(ti, _, d, _)| {
-                    let bt = &blobs_t[*ti];
-                    let r = self.thermal_box_in_color(bt, *d)?;
-                    let ov = r.intersection_area(&bbox_of(b));
-                    (ov > 0.0).then_some((ov, *d))
+                .filter_map(|(id, b, d)| {
+                    let t = self.trackers.thermal.track(*id)?;
+                    Some(ObjectReport {
+                        id: *id,
+                        bbox: [
+                            b[0] as f64,
+                            b[1] as f64,
+                            (b[2] - b[0]) as f64,
+                            (b[3] - b[1]) as f64,
+                        ],
+                        disparity_px: Some(*d),
+                        state: t.state,
+                    })
                 })
-                .max_by(|a, b| a.0.total_cmp(&b.0))
-                .map(|(_, d)| d)
-        });
-        let _ = disparity_of;
+                .collect()
+        };
         Ok(FrameOutput {
             mask: fused,
             color: local_c,
             thermal: local_t,
             objects,
         })
+    }
+
+    /// Tier-1 registration: per thermal blob, the colour blobs it matches, Algorithm 1, and
+    /// eq. 7 for each thermal track the blob holds (two or more when people merged, §8).
+    fn register(
+        &mut self,
+        blobs_c: &[Blob],
+        blobs_t: &[Blob],
+        ids_t: &[Vec<u32>],
+    ) -> Vec<Registered> {
+        let rect_c: Vec<BoundarySegments<RectPx>> = blobs_c
+            .iter()
+            .map(|b| boundary::<ColorPx>(b).map(|p| self.geometry.color_to_rect(p)))
+            .collect();
+        let range = self.geometry.disparity;
+        let scan = self.cfg.scanline;
+        let mut registered = Vec::new();
+        for (ti, bt) in blobs_t.iter().enumerate() {
+            let rt = boundary::<ThermalPx>(bt).map(|p| self.geometry.thermal_to_rect(p));
+            let Some((ty0, ty1)) = rt.y_range() else {
+                continue;
+            };
+            let (tx0, tx1) = x_range(&rt);
+            let mut color_blobs = Vec::new();
+            let mut union = BoundarySegments {
+                segments: Vec::new(),
+            };
+            for (ci, rc) in rect_c.iter().enumerate() {
+                let Some((cy0, cy1)) = rc.y_range() else {
+                    continue;
+                };
+                let overlap = ty1.min(cy1) - ty0.max(cy0);
+                let shorter = (ty1 - ty0).min(cy1 - cy0).max(1e-9);
+                let (cx0, cx1) = x_range(rc);
+                // Rows must overlap, and the colour blob shifted by some disparity in range must
+                // meet the thermal blob.
+                if overlap / shorter >= self.cfg.min_row_overlap
+                    && cx0 + range.min <= tx1 + 1.0
+                    && cx1 + range.max >= tx0 - 1.0
+                {
+                    color_blobs.push(ci);
+                    union.segments.extend_from_slice(&rc.segments);
+                }
+            }
+            let est = estimate_disparity(&union, &rt, range, &scan);
+            let modes: Vec<f64> = est
+                .as_ref()
+                .map(|e| {
+                    disparity_modes(e, range, &scan)
+                        .iter()
+                        .map(|m| m.disparity)
+                        .collect()
+                })
+                .unwrap_or_default();
+            let owners: &[u32] = &ids_t[ti];
+            // Observations for each owner: the mode nearest its current disparity.
+            let mut obs_for: Vec<Option<f64>> = vec![None; owners.len()];
+            {
+                let current: Vec<Option<f64>> = owners
+                    .iter()
+                    .map(|id| {
+                        self.objects
+                            .iter()
+                            .find(|o| o.thermal_track == *id)
+                            .and_then(|o| o.disparity.disparity())
+                    })
+                    .collect();
+                let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+                for (k, cur) in current.iter().enumerate() {
+                    for (j, m) in modes.iter().enumerate() {
+                        let cost = match cur {
+                            Some(c) => (c - m).abs(),
+                            None => 1e6 + j as f64 * 1e3 + k as f64,
+                        };
+                        pairs.push((cost, k, j));
+                    }
+                }
+                pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let mut used = vec![false; modes.len()];
+                for (_, k, j) in pairs {
+                    if obs_for[k].is_none() && !used[j] {
+                        obs_for[k] = Some(modes[j]);
+                        used[j] = true;
+                    }
+                }
+            }
+            let centre = [bt.centroid.0, bt.centroid.1];
+            let mut parts = Vec::new();
+            let mut trusted = false;
+            for (k, &id) in owners.iter().enumerate() {
+                let idx = match self.objects.iter().position(|o| o.thermal_track == id) {
+                    Some(i) => i,
+                    None => {
+                        self.objects.push(FusedObject {
+                            thermal_track: id,
+                            disparity: DisparityTracker::new(range.max, self.cfg.disparity),
+                            origin: centre,
+                            travelled: 0.0,
+                        });
+                        self.objects.len() - 1
+                    }
+                };
+                let obj = &mut self.objects[idx];
+                if owners.len() == 1 {
+                    obj.travelled = obj
+                        .travelled
+                        .max((centre[0] - obj.origin[0]).hypot(centre[1] - obj.origin[1]));
+                }
+                let height = bt.bbox.height() as f64;
+                trusted |= obj.travelled
+                    >= self.cfg.camouflage_min_travel * bt.bbox.width().max(1) as f64
+                    && height >= self.cfg.camouflage_min_aspect * bt.bbox.width() as f64;
+                if let Some(d) = obj.disparity.update(obs_for[k]) {
+                    parts.push(Part { track: id, d });
+                }
+            }
+            // Modes that no track claims (people entering already merged) still register
+            // their part of the blob.
+            for m in &modes {
+                if parts
+                    .iter()
+                    .all(|p| (p.d - m).abs() >= scan.min_mode_separation_px)
+                    && !parts.is_empty()
+                {
+                    parts.push(Part { track: 0, d: *m });
+                }
+            }
+            if parts.is_empty() {
+                continue;
+            }
+            let mut samples = Vec::new();
+            if parts.len() > 1 {
+                if let Some(e) = &est {
+                    for s in &e.samples {
+                        let (k, dist) = parts
+                            .iter()
+                            .enumerate()
+                            .map(|(k, p)| (k, (p.d - s.d).abs()))
+                            .fold((0, f64::MAX), |a, b| if b.1 < a.1 { b } else { a });
+                        if dist <= 2.0 * scan.bin_px.max(0.5) {
+                            samples.push((s.y, s.x_color, k));
+                        }
+                    }
+                }
+            }
+            registered.push(Registered {
+                thermal_blob: ti,
+                color_blobs,
+                parts,
+                samples,
+                trusted,
+            });
+        }
+        let alive: Vec<u32> = self
+            .trackers
+            .thermal
+            .tracks()
+            .iter()
+            .map(|t| t.id)
+            .collect();
+        self.objects.retain(|o| alive.contains(&o.thermal_track));
+        registered
     }
 
     fn clean(&mut self, color: bool, out: &mut Mask) -> Result<()> {
@@ -402,17 +568,8 @@ impl Pipeline {
         Some(BBox::new(x0, y0, x1 - x0, y1 - y0))
     }
 
-    /// Integer colour-pixel region `[x0, x1) × [y0, y1)` for one object.
-    fn object_roi<'b>(
-        &self,
-        bt: &Blob,
-        colour_blobs: impl Iterator<Item = &'b Blob>,
-        d: f64,
-    ) -> Option<[u32; 4]> {
-        let mut b = self.thermal_box_in_color(bt, d)?;
-        for c in colour_blobs {
-            b = b.union(&bbox_of(c));
-        }
+    /// Integer colour-pixel region `[x0, y0, x1, y1)` around a box, widened by the margin.
+    fn roi(&self, b: BBox) -> Option<[u32; 4]> {
         let m = self.cfg.roi_margin_px as f64;
         let [w, h] = self.geometry.color_size;
         let x0 = (b.x - m).floor().clamp(0.0, w as f64) as u32;
@@ -422,21 +579,43 @@ impl Pipeline {
         (x1 > x0 && y1 > y0).then_some([x0, y0, x1, y1])
     }
 
-    /// Algorithm 2 (or the thermal-only baseline) over one object's region.
+    /// Algorithm 2 (or the thermal-only baseline) over one object's region, then the
+    /// beyond-the-paper refinements: the edge band decided by colour, and the camouflage rule.
+    /// Returns, per part, the box of the pixels it set.
     fn fuse_object(
         &self,
         color: ColorFrame<'_>,
         thermal: ThermalFrame<'_>,
         local_t: &Mask,
         roi: [u32; 4],
-        d: f64,
+        reg: &Registered,
         out: &mut Mask,
-    ) {
-        let map = self.geometry.object_map(d);
+    ) -> Vec<Option<[u32; 4]>> {
+        let maps: Vec<_> = reg
+            .parts
+            .iter()
+            .map(|p| self.geometry.object_map(p.d))
+            .collect();
         let (tw, th) = thermal.dimensions();
+        let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
+        // Per ROI pixel: thermal says foreground, colour (relaxed) says foreground, part index.
+        let mut t_fg = vec![false; rw * rh];
+        let mut c_fg = vec![false; rw * rh];
+        let mut part_of = vec![0u8; rw * rh];
+        let rows = SampleRows::new(&reg.samples);
         for y in roi[1]..roi[3] {
             for x in roi[0]..roi[2] {
-                let Some((tx, ty)) = map.apply(x as f64, y as f64) else {
+                let i = (y - roi[1]) as usize * rw + (x - roi[0]) as usize;
+                let k = if maps.len() > 1 {
+                    self.geometry
+                        .color_to_rect(Pt::new(x as f64, y as f64))
+                        .and_then(|r| rows.nearest(r.y, r.x))
+                        .unwrap_or(0)
+                } else {
+                    0
+                };
+                part_of[i] = k as u8;
+                let Some((tx, ty)) = maps[k].apply(x as f64, y as f64) else {
                     continue;
                 };
                 let (ix, iy) = (tx.round(), ty.round());
@@ -444,23 +623,67 @@ impl Pipeline {
                     continue;
                 }
                 let (ix, iy) = (ix as u32, iy as u32);
-                let fg = match self.method {
+                t_fg[i] = match self.method {
                     Method::Thermal => local_t.get(ix, iy),
-                    _ => {
-                        let value = sample_thermal(thermal, tx, ty);
-                        self.thermal.is_foreground_joint(ix, iy, value)
-                            && !self.codebook.matches_background_relaxed(
-                                x,
-                                y,
-                                color_rgb(color, x, y),
-                            )
-                    }
+                    _ => self
+                        .thermal
+                        .is_foreground_joint(ix, iy, sample_thermal(thermal, tx, ty)),
                 };
-                if fg {
-                    out.set(x, y, true);
+                if self.method != Method::Thermal {
+                    c_fg[i] =
+                        !self
+                            .codebook
+                            .matches_background_relaxed(x, y, color_rgb(color, x, y));
                 }
             }
         }
+        let mut f: Vec<bool> = match self.method {
+            Method::Thermal => t_fg.clone(),
+            _ => t_fg.iter().zip(&c_fg).map(|(t, c)| *t && *c).collect(),
+        };
+        if self.method == Method::Fused {
+            let n_t = t_fg.iter().filter(|v| **v).count();
+            let n_f = f.iter().filter(|v| **v).count();
+            if reg.trusted && n_t > 0 && (n_f as f64) < self.cfg.camouflage_ratio * n_t as f64 {
+                // Colour misses most of a moving, person-shaped warm track: camouflage.
+                f = t_fg;
+            } else {
+                // Edges: grow the fused region into pixels colour calls foreground.
+                for _ in 0..self.cfg.edge_band_px {
+                    let prev = f.clone();
+                    for yy in 0..rh {
+                        for xx in 0..rw {
+                            let i = yy * rw + xx;
+                            if prev[i] || !c_fg[i] {
+                                continue;
+                            }
+                            let near = (yy > 0 && prev[i - rw])
+                                || (yy + 1 < rh && prev[i + rw])
+                                || (xx > 0 && prev[i - 1])
+                                || (xx + 1 < rw && prev[i + 1]);
+                            f[i] = near;
+                        }
+                    }
+                }
+            }
+        }
+        let mut boxes: Vec<Option<[u32; 4]>> = vec![None; reg.parts.len()];
+        for yy in 0..rh {
+            for xx in 0..rw {
+                let i = yy * rw + xx;
+                if !f[i] {
+                    continue;
+                }
+                let (x, y) = (roi[0] + xx as u32, roi[1] + yy as u32);
+                out.set(x, y, true);
+                let b = &mut boxes[part_of[i] as usize];
+                *b = Some(match *b {
+                    None => [x, y, x + 1, y + 1],
+                    Some(b) => [b[0].min(x), b[1].min(y), b[2].max(x + 1), b[3].max(y + 1)],
+                });
+            }
+        }
+        boxes
     }
 
     /// The image-warping baseline: thermal mask through one global homography, fused with the
@@ -573,20 +796,15 @@ fn observation(b: &Blob, color: Option<ColorFrame<'_>>) -> Observation {
     }
 }
 
-fn reports(
-    tracker: &LocalTracker,
-    ids: &[Vec<u32>],
-    disparity: impl Fn(usize) -> Option<f64>,
-) -> Vec<ObjectReport> {
+fn color_reports(tracker: &LocalTracker, ids: &[Vec<u32>]) -> Vec<ObjectReport> {
     let mut out = Vec::new();
-    for (k, owners) in ids.iter().enumerate() {
-        let d = disparity(k);
+    for owners in ids {
         for id in owners {
             if let Some(t) = tracker.track(*id) {
                 out.push(ObjectReport {
                     id: t.id,
                     bbox: [t.bbox.x, t.bbox.y, t.bbox.w, t.bbox.h],
-                    disparity_px: d,
+                    disparity_px: None,
                     state: t.state,
                 });
             }
@@ -721,5 +939,151 @@ mod tests {
             .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
             .unwrap_err();
         assert!(matches!(e, Error::SizeMismatch { .. }), "{e}");
+    }
+
+    fn pipeline_with(method: Method, cfg: FusionConfig) -> Pipeline {
+        let mut rng = Rng::new(5);
+        let bgs: Vec<(RgbImage, GrayImage)> = (0..20).map(|_| background(&mut rng)).collect();
+        let cf: Vec<ColorFrame> = bgs.iter().map(|(c, _)| ColorFrame::Rgb(c)).collect();
+        let tf: Vec<ThermalFrame> = bgs.iter().map(|(_, t)| ThermalFrame::U8(t)).collect();
+        let cb = CodebookModel::train(CodebookConfig::default(), &cf).unwrap();
+        let th = ThermalModel::train(ThermalConfig::default(), &tf).unwrap();
+        Pipeline::new(cfg, method, RigGeometry::registered([W, H]), cb, th, None).unwrap()
+    }
+
+    /// Paints a person: colour box (or nothing where `camo`), warm thermal box shifted by d.
+    #[allow(clippy::too_many_arguments)]
+    fn person(
+        c: &mut RgbImage,
+        t: &mut GrayImage,
+        gt: &mut GrayImage,
+        x0: u32,
+        d: i32,
+        rows: std::ops::Range<u32>,
+        rgb: [u8; 3],
+        camo: bool,
+    ) {
+        for y in rows.clone() {
+            for x in x0..x0 + 12 {
+                if !camo || y < rows.start + 8 {
+                    c.put_pixel(x, y, Rgb(rgb));
+                }
+                gt.put_pixel(x, y, Luma([255]));
+                t.put_pixel((x as i32 + d) as u32, y, Luma([120]));
+            }
+        }
+    }
+
+    #[test]
+    fn two_people_merged_at_two_depths_keep_their_own_disparities() {
+        let mut p = pipeline(Method::Fused);
+        let mut rng = Rng::new(3);
+        let mut split_frames = 0;
+        let mut merged_frames = 0;
+        for f in 0..16u32 {
+            let (mut c, mut t) = background(&mut rng);
+            let mut gt = GrayImage::new(W, H);
+            // A (far, d = -1) walks right; B (near, d = -5) walks left, in front of A.
+            let (xa, xb) = (14 + 2 * f, 60 - 2 * f);
+            person(
+                &mut c,
+                &mut t,
+                &mut gt,
+                xa,
+                -1,
+                15..60,
+                [200, 40, 40],
+                false,
+            );
+            person(
+                &mut c,
+                &mut t,
+                &mut gt,
+                xb,
+                -5,
+                18..63,
+                [40, 40, 200],
+                false,
+            );
+            let out = p
+                .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                .unwrap();
+            let overlapping = xa + 12 > xb && xb + 12 > xa;
+            if overlapping && f > 4 {
+                merged_frames += 1;
+                let mut ds: Vec<f64> = out.objects.iter().filter_map(|o| o.disparity_px).collect();
+                ds.sort_by(f64::total_cmp);
+                if ds.len() == 2 && (ds[0] + 5.0).abs() < 0.75 && (ds[1] + 1.0).abs() < 0.75 {
+                    split_frames += 1;
+                }
+            }
+        }
+        assert!(
+            merged_frames >= 3,
+            "the scene must merge the two people ({merged_frames})"
+        );
+        assert!(
+            split_frames * 4 >= merged_frames * 3,
+            "split in {split_frames} of {merged_frames} merged frames"
+        );
+    }
+
+    #[test]
+    fn a_camouflaged_moving_person_is_kept_and_edges_come_from_colour() {
+        for (camo, edge_band, rule) in [
+            (true, 2, 0.5),
+            (true, 2, 0.0),
+            (false, 0, 0.5),
+            (false, 2, 0.5),
+        ] {
+            let cfg = FusionConfig {
+                edge_band_px: edge_band,
+                camouflage_ratio: rule,
+                ..FusionConfig::default()
+            };
+            let mut p = pipeline_with(Method::Fused, cfg);
+            let mut rng = Rng::new(4);
+            let mut counts = Counts::default();
+            for f in 0..14u32 {
+                let (mut c, mut t) = background(&mut rng);
+                let mut gt = GrayImage::new(W, H);
+                let x0 = 10 + 3 * f;
+                person(&mut c, &mut t, &mut gt, x0, -2, 12..60, [200, 40, 40], camo);
+                if !camo {
+                    // Thermal one pixel narrower on each side (blur, lower resolution).
+                    for y in 12..60 {
+                        for x in [x0, x0 + 11] {
+                            t.put_pixel((x as i32 - 2) as u32, y, Luma([60]));
+                        }
+                    }
+                }
+                let out = p
+                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                    .unwrap();
+                if f >= 6 {
+                    counts += Counts::of(out.mask.as_gray(), &gt).unwrap();
+                }
+            }
+            let s = counts.scores();
+            if camo && rule == 0.0 {
+                assert!(
+                    s.recall < 0.5,
+                    "without the rule the AND deletes the camouflaged person: {s:?}"
+                );
+            } else if camo {
+                assert!(
+                    s.recall >= 0.95,
+                    "camouflaged person keeps {:.3} of their pixels",
+                    s.recall
+                );
+            } else if edge_band == 0 {
+                assert!(
+                    s.recall < 0.9,
+                    "the plain AND loses the edge columns: {s:?}"
+                );
+            } else {
+                assert!(s.f1 > 0.97, "the edge band recovers them: {s:?}");
+            }
+        }
     }
 }
