@@ -2,8 +2,10 @@
 //! with the contract's "don't care" codes (any ground-truth value other than 0 and 255 is
 //! left out of every count), and the usual scores derived from them.
 
+mod boundary;
 mod overlay;
 
+pub use boundary::BoundaryCounts;
 pub use overlay::{mask_overlay, truth_overlay, COLOR_FN, COLOR_FP, COLOR_TP};
 
 use crate::{Error, Result};
