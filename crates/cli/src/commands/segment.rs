@@ -179,19 +179,19 @@ fn png_rgb(path: &Path, img: &RgbImage) -> Result<Vec<u8>> {
     Ok(bytes)
 }
 
-pub fn run(args: Args, global: Global) -> Result<()> {
-    let color_dir = args.seq.join("color");
-    let thermal_dir = args.seq.join("thermal");
-    if !args.seq.is_dir() {
-        bail!("sequence folder {} does not exist", args.seq.display());
-    }
-    let pairs = pair_dirs(&color_dir, &thermal_dir, args.allow_unpaired)?;
-    if pairs.is_empty() {
-        bail!("no frame pairs in {}", args.seq.display());
-    }
+/// What a run over a sequence produced, for the demo and the summary.
+pub struct RunResult {
+    pub frames: usize,
+    pub seconds: f64,
+    /// Per frame: the stem and the objects reported.
+    pub objects: Vec<(String, Vec<thermovis::fuse::ObjectReport>)>,
+}
+
+/// Geometry for a sequence: from a calibration file, or registered (same-size streams).
+pub fn geometry_for(seq: &Path, pairs: &[FramePaths], calib: Option<&Path>, registered: bool) -> Result<RigGeometry> {
     let first_c = read_color(&pairs[0].color)?;
     let first_t = read_thermal(&pairs[0].thermal)?;
-    let geometry = if args.registered {
+    if registered {
         let (cs, ts) = (first_c.dimensions(), first_t.dimensions());
         if cs != ts {
             bail!(
@@ -204,50 +204,47 @@ pub fn run(args: Args, global: Global) -> Result<()> {
                 ts.1
             );
         }
-        RigGeometry::registered([cs.0, cs.1])
-    } else {
-        let path = args
-            .calib
-            .as_ref()
-            .context("give --calib FILE or --registered")?;
-        let calib = load_calibration(path)?;
-        let g = RigGeometry::calibrated(&calib)?;
-        g.check_sizes(first_c.dimensions(), first_t.dimensions())
-            .with_context(|| {
-                format!(
-                    "{} does not fit the frames of {}",
-                    path.display(),
-                    args.seq.display()
-                )
-            })?;
-        g
-    };
-    prepare_out(&args.out, &[args.seq.as_path()], args.force)?;
-    let (codebook, thermal) =
-        train_models(&args.seq, &pairs, args.train_frames, args.allow_unpaired)?;
-    let method = method(args.method);
-    let mut pipeline = Pipeline::new(
-        FusionConfig::default(),
-        method,
-        geometry,
-        codebook,
-        thermal,
-        None,
-    )?;
+        return Ok(RigGeometry::registered([cs.0, cs.1]));
+    }
+    let path = calib.context("give --calib FILE or --registered")?;
+    let calib = load_calibration(path)?;
+    let g = RigGeometry::calibrated(&calib)?;
+    g.check_sizes(first_c.dimensions(), first_t.dimensions())
+        .with_context(|| format!("{} does not fit the frames of {}", path.display(), seq.display()))?;
+    Ok(g)
+}
+
+/// Options of one pipeline run.
+pub struct RunOptions<'a> {
+    pub seq: &'a Path,
+    pub out: &'a Path,
+    pub method: Method,
+    pub privacy: Option<PrivacyMode>,
+    pub train_frames: usize,
+    pub allow_unpaired: bool,
+    pub warp: Option<thermovis::geom::Homography<thermovis::geom::ThermalPx, thermovis::geom::ColorPx>>,
+    pub quiet: bool,
+}
+
+/// Runs the pipeline over a sequence and writes the contract's outputs into `o.out` (which
+/// the caller has prepared).
+pub fn run_sequence(o: &RunOptions<'_>, pairs: &[FramePaths], geometry: RigGeometry) -> Result<RunResult> {
+    let (codebook, thermal) = train_models(o.seq, pairs, o.train_frames, o.allow_unpaired)?;
+    let mut pipeline = Pipeline::new(FusionConfig::default(), o.method, geometry, codebook, thermal, o.warp)?;
     let dirs = ["mask", "mask_color", "mask_thermal"]
         .into_iter()
-        .chain(args.privacy.map(|_| "privacy"))
+        .chain(o.privacy.map(|_| "privacy"))
         .map(|d| {
-            let p = args.out.join(d);
-            std::fs::create_dir_all(&p)
-                .with_context(|| format!("cannot create {}", p.display()))?;
+            let p = o.out.join(d);
+            std::fs::create_dir_all(&p).with_context(|| format!("cannot create {}", p.display()))?;
             Ok(p)
         })
         .collect::<Result<Vec<_>>>()?;
-    let bar = crate::progress::bar(pairs.len() as u64, "segment", global.quiet);
+    let bar = crate::progress::bar(pairs.len() as u64, o.method.name(), o.quiet);
     let mut tracks = String::new();
+    let mut objects = Vec::with_capacity(pairs.len());
     let started = Instant::now();
-    for fp in &pairs {
+    for fp in pairs {
         let c = read_color(&fp.color)?;
         let t = read_thermal(&fp.thermal)?;
         let out: FrameOutput = pipeline
@@ -258,44 +255,76 @@ pub fn run(args: Args, global: Global) -> Result<()> {
             let p = dir.join(&name);
             write_atomic(&p, &png(&p, m.as_gray())?, true, &[])?;
         }
-        if let Some(mode) = args.privacy {
+        if let Some(mode) = o.privacy {
             let mut frame = c.clone();
             let bg = pipeline.background_image();
-            apply_privacy(
-                &mut frame,
-                out.mask.as_gray(),
-                privacy_mode(mode),
-                Some(&bg),
-            )?;
+            apply_privacy(&mut frame, out.mask.as_gray(), mode, Some(&bg))?;
             let p = dirs[3].join(&name);
             write_atomic(&p, &png_rgb(&p, &frame)?, true, &[])?;
         }
         let line = serde_json::json!({ "stem": fp.stem, "objects": out.objects });
         tracks += &line.to_string();
         tracks.push('\n');
+        objects.push((fp.stem.clone(), out.objects));
         bar.inc(1);
     }
     bar.finish_and_clear();
     let seconds = started.elapsed().as_secs_f64();
-    write_atomic(&args.out.join("tracks.jsonl"), tracks.as_bytes(), true, &[])?;
+    write_atomic(&o.out.join("tracks.jsonl"), tracks.as_bytes(), true, &[])?;
     let summary = serde_json::json!({
         "frames": pairs.len(), "seconds": seconds, "fps": pairs.len() as f64 / seconds.max(1e-9),
-        "method": method.name(),
+        "method": o.method.name(),
     });
-    write_atomic(
-        &args.out.join("summary.json"),
-        summary.to_string().as_bytes(),
-        true,
-        &[],
+    write_atomic(&o.out.join("summary.json"), summary.to_string().as_bytes(), true, &[])?;
+    Ok(RunResult {
+        frames: pairs.len(),
+        seconds,
+        objects,
+    })
+}
+
+pub fn run(args: Args, global: Global) -> Result<()> {
+    if !args.seq.is_dir() {
+        bail!("sequence folder {} does not exist", args.seq.display());
+    }
+    let pairs = pair_dirs(&args.seq.join("color"), &args.seq.join("thermal"), args.allow_unpaired)?;
+    if pairs.is_empty() {
+        bail!("no frame pairs in {}", args.seq.display());
+    }
+    let calib = match &args.calib {
+        Some(p) if !args.registered => Some(load_calibration(p)?),
+        _ => None,
+    };
+    let geometry = geometry_for(&args.seq, &pairs, args.calib.as_deref(), args.registered)?;
+    let method = method(args.method);
+    let warp = match (method, &calib) {
+        (Method::Warp, Some(c)) => Some(c.warp.context("the calibration has no [warp] homography for --method warp")?),
+        (Method::Warp, None) => Some(thermovis::geom::Homography::identity()),
+        _ => None,
+    };
+    prepare_out(&args.out, &[args.seq.as_path()], args.force)?;
+    let r = run_sequence(
+        &RunOptions {
+            seq: &args.seq,
+            out: &args.out,
+            method,
+            privacy: args.privacy.map(privacy_mode),
+            train_frames: args.train_frames,
+            allow_unpaired: args.allow_unpaired,
+            warp,
+            quiet: global.quiet,
+        },
+        &pairs,
+        geometry,
     )?;
     if !global.quiet {
         let mut e = std::io::stderr();
         let _ = writeln!(
             e,
             "segmented {} frames in {:.2} s ({:.1} frames/s); wrote {}",
-            pairs.len(),
-            seconds,
-            pairs.len() as f64 / seconds.max(1e-9),
+            r.frames,
+            r.seconds,
+            r.frames as f64 / r.seconds.max(1e-9),
             args.out.display()
         );
     }
