@@ -10,12 +10,18 @@
 //! - Distortion maps a camera's raw (distorted) pixels to its ideal pixels within the same
 //!   space type; see [`distortion`].
 
+pub mod camera;
 pub mod distortion;
 mod homography;
+pub mod lens;
 mod spaces;
 
+pub use camera::{
+    blob_homography, plane_homography, AffineCamera, Camera, Intrinsics, ParallelModel,
+};
 pub use distortion::RadialDistortion;
 pub use homography::Homography;
+pub use lens::LensDistortion;
 pub use spaces::{ColorPx, Pt, RectPx, Space, ThermalPx};
 
 /// One point correspondence between the two cameras (raw pixels unless a function says
