@@ -11,11 +11,18 @@
 //!   space type; see [`distortion`].
 
 pub mod distortion;
+pub mod estimate_h;
+pub mod fundamental;
 mod homography;
+mod numeric;
+pub mod ransac;
 mod spaces;
 
 pub use distortion::RadialDistortion;
+pub use estimate_h::{homography_dlt, homography_ransac, transfer_error};
+pub use fundamental::{fundamental_8point, fundamental_ransac, Fundamental};
 pub use homography::Homography;
+pub use ransac::{RansacConfig, RansacFit};
 pub use spaces::{ColorPx, Pt, RectPx, Space, ThermalPx};
 
 /// One point correspondence between the two cameras (raw pixels unless a function says
