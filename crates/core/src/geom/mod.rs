@@ -12,16 +12,23 @@
 
 pub mod camera;
 pub mod distortion;
+pub mod estimate_h;
+pub mod fundamental;
 mod homography;
 pub mod lens;
+mod numeric;
+pub mod ransac;
 mod spaces;
 
 pub use camera::{
     blob_homography, plane_homography, AffineCamera, Camera, Intrinsics, ParallelModel,
 };
 pub use distortion::RadialDistortion;
+pub use estimate_h::{homography_dlt, homography_ransac, transfer_error};
+pub use fundamental::{fundamental_8point, fundamental_ransac, Fundamental};
 pub use homography::Homography;
 pub use lens::LensDistortion;
+pub use ransac::{RansacConfig, RansacFit};
 pub use spaces::{ColorPx, Pt, RectPx, Space, ThermalPx};
 
 /// One point correspondence between the two cameras (raw pixels unless a function says
