@@ -22,7 +22,9 @@
 
 use nalgebra::{Matrix3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
-use thermovis::geom::{Camera, ColorPx, Intrinsics, LensDistortion, Pt, Space, ThermalPx};
+use thermovis::geom::{
+    Camera, ColorPx, Homography, Intrinsics, LensDistortion, Pt, RectPx, Space, ThermalPx,
+};
 use thermovis::{Error, Result};
 
 /// Focal length of the paper's simulated cameras (§7), millimetres.
@@ -123,6 +125,41 @@ impl StereoRig {
         Some((c, t))
     }
 
+    /// Calibrated rectification from the true cameras (Fusiello, Trucco & Verri's construction):
+    /// both views are rotated to a common orientation whose x axis is the baseline and imaged
+    /// with the colour camera's intrinsics, so `H_i = K_c R_rect R_iᵀ K_i⁻¹` (ideal pixels).
+    /// Corresponding points then share y and `d = x'_t − x'_c = −f_c B / z_rect`. This is the
+    /// ground truth the uncalibrated rectification of paper §4 estimates (up to a projective
+    /// ambiguity). Errors for a zero baseline.
+    pub fn true_rectification(
+        &self,
+    ) -> Result<(Homography<ColorPx, RectPx>, Homography<ThermalPx, RectPx>)> {
+        let b = self.thermal.centre() - self.color.centre();
+        if b.norm() < 1e-12 {
+            return Err(Error::degenerate("rig baseline is zero: no rectification"));
+        }
+        let x = b.normalize();
+        // Keep the colour camera's viewing direction as far as the baseline allows.
+        let z_old = self.color.rotation().row(2).transpose();
+        let y = z_old.cross(&x);
+        if y.norm() < 1e-9 {
+            return Err(Error::degenerate(
+                "baseline along the colour optical axis: no horizontal rectification",
+            ));
+        }
+        let y = y.normalize();
+        let z = x.cross(&y);
+        let r_rect = Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()]);
+        let k = self.color.intrinsics.matrix();
+        let hc =
+            k * r_rect * self.color.rotation().transpose() * self.color.intrinsics.inverse_matrix();
+        let ht = k
+            * r_rect
+            * self.thermal.rotation().transpose()
+            * self.thermal.intrinsics.inverse_matrix();
+        Ok((Homography::from_matrix(hc)?, Homography::from_matrix(ht)?))
+    }
+
     /// The serialisable form (see the module doc).
     pub fn to_json(&self) -> RigJson {
         RigJson {
@@ -211,6 +248,38 @@ mod tests {
         assert!((t.y - c.y).abs() < 1e-12);
         // Too close and off to the left: outside the thermal image.
         assert!(rig.project_visible(&Point3::new(-0.05, 0.0, 0.3)).is_none());
+    }
+
+    #[test]
+    fn true_rectification_aligns_rows_for_a_rotated_rig() {
+        let k = Intrinsics::new(900.0, 910.0, 0.0, 330.0, 250.0).unwrap();
+        let kt = Intrinsics::new(400.0, 400.0, 0.0, 160.0, 120.0).unwrap();
+        let rc = *nalgebra::Rotation3::from_euler_angles(0.05, -0.1, 0.02).matrix();
+        let rt = *nalgebra::Rotation3::from_euler_angles(-0.03, 0.08, 0.01).matrix();
+        let color = Camera::new(k, rc, Vector3::new(0.1, 0.0, 0.0)).unwrap();
+        let thermal = Camera::at_centre(kt, rt, Point3::new(0.2, 0.01, 0.02)).unwrap();
+        let rig = StereoRig::new(color, thermal, [640, 480], [320, 240]).unwrap();
+        let (hc, ht) = rig.true_rectification().unwrap();
+        let mut rng = thermovis::rng::Rng::new(3);
+        let mut n = 0;
+        for _ in 0..2000 {
+            let x = Point3::new(
+                rng.range(-2.0, 2.0),
+                rng.range(-1.5, 1.5),
+                rng.range(2.0, 10.0),
+            );
+            let Some((c, t)) = rig.project_visible(&x) else {
+                continue;
+            };
+            let (a, b) = (hc.apply(c).unwrap(), ht.apply(t).unwrap());
+            assert!((a.y - b.y).abs() < 1e-6, "{a:?} {b:?}");
+            assert!(b.x < a.x, "thermal to the right gives negative disparity");
+            n += 1;
+        }
+        assert!(n > 100);
+        let (hc, ht) = StereoRig::paper_table2().true_rectification().unwrap();
+        assert!((hc.matrix() - Matrix3::identity()).abs().max() < 1e-9);
+        assert!((ht.matrix() - Matrix3::identity()).abs().max() < 1e-9);
     }
 
     #[test]
