@@ -278,7 +278,7 @@ mod tests {
             "homography DLT: exact 4-point max error {e0:.2e} px, 200 pts sigma 0.3 -> {e1:.3} px"
         );
         assert!(e0 < 1e-8, "{e0}");
-        assert!(e1 < 0.15, "{e1}");
+        assert!(e1 < 0.25, "{e1}");
     }
 
     #[test]

@@ -17,6 +17,7 @@
 use super::estimate_h::{homography_dlt, homography_ransac, transfer_error, COLLINEAR_RELATIVE};
 use super::numeric::{apply_affine, hartley_normalization, null_vector9, principal_spread};
 use super::ransac::{self, RansacConfig, RansacFit};
+use super::refine_f::refine_fundamental;
 use super::{ColorPx, Correspondence, Pt, ThermalPx};
 use crate::{Error, Result};
 use nalgebra::{Matrix3, Vector3};
@@ -291,9 +292,10 @@ fn planar_verdict(h_inliers: usize, f_inliers: usize, threshold_px: f64) -> Resu
 }
 
 /// Robust fundamental matrix: 8-point MSAC on the Sampson distance (threshold
-/// `cfg.threshold_px`, adaptive sample count, seeded), re-fitted by the 8-point algorithm on the
-/// inliers and re-classified until the inlier set stops growing. Not refined: call
-/// [`super::refine_fundamental`] on the inliers for that.
+/// `cfg.threshold_px`, adaptive sample count, seeded), then re-fitted on the inliers (8-point,
+/// polished by [`refine_fundamental`]) and re-classified until the inlier set stops growing.
+/// The returned model is thus already Sampson-refined on the returned inliers; calling
+/// [`refine_fundamental`] again is harmless.
 ///
 /// Errors: as [`fundamental_8point`]; the collinearity check runs on the inliers with the
 /// threshold as noise floor, and the planar check compares a RANSAC homography's inlier count
@@ -323,11 +325,24 @@ pub fn fundamental_ransac(
     let mut model = best.model;
     let mut inliers = best.inliers;
     for _ in 0..REFIT_ROUNDS {
-        let idx: Vec<usize> = (0..c.len()).filter(|&i| inliers[i]).collect();
-        if idx.len() < MIN_POINTS_F {
+        let sel: Vec<Correspondence> = c
+            .iter()
+            .zip(&inliers)
+            .filter(|(_, &ok)| ok)
+            .map(|(p, _)| *p)
+            .collect();
+        if sel.len() < MIN_POINTS_F {
             break;
         }
-        let Some(f) = f8.solve(idx.into_iter()) else {
+        // Linear re-fit, then Sampson-optimal polish: the linear fit alone misclassifies
+        // borderline points when the parallax is small (low-resolution thermal, short baseline).
+        let Ok(lin) = F8::new(&sel).and_then(|f8| {
+            f8.solve(0..sel.len())
+                .ok_or_else(|| Error::degenerate("inliers do not determine F"))
+        }) else {
+            break;
+        };
+        let Ok(f) = refine_fundamental(&lin, &sel) else {
             break;
         };
         let new: Vec<bool> = c

@@ -12,17 +12,23 @@
 
 pub mod distortion;
 pub mod estimate_h;
+#[cfg(test)]
+mod estimation_tests;
 pub mod fundamental;
 mod homography;
 mod numeric;
 pub mod ransac;
+pub mod refine_f;
 mod spaces;
+#[cfg(test)]
+pub(crate) mod test_rig;
 
 pub use distortion::RadialDistortion;
 pub use estimate_h::{homography_dlt, homography_ransac, transfer_error};
 pub use fundamental::{fundamental_8point, fundamental_ransac, Fundamental};
 pub use homography::Homography;
 pub use ransac::{RansacConfig, RansacFit};
+pub use refine_f::{refine_fundamental, sampson_cost};
 pub use spaces::{ColorPx, Pt, RectPx, Space, ThermalPx};
 
 /// One point correspondence between the two cameras (raw pixels unless a function says
