@@ -18,6 +18,7 @@ pub mod fundamental;
 mod homography;
 mod numeric;
 pub mod ransac;
+pub mod rectify;
 pub mod refine_f;
 mod spaces;
 #[cfg(test)]
@@ -28,6 +29,7 @@ pub use estimate_h::{homography_dlt, homography_ransac, transfer_error};
 pub use fundamental::{fundamental_8point, fundamental_ransac, Fundamental};
 pub use homography::Homography;
 pub use ransac::{RansacConfig, RansacFit};
+pub use rectify::{disparity_range, rectify_uncalibrated, Rectification, RectifyConfig};
 pub use refine_f::{refine_fundamental, sampson_cost};
 pub use spaces::{ColorPx, Pt, RectPx, Space, ThermalPx};
 
