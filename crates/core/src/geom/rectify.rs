@@ -278,9 +278,6 @@ pub fn rectify_uncalibrated(
     let col: Vec<_> = inliers.iter().map(|c| (c.color.x, c.color.y)).collect();
     let tc = hartley_normalization(&col)
         .ok_or_else(|| Error::degenerate("all inlier colour points coincide"))?;
-    let tc_inv = tc
-        .try_inverse()
-        .ok_or_else(|| Error::degenerate("colour normalisation not invertible"))?;
     let mut a = DMatrix::<f64>::zeros(inliers.len(), 3);
     let mut b = DVector::<f64>::zeros(inliers.len());
     for (i, c) in inliers.iter().enumerate() {
