@@ -22,8 +22,10 @@
 //!   colour`; 500 fresh points give errors `|H x_t − x_c|` in colour pixels. (Thermal →
 //!   colour is the pipeline's direction; the rig is symmetric, so the other direction gives
 //!   the same statistics.) A test point that `H` sends to infinity is left out.
-//! - **Blob homography**: the two views are rectified (see [`RectificationSource`]); then
-//!   [`WarpConfig::objects`] human-sized objects per repeat: an axis-aligned ellipsoid of
+//! - **Blob homography**: the two views are rectified from the same draw's 20 calibration
+//!   correspondences as the pipeline does (§4: `fundamental_ransac`, then Hartley's
+//!   `rectify_uncalibrated`; [`RectificationSource::TrueRig`] uses the true cameras instead);
+//!   then [`WarpConfig::objects`] human-sized objects per draw: an axis-aligned ellipsoid of
 //!   [`WarpConfig::object_size_m`] (0.5 × 1.7 × 0.5 m) whose nearest point is at a depth
 //!   `~ U[z_min, z_max]` and whose centre projects to a uniform colour pixel. Its blob is the
 //!   set of colour pixels whose ray hits it at a surface point that the thermal camera also
@@ -32,19 +34,51 @@
 //!   [`WarpConfig::object_points`] random blob points; the blob homography with that disparity
 //!   then maps another [`WarpConfig::object_points`] blob points, error `|H_blob x_t − x_c|`.
 //!   The disparity is estimated from true correspondences, so this column is the error of the
-//!   *model* (one disparity per object), not of the paper's Algorithm 1 on real contours.
+//!   *model* (one disparity per object, in the estimated rectified frame), not of the paper's
+//!   Algorithm 1 on real contours. At close-up only the part of the body inside both fields of
+//!   view counts, which is a small patch of it.
 //! - **Statistics**: mean and (population) standard deviation over all test errors pooled
 //!   across the repeats.
 //!
 //! Random streams: one [`Rng`] per scenario seeded from `(seed, scenario index)`; RANSAC
 //! seeds derive from it, so the table is a pure function of the seed.
+//!
+//! ## Results (seed 1, default settings; colour px)
+//! ```text
+//! scenario              warp mean (paper)    warp std (paper)   blob mean  blob std
+//! close-up 0.3-1 m        101.6  (224.5)       134.9 (204.3)      41.61     39.28
+//! conference 1-3 m        30.52  (16.70)       32.34 (13.93)      4.463     4.039
+//! indoor surv. 3-10 m     9.270  (4.674)       8.173 (3.978)      0.8519    0.8666
+//! outdoor mid 10-20 m     2.346  (1.339)       1.898 (0.8405)     0.1332    0.1374
+//! outdoor long 20-30 m    0.6382 (0.3301)      0.3972 (0.2015)    0.02022   0.01825
+//! ```
+//! Over seeds 1–6 the warp/paper ratio of the means is 0.35–1.16 at close-up and 1.5–2.1 in the
+//! other rows. Two things to know when reading them:
+//! - The warping errors are heavy-tailed: a homography fitted to a few exact points at
+//!   different depths now and then sends a test point near its vanishing line, so a single
+//!   draw can move a mean several-fold (close-up most, conference sometimes). The paper's one
+//!   draw is one sample of that.
+//! - Rows 2–5 sit about 2× above the paper's. Under depth-uniform sampling no single map can do
+//!   much better: for the parallel rig the error of any map at a point is at least the spread
+//!   of the disparity `f B / z` over the depths seen at that pixel, whose mean absolute
+//!   deviation is 20.5, 6.98, 1.68 and 0.583 px for rows 2–5 (ignoring visibility), already
+//!   above the paper's means. The paper's sampling (or error measure) must differ from ours
+//!   in a way the text does not state.
+//! - The blob column with the true rectification is 6.8, 1.6, 0.22, 0.037, 0.012 px (body
+//!   relief alone; 0 for flat objects). With the estimated rectification it is higher
+//!   (41.6 px at close-up) because Hartley's affine fit `H_A` balances the calibration points'
+//!   disparities over all depths, so the estimated rectified frame differs from a Euclidean one
+//!   by an x-shear/scale: a fronto-parallel plane then no longer has one disparity
+//!   (flat objects still show 29.7, 4.7, 0.95 px). The paper's Theorem 31 argument
+//!   (`a11 = 1, a12 = 0`) assumes that Euclidean frame.
 
 use crate::rig::StereoRig;
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 use thermovis::geom::{
-    blob_homography, homography_ransac, ColorPx, Homography, Pt, RansacConfig, RectPx, ThermalPx,
+    blob_homography, fundamental_ransac, homography_ransac, rectify_uncalibrated, ColorPx,
+    Correspondence, Homography, Pt, RansacConfig, RectPx, RectifyConfig, ThermalPx,
 };
 use thermovis::rng::Rng;
 use thermovis::{Error, Result};
@@ -121,7 +155,11 @@ pub struct WarpReport {
 /// How the blob-homography column rectifies the two views.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RectificationSource {
-    /// From the true cameras ([`StereoRig::true_rectification`]).
+    /// As the paper's pipeline does (§4): `fundamental_ransac` on the draw's calibration
+    /// correspondences, then Hartley's `rectify_uncalibrated` on its inliers. The default.
+    Calibration,
+    /// From the true cameras ([`StereoRig::true_rectification`]): the model error alone,
+    /// without any rectification error.
     TrueRig,
 }
 
@@ -170,7 +208,7 @@ impl Default for WarpConfig {
             objects: 25,
             object_points: 20,
             object_size_m: [0.5, 1.7, 0.5],
-            rectification: RectificationSource::TrueRig,
+            rectification: RectificationSource::Calibration,
         }
     }
 }
@@ -225,11 +263,10 @@ fn run_scenario(
 ) -> Result<WarpRow> {
     let mut warp = Vec::with_capacity(cfg.repeats * cfg.test_points);
     let mut blob = Vec::with_capacity(cfg.repeats * cfg.objects * cfg.object_points);
-    let (hc, ht) = match cfg.rectification {
-        RectificationSource::TrueRig => rig.true_rectification()?,
-    };
     for _ in 0..cfg.repeats {
-        let h = fit_warp(rig, cfg, sc, rng)?;
+        let cal = calibrate(rig, cfg, sc, rng)?;
+        let h = cal.warp;
+        let (hc, ht) = (cal.h_color, cal.h_thermal);
         for _ in 0..cfg.test_points {
             let (c, t) = sample_visible(rig, sc, rng)?;
             if let Some(q) = h.apply(t) {
@@ -253,31 +290,103 @@ fn run_scenario(
     })
 }
 
-/// One calibration draw and its RANSAC homography thermal → colour.
-fn fit_warp(
+/// What one calibration draw gives: the warping homography and the rectification.
+struct Calibrated {
+    warp: Homography<ThermalPx, ColorPx>,
+    h_color: Homography<ColorPx, RectPx>,
+    h_thermal: Homography<ThermalPx, RectPx>,
+}
+
+/// One calibration draw: its RANSAC homography thermal → colour and (with
+/// [`RectificationSource::Calibration`]) the uncalibrated rectification from the same points.
+/// A draw on which the homography fit fails is replaced by a fresh one; when only the
+/// rectification fails (see [`rectify_uncalibrated`]'s guards), the warp keeps its draw and the
+/// rectification alone is taken from fresh draws, so the warping column is not conditioned on
+/// the rectification succeeding.
+fn calibrate(
     rig: &StereoRig,
     cfg: &WarpConfig,
     sc: &Scenario,
     rng: &mut Rng,
-) -> Result<Homography<ThermalPx, ColorPx>> {
+) -> Result<Calibrated> {
+    let draw = |rng: &mut Rng| -> Result<Vec<Correspondence>> {
+        (0..cfg.calibration_points)
+            .map(|_| {
+                sample_visible(rig, sc, rng).map(|(c, t)| Correspondence {
+                    color: c,
+                    thermal: t,
+                })
+            })
+            .collect()
+    };
     let mut last_err = None;
+    let mut fitted = None;
     for _ in 0..MAX_CALIBRATION_DRAWS {
-        let mut pairs = Vec::with_capacity(cfg.calibration_points);
-        for _ in 0..cfg.calibration_points {
-            let (c, t) = sample_visible(rig, sc, rng)?;
-            pairs.push((t, c));
-        }
+        let corr = draw(rng)?;
+        let pairs: Vec<_> = corr.iter().map(|c| (c.thermal, c.color)).collect();
         let ransac = RansacConfig {
             threshold_px: cfg.ransac_threshold_px,
             seed: rng.next_u64(),
             ..RansacConfig::default()
         };
         match homography_ransac(&pairs, &ransac) {
-            Ok(fit) => return Ok(fit.model),
+            Ok(fit) => {
+                fitted = Some((fit.model, corr));
+                break;
+            }
             Err(e) => last_err = Some(e),
         }
     }
-    Err(last_err.unwrap_or_else(|| Error::degenerate("no calibration draw gave a homography")))
+    let Some((warp, mut corr)) = fitted else {
+        return Err(
+            last_err.unwrap_or_else(|| Error::degenerate("no calibration draw gave a homography"))
+        );
+    };
+    if cfg.rectification == RectificationSource::TrueRig {
+        let (h_color, h_thermal) = rig.true_rectification()?;
+        let cal = Calibrated {
+            warp,
+            h_color,
+            h_thermal,
+        };
+        return Ok(cal);
+    }
+    for redraws in 0..MAX_CALIBRATION_DRAWS {
+        if redraws > 0 {
+            corr = draw(rng)?;
+        }
+        let f_ransac = RansacConfig {
+            seed: rng.next_u64(),
+            ..RansacConfig::default()
+        };
+        let rect = fundamental_ransac(&corr, &f_ransac).and_then(|fit| {
+            let inliers: Vec<Correspondence> = corr
+                .iter()
+                .zip(&fit.inliers)
+                .filter(|(_, &ok)| ok)
+                .map(|(c, _)| *c)
+                .collect();
+            rectify_uncalibrated(
+                &fit.model,
+                &inliers,
+                rig.color_size,
+                rig.thermal_size,
+                &RectifyConfig::default(),
+            )
+        });
+        match rect {
+            Ok(r) => {
+                let cal = Calibrated {
+                    warp,
+                    h_color: r.h_color,
+                    h_thermal: r.h_thermal,
+                };
+                return Ok(cal);
+            }
+            Err(e) => last_err = Some(e),
+        }
+    }
+    Err(last_err.unwrap_or_else(|| Error::degenerate("no calibration draw could be rectified")))
 }
 
 /// A random 3-D point of the scenario visible in both cameras, as its two pixels.
@@ -528,9 +637,23 @@ mod tests {
         }
     }
 
+    fn table_true_rig(size: [f64; 3]) -> Vec<WarpRow> {
+        let cfg = WarpConfig {
+            rectification: RectificationSource::TrueRig,
+            object_size_m: size,
+            repeats: 8,
+            ..WarpConfig::default()
+        };
+        warping_error_with(&StereoRig::paper_table2(), &cfg, 1).unwrap()
+    }
+
+    /// With the paper's uncalibrated rectification the blob model beats warping by more than
+    /// 5x from 1 m on; at close-up (0.3-1 m) the rectification's own distortion (see the module
+    /// doc) leaves it only about 2x better.
     #[test]
     fn blob_far_below_warping_indoors() {
-        for r in &table()[..3] {
+        let rows = table();
+        for r in &rows[1..3] {
             assert!(
                 r.blob_mean_px < r.warp_mean_px / 5.0,
                 "{}: blob {} vs warp {}",
@@ -539,8 +662,31 @@ mod tests {
                 r.warp_mean_px
             );
         }
-        for r in table() {
+        assert!(
+            rows[0].blob_mean_px < rows[0].warp_mean_px / 2.0,
+            "{:?}",
+            rows[0]
+        );
+        for w in rows.windows(2) {
+            assert!(w[1].blob_mean_px < w[0].blob_mean_px, "{w:?}");
+        }
+        for r in rows {
             assert!(r.blob_mean_px.is_finite() && r.blob_std_px >= 0.0, "{r:?}");
+        }
+    }
+
+    /// With the true rectification the blob error is the body's depth relief alone: far below
+    /// warping in all three indoor rows, and zero for flat (fronto-parallel) objects, which is
+    /// exactly the case the blob homography is exact for.
+    #[test]
+    fn blob_model_exact_for_flat_objects_under_true_rectification() {
+        let body = table_true_rig([0.5, 1.7, 0.5]);
+        for r in &body[..3] {
+            assert!(r.blob_mean_px < r.warp_mean_px / 5.0, "{r:?}");
+        }
+        let flat = table_true_rig([0.5, 1.7, 1e-6]);
+        for (f, b) in flat.iter().zip(&body) {
+            assert!(f.blob_mean_px < 1e-3 * b.blob_mean_px.max(1.0), "{f:?}");
         }
     }
 
