@@ -10,12 +10,33 @@
 //! - Distortion maps a camera's raw (distorted) pixels to its ideal pixels within the same
 //!   space type; see [`distortion`].
 
+pub mod camera;
 pub mod distortion;
+pub mod estimate_h;
+#[cfg(test)]
+mod estimation_tests;
+pub mod fundamental;
 mod homography;
+pub mod lens;
+mod numeric;
+pub mod ransac;
+pub mod rectify;
+pub mod refine_f;
 mod spaces;
+#[cfg(test)]
+pub(crate) mod test_rig;
 
+pub use camera::{
+    blob_homography, plane_homography, AffineCamera, Camera, Intrinsics, ParallelModel,
+};
 pub use distortion::RadialDistortion;
+pub use estimate_h::{homography_dlt, homography_ransac, transfer_error};
+pub use fundamental::{fundamental_8point, fundamental_ransac, Fundamental};
 pub use homography::Homography;
+pub use lens::LensDistortion;
+pub use ransac::{RansacConfig, RansacFit};
+pub use rectify::{disparity_range, rectify_uncalibrated, Rectification, RectifyConfig};
+pub use refine_f::{refine_fundamental, sampson_cost};
 pub use spaces::{ColorPx, Pt, RectPx, Space, ThermalPx};
 
 /// One point correspondence between the two cameras (raw pixels unless a function says
