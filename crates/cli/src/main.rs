@@ -4,8 +4,10 @@
 //! Raw arguments are validated into typed values here, in one place; each command module
 //! then works with checked inputs. `anyhow` is used only in this binary.
 
+mod anim;
 mod commands;
 mod io;
+mod report;
 mod progress;
 mod sequence;
 

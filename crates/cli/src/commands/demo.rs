@@ -1,0 +1,412 @@
+//! `thermovis demo`: the whole system on a built-in synthetic scene. Renders a preset
+//! (with its calibration-disc video), calibrates from the disc video, segments with every
+//! method, scores each against the ground truth, and writes masks, overlays, an animation,
+//! privacy frames and an HTML report.
+
+use crate::anim::write_apng;
+use crate::commands::calibrate::{calibrate_video, Target};
+use crate::commands::segment::{run_sequence, RunOptions};
+use crate::io::write_atomic;
+use crate::report::{Figure, MethodRow, Report, Series};
+use crate::sequence::{pair_dirs, read_color, FramePaths};
+use crate::Global;
+use anyhow::{bail, Context, Result};
+use image::{GrayImage, RgbImage};
+use nalgebra::Point3;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use thermovis::calib::{epipolar_errors, Calibration, EpipolarSummary};
+use thermovis::eval::{truth_overlay, BoundaryCounts, Counts};
+use thermovis::fuse::{Method, RigGeometry};
+use thermovis::geom::Correspondence;
+use thermovis::privacy::{apply_privacy, PrivacyMode};
+use thermovis::rng::Rng;
+use thermovis_sim::scene::Scene;
+
+/// Marks a folder as written by the demo, so a later demo run may replace it.
+const MARKER: &str = ".thermovis-demo";
+
+const METHODS: [Method; 4] = [Method::Fused, Method::Color, Method::Thermal, Method::Warp];
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Output folder (a folder from an earlier demo run is replaced).
+    #[arg(long, default_value = "thermovis-demo")]
+    pub out: PathBuf,
+    /// Scene preset: hallway, whiteboard, privacy or stress.
+    #[arg(long, default_value = "whiteboard")]
+    pub preset: String,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Frames to render (default: the preset's own length).
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Print the summary as one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn prepare(out: &Path) -> Result<()> {
+    if out.exists() {
+        let empty = std::fs::read_dir(out).with_context(|| format!("cannot read {}", out.display()))?.next().is_none();
+        if !empty {
+            if !out.join(MARKER).is_file() {
+                bail!(
+                    "{} exists and was not written by `thermovis demo`; choose another --out",
+                    out.display()
+                );
+            }
+            std::fs::remove_dir_all(out).with_context(|| format!("cannot clear {}", out.display()))?;
+        }
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    std::fs::write(out.join(MARKER), "written by thermovis demo\n").context("cannot write the demo marker")?;
+    Ok(())
+}
+
+struct MethodResult {
+    method: Method,
+    counts: Counts,
+    boundary: BoundaryCounts,
+    per_frame_f1: Vec<f64>,
+    fps: f64,
+    objects: Vec<(String, Vec<thermovis::fuse::ObjectReport>)>,
+}
+
+fn read_gray(path: &Path) -> Result<GrayImage> {
+    Ok(image::open(path).with_context(|| format!("cannot read {}", path.display()))?.to_luma8())
+}
+
+fn png_rgb(path: &Path, img: &RgbImage) -> Result<()> {
+    let mut bytes = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
+        .with_context(|| format!("cannot encode {}", path.display()))?;
+    write_atomic(path, &bytes, true, &[])
+}
+
+/// True correspondences of the scene's rig (random points at the scene's depths), for scoring
+/// the calibration on points it never saw.
+fn true_correspondences(scene: &Scene, n: usize, seed: u64) -> Vec<Correspondence> {
+    let mut rng = Rng::new(seed);
+    let mut out = Vec::new();
+    let mut tries = 0;
+    while out.len() < n && tries < 100 * n {
+        tries += 1;
+        let z = rng.range(1.5, 11.0);
+        let p = Point3::new(rng.range(-0.6, 0.6) * z, rng.range(-0.45, 0.45) * z, z);
+        if let Some((c, t)) = scene.rig.project_visible(&p) {
+            out.push(Correspondence { color: c, thermal: t });
+        }
+    }
+    out
+}
+
+/// The true disparity of a 3-D point under a calibration (project in both cameras, rectify).
+fn true_disparity(scene: &Scene, calib: &Calibration, p: &Point3<f64>) -> Option<f64> {
+    let (c, t) = scene.rig.project_visible(p)?;
+    let rc = calib.rectify_color(c.x, c.y)?;
+    let rt = calib.rectify_thermal(t.x, t.y)?;
+    Some(rt.x - rc.x)
+}
+
+pub fn run(args: Args, global: Global) -> Result<()> {
+    let started = Instant::now();
+    prepare(&args.out)?;
+    let say = |s: &str| {
+        if !global.quiet && !args.json {
+            eprintln!("{s}");
+        }
+    };
+
+    // 1. The scene and its calibration video.
+    let scene = thermovis_sim::scene::preset(&args.preset, args.seed, args.frames)?;
+    let seq = args.out.join("scene");
+    say(&format!("rendering preset '{}' ({} frames) into {}", scene.name, scene.frames, seq.display()));
+    thermovis_sim::scene::write_sequence(&scene, &seq)?;
+    let calib_frames = thermovis_sim::scene::write_calibration_video(&scene, &seq.join("calib"))?;
+
+    // 2. Calibration from the disc video.
+    say(&format!("calibrating from {calib_frames} disc frames"));
+    let (calib, vreport) = calibrate_video(&seq.join("calib/color"), &seq.join("calib/thermal"), &Target::Disc { hue: None }, args.seed)?;
+    write_atomic(&args.out.join("calib.toml"), calib.to_toml().as_bytes(), true, &[])?;
+    let held_out = true_correspondences(&scene, 300, args.seed ^ 0xCA11B);
+    let check = EpipolarSummary::from_errors(&epipolar_errors(&calib, &held_out)?);
+
+    // 3. Every method over the sequence.
+    let pairs = pair_dirs(&seq.join("color"), &seq.join("thermal"), false)?;
+    let gts: Vec<GrayImage> = pairs.iter().map(|p| read_gray(&seq.join("gt").join(format!("{}.png", p.stem)))).collect::<Result<_>>()?;
+    let mut results = Vec::new();
+    for method in METHODS {
+        let out = args.out.join("methods").join(method.name());
+        std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+        let r = run_sequence(
+            &RunOptions {
+                seq: &seq,
+                out: &out,
+                method,
+                privacy: None,
+                train_frames: 30,
+                allow_unpaired: false,
+                warp: if method == Method::Warp { calib.warp } else { None },
+                quiet: global.quiet || args.json,
+            },
+            &pairs,
+            RigGeometry::calibrated(&calib)?,
+        )
+        .with_context(|| format!("method {}", method.name()))?;
+        let mut counts = Counts::default();
+        let mut boundary = BoundaryCounts::default();
+        let mut per_frame_f1 = Vec::new();
+        for (p, gt) in pairs.iter().zip(&gts) {
+            let m = read_gray(&out.join("mask").join(format!("{}.png", p.stem)))?;
+            let c = Counts::of(&m, gt)?;
+            counts += c;
+            boundary += BoundaryCounts::of(&m, gt, 1)?;
+            per_frame_f1.push(c.scores().f1);
+        }
+        results.push(MethodResult {
+            method,
+            counts,
+            boundary,
+            per_frame_f1,
+            fps: r.frames as f64 / r.seconds.max(1e-9),
+            objects: r.objects,
+        });
+    }
+
+    // 4. Pictures.
+    let img = args.out.join("img");
+    std::fs::create_dir_all(&img).context("cannot create the image folder")?;
+    let samples: Vec<usize> = (1..=4).map(|k| (k * pairs.len()) / 5).filter(|&i| i < pairs.len()).collect();
+    let mut overlays = Vec::new();
+    for &i in &samples {
+        let frame = read_color(&pairs[i].color)?;
+        for r in &results {
+            let mask = read_gray(&args.out.join("methods").join(r.method.name()).join("mask").join(format!("{}.png", pairs[i].stem)))?;
+            let o = truth_overlay(&frame, &mask, &gts[i])?;
+            let name = format!("overlay_{}_{}.png", r.method.name(), pairs[i].stem);
+            png_rgb(&img.join(&name), &o)?;
+            overlays.push(Figure {
+                caption: format!("{} — frame {} (F1 {:.3})", r.method.name(), pairs[i].stem, r.per_frame_f1[i]),
+                src: format!("img/{name}"),
+            });
+        }
+    }
+    let fused = &results[0];
+    let anim_frames: Vec<RgbImage> = pairs
+        .iter()
+        .zip(&gts)
+        .map(|(p, gt)| {
+            let frame = read_color(&p.color)?;
+            let mask = read_gray(&args.out.join("methods/fused/mask").join(format!("{}.png", p.stem)))?;
+            Ok(truth_overlay(&frame, &mask, gt)?)
+        })
+        .collect::<Result<_>>()?;
+    write_apng(&img.join("fused.png"), &anim_frames, scene.fps.round().clamp(1.0, 60.0) as u16)?;
+    let privacy = privacy_frames(&args.out, &pairs, fused, &samples)?;
+
+    // 5. Disparity over time: each reported object matched to the true person it overlaps most.
+    let disparity_series = disparity_series(&scene, &calib, fused, &pairs);
+
+    // 6. The report.
+    let colors = ["#c0392b", "#2980b9", "#27ae60", "#8e44ad"];
+    let f1_series = results
+        .iter()
+        .zip(colors)
+        .map(|(r, c)| Series {
+            name: r.method.name().to_string(),
+            color: c,
+            points: r.per_frame_f1.iter().enumerate().map(|(i, f)| (i as f64, *f)).collect(),
+            dashed: false,
+        })
+        .collect();
+    let rows: Vec<MethodRow> = results
+        .iter()
+        .map(|r| {
+            let s = r.counts.scores();
+            MethodRow {
+                name: r.method.name().to_string(),
+                precision: s.precision,
+                recall: s.recall,
+                f1: s.f1,
+                fnr: s.fnr,
+                fpr: s.fpr,
+                iou: s.iou,
+                boundary_f1: r.boundary.f1(),
+                fps: r.fps,
+            }
+        })
+        .collect();
+    let rig = &scene.rig;
+    let report = Report {
+        title: format!("thermovis demo — preset '{}', seed {}", scene.name, args.seed),
+        scene: vec![
+            ("preset".into(), scene.name.clone()),
+            ("frames".into(), format!("{} (+{} background frames)", scene.frames, scene.background_frames)),
+            ("colour camera".into(), format!("{}x{}", rig.color_size[0], rig.color_size[1])),
+            ("thermal camera".into(), format!("{}x{}", rig.thermal_size[0], rig.thermal_size[1])),
+            ("baseline".into(), format!("{:.3} m", rig.baseline_m())),
+            ("people".into(), scene.people.len().to_string()),
+        ],
+        calibration: vec![
+            ("disc frames".into(), format!("{} used, {} rejected", vreport.used, vreport.rejected.len())),
+            ("RANSAC inliers".into(), format!("{} of {}", calib.quality.inliers, calib.quality.points)),
+            ("epipolar error on its own points".into(), format!("{:.3} thermal px RMS", calib.quality.rms_epipolar_px)),
+            (
+                "epipolar error on 300 unseen true points".into(),
+                format!("median {:.3}, p90 {:.3} thermal px", check.median, check.p90),
+            ),
+            ("disparity range".into(), format!("[{:.1}, {:.1}] rectified px", calib.disparity.min, calib.disparity.max)),
+            ("rectified frame".into(), format!("{}x{}", calib.rectified_size[0], calib.rectified_size[1])),
+        ],
+        methods: rows,
+        f1_series,
+        disparity_series,
+        overlays,
+        privacy,
+        animation: Some(Figure {
+            caption: "fused segmentation over the whole sequence (pink correct, red missed, blue false)".into(),
+            src: "img/fused.png".into(),
+        }),
+        notes: vreport.rejected.iter().take(10).map(|(stem, why)| format!("disc frame {stem} rejected: {why}")).collect(),
+    };
+    let report_path = args.out.join("report.html");
+    write_atomic(&report_path, report.to_html().as_bytes(), true, &[])?;
+
+    // 7. Summary.
+    let seconds = started.elapsed().as_secs_f64();
+    if args.json {
+        let methods: Vec<serde_json::Value> = results
+            .iter()
+            .map(|r| {
+                let s = r.counts.scores();
+                serde_json::json!({
+                    "method": r.method.name(), "tp": r.counts.tp, "fp": r.counts.fp, "fn": r.counts.fn_, "tn": r.counts.tn,
+                    "precision": s.precision, "recall": s.recall, "f1": s.f1, "fnr": s.fnr, "fpr": s.fpr, "iou": s.iou,
+                    "boundary_f1": r.boundary.f1(), "fps": r.fps,
+                })
+            })
+            .collect();
+        println!(
+            "{}",
+            serde_json::json!({
+                "preset": scene.name, "seed": args.seed, "frames": pairs.len(), "seconds": seconds,
+                "report": report_path.display().to_string(),
+                "calibration": {"inliers": calib.quality.inliers, "points": calib.quality.points,
+                                "median_epipolar_px_unseen": check.median},
+                "methods": methods,
+            })
+        );
+    } else if !global.quiet {
+        println!("thermovis demo: preset '{}', {} frames, {:.1} s", scene.name, pairs.len(), seconds);
+        println!(
+            "calibration: {} disc frames used, {} rejected; unseen-point epipolar error median {:.3} thermal px",
+            vreport.used,
+            vreport.rejected.len(),
+            check.median
+        );
+        println!("{:<8} {:>9} {:>7} {:>7} {:>7} {:>7} {:>7} {:>10}", "method", "precision", "recall", "F1", "FNR%", "FPR%", "IoU", "boundaryF1");
+        for r in &results {
+            let s = r.counts.scores();
+            println!(
+                "{:<8} {:>9.4} {:>7.4} {:>7.4} {:>7.2} {:>7.2} {:>7.4} {:>10.4}",
+                r.method.name(),
+                s.precision,
+                s.recall,
+                s.f1,
+                100.0 * s.fnr,
+                100.0 * s.fpr,
+                s.iou,
+                r.boundary.f1()
+            );
+        }
+        println!("report: {}", report_path.display());
+    }
+    Ok(())
+}
+
+/// Privacy renderings of the fused result: the first person of each frame filled, the
+/// second removed (painted over with the background), as in the paper's Fig. 14; all frames
+/// under `privacy/`, a few in the report.
+fn privacy_frames(out: &Path, pairs: &[FramePaths], fused: &MethodResult, samples: &[usize]) -> Result<Vec<Figure>> {
+    let dir = out.join("privacy");
+    std::fs::create_dir_all(&dir).context("cannot create the privacy folder")?;
+    let bg = read_color(&out.join("scene/background/color").join(first_stem(&out.join("scene/background/color"))?))?;
+    let mut figs = Vec::new();
+    for (i, p) in pairs.iter().enumerate() {
+        let mut frame = read_color(&p.color)?;
+        let mask = read_gray(&out.join("methods/fused/mask").join(format!("{}.png", p.stem)))?;
+        let objects = &fused.objects[i].1;
+        let mut ordered: Vec<_> = objects.iter().collect();
+        ordered.sort_by_key(|o| o.id);
+        for (k, o) in ordered.iter().enumerate() {
+            let mode = if k % 2 == 0 { PrivacyMode::default() } else { PrivacyMode::Remove };
+            let [x, y, w, h] = o.bbox;
+            let (x0, y0) = ((x - 2.0).max(0.0) as u32, (y - 2.0).max(0.0) as u32);
+            let (x1, y1) = ((x + w + 2.0) as u32, (y + h + 2.0) as u32);
+            let part = GrayImage::from_fn(mask.width(), mask.height(), |px, py| {
+                let inside = px >= x0 && px < x1 && py >= y0 && py < y1;
+                image::Luma([if inside { mask.get_pixel(px, py).0[0] } else { 0 }])
+            });
+            apply_privacy(&mut frame, &part, mode, Some(&bg))?;
+        }
+        let name = format!("{}.png", p.stem);
+        png_rgb(&dir.join(&name), &frame)?;
+        if samples.contains(&i) {
+            figs.push(Figure {
+                caption: format!("frame {}: first person filled, second removed", p.stem),
+                src: format!("privacy/{name}"),
+            });
+        }
+    }
+    Ok(figs)
+}
+
+fn first_stem(dir: &Path) -> Result<String> {
+    let files = crate::sequence::list_frames(dir)?;
+    let f = files.first().with_context(|| format!("no frames in {}", dir.display()))?;
+    Ok(f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default())
+}
+
+fn disparity_series(scene: &Scene, calib: &Calibration, fused: &MethodResult, pairs: &[FramePaths]) -> Vec<Series> {
+    let colors = ["#c0392b", "#2980b9", "#27ae60", "#8e44ad", "#d35400"];
+    let mut est: Vec<Vec<(f64, f64)>> = vec![Vec::new(); scene.people.len()];
+    let mut truth: Vec<Vec<(f64, f64)>> = vec![Vec::new(); scene.people.len()];
+    for (i, _) in pairs.iter().enumerate() {
+        let people = thermovis_sim::scene::frame_truth(scene, i);
+        for (k, person) in people.iter().enumerate().take(scene.people.len()) {
+            let Some(pk) = scene.people.iter().position(|p| p.id == person.id) else { continue };
+            let c = Point3::new(person.center_m[0], person.center_m[1], person.center_m[2]);
+            if let Some(d) = true_disparity(scene, calib, &c) {
+                truth[pk].push((i as f64, d));
+            }
+            let b = person.bbox_color;
+            let best = fused.objects[i]
+                .1
+                .iter()
+                .filter_map(|o| {
+                    let d = o.disparity_px?;
+                    let ov = overlap(&o.bbox, &b);
+                    (ov > 0.0).then_some((ov, d))
+                })
+                .max_by(|a, b| a.0.total_cmp(&b.0));
+            if let Some((_, d)) = best {
+                est[pk].push((i as f64, d));
+            }
+            let _ = k;
+        }
+    }
+    let mut out = Vec::new();
+    for (k, p) in scene.people.iter().enumerate() {
+        let color = colors[k % colors.len()];
+        out.push(Series { name: format!("person {} d̄", p.id), color, points: est[k].clone(), dashed: false });
+        out.push(Series { name: format!("person {} true", p.id), color, points: truth[k].clone(), dashed: true });
+    }
+    out
+}
+
+fn overlap(a: &[f64; 4], b: &[f64; 4]) -> f64 {
+    let w = (a[0] + a[2]).min(b[0] + b[2]) - a[0].max(b[0]);
+    let h = (a[1] + a[3]).min(b[1] + b[3]) - a[1].max(b[1]);
+    w.max(0.0) * h.max(0.0)
+}
