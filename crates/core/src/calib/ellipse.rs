@@ -556,7 +556,7 @@ mod tests {
             angle: -0.4,
         };
         let mut rng = Rng::new(6);
-        let f = fit_ellipse(&sample(&e, 30, 0.0, 6.28, 0.0, &mut rng)).unwrap();
+        let f = fit_ellipse(&sample(&e, 30, 0.0, 6.0, 0.0, &mut rng)).unwrap();
         let g = conic_to_ellipse(&f.conic).unwrap();
         assert!((g.center.0 - 3.0).abs() < 1e-7 && (g.center.1 + 2.0).abs() < 1e-7);
         assert!((g.angle + 0.4).abs() < 1e-7);

@@ -2,7 +2,9 @@
 //! and its file form. Target detection and estimation from correspondences live in
 //! submodules as they are added.
 
+pub mod disc;
 pub mod ellipse;
 mod model;
+mod regions;
 
 pub use model::{Calibration, CalibrationQuality, DisparityRange, CALIBRATION_VERSION};
