@@ -4,6 +4,7 @@
 
 pub mod disc;
 pub mod ellipse;
+pub mod hue;
 mod model;
 mod regions;
 
