@@ -10,8 +10,9 @@
 //!   uniform component that absorbs hue noise. Hue is circular: each component works on the
 //!   differences `wrap(h − μ)` in `(−180°, 180°]`, i.e. on a window unwrapped around its own
 //!   mean, which is exact for the σ ≤ 60° we allow.
-//! - The target component is the one nearest a configured target hue, initialised there so
-//!   that even a small plate keeps its own component. The target hue is given, or learned by
+//! - The target component is anchored at the configured target hue (its mean is held, its σ
+//!   and weight are fitted), so that even a small plate keeps its own component next to a
+//!   larger object of a similar hue. The target hue is given, or learned by
 //!   [`learn_target_hue`] from the first frames: per frame, the component whose pixels form
 //!   the largest disc-like blob; over frames, the circular mean of the winners of the frames
 //!   where that blob is largest.
@@ -29,7 +30,7 @@ use image::RgbImage;
 /// Hue histogram bins per degree is 1.
 const HUE_BINS: usize = 360;
 /// Bounds on a component's σ, degrees.
-const MIN_SIGMA_DEG: f64 = 1.5;
+const MIN_SIGMA_DEG: f64 = 2.0;
 const MAX_SIGMA_DEG: f64 = 60.0;
 /// EM stops after this many iterations or when the log-likelihood gains less than this.
 const EM_MAX_ITER: usize = 60;
@@ -106,9 +107,11 @@ impl HueMixture {
     }
 
     /// Fits `k` components by EM to a 360-bin hue histogram (`hist[i]` = pixels with hue in
-    /// `[i, i+1)`). Components start at the histogram's largest peaks; `seed_hue` (if any)
-    /// gets a component of its own from the start.
-    pub fn fit_histogram(hist: &[f64], k: usize, seed_hue: Option<f64>) -> Result<HueMixture> {
+    /// `[i, i+1)`). Components start at the histogram's largest peaks. With `anchor_hue`,
+    /// component 0 sits at that hue and keeps its mean (its σ and weight are fitted): a
+    /// small plate next to a larger object of a similar hue would otherwise lose its
+    /// component to that object.
+    pub fn fit_histogram(hist: &[f64], k: usize, anchor_hue: Option<f64>) -> Result<HueMixture> {
         if hist.len() != HUE_BINS {
             return Err(Error::invalid(
                 "hue histogram",
@@ -129,7 +132,7 @@ impl HueMixture {
                 got: 0,
             });
         }
-        let mut means = initial_means(hist, k, seed_hue);
+        let mut means = initial_means(hist, k, anchor_hue);
         let kk = means.len();
         let mut comps: Vec<HueComponent> = means
             .drain(..)
@@ -176,7 +179,13 @@ impl HueMixture {
                     let shift = sd[j] / sw[j];
                     // Variance about the new mean; + 1/12 for the 1° bin width.
                     let var = (sdd[j] / sw[j] - shift * shift).max(0.0) + 1.0 / 12.0;
-                    c.mean_deg = (c.mean_deg + shift).rem_euclid(360.0);
+                    let anchored = j == 0 && anchor_hue.is_some();
+                    let var = if anchored {
+                        sdd[j] / sw[j] + 1.0 / 12.0
+                    } else {
+                        c.mean_deg = (c.mean_deg + shift).rem_euclid(360.0);
+                        var
+                    };
                     c.sigma_deg = var.sqrt().clamp(MIN_SIGMA_DEG, MAX_SIGMA_DEG);
                 }
             }
@@ -234,7 +243,8 @@ fn initial_means(hist: &[f64], k: usize, seed: Option<f64>) -> Vec<f64> {
 pub struct ColorDiscConfig {
     /// Target hue, degrees; `None` until learned (see [`learn_target_hue`]).
     pub target_hue_deg: Option<f64>,
-    /// The target component's mean must lie within this of the target hue.
+    /// Largest σ of the target component (anchored at the target hue): a wider one means no
+    /// pixels of that hue, only the tails of other hues.
     pub hue_tolerance_deg: f64,
     /// Gaussian components of the mixture (besides the uniform one).
     pub components: usize,
@@ -373,19 +383,14 @@ pub fn detect_color_disc(img: &RgbImage, cfg: &ColorDiscConfig) -> Result<Detect
         Ok(m) => m,
         Err(_) => return Ok(Err(Rejection::NoTarget)), // no coloured pixel at all
     };
-    let Some((t, c)) = model.components.iter().enumerate().min_by(|a, b| {
-        hue_diff(a.1.mean_deg, target)
-            .abs()
-            .total_cmp(&hue_diff(b.1.mean_deg, target).abs())
-    }) else {
-        return Ok(Err(Rejection::NoTarget));
-    };
-    if hue_diff(c.mean_deg, target).abs() > cfg.hue_tolerance_deg
-        || c.weight * (model.pixels as f64) < cfg.shape.min_area_px as f64
+    // Component 0 is the one anchored at the target hue.
+    let c = model.components[0];
+    if c.weight * (model.pixels as f64) < cfg.shape.min_area_px as f64
+        || c.sigma_deg > cfg.hue_tolerance_deg
     {
         return Ok(Err(Rejection::NoTarget));
     }
-    Ok(detect_with_component(img, &f, &model, t, cfg))
+    Ok(detect_with_component(img, &f, &model, 0, cfg))
 }
 
 fn detect_with_component(

@@ -1,0 +1,226 @@
+use super::*;
+use thermovis::calib::disc::{
+    correspondence, detect_thermal_disc_u16, detect_thermal_disc_u8, DetectionResult, Rejection,
+    ThermalDiscConfig,
+};
+use thermovis::calib::hue::{detect_color_disc, hue_diff, learn_target_hue, ColorDiscConfig};
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v[v.len() / 2]
+    }
+}
+
+fn pct(v: &mut [f64], p: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v[((v.len() - 1) as f64 * p).round() as usize]
+    }
+}
+
+fn err(d: &DetectionResult, truth: Option<(f64, f64)>) -> Option<f64> {
+    let (d, t) = (d.as_ref().ok()?, truth?);
+    Some((d.center.0 - t.0).hypot(d.center.1 - t.1))
+}
+
+#[test]
+fn projection_and_ray_agree() {
+    let mut rng = Rng::new(9);
+    let rig = DiscRig::random(&mut rng);
+    for view in [&rig.color, &rig.thermal] {
+        let p = Vector3::new(0.3, -0.2, 4.0);
+        let (u, v) = view.project(&p).unwrap();
+        let (o, d) = view.ray(u, v);
+        let s = (p - o).dot(&d) / d.norm_squared();
+        assert!((o + s * d - p).norm() < 1e-9);
+    }
+}
+
+fn color_cfg(hue: f64) -> ColorDiscConfig {
+    ColorDiscConfig {
+        target_hue_deg: Some(hue),
+        ..Default::default()
+    }
+}
+
+/// The main accuracy test: several random rigs and seeds; the detected centre against the
+/// true projected disc centre in each view.
+#[test]
+fn detected_centres_match_true_projected_centres() {
+    let cfg = DiscVideoConfig {
+        frames: 24,
+        ..Default::default()
+    };
+    let (mut ec, mut et, mut et8) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut off_c, mut off_t) = (Vec::new(), Vec::new());
+    let (mut n, mut acc_c, mut acc_t) = (0usize, 0usize, 0usize);
+    let mut reasons: Vec<String> = Vec::new();
+    for seed in 0..6u64 {
+        let video = disc_video(&cfg, 1000 + seed);
+        let s = &video.scene;
+        let firsts: Vec<&RgbImage> = video.frames.iter().take(6).map(|f| &f.color).collect();
+        let (hue, _) = learn_target_hue(&firsts, 3, &ColorDiscConfig::default()).unwrap();
+        assert!(
+            hue_diff(hue, s.plate_hue_deg).abs() < 5.0,
+            "seed {seed}: learned hue {hue:.1}, plate {:.1}",
+            s.plate_hue_deg
+        );
+        let ccfg = color_cfg(hue);
+        let tcfg = ThermalDiscConfig::default();
+        for f in &video.frames {
+            let t = &f.truth[0];
+            n += 1;
+            let dc = detect_color_disc(&f.color, &ccfg).unwrap();
+            let dt = detect_thermal_disc_u16(&f.thermal, &tcfg).unwrap();
+            let dt8 = detect_thermal_disc_u8(
+                &thermal_to_u8(&f.thermal, s.ambient_c - 8.0, s.plate_c + 8.0),
+                &tcfg,
+            )
+            .unwrap();
+            off_c.push(t.color_offset_px);
+            off_t.push(t.thermal_offset_px);
+            match err(&dc, t.color) {
+                Some(e) => {
+                    acc_c += 1;
+                    ec.push(e)
+                }
+                None => reasons.push(format!("colour: {}", dc.unwrap_err())),
+            }
+            match err(&dt, t.thermal) {
+                Some(e) => {
+                    acc_t += 1;
+                    et.push(e)
+                }
+                None => reasons.push(format!("thermal: {}", dt.unwrap_err())),
+            }
+            if let Some(e) = err(&dt8, t.thermal) {
+                et8.push(e);
+            }
+        }
+    }
+    let (mc, mt, mt8) = (median(&mut ec), median(&mut et), median(&mut et8));
+    eprintln!(
+        "disc centre error over {n} frames, 6 rigs: colour median {mc:.3} px p90 {:.3} px ({acc_c} accepted); \
+         thermal 16-bit median {mt:.3} px p90 {:.3} px ({acc_t} accepted); thermal 8-bit median {mt8:.3} px ({} accepted)",
+        pct(&mut ec, 0.9),
+        pct(&mut et, 0.9),
+        et8.len()
+    );
+    eprintln!(
+        "true ellipse-centre offset (perspective + distortion): colour median {:.3} p90 {:.3} max {:.3} px; thermal median {:.3} p90 {:.3} max {:.3} px",
+        median(&mut off_c),
+        pct(&mut off_c, 0.9),
+        pct(&mut off_c, 1.0),
+        median(&mut off_t),
+        pct(&mut off_t, 0.9),
+        pct(&mut off_t, 1.0)
+    );
+    for r in &reasons {
+        eprintln!("  rejected {r}");
+    }
+    assert!(mc < 0.3, "colour median {mc}");
+    assert!(mt < 0.3, "thermal median {mt}");
+    assert!(mt8 < 0.3, "thermal 8-bit median {mt8}");
+    // Most frames (plate fully visible in both views) must give a detection.
+    assert!(
+        acc_c as f64 >= 0.75 * n as f64,
+        "colour accepted {acc_c}/{n}"
+    );
+    assert!(
+        acc_t as f64 >= 0.75 * n as f64,
+        "thermal accepted {acc_t}/{n}"
+    );
+}
+
+#[test]
+fn frames_without_target_in_a_view_or_with_two_targets_are_rejected() {
+    let cfg = DiscVideoConfig::default();
+    let mut checked = [0usize; 3];
+    for seed in 0..4u64 {
+        let mut rng = Rng::new(2000 + seed);
+        let rig = DiscRig::random(&mut rng);
+        let scene = DiscScene::new(rig, cfg.clone(), &mut rng);
+        let ccfg = color_cfg(scene.plate_hue_deg);
+        let tcfg = ThermalDiscConfig::default();
+        let detect = |f: &DiscFrame| {
+            (
+                detect_color_disc(&f.color, &ccfg).unwrap(),
+                detect_thermal_disc_u16(&f.thermal, &tcfg).unwrap(),
+            )
+        };
+
+        // No plate at all: both views reject; the distractors are not taken for it.
+        let f = scene.render(&[], 1.0, &mut rng);
+        let (c, t) = detect(&f);
+        assert!(
+            c.is_err() && t.is_err(),
+            "seed {seed}: empty frame gave {c:?} / {t:?}"
+        );
+        let r = correspondence(&c, &t).unwrap_err();
+        assert!(r.color.is_some() && r.thermal.is_some());
+        checked[0] += 1;
+
+        // Plate in the colour view only (outside the narrower thermal field of view).
+        if let Some(pose) = scene.random_pose(&mut rng, true, false) {
+            let f = scene.render(&[pose], 1.0, &mut rng);
+            let (c, t) = detect(&f);
+            assert!(
+                t.is_err(),
+                "seed {seed}: thermal found a plate that is not there: {t:?}"
+            );
+            let r = correspondence(&c, &t).unwrap_err();
+            assert!(r.thermal.is_some());
+            eprintln!("seed {seed} colour-only frame: {r}");
+            checked[1] += 1;
+        }
+
+        // Two plates at similar depth, well apart in both images.
+        let mut two = None;
+        for _ in 0..200 {
+            let (Some(a), Some(b)) = (
+                scene.random_pose(&mut rng, true, true),
+                scene.random_pose(&mut rng, true, true),
+            ) else {
+                continue;
+            };
+            if (a.center.z - b.center.z).abs() > 0.2 * a.center.z || a.center.z > 6.0 {
+                continue;
+            }
+            let far = |v: &PinholeView| {
+                let (p, q) = (v.project(&a.center).unwrap(), v.project(&b.center).unwrap());
+                let r = v.focal_px * a.radius / a.center.z;
+                (p.0 - q.0).hypot(p.1 - q.1) > 4.0 * r + 10.0
+            };
+            if far(&scene.rig.color) && far(&scene.rig.thermal) {
+                two = Some([a, b]);
+                break;
+            }
+        }
+        if let Some(poses) = two {
+            let f = scene.render(&poses, 1.0, &mut rng);
+            let (c, t) = detect(&f);
+            assert!(
+                matches!(c, Err(Rejection::SeveralCandidates { .. })),
+                "seed {seed}: colour with two plates gave {c:?}"
+            );
+            assert!(
+                matches!(t, Err(Rejection::SeveralCandidates { .. })),
+                "seed {seed}: thermal with two plates gave {t:?}"
+            );
+            checked[2] += 1;
+        }
+    }
+    eprintln!(
+        "rejection checks run: empty {}, colour-only {}, two plates {}",
+        checked[0], checked[1], checked[2]
+    );
+    assert!(
+        checked.iter().all(|&k| k >= 2),
+        "too few scenarios generated: {checked:?}"
+    );
+}
