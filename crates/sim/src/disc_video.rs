@@ -231,6 +231,10 @@ pub struct DiscTruth {
     /// the perspective (and distortion) bias a perfect ellipse detector still has.
     pub color_offset_px: f64,
     pub thermal_offset_px: f64,
+    /// Centre of the image ellipse (fitted to the exactly projected, distorted rim), per view;
+    /// `None` if the plate is not fully visible there.
+    pub color_ellipse_center: Option<(f64, f64)>,
+    pub thermal_ellipse_center: Option<(f64, f64)>,
 }
 
 /// One rendered frame pair with its truth.
@@ -536,14 +540,19 @@ impl DiscScene {
         })
     }
 
-    /// Exact offset between the image ellipse's centre (fitted to the distorted rim) and the
-    /// distorted projection of the centre.
-    fn offset(view: &PinholeView, pose: &DiscPose) -> f64 {
+    /// Centre of the ellipse fitted to the exactly projected (distorted) rim.
+    fn ellipse_center(view: &PinholeView, pose: &DiscPose) -> Option<(f64, f64)> {
         let rim: Vec<(f64, f64)> = (0..72)
             .filter_map(|i| view.project(&pose.rim(i as f64 * std::f64::consts::TAU / 72.0)))
             .collect();
-        match (fit_ellipse(&rim), view.project(&pose.center)) {
-            (Ok(f), Some(c)) => (f.ellipse.center.0 - c.0).hypot(f.ellipse.center.1 - c.1),
+        fit_ellipse(&rim).ok().map(|f| f.ellipse.center)
+    }
+
+    /// Exact offset between the image ellipse's centre and the distorted projection of the
+    /// plate's centre.
+    fn offset(view: &PinholeView, pose: &DiscPose) -> f64 {
+        match (Self::ellipse_center(view, pose), view.project(&pose.center)) {
+            (Some(e), Some(c)) => (e.0 - c.0).hypot(e.1 - c.1),
             _ => f64::NAN,
         }
     }
@@ -682,6 +691,14 @@ impl DiscScene {
                     .flatten(),
                 color_offset_px: Self::offset(cv, pose),
                 thermal_offset_px: Self::offset(tv, pose),
+                color_ellipse_center: self
+                    .visible(cv, pose)
+                    .then(|| Self::ellipse_center(cv, pose))
+                    .flatten(),
+                thermal_ellipse_center: self
+                    .visible(tv, pose)
+                    .then(|| Self::ellipse_center(tv, pose))
+                    .flatten(),
             })
             .collect();
         DiscFrame {

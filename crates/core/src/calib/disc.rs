@@ -39,10 +39,14 @@
 //! paper's calibration is uncalibrated (Hartley). The sign of the tilt is also ambiguous
 //! from one ellipse under weak perspective. The bound is small in practice: with the plate
 //! held facing the cameras (tilt ≤ 10°), `R = 0.15 m`, `f = 500 px`, it is 0.85 px at
-//! `Z = 1.5 m`, 0.21 px at 3 m and 0.03 px at 8 m; the simulator's videos (crate
-//! `thermovis-sim`, `disc_video`) measure it per frame. The detection reports the axis ratio
-//! (through `axes`), so a caller that knows a focal length can drop oblique close frames with
-//! [`perspective_bias_px`].
+//! `Z = 1.5 m`, 0.21 px at 3 m and 0.03 px at 8 m. The simulator's videos (crate
+//! `thermovis-sim`, `disc_video`) give the exact offset per frame: with the default motion
+//! (1.5–10 m, tilt ≤ 10°, 0.10–0.15 m plate) it is median 0.02 px, p90 0.10 px, max 0.39 px
+//! in both views; for oblique close plates (tilt ≤ 35°, 1.5–4 m) median 0.19 px, max 0.77 px,
+//! while the detector stays within 0.01 px (median) of the ellipse centre. A few points
+//! with sub-pixel bias, mostly at the near end of the range, are well inside what RANSAC and
+//! the fundamental-matrix fit absorb. The detection reports the axes, so a caller that knows
+//! a focal length can drop oblique close frames with [`perspective_bias_px`].
 
 use super::ellipse::{fit_ellipse_with, Ellipse, EllipseFitConfig};
 use super::regions::{self, BoxPx, Component};

@@ -224,3 +224,46 @@ fn frames_without_target_in_a_view_or_with_two_targets_are_rejected() {
         "too few scenarios generated: {checked:?}"
     );
 }
+
+/// Oblique, close plates (tilt up to 35°, 1.5–4 m): the detector still finds the image
+/// ellipse's centre, and the error to the true centre is the perspective offset the module
+/// doc of `thermovis::calib::disc` describes (measured and printed here).
+#[test]
+fn oblique_close_plates_show_the_perspective_offset() {
+    let cfg = DiscVideoConfig {
+        frames: 20,
+        depth_m: (1.5, 4.0),
+        max_tilt_deg: 35.0,
+        ..Default::default()
+    };
+    let (mut to_ellipse, mut to_true, mut offsets) = (Vec::new(), Vec::new(), Vec::new());
+    for seed in 0..3u64 {
+        let video = disc_video(&cfg, 3000 + seed);
+        let ccfg = color_cfg(video.scene.plate_hue_deg);
+        for f in &video.frames {
+            let t = &f.truth[0];
+            let d = detect_color_disc(&f.color, &ccfg).unwrap();
+            if let (Some(a), Some(b)) = (err(&d, t.color_ellipse_center), err(&d, t.color)) {
+                to_ellipse.push(a);
+                to_true.push(b);
+                offsets.push(t.color_offset_px);
+            }
+        }
+    }
+    let n = to_ellipse.len();
+    let (me, mt, mo) = (
+        median(&mut to_ellipse),
+        median(&mut to_true),
+        median(&mut offsets),
+    );
+    eprintln!(
+        "oblique (≤35°, 1.5–4 m), colour, {n} detections: error to ellipse centre median {me:.3} px; \
+         to true centre median {mt:.3} px p90 {:.3} px; true offset median {mo:.3} px max {:.3} px",
+        pct(&mut to_true, 0.9),
+        pct(&mut offsets, 1.0)
+    );
+    assert!(n >= 30, "only {n} detections");
+    assert!(me < 0.15, "error to the ellipse centre {me}");
+    // The offset is real and dominates at these poses.
+    assert!(mo > me, "offset {mo} vs detector error {me}");
+}
