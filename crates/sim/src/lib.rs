@@ -3,5 +3,6 @@
 //! Synthetic colour + thermal stereo rigs and scenes with ground truth, used by the tests,
 //! the demo and the paper's Table 2 experiment (§7, first experiment).
 
+pub mod disc_video;
 pub mod rig;
 pub mod warping;
