@@ -17,8 +17,10 @@ pub fn apng_bytes(frames: &[RgbImage], fps: u16) -> Result<Vec<u8>> {
         enc.set_color(png::ColorType::Rgb);
         enc.set_depth(png::BitDepth::Eight);
         enc.set_compression(png::Compression::Fast);
-        enc.set_animated(frames.len() as u32, 0).context("APNG header")?;
-        enc.set_frame_delay(1, fps.max(1)).context("APNG frame delay")?;
+        enc.set_animated(frames.len() as u32, 0)
+            .context("APNG header")?;
+        enc.set_frame_delay(1, fps.max(1))
+            .context("APNG frame delay")?;
         let mut writer = enc.write_header().context("APNG header")?;
         for f in frames {
             if f.dimensions() != (w, h) {
@@ -43,7 +45,9 @@ mod tests {
 
     #[test]
     fn apng_decodes_with_all_frames() {
-        let frames: Vec<RgbImage> = (0..3).map(|i| RgbImage::from_pixel(4, 3, image::Rgb([i * 80, 0, 0]))).collect();
+        let frames: Vec<RgbImage> = (0..3)
+            .map(|i| RgbImage::from_pixel(4, 3, image::Rgb([i * 80, 0, 0])))
+            .collect();
         let bytes = apng_bytes(&frames, 10).unwrap();
         let dec = png::Decoder::new(std::io::Cursor::new(bytes));
         let reader = dec.read_info().unwrap();

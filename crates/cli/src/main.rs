@@ -7,8 +7,8 @@
 mod anim;
 mod commands;
 mod io;
-mod report;
 mod progress;
+mod report;
 mod sequence;
 
 use clap::{Parser, Subcommand};

@@ -48,11 +48,20 @@ pub struct Report {
 }
 
 fn esc(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }
 
 /// A line chart as inline SVG.
-pub fn line_chart(title: &str, x_label: &str, y_label: &str, series: &[Series], y_range: Option<(f64, f64)>) -> String {
+pub fn line_chart(
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[Series],
+    y_range: Option<(f64, f64)>,
+) -> String {
     let (w, h, ml, mr, mt, mb) = (760.0, 300.0, 60.0, 150.0, 30.0, 45.0);
     let pts = series.iter().flat_map(|s| s.points.iter());
     let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
@@ -125,10 +134,20 @@ pub fn line_chart(title: &str, x_label: &str, y_label: &str, series: &[Series], 
                 pen_up = true;
                 continue;
             }
-            let _ = write!(d, "{}{:.1},{:.1} ", if pen_up { "M" } else { "L" }, sx(x), sy(y.clamp(y0, y1)));
+            let _ = write!(
+                d,
+                "{}{:.1},{:.1} ",
+                if pen_up { "M" } else { "L" },
+                sx(x),
+                sy(y.clamp(y0, y1))
+            );
             pen_up = false;
         }
-        let dash = if se.dashed { r#" stroke-dasharray="5 3""# } else { "" };
+        let dash = if se.dashed {
+            r#" stroke-dasharray="5 3""#
+        } else {
+            ""
+        };
         let _ = write!(
             s,
             r#"<path d="{d}" fill="none" stroke="{c}" stroke-width="1.8"{dash}/><line x1="{lx}" x2="{lx2}" y1="{ly}" y2="{ly}" stroke="{c}" stroke-width="3"{dash}/><text x="{tx}" y="{ty}" class="tick">{n}</text>"#,
@@ -216,7 +235,13 @@ figcaption{{font-size:.85em;color:#555;max-width:340px}} .chart .ct{{font-weight
             );
         }
         s.push_str("</table>");
-        s.push_str(&line_chart("F1 per frame", "frame", "F1", &self.f1_series, Some((0.0, 1.0))));
+        s.push_str(&line_chart(
+            "F1 per frame",
+            "frame",
+            "F1",
+            &self.f1_series,
+            Some((0.0, 1.0)),
+        ));
         if !self.disparity_series.is_empty() {
             s.push_str(&line_chart(
                 "Disparity over time (solid: estimated d̄, dashed: truth)",
@@ -273,7 +298,10 @@ mod tests {
             methods: vec![],
             f1_series: series,
             disparity_series: vec![],
-            overlays: vec![Figure { caption: "a".into(), src: "img/a.png".into() }],
+            overlays: vec![Figure {
+                caption: "a".into(),
+                src: "img/a.png".into(),
+            }],
             privacy: vec![],
             animation: None,
             notes: vec![],

@@ -2,10 +2,240 @@
 //! atomically; nothing is written when calibration fails.
 
 use crate::io::{parse_size, read_points_csv, write_atomic};
+use crate::sequence::{pair_dirs, read_color, read_thermal, ThermalImage};
 use crate::Global;
 use anyhow::{bail, Context, Result};
+use std::path::Path;
 use std::path::PathBuf;
-use thermovis::calib::{calibrate_points, PointCalibrationConfig};
+use thermovis::calib::disc::{
+    correspondence, detect_thermal_disc_u16, detect_thermal_disc_u8, ThermalDiscConfig,
+};
+use thermovis::calib::hue::{detect_color_disc, learn_target_hue, ColorDiscConfig};
+use thermovis::calib::{calibrate_points, Calibration, PointCalibrationConfig};
+use thermovis::geom::Correspondence;
+
+/// Frames from the start of a target video used to learn the disc's hue.
+const HUE_LEARNING_FRAMES: usize = 12;
+/// Fewest target positions accepted for a calibration.
+const MIN_POSITIONS: usize = 12;
+/// The target positions must span at least this fraction of each image's width and height.
+const MIN_SPREAD: f64 = 0.3;
+
+/// The calibration target of a video.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Target {
+    /// The paper's heated coloured disc; its hue in degrees, or learned from the video.
+    Disc { hue: Option<f64> },
+    /// A heated chessboard with `cols` x `rows` inner corners.
+    Chessboard { cols: usize, rows: usize },
+}
+
+impl std::str::FromStr for Target {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Self, String> {
+        let (kind, arg) = match s.split_once(':') {
+            Some((k, a)) => (k, Some(a)),
+            None => (s, None),
+        };
+        match (kind, arg) {
+            ("disc", None) => Ok(Target::Disc { hue: None }),
+            ("disc", Some(h)) => {
+                let hue: f64 = h
+                    .parse()
+                    .map_err(|_| format!("disc hue '{h}' is not a number of degrees"))?;
+                if !(0.0..360.0).contains(&hue) {
+                    return Err(format!("disc hue {hue} must be in [0, 360) degrees"));
+                }
+                Ok(Target::Disc { hue: Some(hue) })
+            }
+            ("chessboard", Some(g)) => {
+                let [c, r] =
+                    crate::io::parse_size(g).map_err(|e| format!("chessboard size: {e}"))?;
+                if c < 2 || r < 2 {
+                    return Err(format!(
+                        "chessboard needs at least 2x2 inner corners, got {c}x{r}"
+                    ));
+                }
+                Ok(Target::Chessboard {
+                    cols: c as usize,
+                    rows: r as usize,
+                })
+            }
+            ("chessboard", None) => Err("give the inner corners, e.g. chessboard:4x6".into()),
+            _ => Err(format!(
+                "unknown target '{s}' (disc, disc:HUE or chessboard:COLSxROWS)"
+            )),
+        }
+    }
+}
+
+/// What a target video gave.
+#[derive(Debug, Clone, Default)]
+pub struct VideoReport {
+    /// Frames that gave correspondences.
+    pub used: usize,
+    /// Frames that gave none, with the reason.
+    pub rejected: Vec<(String, String)>,
+    /// The disc hue used, degrees.
+    pub hue_deg: Option<f64>,
+}
+
+/// Correspondences from a target video: one per frame for the disc, one per corner for a
+/// chessboard; every frame without one is reported with its reason.
+pub fn video_correspondences(
+    color_dir: &Path,
+    thermal_dir: &Path,
+    target: &Target,
+) -> Result<(Vec<Correspondence>, [u32; 2], [u32; 2], VideoReport)> {
+    let pairs = pair_dirs(color_dir, thermal_dir, false)?;
+    let first_c = read_color(&pairs[0].color)?;
+    let first_t = read_thermal(&pairs[0].thermal)?;
+    let color_size = [first_c.width(), first_c.height()];
+    let (tw, th) = first_t.dimensions();
+    let thermal_size = [tw, th];
+    let mut report = VideoReport::default();
+    let mut points = Vec::new();
+    match target {
+        Target::Disc { hue } => {
+            let mut ccfg = ColorDiscConfig::default();
+            let hue = match hue {
+                Some(h) => *h,
+                None => {
+                    let frames: Vec<image::RgbImage> = pairs
+                        .iter()
+                        .take(HUE_LEARNING_FRAMES)
+                        .map(|p| read_color(&p.color))
+                        .collect::<Result<_>>()?;
+                    let refs: Vec<&image::RgbImage> = frames.iter().collect();
+                    learn_target_hue(&refs, 5, &ccfg)
+                        .with_context(|| {
+                            format!(
+                                "cannot find the disc's hue in the first frames of {}",
+                                color_dir.display()
+                            )
+                        })?
+                        .0
+                }
+            };
+            ccfg.target_hue_deg = Some(hue);
+            report.hue_deg = Some(hue);
+            let tcfg = ThermalDiscConfig::default();
+            for p in &pairs {
+                let c = read_color(&p.color)?;
+                if [c.width(), c.height()] != color_size {
+                    bail!(
+                        "{} is {}x{}, the other colour frames {}x{}",
+                        p.color.display(),
+                        c.width(),
+                        c.height(),
+                        color_size[0],
+                        color_size[1]
+                    );
+                }
+                let t = read_thermal(&p.thermal)?;
+                if t.dimensions() != (tw, th) {
+                    bail!(
+                        "{} has another size than the other thermal frames ({tw}x{th})",
+                        p.thermal.display()
+                    );
+                }
+                let dc = detect_color_disc(&c, &ccfg)
+                    .with_context(|| format!("{}", p.color.display()))?;
+                let dt = match &t {
+                    ThermalImage::U8(i) => detect_thermal_disc_u8(i, &tcfg),
+                    ThermalImage::U16(i) => detect_thermal_disc_u16(i, &tcfg),
+                }
+                .with_context(|| format!("{}", p.thermal.display()))?;
+                match correspondence(&dc, &dt) {
+                    Ok(x) => {
+                        points.push(x);
+                        report.used += 1;
+                    }
+                    Err(why) => report.rejected.push((p.stem.clone(), why.to_string())),
+                }
+            }
+        }
+        Target::Chessboard { .. } => {
+            bail!("chessboard targets are not available in this build yet");
+        }
+    }
+    Ok((points, color_size, thermal_size, report))
+}
+
+/// Errors unless the target positions are numerous and spread over both images.
+fn check_positions(
+    points: &[Correspondence],
+    color_size: [u32; 2],
+    thermal_size: [u32; 2],
+    report: &VideoReport,
+) -> Result<()> {
+    if points.len() < MIN_POSITIONS {
+        let reasons: Vec<String> = report
+            .rejected
+            .iter()
+            .take(4)
+            .map(|(s, w)| format!("{s}: {w}"))
+            .collect();
+        bail!(
+            "only {} frames show the target in both cameras (need {MIN_POSITIONS}); rejected frames include {}",
+            points.len(),
+            if reasons.is_empty() { "none".to_string() } else { reasons.join("; ") }
+        );
+    }
+    let spread = |v: Vec<f64>, size: u32| {
+        let (lo, hi) = v
+            .iter()
+            .fold((f64::MAX, f64::MIN), |a, x| (a.0.min(*x), a.1.max(*x)));
+        (hi - lo) / size as f64
+    };
+    for (view, xs, ys, size) in [
+        (
+            "colour",
+            points.iter().map(|p| p.color.x).collect::<Vec<_>>(),
+            points.iter().map(|p| p.color.y).collect::<Vec<_>>(),
+            color_size,
+        ),
+        (
+            "thermal",
+            points.iter().map(|p| p.thermal.x).collect(),
+            points.iter().map(|p| p.thermal.y).collect(),
+            thermal_size,
+        ),
+    ] {
+        let (sx, sy) = (spread(xs, size[0]), spread(ys, size[1]));
+        if sx < MIN_SPREAD || sy < MIN_SPREAD {
+            bail!(
+                "the target positions are too clustered in the {view} view (they span {:.0} % x {:.0} % of the image; need {:.0} %): move the target over the whole field of view",
+                100.0 * sx,
+                100.0 * sy,
+                100.0 * MIN_SPREAD
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Calibration from a target video (paper §4).
+pub fn calibrate_video(
+    color_dir: &Path,
+    thermal_dir: &Path,
+    target: &Target,
+    seed: u64,
+) -> Result<(Calibration, VideoReport)> {
+    let (points, color_size, thermal_size, report) =
+        video_correspondences(color_dir, thermal_dir, target)?;
+    check_positions(&points, color_size, thermal_size, &report)?;
+    let mut cfg = PointCalibrationConfig::default();
+    cfg.ransac.seed = seed;
+    let (calib, _) =
+        calibrate_points(&points, color_size, thermal_size, &cfg).with_context(|| {
+            format!(
+                "calibration from the target video in {} failed",
+                color_dir.display()
+            )
+        })?;
+    Ok((calib, report))
+}
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
@@ -26,7 +256,7 @@ pub struct Args {
     thermal: Option<PathBuf>,
     /// Calibration target: disc, disc:HUE or chessboard:COLSxROWS.
     #[arg(long, default_value = "disc")]
-    target: String,
+    target: Target,
     /// Output calibration file (TOML).
     #[arg(long)]
     out: PathBuf,
@@ -43,14 +273,7 @@ pub struct Args {
 
 pub fn run(args: Args, global: Global) -> Result<()> {
     let Some(points_path) = &args.points else {
-        if args.color.is_some() || args.thermal.is_some() {
-            bail!(
-                "calibration from a target video (--color/--thermal, --target {}) is not available in this build yet; \
-                 use --points FILE.csv",
-                args.target
-            );
-        }
-        bail!("give --points FILE.csv (with --color-size and --thermal-size), or --color DIR --thermal DIR");
+        return run_video(&args, global);
     };
     let color_size = args.color_size.context("--points needs --color-size WxH")?;
     let thermal_size = args
@@ -106,6 +329,60 @@ pub fn run(args: Args, global: Global) -> Result<()> {
                 );
             }
         }
+        println!("wrote {}", args.out.display());
+    }
+    Ok(())
+}
+
+fn run_video(args: &Args, global: Global) -> Result<()> {
+    let (Some(color), Some(thermal)) = (&args.color, &args.thermal) else {
+        bail!("give --points FILE.csv (with --color-size and --thermal-size), or --color DIR --thermal DIR");
+    };
+    if args.out.exists() && !args.force {
+        bail!(
+            "{} already exists (use --force to replace it)",
+            args.out.display()
+        );
+    }
+    let (calib, report) = calibrate_video(color, thermal, &args.target, args.seed)?;
+    write_atomic(
+        &args.out,
+        calib.to_toml().as_bytes(),
+        args.force,
+        &[color.as_path(), thermal.as_path()],
+    )?;
+    let d = calib.disparity;
+    if args.json {
+        let rejected: Vec<serde_json::Value> = report
+            .rejected
+            .iter()
+            .map(|(s, w)| serde_json::json!({"frame": s, "reason": w}))
+            .collect();
+        println!(
+            "{}",
+            serde_json::json!({
+                "out": args.out.display().to_string(), "frames_used": report.used, "frames_rejected": rejected,
+                "hue_deg": report.hue_deg, "points": calib.quality.points, "inliers": calib.quality.inliers,
+                "rms_epipolar_px": calib.quality.rms_epipolar_px, "disparity_min": d.min, "disparity_max": d.max,
+            })
+        );
+    } else if !global.quiet {
+        println!(
+            "target frames: {} used, {} rejected{}",
+            report.used,
+            report.rejected.len(),
+            report
+                .hue_deg
+                .map(|h| format!(" (disc hue {h:.1} deg)"))
+                .unwrap_or_default()
+        );
+        for (stem, why) in &report.rejected {
+            println!("  rejected {stem}: {why}");
+        }
+        println!(
+            "{} inliers of {} correspondences, epipolar error rms {:.3} thermal px; disparity range [{:.2}, {:.2}]",
+            calib.quality.inliers, calib.quality.points, calib.quality.rms_epipolar_px, d.min, d.max
+        );
         println!("wrote {}", args.out.display());
     }
     Ok(())

@@ -188,7 +188,12 @@ pub struct RunResult {
 }
 
 /// Geometry for a sequence: from a calibration file, or registered (same-size streams).
-pub fn geometry_for(seq: &Path, pairs: &[FramePaths], calib: Option<&Path>, registered: bool) -> Result<RigGeometry> {
+pub fn geometry_for(
+    seq: &Path,
+    pairs: &[FramePaths],
+    calib: Option<&Path>,
+    registered: bool,
+) -> Result<RigGeometry> {
     let first_c = read_color(&pairs[0].color)?;
     let first_t = read_thermal(&pairs[0].thermal)?;
     if registered {
@@ -210,7 +215,13 @@ pub fn geometry_for(seq: &Path, pairs: &[FramePaths], calib: Option<&Path>, regi
     let calib = load_calibration(path)?;
     let g = RigGeometry::calibrated(&calib)?;
     g.check_sizes(first_c.dimensions(), first_t.dimensions())
-        .with_context(|| format!("{} does not fit the frames of {}", path.display(), seq.display()))?;
+        .with_context(|| {
+            format!(
+                "{} does not fit the frames of {}",
+                path.display(),
+                seq.display()
+            )
+        })?;
     Ok(g)
 }
 
@@ -222,21 +233,34 @@ pub struct RunOptions<'a> {
     pub privacy: Option<PrivacyMode>,
     pub train_frames: usize,
     pub allow_unpaired: bool,
-    pub warp: Option<thermovis::geom::Homography<thermovis::geom::ThermalPx, thermovis::geom::ColorPx>>,
+    pub warp:
+        Option<thermovis::geom::Homography<thermovis::geom::ThermalPx, thermovis::geom::ColorPx>>,
     pub quiet: bool,
 }
 
 /// Runs the pipeline over a sequence and writes the contract's outputs into `o.out` (which
 /// the caller has prepared).
-pub fn run_sequence(o: &RunOptions<'_>, pairs: &[FramePaths], geometry: RigGeometry) -> Result<RunResult> {
+pub fn run_sequence(
+    o: &RunOptions<'_>,
+    pairs: &[FramePaths],
+    geometry: RigGeometry,
+) -> Result<RunResult> {
     let (codebook, thermal) = train_models(o.seq, pairs, o.train_frames, o.allow_unpaired)?;
-    let mut pipeline = Pipeline::new(FusionConfig::default(), o.method, geometry, codebook, thermal, o.warp)?;
+    let mut pipeline = Pipeline::new(
+        FusionConfig::default(),
+        o.method,
+        geometry,
+        codebook,
+        thermal,
+        o.warp,
+    )?;
     let dirs = ["mask", "mask_color", "mask_thermal"]
         .into_iter()
         .chain(o.privacy.map(|_| "privacy"))
         .map(|d| {
             let p = o.out.join(d);
-            std::fs::create_dir_all(&p).with_context(|| format!("cannot create {}", p.display()))?;
+            std::fs::create_dir_all(&p)
+                .with_context(|| format!("cannot create {}", p.display()))?;
             Ok(p)
         })
         .collect::<Result<Vec<_>>>()?;
@@ -275,7 +299,12 @@ pub fn run_sequence(o: &RunOptions<'_>, pairs: &[FramePaths], geometry: RigGeome
         "frames": pairs.len(), "seconds": seconds, "fps": pairs.len() as f64 / seconds.max(1e-9),
         "method": o.method.name(),
     });
-    write_atomic(&o.out.join("summary.json"), summary.to_string().as_bytes(), true, &[])?;
+    write_atomic(
+        &o.out.join("summary.json"),
+        summary.to_string().as_bytes(),
+        true,
+        &[],
+    )?;
     Ok(RunResult {
         frames: pairs.len(),
         seconds,
@@ -287,7 +316,11 @@ pub fn run(args: Args, global: Global) -> Result<()> {
     if !args.seq.is_dir() {
         bail!("sequence folder {} does not exist", args.seq.display());
     }
-    let pairs = pair_dirs(&args.seq.join("color"), &args.seq.join("thermal"), args.allow_unpaired)?;
+    let pairs = pair_dirs(
+        &args.seq.join("color"),
+        &args.seq.join("thermal"),
+        args.allow_unpaired,
+    )?;
     if pairs.is_empty() {
         bail!("no frame pairs in {}", args.seq.display());
     }
@@ -298,7 +331,10 @@ pub fn run(args: Args, global: Global) -> Result<()> {
     let geometry = geometry_for(&args.seq, &pairs, args.calib.as_deref(), args.registered)?;
     let method = method(args.method);
     let warp = match (method, &calib) {
-        (Method::Warp, Some(c)) => Some(c.warp.context("the calibration has no [warp] homography for --method warp")?),
+        (Method::Warp, Some(c)) => Some(
+            c.warp
+                .context("the calibration has no [warp] homography for --method warp")?,
+        ),
         (Method::Warp, None) => Some(thermovis::geom::Homography::identity()),
         _ => None,
     };
