@@ -123,7 +123,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
     let seq = args.out.join("scene");
     say(&format!("rendering preset '{}' ({} frames) into {}", scene.name, scene.frames, seq.display()));
     thermovis_sim::scene::write_sequence(&scene, &seq)?;
-    let calib_frames = thermovis_sim::scene::write_calibration_video(&scene, &seq.join("calib"))?;
+    let calib_frames = thermovis_sim::calib_video::write_disc_video(&scene.rig, &seq.join("calib"), 40, (1.5, 11.0), args.seed)?;
 
     // 2. Calibration from the disc video.
     say(&format!("calibrating from {calib_frames} disc frames"));
@@ -206,7 +206,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
     let privacy = privacy_frames(&args.out, &pairs, fused, &samples)?;
 
     // 5. Disparity over time: each reported object matched to the true person it overlaps most.
-    let disparity_series = disparity_series(&scene, &calib, fused, &pairs);
+    let disparity_series = disparity_series(&scene, &calib, fused, &pairs, &seq)?;
 
     // 6. The report.
     let colors = ["#c0392b", "#2980b9", "#27ae60", "#8e44ad"];
@@ -368,19 +368,59 @@ fn first_stem(dir: &Path) -> Result<String> {
     Ok(f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default())
 }
 
-fn disparity_series(scene: &Scene, calib: &Calibration, fused: &MethodResult, pairs: &[FramePaths]) -> Vec<Series> {
+/// People of one frame from the sequence's `truth.json` (contract format).
+struct TruthPerson {
+    id: u64,
+    center_m: [f64; 3],
+    bbox_color: Option<[f64; 4]>,
+}
+
+fn read_truth(seq: &Path) -> Result<std::collections::HashMap<String, Vec<TruthPerson>>> {
+    let path = seq.join("truth.json");
+    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("cannot parse {}", path.display()))?;
+    let mut out = std::collections::HashMap::new();
+    for f in v["frames"].as_array().map(|a| a.as_slice()).unwrap_or_default() {
+        let stem = f["stem"].as_str().unwrap_or_default().to_string();
+        let people = f["people"]
+            .as_array()
+            .map(|a| a.as_slice())
+            .unwrap_or_default()
+            .iter()
+            .filter_map(|p| {
+                let c = p["center_m"].as_array()?;
+                let bbox = p["bbox_color"].as_array().and_then(|b| {
+                    let v: Vec<f64> = b.iter().filter_map(|x| x.as_f64()).collect();
+                    (v.len() == 4).then(|| [v[0], v[1], v[2], v[3]])
+                });
+                Some(TruthPerson {
+                    id: p["id"].as_u64()?,
+                    center_m: [c.first()?.as_f64()?, c.get(1)?.as_f64()?, c.get(2)?.as_f64()?],
+                    bbox_color: bbox,
+                })
+            })
+            .collect();
+        out.insert(stem, people);
+    }
+    Ok(out)
+}
+
+fn disparity_series(scene: &Scene, calib: &Calibration, fused: &MethodResult, pairs: &[FramePaths], seq: &Path) -> Result<Vec<Series>> {
+    let truth = read_truth(seq)?;
     let colors = ["#c0392b", "#2980b9", "#27ae60", "#8e44ad", "#d35400"];
-    let mut est: Vec<Vec<(f64, f64)>> = vec![Vec::new(); scene.people.len()];
-    let mut truth: Vec<Vec<(f64, f64)>> = vec![Vec::new(); scene.people.len()];
-    for (i, _) in pairs.iter().enumerate() {
-        let people = thermovis_sim::scene::frame_truth(scene, i);
-        for (k, person) in people.iter().enumerate().take(scene.people.len()) {
-            let Some(pk) = scene.people.iter().position(|p| p.id == person.id) else { continue };
+    let mut ids: Vec<u64> = truth.values().flatten().map(|p| p.id).collect();
+    ids.sort_unstable();
+    ids.dedup();
+    let mut est: Vec<Vec<(f64, f64)>> = vec![Vec::new(); ids.len()];
+    let mut tru: Vec<Vec<(f64, f64)>> = vec![Vec::new(); ids.len()];
+    for (i, p) in pairs.iter().enumerate() {
+        for person in truth.get(&p.stem).map(|v| v.as_slice()).unwrap_or_default() {
+            let Some(k) = ids.iter().position(|id| *id == person.id) else { continue };
+            let Some(b) = person.bbox_color else { continue };
             let c = Point3::new(person.center_m[0], person.center_m[1], person.center_m[2]);
             if let Some(d) = true_disparity(scene, calib, &c) {
-                truth[pk].push((i as f64, d));
+                tru[k].push((i as f64, d));
             }
-            let b = person.bbox_color;
             let best = fused.objects[i]
                 .1
                 .iter()
@@ -391,18 +431,17 @@ fn disparity_series(scene: &Scene, calib: &Calibration, fused: &MethodResult, pa
                 })
                 .max_by(|a, b| a.0.total_cmp(&b.0));
             if let Some((_, d)) = best {
-                est[pk].push((i as f64, d));
+                est[k].push((i as f64, d));
             }
-            let _ = k;
         }
     }
     let mut out = Vec::new();
-    for (k, p) in scene.people.iter().enumerate() {
+    for (k, id) in ids.iter().enumerate() {
         let color = colors[k % colors.len()];
-        out.push(Series { name: format!("person {} d̄", p.id), color, points: est[k].clone(), dashed: false });
-        out.push(Series { name: format!("person {} true", p.id), color, points: truth[k].clone(), dashed: true });
+        out.push(Series { name: format!("person {id} d̄"), color, points: est[k].clone(), dashed: false });
+        out.push(Series { name: format!("person {id} true"), color, points: tru[k].clone(), dashed: true });
     }
-    out
+    Ok(out)
 }
 
 fn overlap(a: &[f64; 4], b: &[f64; 4]) -> f64 {
