@@ -34,6 +34,8 @@ enum Command {
     Calibrate(commands::calibrate::Args),
     /// Score a calibration on correspondences it did not see.
     CheckCalib(commands::check_calib::Args),
+    /// Render the built-in synthetic scene, calibrate, segment with every method, evaluate and report.
+    Demo(commands::demo::Args),
     /// Segment a sequence directory.
     Segment(commands::segment::Args),
     /// Score predicted masks against ground truth.
@@ -55,6 +57,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Calibrate(args) => commands::calibrate::run(args, global),
         Command::CheckCalib(args) => commands::check_calib::run(args, global),
+        Command::Demo(args) => commands::demo::run(args, global),
         Command::Segment(args) => commands::segment::run(args, global),
         Command::Eval(args) => commands::eval::run(args, global),
         Command::Simulate(cmd) => commands::simulate::run(cmd, global),

@@ -48,7 +48,10 @@ pub struct Args {
 
 fn prepare(out: &Path) -> Result<()> {
     if out.exists() {
-        let empty = std::fs::read_dir(out).with_context(|| format!("cannot read {}", out.display()))?.next().is_none();
+        let empty = std::fs::read_dir(out)
+            .with_context(|| format!("cannot read {}", out.display()))?
+            .next()
+            .is_none();
         if !empty {
             if !out.join(MARKER).is_file() {
                 bail!(
@@ -56,11 +59,13 @@ fn prepare(out: &Path) -> Result<()> {
                     out.display()
                 );
             }
-            std::fs::remove_dir_all(out).with_context(|| format!("cannot clear {}", out.display()))?;
+            std::fs::remove_dir_all(out)
+                .with_context(|| format!("cannot clear {}", out.display()))?;
         }
     }
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    std::fs::write(out.join(MARKER), "written by thermovis demo\n").context("cannot write the demo marker")?;
+    std::fs::write(out.join(MARKER), "written by thermovis demo\n")
+        .context("cannot write the demo marker")?;
     Ok(())
 }
 
@@ -74,13 +79,18 @@ struct MethodResult {
 }
 
 fn read_gray(path: &Path) -> Result<GrayImage> {
-    Ok(image::open(path).with_context(|| format!("cannot read {}", path.display()))?.to_luma8())
+    Ok(image::open(path)
+        .with_context(|| format!("cannot read {}", path.display()))?
+        .to_luma8())
 }
 
 fn png_rgb(path: &Path, img: &RgbImage) -> Result<()> {
     let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
-        .with_context(|| format!("cannot encode {}", path.display()))?;
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .with_context(|| format!("cannot encode {}", path.display()))?;
     write_atomic(path, &bytes, true, &[])
 }
 
@@ -95,7 +105,10 @@ fn true_correspondences(scene: &Scene, n: usize, seed: u64) -> Vec<Correspondenc
         let z = rng.range(1.5, 11.0);
         let p = Point3::new(rng.range(-0.6, 0.6) * z, rng.range(-0.45, 0.45) * z, z);
         if let Some((c, t)) = scene.rig.project_visible(&p) {
-            out.push(Correspondence { color: c, thermal: t });
+            out.push(Correspondence {
+                color: c,
+                thermal: t,
+            });
         }
     }
     out
@@ -121,24 +134,49 @@ pub fn run(args: Args, global: Global) -> Result<()> {
     // 1. The scene and its calibration video.
     let scene = thermovis_sim::scene::preset(&args.preset, args.seed, args.frames)?;
     let seq = args.out.join("scene");
-    say(&format!("rendering preset '{}' ({} frames) into {}", scene.name, scene.frames, seq.display()));
+    say(&format!(
+        "rendering preset '{}' ({} frames) into {}",
+        scene.name,
+        scene.frames,
+        seq.display()
+    ));
     thermovis_sim::scene::write_sequence(&scene, &seq)?;
-    let calib_frames = thermovis_sim::calib_video::write_disc_video(&scene.rig, &seq.join("calib"), 40, (1.5, 11.0), args.seed)?;
+    let calib_frames = thermovis_sim::calib_video::write_disc_video(
+        &scene.rig,
+        &seq.join("calib"),
+        40,
+        (1.5, 11.0),
+        args.seed,
+    )?;
 
     // 2. Calibration from the disc video.
     say(&format!("calibrating from {calib_frames} disc frames"));
-    let (calib, vreport) = calibrate_video(&seq.join("calib/color"), &seq.join("calib/thermal"), &Target::Disc { hue: None }, args.seed)?;
-    write_atomic(&args.out.join("calib.toml"), calib.to_toml().as_bytes(), true, &[])?;
+    let (calib, vreport) = calibrate_video(
+        &seq.join("calib/color"),
+        &seq.join("calib/thermal"),
+        &Target::Disc { hue: None },
+        args.seed,
+    )?;
+    write_atomic(
+        &args.out.join("calib.toml"),
+        calib.to_toml().as_bytes(),
+        true,
+        &[],
+    )?;
     let held_out = true_correspondences(&scene, 300, args.seed ^ 0xCA11B);
     let check = EpipolarSummary::from_errors(&epipolar_errors(&calib, &held_out)?);
 
     // 3. Every method over the sequence.
     let pairs = pair_dirs(&seq.join("color"), &seq.join("thermal"), false)?;
-    let gts: Vec<GrayImage> = pairs.iter().map(|p| read_gray(&seq.join("gt").join(format!("{}.png", p.stem)))).collect::<Result<_>>()?;
+    let gts: Vec<GrayImage> = pairs
+        .iter()
+        .map(|p| read_gray(&seq.join("gt").join(format!("{}.png", p.stem))))
+        .collect::<Result<_>>()?;
     let mut results = Vec::new();
     for method in METHODS {
         let out = args.out.join("methods").join(method.name());
-        std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+        std::fs::create_dir_all(&out)
+            .with_context(|| format!("cannot create {}", out.display()))?;
         let r = run_sequence(
             &RunOptions {
                 seq: &seq,
@@ -147,7 +185,11 @@ pub fn run(args: Args, global: Global) -> Result<()> {
                 privacy: None,
                 train_frames: 30,
                 allow_unpaired: false,
-                warp: if method == Method::Warp { calib.warp } else { None },
+                warp: if method == Method::Warp {
+                    calib.warp
+                } else {
+                    None
+                },
                 quiet: global.quiet || args.json,
             },
             &pairs,
@@ -177,17 +219,32 @@ pub fn run(args: Args, global: Global) -> Result<()> {
     // 4. Pictures.
     let img = args.out.join("img");
     std::fs::create_dir_all(&img).context("cannot create the image folder")?;
-    let samples: Vec<usize> = (1..=4).map(|k| (k * pairs.len()) / 5).filter(|&i| i < pairs.len()).collect();
+    let samples: Vec<usize> = (1..=4)
+        .map(|k| (k * pairs.len()) / 5)
+        .filter(|&i| i < pairs.len())
+        .collect();
     let mut overlays = Vec::new();
     for &i in &samples {
         let frame = read_color(&pairs[i].color)?;
         for r in &results {
-            let mask = read_gray(&args.out.join("methods").join(r.method.name()).join("mask").join(format!("{}.png", pairs[i].stem)))?;
+            let mask = read_gray(
+                &args
+                    .out
+                    .join("methods")
+                    .join(r.method.name())
+                    .join("mask")
+                    .join(format!("{}.png", pairs[i].stem)),
+            )?;
             let o = truth_overlay(&frame, &mask, &gts[i])?;
             let name = format!("overlay_{}_{}.png", r.method.name(), pairs[i].stem);
             png_rgb(&img.join(&name), &o)?;
             overlays.push(Figure {
-                caption: format!("{} — frame {} (F1 {:.3})", r.method.name(), pairs[i].stem, r.per_frame_f1[i]),
+                caption: format!(
+                    "{} — frame {} (F1 {:.3})",
+                    r.method.name(),
+                    pairs[i].stem,
+                    r.per_frame_f1[i]
+                ),
                 src: format!("img/{name}"),
             });
         }
@@ -198,11 +255,20 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         .zip(&gts)
         .map(|(p, gt)| {
             let frame = read_color(&p.color)?;
-            let mask = read_gray(&args.out.join("methods/fused/mask").join(format!("{}.png", p.stem)))?;
+            let mask = read_gray(
+                &args
+                    .out
+                    .join("methods/fused/mask")
+                    .join(format!("{}.png", p.stem)),
+            )?;
             Ok(truth_overlay(&frame, &mask, gt)?)
         })
         .collect::<Result<_>>()?;
-    write_apng(&img.join("fused.png"), &anim_frames, scene.fps.round().clamp(1.0, 60.0) as u16)?;
+    write_apng(
+        &img.join("fused.png"),
+        &anim_frames,
+        scene.fps.round().clamp(1.0, 60.0) as u16,
+    )?;
     let privacy = privacy_frames(&args.out, &pairs, fused, &samples)?;
 
     // 5. Disparity over time: each reported object matched to the true person it overlaps most.
@@ -216,7 +282,12 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         .map(|(r, c)| Series {
             name: r.method.name().to_string(),
             color: c,
-            points: r.per_frame_f1.iter().enumerate().map(|(i, f)| (i as f64, *f)).collect(),
+            points: r
+                .per_frame_f1
+                .iter()
+                .enumerate()
+                .map(|(i, f)| (i as f64, *f))
+                .collect(),
             dashed: false,
         })
         .collect();
@@ -239,25 +310,61 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         .collect();
     let rig = &scene.rig;
     let report = Report {
-        title: format!("thermovis demo — preset '{}', seed {}", scene.name, args.seed),
+        title: format!(
+            "thermovis demo — preset '{}', seed {}",
+            scene.name, args.seed
+        ),
         scene: vec![
             ("preset".into(), scene.name.clone()),
-            ("frames".into(), format!("{} (+{} background frames)", scene.frames, scene.background_frames)),
-            ("colour camera".into(), format!("{}x{}", rig.color_size[0], rig.color_size[1])),
-            ("thermal camera".into(), format!("{}x{}", rig.thermal_size[0], rig.thermal_size[1])),
+            (
+                "frames".into(),
+                format!(
+                    "{} (+{} background frames)",
+                    scene.frames, scene.background_frames
+                ),
+            ),
+            (
+                "colour camera".into(),
+                format!("{}x{}", rig.color_size[0], rig.color_size[1]),
+            ),
+            (
+                "thermal camera".into(),
+                format!("{}x{}", rig.thermal_size[0], rig.thermal_size[1]),
+            ),
             ("baseline".into(), format!("{:.3} m", rig.baseline_m())),
             ("people".into(), scene.people.len().to_string()),
         ],
         calibration: vec![
-            ("disc frames".into(), format!("{} used, {} rejected", vreport.used, vreport.rejected.len())),
-            ("RANSAC inliers".into(), format!("{} of {}", calib.quality.inliers, calib.quality.points)),
-            ("epipolar error on its own points".into(), format!("{:.3} thermal px RMS", calib.quality.rms_epipolar_px)),
+            (
+                "disc frames".into(),
+                format!("{} used, {} rejected", vreport.used, vreport.rejected.len()),
+            ),
+            (
+                "RANSAC inliers".into(),
+                format!("{} of {}", calib.quality.inliers, calib.quality.points),
+            ),
+            (
+                "epipolar error on its own points".into(),
+                format!("{:.3} thermal px RMS", calib.quality.rms_epipolar_px),
+            ),
             (
                 "epipolar error on 300 unseen true points".into(),
-                format!("median {:.3}, p90 {:.3} thermal px", check.median, check.p90),
+                format!(
+                    "median {:.3}, p90 {:.3} thermal px",
+                    check.median, check.p90
+                ),
             ),
-            ("disparity range".into(), format!("[{:.1}, {:.1}] rectified px", calib.disparity.min, calib.disparity.max)),
-            ("rectified frame".into(), format!("{}x{}", calib.rectified_size[0], calib.rectified_size[1])),
+            (
+                "disparity range".into(),
+                format!(
+                    "[{:.1}, {:.1}] rectified px",
+                    calib.disparity.min, calib.disparity.max
+                ),
+            ),
+            (
+                "rectified frame".into(),
+                format!("{}x{}", calib.rectified_size[0], calib.rectified_size[1]),
+            ),
         ],
         methods: rows,
         f1_series,
@@ -265,10 +372,17 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         overlays,
         privacy,
         animation: Some(Figure {
-            caption: "fused segmentation over the whole sequence (pink correct, red missed, blue false)".into(),
+            caption:
+                "fused segmentation over the whole sequence (pink correct, red missed, blue false)"
+                    .into(),
             src: "img/fused.png".into(),
         }),
-        notes: vreport.rejected.iter().take(10).map(|(stem, why)| format!("disc frame {stem} rejected: {why}")).collect(),
+        notes: vreport
+            .rejected
+            .iter()
+            .take(10)
+            .map(|(stem, why)| format!("disc frame {stem} rejected: {why}"))
+            .collect(),
     };
     let report_path = args.out.join("report.html");
     write_atomic(&report_path, report.to_html().as_bytes(), true, &[])?;
@@ -298,14 +412,22 @@ pub fn run(args: Args, global: Global) -> Result<()> {
             })
         );
     } else if !global.quiet {
-        println!("thermovis demo: preset '{}', {} frames, {:.1} s", scene.name, pairs.len(), seconds);
+        println!(
+            "thermovis demo: preset '{}', {} frames, {:.1} s",
+            scene.name,
+            pairs.len(),
+            seconds
+        );
         println!(
             "calibration: {} disc frames used, {} rejected; unseen-point epipolar error median {:.3} thermal px",
             vreport.used,
             vreport.rejected.len(),
             check.median
         );
-        println!("{:<8} {:>9} {:>7} {:>7} {:>7} {:>7} {:>7} {:>10}", "method", "precision", "recall", "F1", "FNR%", "FPR%", "IoU", "boundaryF1");
+        println!(
+            "{:<8} {:>9} {:>7} {:>7} {:>7} {:>7} {:>7} {:>10}",
+            "method", "precision", "recall", "F1", "FNR%", "FPR%", "IoU", "boundaryF1"
+        );
         for r in &results {
             let s = r.counts.scores();
             println!(
@@ -328,25 +450,44 @@ pub fn run(args: Args, global: Global) -> Result<()> {
 /// Privacy renderings of the fused result: the first person of each frame filled, the
 /// second removed (painted over with the background), as in the paper's Fig. 14; all frames
 /// under `privacy/`, a few in the report.
-fn privacy_frames(out: &Path, pairs: &[FramePaths], fused: &MethodResult, samples: &[usize]) -> Result<Vec<Figure>> {
+fn privacy_frames(
+    out: &Path,
+    pairs: &[FramePaths],
+    fused: &MethodResult,
+    samples: &[usize],
+) -> Result<Vec<Figure>> {
     let dir = out.join("privacy");
     std::fs::create_dir_all(&dir).context("cannot create the privacy folder")?;
-    let bg = read_color(&out.join("scene/background/color").join(first_stem(&out.join("scene/background/color"))?))?;
+    let bg = read_color(
+        &out.join("scene/background/color")
+            .join(first_stem(&out.join("scene/background/color"))?),
+    )?;
     let mut figs = Vec::new();
     for (i, p) in pairs.iter().enumerate() {
         let mut frame = read_color(&p.color)?;
-        let mask = read_gray(&out.join("methods/fused/mask").join(format!("{}.png", p.stem)))?;
+        let mask = read_gray(
+            &out.join("methods/fused/mask")
+                .join(format!("{}.png", p.stem)),
+        )?;
         let objects = &fused.objects[i].1;
         let mut ordered: Vec<_> = objects.iter().collect();
         ordered.sort_by_key(|o| o.id);
         for (k, o) in ordered.iter().enumerate() {
-            let mode = if k % 2 == 0 { PrivacyMode::default() } else { PrivacyMode::Remove };
+            let mode = if k % 2 == 0 {
+                PrivacyMode::default()
+            } else {
+                PrivacyMode::Remove
+            };
             let [x, y, w, h] = o.bbox;
             let (x0, y0) = ((x - 2.0).max(0.0) as u32, (y - 2.0).max(0.0) as u32);
             let (x1, y1) = ((x + w + 2.0) as u32, (y + h + 2.0) as u32);
             let part = GrayImage::from_fn(mask.width(), mask.height(), |px, py| {
                 let inside = px >= x0 && px < x1 && py >= y0 && py < y1;
-                image::Luma([if inside { mask.get_pixel(px, py).0[0] } else { 0 }])
+                image::Luma([if inside {
+                    mask.get_pixel(px, py).0[0]
+                } else {
+                    0
+                }])
             });
             apply_privacy(&mut frame, &part, mode, Some(&bg))?;
         }
@@ -364,8 +505,12 @@ fn privacy_frames(out: &Path, pairs: &[FramePaths], fused: &MethodResult, sample
 
 fn first_stem(dir: &Path) -> Result<String> {
     let files = crate::sequence::list_frames(dir)?;
-    let f = files.first().with_context(|| format!("no frames in {}", dir.display()))?;
-    Ok(f.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default())
+    let f = files
+        .first()
+        .with_context(|| format!("no frames in {}", dir.display()))?;
+    Ok(f.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default())
 }
 
 /// People of one frame from the sequence's `truth.json` (contract format).
@@ -377,10 +522,16 @@ struct TruthPerson {
 
 fn read_truth(seq: &Path) -> Result<std::collections::HashMap<String, Vec<TruthPerson>>> {
     let path = seq.join("truth.json");
-    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
-    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("cannot parse {}", path.display()))?;
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("cannot parse {}", path.display()))?;
     let mut out = std::collections::HashMap::new();
-    for f in v["frames"].as_array().map(|a| a.as_slice()).unwrap_or_default() {
+    for f in v["frames"]
+        .as_array()
+        .map(|a| a.as_slice())
+        .unwrap_or_default()
+    {
         let stem = f["stem"].as_str().unwrap_or_default().to_string();
         let people = f["people"]
             .as_array()
@@ -395,7 +546,11 @@ fn read_truth(seq: &Path) -> Result<std::collections::HashMap<String, Vec<TruthP
                 });
                 Some(TruthPerson {
                     id: p["id"].as_u64()?,
-                    center_m: [c.first()?.as_f64()?, c.get(1)?.as_f64()?, c.get(2)?.as_f64()?],
+                    center_m: [
+                        c.first()?.as_f64()?,
+                        c.get(1)?.as_f64()?,
+                        c.get(2)?.as_f64()?,
+                    ],
                     bbox_color: bbox,
                 })
             })
@@ -405,7 +560,13 @@ fn read_truth(seq: &Path) -> Result<std::collections::HashMap<String, Vec<TruthP
     Ok(out)
 }
 
-fn disparity_series(scene: &Scene, calib: &Calibration, fused: &MethodResult, pairs: &[FramePaths], seq: &Path) -> Result<Vec<Series>> {
+fn disparity_series(
+    scene: &Scene,
+    calib: &Calibration,
+    fused: &MethodResult,
+    pairs: &[FramePaths],
+    seq: &Path,
+) -> Result<Vec<Series>> {
     let truth = read_truth(seq)?;
     let colors = ["#c0392b", "#2980b9", "#27ae60", "#8e44ad", "#d35400"];
     let mut ids: Vec<u64> = truth.values().flatten().map(|p| p.id).collect();
@@ -415,7 +576,9 @@ fn disparity_series(scene: &Scene, calib: &Calibration, fused: &MethodResult, pa
     let mut tru: Vec<Vec<(f64, f64)>> = vec![Vec::new(); ids.len()];
     for (i, p) in pairs.iter().enumerate() {
         for person in truth.get(&p.stem).map(|v| v.as_slice()).unwrap_or_default() {
-            let Some(k) = ids.iter().position(|id| *id == person.id) else { continue };
+            let Some(k) = ids.iter().position(|id| *id == person.id) else {
+                continue;
+            };
             let Some(b) = person.bbox_color else { continue };
             let c = Point3::new(person.center_m[0], person.center_m[1], person.center_m[2]);
             if let Some(d) = true_disparity(scene, calib, &c) {
@@ -438,8 +601,18 @@ fn disparity_series(scene: &Scene, calib: &Calibration, fused: &MethodResult, pa
     let mut out = Vec::new();
     for (k, id) in ids.iter().enumerate() {
         let color = colors[k % colors.len()];
-        out.push(Series { name: format!("person {id} d̄"), color, points: est[k].clone(), dashed: false });
-        out.push(Series { name: format!("person {id} true"), color, points: tru[k].clone(), dashed: true });
+        out.push(Series {
+            name: format!("person {id} d̄"),
+            color,
+            points: est[k].clone(),
+            dashed: false,
+        });
+        out.push(Series {
+            name: format!("person {id} true"),
+            color,
+            points: tru[k].clone(),
+            dashed: true,
+        });
     }
     Ok(out)
 }
