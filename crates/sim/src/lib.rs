@@ -6,4 +6,5 @@
 pub mod calib_video;
 pub mod disc_video;
 pub mod rig;
+pub mod true_calib;
 pub mod warping;
