@@ -295,3 +295,132 @@ fn real_rig_calibrate_and_check_calib_on_unseen_frames() {
         "median epipolar error on unseen frames {median} > 0.30 px"
     );
 }
+
+fn chromium() -> Option<PathBuf> {
+    ["chromium", "chromium-browser", "google-chrome"].iter().find_map(|name| {
+        std::env::var_os("PATH").and_then(|paths| {
+            std::env::split_paths(&paths)
+                .map(|d| d.join(name))
+                .find(|p| p.is_file())
+        })
+    })
+}
+
+/// Runs the demo once for every test that needs it (it takes a while).
+fn demo_output() -> &'static (PathBuf, serde_json::Value) {
+    static DEMO: std::sync::OnceLock<(PathBuf, serde_json::Value)> = std::sync::OnceLock::new();
+    DEMO.get_or_init(|| {
+        let d = tmpdir("demo");
+        let out = d.join("out");
+        let o = thermovis(&["demo", "--out", out.to_str().unwrap(), "--json", "--frames", "60"]);
+        assert!(o.status.success(), "demo failed: {}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("demo --json prints one object");
+        (out, v)
+    })
+}
+
+#[test]
+fn demo_fused_beats_the_baselines_and_agrees_with_eval() {
+    let (out, v) = demo_output();
+    assert!(out.join("report.html").is_file());
+    let methods = v["methods"].as_array().unwrap();
+    let f1 = |name: &str| methods.iter().find(|m| m["method"] == name).unwrap()["f1"].as_f64().unwrap();
+    println!("demo: {}", serde_json::to_string_pretty(v).unwrap());
+    for base in ["color", "thermal", "warp"] {
+        assert!(f1("fused") > f1(base), "fused F1 {} must beat {base} {}", f1("fused"), f1(base));
+    }
+    for m in methods {
+        let name = m["method"].as_str().unwrap();
+        let pred = out.join("methods").join(name).join("mask");
+        let o = thermovis(&["eval", "--pred", pred.to_str().unwrap(), "--gt", out.join("scene/gt").to_str().unwrap(), "--json"]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let e: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        for k in ["tp", "fp", "fn", "tn"] {
+            assert_eq!(e[k], m[k], "{name}: {k} from eval differs from the demo's table");
+        }
+        assert!((e["f1"].as_f64().unwrap() - m["f1"].as_f64().unwrap()).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn demo_report_renders_in_headless_chromium_with_every_image() {
+    let Some(browser) = chromium() else {
+        eprintln!("skipping: chromium is not installed (.ci/run installs it)");
+        return;
+    };
+    let (out, _) = demo_output();
+    let report = out.join("report.html").canonicalize().unwrap();
+    let profile = tmpdir("chromium-profile");
+    let shot = out.join("report-screenshot.png");
+    let flags = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--enable-logging=stderr",
+        "--v=0",
+    ];
+    let url = format!("file://{}", report.display());
+    let run = |extra: &[&str]| {
+        let profile_flag = format!("--user-data-dir={}", profile.display());
+        Command::new(&browser)
+            .args(flags)
+            .arg(profile_flag)
+            .args(extra)
+            .arg(&url)
+            .output()
+            .expect("run chromium")
+    };
+    let dom = run(&["--virtual-time-budget=5000", "--dump-dom"]);
+    let html = String::from_utf8_lossy(&dom.stdout);
+    let log = String::from_utf8_lossy(&dom.stderr);
+    let marker = html.split("data-images=\"").nth(1).and_then(|s| s.split('"').next()).expect("the page's load script ran");
+    let (ok, total) = marker.split_once('/').unwrap();
+    assert!(total.parse::<u32>().unwrap() > 5, "the report should show several images: {marker}");
+    assert_eq!(ok, total, "every image must load: {marker}");
+    let console_errors: Vec<&str> = log.lines().filter(|l| l.contains("CONSOLE") && (l.contains("Error") || l.contains("Uncaught"))).collect();
+    assert!(console_errors.is_empty(), "console errors: {console_errors:?}");
+    let s = run(&["--window-size=1280,2400", &format!("--screenshot={}", shot.display())]);
+    assert!(shot.is_file(), "no screenshot: {}", String::from_utf8_lossy(&s.stderr));
+    assert!(std::fs::metadata(&shot).unwrap().len() > 10_000);
+}
+
+#[test]
+fn simulated_scenes_are_deterministic_per_seed() {
+    let d = tmpdir("determinism");
+    let write = |name: &str, seed: &str| {
+        let p = d.join(name);
+        let o = thermovis(&["simulate", "scene", "--out", p.to_str().unwrap(), "--preset", "hallway", "--seed", seed, "--frames", "6", "--calib-frames", "4"]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        p
+    };
+    let (a, b, c) = (write("a", "7"), write("b", "7"), write("c", "8"));
+    let files = |root: &Path| {
+        let mut v = Vec::new();
+        let mut stack = vec![root.to_path_buf()];
+        while let Some(dir) = stack.pop() {
+            for e in std::fs::read_dir(&dir).unwrap() {
+                let p = e.unwrap().path();
+                if p.is_dir() {
+                    stack.push(p);
+                } else {
+                    v.push((p.strip_prefix(root).unwrap().to_path_buf(), std::fs::read(&p).unwrap()));
+                }
+            }
+        }
+        v.sort();
+        v
+    };
+    let (fa, fb, fc) = (files(&a), files(&b), files(&c));
+    assert!(fa.len() > 20);
+    assert_eq!(fa, fb, "same seed must give the same bytes");
+    assert_ne!(fa, fc, "different seeds must differ");
+    // --out refuses a non-empty folder.
+    let o = thermovis(&["simulate", "scene", "--out", a.to_str().unwrap(), "--preset", "hallway", "--frames", "2"]);
+    assert!(!o.status.success());
+    assert!(stderr_line(&o).contains("not empty"));
+}
