@@ -6,6 +6,8 @@ pub mod disc;
 pub mod ellipse;
 pub mod hue;
 mod model;
+mod points;
 mod regions;
 
 pub use model::{Calibration, CalibrationQuality, DisparityRange, CALIBRATION_VERSION};
+pub use points::{calibrate_points, epipolar_errors, EpipolarSummary, PointCalibrationConfig, PointCalibrationReport};
