@@ -125,6 +125,23 @@ impl StereoRig {
         Some((c, t))
     }
 
+    /// Rectified disparity `x'_t − x'_c` of a world point under the rectification `(hc, ht)`
+    /// (which act on undistorted pixels, as the calibration file's do): the point's raw
+    /// pixels in both cameras are undistorted with the true lens models and rectified. `None`
+    /// if the point is not visible in both images. This is how `truth.json`'s `center_m`
+    /// gives the true disparity under any calibration.
+    pub fn disparity_under(
+        &self,
+        x: &Point3<f64>,
+        hc: &Homography<ColorPx, RectPx>,
+        ht: &Homography<ThermalPx, RectPx>,
+    ) -> Option<f64> {
+        let (c, t) = self.project_visible(x)?;
+        let rc = hc.apply(self.color.undistort(c))?;
+        let rt = ht.apply(self.thermal.undistort(t))?;
+        Some(rt.x - rc.x)
+    }
+
     /// Calibrated rectification from the true cameras (Fusiello, Trucco & Verri's construction):
     /// both views are rotated to a common orientation whose x axis is the baseline and imaged
     /// with the colour camera's intrinsics, so `H_i = K_c R_rect R_iᵀ K_i⁻¹` (ideal pixels).
@@ -277,9 +294,33 @@ mod tests {
             n += 1;
         }
         assert!(n > 100);
-        let (hc, ht) = StereoRig::paper_table2().true_rectification().unwrap();
+        let paper = StereoRig::paper_table2();
+        let (hc, ht) = paper.true_rectification().unwrap();
+        let d = paper
+            .disparity_under(&Point3::new(0.2, 0.1, 4.0), &hc, &ht)
+            .unwrap();
+        assert!((d + 1428.571428 * 0.1 / 4.0).abs() < 1e-4, "{d}");
         assert!((hc.matrix() - Matrix3::identity()).abs().max() < 1e-9);
         assert!((ht.matrix() - Matrix3::identity()).abs().max() < 1e-9);
+    }
+
+    #[test]
+    fn disparity_under_undoes_the_lens() {
+        let plain = StereoRig::paper_table2();
+        let mut lensed = plain.clone();
+        lensed.thermal.lens =
+            Some(LensDistortion::new([320.0, 240.0], vec![2e-7], vec![1e-6, -1e-6]).unwrap());
+        let (hc, ht) = plain.true_rectification().unwrap();
+        let x = Point3::new(-0.3, 0.2, 3.0);
+        let (_, t_plain) = plain.project_visible(&x).unwrap();
+        let (_, t_lensed) = lensed.project_visible(&x).unwrap();
+        assert!(
+            t_plain.dist(&t_lensed) > 1.0,
+            "the lens moves the raw pixel"
+        );
+        let a = plain.disparity_under(&x, &hc, &ht).unwrap();
+        let b = lensed.disparity_under(&x, &hc, &ht).unwrap();
+        assert!((a - b).abs() < 1e-6, "{a} vs {b}");
     }
 
     #[test]
