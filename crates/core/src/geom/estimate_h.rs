@@ -152,6 +152,10 @@ pub fn homography_ransac<A: Space, B: Space>(
             denormalise::<A, B>(&n, &hn).ok()
         },
         |h, i| transfer_error(h, pairs[i].0, pairs[i].1),
+        |_, inl| {
+            let hn = dlt_normalised(&n, (0..pairs.len()).filter(|&i| inl[i]))?;
+            denormalise::<A, B>(&n, &hn).ok()
+        },
     )
     .ok_or_else(|| {
         Error::degenerate(format!(

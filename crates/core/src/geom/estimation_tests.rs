@@ -114,7 +114,6 @@ fn fundamental_accuracy_on_random_rigs() {
 
 /// (b): 30 % outliers (thermal point replaced by a random thermal pixel).
 #[test]
-#[ignore = "work in progress: 160x120 classification accuracy below the bar"]
 fn fundamental_ransac_rejects_outliers() {
     let sigma = 0.5;
     let trials = 60;
@@ -339,4 +338,73 @@ fn litiv_nir_groundtruth_sanity() {
     );
     assert!(inl.len() >= fit.len() * 8 / 10);
     assert!(d_held < 2.0, "{d_held}");
+}
+
+/// (c): rectification from estimated F: noise-free held-out correspondences share y.
+#[test]
+fn rectified_points_share_y() {
+    use super::rectify::{rectify_uncalibrated, RectifyConfig};
+    let trials = 60;
+    for (size, sigma) in [
+        ([160u32, 120u32], 0.25),
+        ([160, 120], 0.5),
+        ([320, 240], 0.5),
+    ] {
+        let mut medians = vec![];
+        let mut p90s = vec![];
+        let mut pass = 0;
+        for t in 0..trials {
+            let mut rng = Rng::new(4400 + t as u64 + 1000 * size[0] as u64);
+            let rig = Rig::random(&mut rng, size);
+            let (mut pts, _) = rig.correspondences(&mut rng, 150, sigma);
+            for (i, p) in pts.iter_mut().enumerate() {
+                if i % 10 < 3 {
+                    p.thermal.x = rng.range(0.0, size[0] as f64 - 1.0);
+                    p.thermal.y = rng.range(0.0, size[1] as f64 - 1.0);
+                }
+            }
+            let (_, held_clean) = rig.correspondences(&mut rng, 50, 0.0);
+            let cfg = RansacConfig {
+                threshold_px: 3.0 * sigma,
+                seed: t as u64,
+                ..Default::default()
+            };
+            let res = fundamental_ransac(&pts, &cfg).and_then(|fit| {
+                let inl: Vec<_> = pts
+                    .iter()
+                    .zip(&fit.inliers)
+                    .filter(|(_, &b)| b)
+                    .map(|(c, _)| *c)
+                    .collect();
+                let f = refine_fundamental(&fit.model, &inl)?;
+                rectify_uncalibrated(&f, &inl, rig.color_size, size, &RectifyConfig::default())
+            });
+            match res {
+                Ok(rect) => {
+                    let ys: Vec<f64> = held_clean
+                        .iter()
+                        .map(|c| rect.y_error(c).map_or(f64::INFINITY, f64::abs))
+                        .collect();
+                    let m = median(&ys);
+                    medians.push(m);
+                    p90s.push(pct(&ys, 0.9));
+                    pass += (m < 0.5) as usize;
+                }
+                Err(e) => eprintln!("trial {t}: {e}"),
+            }
+        }
+        eprintln!(
+            "rectification, thermal {}x{}, sigma {sigma} px, 30% outliers: {pass}/{trials} trials with \
+             median |y'_t - y'_c| < 0.5 rectified px; per-trial median: median {:.3}, p95 {:.3}; \
+             per-trial p90: median {:.3}",
+            size[0],
+            size[1],
+            pct(&medians, 0.5),
+            pct(&medians, 0.95),
+            pct(&p90s, 0.5)
+        );
+        if sigma <= 0.25 || size[0] >= 320 {
+            assert!(pass * 100 >= 95 * trials, "{pass}/{trials}");
+        }
+    }
 }

@@ -15,7 +15,9 @@
 //! baseline): there F is a one-parameter family and the epipoles are arbitrary.
 
 use super::estimate_h::{homography_dlt, homography_ransac, transfer_error, COLLINEAR_RELATIVE};
-use super::numeric::{apply_affine, hartley_normalization, null_vector9, principal_spread};
+use super::numeric::{
+    apply_affine, hartley_normalization, null_vector5, null_vector9, principal_spread,
+};
 use super::ransac::{self, RansacConfig, RansacFit};
 use super::refine_f::refine_fundamental;
 use super::{ColorPx, Correspondence, Pt, ThermalPx};
@@ -234,6 +236,28 @@ impl F8 {
     }
 }
 
+impl F8 {
+    /// Affine fundamental matrix (epipoles at infinity: the parallel-projection model of
+    /// §3.3, H&Z §14.2) through the given indices, `x_t a + y_t b + x_c c + y_c d + e = 0`.
+    /// Four points determine it.
+    pub(crate) fn solve_affine(&self, idx: impl Iterator<Item = usize>) -> Option<Fundamental> {
+        let rows: Vec<[f64; 5]> = idx
+            .map(|i| {
+                let (xc, yc) = self.c[i];
+                let (xt, yt) = self.t[i];
+                [xt, yt, xc, yc, 1.0]
+            })
+            .collect();
+        let (v, sv) = null_vector5(&rows)?;
+        if sv[1] <= DESIGN_NULLITY_RATIO * sv[4] {
+            return None;
+        }
+        let fhat = Matrix3::new(0.0, 0.0, v[0], 0.0, 0.0, v[1], v[2], v[3], v[4]);
+        let f = Fundamental(self.tt.transpose() * fhat * self.tc).normalized();
+        f.is_finite().then_some(f)
+    }
+}
+
 /// Closest rank-2 matrix in Frobenius norm (zeroes the smallest singular value).
 pub(crate) fn enforce_rank2(m: &Matrix3<f64>) -> Option<Matrix3<f64>> {
     let mut svd = m.svd(true, true);
@@ -291,9 +315,10 @@ fn planar_verdict(h_inliers: usize, f_inliers: usize, threshold_px: f64) -> Resu
     Ok(())
 }
 
-/// Robust fundamental matrix: 8-point MSAC on the Sampson distance (threshold
-/// `cfg.threshold_px`, adaptive sample count, seeded), then re-fitted on the inliers (8-point,
-/// polished by [`refine_fundamental`]) and re-classified until the inlier set stops growing.
+/// Robust fundamental matrix: MSAC on the Sampson distance (threshold `cfg.threshold_px`,
+/// adaptive sample count, seeded) over general 8-point hypotheses (rank 2 by SVD) alternated
+/// with affine 4-point ones, with local optimisation (LO-RANSAC) of each new best hypothesis, then re-fitted on the inliers (8-point, polished by [`refine_fundamental`]) and
+/// re-classified while the MSAC cost falls.
 /// The returned model is thus already Sampson-refined on the returned inliers; calling
 /// [`refine_fundamental`] again is harmless.
 ///
@@ -308,12 +333,26 @@ pub fn fundamental_ransac(
     check_input(c)?;
     check_collinear(c, 0.0)?;
     let f8 = F8::new(c)?;
+    let mut parity = false;
     let best = ransac::run(
         c.len(),
         MIN_POINTS_F,
         cfg,
-        |s| f8.solve(s.iter().copied()),
+        |s| {
+            // Alternate general 8-point hypotheses with affine 4-point ones (the first half of
+            // the sample): with a short baseline the 8-point samples' epipoles scatter along
+            // the baseline and rarely fall in the basin of a far (nearly parallel) solution,
+            // while the affine model's epipoles at infinity start LO right there. Every
+            // hypothesis is scored and locally optimised as a general F.
+            parity = !parity;
+            if parity {
+                f8.solve(s.iter().copied())
+            } else {
+                f8.solve_affine(s.iter().copied().take(4))
+            }
+        },
         |f, i| f.sampson_error(&c[i]),
+        |m, _| local_opt(c, m, cfg.threshold_px),
     )
     .ok_or_else(|| {
         Error::degenerate(format!(
@@ -324,40 +363,20 @@ pub fn fundamental_ransac(
     })?;
     let mut model = best.model;
     let mut inliers = best.inliers;
+    let resid = |f: &Fundamental, i: usize| f.sampson_error(&c[i]);
+    let mut cost = ransac::msac_cost(&model, c.len(), cfg.threshold_px, &resid);
     for _ in 0..REFIT_ROUNDS {
-        let sel: Vec<Correspondence> = c
-            .iter()
-            .zip(&inliers)
-            .filter(|(_, &ok)| ok)
-            .map(|(p, _)| *p)
-            .collect();
-        if sel.len() < MIN_POINTS_F {
+        let Ok(f) = refit(c, &inliers) else { break };
+        let new_cost = ransac::msac_cost(&f, c.len(), cfg.threshold_px, &resid);
+        if new_cost >= cost {
             break;
         }
-        // Linear re-fit, then Sampson-optimal polish: the linear fit alone misclassifies
-        // borderline points when the parallax is small (low-resolution thermal, short baseline).
-        let Ok(lin) = F8::new(&sel).and_then(|f8| {
-            f8.solve(0..sel.len())
-                .ok_or_else(|| Error::degenerate("inliers do not determine F"))
-        }) else {
-            break;
-        };
-        let Ok(f) = refine_fundamental(&lin, &sel) else {
-            break;
-        };
-        let new: Vec<bool> = c
-            .iter()
-            .map(|p| f.sampson_error(p) < cfg.threshold_px)
-            .collect();
-        if count(&new) < count(&inliers) {
-            break;
-        }
-        let same = new == inliers;
+        cost = new_cost;
         model = f;
-        inliers = new;
-        if same {
-            break;
-        }
+        inliers = c
+            .iter()
+            .map(|p| model.sampson_error(p) < cfg.threshold_px)
+            .collect();
     }
     let n_in = count(&inliers);
     if n_in < MIN_POINTS_F {
@@ -388,6 +407,44 @@ pub fn fundamental_ransac(
         inliers,
         iterations: best.iterations,
     })
+}
+
+/// Threshold multipliers of the local optimisation: re-fit on the inliers at a wide threshold,
+/// then at narrower ones (Chum et al.'s iterative least squares). A hypothesis from a noisy
+/// minimal sample fits only the neighbourhood of its sample; its inliers at the nominal
+/// threshold are truncated, and re-fitting on them alone keeps that bias.
+const LO_THRESHOLD_STEPS: [f64; 4] = [3.0, 2.0, 1.5, 1.0];
+
+fn local_opt(c: &[Correspondence], m: &Fundamental, t: f64) -> Option<Fundamental> {
+    let mut f = *m;
+    for k in LO_THRESHOLD_STEPS {
+        let inl: Vec<bool> = c.iter().map(|p| f.sampson_error(p) < k * t).collect();
+        f = refit(c, &inl).ok()?;
+    }
+    Some(f)
+}
+
+/// Linear 8-point re-fit on the marked inliers, polished by Sampson LM: the linear fit alone
+/// misclassifies borderline points when the parallax is small (low-resolution thermal, short
+/// baseline).
+fn refit(c: &[Correspondence], inliers: &[bool]) -> Result<Fundamental> {
+    let sel: Vec<Correspondence> = c
+        .iter()
+        .zip(inliers)
+        .filter(|(_, &ok)| ok)
+        .map(|(p, _)| *p)
+        .collect();
+    if sel.len() < MIN_POINTS_F {
+        return Err(Error::NotEnough {
+            what: "inliers to re-fit F",
+            needed: MIN_POINTS_F,
+            got: sel.len(),
+        });
+    }
+    let lin = F8::new(&sel)?
+        .solve(0..sel.len())
+        .ok_or_else(|| Error::degenerate("inliers do not determine F"))?;
+    refine_fundamental(&lin, &sel)
 }
 
 fn count(v: &[bool]) -> usize {

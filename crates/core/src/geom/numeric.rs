@@ -70,6 +70,27 @@ pub(crate) fn null_vector9(rows: &[[f64; 9]]) -> Option<(SVector<f64, 9>, [f64; 
     v.iter().all(|x| x.is_finite()).then_some((v, sv))
 }
 
+/// Right null vector of a design matrix with 5 columns (see [`null_vector9`]).
+pub(crate) fn null_vector5(rows: &[[f64; 5]]) -> Option<(SVector<f64, 5>, [f64; 5])> {
+    let m = rows.len().max(5);
+    let mut a = DMatrix::<f64>::zeros(m, 5);
+    for (i, r) in rows.iter().enumerate() {
+        for (j, v) in r.iter().enumerate() {
+            a[(i, j)] = *v;
+        }
+    }
+    let svd = a.svd(false, true);
+    let v_t = svd.v_t?;
+    let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();
+    order.sort_by(|&i, &j| svd.singular_values[i].total_cmp(&svd.singular_values[j]));
+    let mut sv = [0.0; 5];
+    for (k, &i) in order.iter().enumerate().take(5) {
+        sv[k] = svd.singular_values[i];
+    }
+    let v = SVector::<f64, 5>::from_iterator(v_t.row(order[0]).iter().copied());
+    v.iter().all(|x| x.is_finite()).then_some((v, sv))
+}
+
 /// Standard deviations of a point set along its major and minor principal axes. The minor
 /// one is ~0 for collinear points.
 pub(crate) fn principal_spread(pts: &[(f64, f64)]) -> (f64, f64) {

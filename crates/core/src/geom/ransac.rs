@@ -101,19 +101,45 @@ pub(crate) struct Best<M> {
     pub iterations: usize,
 }
 
+/// MSAC cost of a model over `n` data: `Σ min(r², t²)`.
+pub(crate) fn msac_cost<M>(m: &M, n: usize, t: f64, residual: &impl Fn(&M, usize) -> f64) -> f64 {
+    let t2 = t * t;
+    (0..n)
+        .map(|i| {
+            let r = residual(m, i);
+            if r.is_finite() {
+                (r * r).min(t2)
+            } else {
+                t2
+            }
+        })
+        .sum()
+}
+
+/// Rounds of local optimisation tried on each new best hypothesis.
+const LO_ROUNDS: usize = 4;
+
 /// Generic MSAC loop over `n` data. `fit` turns a minimal sample of indices into a model
-/// (`None` for a degenerate sample); `residual` gives a datum's residual in pixels.
+/// (`None` for a degenerate sample); `residual` gives a datum's residual in pixels;
+/// `local_opt` (LO-RANSAC, Chum et al. 2003) improves a new best hypothesis, typically by a
+/// least-squares re-fit on its inliers, and is kept only while it lowers the MSAC cost: minimal
+/// samples of noisy data are individually poor, and without it the search settles on a
+/// hypothesis that trades a few true inliers for outliers.
 pub(crate) fn run<M>(
     n: usize,
     sample_size: usize,
     cfg: &RansacConfig,
     mut fit: impl FnMut(&[usize]) -> Option<M>,
     residual: impl Fn(&M, usize) -> f64,
+    mut local_opt: impl FnMut(&M, &[bool]) -> Option<M>,
 ) -> Option<Best<M>> {
     let mut rng = Rng::new(cfg.seed);
     let t2 = cfg.threshold_px * cfg.threshold_px;
     let mut sample = Vec::with_capacity(sample_size);
-    let mut best: Option<(M, f64, usize)> = None;
+    let mut best: Option<(M, f64)> = None;
+    // LO is triggered by a sample that beats the best *raw* sample so far (Chum et al.):
+    // comparing raw samples against locally optimised models would almost never trigger it.
+    let mut best_raw = f64::INFINITY;
     let mut needed = cfg.max_iterations;
     let mut it = 0;
     while it < needed.min(cfg.max_iterations) {
@@ -121,28 +147,43 @@ pub(crate) fn run<M>(
         rng.sample_distinct(n, sample_size, &mut sample);
         let Some(model) = fit(&sample) else { continue };
         let mut cost = 0.0;
-        let mut count = 0;
-        let best_cost = best.as_ref().map_or(f64::INFINITY, |b| b.1);
         for i in 0..n {
             let r = residual(&model, i);
             let r2 = if r.is_finite() { r * r } else { f64::INFINITY };
-            if r2 < t2 {
-                cost += r2;
-                count += 1;
-            } else {
-                cost += t2;
-            }
-            if cost >= best_cost {
+            cost += r2.min(t2);
+            if cost >= best_raw {
                 break; // cannot beat the best any more
             }
         }
-        if cost < best_cost {
-            let w = count as f64 / n as f64;
-            needed = adaptive_iterations(w, sample_size, cfg.confidence);
-            best = Some((model, cost, count));
+        if cost < best_raw {
+            best_raw = cost;
+            let (mut model, mut cost) = (model, cost);
+            for _ in 0..LO_ROUNDS {
+                let inl: Vec<bool> = (0..n)
+                    .map(|i| residual(&model, i) < cfg.threshold_px)
+                    .collect();
+                let Some(m2) = local_opt(&model, &inl) else {
+                    break;
+                };
+                let c2 = msac_cost(&m2, n, cfg.threshold_px, &residual);
+                if c2 < cost {
+                    model = m2;
+                    cost = c2;
+                } else {
+                    break;
+                }
+            }
+            if cost < best.as_ref().map_or(f64::INFINITY, |b| b.1) {
+                let count = (0..n)
+                    .filter(|&i| residual(&model, i) < cfg.threshold_px)
+                    .count();
+                let w = count as f64 / n as f64;
+                needed = adaptive_iterations(w, sample_size, cfg.confidence);
+                best = Some((model, cost));
+            }
         }
     }
-    let (model, _, _) = best?;
+    let (model, _) = best?;
     let inliers = (0..n)
         .map(|i| residual(&model, i) < cfg.threshold_px)
         .collect();
@@ -187,12 +228,19 @@ mod tests {
                 &cfg,
                 |s| Some(data[s[0]]),
                 |m, i| (data[i] - m).abs(),
+                |_, inl| {
+                    let sel: Vec<f64> = (0..data.len())
+                        .filter(|&i| inl[i])
+                        .map(|i| data[i])
+                        .collect();
+                    (!sel.is_empty()).then(|| sel.iter().sum::<f64>() / sel.len() as f64)
+                },
             )
             .unwrap()
         };
         let a = go();
         let b = go();
-        assert!((a.model - 5.0).abs() < 0.3);
+        assert!((a.model - 5.0).abs() < 0.05, "{}", a.model);
         assert_eq!(a.inliers, b.inliers);
         assert_eq!(a.model, b.model);
         assert!(a.inliers.iter().filter(|&&x| x).count() >= 68);

@@ -81,6 +81,8 @@ impl Params {
 
 struct Problem<'a> {
     c: &'a [Correspondence],
+    /// Square roots of the per-point weights.
+    sw: &'a [f64],
     tc: Matrix3<f64>,
     tt: Matrix3<f64>,
 }
@@ -93,7 +95,12 @@ impl Problem<'_> {
     fn residuals(&self, p: &Params, out: &mut Vec<f64>) {
         let f = self.pixel_f(&p.matrix());
         out.clear();
-        out.extend(self.c.iter().map(|q| f.signed_sampson(q)));
+        out.extend(
+            self.c
+                .iter()
+                .zip(self.sw)
+                .map(|(q, w)| w * f.signed_sampson(q)),
+        );
     }
 }
 
@@ -111,6 +118,26 @@ pub fn sampson_cost(f: &Fundamental, c: &[Correspondence]) -> f64 {
 /// squared Sampson distance no larger than the input's. Errors: `NotEnough` below 8 points,
 /// `NonFinite` for NaN/inf in `f` or `c`, `Invalid` for a zero matrix.
 pub fn refine_fundamental(f: &Fundamental, c: &[Correspondence]) -> Result<Fundamental> {
+    refine_fundamental_weighted(f, c, &vec![1.0; c.len()])
+}
+
+/// Weighted version of [`refine_fundamental`]: minimises `Σ w_i r_i²` (one weight >= 0 per
+/// point, e.g. inverse variances or robust IRLS weights), never worse than the input in that
+/// cost. Errors as [`refine_fundamental`], plus `Invalid` when the lengths differ.
+pub fn refine_fundamental_weighted(
+    f: &Fundamental,
+    c: &[Correspondence],
+    weights: &[f64],
+) -> Result<Fundamental> {
+    if weights.len() != c.len() {
+        return Err(Error::invalid(
+            "refinement weights",
+            format!("{} weights for {} correspondences", weights.len(), c.len()),
+        ));
+    }
+    if weights.iter().any(|w| !w.is_finite()) {
+        return Err(Error::NonFinite("refinement weights".into()));
+    }
     if c.len() < MIN_POINTS_F {
         return Err(Error::NotEnough {
             what: "correspondences to refine a fundamental matrix",
@@ -128,7 +155,14 @@ pub fn refine_fundamental(f: &Fundamental, c: &[Correspondence]) -> Result<Funda
         return Err(Error::invalid("fundamental matrix to refine", "it is zero"));
     }
     let input = f.normalized();
-    let input_cost = sampson_cost(&input, c);
+    let sw: Vec<f64> = weights.iter().map(|w| w.max(0.0).sqrt()).collect();
+    let weighted_cost = |f: &Fundamental| -> f64 {
+        c.iter()
+            .zip(weights)
+            .map(|(q, w)| w * f.sampson_error(q).powi(2))
+            .sum()
+    };
+    let input_cost = weighted_cost(&input);
 
     let col: Vec<_> = c.iter().map(|p| (p.color.x, p.color.y)).collect();
     let th: Vec<_> = c.iter().map(|p| (p.thermal.x, p.thermal.y)).collect();
@@ -138,7 +172,7 @@ pub fn refine_fundamental(f: &Fundamental, c: &[Correspondence]) -> Result<Funda
     let (Some(tc_inv), Some(tt_inv)) = (tc.try_inverse(), tt.try_inverse()) else {
         return Ok(input);
     };
-    let prob = Problem { c, tc, tt };
+    let prob = Problem { c, sw: &sw, tc, tt };
     // F = Ttᵀ F̂ Tc  =>  F̂ = Tt⁻ᵀ F Tc⁻¹.
     let fhat = tt_inv.transpose() * input.0 * tc_inv;
     let Some(mut p) = Params::from_matrix(&(fhat / fhat.norm())) else {
@@ -207,7 +241,7 @@ pub fn refine_fundamental(f: &Fundamental, c: &[Correspondence]) -> Result<Funda
         }
     }
     let out = prob.pixel_f(&p.matrix()).normalized();
-    if out.is_finite() && sampson_cost(&out, c) <= input_cost {
+    if out.is_finite() && weighted_cost(&out) <= input_cost {
         Ok(out)
     } else {
         Ok(input)
