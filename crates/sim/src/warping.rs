@@ -46,13 +46,13 @@
 //! ## Results (seed 1, default settings; colour px)
 //! ```text
 //! scenario              warp mean (paper)    warp std (paper)   blob mean  blob std
-//! close-up 0.3-1 m        101.6  (224.5)       134.9 (204.3)      41.61     39.28
-//! conference 1-3 m        30.52  (16.70)       32.34 (13.93)      4.463     4.039
-//! indoor surv. 3-10 m     9.270  (4.674)       8.173 (3.978)      0.8519    0.8666
-//! outdoor mid 10-20 m     2.346  (1.339)       1.898 (0.8405)     0.1332    0.1374
-//! outdoor long 20-30 m    0.6382 (0.3301)      0.3972 (0.2015)    0.02022   0.01825
+//! close-up 0.3-1 m        100.6  (224.5)       134.1 (204.3)      41.61     39.28
+//! conference 1-3 m        30.42  (16.70)       32.52 (13.93)      4.463     4.039
+//! indoor surv. 3-10 m     9.318  (4.674)       8.179 (3.978)      0.8519    0.8666
+//! outdoor mid 10-20 m     2.328  (1.339)       1.886 (0.8405)     0.1332    0.1374
+//! outdoor long 20-30 m    0.6417 (0.3301)      0.3904 (0.2015)    0.02116   0.01952
 //! ```
-//! Over seeds 1–6 the warp/paper ratio of the means is 0.35–1.16 at close-up and 1.5–2.1 in the
+//! Over seeds 1–6 the warp/paper ratio of the means is 0.34–1.10 at close-up and 1.5–2.1 in the
 //! other rows. Two things to know when reading them:
 //! - The warping errors are heavy-tailed: a homography fitted to a few exact points at
 //!   different depths now and then sends a test point near its vanishing line, so a single
@@ -69,7 +69,7 @@
 //!   (41.6 px at close-up) because Hartley's affine fit `H_A` balances the calibration points'
 //!   disparities over all depths, so the estimated rectified frame differs from a Euclidean one
 //!   by an x-shear/scale: a fronto-parallel plane then no longer has one disparity
-//!   (flat objects still show 29.7, 4.7, 0.95 px). The paper's Theorem 31 argument
+//!   (flat objects still show 33.8, 4.6, 1.0 px in the first three rows). The paper's Theorem 31 argument
 //!   (`a11 = 1, a12 = 0`) assumes that Euclidean frame.
 
 use crate::rig::StereoRig;
