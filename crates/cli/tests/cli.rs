@@ -424,3 +424,88 @@ fn simulated_scenes_are_deterministic_per_seed() {
     assert!(!o.status.success());
     assert!(stderr_line(&o).contains("not empty"));
 }
+
+/// A sequence directory whose color/ and thermal/ link to a dataset's folders (nothing copied).
+fn linked_sequence(name: &str, color: &Path, thermal: &Path) -> PathBuf {
+    let d = tmpdir(name).join("seq");
+    std::fs::create_dir_all(&d).unwrap();
+    std::os::unix::fs::symlink(color, d.join("color")).unwrap();
+    std::os::unix::fs::symlink(thermal, d.join("thermal")).unwrap();
+    d
+}
+
+fn tracks(out: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(out.join("tracks.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn real_tno_and_llvip_run_registered_and_find_people() {
+    let Some(data) = shared_data() else {
+        eprintln!("skipping: ../shared/data is absent");
+        return;
+    };
+    for (name, color, thermal, train, min_frames_with_people) in [
+        ("tno_nato", "tno/Nato_camp_sequence/visual", "tno/Nato_camp_sequence/thermal", "8", 0.5),
+        ("tno_7400", "tno/seq7400/visual", "tno/seq7400/thermal", "8", 0.5),
+        ("llvip", "llvip/Train_LLVIP_vi", "llvip/Train_LLVIP_ir", "32", 0.5),
+    ] {
+        let seq = linked_sequence(name, &data.join(color), &data.join(thermal));
+        let out = seq.parent().unwrap().join("out");
+        let o = thermovis(&["segment", seq.to_str().unwrap(), "--registered", "--out", out.to_str().unwrap(), "--train-frames", train, "--quiet"]);
+        assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
+        let t = tracks(&out);
+        let with_people = t.iter().filter(|f| !f["objects"].as_array().unwrap().is_empty()).count();
+        let thermal_fg = std::fs::read_dir(out.join("mask_thermal")).unwrap().count();
+        println!("{name}: {} frames, {with_people} with a fused object; masks in {}", t.len(), out.display());
+        assert_eq!(thermal_fg, t.len());
+        assert!(
+            with_people as f64 >= min_frames_with_people * t.len() as f64,
+            "{name}: people found in only {with_people} of {} frames",
+            t.len()
+        );
+        // Inputs are untouched: nothing was written into the dataset folders.
+        assert!(!data.join(color).join("mask").exists());
+    }
+}
+
+#[test]
+fn segment_rejects_bad_sequences_with_clear_errors() {
+    let d = tmpdir("bad_seq");
+    // Empty sequence.
+    std::fs::create_dir_all(d.join("empty/color")).unwrap();
+    std::fs::create_dir_all(d.join("empty/thermal")).unwrap();
+    let o = thermovis(&["segment", d.join("empty").to_str().unwrap(), "--registered", "--out", d.join("o1").to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(stderr_line(&o).contains("no frames"));
+    assert!(!d.join("o1").exists(), "nothing written for an empty sequence");
+    // Unpaired frames.
+    let s = d.join("unpaired");
+    for sub in ["color", "thermal"] {
+        std::fs::create_dir_all(s.join(sub)).unwrap();
+    }
+    let img = image::GrayImage::new(8, 8);
+    img.save(s.join("color/000001.png")).unwrap();
+    img.save(s.join("color/000002.png")).unwrap();
+    img.save(s.join("thermal/000001.png")).unwrap();
+    let o = thermovis(&["segment", s.to_str().unwrap(), "--registered", "--out", d.join("o2").to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(stderr_line(&o).contains("000002"));
+    // A calibration for another size.
+    let c = d.join("calib.toml");
+    write_rig_csv(&d.join("pts.csv"), 80, false, 9);
+    let o = thermovis(&["calibrate", "--points", d.join("pts.csv").to_str().unwrap(), "--color-size", "640x480", "--thermal-size", "160x120", "--out", c.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    img.save(s.join("thermal/000002.png")).unwrap();
+    let o = thermovis(&["segment", s.to_str().unwrap(), "--calib", c.to_str().unwrap(), "--out", d.join("o3").to_str().unwrap()]);
+    assert!(!o.status.success());
+    let msg = stderr_line(&o);
+    assert!(msg.contains("8x8") && msg.contains("640x480"), "{msg}");
+    // The output may not be the input.
+    let o = thermovis(&["segment", s.to_str().unwrap(), "--registered", "--out", s.join("color").to_str().unwrap(), "--force"]);
+    assert!(!o.status.success());
+    assert!(stderr_line(&o).contains("overlaps the input"));
+}
