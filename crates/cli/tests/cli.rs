@@ -22,6 +22,21 @@ fn shared_data() -> Option<PathBuf> {
     d.is_dir().then_some(d)
 }
 
+/// `thermovis calibrate --points CSV --color-size C --thermal-size T --out OUT`.
+fn calibrate_points(csv: &Path, color: &str, thermal: &str, out: &Path) -> Output {
+    thermovis(&[
+        "calibrate",
+        "--points",
+        csv.to_str().unwrap(),
+        "--color-size",
+        color,
+        "--thermal-size",
+        thermal,
+        "--out",
+        out.to_str().unwrap(),
+    ])
+}
+
 fn stderr_line(o: &Output) -> String {
     let s = String::from_utf8_lossy(&o.stderr).into_owned();
     assert_eq!(
@@ -67,17 +82,7 @@ fn calibrate_then_check_calib_on_unseen_points() {
     write_rig_csv(&d.join("train.csv"), 120, false, 1);
     write_rig_csv(&d.join("test.csv"), 60, false, 2);
     let calib = d.join("calib.toml");
-    let o = thermovis(&[
-        "calibrate",
-        "--points",
-        d.join("train.csv").to_str().unwrap(),
-        "--color-size",
-        "640x480",
-        "--thermal-size",
-        "160x120",
-        "--out",
-        calib.to_str().unwrap(),
-    ]);
+    let o = calibrate_points(&d.join("train.csv"), "640x480", "160x120", &calib);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = std::fs::read_to_string(&calib).unwrap();
     for key in [
@@ -113,17 +118,7 @@ fn calibrate_then_check_calib_on_unseen_points() {
         assert!(v[k].as_f64().is_some(), "{k}");
     }
     // An existing output is not replaced without --force.
-    let o = thermovis(&[
-        "calibrate",
-        "--points",
-        d.join("train.csv").to_str().unwrap(),
-        "--color-size",
-        "640x480",
-        "--thermal-size",
-        "160x120",
-        "--out",
-        calib.to_str().unwrap(),
-    ]);
+    let o = calibrate_points(&d.join("train.csv"), "640x480", "160x120", &calib);
     assert!(!o.status.success());
     assert!(stderr_line(&o).contains("already exists"));
 }
@@ -133,17 +128,7 @@ fn assert_calibrate_fails(name: &str, csv: &str, expect: &[&str]) {
     let p = d.join("points.csv");
     std::fs::write(&p, csv).unwrap();
     let out = d.join("calib.toml");
-    let o = thermovis(&[
-        "calibrate",
-        "--points",
-        p.to_str().unwrap(),
-        "--color-size",
-        "640x480",
-        "--thermal-size",
-        "160x120",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let o = calibrate_points(&p, "640x480", "160x120", &out);
     assert!(!o.status.success(), "{name}: should fail");
     let msg = stderr_line(&o).to_lowercase();
     for e in expect {
@@ -266,17 +251,7 @@ fn real_rig_calibrate_and_check_calib_on_unseen_frames() {
     std::fs::write(d.join("train.csv"), train).unwrap();
     std::fs::write(d.join("test.csv"), test).unwrap();
     let calib = d.join("calib.toml");
-    let o = thermovis(&[
-        "calibrate",
-        "--points",
-        d.join("train.csv").to_str().unwrap(),
-        "--color-size",
-        "1280x720",
-        "--thermal-size",
-        "120x160",
-        "--out",
-        calib.to_str().unwrap(),
-    ]);
+    let o = calibrate_points(&d.join("train.csv"), "1280x720", "120x160", &calib);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let o = thermovis(&[
         "check-calib",
@@ -297,13 +272,15 @@ fn real_rig_calibrate_and_check_calib_on_unseen_frames() {
 }
 
 fn chromium() -> Option<PathBuf> {
-    ["chromium", "chromium-browser", "google-chrome"].iter().find_map(|name| {
-        std::env::var_os("PATH").and_then(|paths| {
-            std::env::split_paths(&paths)
-                .map(|d| d.join(name))
-                .find(|p| p.is_file())
+    ["chromium", "chromium-browser", "google-chrome"]
+        .iter()
+        .find_map(|name| {
+            std::env::var_os("PATH").and_then(|paths| {
+                std::env::split_paths(&paths)
+                    .map(|d| d.join(name))
+                    .find(|p| p.is_file())
+            })
         })
-    })
 }
 
 /// Runs the demo once for every test that needs it (it takes a while).
@@ -312,9 +289,21 @@ fn demo_output() -> &'static (PathBuf, serde_json::Value) {
     DEMO.get_or_init(|| {
         let d = tmpdir("demo");
         let out = d.join("out");
-        let o = thermovis(&["demo", "--out", out.to_str().unwrap(), "--json", "--frames", "60"]);
-        assert!(o.status.success(), "demo failed: {}", String::from_utf8_lossy(&o.stderr));
-        let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("demo --json prints one object");
+        let o = thermovis(&[
+            "demo",
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+            "--frames",
+            "60",
+        ]);
+        assert!(
+            o.status.success(),
+            "demo failed: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let v: serde_json::Value =
+            serde_json::from_slice(&o.stdout).expect("demo --json prints one object");
         (out, v)
     })
 }
@@ -324,19 +313,38 @@ fn demo_fused_beats_the_baselines_and_agrees_with_eval() {
     let (out, v) = demo_output();
     assert!(out.join("report.html").is_file());
     let methods = v["methods"].as_array().unwrap();
-    let f1 = |name: &str| methods.iter().find(|m| m["method"] == name).unwrap()["f1"].as_f64().unwrap();
+    let f1 = |name: &str| {
+        methods.iter().find(|m| m["method"] == name).unwrap()["f1"]
+            .as_f64()
+            .unwrap()
+    };
     println!("demo: {}", serde_json::to_string_pretty(v).unwrap());
     for base in ["color", "thermal", "warp"] {
-        assert!(f1("fused") > f1(base), "fused F1 {} must beat {base} {}", f1("fused"), f1(base));
+        assert!(
+            f1("fused") > f1(base),
+            "fused F1 {} must beat {base} {}",
+            f1("fused"),
+            f1(base)
+        );
     }
     for m in methods {
         let name = m["method"].as_str().unwrap();
         let pred = out.join("methods").join(name).join("mask");
-        let o = thermovis(&["eval", "--pred", pred.to_str().unwrap(), "--gt", out.join("scene/gt").to_str().unwrap(), "--json"]);
+        let o = thermovis(&[
+            "eval",
+            "--pred",
+            pred.to_str().unwrap(),
+            "--gt",
+            out.join("scene/gt").to_str().unwrap(),
+            "--json",
+        ]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let e: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
         for k in ["tp", "fp", "fn", "tn"] {
-            assert_eq!(e[k], m[k], "{name}: {k} from eval differs from the demo's table");
+            assert_eq!(
+                e[k], m[k],
+                "{name}: {k} from eval differs from the demo's table"
+            );
         }
         assert!((e["f1"].as_f64().unwrap() - m["f1"].as_f64().unwrap()).abs() < 1e-12);
     }
@@ -378,14 +386,34 @@ fn demo_report_renders_in_headless_chromium_with_every_image() {
     let dom = run(&["--virtual-time-budget=5000", "--dump-dom"]);
     let html = String::from_utf8_lossy(&dom.stdout);
     let log = String::from_utf8_lossy(&dom.stderr);
-    let marker = html.split("data-images=\"").nth(1).and_then(|s| s.split('"').next()).expect("the page's load script ran");
+    let marker = html
+        .split("data-images=\"")
+        .nth(1)
+        .and_then(|s| s.split('"').next())
+        .expect("the page's load script ran");
     let (ok, total) = marker.split_once('/').unwrap();
-    assert!(total.parse::<u32>().unwrap() > 5, "the report should show several images: {marker}");
+    assert!(
+        total.parse::<u32>().unwrap() > 5,
+        "the report should show several images: {marker}"
+    );
     assert_eq!(ok, total, "every image must load: {marker}");
-    let console_errors: Vec<&str> = log.lines().filter(|l| l.contains("CONSOLE") && (l.contains("Error") || l.contains("Uncaught"))).collect();
-    assert!(console_errors.is_empty(), "console errors: {console_errors:?}");
-    let s = run(&["--window-size=1280,2400", &format!("--screenshot={}", shot.display())]);
-    assert!(shot.is_file(), "no screenshot: {}", String::from_utf8_lossy(&s.stderr));
+    let console_errors: Vec<&str> = log
+        .lines()
+        .filter(|l| l.contains("CONSOLE") && (l.contains("Error") || l.contains("Uncaught")))
+        .collect();
+    assert!(
+        console_errors.is_empty(),
+        "console errors: {console_errors:?}"
+    );
+    let s = run(&[
+        "--window-size=1280,2400",
+        &format!("--screenshot={}", shot.display()),
+    ]);
+    assert!(
+        shot.is_file(),
+        "no screenshot: {}",
+        String::from_utf8_lossy(&s.stderr)
+    );
     assert!(std::fs::metadata(&shot).unwrap().len() > 10_000);
 }
 
@@ -394,7 +422,20 @@ fn simulated_scenes_are_deterministic_per_seed() {
     let d = tmpdir("determinism");
     let write = |name: &str, seed: &str| {
         let p = d.join(name);
-        let o = thermovis(&["simulate", "scene", "--out", p.to_str().unwrap(), "--preset", "hallway", "--seed", seed, "--frames", "6", "--calib-frames", "4"]);
+        let o = thermovis(&[
+            "simulate",
+            "scene",
+            "--out",
+            p.to_str().unwrap(),
+            "--preset",
+            "hallway",
+            "--seed",
+            seed,
+            "--frames",
+            "6",
+            "--calib-frames",
+            "4",
+        ]);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         p
     };
@@ -408,7 +449,10 @@ fn simulated_scenes_are_deterministic_per_seed() {
                 if p.is_dir() {
                     stack.push(p);
                 } else {
-                    v.push((p.strip_prefix(root).unwrap().to_path_buf(), std::fs::read(&p).unwrap()));
+                    v.push((
+                        p.strip_prefix(root).unwrap().to_path_buf(),
+                        std::fs::read(&p).unwrap(),
+                    ));
                 }
             }
         }
@@ -420,7 +464,16 @@ fn simulated_scenes_are_deterministic_per_seed() {
     assert_eq!(fa, fb, "same seed must give the same bytes");
     assert_ne!(fa, fc, "different seeds must differ");
     // --out refuses a non-empty folder.
-    let o = thermovis(&["simulate", "scene", "--out", a.to_str().unwrap(), "--preset", "hallway", "--frames", "2"]);
+    let o = thermovis(&[
+        "simulate",
+        "scene",
+        "--out",
+        a.to_str().unwrap(),
+        "--preset",
+        "hallway",
+        "--frames",
+        "2",
+    ]);
     assert!(!o.status.success());
     assert!(stderr_line(&o).contains("not empty"));
 }
@@ -449,18 +502,56 @@ fn real_tno_and_llvip_run_registered_and_find_people() {
         return;
     };
     for (name, color, thermal, train, min_frames_with_people) in [
-        ("tno_nato", "tno/Nato_camp_sequence/visual", "tno/Nato_camp_sequence/thermal", "8", 0.5),
-        ("tno_7400", "tno/seq7400/visual", "tno/seq7400/thermal", "8", 0.5),
-        ("llvip", "llvip/Train_LLVIP_vi", "llvip/Train_LLVIP_ir", "32", 0.5),
+        (
+            "tno_nato",
+            "tno/Nato_camp_sequence/visual",
+            "tno/Nato_camp_sequence/thermal",
+            "8",
+            0.5,
+        ),
+        (
+            "tno_7400",
+            "tno/seq7400/visual",
+            "tno/seq7400/thermal",
+            "8",
+            0.5,
+        ),
+        (
+            "llvip",
+            "llvip/Train_LLVIP_vi",
+            "llvip/Train_LLVIP_ir",
+            "32",
+            0.5,
+        ),
     ] {
         let seq = linked_sequence(name, &data.join(color), &data.join(thermal));
         let out = seq.parent().unwrap().join("out");
-        let o = thermovis(&["segment", seq.to_str().unwrap(), "--registered", "--out", out.to_str().unwrap(), "--train-frames", train, "--quiet"]);
-        assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
+        let o = thermovis(&[
+            "segment",
+            seq.to_str().unwrap(),
+            "--registered",
+            "--out",
+            out.to_str().unwrap(),
+            "--train-frames",
+            train,
+            "--quiet",
+        ]);
+        assert!(
+            o.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
         let t = tracks(&out);
-        let with_people = t.iter().filter(|f| !f["objects"].as_array().unwrap().is_empty()).count();
+        let with_people = t
+            .iter()
+            .filter(|f| !f["objects"].as_array().unwrap().is_empty())
+            .count();
         let thermal_fg = std::fs::read_dir(out.join("mask_thermal")).unwrap().count();
-        println!("{name}: {} frames, {with_people} with a fused object; masks in {}", t.len(), out.display());
+        println!(
+            "{name}: {} frames, {with_people} with a fused object; masks in {}",
+            t.len(),
+            out.display()
+        );
         assert_eq!(thermal_fg, t.len());
         assert!(
             with_people as f64 >= min_frames_with_people * t.len() as f64,
@@ -478,10 +569,19 @@ fn segment_rejects_bad_sequences_with_clear_errors() {
     // Empty sequence.
     std::fs::create_dir_all(d.join("empty/color")).unwrap();
     std::fs::create_dir_all(d.join("empty/thermal")).unwrap();
-    let o = thermovis(&["segment", d.join("empty").to_str().unwrap(), "--registered", "--out", d.join("o1").to_str().unwrap()]);
+    let o = thermovis(&[
+        "segment",
+        d.join("empty").to_str().unwrap(),
+        "--registered",
+        "--out",
+        d.join("o1").to_str().unwrap(),
+    ]);
     assert!(!o.status.success());
     assert!(stderr_line(&o).contains("no frames"));
-    assert!(!d.join("o1").exists(), "nothing written for an empty sequence");
+    assert!(
+        !d.join("o1").exists(),
+        "nothing written for an empty sequence"
+    );
     // Unpaired frames.
     let s = d.join("unpaired");
     for sub in ["color", "thermal"] {
@@ -491,21 +591,41 @@ fn segment_rejects_bad_sequences_with_clear_errors() {
     img.save(s.join("color/000001.png")).unwrap();
     img.save(s.join("color/000002.png")).unwrap();
     img.save(s.join("thermal/000001.png")).unwrap();
-    let o = thermovis(&["segment", s.to_str().unwrap(), "--registered", "--out", d.join("o2").to_str().unwrap()]);
+    let o = thermovis(&[
+        "segment",
+        s.to_str().unwrap(),
+        "--registered",
+        "--out",
+        d.join("o2").to_str().unwrap(),
+    ]);
     assert!(!o.status.success());
     assert!(stderr_line(&o).contains("000002"));
     // A calibration for another size.
     let c = d.join("calib.toml");
     write_rig_csv(&d.join("pts.csv"), 80, false, 9);
-    let o = thermovis(&["calibrate", "--points", d.join("pts.csv").to_str().unwrap(), "--color-size", "640x480", "--thermal-size", "160x120", "--out", c.to_str().unwrap()]);
+    let o = calibrate_points(&d.join("pts.csv"), "640x480", "160x120", &c);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     img.save(s.join("thermal/000002.png")).unwrap();
-    let o = thermovis(&["segment", s.to_str().unwrap(), "--calib", c.to_str().unwrap(), "--out", d.join("o3").to_str().unwrap()]);
+    let o = thermovis(&[
+        "segment",
+        s.to_str().unwrap(),
+        "--calib",
+        c.to_str().unwrap(),
+        "--out",
+        d.join("o3").to_str().unwrap(),
+    ]);
     assert!(!o.status.success());
     let msg = stderr_line(&o);
     assert!(msg.contains("8x8") && msg.contains("640x480"), "{msg}");
     // The output may not be the input.
-    let o = thermovis(&["segment", s.to_str().unwrap(), "--registered", "--out", s.join("color").to_str().unwrap(), "--force"]);
+    let o = thermovis(&[
+        "segment",
+        s.to_str().unwrap(),
+        "--registered",
+        "--out",
+        s.join("color").to_str().unwrap(),
+        "--force",
+    ]);
     assert!(!o.status.success());
     assert!(stderr_line(&o).contains("overlaps the input"));
 }

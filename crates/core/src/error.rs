@@ -49,4 +49,15 @@ impl Error {
     pub fn degenerate(why: impl Into<String>) -> Self {
         Error::Degenerate(why.into())
     }
+
+    /// `what` is `got` (w, h) but must be `want` (w, h).
+    pub fn size_mismatch(what: impl Into<String>, got: (u32, u32), want: (u32, u32)) -> Self {
+        Error::SizeMismatch {
+            what: what.into(),
+            got_w: got.0,
+            got_h: got.1,
+            want_w: want.0,
+            want_h: want.1,
+        }
+    }
 }

@@ -6,7 +6,7 @@
 use crate::anim::write_apng;
 use crate::commands::calibrate::{calibrate_video, Target};
 use crate::commands::segment::{run_sequence, RunOptions};
-use crate::io::write_atomic;
+use crate::io::{write_atomic, write_png};
 use crate::report::{Figure, MethodRow, Report, Series};
 use crate::sequence::{pair_dirs, read_color, FramePaths};
 use crate::Global;
@@ -82,16 +82,6 @@ fn read_gray(path: &Path) -> Result<GrayImage> {
     Ok(image::open(path)
         .with_context(|| format!("cannot read {}", path.display()))?
         .to_luma8())
-}
-
-fn png_rgb(path: &Path, img: &RgbImage) -> Result<()> {
-    let mut bytes = Vec::new();
-    img.write_to(
-        &mut std::io::Cursor::new(&mut bytes),
-        image::ImageFormat::Png,
-    )
-    .with_context(|| format!("cannot encode {}", path.display()))?;
-    write_atomic(path, &bytes, true, &[])
 }
 
 /// True correspondences of the scene's rig (random points at the scene's depths), for scoring
@@ -237,7 +227,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
             )?;
             let o = truth_overlay(&frame, &mask, &gts[i])?;
             let name = format!("overlay_{}_{}.png", r.method.name(), pairs[i].stem);
-            png_rgb(&img.join(&name), &o)?;
+            write_png(&img.join(&name), &o)?;
             overlays.push(Figure {
                 caption: format!(
                     "{} — frame {} (F1 {:.3})",
@@ -492,7 +482,7 @@ fn privacy_frames(
             apply_privacy(&mut frame, &part, mode, Some(&bg))?;
         }
         let name = format!("{}.png", p.stem);
-        png_rgb(&dir.join(&name), &frame)?;
+        write_png(&dir.join(&name), &frame)?;
         if samples.contains(&i) {
             figs.push(Figure {
                 caption: format!("frame {}: first person filled, second removed", p.stem),

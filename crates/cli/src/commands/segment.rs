@@ -2,7 +2,7 @@
 //! (memory stays flat however long the sequence), and writes the contract's outputs.
 
 use crate::commands::check_calib::load_calibration;
-use crate::io::write_atomic;
+use crate::io::{write_atomic, write_png};
 use crate::sequence::{list_frames, pair_dirs, read_color, read_thermal, FramePaths, ThermalImage};
 use crate::Global;
 use anyhow::{bail, Context, Result};
@@ -159,26 +159,6 @@ pub fn train_models(
     Ok((codebook, thermal))
 }
 
-fn png(path: &Path, img: &image::GrayImage) -> Result<Vec<u8>> {
-    let mut bytes = Vec::new();
-    img.write_to(
-        &mut std::io::Cursor::new(&mut bytes),
-        image::ImageFormat::Png,
-    )
-    .with_context(|| format!("cannot encode {}", path.display()))?;
-    Ok(bytes)
-}
-
-fn png_rgb(path: &Path, img: &RgbImage) -> Result<Vec<u8>> {
-    let mut bytes = Vec::new();
-    img.write_to(
-        &mut std::io::Cursor::new(&mut bytes),
-        image::ImageFormat::Png,
-    )
-    .with_context(|| format!("cannot encode {}", path.display()))?;
-    Ok(bytes)
-}
-
 /// What a run over a sequence produced, for the demo and the summary.
 pub struct RunResult {
     pub frames: usize,
@@ -277,14 +257,14 @@ pub fn run_sequence(
         let name = format!("{}.png", fp.stem);
         for (dir, m) in dirs.iter().zip([&out.mask, &out.color, &out.thermal]) {
             let p = dir.join(&name);
-            write_atomic(&p, &png(&p, m.as_gray())?, true, &[])?;
+            write_png(&p, m.as_gray())?;
         }
         if let Some(mode) = o.privacy {
             let mut frame = c.clone();
             let bg = pipeline.background_image();
             apply_privacy(&mut frame, out.mask.as_gray(), mode, Some(&bg))?;
             let p = dirs[3].join(&name);
-            write_atomic(&p, &png_rgb(&p, &frame)?, true, &[])?;
+            write_png(&p, &frame)?;
         }
         let line = serde_json::json!({ "stem": fp.stem, "objects": out.objects });
         tracks += &line.to_string();

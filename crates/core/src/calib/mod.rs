@@ -10,4 +10,7 @@ mod points;
 mod regions;
 
 pub use model::{Calibration, CalibrationQuality, DisparityRange, CALIBRATION_VERSION};
-pub use points::{calibrate_points, epipolar_errors, EpipolarSummary, PointCalibrationConfig, PointCalibrationReport};
+pub use points::{
+    calibrate_points, epipolar_errors, EpipolarSummary, PointCalibrationConfig,
+    PointCalibrationReport,
+};

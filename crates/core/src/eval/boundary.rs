@@ -67,13 +67,11 @@ fn matched(a: &[bool], b: &[bool], w: i64, h: i64, tol: i64) -> (u64, u64) {
 impl BoundaryCounts {
     pub fn of(pred: &GrayImage, gt: &GrayImage, tol: u32) -> Result<Self> {
         if pred.dimensions() != gt.dimensions() {
-            return Err(Error::SizeMismatch {
-                what: "predicted mask".into(),
-                got_w: pred.width(),
-                got_h: pred.height(),
-                want_w: gt.width(),
-                want_h: gt.height(),
-            });
+            return Err(Error::size_mismatch(
+                "predicted mask",
+                pred.dimensions(),
+                gt.dimensions(),
+            ));
         }
         let p = outline(pred, |v| v != 0);
         let g = outline(gt, |v| v == GT_FOREGROUND);

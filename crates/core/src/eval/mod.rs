@@ -67,13 +67,11 @@ impl Counts {
     /// Counts one predicted mask (any non-zero is foreground) against ground truth.
     pub fn of(pred: &GrayImage, gt: &GrayImage) -> Result<Counts> {
         if pred.dimensions() != gt.dimensions() {
-            return Err(Error::SizeMismatch {
-                what: "predicted mask".into(),
-                got_w: pred.width(),
-                got_h: pred.height(),
-                want_w: gt.width(),
-                want_h: gt.height(),
-            });
+            return Err(Error::size_mismatch(
+                "predicted mask",
+                pred.dimensions(),
+                gt.dimensions(),
+            ));
         }
         let mut c = Counts::default();
         for (&p, &g) in pred.as_raw().iter().zip(gt.as_raw()) {

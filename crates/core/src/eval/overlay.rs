@@ -14,13 +14,11 @@ pub const COLOR_FP: [u8; 3] = [30, 80, 255];
 
 fn check(frame: &RgbImage, m: &GrayImage, what: &str) -> Result<()> {
     if frame.dimensions() != m.dimensions() {
-        return Err(Error::SizeMismatch {
-            what: what.into(),
-            got_w: m.width(),
-            got_h: m.height(),
-            want_w: frame.width(),
-            want_h: frame.height(),
-        });
+        return Err(Error::size_mismatch(
+            what,
+            m.dimensions(),
+            frame.dimensions(),
+        ));
     }
     Ok(())
 }

@@ -35,13 +35,7 @@ impl Default for PrivacyMode {
 
 fn check_size(what: &str, w: u32, h: u32, frame: &RgbImage) -> Result<()> {
     if (w, h) != frame.dimensions() {
-        return Err(Error::SizeMismatch {
-            what: what.into(),
-            got_w: w,
-            got_h: h,
-            want_w: frame.width(),
-            want_h: frame.height(),
-        });
+        return Err(Error::size_mismatch(what, (w, h), frame.dimensions()));
     }
     Ok(())
 }
