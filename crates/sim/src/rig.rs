@@ -106,6 +106,36 @@ impl StereoRig {
         })
     }
 
+    /// The same rig with both images scaled by `s` (e.g. 2 for 640×480 from 320×240): focal
+    /// lengths and principal points scale about pixel edges, distortion coefficients by the
+    /// matching power of `s`, poses are unchanged.
+    pub fn scaled(&self, s: f64) -> Result<Self> {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(Error::invalid("rig scale", format!("{s}; must be positive")));
+        }
+        fn cam<S: Space>(c: &Camera<S>, s: f64) -> Result<Camera<S>> {
+            let k = &c.intrinsics;
+            let px = |v: f64| s * (v + 0.5) - 0.5;
+            let ki = Intrinsics::new(s * k.fx, s * k.fy, s * k.skew, px(k.cx), px(k.cy))?;
+            let lens = match &c.lens {
+                None => None,
+                Some(l) => {
+                    let radial = l.radial.iter().enumerate().map(|(i, k)| k / s.powi(2 * (i as i32 + 1))).collect();
+                    let tangential = l
+                        .tangential
+                        .iter()
+                        .enumerate()
+                        .map(|(i, d)| if i < 2 { d / s } else { d / s.powi(2 * (i as i32 - 1)) })
+                        .collect();
+                    Some(LensDistortion::new([px(l.center[0]), px(l.center[1])], radial, tangential)?)
+                }
+            };
+            Ok(Camera::new(ki, *c.rotation(), *c.translation())?.with_lens(lens))
+        }
+        let size = |v: [u32; 2]| [(v[0] as f64 * s).round() as u32, (v[1] as f64 * s).round() as u32];
+        StereoRig::new(cam(&self.color, s)?, cam(&self.thermal, s)?, size(self.color_size), size(self.thermal_size))
+    }
+
     /// Distance between the two camera centres, metres.
     pub fn baseline_m(&self) -> f64 {
         (self.thermal.centre() - self.color.centre()).norm()
@@ -251,6 +281,17 @@ pub struct RigJson {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn scaled_rig_projects_to_scaled_pixels() {
+        let rig = StereoRig::paper_table2();
+        let big = rig.scaled(2.0).unwrap();
+        let p = Point3::new(0.3, -0.2, 4.0);
+        let (a, b) = (rig.project_visible(&p).unwrap(), big.project_visible(&p).unwrap());
+        assert!((b.0.x - (2.0 * (a.0.x + 0.5) - 0.5)).abs() < 1e-9);
+        assert!((b.1.y - (2.0 * (a.1.y + 0.5) - 0.5)).abs() < 1e-9);
+        assert_eq!(big.color_size, [1280, 960]);
+    }
 
     #[test]
     fn paper_rig_numbers() {

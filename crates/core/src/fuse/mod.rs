@@ -5,4 +5,4 @@ mod geometry;
 mod pipeline;
 
 pub use geometry::{ObjectMap, RigGeometry, REGISTERED_DISPARITY_WINDOW_PX};
-pub use pipeline::{FrameOutput, FusionConfig, Method, ObjectReport, Pipeline};
+pub use pipeline::{FrameOutput, FusionConfig, Method, ObjectReport, Pipeline, StageTimes};

@@ -32,6 +32,7 @@ use crate::track::{
 };
 use crate::{Error, Pair, Result};
 use image::RgbImage;
+use std::time::{Duration, Instant};
 
 /// Which segmentation the pipeline outputs as its main mask.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -200,6 +201,30 @@ pub struct Pipeline {
     morph: Morphology,
     extractor: BlobExtractor,
     raw: Pair<Mask>,
+    times: StageTimes,
+}
+
+/// Wall time spent in each stage, summed over the frames processed (for `thermovis bench`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageTimes {
+    pub frames: u64,
+    pub codebook: Duration,
+    pub thermal: Duration,
+    /// Morphology, labelling and tracker observations of both views.
+    pub blobs: Duration,
+    /// Tier 1: trackers, matching, Algorithm 1, eq. 7.
+    pub registration: Duration,
+    /// Algorithm 2 (or the baseline's alignment) in the objects' regions.
+    pub joint: Duration,
+    /// Tier 2: improved blobs and tracker updates.
+    pub tier2: Duration,
+}
+
+fn lap(clock: &mut Instant) -> Duration {
+    let now = Instant::now();
+    let d = now - *clock;
+    *clock = now;
+    d
 }
 
 impl Pipeline {
@@ -236,7 +261,13 @@ impl Pipeline {
             morph: Morphology::new(cfg.morphology)?,
             extractor: BlobExtractor::new(cfg.blobs),
             raw: Pair::new(Mask::new(cw, ch), Mask::new(tw, th)),
+            times: StageTimes::default(),
         })
+    }
+
+    /// Time spent per stage so far.
+    pub fn stage_times(&self) -> StageTimes {
+        self.times
     }
 
     pub fn method(&self) -> Method {
@@ -264,8 +295,11 @@ impl Pipeline {
         let (tw, th) = thermal.dimensions();
 
         // 1–2. Local background subtraction, morphology, blobs.
+        let mut clock = Instant::now();
         self.codebook.apply(color, &mut self.raw.color)?;
+        self.times.codebook += lap(&mut clock);
         self.thermal.apply(thermal, &mut self.raw.thermal)?;
+        self.times.thermal += lap(&mut clock);
         let mut local_c = Mask::new(cw, ch);
         let mut local_t = Mask::new(tw, th);
         self.clean(true, &mut local_c)?;
@@ -279,6 +313,7 @@ impl Pipeline {
             .map(|b| observation(b, Some(color)))
             .collect();
         let obs_t: Vec<Observation> = blobs_t.iter().map(|b| observation(b, None)).collect();
+        self.times.blobs += lap(&mut clock);
 
         if self.method == Method::Color {
             let ids = self.trackers.color.update(&obs_c);
@@ -297,6 +332,7 @@ impl Pipeline {
         self.trackers.color.update(&obs_c);
         let registered = self.register(&blobs_c, &blobs_t, &ids_t);
         self.trackers = saved;
+        self.times.registration += lap(&mut clock);
 
         // 4. Algorithm 2 (or a baseline) per registered object.
         let mut out = Mask::new(cw, ch);
@@ -331,6 +367,8 @@ impl Pipeline {
         let mut fused = Mask::new(cw, ch);
         self.morph.close(&out, &mut fused)?;
 
+        self.times.joint += lap(&mut clock);
+
         // 5. Tier 2: trackers updated with the improved blobs.
         let mut blobs_f = Vec::new();
         self.extractor.extract(&fused, &mut blobs_f)?;
@@ -361,6 +399,8 @@ impl Pipeline {
                 })
                 .collect()
         };
+        self.times.tier2 += lap(&mut clock);
+        self.times.frames += 1;
         Ok(FrameOutput {
             mask: fused,
             color: local_c,
