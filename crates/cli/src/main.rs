@@ -30,7 +30,9 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
-    /// Calibrate the rig from point correspondences (CSV).
+    /// Per-stage and whole-pipeline throughput on synthetic frames.
+    Bench(commands::bench::Args),
+    /// Calibrate the rig from a target video or from point correspondences (CSV).
     Calibrate(commands::calibrate::Args),
     /// Score a calibration on correspondences it did not see.
     CheckCalib(commands::check_calib::Args),
@@ -55,6 +57,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let global = Global { quiet: cli.quiet };
     let result = match cli.command {
+        Command::Bench(args) => commands::bench::run(args, global),
         Command::Calibrate(args) => commands::calibrate::run(args, global),
         Command::CheckCalib(args) => commands::check_calib::run(args, global),
         Command::Demo(args) => commands::demo::run(args, global),

@@ -111,7 +111,10 @@ impl StereoRig {
     /// matching power of `s`, poses are unchanged.
     pub fn scaled(&self, s: f64) -> Result<Self> {
         if !(s.is_finite() && s > 0.0) {
-            return Err(Error::invalid("rig scale", format!("{s}; must be positive")));
+            return Err(Error::invalid(
+                "rig scale",
+                format!("{s}; must be positive"),
+            ));
         }
         fn cam<S: Space>(c: &Camera<S>, s: f64) -> Result<Camera<S>> {
             let k = &c.intrinsics;
@@ -120,20 +123,45 @@ impl StereoRig {
             let lens = match &c.lens {
                 None => None,
                 Some(l) => {
-                    let radial = l.radial.iter().enumerate().map(|(i, k)| k / s.powi(2 * (i as i32 + 1))).collect();
+                    let radial = l
+                        .radial
+                        .iter()
+                        .enumerate()
+                        .map(|(i, k)| k / s.powi(2 * (i as i32 + 1)))
+                        .collect();
                     let tangential = l
                         .tangential
                         .iter()
                         .enumerate()
-                        .map(|(i, d)| if i < 2 { d / s } else { d / s.powi(2 * (i as i32 - 1)) })
+                        .map(|(i, d)| {
+                            if i < 2 {
+                                d / s
+                            } else {
+                                d / s.powi(2 * (i as i32 - 1))
+                            }
+                        })
                         .collect();
-                    Some(LensDistortion::new([px(l.center[0]), px(l.center[1])], radial, tangential)?)
+                    Some(LensDistortion::new(
+                        [px(l.center[0]), px(l.center[1])],
+                        radial,
+                        tangential,
+                    )?)
                 }
             };
             Ok(Camera::new(ki, *c.rotation(), *c.translation())?.with_lens(lens))
         }
-        let size = |v: [u32; 2]| [(v[0] as f64 * s).round() as u32, (v[1] as f64 * s).round() as u32];
-        StereoRig::new(cam(&self.color, s)?, cam(&self.thermal, s)?, size(self.color_size), size(self.thermal_size))
+        let size = |v: [u32; 2]| {
+            [
+                (v[0] as f64 * s).round() as u32,
+                (v[1] as f64 * s).round() as u32,
+            ]
+        };
+        StereoRig::new(
+            cam(&self.color, s)?,
+            cam(&self.thermal, s)?,
+            size(self.color_size),
+            size(self.thermal_size),
+        )
     }
 
     /// Distance between the two camera centres, metres.
@@ -287,7 +315,10 @@ mod tests {
         let rig = StereoRig::paper_table2();
         let big = rig.scaled(2.0).unwrap();
         let p = Point3::new(0.3, -0.2, 4.0);
-        let (a, b) = (rig.project_visible(&p).unwrap(), big.project_visible(&p).unwrap());
+        let (a, b) = (
+            rig.project_visible(&p).unwrap(),
+            big.project_visible(&p).unwrap(),
+        );
         assert!((b.0.x - (2.0 * (a.0.x + 0.5) - 0.5)).abs() < 1e-9);
         assert!((b.1.y - (2.0 * (a.1.y + 0.5) - 0.5)).abs() < 1e-9);
         assert_eq!(big.color_size, [1280, 960]);

@@ -1,5 +1,6 @@
 //! One module per command.
 
+pub mod bench;
 pub mod calibrate;
 pub mod check_calib;
 pub mod demo;

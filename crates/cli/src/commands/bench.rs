@@ -1,0 +1,203 @@
+//! `thermovis bench`: per-stage and whole-pipeline throughput on a synthetic scene (frames
+//! rendered in memory first, so decoding is excluded), at 320×240 and 640×480, on one thread
+//! and with one pipeline per core; also the process's peak resident memory. The criterion
+//! benches in `crates/core/benches` measure the same stages in isolation.
+
+use crate::Global;
+use anyhow::{Context, Result};
+use std::time::Instant;
+use thermovis::bgs::{
+    CodebookConfig, CodebookModel, ColorFrame, ThermalConfig, ThermalFrame, ThermalModel,
+};
+use thermovis::fuse::{FusionConfig, Method, Pipeline, RigGeometry};
+use thermovis::privacy::{apply_privacy, PrivacyMode};
+use thermovis_sim::scene::{preset, RenderedFrame, ThermalImage};
+use thermovis_sim::true_calib::true_calibration;
+
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+    /// Scene preset to render.
+    #[arg(long, default_value = "whiteboard")]
+    preset: String,
+    /// Frames per measurement (the scene's frames are cycled).
+    #[arg(long, default_value_t = 300)]
+    frames: usize,
+}
+
+fn thermal(t: &ThermalImage) -> ThermalFrame<'_> {
+    match t {
+        ThermalImage::Eight(i) => ThermalFrame::U8(i),
+        ThermalImage::Sixteen(i) => ThermalFrame::U16(i),
+    }
+}
+
+struct Scene {
+    geometry: RigGeometry,
+    background: Vec<RenderedFrame>,
+    frames: Vec<RenderedFrame>,
+    size: [u32; 2],
+}
+
+fn render(name: &str, scale: f64) -> Result<Scene> {
+    let mut scene = preset(name, 1, Some(60))?;
+    if scale != 1.0 {
+        scene.rig = scene.rig.scaled(scale)?;
+    }
+    let calib = true_calibration(&scene.rig, (1.0, 14.0), 3.0, 1)?;
+    let r = scene.renderer();
+    Ok(Scene {
+        geometry: RigGeometry::calibrated(&calib)?,
+        background: (0..scene.background_frames)
+            .map(|i| r.render_background(i))
+            .collect(),
+        frames: (0..scene.frames).map(|i| r.render_frame(i)).collect(),
+        size: scene.rig.color_size,
+    })
+}
+
+fn pipeline(s: &Scene) -> Result<Pipeline> {
+    let cf: Vec<ColorFrame> = s
+        .background
+        .iter()
+        .map(|f| ColorFrame::Rgb(&f.color))
+        .collect();
+    let tf: Vec<ThermalFrame> = s.background.iter().map(|f| thermal(&f.thermal)).collect();
+    let cb = CodebookModel::train(CodebookConfig::default(), &cf)?;
+    let th = ThermalModel::train(ThermalConfig::default(), &tf)?;
+    Ok(Pipeline::new(
+        FusionConfig::default(),
+        Method::Fused,
+        s.geometry.clone(),
+        cb,
+        th,
+        None,
+    )?)
+}
+
+/// Frames per second of each stage and of the whole pipeline on one thread.
+fn one_thread(s: &Scene, n: usize) -> Result<serde_json::Map<String, serde_json::Value>> {
+    let mut p = pipeline(s)?;
+    let mut privacy = std::time::Duration::ZERO;
+    let started = Instant::now();
+    for i in 0..n {
+        let f = &s.frames[i % s.frames.len()];
+        let out = p.process(ColorFrame::Rgb(&f.color), thermal(&f.thermal))?;
+        let t = Instant::now();
+        let mut frame = f.color.clone();
+        apply_privacy(&mut frame, out.mask.as_gray(), PrivacyMode::default(), None)?;
+        privacy += t.elapsed();
+    }
+    let total = started.elapsed() - privacy;
+    let st = p.stage_times();
+    let fps = |d: std::time::Duration| n as f64 / d.as_secs_f64().max(1e-12);
+    let mut m = serde_json::Map::new();
+    for (k, d) in [
+        ("thermal", st.thermal),
+        ("codebook", st.codebook),
+        ("blobs", st.blobs),
+        ("registration", st.registration),
+        ("joint", st.joint + st.tier2),
+        ("privacy", privacy),
+        ("pipeline", total),
+    ] {
+        m.insert(k.into(), serde_json::json!(fps(d)));
+    }
+    Ok(m)
+}
+
+/// Aggregate frames per second with one pipeline per core, each over its own copy of the run.
+fn all_threads(s: &Scene, n: usize) -> Result<(usize, f64)> {
+    let threads = std::thread::available_parallelism()
+        .map(|v| v.get())
+        .unwrap_or(1);
+    let started = Instant::now();
+    std::thread::scope(|scope| -> Result<()> {
+        let handles: Vec<_> = (0..threads)
+            .map(|_| {
+                scope.spawn(|| -> Result<()> {
+                    let mut p = pipeline(s)?;
+                    for i in 0..n {
+                        let f = &s.frames[i % s.frames.len()];
+                        p.process(ColorFrame::Rgb(&f.color), thermal(&f.thermal))?;
+                    }
+                    Ok(())
+                })
+            })
+            .collect();
+        for h in handles {
+            h.join()
+                .map_err(|_| anyhow::anyhow!("a bench thread panicked"))??;
+        }
+        Ok(())
+    })?;
+    Ok((
+        threads,
+        (threads * n) as f64 / started.elapsed().as_secs_f64(),
+    ))
+}
+
+/// Peak resident set size of this process, MiB (Linux; `None` elsewhere).
+pub fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+pub fn run(args: Args, global: Global) -> Result<()> {
+    let mut sizes = Vec::new();
+    for scale in [1.0, 2.0] {
+        if !global.quiet && !args.json {
+            eprintln!("rendering '{}' at scale {scale}...", args.preset);
+        }
+        let s = render(&args.preset, scale)
+            .with_context(|| format!("cannot render '{}'", args.preset))?;
+        let fps = one_thread(&s, args.frames)?;
+        let (threads, all) = all_threads(&s, args.frames)?;
+        sizes.push(serde_json::json!({
+            "width": s.size[0], "height": s.size[1], "fps": fps,
+            "all_threads": {"threads": threads, "pipeline_fps": all},
+        }));
+    }
+    let rss = peak_rss_mib();
+    if args.json {
+        let mut top = sizes[0].as_object().cloned().unwrap_or_default();
+        top.insert("sizes".into(), serde_json::Value::Array(sizes.clone()));
+        top.insert("peak_rss_mib".into(), serde_json::json!(rss));
+        println!("{}", serde_json::Value::Object(top));
+    } else {
+        println!(
+            "frames/s, one thread (decode excluded); preset '{}'",
+            args.preset
+        );
+        for s in &sizes {
+            let fps = &s["fps"];
+            println!("{}x{}:", s["width"], s["height"]);
+            for k in [
+                "thermal",
+                "codebook",
+                "blobs",
+                "registration",
+                "joint",
+                "privacy",
+                "pipeline",
+            ] {
+                println!("  {k:<13} {:>10.0}", fps[k].as_f64().unwrap_or(f64::NAN));
+            }
+            println!(
+                "  pipeline on {} threads (one pipeline each): {:.0}",
+                s["all_threads"]["threads"],
+                s["all_threads"]["pipeline_fps"]
+                    .as_f64()
+                    .unwrap_or(f64::NAN)
+            );
+        }
+        if let Some(r) = rss {
+            println!("peak RSS {r:.1} MiB");
+        }
+    }
+    Ok(())
+}
