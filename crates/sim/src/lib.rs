@@ -4,3 +4,4 @@
 //! the demo and the paper's Table 2 experiment (§7, first experiment).
 
 pub mod rig;
+pub mod scene;

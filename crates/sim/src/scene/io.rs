@@ -1,0 +1,184 @@
+//! Writing a scene as the contract's sequence directory:
+//!
+//! ```text
+//! SEQ/color/000000.png …            8-bit RGB
+//! SEQ/thermal/000000.png …          8-bit or 16-bit grey (the scene's ThermalBits)
+//! SEQ/background/color/000000.png … empty-scene frames (same stems in both)
+//! SEQ/background/thermal/000000.png …
+//! SEQ/gt/000000.png …               colour-view masks (0/255; 128 = don't care if enabled)
+//! SEQ/gt_thermal/000000.png …       thermal-view masks
+//! SEQ/truth.json                    {"rig": …, "frames": [{"stem", "people": [...]}], "scene": {...}}
+//! ```
+//! `truth.json`'s `rig` is [`crate::rig::RigJson`]; each person has `id`, `center_m` (torso
+//! centre, colour camera frame), `bbox_color` and the extras `bbox_thermal`,
+//! `visible_px_color`, `visible_px_thermal`. People are listed when present in the scene and
+//! visible in at least one view. `scene` is informative (name, seed, fps, thermal units).
+//! The calibration video (`calib/`) is written by the disc-target renderer, not here.
+//! Same scene and seed → byte-identical files.
+
+use super::render::{RenderedFrame, ThermalImage};
+use super::truth::PersonTruth;
+use super::{Scene, ThermalBits};
+use crate::rig::RigJson;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Failure to write a sequence directory; names the path at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    #[error("cannot write {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error("cannot encode {path}: {source}")]
+    Image {
+        path: PathBuf,
+        source: image::ImageError,
+    },
+    #[error("cannot serialise truth.json: {0}")]
+    Json(#[from] serde_json::Error),
+    #[error(transparent)]
+    Core(#[from] thermovis::Error),
+}
+
+/// What [`write_sequence`] wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WriteSummary {
+    pub frames: usize,
+    pub background_frames: usize,
+    /// Wall time spent rendering (excluding PNG encoding and writing), seconds.
+    pub render_seconds: f64,
+    /// Total wall time, seconds.
+    pub total_seconds: f64,
+}
+
+#[derive(Serialize)]
+struct TruthFrame {
+    stem: String,
+    people: Vec<PersonTruth>,
+}
+
+#[derive(Serialize)]
+struct SceneInfo {
+    name: String,
+    seed: u64,
+    fps: f64,
+    frames: usize,
+    background_frames: usize,
+    /// "8-bit: counts = 9 (T - 12 C)" or "16-bit: centikelvin".
+    thermal_units: String,
+}
+
+#[derive(Serialize)]
+struct Truth {
+    rig: RigJson,
+    frames: Vec<TruthFrame>,
+    scene: SceneInfo,
+}
+
+/// The `truth.json` text for rendered frames of `scene`.
+pub fn truth_json(
+    scene: &Scene,
+    frames: &[(String, Vec<PersonTruth>)],
+) -> Result<String, SceneError> {
+    let truth = Truth {
+        rig: scene.rig.to_json(),
+        frames: frames
+            .iter()
+            .map(|(stem, people)| TruthFrame {
+                stem: stem.clone(),
+                people: people
+                    .iter()
+                    .filter(|p| p.visible_px_color > 0 || p.visible_px_thermal > 0)
+                    .cloned()
+                    .collect(),
+            })
+            .collect(),
+        scene: SceneInfo {
+            name: scene.name.clone(),
+            seed: scene.seed,
+            fps: scene.fps,
+            frames: scene.frames,
+            background_frames: scene.background_frames,
+            thermal_units: match scene.thermal.bits {
+                ThermalBits::Eight => "8-bit: counts = 9 (T - 12 C)".into(),
+                ThermalBits::Sixteen => "16-bit: centikelvin, counts = 100 (T + 273.15)".into(),
+            },
+        },
+    };
+    Ok(serde_json::to_string_pretty(&truth)?)
+}
+
+fn mkdir(p: &Path) -> Result<(), SceneError> {
+    std::fs::create_dir_all(p).map_err(|source| SceneError::Io {
+        path: p.to_path_buf(),
+        source,
+    })
+}
+
+fn save<P, C>(img: &image::ImageBuffer<P, C>, path: PathBuf) -> Result<(), SceneError>
+where
+    P: image::Pixel + image::PixelWithColorType,
+    [P::Subpixel]: image::EncodableLayout,
+    C: std::ops::Deref<Target = [P::Subpixel]>,
+{
+    img.save_with_format(&path, image::ImageFormat::Png)
+        .map_err(|source| SceneError::Image { path, source })
+}
+
+fn save_frame(f: &RenderedFrame, color_dir: &Path, thermal_dir: &Path) -> Result<(), SceneError> {
+    let name = format!("{}.png", f.stem);
+    save(&f.color, color_dir.join(&name))?;
+    match &f.thermal {
+        ThermalImage::Eight(i) => save(i, thermal_dir.join(&name)),
+        ThermalImage::Sixteen(i) => save(i, thermal_dir.join(&name)),
+    }
+}
+
+/// Render `scene` and write it to `dir` (created if needed; existing files are overwritten).
+pub fn write_sequence(scene: &Scene, dir: &Path) -> Result<WriteSummary, SceneError> {
+    let start = Instant::now();
+    let dirs = [
+        "color",
+        "thermal",
+        "background/color",
+        "background/thermal",
+        "gt",
+        "gt_thermal",
+    ]
+    .map(|d| dir.join(d));
+    for d in &dirs {
+        mkdir(d)?;
+    }
+    let [color, thermal, bg_color, bg_thermal, gt, gt_thermal] = &dirs;
+    let r = scene.renderer();
+    let mut render_seconds = 0.0;
+    for i in 0..scene.background_frames {
+        let t0 = Instant::now();
+        let f = r.render_background(i);
+        render_seconds += t0.elapsed().as_secs_f64();
+        save_frame(&f, bg_color, bg_thermal)?;
+    }
+    let mut truth = Vec::with_capacity(scene.frames);
+    for i in 0..scene.frames {
+        let t0 = Instant::now();
+        let f = r.render_frame(i);
+        render_seconds += t0.elapsed().as_secs_f64();
+        save_frame(&f, color, thermal)?;
+        let name = format!("{}.png", f.stem);
+        save(&f.gt_color, gt.join(&name))?;
+        save(&f.gt_thermal, gt_thermal.join(&name))?;
+        truth.push((f.stem, f.people));
+    }
+    let path = dir.join("truth.json");
+    std::fs::write(&path, truth_json(scene, &truth)?)
+        .map_err(|source| SceneError::Io { path, source })?;
+    Ok(WriteSummary {
+        frames: scene.frames,
+        background_frames: scene.background_frames,
+        render_seconds,
+        total_seconds: start.elapsed().as_secs_f64(),
+    })
+}
