@@ -67,7 +67,7 @@ impl Stats {
 #[test]
 fn fundamental_accuracy_on_random_rigs() {
     let sigma = 0.5;
-    let trials = 60;
+    let trials = 100;
     for size in SIZES {
         let mut st = Stats {
             name: format!("F accuracy, thermal {}x{}", size[0], size[1]),
@@ -116,7 +116,7 @@ fn fundamental_accuracy_on_random_rigs() {
 #[test]
 fn fundamental_ransac_rejects_outliers() {
     let sigma = 0.5;
-    let trials = 60;
+    let trials = 100;
     for size in SIZES {
         let mut st = Stats {
             name: format!("F with 30% outliers, thermal {}x{}", size[0], size[1]),
@@ -338,6 +338,25 @@ fn litiv_nir_groundtruth_sanity() {
     );
     assert!(inl.len() >= fit.len() * 8 / 10);
     assert!(d_held < 2.0, "{d_held}");
+    // Rectify: held-out points must share y closely (rectified px are about RGB px here).
+    let rect = super::rectify::rectify_uncalibrated(
+        &f,
+        &inl,
+        [800, 600],
+        [800, 600],
+        &super::rectify::RectifyConfig::default(),
+    )
+    .unwrap();
+    let ys: Vec<f64> = held
+        .iter()
+        .map(|c| rect.y_error(c).unwrap().abs())
+        .collect();
+    let my = median(&ys);
+    eprintln!(
+        "LITIV NIR rectified: frame {:?}, disparity [{:.1}, {:.1}], held-out median |dy| {my:.3} px",
+        rect.rectified_size, rect.disparity.min, rect.disparity.max
+    );
+    assert!(my < 2.0, "{my}");
 }
 
 /// (c): rectification from estimated F: noise-free held-out correspondences share y.

@@ -35,6 +35,9 @@ pub const PLANAR_INLIER_FRACTION: f64 = 0.95;
 /// RANSAC threshold of its own (the same value as `RansacConfig::default().threshold_px`).
 pub const PLANAR_CHECK_PX: f64 = 1.0;
 
+/// Least number of 4-point samples of the planar check in [`fundamental_ransac`].
+const PLANAR_MIN_SAMPLES: usize = 50;
+
 /// Ratio of the 8th to the 1st singular value of the normalised 8-point design matrix below
 /// which the linear system is rank-deficient (noise-free planar or otherwise degenerate data).
 const DESIGN_NULLITY_RATIO: f64 = 1e-9;
@@ -393,13 +396,19 @@ pub fn fundamental_ransac(
         .map(|(p, _)| *p)
         .collect();
     check_collinear(&sel, cfg.threshold_px)?;
-    // Planar check: the best homography, at the same threshold (on the thermal transfer error,
-    // comparable to F's residual), on all points.
+    // Planar check among F's inliers, at the same threshold (thermal transfer error,
+    // comparable to F's residual). If a plane held >= PLANAR_INLIER_FRACTION of them, a
+    // 4-point sample would be all-plane with probability >= 0.95⁴ ≈ 0.81, so a few dozen
+    // samples decide it.
+    let planar_iters = ransac::adaptive_iterations(PLANAR_INLIER_FRACTION, 4, cfg.confidence)
+        .max(PLANAR_MIN_SAMPLES)
+        .min(cfg.max_iterations);
     let hcfg = RansacConfig {
         seed: cfg.seed ^ 0x9E37_79B9_7F4A_7C15,
+        max_iterations: planar_iters,
         ..*cfg
     };
-    if let Ok(hfit) = homography_ransac(&as_pairs(c), &hcfg) {
+    if let Ok(hfit) = homography_ransac(&as_pairs(&sel), &hcfg) {
         planar_verdict(hfit.inlier_count(), n_in, cfg.threshold_px)?;
     }
     Ok(RansacFit {
