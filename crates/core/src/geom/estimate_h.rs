@@ -314,6 +314,23 @@ mod tests {
         assert!(err < 0.2);
     }
 
+    proptest::proptest! {
+        /// DLT reproduces any well-conditioned homography from exact points (4 to 30 of them).
+        #[test]
+        fn dlt_exact_recovery(a in proptest::array::uniform8(-1.0f64..1.0), n in 4usize..30, seed in 0u64..1000) {
+            let m = Matrix3::new(
+                0.25 + 0.05 * a[0], 0.05 * a[1], 10.0 * a[2],
+                0.05 * a[3], 0.25 + 0.05 * a[4], 10.0 * a[5],
+                2e-4 * a[6], 2e-4 * a[7], 1.0,
+            );
+            let h = Homography::<ColorPx, ThermalPx>::from_matrix(m).unwrap();
+            let mut rng = Rng::new(seed);
+            let p = pairs(&h, n, 0.0, &mut rng);
+            let est = homography_dlt(&p).unwrap();
+            proptest::prop_assert!(max_map_error(&h, &est) < 1e-6);
+        }
+    }
+
     #[test]
     fn dlt_errors() {
         let h = known_h();

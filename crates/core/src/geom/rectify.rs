@@ -53,11 +53,16 @@ pub struct RectifyConfig {
     pub max_stretch: f64,
     /// The rectified frame may be at most this many times the colour image's width and height.
     pub max_size_factor: f64,
+    /// Largest rotation (degrees) that brings the thermal epipole onto the x axis: beyond it
+    /// the baseline is more vertical than horizontal, and the rectified images would be turned
+    /// on their side (disparity along image columns), which the pipeline does not expect.
+    pub max_rotation_deg: f64,
 }
 
 impl Default for RectifyConfig {
     /// 10 % of the range plus 2 px on each side; epipole at least 1.5 half-diagonals from the
-    /// centre; stretch at most 5×; frame at most 4× the colour image per side.
+    /// centre; stretch at most 5×; frame at most 4× the colour image per side; rotation at
+    /// most 60°.
     fn default() -> Self {
         RectifyConfig {
             disparity_margin_px: 2.0,
@@ -65,6 +70,7 @@ impl Default for RectifyConfig {
             min_epipole_distance: 1.5,
             max_stretch: 5.0,
             max_size_factor: 4.0,
+            max_rotation_deg: 60.0,
         }
     }
 }
@@ -224,6 +230,7 @@ pub fn rectify_uncalibrated(
         ("min_epipole_distance", cfg.min_epipole_distance, 1.0),
         ("max_stretch", cfg.max_stretch, 1.0),
         ("max_size_factor", cfg.max_size_factor, 1.0),
+        ("max_rotation_deg", cfg.max_rotation_deg, 0.0),
     ] {
         if !(v.is_finite() && v >= lo) {
             return Err(Error::invalid(
@@ -257,6 +264,14 @@ pub fn rectify_uncalibrated(
         // Epipole to the left: rotate it onto the negative x axis instead of turning the
         // image upside down.
         theta -= std::f64::consts::PI.copysign(theta);
+    }
+    if theta.abs().to_degrees() > cfg.max_rotation_deg {
+        return Err(Error::degenerate(format!(
+            "the epipolar lines run {:.0} degrees from horizontal (limit {}): the baseline \
+             between the cameras must be mostly horizontal",
+            theta.abs().to_degrees(),
+            cfg.max_rotation_deg
+        )));
     }
     let (sn, cs) = theta.sin_cos();
     let r = Matrix3::new(cs, sn, 0.0, -sn, cs, 0.0, 0.0, 0.0, 1.0);
@@ -484,6 +499,59 @@ mod tests {
                 assert!(d > rect.disparity.min + 2.0 && d < rect.disparity.max - 2.0);
             }
         }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        /// On any random rig, the true F rectifies noise-free points to equal y, keeps both
+        /// images upright and unmirrored, and the disparity range holds the points.
+        #[test]
+        fn rectification_invariants(seed in 0u64..1_000_000, wide in proptest::bool::ANY) {
+            let size = if wide { [320, 240] } else { [160, 120] };
+            let mut rng = Rng::new(seed);
+            let rig = Rig::random(&mut rng, size);
+            let (_, clean) = rig.correspondences(&mut rng, 30, 0.0);
+            let rect = rectify_uncalibrated(
+                &rig.f_true(), &clean, rig.color_size, size, &RectifyConfig::default(),
+            ).unwrap();
+            for c in &clean {
+                proptest::prop_assert!(rect.y_error(c).unwrap().abs() < 1e-6);
+                let d = rect.disparity_of(c).unwrap();
+                proptest::prop_assert!(d >= rect.disparity.min && d <= rect.disparity.max);
+            }
+            for (jx, jy) in [
+                jac_diag(rect.h_color.matrix(), rig.color_size),
+                jac_diag(rect.h_thermal.matrix(), size),
+            ] {
+                proptest::prop_assert!(jx > 0.0 && jy > 0.0);
+            }
+        }
+    }
+
+    #[test]
+    fn vertical_baseline_is_refused() {
+        // Thermal camera 10 cm below the colour camera: vertical epipolar lines.
+        let k = Matrix3::new(500.0, 0.0, 320.0, 0.0, 500.0, 240.0, 0.0, 0.0, 1.0);
+        let ki = k.try_inverse().unwrap();
+        let t = Vector3::new(0.0, -0.1, 0.0);
+        let f = Fundamental(ki.transpose() * t.cross_matrix() * ki);
+        let pts: Vec<_> = (0..20)
+            .map(|i| {
+                let x = Vector3::new(
+                    -1.0 + 0.1 * i as f64,
+                    0.3 * ((i % 5) as f64 - 2.0),
+                    3.0 + (i % 7) as f64,
+                );
+                let (pc, pt) = (k * x, k * (x + t));
+                Correspondence::new(pc.x / pc.z, pc.y / pc.z, pt.x / pt.z, pt.y / pt.z)
+            })
+            .collect();
+        let e = rectify_uncalibrated(&f, &pts, [640, 480], [640, 480], &RectifyConfig::default())
+            .unwrap_err();
+        assert!(
+            matches!(&e, Error::Degenerate(m) if m.contains("horizontal")),
+            "{e}"
+        );
     }
 
     #[test]
