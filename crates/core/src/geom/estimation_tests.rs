@@ -210,6 +210,31 @@ fn fundamental_ransac_rejects_outliers() {
     }
 }
 
+/// Same seed, same fit; another seed, an equally good fit.
+#[test]
+fn fundamental_ransac_is_reproducible() {
+    let mut rng = Rng::new(123);
+    let rig = Rig::random(&mut rng, [320, 240]);
+    let (mut pts, _) = rig.correspondences(&mut rng, 120, 0.4);
+    for p in pts.iter_mut().step_by(4) {
+        p.thermal = super::Pt::new(rng.range(0.0, 319.0), rng.range(0.0, 239.0));
+    }
+    let (held_noisy, held_clean) = rig.correspondences(&mut rng, 40, 0.4);
+    let cfg = RansacConfig {
+        threshold_px: 1.2,
+        seed: 5,
+        ..Default::default()
+    };
+    let a = fundamental_ransac(&pts, &cfg).unwrap();
+    let b = fundamental_ransac(&pts, &cfg).unwrap();
+    assert_eq!(a, b);
+    let c = fundamental_ransac(&pts, &RansacConfig { seed: 6, ..cfg }).unwrap();
+    for fit in [&a, &c] {
+        let (ratio, clean) = quality(&fit.model, &rig, &held_noisy, &held_clean);
+        assert!(ratio < 1.5 && clean < 0.4, "{ratio} {clean}");
+    }
+}
+
 /// (e): degenerate inputs give typed errors.
 #[test]
 fn degenerate_inputs_are_errors() {

@@ -9,6 +9,17 @@
 //!   homography cannot be applied to a thermal point by mistake.
 //! - Distortion maps a camera's raw (distorted) pixels to its ideal pixels within the same
 //!   space type; see [`distortion`].
+//! - Fundamental matrix: `x_tᵀ F x_c = 0` ([`Fundamental`]); disparity `d = x'_t − x'_c`.
+//!
+//! ## Estimation (paper §4), all on undistorted pixels
+//! - [`homography_dlt`] / [`homography_ransac`] ([`estimate_h`]): normalised DLT, 4-point
+//!   LO-MSAC on the forward transfer error.
+//! - [`fundamental_8point`] / [`fundamental_ransac`] ([`fundamental`]): normalised 8-point with
+//!   rank 2; LO-MSAC on the Sampson distance; typed errors for collinear or planar input.
+//! - [`refine_fundamental`] ([`refine_f`]): Levenberg–Marquardt on the Sampson distance over a
+//!   minimal rank-2 parametrisation.
+//! - [`rectify_uncalibrated`] / [`disparity_range`] ([`rectify`]): Hartley's uncalibrated
+//!   rectification into one shared frame at about colour-pixel scale.
 
 pub mod distortion;
 pub mod estimate_h;

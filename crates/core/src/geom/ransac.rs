@@ -133,6 +133,9 @@ pub(crate) fn run<M>(
     residual: impl Fn(&M, usize) -> f64,
     mut local_opt: impl FnMut(&M, &[bool]) -> Option<M>,
 ) -> Option<Best<M>> {
+    if n < sample_size || sample_size == 0 {
+        return None;
+    }
     let mut rng = Rng::new(cfg.seed);
     let t2 = cfg.threshold_px * cfg.threshold_px;
     let mut sample = Vec::with_capacity(sample_size);
