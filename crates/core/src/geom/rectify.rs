@@ -1,5 +1,5 @@
 //! Uncalibrated rectification of the colour/thermal pair (paper §4: "Hartley's method for
-//! rectifying noncalibrated cameras is applied [22] ... the two homographies that maps the
+//! rectifying noncalibrated cameras is applied \[22\] ... the two homographies that maps the
 //! epipoles to infinity"; §3.4 eq. 3) and the disparity range of §5.
 //!
 //! Method: Hartley 1999, "Theory and practice of projective rectification", as in Hartley &
