@@ -67,7 +67,7 @@ impl Stats {
 #[test]
 fn fundamental_accuracy_on_random_rigs() {
     let sigma = 0.5;
-    let trials = 60;
+    let trials = 100;
     for size in SIZES {
         let mut st = Stats {
             name: format!("F accuracy, thermal {}x{}", size[0], size[1]),
@@ -116,7 +116,7 @@ fn fundamental_accuracy_on_random_rigs() {
 #[test]
 fn fundamental_ransac_rejects_outliers() {
     let sigma = 0.5;
-    let trials = 60;
+    let trials = 100;
     for size in SIZES {
         let mut st = Stats {
             name: format!("F with 30% outliers, thermal {}x{}", size[0], size[1]),
@@ -207,6 +207,31 @@ fn fundamental_ransac_rejects_outliers() {
             pct(&accuracies, 0.0)
         );
         assert!(st.pass * 100 >= 95 * trials, "{} / {}", st.pass, trials);
+    }
+}
+
+/// Same seed, same fit; another seed, an equally good fit.
+#[test]
+fn fundamental_ransac_is_reproducible() {
+    let mut rng = Rng::new(123);
+    let rig = Rig::random(&mut rng, [320, 240]);
+    let (mut pts, _) = rig.correspondences(&mut rng, 120, 0.4);
+    for p in pts.iter_mut().step_by(4) {
+        p.thermal = super::Pt::new(rng.range(0.0, 319.0), rng.range(0.0, 239.0));
+    }
+    let (held_noisy, held_clean) = rig.correspondences(&mut rng, 40, 0.4);
+    let cfg = RansacConfig {
+        threshold_px: 1.2,
+        seed: 5,
+        ..Default::default()
+    };
+    let a = fundamental_ransac(&pts, &cfg).unwrap();
+    let b = fundamental_ransac(&pts, &cfg).unwrap();
+    assert_eq!(a, b);
+    let c = fundamental_ransac(&pts, &RansacConfig { seed: 6, ..cfg }).unwrap();
+    for fit in [&a, &c] {
+        let (ratio, clean) = quality(&fit.model, &rig, &held_noisy, &held_clean);
+        assert!(ratio < 1.5 && clean < 0.4, "{ratio} {clean}");
     }
 }
 
@@ -338,6 +363,25 @@ fn litiv_nir_groundtruth_sanity() {
     );
     assert!(inl.len() >= fit.len() * 8 / 10);
     assert!(d_held < 2.0, "{d_held}");
+    // Rectify: held-out points must share y closely (rectified px are about RGB px here).
+    let rect = super::rectify::rectify_uncalibrated(
+        &f,
+        &inl,
+        [800, 600],
+        [800, 600],
+        &super::rectify::RectifyConfig::default(),
+    )
+    .unwrap();
+    let ys: Vec<f64> = held
+        .iter()
+        .map(|c| rect.y_error(c).unwrap().abs())
+        .collect();
+    let my = median(&ys);
+    eprintln!(
+        "LITIV NIR rectified: frame {:?}, disparity [{:.1}, {:.1}], held-out median |dy| {my:.3} px",
+        rect.rectified_size, rect.disparity.min, rect.disparity.max
+    );
+    assert!(my < 2.0, "{my}");
 }
 
 /// (c): rectification from estimated F: noise-free held-out correspondences share y.
