@@ -2,6 +2,7 @@
 //! and its file form. Target detection and estimation from correspondences live in
 //! submodules as they are added.
 
+pub mod chessboard;
 mod model;
 
 pub use model::{Calibration, CalibrationQuality, DisparityRange, CALIBRATION_VERSION};
