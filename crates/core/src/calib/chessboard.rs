@@ -498,6 +498,13 @@ struct Level {
 }
 
 impl Level {
+    /// Level image value at working-pixel position `p`.
+    fn sample(&self, p: [f64; 2]) -> f32 {
+        let d = self.d as f64;
+        self.l
+            .bilinear((p[0] - (d - 1.0) / 2.0) / d, (p[1] - (d - 1.0) / 2.0) / d)
+    }
+
     /// Odd-to-even ratio of the ring profile at working-pixel position `p` (1 when the
     /// ring does not have four sign changes).
     fn ratio_at(&self, p: [f64; 2]) -> f64 {
@@ -774,23 +781,46 @@ fn assemble_grid(
     let mut best = 0;
     let cos_tol = cfg.edge_angle_tolerance_deg.to_radians().cos();
     let mut tried_seeds = 0;
+    // Candidates already absorbed by a grown grid would only grow the same grid again.
+    let mut absorbed = vec![false; cands.len()];
+    let mut found: Option<(f64, Vec<[f64; 2]>)> = None;
     for (si, seed) in cands.iter().enumerate() {
-        if tried_seeds >= 40 {
+        if tried_seeds >= MAX_SEEDS {
             break;
+        }
+        if absorbed[si] {
+            continue;
         }
         let Some(cell) = seed_cell(cands, si, seed, cos_tol, cfg.grid_tolerance) else {
             continue;
         };
         tried_seeds += 1;
-        let (grid, n) = grow(level, cands, cell, cols, rows, cfg);
+        let (grid, n, members) = grow(level, cands, cell, cols, rows, cfg);
+        for k in members {
+            absorbed[k] = true;
+        }
         best = best.max(n);
-        if let Some((g, na, nb)) = grid {
-            if let Some(done) = finish(work, g, na, nb, cols, rows, cfg) {
-                return Ok(done);
+        if let Some(g) = grid {
+            if let Some(done) = finish(work, g.map, g.na, g.nb, cols, rows, cfg) {
+                if found.as_ref().is_none_or(|(s, _)| g.score > *s) {
+                    found = Some((g.score, done));
+                }
             }
         }
     }
-    Err(best)
+    found.map(|f| f.1).ok_or(best)
+}
+
+/// Seeds tried per scale (strongest candidates first).
+const MAX_SEEDS: usize = 40;
+
+/// A grown grid cut to the board's size.
+struct Grown {
+    map: GridMap,
+    na: usize,
+    nb: usize,
+    /// Mean X-likeness of the window's corners (see `grow`).
+    score: f64,
 }
 
 /// A seed, its neighbours along each edge and the cell's fourth corner: indices for grid
@@ -854,7 +884,7 @@ fn grow(
     cols: usize,
     rows: usize,
     cfg: &ChessboardConfig,
-) -> (Option<(GridMap, usize, usize)>, usize) {
+) -> (Option<Grown>, usize, Vec<usize>) {
     let mut map: std::collections::HashMap<(i64, i64), usize> = Default::default();
     let mut used = vec![false; cands.len()];
     for (k, &idx) in cell.iter().enumerate() {
@@ -930,22 +960,54 @@ fn grow(
         }
     }
     let n = map.len();
+    let members: Vec<usize> = map.values().copied().collect();
     let (i0, i1, j0, j1) = extent(map.keys());
-    // Best window of the board's size: the most X-like (mean ring ratio, taken at the
-    // homography's prediction where no candidate was accepted), then the most corners.
+    // Best window of the board's size: the one whose corners are most X-like. At grid
+    // position (i, j) the four squares around it are sampled at (i ± D, j ± D) through the
+    // grid homography; an X-junction has equal opposite squares and a large contrast
+    // between the two pairs, while the T- and L-junctions where the pattern meets the
+    // board's rim do not. This geometric test (unlike the ring test) is blind to the
+    // junction's exact shape and so also works at corners that were never candidates.
     let src: Vec<[f64; 2]> = map.keys().map(|&(i, j)| [i as f64, j as f64]).collect();
     let dst: Vec<[f64; 2]> = map.values().map(|&k| cands[k].p).collect();
     let Some(h) = fit_homography(&src, &dst) else {
-        return (None, n);
+        return (None, n, members);
     };
-    let mut ratio_cache: std::collections::HashMap<(i64, i64), f64> = Default::default();
-    let mut ratio = |i: i64, j: i64| -> f64 {
-        *ratio_cache
-            .entry((i, j))
-            .or_insert_with(|| match map.get(&(i, j)) {
-                Some(&k) => cands[k].ratio,
-                None => apply_h(&h, [i as f64, j as f64]).map_or(1.0, |p| level.ratio_at(p)),
-            })
+    const D_SAMPLES: [f64; 3] = [0.15, 0.3, 0.45];
+    if std::env::var("CB_TRACE").as_deref() == Ok("4") {
+        let mut v: Vec<_> = map.iter().collect();
+        v.sort();
+        for ((i, j), &k) in v {
+            eprintln!("  map {i} {j}: {:.1} {:.1}", cands[k].p[0], cands[k].p[1]);
+        }
+    }
+    let mut x_cache: std::collections::HashMap<(i64, i64), f64> = Default::default();
+    let mut xness = |i: i64, j: i64| -> f64 {
+        *x_cache.entry((i, j)).or_insert_with(|| {
+            let (gi, gj) = (i as f64, j as f64);
+            let mut q = [0.0f64; 4];
+            for (k, (su, sv)) in [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)]
+                .iter()
+                .enumerate()
+            {
+                // Average over the quadrant's middle to smooth out texture (foil).
+                for du in D_SAMPLES {
+                    for dv in D_SAMPLES {
+                        match apply_h(&h, [gi + su * du, gj + sv * dv]) {
+                            Some(p) => q[k] += level.sample(p) as f64,
+                            None => return 0.0,
+                        }
+                    }
+                }
+            }
+            let pair = ((q[0] + q[2]) - (q[1] + q[3])).abs();
+            let den = (q[0] - q[2]).abs() + (q[1] - q[3]).abs() + pair;
+            if den > 0.0 {
+                pair / den
+            } else {
+                0.0
+            }
+        })
     };
     let mut best: Option<((f64, usize), i64, i64, i64, i64)> = None;
     for (a, b) in [(cols as i64, rows as i64), (rows as i64, cols as i64)] {
@@ -958,30 +1020,37 @@ fn grow(
                 for i in wi..wi + a {
                     for j in wj..wj + b {
                         cnt += map.contains_key(&(i, j)) as usize;
-                        sum += ratio(i, j);
+                        sum += xness(i, j);
                     }
                 }
-                let better = best.as_ref().is_none_or(|(bk, ..)| {
-                    sum < bk.0 - 1e-9 || ((sum - bk.0).abs() <= 1e-9 && cnt > bk.1)
-                });
-                if better {
-                    best = Some(((sum, cnt), wi, wj, a, b));
+                let score = sum / (a * b) as f64;
+                if std::env::var("CB_TRACE").is_ok() {
+                    eprintln!("  window {wi} {wj} {a}x{b}: cnt {cnt} score {score:.3} (extent {i0}..{i1}, {j0}..{j1})");
+                }
+                if best.as_ref().is_none_or(|(bk, ..)| score > bk.0) {
+                    best = Some(((score, cnt), wi, wj, a, b));
                 }
             }
         }
     }
-    let Some(((_, cnt), wi, wj, a, b)) = best else {
-        return (None, n);
+    let Some(((score, cnt), wi, wj, a, b)) = best else {
+        return (None, n, members);
     };
     if cnt * 10 < cols * rows * 7 {
-        return (None, cnt);
+        return (None, cnt, members);
     }
     let out = map
         .into_iter()
         .filter(|&((i, j), _)| i >= wi && i < wi + a && j >= wj && j < wj + b)
         .map(|((i, j), k)| ((i - wi, j - wj), cands[k].p))
         .collect();
-    (Some((out, a as usize, b as usize)), cnt)
+    let grown = Grown {
+        map: out,
+        na: a as usize,
+        nb: b as usize,
+        score,
+    };
+    (Some(grown), cnt, members)
 }
 
 fn extent<'a>(keys: impl Iterator<Item = &'a (i64, i64)>) -> (i64, i64, i64, i64) {
@@ -1024,10 +1093,14 @@ fn finish(
                 .min(0.45 * sp)
                 .floor()
                 .max(2.0) as usize;
-            let p = refine_corner(work, p0, hw, cfg)?;
-            if dist(p, p0) > cfg.grid_tolerance * sp {
-                return None;
-            }
+            let detected = grid.contains_key(&(i as i64, j as i64));
+            // A corner whose refinement fails (glare, texture) keeps its detected
+            // position; an undetected one sinks the grid.
+            let p = match refine_corner(work, p0, hw, cfg) {
+                Some(p) if dist(p, p0) <= cfg.grid_tolerance * sp => p,
+                _ if detected => p0,
+                _ => return None,
+            };
             pts[j * na + i] = p;
         }
     }
