@@ -182,8 +182,16 @@ pub struct ChessboardConfig {
     /// Largest allowed residual to the grid homography, as a fraction of the spacing
     /// (allows for lens distortion).
     pub max_homography_residual: f64,
-    /// Half-size of the sub-pixel refinement window, in working pixels.
+    /// Half-size of the sub-pixel refinement window, in pixels, for images used at their
+    /// own resolution. The window biases corners on textured or blurred boards by a few
+    /// tenths of a pixel; 7 (a 15x15 window) is common practice at 720p.
     pub refine_half_window: usize,
+    /// The same for upsampled (small) images, in upsampled pixels. On blurred boards the
+    /// gradient-orthogonality iteration needs a window of at least ~1.75 blur σ: inside the
+    /// blurred core it has spurious fixed points (synthetic boards, blur σ = 4 upsampled
+    /// pixels: half-window 5 errs by up to 1 px, 7 by < 0.02 px). 7 (1.75 thermal pixels
+    /// at 4x) also stays clear of neighbouring corners on boards with 5-pixel squares.
+    pub refine_half_window_upsampled: usize,
     /// Refinement stops when the update is below this many working pixels.
     pub refine_epsilon: f64,
     pub refine_max_iterations: usize,
@@ -201,8 +209,9 @@ impl Default for ChessboardConfig {
             max_ring_asymmetry: 0.25,
             edge_angle_tolerance_deg: 22.0,
             grid_tolerance: 0.3,
-            max_homography_residual: 0.15,
+            max_homography_residual: 0.25,
             refine_half_window: 7,
+            refine_half_window_upsampled: 7,
             refine_epsilon: 1e-3,
             refine_max_iterations: 30,
         }
@@ -297,32 +306,18 @@ pub fn detect_chessboard(
     } else {
         img.clone()
     };
+    let refine_hw = if factor > 1 {
+        cfg.refine_half_window_upsampled
+    } else {
+        cfg.refine_half_window
+    };
     let mut best = 0;
     for &sigma in &cfg.sigmas {
         if !(sigma.is_finite() && sigma > 0.5) {
             continue;
         }
         let (cands, level) = candidates(&work, sigma, cfg);
-        let r = assemble_grid(&work, &level, &cands, cols, rows, cfg);
-        if std::env::var("CB_TRACE").is_ok() {
-            eprintln!(
-                "sigma {sigma}: {} candidates -> {:?}",
-                cands.len(),
-                r.as_ref().map(|_| ())
-            );
-            if std::env::var("CB_TRACE").as_deref() == Ok("2") {
-                for c in &cands {
-                    eprintln!(
-                        "   cand {:.1} {:.1} resp {:.2} e {:.2?}",
-                        (c.p[0] + 0.5) / factor as f64 - 0.5,
-                        (c.p[1] + 0.5) / factor as f64 - 0.5,
-                        c.response,
-                        c.e
-                    );
-                }
-            }
-        }
-        match r {
+        match assemble_grid(&work, &level, &cands, (cols, rows), refine_hw, cfg) {
             Ok(grid) => {
                 let mut pts = Vec::with_capacity(grid.len());
                 for p in &grid {
@@ -481,20 +476,15 @@ fn gaussian_blur(img: &Luminance, sigma: f64) -> Luminance {
 struct Candidate {
     /// Position in working pixels.
     p: [f64; 2],
-    response: f64,
-    /// Odd-to-even ratio of the ring profile (see [`ring_profile`]); lower is more X-like.
-    ratio: f64,
     /// Two edge directions (unit vectors, each up to sign).
     e: [[f64; 2]; 2],
 }
 
-/// Saddle candidates at scale `sigma` (working pixels), validated by the ring test.
 /// The smoothed, possibly decimated image the candidates were found on.
 struct Level {
     l: Luminance,
     /// Decimation factor: level pixel `u` is centred on working pixel `u*d + (d-1)/2`.
     d: usize,
-    ring_r: f64,
 }
 
 impl Level {
@@ -504,19 +494,9 @@ impl Level {
         self.l
             .bilinear((p[0] - (d - 1.0) / 2.0) / d, (p[1] - (d - 1.0) / 2.0) / d)
     }
-
-    /// Odd-to-even ratio of the ring profile at working-pixel position `p` (1 when the
-    /// ring does not have four sign changes).
-    fn ratio_at(&self, p: [f64; 2]) -> f64 {
-        let d = self.d as f64;
-        let q = [(p[0] - (d - 1.0) / 2.0) / d, (p[1] - (d - 1.0) / 2.0) / d];
-        match ring_profile(&self.l, q, self.ring_r) {
-            (r, Some(_)) => r,
-            _ => 1.0,
-        }
-    }
 }
 
+/// Saddle candidates at scale `sigma` (working pixels), validated by the ring test.
 fn candidates(work: &Luminance, sigma: f64, cfg: &ChessboardConfig) -> (Vec<Candidate>, Level) {
     // Decimate so that the level σ stays >= ~2.5 pixels: cheap and still well sampled.
     let mut d = 1usize;
@@ -549,14 +529,14 @@ fn candidates(work: &Luminance, sigma: f64, cfg: &ChessboardConfig) -> (Vec<Cand
     let ring_r = cfg.ring_radius_sigmas * ls;
     let max = resp.iter().cloned().fold(0.0f32, f32::max);
     if max <= 0.0 {
-        return (Vec::new(), Level { l, d, ring_r });
+        return (Vec::new(), Level { l, d });
     }
     let thr = max * cfg.min_relative_response as f32;
     let nr = (ls.round() as usize).max(2);
     let margin = nr + 1;
     let mut peaks: Vec<(f32, usize, usize)> = Vec::new();
     if w <= 2 * margin || h <= 2 * margin {
-        return (Vec::new(), Level { l, d, ring_r });
+        return (Vec::new(), Level { l, d });
     }
     for y in margin..h - margin {
         for x in margin..w - margin {
@@ -581,7 +561,8 @@ fn candidates(work: &Luminance, sigma: f64, cfg: &ChessboardConfig) -> (Vec<Cand
     }
     peaks.sort_by(|a, b| b.0.total_cmp(&a.0));
     let mut out = Vec::new();
-    for &(v, x, y) in &peaks {
+    // Strongest first: seeds are tried in this order.
+    for &(_, x, y) in &peaks {
         if out.len() >= cfg.max_candidates {
             break;
         }
@@ -611,12 +592,10 @@ fn candidates(work: &Luminance, sigma: f64, cfg: &ChessboardConfig) -> (Vec<Cand
         let dd = d as f64;
         out.push(Candidate {
             p: [pl[0] * dd + (dd - 1.0) / 2.0, pl[1] * dd + (dd - 1.0) / 2.0],
-            response: v as f64,
-            ratio,
             e,
         });
     }
-    (out, Level { l, d, ring_r })
+    (out, Level { l, d })
 }
 
 /// X-junction test on a ring of radius `r` around `p`. The ring profile of an X-junction
@@ -774,8 +753,8 @@ fn assemble_grid(
     work: &Luminance,
     level: &Level,
     cands: &[Candidate],
-    cols: usize,
-    rows: usize,
+    (cols, rows): (usize, usize),
+    refine_hw: usize,
     cfg: &ChessboardConfig,
 ) -> Result<Vec<[f64; 2]>, usize> {
     let mut best = 0;
@@ -801,7 +780,7 @@ fn assemble_grid(
         }
         best = best.max(n);
         if let Some(g) = grid {
-            if let Some(done) = finish(work, g.map, g.na, g.nb, cols, rows, cfg) {
+            if let Some(done) = finish(work, &g, (cols, rows), refine_hw, cfg) {
                 if found.as_ref().is_none_or(|(s, _)| g.score > *s) {
                     found = Some((g.score, done));
                 }
@@ -974,13 +953,6 @@ fn grow(
         return (None, n, members);
     };
     const D_SAMPLES: [f64; 3] = [0.15, 0.3, 0.45];
-    if std::env::var("CB_TRACE").as_deref() == Ok("4") {
-        let mut v: Vec<_> = map.iter().collect();
-        v.sort();
-        for ((i, j), &k) in v {
-            eprintln!("  map {i} {j}: {:.1} {:.1}", cands[k].p[0], cands[k].p[1]);
-        }
-    }
     let mut x_cache: std::collections::HashMap<(i64, i64), f64> = Default::default();
     let mut xness = |i: i64, j: i64| -> f64 {
         *x_cache.entry((i, j)).or_insert_with(|| {
@@ -1009,7 +981,9 @@ fn grow(
             }
         })
     };
-    let mut best: Option<((f64, usize), i64, i64, i64, i64)> = None;
+    // ((score, corners found), window origin i, j, window size a, b)
+    type Window = ((f64, usize), i64, i64, i64, i64);
+    let mut best: Option<Window> = None;
     for (a, b) in [(cols as i64, rows as i64), (rows as i64, cols as i64)] {
         // One step beyond the found extent too: a rim row of corners may have been
         // found where a true row was missed entirely.
@@ -1024,9 +998,6 @@ fn grow(
                     }
                 }
                 let score = sum / (a * b) as f64;
-                if std::env::var("CB_TRACE").is_ok() {
-                    eprintln!("  window {wi} {wj} {a}x{b}: cnt {cnt} score {score:.3} (extent {i0}..{i1}, {j0}..{j1})");
-                }
                 if best.as_ref().is_none_or(|(bk, ..)| score > bk.0) {
                     best = Some(((score, cnt), wi, wj, a, b));
                 }
@@ -1068,13 +1039,12 @@ fn extent<'a>(keys: impl Iterator<Item = &'a (i64, i64)>) -> (i64, i64, i64, i64
 /// the corners canonically.
 fn finish(
     work: &Luminance,
-    grid: GridMap,
-    na: usize,
-    nb: usize,
-    cols: usize,
-    rows: usize,
+    grown: &Grown,
+    (cols, rows): (usize, usize),
+    refine_hw: usize,
     cfg: &ChessboardConfig,
 ) -> Option<Vec<[f64; 2]>> {
+    let (grid, na, nb) = (&grown.map, grown.na, grown.nb);
     let src: Vec<[f64; 2]> = grid.keys().map(|&(i, j)| [i as f64, j as f64]).collect();
     let dst: Vec<[f64; 2]> = grid.values().copied().collect();
     let h = fit_homography(&src, &dst)?;
@@ -1089,17 +1059,16 @@ fn finish(
             let sp = dist(apply_h(&h, g)?, apply_h(&h, [g[0] + 1.0, g[1]])?)
                 .min(dist(apply_h(&h, g)?, apply_h(&h, [g[0], g[1] + 1.0])?));
             // The window must not reach the neighbouring corners.
-            let hw = (cfg.refine_half_window as f64)
-                .min(0.45 * sp)
-                .floor()
-                .max(2.0) as usize;
+            let hw = (refine_hw as f64).min(0.45 * sp).floor().max(2.0) as usize;
             let detected = grid.contains_key(&(i as i64, j as i64));
             // A corner whose refinement fails (glare, texture) keeps its detected
             // position; an undetected one sinks the grid.
             let p = match refine_corner(work, p0, hw, cfg) {
                 Some(p) if dist(p, p0) <= cfg.grid_tolerance * sp => p,
                 _ if detected => p0,
-                _ => return None,
+                _ => {
+                    return None;
+                }
             };
             pts[j * na + i] = p;
         }
@@ -1197,7 +1166,8 @@ fn refine_corner(
             }
         }
         let det = a11 * a22 - a12 * a12;
-        if !(det.abs() > 1e-9 * (a11 + a22).powi(2)) || det == 0.0 {
+        // Singular (flat or single-edge window) or non-finite: no corner here.
+        if det.is_nan() || det.abs() <= 1e-9 * (a11 + a22).powi(2) || det == 0.0 {
             return None;
         }
         let nq = [(a22 * b1 - a12 * b2) / det, (a11 * b2 - a12 * b1) / det];
@@ -1247,6 +1217,270 @@ mod tests {
         out
     }
 
+    /// A rendered board: `(cols+1) x (rows+1)` unit squares with a bright margin, mapped
+    /// into a `w x h` image by `h` (board units -> pixels), 4x4 supersampled, blurred,
+    /// with noise. Returns the image (0..255 range) and the true inner corners in
+    /// board row-major order.
+    struct Render {
+        w: usize,
+        h: usize,
+        cols: usize,
+        rows: usize,
+        blur: f64,
+        noise: f64,
+        invert: bool,
+    }
+
+    impl Render {
+        fn draw(&self, quad: [[f64; 2]; 4], rng: &mut Rng) -> (Luminance, Vec<[f64; 2]>) {
+            let (bw, bh) = ((self.cols + 1) as f64, (self.rows + 1) as f64);
+            let src = [[0.0, 0.0], [bw, 0.0], [bw, bh], [0.0, bh]];
+            let hm = fit_homography(&src, &quad).expect("homography");
+            let inv = hm.try_inverse().expect("invertible");
+            let mut data = vec![0f32; self.w * self.h];
+            const SS: usize = 8;
+            for y in 0..self.h {
+                for x in 0..self.w {
+                    let mut acc = 0.0;
+                    for sy in 0..SS {
+                        for sx in 0..SS {
+                            let px = x as f64 + (sx as f64 + 0.5) / SS as f64 - 0.5;
+                            let py = y as f64 + (sy as f64 + 0.5) / SS as f64 - 0.5;
+                            let b = apply_h(&inv, [px, py]).unwrap_or([-9.0, -9.0]);
+                            let margin = 0.6;
+                            let v = if b[0] >= 0.0 && b[0] < bw && b[1] >= 0.0 && b[1] < bh {
+                                ((b[0].floor() + b[1].floor()) as i64 % 2 == 0) as u8 as f64 * 0.8
+                                    + 0.1
+                            } else if b[0] > -margin
+                                && b[0] < bw + margin
+                                && b[1] > -margin
+                                && b[1] < bh + margin
+                            {
+                                0.9
+                            } else {
+                                0.45
+                            };
+                            acc += v;
+                        }
+                    }
+                    let v = acc / (SS * SS) as f64;
+                    data[y * self.w + x] = if self.invert { 1.0 - v } else { v } as f32;
+                }
+            }
+            let mut img = Luminance::new(self.w, self.h, data).expect("size");
+            if self.blur > 0.0 {
+                img = gaussian_blur(&img, self.blur);
+            }
+            for v in img.data.iter_mut() {
+                *v = (*v as f64 * 255.0 + self.noise * rng.normal()) as f32;
+            }
+            let truth = (1..=self.rows)
+                .flat_map(|r| (1..=self.cols).map(move |c| [c as f64, r as f64]))
+                .map(|g| apply_h(&hm, g).expect("finite"))
+                .collect();
+            (img, truth)
+        }
+    }
+
+    /// A random perspective quad around `centre` with half-sizes `sx`, `sy`, rotated by
+    /// up to `max_rot` radians.
+    fn random_quad(
+        rng: &mut Rng,
+        centre: [f64; 2],
+        sx: f64,
+        sy: f64,
+        max_rot: f64,
+    ) -> [[f64; 2]; 4] {
+        let rot = rng.range(-max_rot, max_rot);
+        let (c, s) = (rot.cos(), rot.sin());
+        let base = [[-sx, -sy], [sx, -sy], [sx, sy], [-sx, sy]];
+        let mut q = [[0.0; 2]; 4];
+        for (k, b) in base.iter().enumerate() {
+            // Up to 12 % of the size in perspective jitter per corner.
+            let j = [
+                b[0] + rng.range(-0.12, 0.12) * sx,
+                b[1] + rng.range(-0.12, 0.12) * sy,
+            ];
+            q[k] = [
+                centre[0] + c * j[0] - s * j[1],
+                centre[1] + s * j[0] + c * j[1],
+            ];
+        }
+        q
+    }
+
+    fn errors(found: &[[f64; 2]], truth: &[[f64; 2]]) -> Vec<f64> {
+        found.iter().zip(truth).map(|(a, b)| dist(*a, *b)).collect()
+    }
+
+    #[test]
+    fn synthetic_perspective_boards_to_subpixel_accuracy() {
+        let mut rng = Rng::new(7);
+        let cfg = ChessboardConfig::default();
+        let mut all = Vec::new();
+        for trial in 0..6 {
+            let r = Render {
+                w: 480,
+                h: 400,
+                cols: 4,
+                rows: 6,
+                blur: 1.2,
+                noise: 2.0,
+                invert: trial % 2 == 1,
+            };
+            let quad = random_quad(&mut rng, [240.0, 200.0], 90.0, 125.0, 0.4);
+            let (img, truth) = r.draw(quad, &mut rng);
+            let got = detect_chessboard(&img, 4, 6, &cfg).expect("board found");
+            let e = errors(&got.points, &truth);
+            let max = e.iter().cloned().fold(0.0, f64::max);
+            assert!(max < 0.15, "trial {trial}: max error {max:.3}");
+            all.extend(e);
+        }
+        let med = median(all);
+        eprintln!("synthetic 480x400: median corner error {med:.4} px");
+        assert!(med < 0.05, "median {med}");
+    }
+
+    #[test]
+    fn synthetic_small_thermal_board_through_a_palette() {
+        // 120x160, squares of ~7 px, strong blur, noise, inverted polarity, and colours
+        // from a dark-blue -> magenta -> orange -> yellow palette (monotonic in luma).
+        let mut rng = Rng::new(11);
+        let cfg = ChessboardConfig::default();
+
+        let palette = |t: f64| -> [u8; 3] {
+            let t = t.clamp(0.0, 1.0);
+            let r = (t * 1.6).min(1.0);
+            let g = ((t - 0.35) / 0.65).clamp(0.0, 1.0);
+            let b = if t < 0.4 {
+                0.3 + t
+            } else {
+                (0.7 - (t - 0.4) * 1.5).max(0.0)
+            };
+            [(r * 255.0) as u8, (g * 255.0) as u8, (b * 255.0) as u8]
+        };
+        let mut all = Vec::new();
+        for trial in 0..4 {
+            let r = Render {
+                w: 120,
+                h: 160,
+                cols: 4,
+                rows: 6,
+                blur: 1.0,
+                noise: 1.5,
+                invert: trial % 2 == 0,
+            };
+            let quad = random_quad(&mut rng, [60.0, 80.0], 18.0, 25.0, 0.3);
+            let (img, truth) = r.draw(quad, &mut rng);
+            let mut rgb = RgbImage::new(120, 160);
+            for (k, px) in rgb.pixels_mut().enumerate() {
+                px.0 = palette(img.data[k] as f64 / 255.0);
+            }
+            let got = detect_chessboard(&Luminance::from_rgb(&rgb), 4, 6, &cfg)
+                .expect("thermal-like board found");
+            let e = errors(&got.points, &truth);
+            let max = e.iter().cloned().fold(0.0, f64::max);
+            assert!(max < 0.3, "trial {trial}: max error {max:.3}");
+            all.extend(e);
+        }
+        let med = median(all);
+        eprintln!("synthetic 120x160 palette: median corner error {med:.4} px");
+        assert!(med < 0.12, "median {med}");
+    }
+
+    #[test]
+    fn canonical_order_follows_the_image_not_the_board() {
+        // The same board turned upside down: the detector still starts top-left in the
+        // image, so its corner k is the board's corner n-1-k.
+        let mut rng = Rng::new(3);
+        let r = Render {
+            w: 400,
+            h: 400,
+            cols: 4,
+            rows: 6,
+            blur: 1.0,
+            noise: 1.0,
+            invert: false,
+        };
+        let q = random_quad(&mut rng, [200.0, 200.0], 80.0, 110.0, 0.2);
+        let turned = [q[2], q[3], q[0], q[1]];
+        let (img, truth) = r.draw(turned, &mut rng);
+        let got = detect_chessboard(&img, 4, 6, &ChessboardConfig::default()).expect("found");
+        let n = truth.len();
+        for k in 0..n {
+            assert!(dist(got.points[k], truth[n - 1 - k]) < 0.2, "corner {k}");
+        }
+        // Row direction is +x-ish, column direction +y-ish, not mirrored.
+        let u = [
+            got.points[3][0] - got.points[0][0],
+            got.points[3][1] - got.points[0][1],
+        ];
+        let v = [
+            got.points[20][0] - got.points[0][0],
+            got.points[20][1] - got.points[0][1],
+        ];
+        assert!(u[0] > 0.0 && v[1] > 0.0 && u[0] * v[1] - u[1] * v[0] > 0.0);
+    }
+
+    #[test]
+    fn board_held_sideways_keeps_cols_per_row() {
+        // 6 corners across and 4 down, asked as 4x6: rows of 4 then run vertically.
+        let mut rng = Rng::new(5);
+        let r = Render {
+            w: 400,
+            h: 360,
+            cols: 6,
+            rows: 4,
+            blur: 1.0,
+            noise: 1.0,
+            invert: true,
+        };
+        let q = random_quad(&mut rng, [200.0, 180.0], 120.0, 85.0, 0.15);
+        let (img, truth) = r.draw(q, &mut rng);
+        let got = detect_chessboard(&img, 4, 6, &ChessboardConfig::default()).expect("found");
+        assert_eq!(got.points.len(), 24);
+        for p in &got.points {
+            let d = truth.iter().map(|t| dist(*p, *t)).fold(f64::MAX, f64::min);
+            assert!(d < 0.2, "corner {p:?} is {d:.3} px from every true corner");
+        }
+        let u = [
+            got.points[3][0] - got.points[0][0],
+            got.points[3][1] - got.points[0][1],
+        ];
+        let v = [
+            got.points[20][0] - got.points[0][0],
+            got.points[20][1] - got.points[0][1],
+        ];
+        assert!(u[1].abs() > u[0].abs(), "rows of 4 run vertically");
+        assert!(u[0] * v[1] - u[1] * v[0] > 0.0, "not mirrored");
+    }
+
+    #[test]
+    fn rejects_bad_input_and_empty_images() {
+        let cfg = ChessboardConfig::default();
+        let flat = Luminance::new(200, 200, vec![100.0; 40000]).expect("size");
+        assert!(matches!(
+            detect_chessboard(&flat, 1, 6, &cfg),
+            Err(ChessboardRejection::InvalidInput(_))
+        ));
+        assert!(matches!(
+            detect_chessboard(&flat, 4, 6, &cfg),
+            Err(ChessboardRejection::NotFound { .. })
+        ));
+        let tiny = Luminance::new(4, 4, vec![0.0; 16]).expect("size");
+        assert!(matches!(
+            detect_chessboard(&tiny, 4, 6, &cfg),
+            Err(ChessboardRejection::InvalidInput(_))
+        ));
+        assert!(Luminance::new(3, 3, vec![0.0; 8]).is_err());
+        let mut nan = flat.clone();
+        nan.data[7] = f32::NAN;
+        assert!(matches!(
+            detect_chessboard(&nan, 4, 6, &cfg),
+            Err(ChessboardRejection::InvalidInput(_))
+        ));
+    }
+
     #[test]
     fn real_zed_lepton_pairs() {
         let dir = std::path::Path::new(DATA);
@@ -1267,7 +1501,8 @@ mod tests {
             frames.retain(|f| *f == only);
         }
         let cfg = ChessboardConfig::default();
-        let results: Vec<(String, Option<Vec<[f64; 2]>>, Option<Vec<[f64; 2]>>)> = {
+        type Found = (String, Option<Vec<[f64; 2]>>, Option<Vec<[f64; 2]>>);
+        let results: Vec<Found> = {
             use rayon::prelude::*;
             frames
                 .par_iter()
@@ -1286,10 +1521,14 @@ mod tests {
         };
         let (mut found_c, mut found_t, mut found_both) = (0, 0, 0);
         let (mut errs_c, mut errs_t) = (Vec::new(), Vec::new());
+        let mut matched = [0usize; 2];
+        let mut both_matched_before;
+        let mut matched_both = 0;
         for (f, dc, dt) in &results {
             found_c += dc.is_some() as usize;
             found_t += dt.is_some() as usize;
             found_both += (dc.is_some() && dt.is_some()) as usize;
+            both_matched_before = matched;
             let Some(r) = reference.get(f) else {
                 eprintln!(
                     "{f}: no reference; colour {} thermal {}",
@@ -1310,18 +1549,10 @@ mod tests {
                             .zip(r)
                             .map(|(p, r)| dist(*p, [r[off], r[off + 1]]))
                             .collect();
-                        if std::env::var("CB_DEBUG").is_ok()
-                            && e.iter().cloned().fold(0.0, f64::max) > 3.0
-                        {
-                            for (k, (p, r)) in p.iter().zip(r).enumerate() {
-                                eprintln!(
-                                    "  {view} {k}: ours {:.2} {:.2} ref {:.2} {:.2}",
-                                    p[0],
-                                    p[1],
-                                    r[off],
-                                    r[off + 1]
-                                );
-                            }
+                        // A frame counts as matched when its median error is under
+                        // 1 px (a wrongly shifted or reordered grid errs by a square).
+                        if median(e.clone()) < 1.0 {
+                            matched[off / 2] += 1;
                         }
                         line += &format!(
                             " {view} median {:.3} max {:.3};",
@@ -1333,15 +1564,27 @@ mod tests {
                     None => line += &format!(" {view} NOT FOUND;"),
                 }
             }
+            if matched[0] > both_matched_before[0] && matched[1] > both_matched_before[1] {
+                matched_both += 1;
+            }
             eprintln!("{line}");
         }
         let (mc, mt) = (median(errs_c.clone()), median(errs_t.clone()));
         eprintln!(
             "found: colour {found_c}/{n}, thermal {found_t}/{n}, both {found_both}/{n}; \
-             median error vs corners.csv: colour {mc:.3} px, thermal {mt:.3} px",
+             median error vs corners.csv: colour {mc:.3} px, thermal {mt:.3} px; \
+             frames matching corners.csv (median < 1 px): colour {}, thermal {}, both \
+             {matched_both}/{}",
+            matched[0],
+            matched[1],
+            reference.len(),
             n = frames.len()
         );
         assert!(found_both >= 45, "pairs found in both views: {found_both}");
+        assert!(
+            matched_both >= 45,
+            "pairs matching corners.csv: {matched_both}"
+        );
         assert!(mc <= 0.3, "colour median {mc}");
         assert!(mt <= 0.3, "thermal median {mt}");
     }
