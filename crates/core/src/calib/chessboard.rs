@@ -15,18 +15,30 @@
 //!    response and the refinement window have enough samples.
 //! 3. Saddle response `R = -σ⁴ det(Hessian(G_σ * I))` at several scales (coarse scales on a
 //!    box-decimated image). `det` is unchanged by `I -> -I`, so polarity does not matter.
-//!    Non-maximum suppression gives candidates, each checked on a ring around it: an
-//!    X-junction has exactly four sign changes around its mean, is point-symmetric, and its
-//!    sign changes give the two edge directions.
+//!    Non-maximum suppression gives candidates, each checked on a ring around it (see
+//!    `ring_profile`): after removing the first harmonic (a brightness gradient from uneven
+//!    heating), an X-junction's ring profile is point-symmetric with four sign changes,
+//!    which give its two edge directions.
 //! 4. Grid recovery: from a seed, its neighbours along the two edge directions and the
 //!    fourth corner of that cell define grid coordinates; the grid grows layer by layer,
 //!    predicting each new position with a homography fitted to the corners found so far,
-//!    until it spans `cols x rows` (in either orientation). Gaps are filled by refining at
-//!    the predicted position. The whole grid must agree with one homography.
+//!    up to two rows/columns beyond the board size, because the T- and L-junctions where
+//!    the pattern meets the board's rim can pass the ring test. The board-sized window
+//!    whose corners are most X-like (equal opposite quadrants, sampled through the grid
+//!    homography) is kept; seeds are tried until the candidates are used up (or
+//!    `MAX_SEEDS`) and the best-scoring complete grid wins. Gaps are filled by refining at
+//!    the predicted position; the whole grid must agree with one homography.
 //! 5. Sub-pixel refinement by gradient orthogonality (Förstner): at the corner `q`, every
 //!    image gradient `g` at `p` near `q` satisfies `gᵀ(p - q) = 0`; `q` is the weighted least
-//!    squares solution, iterated on a window re-sampled at the new `q`.
+//!    squares solution, iterated on a window re-sampled at the new `q`. A detected corner
+//!    whose refinement fails (glare on foil squares) keeps its detected position.
 //! 6. Canonical order (see [`ChessboardCorners`]).
+//!
+//! Measured (tests below): on the ZED 2i + Lepton 3.5 pairs every board is found in both
+//! views; against that set's reference corners (OpenCV-style detector, thermal upscaled
+//! 4x) the median distance is ~0.004 px in colour and ~0.17 px in thermal. Where the
+//! reference differs by several pixels (19 colour corners), visual inspection puts ours
+//! on the junction and the reference off it.
 //!
 //! Pixel convention: origin at the centre of the top-left pixel, x right, y down.
 
@@ -444,9 +456,17 @@ fn gaussian_blur(img: &Luminance, sigma: f64) -> Luminance {
         let row = &img.data[(y * w) as usize..((y + 1) * w) as usize];
         for x in 0..w {
             let mut acc = 0.0;
-            for (j, kv) in k.iter().enumerate() {
-                let xx = (x + j as i64 - r).clamp(0, w - 1) as usize;
-                acc += kv * row[xx];
+            if x >= r && x + r < w {
+                // Interior: no clamping (the hot loop).
+                let win = &row[(x - r) as usize..=(x + r) as usize];
+                for (kv, v) in k.iter().zip(win) {
+                    acc += kv * v;
+                }
+            } else {
+                for (j, kv) in k.iter().enumerate() {
+                    let xx = (x + j as i64 - r).clamp(0, w - 1) as usize;
+                    acc += kv * row[xx];
+                }
             }
             tmp[(y * w + x) as usize] = acc;
         }
@@ -1551,6 +1571,17 @@ mod tests {
                             .collect();
                         // A frame counts as matched when its median error is under
                         // 1 px (a wrongly shifted or reordered grid errs by a square).
+                        if std::env::var("CB_DEBUG").is_ok() {
+                            for (k, (p, r)) in p.iter().zip(r).enumerate() {
+                                eprintln!(
+                                    "  {view} {k}: ours {:.2} {:.2} ref {:.2} {:.2}",
+                                    p[0],
+                                    p[1],
+                                    r[off],
+                                    r[off + 1]
+                                );
+                            }
+                        }
                         if median(e.clone()) < 1.0 {
                             matched[off / 2] += 1;
                         }
