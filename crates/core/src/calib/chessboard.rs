@@ -31,7 +31,10 @@
 //! 5. Sub-pixel refinement by gradient orthogonality (Förstner): at the corner `q`, every
 //!    image gradient `g` at `p` near `q` satisfies `gᵀ(p - q) = 0`; `q` is the weighted least
 //!    squares solution, iterated on a window re-sampled at the new `q`. A detected corner
-//!    whose refinement fails (glare on foil squares) keeps its detected position.
+//!    whose refinement fails (glare on foil squares) keeps its detected position. (Newton
+//!    steps to the saddle of a local quadratic fit were tried: 2-3x more accurate on
+//!    synthetic boards, but on the real boards, whose two bright squares differ (foil
+//!    glare, uneven heating), the intensity saddle drifts 1-2 px from the edge crossing.)
 //! 6. Canonical order (see [`ChessboardCorners`]).
 //!
 //! Measured (tests below): on the ZED 2i + Lepton 3.5 pairs every board is found in both
@@ -1500,6 +1503,43 @@ mod tests {
             Err(ChessboardRejection::InvalidInput(_))
         ));
     }
+
+    #[test]
+    fn no_board_in_real_scenes_without_one() {
+        // Visible and thermal street / surveillance frames (LLVIP, VIFB): no chessboard.
+        let root = std::path::Path::new(DATA).join("..");
+        let dirs = [
+            "llvip/Test_LLVIP_ir",
+            "llvip/Test_LLVIP_vi",
+            "vifb/IR",
+            "vifb/VI",
+        ];
+        let cfg = ChessboardConfig::default();
+        let (mut tried, mut false_boards) = (0, Vec::new());
+        for d in dirs {
+            let Ok(rd) = std::fs::read_dir(root.join(d)) else {
+                eprintln!("skipping {d}: not present");
+                continue;
+            };
+            let mut files: Vec<_> = rd.filter_map(|e| Some(e.ok()?.path())).collect();
+            files.sort();
+            for f in files.iter().take(NEGATIVES_PER_DIR) {
+                let Ok(img) = image::open(f) else { continue };
+                tried += 1;
+                let lum = Luminance::from_rgb(&img.to_rgb8());
+                if detect_chessboard(&lum, 4, 6, &cfg).is_ok() {
+                    false_boards.push(f.display().to_string());
+                }
+            }
+        }
+        eprintln!("scenes without a board: {tried} tried, false boards: {false_boards:?}");
+        assert!(
+            false_boards.len() * 10 <= tried,
+            "false boards {false_boards:?}"
+        );
+    }
+
+    const NEGATIVES_PER_DIR: usize = 3;
 
     #[test]
     fn real_zed_lepton_pairs() {
