@@ -275,6 +275,51 @@ impl std::fmt::Display for ChessboardRejection {
 
 impl std::error::Error for ChessboardRejection {}
 
+impl From<ChessboardRejection> for crate::Error {
+    fn from(r: ChessboardRejection) -> Self {
+        match r {
+            ChessboardRejection::InvalidInput(why) => {
+                crate::Error::invalid("chessboard input", why)
+            }
+            ChessboardRejection::NotFound { .. } => crate::Error::degenerate(r.to_string()),
+        }
+    }
+}
+
+/// Pairs the corners of one colour and one thermal detection of the same board, index by
+/// index (both are in canonical order), as raw-pixel correspondences.
+pub fn pair_corners(
+    color: &ChessboardCorners,
+    thermal: &ChessboardCorners,
+) -> crate::Result<Vec<crate::geom::Correspondence>> {
+    if color.cols != thermal.cols
+        || color.rows != thermal.rows
+        || color.points.len() != thermal.points.len()
+    {
+        return Err(crate::Error::invalid(
+            "chessboard pair",
+            format!(
+                "colour board is {}x{} ({} corners), thermal {}x{} ({} corners)",
+                color.cols,
+                color.rows,
+                color.points.len(),
+                thermal.cols,
+                thermal.rows,
+                thermal.points.len()
+            ),
+        ));
+    }
+    Ok(color
+        .points
+        .iter()
+        .zip(&thermal.points)
+        .map(|(c, t)| crate::geom::Correspondence::new(c[0], c[1], t[0], t[1]))
+        .collect())
+}
+
+/// Largest accepted `ChessboardConfig::upsample` (memory grows with its square).
+pub const MAX_UPSAMPLE: usize = 8;
+
 /// Convenience wrapper for 8-bit grey images.
 pub fn detect_chessboard_gray(
     gray: &GrayImage,
@@ -310,6 +355,12 @@ pub fn detect_chessboard(
         return Err(ChessboardRejection::InvalidInput(
             "image has non-finite values".into(),
         ));
+    }
+    if cfg.upsample > MAX_UPSAMPLE {
+        return Err(ChessboardRejection::InvalidInput(format!(
+            "upsample factor {} exceeds {MAX_UPSAMPLE}",
+            cfg.upsample
+        )));
     }
     let factor = if img.width.max(img.height) < cfg.small_image_side && cfg.upsample > 1 {
         cfg.upsample
@@ -1476,6 +1527,92 @@ mod tests {
         ];
         assert!(u[1].abs() > u[0].abs(), "rows of 4 run vertically");
         assert!(u[0] * v[1] - u[1] * v[0] > 0.0, "not mirrored");
+    }
+
+    proptest::proptest! {
+        /// Whatever labeling the grid arrives in (transposed, flipped), a board turned by
+        /// less than 85 degrees comes out row-major from its image top-left, not mirrored.
+        #[test]
+        fn canonical_order_is_labeling_independent(
+            theta in -1.48f64..1.48,
+            scale in 5.0f64..60.0,
+            transpose in proptest::bool::ANY,
+            flip_a in proptest::bool::ANY,
+            flip_b in proptest::bool::ANY,
+        ) {
+            let (cols, rows) = (4usize, 6usize);
+            let (c, s) = (theta.cos(), theta.sin());
+            let truth: Vec<[f64; 2]> = (0..rows)
+                .flat_map(|r| (0..cols).map(move |k| (k as f64 * scale, r as f64 * scale)))
+                .map(|(x, y)| [300.0 + c * x - s * y, 200.0 + s * x + c * y])
+                .collect();
+            let (na, nb) = if transpose { (rows, cols) } else { (cols, rows) };
+            let mut input = vec![[0.0; 2]; cols * rows];
+            for j in 0..nb {
+                for i in 0..na {
+                    let (i2, j2) = (
+                        if flip_a { na - 1 - i } else { i },
+                        if flip_b { nb - 1 - j } else { j },
+                    );
+                    let (cc, rr) = if transpose { (j2, i2) } else { (i2, j2) };
+                    input[j * na + i] = truth[rr * cols + cc];
+                }
+            }
+            let out = canonical_order(&input, na, nb, cols, rows);
+            proptest::prop_assert_eq!(out, truth);
+        }
+    }
+
+    #[test]
+    fn principal_component_follows_a_linear_palette() {
+        // Colours on a line from dark blue to light orange: the projection is monotonic in
+        // the palette position and increases with luma.
+        let mut img = RgbImage::new(16, 1);
+        for (k, px) in img.pixels_mut().enumerate() {
+            let t = k as f64 / 15.0;
+            px.0 = [
+                (40.0 + 200.0 * t) as u8,
+                (10.0 + 150.0 * t) as u8,
+                (120.0 - 80.0 * t) as u8,
+            ];
+        }
+        let pc = Luminance::from_rgb_principal_component(&img);
+        assert!(pc.data.windows(2).all(|w| w[1] > w[0]), "{:?}", pc.data);
+        let luma = Luminance::from_rgb(&img);
+        assert!(luma.data.windows(2).all(|w| w[1] > w[0]));
+        let cfg = ChessboardConfig {
+            upsample: 100,
+            ..ChessboardConfig::default()
+        };
+        let flat = Luminance::new(100, 100, vec![50.0; 10000]).expect("size");
+        match detect_chessboard(&flat, 4, 6, &cfg) {
+            Err(ChessboardRejection::InvalidInput(why)) => assert!(why.contains("upsample")),
+            other => panic!("expected an upsample rejection, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn pairs_corners_index_by_index() {
+        let a = ChessboardCorners {
+            cols: 2,
+            rows: 2,
+            points: vec![[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [1.0, 1.0]],
+            sigma: 1.0,
+            homography_rms: 0.0,
+        };
+        let mut b = a.clone();
+        for p in b.points.iter_mut() {
+            p[0] += 10.0;
+        }
+        let pairs = pair_corners(&a, &b).expect("same size");
+        assert_eq!(
+            pairs[3],
+            crate::geom::Correspondence::new(1.0, 1.0, 11.0, 1.0)
+        );
+        b.rows = 3;
+        assert!(pair_corners(&a, &b).is_err());
+        let e: crate::Error = ChessboardRejection::NotFound { best: 3 }.into();
+        assert!(e.to_string().contains("3 corners"));
     }
 
     #[test]
