@@ -187,7 +187,9 @@ pub struct ChessboardConfig {
     pub max_candidates: usize,
     /// Ring radius for the X-junction check, in multiples of the level σ.
     pub ring_radius_sigmas: f64,
-    /// Maximal mean asymmetry `|I(θ) - I(θ+π)|` on the ring, as a fraction of its range.
+    /// Largest RMS ratio of the odd (non-point-symmetric) to the even part of the ring
+    /// profile, after removing its first harmonic. Measured on the Lepton/ZED boards:
+    /// true corners <= 0.16, rim T/L-junctions 0.08..0.3 (those are sorted out later).
     pub max_ring_asymmetry: f64,
     /// Neighbour directions must be within this angle (degrees) of a corner's edge.
     pub edge_angle_tolerance_deg: f64,
@@ -206,6 +208,8 @@ pub struct ChessboardConfig {
     /// blurred core it has spurious fixed points (synthetic boards, blur σ = 4 upsampled
     /// pixels: half-window 5 errs by up to 1 px, 7 by < 0.02 px). 7 (1.75 thermal pixels
     /// at 4x) also stays clear of neighbouring corners on boards with 5-pixel squares.
+    /// (The Lepton set's reference corners were refined with 5: set 5 to reproduce them to
+    /// a median 0.03 px; with 7 they are a median 0.17 px away.)
     pub refine_half_window_upsampled: usize,
     /// Refinement stops when the update is below this many working pixels.
     pub refine_epsilon: f64,
