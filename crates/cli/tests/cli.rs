@@ -629,3 +629,141 @@ fn segment_rejects_bad_sequences_with_clear_errors() {
     assert!(!o.status.success());
     assert!(stderr_line(&o).contains("overlaps the input"));
 }
+
+/// Even-indexed zed-lepton frames (by sorted stem) linked into a new target video, and the
+/// corners.csv rows of the odd-indexed frames as unseen correspondences.
+fn zed_split(name: &str) -> Option<(PathBuf, PathBuf)> {
+    let data = shared_data()?.join("zed-lepton");
+    let d = tmpdir(name);
+    let mut stems: Vec<String> = std::fs::read_dir(data.join("color"))
+        .unwrap()
+        .map(|e| {
+            e.unwrap()
+                .path()
+                .file_stem()
+                .unwrap()
+                .to_string_lossy()
+                .into_owned()
+        })
+        .collect();
+    stems.sort();
+    for sub in ["color", "thermal"] {
+        std::fs::create_dir_all(d.join("video").join(sub)).unwrap();
+    }
+    for s in stems.iter().step_by(2) {
+        for sub in ["color", "thermal"] {
+            std::os::unix::fs::symlink(
+                data.join(sub).join(format!("{s}.png")),
+                d.join("video").join(sub).join(format!("{s}.png")),
+            )
+            .unwrap();
+        }
+    }
+    let csv = std::fs::read_to_string(data.join("corners.csv")).unwrap();
+    let mut lines = csv.lines();
+    let mut unseen = format!("{}\n", lines.next().unwrap());
+    for l in lines {
+        let stem = l.split(',').next().unwrap();
+        if stems
+            .iter()
+            .position(|s| s == stem)
+            .is_some_and(|i| i % 2 == 1)
+        {
+            unseen += l;
+            unseen.push('\n');
+        }
+    }
+    std::fs::write(d.join("unseen.csv"), unseen).unwrap();
+    Some((d.join("video"), d.join("unseen.csv")))
+}
+
+#[test]
+fn real_rig_chessboard_video_calibration_scores_on_unseen_frames() {
+    let Some((video, unseen)) = zed_split("zed_chessboard") else {
+        eprintln!("skipping: ../shared/data is absent");
+        return;
+    };
+    let calib = video.parent().unwrap().join("calib.toml");
+    let o = thermovis(&[
+        "calibrate",
+        "--color",
+        video.join("color").to_str().unwrap(),
+        "--thermal",
+        video.join("thermal").to_str().unwrap(),
+        "--target",
+        "chessboard:4x6",
+        "--out",
+        calib.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    println!("zed-lepton chessboard video (even frames): {v}");
+    assert!(
+        v["frames_used"].as_u64().unwrap() >= 23,
+        "boards found in too few frames: {v}"
+    );
+    let o = thermovis(&[
+        "check-calib",
+        "--calib",
+        calib.to_str().unwrap(),
+        "--points",
+        unseen.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    println!("zed-lepton: calibrated from detected corners of even frames, scored on corners.csv of odd frames: {s}");
+    assert!(s["median_epipolar_px"].as_f64().unwrap() <= 0.30, "{s}");
+}
+
+#[test]
+fn calibration_video_without_a_usable_target_is_an_error_naming_frames() {
+    let d = tmpdir("no_target");
+    for sub in ["color", "thermal"] {
+        std::fs::create_dir_all(d.join(sub)).unwrap();
+    }
+    for i in 0..6 {
+        image::RgbImage::from_pixel(64, 48, image::Rgb([90, 90, 90]))
+            .save(d.join(format!("color/{i:06}.png")))
+            .unwrap();
+        image::GrayImage::from_pixel(32, 24, image::Luma([40]))
+            .save(d.join(format!("thermal/{i:06}.png")))
+            .unwrap();
+    }
+    image::RgbImage::from_pixel(64, 48, image::Rgb([90, 90, 90]))
+        .save(d.join("color/000099.png"))
+        .unwrap();
+    let out = d.join("calib.toml");
+    let args = |target: &'static str| {
+        vec![
+            "calibrate".to_string(),
+            "--color".into(),
+            d.join("color").display().to_string(),
+            "--thermal".into(),
+            d.join("thermal").display().to_string(),
+            "--target".into(),
+            target.into(),
+            "--out".into(),
+            out.display().to_string(),
+        ]
+    };
+    // Mismatched frame counts: the unpaired frame is named.
+    let a = args("disc:30");
+    let o = thermovis(&a.iter().map(|s| s.as_str()).collect::<Vec<_>>());
+    assert!(!o.status.success());
+    assert!(stderr_line(&o).contains("000099"));
+    std::fs::remove_file(d.join("color/000099.png")).unwrap();
+    // No target anywhere.
+    for t in ["disc:30", "chessboard:4x6"] {
+        let a = args(t);
+        let o = thermovis(&a.iter().map(|s| s.as_str()).collect::<Vec<_>>());
+        assert!(!o.status.success(), "{t}");
+        let msg = stderr_line(&o);
+        assert!(
+            msg.contains("only 0") && msg.contains("000000"),
+            "{t}: {msg}"
+        );
+        assert!(!out.exists());
+    }
+}

@@ -7,6 +7,7 @@ use crate::Global;
 use anyhow::{bail, Context, Result};
 use std::path::Path;
 use std::path::PathBuf;
+use thermovis::calib::chessboard::{detect_chessboard, pair_corners, ChessboardConfig, Luminance};
 use thermovis::calib::disc::{
     correspondence, detect_thermal_disc_u16, detect_thermal_disc_u8, ThermalDiscConfig,
 };
@@ -155,11 +156,56 @@ pub fn video_correspondences(
                 }
             }
         }
-        Target::Chessboard { .. } => {
-            bail!("chessboard targets are not available in this build yet");
+        Target::Chessboard { cols, rows } => {
+            let cfg = ChessboardConfig::default();
+            for p in &pairs {
+                let lc = luminance(&p.color)?;
+                let lt = luminance(&p.thermal)?;
+                if [lc.width as u32, lc.height as u32] != color_size
+                    || (lt.width as u32, lt.height as u32) != (tw, th)
+                {
+                    bail!(
+                        "{} / {}: frame sizes differ from the first pair's",
+                        p.color.display(),
+                        p.thermal.display()
+                    );
+                }
+                let dc = detect_chessboard(&lc, *cols, *rows, &cfg);
+                let dt = detect_chessboard(&lt, *cols, *rows, &cfg);
+                match (dc, dt) {
+                    (Ok(c), Ok(t)) => {
+                        points.extend(pair_corners(&c, &t)?);
+                        report.used += 1;
+                    }
+                    (c, t) => {
+                        let why = match (c.err(), t.err()) {
+                            (Some(a), Some(b)) => format!("colour: {a}; thermal: {b}"),
+                            (Some(a), None) => format!("colour: {a} (thermal found)"),
+                            (None, Some(b)) => format!("thermal: {b} (colour found)"),
+                            (None, None) => unreachable!("both detections succeeded"),
+                        };
+                        report.rejected.push((p.stem.clone(), why));
+                    }
+                }
+            }
         }
     }
     Ok((points, color_size, thermal_size, report))
+}
+
+/// Luminance of a frame for the chessboard detector: grey as is (16-bit kept in full), colour
+/// and palette frames by luma, which is monotonic along the usual thermal palettes.
+fn luminance(path: &Path) -> Result<Luminance> {
+    let img = image::open(path).with_context(|| format!("cannot read {}", path.display()))?;
+    Ok(match img {
+        image::DynamicImage::ImageLuma8(g) => Luminance::from_gray(&g),
+        image::DynamicImage::ImageLuma16(g) => Luminance::new(
+            g.width() as usize,
+            g.height() as usize,
+            g.as_raw().iter().map(|v| *v as f32).collect(),
+        )?,
+        other => Luminance::from_rgb(&other.to_rgb8()),
+    })
 }
 
 /// Errors unless the target positions are numerous and spread over both images.
