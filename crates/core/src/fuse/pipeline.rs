@@ -451,7 +451,18 @@ impl Pipeline {
                     union.segments.extend_from_slice(&rc.segments);
                 }
             }
-            let est = estimate_disparity(&union, &rt, range, &scan);
+            let owners: &[u32] = &ids_t[ti];
+            // One person: lines whose runs differ in width are dropped (shadows); merged people
+            // differ in width by nature, so their split uses the paper's lines (§8).
+            let paper = ScanLineConfig {
+                max_width_mismatch_px: f64::INFINITY,
+                ..scan
+            };
+            let est = if owners.len() > 1 {
+                estimate_disparity(&union, &rt, range, &paper)
+            } else {
+                estimate_disparity(&union, &rt, range, &scan).or_else(|| estimate_disparity(&union, &rt, range, &paper))
+            };
             let modes: Vec<f64> = est
                 .as_ref()
                 .map(|e| {
@@ -461,7 +472,6 @@ impl Pipeline {
                         .collect()
                 })
                 .unwrap_or_default();
-            let owners: &[u32] = &ids_t[ti];
             // Observations for each owner: the mode nearest its current disparity.
             let mut obs_for: Vec<Option<f64>> = vec![None; owners.len()];
             {

@@ -33,6 +33,14 @@ pub struct ScanLineConfig {
     pub min_mode_fraction: f64,
     /// Modes closer than this are one mode, rectified px.
     pub min_mode_separation_px: f64,
+    /// Beyond the paper: on each scan line, a run between two crossings must have nearly the
+    /// same width in both views (a shadow or a reflection attached to one side of a colour blob
+    /// widens it; such a line would pair one edge correctly and the other wrongly). Runs whose
+    /// widths differ by more than this many rectified px, or by more than
+    /// `max_width_mismatch_fraction` of the thermal width, are dropped. `f64::INFINITY` turns
+    /// the check off (the paper's algorithm).
+    pub max_width_mismatch_px: f64,
+    pub max_width_mismatch_fraction: f64,
 }
 
 impl Default for ScanLineConfig {
@@ -43,6 +51,8 @@ impl Default for ScanLineConfig {
             min_samples: 6,
             min_mode_fraction: 0.2,
             min_mode_separation_px: 3.0,
+            max_width_mismatch_px: 4.0,
+            max_width_mismatch_fraction: 0.15,
         }
     }
 }
@@ -68,6 +78,8 @@ pub struct DisparityEstimate {
     pub lines_count_mismatch: usize,
     /// Crossing pairs dropped for a disparity outside the range.
     pub pairs_out_of_range: usize,
+    /// Runs dropped because their widths differ between the views.
+    pub runs_width_mismatch: usize,
     /// Every surviving sample.
     pub samples: Vec<DisparitySample>,
 }
@@ -106,6 +118,7 @@ pub fn estimate_disparity(
         lines,
         lines_count_mismatch: 0,
         pairs_out_of_range: 0,
+        runs_width_mismatch: 0,
         samples: Vec::new(),
     };
     for k in 0..lines {
@@ -116,12 +129,21 @@ pub fn estimate_disparity(
             est.lines_count_mismatch += 1;
             continue;
         }
-        for (a, b) in xc.iter().zip(&xt) {
-            let d = b - a;
-            if d < range.min || d > range.max {
-                est.pairs_out_of_range += 1;
-            } else {
-                est.samples.push(DisparitySample { y, x_color: *a, d });
+        // Crossings come in (enter, leave) pairs: one run each.
+        for (rc, rt) in xc.chunks_exact(2).zip(xt.chunks_exact(2)) {
+            let (wc, wt) = (rc[1] - rc[0], rt[1] - rt[0]);
+            let tol = cfg.max_width_mismatch_px.max(cfg.max_width_mismatch_fraction * wt.abs());
+            if (wc - wt).abs() > tol {
+                est.runs_width_mismatch += 1;
+                continue;
+            }
+            for (a, b) in rc.iter().zip(rt) {
+                let d = b - a;
+                if d < range.min || d > range.max {
+                    est.pairs_out_of_range += 1;
+                } else {
+                    est.samples.push(DisparitySample { y, x_color: *a, d });
+                }
             }
         }
     }
@@ -251,6 +273,21 @@ mod tests {
     }
 
     #[test]
+    fn width_check_drops_lines_where_a_shadow_widens_one_side() {
+        // Colour: person x 100..130 plus an attached shadow x 130..150 on the lower 40 rows,
+        // so those lines have 2 crossings in both views but a wrong right edge.
+        let c = BoundarySegments::<RectPx>::from_region(100, 20, 60, 80, |x, y| x < 130 || (y >= 60 && x < 150));
+        let t = rect_blob(100, 20, 30, 80).map(|p| Some(Pt::<RectPx>::new(p.x - 10.0, p.y)));
+        let paper = ScanLineConfig { max_width_mismatch_px: f64::INFINITY, ..ScanLineConfig::default() };
+        let e = estimate_disparity(&c, &t, RANGE, &ScanLineConfig::default()).unwrap();
+        assert_eq!(e.runs_width_mismatch, 40);
+        assert!((e.disparity + 10.0).abs() < 1e-9);
+        // Without the check half of the shadowed lines' samples are wrong (-30).
+        let e = estimate_disparity(&c, &t, RANGE, &paper).unwrap();
+        assert_eq!(e.samples.iter().filter(|s| (s.d + 30.0).abs() < 1e-9).count(), 40);
+    }
+
+    #[test]
     fn mode_resists_a_minority_of_wrong_samples() {
         // Thermal silhouette is wider on its right side for a third of the rows.
         let t_inside = |x: u32, y: u32| (90..120).contains(&x) || (x == 120 && y < 47);
@@ -267,8 +304,15 @@ mod tests {
         let c = rect_blob(100, 0, 60, 100);
         let t =
             BoundarySegments::<RectPx>::from_region(80, 0, 80, 100, |x, _| (92..140).contains(&x));
-        let e = estimate_disparity(&c, &t, RANGE, &ScanLineConfig::default()).unwrap();
-        let modes = disparity_modes(&e, RANGE, &ScanLineConfig::default());
+        // The merged blobs have different widths in the two views: the width check (made
+        // for one person) drops every line, so the split runs without it.
+        assert!(estimate_disparity(&c, &t, RANGE, &ScanLineConfig::default()).is_none());
+        let paper = ScanLineConfig {
+            max_width_mismatch_px: f64::INFINITY,
+            ..ScanLineConfig::default()
+        };
+        let e = estimate_disparity(&c, &t, RANGE, &paper).unwrap();
+        let modes = disparity_modes(&e, RANGE, &paper);
         assert_eq!(modes.len(), 2, "{modes:?}");
         let mut ds: Vec<f64> = modes.iter().map(|m| m.disparity).collect();
         ds.sort_by(f64::total_cmp);

@@ -1,0 +1,255 @@
+//! End-to-end fusion on the simulator's benchmark scenes (issue: fusion core). Each test renders
+//! a preset in memory, trains the background models on its empty-scene frames, runs the
+//! pipeline with every method and checks the paper's claims with a statistical bar. The
+//! comparison tables are printed (run with `--nocapture` to see them).
+
+use image::GrayImage;
+use nalgebra::Point3;
+use thermovis::bgs::{CodebookConfig, CodebookModel, ColorFrame, ThermalConfig, ThermalFrame, ThermalModel};
+use thermovis::calib::Calibration;
+use thermovis::eval::{BoundaryCounts, Counts};
+use thermovis::fuse::{FusionConfig, Method, Pipeline, RigGeometry};
+use thermovis_sim::scene::{preset, RenderedFrame, Scene, ThermalImage};
+use thermovis_sim::true_calib::true_calibration;
+
+/// Frames at the start of a sequence not scored (trackers confirming, disparities settling).
+const WARM_UP: usize = 5;
+
+struct Rendered {
+    scene: Scene,
+    background: Vec<RenderedFrame>,
+    frames: Vec<RenderedFrame>,
+}
+
+fn render(name: &str, seed: u64) -> Rendered {
+    let scene = preset(name, seed, None).unwrap();
+    let r = scene.renderer();
+    let background = (0..scene.background_frames).map(|i| r.render_background(i)).collect();
+    let frames = (0..scene.frames).map(|i| r.render_frame(i)).collect();
+    Rendered { scene, background, frames }
+}
+
+fn thermal(t: &ThermalImage) -> ThermalFrame<'_> {
+    match t {
+        ThermalImage::Eight(i) => ThermalFrame::U8(i),
+        ThermalImage::Sixteen(i) => ThermalFrame::U16(i),
+    }
+}
+
+#[derive(Default)]
+struct Outcome {
+    counts: Counts,
+    boundary: BoundaryCounts,
+    shadow_px: u64,
+    shadow_fg: u64,
+    chair_px: u64,
+    chair_fg: u64,
+    /// Per person (index into scene.people): true foreground pixels and those kept.
+    person_px: Vec<(u64, u64)>,
+    /// |d̄ − d_true| of each confirmed object matched to a person.
+    disparity_errors: Vec<f64>,
+    /// Frames where two people overlap in the colour view, and those where each got a
+    /// disparity within 1 px of its own truth.
+    overlap_frames: usize,
+    overlap_split: usize,
+}
+
+fn true_disparity(r: &Rendered, calib: &Calibration, c: [f64; 3]) -> Option<f64> {
+    let p = Point3::new(c[0], c[1], c[2]);
+    let (a, b) = r.scene.rig.project_visible(&p)?;
+    Some(calib.rectify_thermal(b.x, b.y)?.x - calib.rectify_color(a.x, a.y)?.x)
+}
+
+fn overlap(a: &[f64; 4], b: &[u32; 4]) -> f64 {
+    let b = [b[0] as f64, b[1] as f64, b[2] as f64, b[3] as f64];
+    let w = (a[0] + a[2]).min(b[0] + b[2]) - a[0].max(b[0]);
+    let h = (a[1] + a[3]).min(b[1] + b[3]) - a[1].max(b[1]);
+    w.max(0.0) * h.max(0.0)
+}
+
+fn count_and(a: &GrayImage, b: &GrayImage) -> (u64, u64) {
+    let mut n = 0;
+    let mut both = 0;
+    for (x, y) in a.as_raw().iter().zip(b.as_raw()) {
+        if *y != 0 {
+            n += 1;
+            if *x != 0 {
+                both += 1;
+            }
+        }
+    }
+    (n, both)
+}
+
+fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> Outcome {
+    let cf: Vec<ColorFrame> = r.background.iter().map(|f| ColorFrame::Rgb(&f.color)).collect();
+    let tf: Vec<ThermalFrame> = r.background.iter().map(|f| thermal(&f.thermal)).collect();
+    let cb = CodebookModel::train(CodebookConfig::default(), &cf).unwrap();
+    let th = ThermalModel::train(ThermalConfig::default(), &tf).unwrap();
+    let geometry = RigGeometry::calibrated(calib).unwrap();
+    let mut p = Pipeline::new(cfg, method, geometry, cb, th, calib.warp).unwrap();
+    let mut o = Outcome {
+        person_px: vec![(0, 0); r.scene.people.len()],
+        ..Outcome::default()
+    };
+    for (i, f) in r.frames.iter().enumerate() {
+        let out = p.process(ColorFrame::Rgb(&f.color), thermal(&f.thermal)).unwrap();
+        if i < WARM_UP {
+            continue;
+        }
+        let m = out.mask.as_gray();
+        if let Ok(dir) = std::env::var("FUSION_DUMP") {
+            if i % 20 == 10 {
+                let d = std::path::Path::new(&dir);
+                let _ = std::fs::create_dir_all(d);
+                let tag = format!("{}_{}_{i:03}", r.scene.name, method.name());
+                let _ = thermovis::eval::truth_overlay(&f.color, m, &f.gt_color).unwrap().save(d.join(format!("{tag}_overlay.png")));
+                let _ = f.shadow_color.save(d.join(format!("{tag}_shadow.png")));
+                let _ = out.color.as_gray().save(d.join(format!("{tag}_color.png")));
+                let _ = out.thermal.as_gray().save(d.join(format!("{tag}_thermal.png")));
+                let _ = f.color.save(d.join(format!("{tag}_frame.png")));
+            }
+        }
+        o.counts += Counts::of(m, &f.gt_color).unwrap();
+        o.boundary += BoundaryCounts::of(m, &f.gt_color, 1).unwrap();
+        let (n, k) = count_and(m, &f.shadow_color);
+        o.shadow_px += n;
+        o.shadow_fg += k;
+        let (n, k) = count_and(m, &f.warm_chair_color);
+        o.chair_px += n;
+        o.chair_fg += k;
+        for (px, &lab) in m.as_raw().iter().zip(f.labels_color.as_raw()) {
+            if lab > 0 && (lab as usize) <= o.person_px.len() {
+                let e = &mut o.person_px[lab as usize - 1];
+                e.0 += 1;
+                e.1 += (*px != 0) as u64;
+            }
+        }
+        // Disparity of each confirmed object against the person it overlaps most.
+        let visible: Vec<_> = f.people.iter().filter(|p| p.bbox_color.is_some() && p.visible_px_color > 200).collect();
+        let mut good_people = 0;
+        for person in &visible {
+            let b = person.bbox_color.unwrap();
+            let best = out
+                .objects
+                .iter()
+                .filter(|ob| ob.state != thermovis::track::TrackState::Candidate)
+                .filter_map(|ob| Some((overlap(&ob.bbox, &b), ob.disparity_px?)))
+                .filter(|(ov, _)| *ov > 0.0)
+                .max_by(|a, b| a.0.total_cmp(&b.0));
+            if let (Some((_, d)), Some(t)) = (best, true_disparity(r, calib, person.center_m)) {
+                o.disparity_errors.push((d - t).abs());
+                if (d - t).abs() <= 1.0 {
+                    good_people += 1;
+                }
+            }
+        }
+        let overlapping = visible.len() >= 2
+            && visible.iter().enumerate().any(|(a, p)| {
+                visible.iter().skip(a + 1).any(|q| {
+                    let (pb, qb) = (p.bbox_color.unwrap(), q.bbox_color.unwrap());
+                    overlap(&[pb[0] as f64, pb[1] as f64, pb[2] as f64, pb[3] as f64], &qb) > 0.0
+                })
+            });
+        if overlapping {
+            o.overlap_frames += 1;
+            if good_people == visible.len() {
+                o.overlap_split += 1;
+            }
+        }
+    }
+    o
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        f64::NAN
+    } else {
+        v[v.len() / 2]
+    }
+}
+
+fn table(name: &str, rows: &[(Method, &Outcome)]) {
+    println!("\n{name}: method   precision recall  F1      FNR%   FPR%   IoU     boundaryF1 shadow%  chair%  disp.med");
+    for (m, o) in rows {
+        let s = o.counts.scores();
+        println!(
+            "{name}: {:<8} {:.4}    {:.4}  {:.4}  {:5.2}  {:5.2}  {:.4}  {:.4}     {:5.2}    {:5.2}   {:.3}",
+            m.name(),
+            s.precision,
+            s.recall,
+            s.f1,
+            100.0 * s.fnr,
+            100.0 * s.fpr,
+            s.iou,
+            o.boundary.f1(),
+            100.0 * o.shadow_fg as f64 / o.shadow_px.max(1) as f64,
+            100.0 * o.chair_fg as f64 / o.chair_px.max(1) as f64,
+            median(&o.disparity_errors)
+        );
+    }
+}
+
+fn all_methods(name: &str, seed: u64) -> (Rendered, Calibration, Vec<(Method, Outcome)>) {
+    let r = render(name, seed);
+    let calib = true_calibration(&r.scene.rig, (1.0, 14.0), 3.0, seed).unwrap();
+    let outs = [Method::Fused, Method::Color, Method::Thermal, Method::Warp]
+        .into_iter()
+        .map(|m| (m, run(&r, &calib, m, FusionConfig::default())))
+        .collect::<Vec<_>>();
+    let rows: Vec<(Method, &Outcome)> = outs.iter().map(|(m, o)| (*m, o)).collect();
+    table(name, &rows);
+    (r, calib, outs)
+}
+
+fn assert_paper_pattern(name: &str, outs: &[(Method, Outcome)]) {
+    let fused = &outs[0].1;
+    let sf = fused.counts.scores();
+    for (m, o) in &outs[1..] {
+        assert!(sf.f1 > o.counts.scores().f1, "{name}: fused F1 {:.4} must beat {} {:.4}", sf.f1, m.name(), o.counts.scores().f1);
+    }
+    let color = outs[1].1.counts.scores();
+    assert!(sf.fnr <= 0.02, "{name}: fused FNR {:.4} > 2 %", sf.fnr);
+    assert!(sf.fpr <= color.fpr, "{name}: fused FPR {:.5} above colour-only {:.5}", sf.fpr, color.fpr);
+    let dm = median(&fused.disparity_errors);
+    assert!(dm <= 1.0, "{name}: median disparity error {dm:.3} px > 1 px");
+}
+
+#[test]
+fn stress_scene_fused_beats_every_baseline_and_rejects_shadows_and_the_warm_chair() {
+    let (_, _, outs) = all_methods("stress", 1);
+    camouflage_check(&outs);
+    assert_paper_pattern("stress", &outs);
+    let fused = &outs[0].1;
+    let shadow = fused.shadow_fg as f64 / fused.shadow_px.max(1) as f64;
+    let chair = fused.chair_fg as f64 / fused.chair_px.max(1) as f64;
+    assert!(fused.shadow_px > 0 && fused.chair_px > 0, "the scene must have shadows and a warm chair");
+    assert!(shadow < 0.02, "shadow pixels surviving fusion: {:.2} %", 100.0 * shadow);
+    assert!(chair < 0.02, "warm-chair pixels surviving fusion: {:.2} %", 100.0 * chair);
+    // The thermal model alone does report the chair.
+    let thermal = &outs[2].1;
+    assert!(thermal.chair_fg as f64 > 0.2 * thermal.chair_px as f64 || thermal.chair_px == 0);
+}
+
+#[test]
+fn whiteboard_scene_occlusions_are_split_by_disparity() {
+    let (_, _, outs) = all_methods("whiteboard", 1);
+    assert_paper_pattern("whiteboard", &outs);
+    let fused = &outs[0].1;
+    println!("whiteboard: occlusion frames {}, split correctly {}", fused.overlap_frames, fused.overlap_split);
+    assert!(fused.overlap_frames >= 3, "the scene must contain occlusions");
+    assert!(2 * fused.overlap_split > fused.overlap_frames, "split in {} of {} occlusion frames", fused.overlap_split, fused.overlap_frames);
+}
+
+fn camouflage_check(outs: &[(Method, Outcome)]) {
+    for (m, o) in outs {
+        for (k, (n, kept)) in o.person_px.iter().enumerate() {
+            println!("stress: {:<8} person {k}: kept {kept} of {n} pixels ({:.1} %)", m.name(), 100.0 * *kept as f64 / (*n).max(1) as f64);
+        }
+    }
+    // Person 0 of the stress preset wears the wall's colour.
+    let (n, kept) = outs[0].1.person_px[0];
+    assert!(kept as f64 >= 0.95 * n as f64, "camouflaged person kept {kept} of {n}");
+}
