@@ -384,3 +384,28 @@ fn render_timings() {
         );
     }
 }
+
+#[test]
+fn true_disparity_under_the_true_rectification() {
+    // Under the rig's own calibrated rectification rows agree and d = −f B / z_rect; the
+    // helper agrees with the rig's visibility-checked `disparity_under`.
+    for name in ["hallway", "stress"] {
+        let s = preset(name, 1, None).unwrap();
+        let (hc, ht) = s.rig.true_rectification().unwrap();
+        let f = s.rig.color.intrinsics.fx;
+        let b = s.rig.baseline_m();
+        for z in [2.0, 4.0, 7.0, 10.0] {
+            let x = Point3::new(0.3, 0.2, z);
+            let d = true_disparity(&s.rig, &hc, &ht, &x).unwrap();
+            let row = truth::rectified_row_error(&s.rig, &hc, &ht, &x).unwrap();
+            assert!(row.abs() < 1e-6, "{name} z {z}: row error {row}");
+            // The rectified frame's z differs from the colour z by the small mount rotation.
+            assert!(
+                (d + f * b / z).abs() < 0.03 * f * b / z,
+                "{name} z {z}: {d}"
+            );
+            let e = s.rig.disparity_under(&x, &hc, &ht).unwrap();
+            assert!((d - e).abs() < 1e-6, "{d} vs {e}");
+        }
+    }
+}
