@@ -35,6 +35,21 @@
 //!   Gaussian noise (NETD), then quantisation: 8-bit `counts = 9 (T − 12 °C)`, or 16-bit
 //!   centikelvin `counts = 100 (T + 273.15)`.
 
+//!
+//! ## Test helpers per frame ([`RenderedFrame`])
+//! `gt_color` / `gt_thermal` (person masks), `labels_color` (which person owns a pixel),
+//! `shadow_color` (background pixels darkened by a person's cast shadow; what a colour-only
+//! background subtraction wrongly keeps), `warm_chair_color` / `warm_chair_thermal` (vacated
+//! chairs still more than [`render::WARM_CHAIR_MASK_C`] above ambient; what a thermal-only one
+//! wrongly keeps), `thermal_c` (°C before quantisation) and [`PersonTruth`] per person.
+//!
+//! ## Limits (known, by choice)
+//! - Furniture is axis-aligned (chairs face the cameras); people turn instantly; no
+//!   inter-reflections, no soft shadows (a point light), no motion blur, no thermal reflections
+//!   or shadows, no rolling shutter or frame-time offset between the two cameras.
+//! - The thermal camera sees the same geometry as the colour one; there is no emissivity model
+//!   beyond the part temperatures and the cooler silhouette edges.
+
 pub mod geometry;
 pub mod io;
 pub mod person;

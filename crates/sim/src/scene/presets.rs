@@ -545,7 +545,7 @@ fn stress(rng: &mut Rng) -> Result<Scene> {
     let back_z = 8.0;
     let wall = [0.7, 0.64, 0.54];
     let mut room = office_room(back_z, wall);
-    room.wall_gloss = 0.35;
+    room.wall_gloss = 0.5;
     room.floor_gloss = 0.3;
     room.ambient_c = 24.0;
     room.wall_variation_c = 1.0;
@@ -638,7 +638,8 @@ fn stress(rng: &mut Rng) -> Result<Scene> {
             diffuse: 1.15,
             ref_dist_m: 5.0,
             falloff: 1.0,
-            shininess: 25.0,
+            // A compact highlight on the glossy back wall, near the camouflaged walker's path.
+            shininess: 60.0,
         },
         color: ColorConfig {
             noise_sigma: 4.0,

@@ -19,6 +19,8 @@ pub const MAX_SUPERSAMPLE: u32 = 4;
 pub const WARM_CHAIR_MASK_C: f64 = 1.0;
 /// Offset of a shadow ray's origin along the surface normal, metres.
 const SHADOW_OFFSET_M: f64 = 1e-4;
+/// Specular strength of skin (the face).
+pub const SKIN_GLOSS: f32 = 0.15;
 /// Ground-truth value of a "don't care" pixel.
 pub const DONT_CARE: u8 = 128;
 
@@ -410,11 +412,14 @@ impl<'a> Renderer<'a> {
                     let st = 1.0 - look.stripes * 0.5 * (0.5 + 0.5 * (h * 45.0).sin() as f32);
                     mul(look.shirt, st * fabric)
                 };
+                let mut gloss = 0.0;
                 let c = match part {
                     BodyPart::Head => {
                         if is_hair(body, p) {
                             look.hair
                         } else {
+                            // Skin has a faint sheen: people carry small highlights of their own.
+                            gloss = SKIN_GLOSS;
                             look.skin
                         }
                     }
@@ -434,7 +439,7 @@ impl<'a> Renderer<'a> {
                         }
                     }
                 };
-                (c, 0.0)
+                (c, gloss)
             }
         }
     }
