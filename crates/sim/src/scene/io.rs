@@ -8,6 +8,9 @@
 //! SEQ/gt/000000.png …               colour-view masks (0/255; 128 = don't care if enabled)
 //! SEQ/gt_thermal/000000.png …       thermal-view masks
 //! SEQ/truth.json                    {"rig": …, "frames": [{"stem", "people": [...]}], "scene": {...}}
+//! SEQ/sim/shadow/000000.png …       extras outside the contract (readers ignore them): colour-view
+//! SEQ/sim/warm_chair/000000.png …   cast-shadow and warm-chair masks, and the thermal-view
+//! SEQ/sim/warm_chair_thermal/…      warm-chair masks (0/255), for end-to-end tests
 //! ```
 //! `truth.json`'s `rig` is [`crate::rig::RigJson`]; each person has `id`, `center_m` (torso
 //! centre, colour camera frame), `bbox_color` and the extras `bbox_thermal`,
@@ -147,12 +150,15 @@ pub fn write_sequence(scene: &Scene, dir: &Path) -> Result<WriteSummary, SceneEr
         "background/thermal",
         "gt",
         "gt_thermal",
+        "sim/shadow",
+        "sim/warm_chair",
+        "sim/warm_chair_thermal",
     ]
     .map(|d| dir.join(d));
     for d in &dirs {
         mkdir(d)?;
     }
-    let [color, thermal, bg_color, bg_thermal, gt, gt_thermal] = &dirs;
+    let [color, thermal, bg_color, bg_thermal, gt, gt_thermal, shadow, warm, warm_t] = &dirs;
     let r = scene.renderer();
     let mut render_seconds = 0.0;
     for i in 0..scene.background_frames {
@@ -170,6 +176,9 @@ pub fn write_sequence(scene: &Scene, dir: &Path) -> Result<WriteSummary, SceneEr
         let name = format!("{}.png", f.stem);
         save(&f.gt_color, gt.join(&name))?;
         save(&f.gt_thermal, gt_thermal.join(&name))?;
+        save(&f.shadow_color, shadow.join(&name))?;
+        save(&f.warm_chair_color, warm.join(&name))?;
+        save(&f.warm_chair_thermal, warm_t.join(&name))?;
         truth.push((f.stem, f.people));
     }
     let path = dir.join("truth.json");

@@ -21,9 +21,10 @@
 //!   rig's [`thermovis::geom::LensDistortion`] says.
 //! - `supersample × supersample` samples a pixel (2×2 by default), averaged (anti-aliasing).
 //! - Ground truth: a pixel is foreground (255) when ≥ 50 % of its samples hit a person. With
-//!   [`Scene::mask_dont_care`] pixels of partial coverage (some but not all samples) are
-//!   marked 128 ("don't care" in the contract); the presets leave it off so the masks are
-//!   strictly 0/255, like the paper's hand-segmented ground truth.
+//!   [`Scene::mask_dont_care`] pixels of partial coverage (some but not all samples on a
+//!   person: a 1-px band along silhouettes) are marked 128 ("don't care" in the contract); the
+//!   presets leave it off so the masks are strictly 0/255, like the paper's hand-segmented
+//!   ground truth. Truth boxes and `visible_px_*` always follow the ≥ 50 % rule.
 //! - Colour: albedo × (ambient + diffuse · Lambert · falloff · visibility) + Blinn–Phong
 //!   highlight on glossy surfaces, times a global illumination gain that may drift over the
 //!   sequence; visibility is a shadow ray to the point light, so a shadow keeps the lit

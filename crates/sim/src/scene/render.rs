@@ -661,7 +661,7 @@ impl<'a> Renderer<'a> {
                     }
                     let (gt, label) = mask_value(&labels[..nss], half, s.mask_dont_care);
                     // Person pixels are never shadow or chair pixels (2 of 4 samples could be both).
-                    let bg = gt != 255;
+                    let bg = label == 0;
                     row.push((
                         acc.map(|v| v / nss as f32),
                         gt,
@@ -721,7 +721,7 @@ impl<'a> Renderer<'a> {
                         warm += wm as usize;
                     }
                     let (gt, label) = mask_value(&labels[..nss], half, s.mask_dont_care);
-                    let warm = if gt != 255 && warm >= half { 255 } else { 0 };
+                    let warm = if label == 0 && warm >= half { 255 } else { 0 };
                     row.push((acc / nss as f64, gt, label, warm));
                 }
                 row
@@ -840,9 +840,12 @@ fn is_hair(body: &Body, p: &Point3<f64>) -> bool {
     -rel.y > 0.25 * radius || rel.dot(&body.forward) < -0.3 * radius
 }
 
-/// Ground-truth value and owner label (index + 1, 0 none) from the per-sample hits.
+/// Ground-truth value and owner label (index + 1, 0 none) from the per-sample hits. The label
+/// follows the ≥ 50 % rule whatever `dont_care` says; with `dont_care`, every partially
+/// covered pixel (some but not all samples on a person) reads [`DONT_CARE`].
 fn mask_value(labels: &[usize], half: usize, dont_care: bool) -> (u8, u8) {
     let hits = labels.iter().filter(|&&l| l != usize::MAX).count();
+    let mut label = 0u8;
     if hits >= half {
         // The person with most samples owns the pixel (first on ties).
         let mut best = (0, usize::MAX);
@@ -855,12 +858,16 @@ fn mask_value(labels: &[usize], half: usize, dont_care: bool) -> (u8, u8) {
                 best = (c, l);
             }
         }
-        (255, (best.1 + 1).min(255) as u8)
-    } else if dont_care && hits > 0 {
-        (DONT_CARE, 0)
-    } else {
-        (0, 0)
+        label = (best.1 + 1).min(255) as u8;
     }
+    let gt = if dont_care && hits > 0 && hits < labels.len() {
+        DONT_CARE
+    } else if hits >= half {
+        255
+    } else {
+        0
+    };
+    (gt, label)
 }
 
 /// Bounding box `[x, y, w, h]` and pixel count of label `l`.
@@ -925,6 +932,8 @@ mod tests {
         assert_eq!(mask_value(&[0, 0, n, n], 2, false), (255, 1));
         assert_eq!(mask_value(&[0, n, n, n], 2, false), (0, 0));
         assert_eq!(mask_value(&[0, n, n, n], 2, true), (DONT_CARE, 0));
+        assert_eq!(mask_value(&[0, 0, 0, n], 2, true), (DONT_CARE, 1));
+        assert_eq!(mask_value(&[0, 0, 0, 0], 2, true), (255, 1));
         assert_eq!(mask_value(&[1, 0, 1, n], 2, false), (255, 2));
         assert_eq!(mask_value(&[n, n, n, n], 2, true), (0, 0));
     }

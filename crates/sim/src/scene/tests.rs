@@ -83,13 +83,16 @@ fn same_seed_same_bytes_different_seed_differs() {
         "gt/000002.png",
         "gt_thermal/000000.png",
         "truth.json",
+        "sim/shadow/000001.png",
+        "sim/warm_chair/000002.png",
+        "sim/warm_chair_thermal/000000.png",
     ] {
         assert!(
             names.iter().any(|n| n.replace('\\', "/") == want),
             "{want} missing: {names:?}"
         );
     }
-    assert_eq!(names.len(), 3 * 4 + 2 * 2 + 1);
+    assert_eq!(names.len(), 3 * 7 + 2 * 2 + 1);
     assert_eq!(a, b, "same seed must give identical bytes");
     let differing = a.iter().zip(&c).filter(|(x, y)| x.1 != y.1).count();
     assert!(
@@ -210,6 +213,24 @@ fn people_are_warmer_than_the_background_in_thermal() {
             }
         }
         let contrast = fg / nf as f64 - bg / nb as f64;
+        // The quantised image shows it too (8-bit: 9 counts/°C; 16-bit: 100).
+        let counts: Vec<f64> = match &f.thermal {
+            ThermalImage::Eight(i) => i.pixels().map(|p| p.0[0] as f64).collect(),
+            ThermalImage::Sixteen(i) => i.pixels().map(|p| p.0[0] as f64).collect(),
+        };
+        let (mut cf, mut cb) = (0.0, 0.0);
+        for (i, v) in f.gt_thermal.pixels().enumerate() {
+            if v.0[0] == 255 {
+                cf += counts[i];
+            } else {
+                cb += counts[i];
+            }
+        }
+        let count_contrast = (cf / nf as f64 - cb / nb as f64) / s.thermal.bits.gain();
+        assert!(
+            (count_contrast - contrast).abs() < 0.3,
+            "{count_contrast} vs {contrast}"
+        );
         eprintln!("{name}: thermal contrast {contrast:.2} °C over {nf} person pixels");
         assert!(nf > 100 && contrast > bar, "{name}: {contrast} over {nf}");
     }
@@ -406,6 +427,43 @@ fn true_disparity_under_the_true_rectification() {
             );
             let e = s.rig.disparity_under(&x, &hc, &ht).unwrap();
             assert!((d - e).abs() < 1e-6, "{d} vs {e}");
+        }
+    }
+}
+
+#[test]
+fn dont_care_band_marks_partial_coverage_only() {
+    let mut s = preset("hallway", 1, Some(40)).unwrap();
+    let strict = s.renderer().render_frame(39);
+    s.mask_dont_care = true;
+    let f = s.renderer().render_frame(39);
+    let band = count(&f.gt_color, render::DONT_CARE);
+    assert!(band > 50, "band pixels: {band}");
+    // The band only relabels pixels next to the silhouette: 255 stays 255 or becomes 128, and
+    // the owner labels (hence the truth boxes) do not change.
+    for (a, b) in strict.gt_color.pixels().zip(f.gt_color.pixels()) {
+        match b.0[0] {
+            255 => assert_eq!(a.0[0], 255),
+            0 => assert_eq!(a.0[0], 0),
+            _ => {}
+        }
+    }
+    assert_eq!(strict.labels_color, f.labels_color);
+    assert_eq!(strict.people, f.people);
+    for (x, y, v) in f.gt_color.enumerate_pixels() {
+        if v.0[0] == render::DONT_CARE {
+            let near = (-1i32..=1).any(|dy| {
+                (-1i32..=1).any(|dx| {
+                    let (xx, yy) = (x as i32 + dx, y as i32 + dy);
+                    xx >= 0
+                        && yy >= 0
+                        && xx < 320
+                        && yy < 240
+                        && f.gt_color.get_pixel(xx as u32, yy as u32).0[0] == 255
+                })
+            });
+            let edge = x == 0 || y == 0 || x == 319 || y == 239;
+            assert!(near || edge, "isolated don't-care pixel at ({x}, {y})");
         }
     }
 }
