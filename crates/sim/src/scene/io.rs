@@ -23,8 +23,10 @@ use super::render::{RenderedFrame, ThermalImage};
 use super::truth::PersonTruth;
 use super::{Scene, ThermalBits};
 use crate::rig::RigJson;
+use rayon::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 /// Failure to write a sequence directory; names the path at fault.
@@ -51,7 +53,8 @@ pub enum SceneError {
 pub struct WriteSummary {
     pub frames: usize,
     pub background_frames: usize,
-    /// Wall time spent rendering (excluding PNG encoding and writing), seconds.
+    /// Time spent rendering (excluding PNG encoding and writing), summed over the frames
+    /// rendered in parallel, seconds.
     pub render_seconds: f64,
     /// Total wall time, seconds.
     pub total_seconds: f64,
@@ -160,27 +163,34 @@ pub fn write_sequence(scene: &Scene, dir: &Path) -> Result<WriteSummary, SceneEr
     }
     let [color, thermal, bg_color, bg_thermal, gt, gt_thermal, shadow, warm, warm_t] = &dirs;
     let r = scene.renderer();
-    let mut render_seconds = 0.0;
-    for i in 0..scene.background_frames {
+    // Frames are independent: render and encode several at once (rows are parallel too), so
+    // PNG encoding overlaps rendering. Output bytes do not depend on the scheduling.
+    let render_ns = AtomicU64::new(0);
+    let timed = |f: &dyn Fn() -> RenderedFrame| {
         let t0 = Instant::now();
-        let f = r.render_background(i);
-        render_seconds += t0.elapsed().as_secs_f64();
-        save_frame(&f, bg_color, bg_thermal)?;
-    }
-    let mut truth = Vec::with_capacity(scene.frames);
-    for i in 0..scene.frames {
-        let t0 = Instant::now();
-        let f = r.render_frame(i);
-        render_seconds += t0.elapsed().as_secs_f64();
-        save_frame(&f, color, thermal)?;
-        let name = format!("{}.png", f.stem);
-        save(&f.gt_color, gt.join(&name))?;
-        save(&f.gt_thermal, gt_thermal.join(&name))?;
-        save(&f.shadow_color, shadow.join(&name))?;
-        save(&f.warm_chair_color, warm.join(&name))?;
-        save(&f.warm_chair_thermal, warm_t.join(&name))?;
-        truth.push((f.stem, f.people));
-    }
+        let out = f();
+        render_ns.fetch_add(t0.elapsed().as_nanos() as u64, Ordering::Relaxed);
+        out
+    };
+    (0..scene.background_frames)
+        .into_par_iter()
+        .try_for_each(|i| save_frame(&timed(&|| r.render_background(i)), bg_color, bg_thermal))?;
+    let truth = (0..scene.frames)
+        .into_par_iter()
+        .map(|i| {
+            let f = timed(&|| r.render_frame(i));
+            save_frame(&f, color, thermal)?;
+            let name = format!("{}.png", f.stem);
+            save(&f.gt_color, gt.join(&name))?;
+            save(&f.gt_thermal, gt_thermal.join(&name))?;
+            save(&f.shadow_color, shadow.join(&name))?;
+            save(&f.warm_chair_color, warm.join(&name))?;
+            save(&f.warm_chair_thermal, warm_t.join(&name))?;
+            Ok((f.stem, f.people))
+        })
+        .collect::<Result<Vec<_>, SceneError>>()?;
+    // Summed over threads, so it can exceed the wall time.
+    let render_seconds = render_ns.load(Ordering::Relaxed) as f64 * 1e-9;
     let path = dir.join("truth.json");
     std::fs::write(&path, truth_json(scene, &truth)?)
         .map_err(|source| SceneError::Io { path, source })?;
