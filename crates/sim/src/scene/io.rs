@@ -20,7 +20,7 @@
 //! Same scene and seed → byte-identical files.
 
 use super::render::{RenderedFrame, ThermalImage};
-use super::truth::PersonTruth;
+use super::truth::{PersonTruth, TruthFrame};
 use super::{Scene, ThermalBits};
 use crate::rig::RigJson;
 use rayon::prelude::*;
@@ -58,12 +58,6 @@ pub struct WriteSummary {
     pub render_seconds: f64,
     /// Total wall time, seconds.
     pub total_seconds: f64,
-}
-
-#[derive(Serialize)]
-struct TruthFrame {
-    stem: String,
-    people: Vec<PersonTruth>,
 }
 
 #[derive(Serialize)]

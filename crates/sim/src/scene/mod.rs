@@ -67,7 +67,7 @@ pub use person::{Action, Heat, Look, Person, PersonState};
 pub use presets::{preset, PRESETS};
 pub use render::{RenderedFrame, Renderer, ThermalImage};
 pub use room::{Chair, Light, Poster, Prop, PropKind, Room, Wall};
-pub use truth::{true_disparity, PersonTruth};
+pub use truth::{true_disparity, PersonTruth, TruthFile, TruthFrame};
 
 use crate::rig::StereoRig;
 

@@ -108,6 +108,14 @@ fn same_seed_same_bytes_different_seed_differs() {
     let p = &f0["people"][0];
     assert!(p["id"].is_number() && p["center_m"].as_array().unwrap().len() == 3);
     assert_eq!(p["bbox_color"].as_array().unwrap().len(), 4);
+    // And it reads back, rig included.
+    let text = std::str::from_utf8(&a.iter().find(|(n, _)| n == "truth.json").unwrap().1).unwrap();
+    let back = TruthFile::parse(text).unwrap();
+    assert_eq!(back.frames.len(), 3);
+    let rig = back.stereo_rig().unwrap();
+    assert!(
+        (rig.baseline_m() - preset("whiteboard", 5, None).unwrap().rig.baseline_m()).abs() < 1e-9
+    );
 }
 
 #[test]
