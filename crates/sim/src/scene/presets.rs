@@ -6,7 +6,7 @@
 //! | `hallway` | exp. 2–3 | one person walking down a corridor from 10 m to 2 m toward the cameras |
 //! | `whiteboard` | exp. 4–5 | three sitters; the middle one stands up, writes on a whiteboard, walks behind it and behind the left sitter and exits left; then the right one stands and follows; both chairs stay warm |
 //! | `privacy` | exp. 5 | person 1 (to be filled) stands up from a chair and gestures; person 2 (to be removed) walks in and stands; moderate motion |
-//! | `stress` | – | illumination drift (dimming, warmer), clothing the wall's colour, strong shadows, glossy highlights, a warm chair, 3× thermal noise, 160×120 thermal camera with strong barrel distortion, 16-bit thermal |
+//! | `stress` | – | illumination drift (dimming, warmer), clothing the wall's colour, strong shadows, glossy highlights, a warm chair, ≈4× thermal noise (0.3 °C), 160×120 thermal camera with strong barrel distortion, 16-bit thermal |
 //!
 //! The rig is the same for every seed (so one calibration serves all seeds of a preset); the
 //! seed changes sensor noise, textures, and small jitters of positions, speeds, clothing and
