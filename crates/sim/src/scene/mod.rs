@@ -21,9 +21,10 @@
 //!   rig's [`thermovis::geom::LensDistortion`] says.
 //! - `supersample × supersample` samples a pixel (2×2 by default), averaged (anti-aliasing).
 //! - Ground truth: a pixel is foreground (255) when ≥ 50 % of its samples hit a person. With
-//!   [`Scene::mask_dont_care`] pixels of partial coverage (some but not all samples) are
-//!   marked 128 ("don't care" in the contract); the presets leave it off so the masks are
-//!   strictly 0/255, like the paper's hand-segmented ground truth.
+//!   [`Scene::mask_dont_care`] pixels of partial coverage (some but not all samples on a
+//!   person: a 1-px band along silhouettes) are marked 128 ("don't care" in the contract); the
+//!   presets leave it off so the masks are strictly 0/255, like the paper's hand-segmented
+//!   ground truth. Truth boxes and `visible_px_*` always follow the ≥ 50 % rule.
 //! - Colour: albedo × (ambient + diffuse · Lambert · falloff · visibility) + Blinn–Phong
 //!   highlight on glossy surfaces, times a global illumination gain that may drift over the
 //!   sequence; visibility is a shadow ray to the point light, so a shadow keeps the lit
@@ -34,6 +35,21 @@
 //!   cooling exponentially once vacated, warm props; optional Gaussian blur (optics), then
 //!   Gaussian noise (NETD), then quantisation: 8-bit `counts = 9 (T − 12 °C)`, or 16-bit
 //!   centikelvin `counts = 100 (T + 273.15)`.
+
+//!
+//! ## Test helpers per frame ([`RenderedFrame`])
+//! `gt_color` / `gt_thermal` (person masks), `labels_color` (which person owns a pixel),
+//! `shadow_color` (background pixels darkened by a person's cast shadow; what a colour-only
+//! background subtraction wrongly keeps), `warm_chair_color` / `warm_chair_thermal` (vacated
+//! chairs still more than [`render::WARM_CHAIR_MASK_C`] above ambient; what a thermal-only one
+//! wrongly keeps), `thermal_c` (°C before quantisation) and [`PersonTruth`] per person.
+//!
+//! ## Limits (known, by choice)
+//! - Furniture is axis-aligned (chairs face the cameras); people turn instantly; no
+//!   inter-reflections, no soft shadows (a point light), no motion blur, no thermal reflections
+//!   or shadows, no rolling shutter or frame-time offset between the two cameras.
+//! - The thermal camera sees the same geometry as the colour one; there is no emissivity model
+//!   beyond the part temperatures and the cooler silhouette edges.
 
 pub mod geometry;
 pub mod io;
@@ -51,7 +67,7 @@ pub use person::{Action, Heat, Look, Person, PersonState};
 pub use presets::{preset, PRESETS};
 pub use render::{RenderedFrame, Renderer, ThermalImage};
 pub use room::{Chair, Light, Poster, Prop, PropKind, Room, Wall};
-pub use truth::{true_disparity, PersonTruth};
+pub use truth::{true_disparity, PersonTruth, TruthFile, TruthFrame};
 
 use crate::rig::StereoRig;
 

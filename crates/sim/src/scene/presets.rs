@@ -6,7 +6,7 @@
 //! | `hallway` | exp. 2–3 | one person walking down a corridor from 10 m to 2 m toward the cameras |
 //! | `whiteboard` | exp. 4–5 | three sitters; the middle one stands up, writes on a whiteboard, walks behind it and behind the left sitter and exits left; then the right one stands and follows; both chairs stay warm |
 //! | `privacy` | exp. 5 | person 1 (to be filled) stands up from a chair and gestures; person 2 (to be removed) walks in and stands; moderate motion |
-//! | `stress` | – | illumination drift (dimming, warmer), clothing the wall's colour, strong shadows, glossy highlights, a warm chair, 3× thermal noise, 160×120 thermal camera with strong barrel distortion, 16-bit thermal |
+//! | `stress` | – | illumination drift (dimming, warmer), clothing the wall's colour, strong shadows, glossy highlights, a warm chair, ≈4× thermal noise (0.3 °C), 160×120 thermal camera with strong barrel distortion, 16-bit thermal |
 //!
 //! The rig is the same for every seed (so one calibration serves all seeds of a preset); the
 //! seed changes sensor noise, textures, and small jitters of positions, speeds, clothing and
@@ -545,7 +545,7 @@ fn stress(rng: &mut Rng) -> Result<Scene> {
     let back_z = 8.0;
     let wall = [0.7, 0.64, 0.54];
     let mut room = office_room(back_z, wall);
-    room.wall_gloss = 0.35;
+    room.wall_gloss = 0.5;
     room.floor_gloss = 0.3;
     room.ambient_c = 24.0;
     room.wall_variation_c = 1.0;
@@ -638,7 +638,8 @@ fn stress(rng: &mut Rng) -> Result<Scene> {
             diffuse: 1.15,
             ref_dist_m: 5.0,
             falloff: 1.0,
-            shininess: 25.0,
+            // A compact highlight on the glossy back wall, near the camouflaged walker's path.
+            shininess: 60.0,
         },
         color: ColorConfig {
             noise_sigma: 4.0,

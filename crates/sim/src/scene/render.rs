@@ -19,6 +19,8 @@ pub const MAX_SUPERSAMPLE: u32 = 4;
 pub const WARM_CHAIR_MASK_C: f64 = 1.0;
 /// Offset of a shadow ray's origin along the surface normal, metres.
 const SHADOW_OFFSET_M: f64 = 1e-4;
+/// Specular strength of skin (the face).
+pub const SKIN_GLOSS: f32 = 0.15;
 /// Ground-truth value of a "don't care" pixel.
 pub const DONT_CARE: u8 = 128;
 
@@ -410,11 +412,14 @@ impl<'a> Renderer<'a> {
                     let st = 1.0 - look.stripes * 0.5 * (0.5 + 0.5 * (h * 45.0).sin() as f32);
                     mul(look.shirt, st * fabric)
                 };
+                let mut gloss = 0.0;
                 let c = match part {
                     BodyPart::Head => {
                         if is_hair(body, p) {
                             look.hair
                         } else {
+                            // Skin has a faint sheen: people carry small highlights of their own.
+                            gloss = SKIN_GLOSS;
                             look.skin
                         }
                     }
@@ -434,7 +439,7 @@ impl<'a> Renderer<'a> {
                         }
                     }
                 };
-                (c, 0.0)
+                (c, gloss)
             }
         }
     }
@@ -656,7 +661,7 @@ impl<'a> Renderer<'a> {
                     }
                     let (gt, label) = mask_value(&labels[..nss], half, s.mask_dont_care);
                     // Person pixels are never shadow or chair pixels (2 of 4 samples could be both).
-                    let bg = gt != 255;
+                    let bg = label == 0;
                     row.push((
                         acc.map(|v| v / nss as f32),
                         gt,
@@ -716,7 +721,7 @@ impl<'a> Renderer<'a> {
                         warm += wm as usize;
                     }
                     let (gt, label) = mask_value(&labels[..nss], half, s.mask_dont_care);
-                    let warm = if gt != 255 && warm >= half { 255 } else { 0 };
+                    let warm = if label == 0 && warm >= half { 255 } else { 0 };
                     row.push((acc / nss as f64, gt, label, warm));
                 }
                 row
@@ -835,9 +840,12 @@ fn is_hair(body: &Body, p: &Point3<f64>) -> bool {
     -rel.y > 0.25 * radius || rel.dot(&body.forward) < -0.3 * radius
 }
 
-/// Ground-truth value and owner label (index + 1, 0 none) from the per-sample hits.
+/// Ground-truth value and owner label (index + 1, 0 none) from the per-sample hits. The label
+/// follows the ≥ 50 % rule whatever `dont_care` says; with `dont_care`, every partially
+/// covered pixel (some but not all samples on a person) reads [`DONT_CARE`].
 fn mask_value(labels: &[usize], half: usize, dont_care: bool) -> (u8, u8) {
     let hits = labels.iter().filter(|&&l| l != usize::MAX).count();
+    let mut label = 0u8;
     if hits >= half {
         // The person with most samples owns the pixel (first on ties).
         let mut best = (0, usize::MAX);
@@ -850,12 +858,16 @@ fn mask_value(labels: &[usize], half: usize, dont_care: bool) -> (u8, u8) {
                 best = (c, l);
             }
         }
-        (255, (best.1 + 1).min(255) as u8)
-    } else if dont_care && hits > 0 {
-        (DONT_CARE, 0)
-    } else {
-        (0, 0)
+        label = (best.1 + 1).min(255) as u8;
     }
+    let gt = if dont_care && hits > 0 && hits < labels.len() {
+        DONT_CARE
+    } else if hits >= half {
+        255
+    } else {
+        0
+    };
+    (gt, label)
 }
 
 /// Bounding box `[x, y, w, h]` and pixel count of label `l`.
@@ -920,6 +932,8 @@ mod tests {
         assert_eq!(mask_value(&[0, 0, n, n], 2, false), (255, 1));
         assert_eq!(mask_value(&[0, n, n, n], 2, false), (0, 0));
         assert_eq!(mask_value(&[0, n, n, n], 2, true), (DONT_CARE, 0));
+        assert_eq!(mask_value(&[0, 0, 0, n], 2, true), (DONT_CARE, 1));
+        assert_eq!(mask_value(&[0, 0, 0, 0], 2, true), (255, 1));
         assert_eq!(mask_value(&[1, 0, 1, n], 2, false), (255, 2));
         assert_eq!(mask_value(&[n, n, n, n], 2, true), (0, 0));
     }
