@@ -1,0 +1,426 @@
+//! End-to-end tests of the `thermovis` binary: the contract's commands, outputs and errors.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn thermovis(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_thermovis"))
+        .args(args)
+        .output()
+        .expect("run thermovis")
+}
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn shared_data() -> Option<PathBuf> {
+    let d = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
+    d.is_dir().then_some(d)
+}
+
+fn stderr_line(o: &Output) -> String {
+    let s = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert_eq!(
+        s.trim_end().lines().count(),
+        1,
+        "error must be one line: {s}"
+    );
+    s
+}
+
+/// Projects points seen by a parallel rig (colour 640x480 f=800, thermal 160x120 f=200,
+/// baseline 0.1 m, a small rotation) and writes the CSV. `planar` puts all points on z = 4.
+fn write_rig_csv(path: &Path, n: usize, planar: bool, seed: u64) {
+    let mut s = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    let mut rnd = move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((s >> 11) as f64) / ((1u64 << 53) as f64)
+    };
+    let mut csv = String::from("frame,x_color,y_color,x_thermal,y_thermal\n");
+    let (a, b) = (0.02f64, -0.015f64); // rotation about y and x of the thermal camera
+    for i in 0..n {
+        let z = if planar { 4.0 } else { 1.5 + 8.0 * rnd() };
+        let x = (rnd() - 0.5) * 0.7 * z;
+        let y = (rnd() - 0.5) * 0.5 * z;
+        let (uc, vc) = (320.0 + 800.0 * x / z, 240.0 + 800.0 * y / z);
+        // thermal camera: rotate, translate 0.1 m to the right.
+        let (x1, z1) = (a.cos() * x + a.sin() * z, -a.sin() * x + a.cos() * z);
+        let (y2, z2) = (b.cos() * y - b.sin() * z1, b.sin() * y + b.cos() * z1);
+        let x2 = x1 - 0.1;
+        let (ut, vt) = (80.0 + 200.0 * x2 / z2, 60.0 + 200.0 * y2 / z2);
+        csv += &format!("{},{uc:.4},{vc:.4},{ut:.4},{vt:.4}\n", i / 10);
+    }
+    std::fs::write(path, csv).unwrap();
+}
+
+#[test]
+fn calibrate_then_check_calib_on_unseen_points() {
+    let d = tmpdir("calib_ok");
+    write_rig_csv(&d.join("train.csv"), 120, false, 1);
+    write_rig_csv(&d.join("test.csv"), 60, false, 2);
+    let calib = d.join("calib.toml");
+    let o = thermovis(&[
+        "calibrate",
+        "--points",
+        d.join("train.csv").to_str().unwrap(),
+        "--color-size",
+        "640x480",
+        "--thermal-size",
+        "160x120",
+        "--out",
+        calib.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&calib).unwrap();
+    for key in [
+        "version = 1",
+        "color_size",
+        "thermal_size",
+        "rectified_size",
+        "fundamental",
+        "[rectify]",
+        "[disparity]",
+        "[quality]",
+    ] {
+        assert!(text.contains(key), "missing {key} in\n{text}");
+    }
+    let o = thermovis(&[
+        "check-calib",
+        "--calib",
+        calib.to_str().unwrap(),
+        "--points",
+        d.join("test.csv").to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value =
+        serde_json::from_slice(&o.stdout).expect("one JSON object on stdout");
+    assert_eq!(v["points"], 60);
+    let median = v["median_epipolar_px"].as_f64().unwrap();
+    assert!(
+        median < 0.05,
+        "noise-free points should score near 0, got {median}"
+    );
+    for k in ["mean_epipolar_px", "p90_epipolar_px"] {
+        assert!(v[k].as_f64().is_some(), "{k}");
+    }
+    // An existing output is not replaced without --force.
+    let o = thermovis(&[
+        "calibrate",
+        "--points",
+        d.join("train.csv").to_str().unwrap(),
+        "--color-size",
+        "640x480",
+        "--thermal-size",
+        "160x120",
+        "--out",
+        calib.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr_line(&o).contains("already exists"));
+}
+
+fn assert_calibrate_fails(name: &str, csv: &str, expect: &[&str]) {
+    let d = tmpdir(name);
+    let p = d.join("points.csv");
+    std::fs::write(&p, csv).unwrap();
+    let out = d.join("calib.toml");
+    let o = thermovis(&[
+        "calibrate",
+        "--points",
+        p.to_str().unwrap(),
+        "--color-size",
+        "640x480",
+        "--thermal-size",
+        "160x120",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success(), "{name}: should fail");
+    let msg = stderr_line(&o).to_lowercase();
+    for e in expect {
+        assert!(msg.contains(e), "{name}: '{msg}' should mention '{e}'");
+    }
+    assert!(!out.exists(), "{name}: nothing may be written on failure");
+    assert_eq!(
+        std::fs::read_dir(&d).unwrap().count(),
+        1,
+        "{name}: no stray files"
+    );
+}
+
+#[test]
+fn bad_point_files_give_one_line_errors_and_write_nothing() {
+    let header = "x_color,y_color,x_thermal,y_thermal\n";
+    assert_calibrate_fails(
+        "too_few",
+        &format!("{header}1,2,3,4\n5,6,7,8\n10,2,3,9\n"),
+        &["not enough"],
+    );
+    assert_calibrate_fails(
+        "nan",
+        &format!("{header}1,2,3,4\n1,inf,3,4\n"),
+        &["line 3", "not finite"],
+    );
+    assert_calibrate_fails(
+        "columns",
+        "x_color,y_color,x_thermal\n1,2,3\n",
+        &["missing column", "y_thermal"],
+    );
+    let line: String = (0..30)
+        .map(|i| {
+            format!(
+                "{},{},{},{}\n",
+                10.0 + 20.0 * i as f64,
+                100.0 + 5.0 * i as f64,
+                5.0 + 4.0 * i as f64,
+                30.0 + i as f64
+            )
+        })
+        .collect();
+    assert_calibrate_fails("collinear", &format!("{header}{line}"), &["degenerate"]);
+    let d = tmpdir("planar_src");
+    write_rig_csv(&d.join("p.csv"), 80, true, 3);
+    let planar = std::fs::read_to_string(d.join("p.csv")).unwrap();
+    assert_calibrate_fails("planar", &planar, &["degenerate", "plane"]);
+}
+
+#[test]
+fn check_calib_rejects_a_corrupt_calibration_naming_the_file() {
+    let d = tmpdir("corrupt_calib");
+    let c = d.join("calib.toml");
+    std::fs::write(&c, "version = 1\ncolor_size = [640, 480]\n").unwrap();
+    write_rig_csv(&d.join("t.csv"), 20, false, 4);
+    let o = thermovis(&[
+        "check-calib",
+        "--calib",
+        c.to_str().unwrap(),
+        "--points",
+        d.join("t.csv").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr_line(&o).contains("calib.toml"));
+}
+
+#[test]
+fn warping_error_json_has_the_five_scenarios_in_order() {
+    let o = thermovis(&["simulate", "warping-error", "--json", "--seed", "3"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 5);
+    assert_eq!(rows[0]["scenario"], "close-up");
+    for r in rows {
+        for k in [
+            "z_min_m",
+            "z_max_m",
+            "warp_mean_px",
+            "warp_std_px",
+            "blob_mean_px",
+            "blob_std_px",
+        ] {
+            assert!(r[k].as_f64().is_some(), "{k} in {r}");
+        }
+    }
+}
+
+#[test]
+fn real_rig_calibrate_and_check_calib_on_unseen_frames() {
+    let Some(data) = shared_data() else {
+        eprintln!("skipping: ../shared/data is absent");
+        return;
+    };
+    let csv = std::fs::read_to_string(data.join("zed-lepton/corners.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header = lines.next().unwrap();
+    let mut frames: Vec<&str> = Vec::new();
+    let rows: Vec<&str> = lines.collect();
+    for r in &rows {
+        let f = r.split(',').next().unwrap();
+        if !frames.contains(&f) {
+            frames.push(f);
+        }
+    }
+    // Even-indexed frames calibrate, odd-indexed frames score.
+    let (mut train, mut test) = (format!("{header}\n"), format!("{header}\n"));
+    for r in &rows {
+        let f = r.split(',').next().unwrap();
+        let i = frames.iter().position(|x| *x == f).unwrap();
+        if i % 2 == 0 {
+            train += r;
+            train += "\n"
+        } else {
+            test += r;
+            test += "\n"
+        }
+    }
+    let d = tmpdir("real_rig");
+    std::fs::write(d.join("train.csv"), train).unwrap();
+    std::fs::write(d.join("test.csv"), test).unwrap();
+    let calib = d.join("calib.toml");
+    let o = thermovis(&[
+        "calibrate",
+        "--points",
+        d.join("train.csv").to_str().unwrap(),
+        "--color-size",
+        "1280x720",
+        "--thermal-size",
+        "120x160",
+        "--out",
+        calib.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = thermovis(&[
+        "check-calib",
+        "--calib",
+        calib.to_str().unwrap(),
+        "--points",
+        d.join("test.csv").to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let median = v["median_epipolar_px"].as_f64().unwrap();
+    eprintln!("zed-lepton, calibrated on even frames, scored on odd frames: {v}");
+    assert!(
+        median <= 0.30,
+        "median epipolar error on unseen frames {median} > 0.30 px"
+    );
+}
+
+fn chromium() -> Option<PathBuf> {
+    ["chromium", "chromium-browser", "google-chrome"].iter().find_map(|name| {
+        std::env::var_os("PATH").and_then(|paths| {
+            std::env::split_paths(&paths)
+                .map(|d| d.join(name))
+                .find(|p| p.is_file())
+        })
+    })
+}
+
+/// Runs the demo once for every test that needs it (it takes a while).
+fn demo_output() -> &'static (PathBuf, serde_json::Value) {
+    static DEMO: std::sync::OnceLock<(PathBuf, serde_json::Value)> = std::sync::OnceLock::new();
+    DEMO.get_or_init(|| {
+        let d = tmpdir("demo");
+        let out = d.join("out");
+        let o = thermovis(&["demo", "--out", out.to_str().unwrap(), "--json", "--frames", "60"]);
+        assert!(o.status.success(), "demo failed: {}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("demo --json prints one object");
+        (out, v)
+    })
+}
+
+#[test]
+fn demo_fused_beats_the_baselines_and_agrees_with_eval() {
+    let (out, v) = demo_output();
+    assert!(out.join("report.html").is_file());
+    let methods = v["methods"].as_array().unwrap();
+    let f1 = |name: &str| methods.iter().find(|m| m["method"] == name).unwrap()["f1"].as_f64().unwrap();
+    println!("demo: {}", serde_json::to_string_pretty(v).unwrap());
+    for base in ["color", "thermal", "warp"] {
+        assert!(f1("fused") > f1(base), "fused F1 {} must beat {base} {}", f1("fused"), f1(base));
+    }
+    for m in methods {
+        let name = m["method"].as_str().unwrap();
+        let pred = out.join("methods").join(name).join("mask");
+        let o = thermovis(&["eval", "--pred", pred.to_str().unwrap(), "--gt", out.join("scene/gt").to_str().unwrap(), "--json"]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let e: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        for k in ["tp", "fp", "fn", "tn"] {
+            assert_eq!(e[k], m[k], "{name}: {k} from eval differs from the demo's table");
+        }
+        assert!((e["f1"].as_f64().unwrap() - m["f1"].as_f64().unwrap()).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn demo_report_renders_in_headless_chromium_with_every_image() {
+    let Some(browser) = chromium() else {
+        eprintln!("skipping: chromium is not installed (.ci/run installs it)");
+        return;
+    };
+    let (out, _) = demo_output();
+    let report = out.join("report.html").canonicalize().unwrap();
+    let profile = tmpdir("chromium-profile");
+    let shot = out.join("report-screenshot.png");
+    let flags = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--enable-logging=stderr",
+        "--v=0",
+    ];
+    let url = format!("file://{}", report.display());
+    let run = |extra: &[&str]| {
+        let profile_flag = format!("--user-data-dir={}", profile.display());
+        Command::new(&browser)
+            .args(flags)
+            .arg(profile_flag)
+            .args(extra)
+            .arg(&url)
+            .output()
+            .expect("run chromium")
+    };
+    let dom = run(&["--virtual-time-budget=5000", "--dump-dom"]);
+    let html = String::from_utf8_lossy(&dom.stdout);
+    let log = String::from_utf8_lossy(&dom.stderr);
+    let marker = html.split("data-images=\"").nth(1).and_then(|s| s.split('"').next()).expect("the page's load script ran");
+    let (ok, total) = marker.split_once('/').unwrap();
+    assert!(total.parse::<u32>().unwrap() > 5, "the report should show several images: {marker}");
+    assert_eq!(ok, total, "every image must load: {marker}");
+    let console_errors: Vec<&str> = log.lines().filter(|l| l.contains("CONSOLE") && (l.contains("Error") || l.contains("Uncaught"))).collect();
+    assert!(console_errors.is_empty(), "console errors: {console_errors:?}");
+    let s = run(&["--window-size=1280,2400", &format!("--screenshot={}", shot.display())]);
+    assert!(shot.is_file(), "no screenshot: {}", String::from_utf8_lossy(&s.stderr));
+    assert!(std::fs::metadata(&shot).unwrap().len() > 10_000);
+}
+
+#[test]
+fn simulated_scenes_are_deterministic_per_seed() {
+    let d = tmpdir("determinism");
+    let write = |name: &str, seed: &str| {
+        let p = d.join(name);
+        let o = thermovis(&["simulate", "scene", "--out", p.to_str().unwrap(), "--preset", "hallway", "--seed", seed, "--frames", "6", "--calib-frames", "4"]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        p
+    };
+    let (a, b, c) = (write("a", "7"), write("b", "7"), write("c", "8"));
+    let files = |root: &Path| {
+        let mut v = Vec::new();
+        let mut stack = vec![root.to_path_buf()];
+        while let Some(dir) = stack.pop() {
+            for e in std::fs::read_dir(&dir).unwrap() {
+                let p = e.unwrap().path();
+                if p.is_dir() {
+                    stack.push(p);
+                } else {
+                    v.push((p.strip_prefix(root).unwrap().to_path_buf(), std::fs::read(&p).unwrap()));
+                }
+            }
+        }
+        v.sort();
+        v
+    };
+    let (fa, fb, fc) = (files(&a), files(&b), files(&c));
+    assert!(fa.len() > 20);
+    assert_eq!(fa, fb, "same seed must give the same bytes");
+    assert_ne!(fa, fc, "different seeds must differ");
+    // --out refuses a non-empty folder.
+    let o = thermovis(&["simulate", "scene", "--out", a.to_str().unwrap(), "--preset", "hallway", "--frames", "2"]);
+    assert!(!o.status.success());
+    assert!(stderr_line(&o).contains("not empty"));
+}

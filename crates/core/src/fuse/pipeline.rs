@@ -1,0 +1,1089 @@
+//! The two-tier pipeline of the paper (§6, Fig. 7), one frame at a time:
+//!
+//! 1. local background subtraction in each camera (thermal Gaussian, colour codebook);
+//! 2. morphology and blobs; blob boundaries mapped into the rectified frame;
+//! 3. tier 1: local trackers (restored afterwards), cross-view matching, Algorithm 1 per
+//!    matched pair, the eq. 7 combined tracker → one disparity d̄ per object;
+//! 4. per object, the joint background subtraction of Algorithm 2 over the colour pixels of
+//!    the object's region, each paired with its thermal pixel through the blob homography;
+//! 5. tier 2: the trackers are updated with the improved blobs.
+//!
+//! Readings of the paper:
+//! - Objects are anchored on thermal blobs (a person is reliably warm; colour blobs break up
+//!   with shadows and camouflage): each thermal blob is matched to the colour blobs whose
+//!   rectified rows overlap it and whose offset is inside the calibrated disparity range, and
+//!   Algorithm 1 runs between the thermal boundary and the union of those colour boundaries.
+//! - An object whose disparity is still unknown (never measured, e.g. a warm chair with no
+//!   colour blob) is not registered and contributes nothing to the fused mask: Algorithm 2
+//!   needs aligned pixels.
+//! - Algorithm 2 runs only inside each object's region (its colour blobs and its thermal blob
+//!   mapped into colour, widened by a margin); everywhere else the fused mask is background.
+//!   The paper's "a pixel is foreground only where both say so" then holds per object.
+
+use super::geometry::RigGeometry;
+use crate::bgs::{CodebookModel, ColorFrame, ThermalFrame, ThermalModel};
+use crate::blobs::{Blob, BlobConfig, BlobExtractor, Morphology, StructuringElement};
+use crate::geom::{ColorPx, Homography, Pt, RectPx, ThermalPx};
+use crate::mask::Mask;
+use crate::register::{disparity_modes, estimate_disparity, BoundarySegments, ScanLineConfig};
+use crate::track::{
+    Appearance, BBox, DisparityTracker, DisparityTrackerConfig, LocalTracker, LocalTrackerConfig,
+    Observation, TrackState,
+};
+use crate::{Error, Pair, Result};
+use image::RgbImage;
+
+/// Which segmentation the pipeline outputs as its main mask.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// The paper's system (the default).
+    #[default]
+    Fused,
+    /// Codebook only.
+    Color,
+    /// Thermal model only, warped into colour by each object's blob homography.
+    Thermal,
+    /// One global homography from the calibration points applied to the thermal mask, then
+    /// fused with colour as in Algorithm 2: the usual image-warping approach.
+    Warp,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Fused => "fused",
+            Method::Color => "color",
+            Method::Thermal => "thermal",
+            Method::Warp => "warp",
+        }
+    }
+}
+
+/// Parameters of the per-frame stages that belong to fusion itself.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FusionConfig {
+    /// Structuring element for the open/close of each local mask.
+    pub morphology: StructuringElement,
+    pub blobs: BlobConfig,
+    pub tracker: LocalTrackerConfig,
+    pub disparity: DisparityTrackerConfig,
+    pub scanline: ScanLineConfig,
+    /// Smallest fraction of the shorter blob's rectified height two blobs must share to match.
+    pub min_row_overlap: f64,
+    /// Margin around each object's region in which Algorithm 2 runs, colour px.
+    pub roi_margin_px: u32,
+    /// Width of the boundary band in which colour alone decides, colour px (0 = the paper's AND).
+    pub edge_band_px: u32,
+    /// Camouflage rule: a trusted track whose fused pixels are fewer than this fraction of its
+    /// thermal pixels keeps its thermal pixels.
+    pub camouflage_ratio: f64,
+    /// A track is trusted once it has moved this many of its own widths from where it appeared...
+    pub camouflage_min_travel: f64,
+    /// ... and is at least this many times taller than wide (person-shaped).
+    pub camouflage_min_aspect: f64,
+}
+
+impl Default for FusionConfig {
+    fn default() -> Self {
+        FusionConfig {
+            morphology: StructuringElement::Square(1),
+            blobs: BlobConfig::default(),
+            tracker: LocalTrackerConfig::default(),
+            disparity: DisparityTrackerConfig::default(),
+            scanline: ScanLineConfig::default(),
+            min_row_overlap: 0.5,
+            roi_margin_px: 6,
+            edge_band_px: 2,
+            camouflage_ratio: 0.5,
+            camouflage_min_travel: 1.0,
+            camouflage_min_aspect: 1.3,
+        }
+    }
+}
+
+/// One object in the output.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ObjectReport {
+    pub id: u32,
+    /// Colour-view box `[x, y, w, h]`.
+    pub bbox: [f64; 4],
+    /// d̄, rectified px; `None` while unknown.
+    pub disparity_px: Option<f64>,
+    pub state: TrackState,
+}
+
+/// What one frame produces.
+#[derive(Debug, Clone)]
+pub struct FrameOutput {
+    /// The method's mask in the colour view.
+    pub mask: Mask,
+    /// Local colour foreground (after morphology).
+    pub color: Mask,
+    /// Local thermal foreground (after morphology), thermal view.
+    pub thermal: Mask,
+    pub objects: Vec<ObjectReport>,
+}
+
+/// An object followed across frames: a thermal track and its disparity.
+#[derive(Debug, Clone)]
+struct FusedObject {
+    thermal_track: u32,
+    disparity: DisparityTracker,
+    /// Where the track was first seen (thermal px), and the farthest it has been from there.
+    origin: [f64; 2],
+    travelled: f64,
+}
+
+/// One registered part of a thermal blob: the thermal track it belongs to (0 for an
+/// unclaimed mode) and its disparity d̄.
+#[derive(Debug, Clone, Copy)]
+struct Part {
+    track: u32,
+    d: f64,
+}
+
+/// Tier-1 registration of one thermal blob.
+#[derive(Debug, Clone)]
+struct Registered {
+    thermal_blob: usize,
+    color_blobs: Vec<usize>,
+    parts: Vec<Part>,
+    /// Algorithm 1 samples (rectified y, rectified colour x, part) when there are several parts.
+    samples: Vec<(f64, f64, usize)>,
+    /// A moving, person-shaped warm track (the camouflage rule may apply).
+    trusted: bool,
+}
+
+/// Samples bucketed by rectified row, to find the part nearest a pixel.
+struct SampleRows {
+    rows: std::collections::BTreeMap<i64, Vec<(f64, usize)>>,
+}
+
+impl SampleRows {
+    fn new(samples: &[(f64, f64, usize)]) -> Self {
+        let mut rows: std::collections::BTreeMap<i64, Vec<(f64, usize)>> = Default::default();
+        for &(y, x, k) in samples {
+            rows.entry(y.round() as i64).or_default().push((x, k));
+        }
+        SampleRows { rows }
+    }
+
+    /// The part of the sample nearest in x on the nearest row that has samples (within 8 rows).
+    fn nearest(&self, y: f64, x: f64) -> Option<usize> {
+        let r = y.round() as i64;
+        for dy in 0..=8 {
+            for row in [r - dy, r + dy] {
+                if let Some(v) = self.rows.get(&row) {
+                    return v
+                        .iter()
+                        .min_by(|a, b| (a.0 - x).abs().total_cmp(&(b.0 - x).abs()))
+                        .map(|s| s.1);
+                }
+            }
+        }
+        None
+    }
+}
+
+/// The two-tier pipeline. Holds the trained models, the trackers and reusable buffers.
+pub struct Pipeline {
+    cfg: FusionConfig,
+    method: Method,
+    geometry: RigGeometry,
+    codebook: CodebookModel,
+    thermal: ThermalModel,
+    /// Thermal → colour global homography for [`Method::Warp`].
+    warp: Option<Homography<ThermalPx, ColorPx>>,
+    trackers: Pair<LocalTracker>,
+    objects: Vec<FusedObject>,
+    morph: Morphology,
+    extractor: BlobExtractor,
+    raw: Pair<Mask>,
+}
+
+impl Pipeline {
+    /// A pipeline over trained models. `warp` is required for [`Method::Warp`].
+    pub fn new(
+        cfg: FusionConfig,
+        method: Method,
+        geometry: RigGeometry,
+        codebook: CodebookModel,
+        thermal: ThermalModel,
+        warp: Option<Homography<ThermalPx, ColorPx>>,
+    ) -> Result<Self> {
+        let (cw, ch) = codebook.dimensions();
+        let (tw, th) = thermal.dimensions();
+        geometry.check_sizes((cw, ch), (tw, th))?;
+        if method == Method::Warp && warp.is_none() {
+            return Err(Error::invalid(
+                "method warp",
+                "needs the global homography of the calibration",
+            ));
+        }
+        Ok(Pipeline {
+            cfg,
+            method,
+            geometry,
+            codebook,
+            thermal,
+            warp,
+            trackers: Pair::new(
+                LocalTracker::new(cfg.tracker),
+                LocalTracker::new(cfg.tracker),
+            ),
+            objects: Vec::new(),
+            morph: Morphology::new(cfg.morphology)?,
+            extractor: BlobExtractor::new(cfg.blobs),
+            raw: Pair::new(Mask::new(cw, ch), Mask::new(tw, th)),
+        })
+    }
+
+    pub fn method(&self) -> Method {
+        self.method
+    }
+
+    pub fn geometry(&self) -> &RigGeometry {
+        &self.geometry
+    }
+
+    /// The colour background model's image (for privacy `remove`).
+    pub fn background_image(&self) -> RgbImage {
+        self.codebook.background_image()
+    }
+
+    /// Processes one frame pair.
+    pub fn process(
+        &mut self,
+        color: ColorFrame<'_>,
+        thermal: ThermalFrame<'_>,
+    ) -> Result<FrameOutput> {
+        self.geometry
+            .check_sizes(color.dimensions(), thermal.dimensions())?;
+        let (cw, ch) = color.dimensions();
+        let (tw, th) = thermal.dimensions();
+
+        // 1–2. Local background subtraction, morphology, blobs.
+        self.codebook.apply(color, &mut self.raw.color)?;
+        self.thermal.apply(thermal, &mut self.raw.thermal)?;
+        let mut local_c = Mask::new(cw, ch);
+        let mut local_t = Mask::new(tw, th);
+        self.clean(true, &mut local_c)?;
+        self.clean(false, &mut local_t)?;
+        let mut blobs_c = Vec::new();
+        let mut blobs_t = Vec::new();
+        self.extractor.extract(&local_c, &mut blobs_c)?;
+        self.extractor.extract(&local_t, &mut blobs_t)?;
+        let obs_c: Vec<Observation> = blobs_c
+            .iter()
+            .map(|b| observation(b, Some(color)))
+            .collect();
+        let obs_t: Vec<Observation> = blobs_t.iter().map(|b| observation(b, None)).collect();
+
+        if self.method == Method::Color {
+            let ids = self.trackers.color.update(&obs_c);
+            let objects = color_reports(&self.trackers.color, &ids);
+            return Ok(FrameOutput {
+                mask: local_c.clone(),
+                color: local_c,
+                thermal: local_t,
+                objects,
+            });
+        }
+
+        // 3. Tier 1: trackers on the local blobs (restored afterwards).
+        let saved = self.trackers.clone();
+        let ids_t = self.trackers.thermal.update(&obs_t);
+        self.trackers.color.update(&obs_c);
+        let registered = self.register(&blobs_c, &blobs_t, &ids_t);
+        self.trackers = saved;
+
+        // 4. Algorithm 2 (or a baseline) per registered object.
+        let mut out = Mask::new(cw, ch);
+        let mut boxes: Vec<(u32, [u32; 4], f64)> = Vec::new();
+        if self.method == Method::Warp {
+            self.warp_fuse(color, &local_t, &mut out)?;
+        } else {
+            for reg in &registered {
+                let parts: Vec<f64> = reg.parts.iter().map(|p| p.d).collect();
+                let mut roi_box: Option<BBox> = None;
+                for &d in &parts {
+                    if let Some(b) = self.thermal_box_in_color(&blobs_t[reg.thermal_blob], d) {
+                        roi_box = Some(roi_box.map_or(b, |r| r.union(&b)));
+                    }
+                }
+                let Some(mut roi_box) = roi_box else { continue };
+                for &ci in &reg.color_blobs {
+                    roi_box = roi_box.union(&bbox_of(&blobs_c[ci]));
+                }
+                let Some(roi) = self.roi(roi_box) else {
+                    continue;
+                };
+                let part_boxes = self.fuse_object(color, thermal, &local_t, roi, reg, &mut out);
+                for (k, pb) in part_boxes.into_iter().enumerate() {
+                    let part = &reg.parts[k];
+                    if let (Some(pb), true) = (pb, part.track != 0) {
+                        boxes.push((part.track, pb, part.d));
+                    }
+                }
+            }
+        }
+        let mut fused = Mask::new(cw, ch);
+        self.morph.close(&out, &mut fused)?;
+
+        // 5. Tier 2: trackers updated with the improved blobs.
+        let mut blobs_f = Vec::new();
+        self.extractor.extract(&fused, &mut blobs_f)?;
+        let obs_f: Vec<Observation> = blobs_f
+            .iter()
+            .map(|b| observation(b, Some(color)))
+            .collect();
+        self.trackers.thermal.update(&obs_t);
+        let ids_f = self.trackers.color.update(&obs_f);
+        let objects = if self.method == Method::Warp {
+            color_reports(&self.trackers.color, &ids_f)
+        } else {
+            boxes
+                .iter()
+                .filter_map(|(id, b, d)| {
+                    let t = self.trackers.thermal.track(*id)?;
+                    Some(ObjectReport {
+                        id: *id,
+                        bbox: [
+                            b[0] as f64,
+                            b[1] as f64,
+                            (b[2] - b[0]) as f64,
+                            (b[3] - b[1]) as f64,
+                        ],
+                        disparity_px: Some(*d),
+                        state: t.state,
+                    })
+                })
+                .collect()
+        };
+        Ok(FrameOutput {
+            mask: fused,
+            color: local_c,
+            thermal: local_t,
+            objects,
+        })
+    }
+
+    /// Tier-1 registration: per thermal blob, the colour blobs it matches, Algorithm 1, and
+    /// eq. 7 for each thermal track the blob holds (two or more when people merged, §8).
+    fn register(
+        &mut self,
+        blobs_c: &[Blob],
+        blobs_t: &[Blob],
+        ids_t: &[Vec<u32>],
+    ) -> Vec<Registered> {
+        let rect_c: Vec<BoundarySegments<RectPx>> = blobs_c
+            .iter()
+            .map(|b| boundary::<ColorPx>(b).map(|p| self.geometry.color_to_rect(p)))
+            .collect();
+        let range = self.geometry.disparity;
+        let scan = self.cfg.scanline;
+        let mut registered = Vec::new();
+        for (ti, bt) in blobs_t.iter().enumerate() {
+            let rt = boundary::<ThermalPx>(bt).map(|p| self.geometry.thermal_to_rect(p));
+            let Some((ty0, ty1)) = rt.y_range() else {
+                continue;
+            };
+            let (tx0, tx1) = x_range(&rt);
+            let mut color_blobs = Vec::new();
+            let mut union = BoundarySegments {
+                segments: Vec::new(),
+            };
+            for (ci, rc) in rect_c.iter().enumerate() {
+                let Some((cy0, cy1)) = rc.y_range() else {
+                    continue;
+                };
+                let overlap = ty1.min(cy1) - ty0.max(cy0);
+                let shorter = (ty1 - ty0).min(cy1 - cy0).max(1e-9);
+                let (cx0, cx1) = x_range(rc);
+                // Rows must overlap, and the colour blob shifted by some disparity in range must
+                // meet the thermal blob.
+                if overlap / shorter >= self.cfg.min_row_overlap
+                    && cx0 + range.min <= tx1 + 1.0
+                    && cx1 + range.max >= tx0 - 1.0
+                {
+                    color_blobs.push(ci);
+                    union.segments.extend_from_slice(&rc.segments);
+                }
+            }
+            let est = estimate_disparity(&union, &rt, range, &scan);
+            let modes: Vec<f64> = est
+                .as_ref()
+                .map(|e| {
+                    disparity_modes(e, range, &scan)
+                        .iter()
+                        .map(|m| m.disparity)
+                        .collect()
+                })
+                .unwrap_or_default();
+            let owners: &[u32] = &ids_t[ti];
+            // Observations for each owner: the mode nearest its current disparity.
+            let mut obs_for: Vec<Option<f64>> = vec![None; owners.len()];
+            {
+                let current: Vec<Option<f64>> = owners
+                    .iter()
+                    .map(|id| {
+                        self.objects
+                            .iter()
+                            .find(|o| o.thermal_track == *id)
+                            .and_then(|o| o.disparity.disparity())
+                    })
+                    .collect();
+                let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+                for (k, cur) in current.iter().enumerate() {
+                    for (j, m) in modes.iter().enumerate() {
+                        let cost = match cur {
+                            Some(c) => (c - m).abs(),
+                            None => 1e6 + j as f64 * 1e3 + k as f64,
+                        };
+                        pairs.push((cost, k, j));
+                    }
+                }
+                pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let mut used = vec![false; modes.len()];
+                for (_, k, j) in pairs {
+                    if obs_for[k].is_none() && !used[j] {
+                        obs_for[k] = Some(modes[j]);
+                        used[j] = true;
+                    }
+                }
+            }
+            let centre = [bt.centroid.0, bt.centroid.1];
+            let mut parts = Vec::new();
+            let mut trusted = false;
+            for (k, &id) in owners.iter().enumerate() {
+                let idx = match self.objects.iter().position(|o| o.thermal_track == id) {
+                    Some(i) => i,
+                    None => {
+                        self.objects.push(FusedObject {
+                            thermal_track: id,
+                            disparity: DisparityTracker::new(range.max, self.cfg.disparity),
+                            origin: centre,
+                            travelled: 0.0,
+                        });
+                        self.objects.len() - 1
+                    }
+                };
+                let obj = &mut self.objects[idx];
+                if owners.len() == 1 {
+                    obj.travelled = obj
+                        .travelled
+                        .max((centre[0] - obj.origin[0]).hypot(centre[1] - obj.origin[1]));
+                }
+                let height = bt.bbox.height() as f64;
+                trusted |= obj.travelled
+                    >= self.cfg.camouflage_min_travel * bt.bbox.width().max(1) as f64
+                    && height >= self.cfg.camouflage_min_aspect * bt.bbox.width() as f64;
+                if let Some(d) = obj.disparity.update(obs_for[k]) {
+                    parts.push(Part { track: id, d });
+                }
+            }
+            // Modes that no track claims (people entering already merged) still register
+            // their part of the blob.
+            for m in &modes {
+                if parts
+                    .iter()
+                    .all(|p| (p.d - m).abs() >= scan.min_mode_separation_px)
+                    && !parts.is_empty()
+                {
+                    parts.push(Part { track: 0, d: *m });
+                }
+            }
+            if parts.is_empty() {
+                continue;
+            }
+            let mut samples = Vec::new();
+            if parts.len() > 1 {
+                if let Some(e) = &est {
+                    for s in &e.samples {
+                        let (k, dist) = parts
+                            .iter()
+                            .enumerate()
+                            .map(|(k, p)| (k, (p.d - s.d).abs()))
+                            .fold((0, f64::MAX), |a, b| if b.1 < a.1 { b } else { a });
+                        if dist <= 2.0 * scan.bin_px.max(0.5) {
+                            samples.push((s.y, s.x_color, k));
+                        }
+                    }
+                }
+            }
+            registered.push(Registered {
+                thermal_blob: ti,
+                color_blobs,
+                parts,
+                samples,
+                trusted,
+            });
+        }
+        let alive: Vec<u32> = self
+            .trackers
+            .thermal
+            .tracks()
+            .iter()
+            .map(|t| t.id)
+            .collect();
+        self.objects.retain(|o| alive.contains(&o.thermal_track));
+        registered
+    }
+
+    fn clean(&mut self, color: bool, out: &mut Mask) -> Result<()> {
+        let raw = if color {
+            &self.raw.color
+        } else {
+            &self.raw.thermal
+        };
+        let mut tmp = Mask::new(raw.width(), raw.height());
+        self.morph.open(raw, &mut tmp)?;
+        self.morph.close(&tmp, out)
+    }
+
+    /// The thermal blob's box mapped into colour pixels by the blob homography.
+    fn thermal_box_in_color(&self, bt: &Blob, d: f64) -> Option<BBox> {
+        let h = self.geometry.blob_homography(d)?;
+        let b = bt.bbox;
+        let corners = [
+            (b.x0 as f64 - 0.5, b.y0 as f64 - 0.5),
+            (b.x1 as f64 + 0.5, b.y0 as f64 - 0.5),
+            (b.x0 as f64 - 0.5, b.y1 as f64 + 0.5),
+            (b.x1 as f64 + 0.5, b.y1 as f64 + 0.5),
+        ];
+        let mut pts = Vec::with_capacity(4);
+        for (x, y) in corners {
+            let (ux, uy) = self.geometry.undistort_thermal(x, y);
+            let p = h.apply(Pt::new(ux, uy))?;
+            let (cx, cy) = self.geometry.distort_color(p.x, p.y)?;
+            pts.push((cx, cy));
+        }
+        let (x0, x1) = pts
+            .iter()
+            .fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p.0), a.1.max(p.0)));
+        let (y0, y1) = pts
+            .iter()
+            .fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p.1), a.1.max(p.1)));
+        Some(BBox::new(x0, y0, x1 - x0, y1 - y0))
+    }
+
+    /// Integer colour-pixel region `[x0, y0, x1, y1)` around a box, widened by the margin.
+    fn roi(&self, b: BBox) -> Option<[u32; 4]> {
+        let m = self.cfg.roi_margin_px as f64;
+        let [w, h] = self.geometry.color_size;
+        let x0 = (b.x - m).floor().clamp(0.0, w as f64) as u32;
+        let y0 = (b.y - m).floor().clamp(0.0, h as f64) as u32;
+        let x1 = (b.x + b.w + m).ceil().clamp(0.0, w as f64) as u32;
+        let y1 = (b.y + b.h + m).ceil().clamp(0.0, h as f64) as u32;
+        (x1 > x0 && y1 > y0).then_some([x0, y0, x1, y1])
+    }
+
+    /// Algorithm 2 (or the thermal-only baseline) over one object's region, then the
+    /// beyond-the-paper refinements: the edge band decided by colour, and the camouflage rule.
+    /// Returns, per part, the box of the pixels it set.
+    fn fuse_object(
+        &self,
+        color: ColorFrame<'_>,
+        thermal: ThermalFrame<'_>,
+        local_t: &Mask,
+        roi: [u32; 4],
+        reg: &Registered,
+        out: &mut Mask,
+    ) -> Vec<Option<[u32; 4]>> {
+        let maps: Vec<_> = reg
+            .parts
+            .iter()
+            .map(|p| self.geometry.object_map(p.d))
+            .collect();
+        let (tw, th) = thermal.dimensions();
+        let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
+        // Per ROI pixel: thermal says foreground, colour (relaxed) says foreground, part index.
+        let mut t_fg = vec![false; rw * rh];
+        let mut c_fg = vec![false; rw * rh];
+        let mut part_of = vec![0u8; rw * rh];
+        let rows = SampleRows::new(&reg.samples);
+        for y in roi[1]..roi[3] {
+            for x in roi[0]..roi[2] {
+                let i = (y - roi[1]) as usize * rw + (x - roi[0]) as usize;
+                let k = if maps.len() > 1 {
+                    self.geometry
+                        .color_to_rect(Pt::new(x as f64, y as f64))
+                        .and_then(|r| rows.nearest(r.y, r.x))
+                        .unwrap_or(0)
+                } else {
+                    0
+                };
+                part_of[i] = k as u8;
+                let Some((tx, ty)) = maps[k].apply(x as f64, y as f64) else {
+                    continue;
+                };
+                let (ix, iy) = (tx.round(), ty.round());
+                if ix < 0.0 || iy < 0.0 || ix >= tw as f64 || iy >= th as f64 {
+                    continue;
+                }
+                let (ix, iy) = (ix as u32, iy as u32);
+                t_fg[i] = match self.method {
+                    Method::Thermal => local_t.get(ix, iy),
+                    _ => self
+                        .thermal
+                        .is_foreground_joint(ix, iy, sample_thermal(thermal, tx, ty)),
+                };
+                if self.method != Method::Thermal {
+                    c_fg[i] =
+                        !self
+                            .codebook
+                            .matches_background_relaxed(x, y, color_rgb(color, x, y));
+                }
+            }
+        }
+        let mut f: Vec<bool> = match self.method {
+            Method::Thermal => t_fg.clone(),
+            _ => t_fg.iter().zip(&c_fg).map(|(t, c)| *t && *c).collect(),
+        };
+        if self.method == Method::Fused {
+            let n_t = t_fg.iter().filter(|v| **v).count();
+            let n_f = f.iter().filter(|v| **v).count();
+            if reg.trusted && n_t > 0 && (n_f as f64) < self.cfg.camouflage_ratio * n_t as f64 {
+                // Colour misses most of a moving, person-shaped warm track: camouflage.
+                f = t_fg;
+            } else {
+                // Edges: grow the fused region into pixels colour calls foreground.
+                for _ in 0..self.cfg.edge_band_px {
+                    let prev = f.clone();
+                    for yy in 0..rh {
+                        for xx in 0..rw {
+                            let i = yy * rw + xx;
+                            if prev[i] || !c_fg[i] {
+                                continue;
+                            }
+                            let near = (yy > 0 && prev[i - rw])
+                                || (yy + 1 < rh && prev[i + rw])
+                                || (xx > 0 && prev[i - 1])
+                                || (xx + 1 < rw && prev[i + 1]);
+                            f[i] = near;
+                        }
+                    }
+                }
+            }
+        }
+        let mut boxes: Vec<Option<[u32; 4]>> = vec![None; reg.parts.len()];
+        for yy in 0..rh {
+            for xx in 0..rw {
+                let i = yy * rw + xx;
+                if !f[i] {
+                    continue;
+                }
+                let (x, y) = (roi[0] + xx as u32, roi[1] + yy as u32);
+                out.set(x, y, true);
+                let b = &mut boxes[part_of[i] as usize];
+                *b = Some(match *b {
+                    None => [x, y, x + 1, y + 1],
+                    Some(b) => [b[0].min(x), b[1].min(y), b[2].max(x + 1), b[3].max(y + 1)],
+                });
+            }
+        }
+        boxes
+    }
+
+    /// The image-warping baseline: thermal mask through one global homography, fused with the
+    /// relaxed colour test.
+    fn warp_fuse(&self, color: ColorFrame<'_>, local_t: &Mask, out: &mut Mask) -> Result<()> {
+        let Some(inv) = self.warp.and_then(|h| h.inverse()) else {
+            return Err(Error::invalid(
+                "method warp",
+                "the global homography is not invertible",
+            ));
+        };
+        let (cw, ch) = color.dimensions();
+        let (tw, th) = local_t.dimensions();
+        for y in 0..ch {
+            for x in 0..cw {
+                let (ux, uy) = self.geometry.undistort_color(x as f64, y as f64);
+                let Some(t) = inv.apply(Pt::new(ux, uy)) else {
+                    continue;
+                };
+                let Some((tx, ty)) = self.geometry.distort_thermal(t.x, t.y) else {
+                    continue;
+                };
+                let (ix, iy) = (tx.round(), ty.round());
+                if ix < 0.0 || iy < 0.0 || ix >= tw as f64 || iy >= th as f64 {
+                    continue;
+                }
+                if local_t.get(ix as u32, iy as u32)
+                    && !self
+                        .codebook
+                        .matches_background_relaxed(x, y, color_rgb(color, x, y))
+                {
+                    out.set(x, y, true);
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+fn color_rgb(frame: ColorFrame<'_>, x: u32, y: u32) -> [u8; 3] {
+    match frame {
+        ColorFrame::Rgb(i) => i.get_pixel(x, y).0,
+        ColorFrame::Gray(i) => [i.get_pixel(x, y).0[0]; 3],
+    }
+}
+
+/// Bilinear sample of a thermal frame in its own units.
+fn sample_thermal(frame: ThermalFrame<'_>, x: f64, y: f64) -> f32 {
+    let (w, h) = frame.dimensions();
+    let at = |xi: i64, yi: i64| -> f64 {
+        let xi = xi.clamp(0, w as i64 - 1) as u32;
+        let yi = yi.clamp(0, h as i64 - 1) as u32;
+        match frame {
+            ThermalFrame::U8(i) => i.get_pixel(xi, yi).0[0] as f64,
+            ThermalFrame::U16(i) => i.get_pixel(xi, yi).0[0] as f64,
+        }
+    };
+    let (x0, y0) = (x.floor(), y.floor());
+    let (fx, fy) = (x - x0, y - y0);
+    let (xi, yi) = (x0 as i64, y0 as i64);
+    let top = at(xi, yi) * (1.0 - fx) + at(xi + 1, yi) * fx;
+    let bottom = at(xi, yi + 1) * (1.0 - fx) + at(xi + 1, yi + 1) * fx;
+    (top * (1.0 - fy) + bottom * fy) as f32
+}
+
+fn bbox_of(b: &Blob) -> BBox {
+    BBox::new(
+        b.bbox.x0 as f64,
+        b.bbox.y0 as f64,
+        b.bbox.width() as f64,
+        b.bbox.height() as f64,
+    )
+}
+
+fn boundary<S: crate::geom::Space>(b: &Blob) -> BoundarySegments<S> {
+    let bb = b.bbox;
+    BoundarySegments::from_region(bb.x0, bb.y0, bb.width(), bb.height(), |x, y| {
+        b.spans_in_row(y).iter().any(|s| s.x0 <= x && x <= s.x1)
+    })
+}
+
+fn x_range(b: &BoundarySegments<RectPx>) -> (f64, f64) {
+    b.segments
+        .iter()
+        .flat_map(|s| [s.a.x, s.b.x])
+        .fold((f64::MAX, f64::MIN), |a, x| (a.0.min(x), a.1.max(x)))
+}
+
+/// A blob as a tracker observation, with a coarse colour histogram when colour is given.
+fn observation(b: &Blob, color: Option<ColorFrame<'_>>) -> Observation {
+    let appearance = color.map(|frame| {
+        let mut hist = vec![0f32; 64];
+        let mut n = 0f32;
+        for s in &b.spans {
+            for x in s.x0..=s.x1 {
+                let [r, g, bl] = color_rgb(frame, x, s.y);
+                hist[((r >> 6) as usize) << 4 | ((g >> 6) as usize) << 2 | (bl >> 6) as usize] +=
+                    1.0;
+                n += 1.0;
+            }
+        }
+        if n > 0.0 {
+            hist.iter_mut().for_each(|v| *v /= n);
+        }
+        Appearance(hist)
+    });
+    Observation {
+        bbox: bbox_of(b),
+        appearance,
+    }
+}
+
+fn color_reports(tracker: &LocalTracker, ids: &[Vec<u32>]) -> Vec<ObjectReport> {
+    let mut out = Vec::new();
+    for owners in ids {
+        for id in owners {
+            if let Some(t) = tracker.track(*id) {
+                out.push(ObjectReport {
+                    id: t.id,
+                    bbox: [t.bbox.x, t.bbox.y, t.bbox.w, t.bbox.h],
+                    disparity_px: None,
+                    state: t.state,
+                });
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bgs::{CodebookConfig, ThermalConfig};
+    use crate::eval::Counts;
+    use crate::rng::Rng;
+    use image::{GrayImage, Luma, Rgb};
+
+    const W: u32 = 96;
+    const H: u32 = 72;
+
+    fn background(rng: &mut Rng) -> (RgbImage, GrayImage) {
+        let c = RgbImage::from_fn(W, H, |x, y| {
+            let n = (rng.normal() * 2.0) as i32;
+            let v = (100 + ((x / 8 + y / 8) % 2) as i32 * 30 + n).clamp(0, 255) as u8;
+            Rgb([v, v, (v as i32 + 20).min(255) as u8])
+        });
+        let t = GrayImage::from_fn(W, H, |_, _| {
+            Luma([(60.0 + rng.normal() * 1.5).round() as u8])
+        });
+        (c, t)
+    }
+
+    /// A person (colour + warm) at x0, shifted by `d` in thermal, a shadow beside them in
+    /// colour only and a warm chair in thermal only.
+    fn frame(rng: &mut Rng, x0: u32, d: i32) -> (RgbImage, GrayImage, GrayImage, GrayImage) {
+        let (mut c, mut t) = background(rng);
+        let mut gt = GrayImage::new(W, H);
+        let mut shadow = GrayImage::new(W, H);
+        for y in 20..60 {
+            for x in x0..x0 + 12 {
+                c.put_pixel(x, y, Rgb([200, 40, 40]));
+                gt.put_pixel(x, y, Luma([255]));
+                let tx = x as i32 + d;
+                t.put_pixel(tx as u32, y, Luma([120]));
+            }
+            for x in x0 + 12..x0 + 22 {
+                if y >= 50 {
+                    let p = c.get_pixel(x, y).0;
+                    c.put_pixel(x, y, Rgb(p.map(|v| (v as f32 * 0.6) as u8)));
+                    shadow.put_pixel(x, y, Luma([255]));
+                }
+            }
+        }
+        for y in 45..60 {
+            for x in 80..92 {
+                t.put_pixel(x, y, Luma([90]));
+            }
+        }
+        (c, t, gt, shadow)
+    }
+
+    fn pipeline(method: Method) -> Pipeline {
+        let mut rng = Rng::new(5);
+        let bgs: Vec<(RgbImage, GrayImage)> = (0..20).map(|_| background(&mut rng)).collect();
+        let cf: Vec<ColorFrame> = bgs.iter().map(|(c, _)| ColorFrame::Rgb(c)).collect();
+        let tf: Vec<ThermalFrame> = bgs.iter().map(|(_, t)| ThermalFrame::U8(t)).collect();
+        let cb = CodebookModel::train(CodebookConfig::default(), &cf).unwrap();
+        let th = ThermalModel::train(ThermalConfig::default(), &tf).unwrap();
+        Pipeline::new(
+            FusionConfig::default(),
+            method,
+            RigGeometry::registered([W, H]),
+            cb,
+            th,
+            None,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn fused_mask_keeps_the_person_and_drops_shadow_and_warm_chair() {
+        let mut p = pipeline(Method::Fused);
+        let mut rng = Rng::new(9);
+        let mut counts = Counts::default();
+        let mut shadow_fg = 0;
+        let mut last_d = None;
+        for f in 0..12 {
+            let (c, t, gt, shadow) = frame(&mut rng, 20 + 2 * f, -3);
+            let out = p
+                .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                .unwrap();
+            if f >= 3 {
+                counts += Counts::of(out.mask.as_gray(), &gt).unwrap();
+                shadow_fg += out
+                    .mask
+                    .as_raw()
+                    .iter()
+                    .zip(shadow.as_raw())
+                    .filter(|(m, s)| **m != 0 && **s != 0)
+                    .count();
+                for y in 45..60 {
+                    for x in 80..92 {
+                        assert!(!out.mask.get(x, y), "warm chair survived at {x},{y}");
+                    }
+                }
+                last_d = out.objects.iter().find_map(|o| o.disparity_px);
+            }
+        }
+        let s = counts.scores();
+        assert!(s.f1 > 0.95, "{s:?}");
+        assert_eq!(shadow_fg, 0);
+        let d = last_d.expect("the person has a disparity");
+        assert!((d + 3.0).abs() < 0.5, "disparity {d}");
+    }
+
+    #[test]
+    fn color_method_returns_the_local_colour_mask() {
+        let mut p = pipeline(Method::Color);
+        let mut rng = Rng::new(9);
+        let (c, t, _, _) = frame(&mut rng, 30, -3);
+        let out = p
+            .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+            .unwrap();
+        assert_eq!(out.mask.as_raw(), out.color.as_raw());
+    }
+
+    #[test]
+    fn frames_of_the_wrong_size_are_an_error() {
+        let mut p = pipeline(Method::Fused);
+        let c = RgbImage::new(W + 1, H);
+        let t = GrayImage::new(W, H);
+        let e = p
+            .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+            .unwrap_err();
+        assert!(matches!(e, Error::SizeMismatch { .. }), "{e}");
+    }
+
+    fn pipeline_with(method: Method, cfg: FusionConfig) -> Pipeline {
+        let mut rng = Rng::new(5);
+        let bgs: Vec<(RgbImage, GrayImage)> = (0..20).map(|_| background(&mut rng)).collect();
+        let cf: Vec<ColorFrame> = bgs.iter().map(|(c, _)| ColorFrame::Rgb(c)).collect();
+        let tf: Vec<ThermalFrame> = bgs.iter().map(|(_, t)| ThermalFrame::U8(t)).collect();
+        let cb = CodebookModel::train(CodebookConfig::default(), &cf).unwrap();
+        let th = ThermalModel::train(ThermalConfig::default(), &tf).unwrap();
+        Pipeline::new(cfg, method, RigGeometry::registered([W, H]), cb, th, None).unwrap()
+    }
+
+    /// Paints a person: colour box (or nothing where `camo`), warm thermal box shifted by d.
+    #[allow(clippy::too_many_arguments)]
+    fn person(
+        c: &mut RgbImage,
+        t: &mut GrayImage,
+        gt: &mut GrayImage,
+        x0: u32,
+        d: i32,
+        rows: std::ops::Range<u32>,
+        rgb: [u8; 3],
+        camo: bool,
+    ) {
+        for y in rows.clone() {
+            for x in x0..x0 + 12 {
+                if !camo || y < rows.start + 8 {
+                    c.put_pixel(x, y, Rgb(rgb));
+                }
+                gt.put_pixel(x, y, Luma([255]));
+                t.put_pixel((x as i32 + d) as u32, y, Luma([120]));
+            }
+        }
+    }
+
+    #[test]
+    fn two_people_merged_at_two_depths_keep_their_own_disparities() {
+        let mut p = pipeline(Method::Fused);
+        let mut rng = Rng::new(3);
+        let mut split_frames = 0;
+        let mut merged_frames = 0;
+        for f in 0..16u32 {
+            let (mut c, mut t) = background(&mut rng);
+            let mut gt = GrayImage::new(W, H);
+            // A (far, d = -1) walks right; B (near, d = -5) walks left, in front of A.
+            let (xa, xb) = (14 + 2 * f, 60 - 2 * f);
+            person(
+                &mut c,
+                &mut t,
+                &mut gt,
+                xa,
+                -1,
+                15..60,
+                [200, 40, 40],
+                false,
+            );
+            person(
+                &mut c,
+                &mut t,
+                &mut gt,
+                xb,
+                -5,
+                18..63,
+                [40, 40, 200],
+                false,
+            );
+            let out = p
+                .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                .unwrap();
+            let overlapping = xa + 12 > xb && xb + 12 > xa;
+            if overlapping && f > 4 {
+                merged_frames += 1;
+                let mut ds: Vec<f64> = out.objects.iter().filter_map(|o| o.disparity_px).collect();
+                ds.sort_by(f64::total_cmp);
+                if ds.len() == 2 && (ds[0] + 5.0).abs() < 0.75 && (ds[1] + 1.0).abs() < 0.75 {
+                    split_frames += 1;
+                }
+            }
+        }
+        assert!(
+            merged_frames >= 3,
+            "the scene must merge the two people ({merged_frames})"
+        );
+        assert!(
+            split_frames * 4 >= merged_frames * 3,
+            "split in {split_frames} of {merged_frames} merged frames"
+        );
+    }
+
+    #[test]
+    fn a_camouflaged_moving_person_is_kept_and_edges_come_from_colour() {
+        for (camo, edge_band, rule) in [
+            (true, 2, 0.5),
+            (true, 2, 0.0),
+            (false, 0, 0.5),
+            (false, 2, 0.5),
+        ] {
+            let cfg = FusionConfig {
+                edge_band_px: edge_band,
+                camouflage_ratio: rule,
+                ..FusionConfig::default()
+            };
+            let mut p = pipeline_with(Method::Fused, cfg);
+            let mut rng = Rng::new(4);
+            let mut counts = Counts::default();
+            for f in 0..14u32 {
+                let (mut c, mut t) = background(&mut rng);
+                let mut gt = GrayImage::new(W, H);
+                let x0 = 10 + 3 * f;
+                person(&mut c, &mut t, &mut gt, x0, -2, 12..60, [200, 40, 40], camo);
+                if !camo {
+                    // Thermal one pixel narrower on each side (blur, lower resolution).
+                    for y in 12..60 {
+                        for x in [x0, x0 + 11] {
+                            t.put_pixel((x as i32 - 2) as u32, y, Luma([60]));
+                        }
+                    }
+                }
+                let out = p
+                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                    .unwrap();
+                if f >= 6 {
+                    counts += Counts::of(out.mask.as_gray(), &gt).unwrap();
+                }
+            }
+            let s = counts.scores();
+            if camo && rule == 0.0 {
+                assert!(
+                    s.recall < 0.5,
+                    "without the rule the AND deletes the camouflaged person: {s:?}"
+                );
+            } else if camo {
+                assert!(
+                    s.recall >= 0.95,
+                    "camouflaged person keeps {:.3} of their pixels",
+                    s.recall
+                );
+            } else if edge_band == 0 {
+                assert!(
+                    s.recall < 0.9,
+                    "the plain AND loses the edge columns: {s:?}"
+                );
+            } else {
+                assert!(s.f1 > 0.97, "the edge band recovers them: {s:?}");
+            }
+        }
+    }
+}
