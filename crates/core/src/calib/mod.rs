@@ -7,7 +7,12 @@ pub mod ellipse;
 pub mod hue;
 mod model;
 mod points;
+mod refine;
 mod regions;
 
 pub use model::{Calibration, CalibrationQuality, DisparityRange, CALIBRATION_VERSION};
-pub use points::{calibrate_points, epipolar_errors, EpipolarSummary, PointCalibrationConfig, PointCalibrationReport};
+pub use points::{
+    calibrate_points, epipolar_errors, summarize, DistortionModel, EpipolarSummary,
+    PointCalibrationConfig, PointCalibrationReport, AUTO_MIN_GAIN,
+};
+pub use refine::PRIOR_K_SIGMA;

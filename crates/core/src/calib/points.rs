@@ -1,20 +1,69 @@
-//! Calibration from point correspondences (paper §4): input checks, RANSAC fundamental matrix,
-//! Levenberg–Marquardt refinement, Hartley rectification, the disparity range, and the global
-//! warping homography of the image-warping baseline. Interim version without lens distortion.
+//! Calibration from point correspondences (paper §4, with the §3.2 lens model): input checks,
+//! RANSAC fundamental matrix, joint Levenberg–Marquardt refinement of F and per-camera radial
+//! distortion ([`super::refine`]), Hartley rectification of the undistorted inliers with its
+//! disparity range, and the global warping homography of the image-warping baseline. Also the
+//! scoring of a calibration on correspondences: the distance from each raw thermal point to the
+//! epipolar *curve* of its raw colour point under the full model.
+//!
+//! Distortion model choice ([`DistortionModel::Auto`], the default): the paper gives the model
+//! but not how many terms to fit. Each camera is fitted with no distortion or with k1, and the
+//! combination is chosen by 5-fold cross-validation on contiguous blocks of the inliers (files
+//! of board corners list a frame's corners together, so a block is roughly a set of unseen
+//! frames), keeping the simpler model unless the held-out median improves by
+//! [`AUTO_MIN_GAIN`]. k2 is available on request (`K1K2`) but never chosen automatically: on
+//! the real ZED/Lepton rig it over-fits.
 
 use super::model::{Calibration, CalibrationQuality};
+use super::refine::{refine_joint, JointFit, LensParam, RawPair};
 use crate::geom::{
-    fundamental_ransac, homography_ransac, rectify_uncalibrated, refine_fundamental, Correspondence, Pt, RansacConfig,
-    RectifyConfig,
+    fundamental_ransac, homography_ransac, rectify_uncalibrated, Correspondence, Fundamental, Pt,
+    RadialDistortion, RansacConfig, RectifyConfig,
 };
 use crate::{Error, Pair, Result};
+use nalgebra::{Matrix3, Vector3};
+
+/// Smallest relative improvement of the cross-validated median that justifies a more complex
+/// distortion model under [`DistortionModel::Auto`].
+pub const AUTO_MIN_GAIN: f64 = 0.02;
+/// Folds of the model-choice cross-validation.
+const CV_FOLDS: usize = 5;
+/// Below this many inliers `Auto` does not cross-validate and fits no distortion.
+const CV_MIN_INLIERS: usize = 60;
+/// Gauss–Newton iterations for the distance to an epipolar curve.
+const CURVE_ITERATIONS: usize = 30;
+
+/// Radial distortion fitted for one camera.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DistortionModel {
+    /// No distortion (plain pinhole).
+    None,
+    /// `k1` only.
+    K1,
+    /// `k1` and `k2`.
+    K1K2,
+    /// Chosen from `None` and `K1` by cross-validation (see the module docs).
+    Auto,
+}
+
+impl DistortionModel {
+    fn candidates(self) -> &'static [usize] {
+        match self {
+            DistortionModel::None => &[0],
+            DistortionModel::K1 => &[1],
+            DistortionModel::K1K2 => &[2],
+            DistortionModel::Auto => &[0, 1],
+        }
+    }
+}
 
 /// Settings of [`calibrate_points`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PointCalibrationConfig {
     pub ransac: RansacConfig,
     pub rectify: RectifyConfig,
-    /// Fewest correspondences accepted.
+    /// Distortion fitted per camera.
+    pub distortion: Pair<DistortionModel>,
+    /// Fewest correspondences accepted (never fewer than 8).
     pub min_points: usize,
 }
 
@@ -23,18 +72,25 @@ impl Default for PointCalibrationConfig {
         PointCalibrationConfig {
             ransac: RansacConfig::default(),
             rectify: RectifyConfig::default(),
+            distortion: Pair::new(DistortionModel::Auto, DistortionModel::Auto),
             min_points: 8,
         }
     }
 }
 
 /// How the calibration fits its own correspondences.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct PointCalibrationReport {
     pub points: usize,
     pub inliers: usize,
+    /// Over the inliers, full model (curve distance, thermal px).
     pub rms_epipolar_px: f64,
     pub median_epipolar_px: f64,
+    /// Number of radial coefficients fitted (colour, thermal).
+    pub distortion_terms: Pair<usize>,
+    /// Cross-validated median |Sampson| (raw px) of each candidate tried, `(colour terms,
+    /// thermal terms, median)`; empty when no choice was made.
+    pub model_selection: Vec<(usize, usize, f64)>,
 }
 
 /// Median, mean and 90th percentile of epipolar distances.
@@ -47,20 +103,49 @@ pub struct EpipolarSummary {
 }
 
 impl EpipolarSummary {
+    /// Summary of the finite values of `errors` (`points` counts all of them).
     pub fn from_errors(errors: &[f64]) -> Self {
         let mut v: Vec<f64> = errors.iter().copied().filter(|e| e.is_finite()).collect();
         v.sort_by(f64::total_cmp);
-        let q = |f: f64| if v.is_empty() { f64::NAN } else { v[((v.len() - 1) as f64 * f).round() as usize] };
+        let q = |f: f64| {
+            if v.is_empty() {
+                f64::NAN
+            } else {
+                v[((v.len() - 1) as f64 * f).round() as usize]
+            }
+        };
         EpipolarSummary {
             points: errors.len(),
             median: q(0.5),
-            mean: if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 },
+            mean: if v.is_empty() {
+                f64::NAN
+            } else {
+                v.iter().sum::<f64>() / v.len() as f64
+            },
             p90: q(0.9),
         }
     }
 }
 
-fn check_input(points: &[Correspondence], color_size: [u32; 2], thermal_size: [u32; 2], min: usize) -> Result<()> {
+/// Same as [`EpipolarSummary::from_errors`].
+pub fn summarize(errors: &[f64]) -> EpipolarSummary {
+    EpipolarSummary::from_errors(errors)
+}
+
+fn check_input(
+    points: &[Correspondence],
+    color_size: [u32; 2],
+    thermal_size: [u32; 2],
+    min: usize,
+) -> Result<()> {
+    for (what, s) in [
+        ("colour image size", color_size),
+        ("thermal image size", thermal_size),
+    ] {
+        if s[0] == 0 || s[1] == 0 {
+            return Err(Error::invalid(what, format!("{}x{} is empty", s[0], s[1])));
+        }
+    }
     let need = min.max(8);
     if points.len() < need {
         return Err(Error::NotEnough {
@@ -71,26 +156,74 @@ fn check_input(points: &[Correspondence], color_size: [u32; 2], thermal_size: [u
     }
     for (i, p) in points.iter().enumerate() {
         if !p.is_finite() {
-            return Err(Error::NonFinite(format!("correspondence {i}")));
+            return Err(Error::NonFinite(format!(
+                "correspondence {i} ({}, {}) -> ({}, {})",
+                p.color.x, p.color.y, p.thermal.x, p.thermal.y
+            )));
         }
-        let inside = |x: f64, y: f64, s: [u32; 2]| x >= -0.5 && y >= -0.5 && x <= s[0] as f64 - 0.5 && y <= s[1] as f64 - 0.5;
-        if !inside(p.color.x, p.color.y, color_size) {
-            return Err(Error::invalid(
-                format!("correspondence {i}"),
-                format!("colour point ({}, {}) lies outside the {}x{} image", p.color.x, p.color.y, color_size[0], color_size[1]),
-            ));
-        }
-        if !inside(p.thermal.x, p.thermal.y, thermal_size) {
-            return Err(Error::invalid(
-                format!("correspondence {i}"),
-                format!("thermal point ({}, {}) lies outside the {}x{} image", p.thermal.x, p.thermal.y, thermal_size[0], thermal_size[1]),
-            ));
+        let inside = |x: f64, y: f64, s: [u32; 2]| {
+            x >= -0.5 && y >= -0.5 && x <= s[0] as f64 - 0.5 && y <= s[1] as f64 - 0.5
+        };
+        for (name, x, y, s) in [
+            ("colour", p.color.x, p.color.y, color_size),
+            ("thermal", p.thermal.x, p.thermal.y, thermal_size),
+        ] {
+            if !inside(x, y, s) {
+                return Err(Error::invalid(
+                    format!("correspondence {i}"),
+                    format!(
+                        "{name} point ({x}, {y}) lies outside the {}x{} image",
+                        s[0], s[1]
+                    ),
+                ));
+            }
         }
     }
     Ok(())
 }
 
-/// Calibrates the rig from raw-pixel correspondences.
+fn raw_pairs(points: &[Correspondence]) -> Vec<RawPair> {
+    points
+        .iter()
+        .map(|c| ((c.color.x, c.color.y), (c.thermal.x, c.thermal.y)))
+        .collect()
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::INFINITY;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Cross-validated median |residual| of one model on contiguous blocks of `pairs`.
+fn cross_validate(f0: &Matrix3<f64>, pairs: &[RawPair], lens: (LensParam, LensParam)) -> f64 {
+    let n = pairs.len();
+    let mut held = Vec::with_capacity(n);
+    for fold in 0..CV_FOLDS {
+        let (lo, hi) = (fold * n / CV_FOLDS, (fold + 1) * n / CV_FOLDS);
+        let train: Vec<RawPair> = pairs[..lo].iter().chain(&pairs[hi..]).copied().collect();
+        match refine_joint(f0, &train, lens) {
+            Some(fit) => held.extend(pairs[lo..hi].iter().map(|p| fit.residual(p).abs())),
+            None => return f64::INFINITY,
+        }
+    }
+    median(held)
+}
+
+/// Calibrates the rig from raw-pixel correspondences: validation, RANSAC F, joint refinement
+/// of F with the distortion `cfg.distortion` asks for, rectification of the undistorted
+/// inliers and their disparity range.
+///
+/// Errors: `NotEnough` below 8 (or `cfg.min_points`) points, `NonFinite` / `Invalid` naming the
+/// first bad point, `Degenerate` for collinear points or points that all fit one homography
+/// (a plane, or no baseline), and the rectification's own errors.
 pub fn calibrate_points(
     points: &[Correspondence],
     color_size: [u32; 2],
@@ -99,44 +232,194 @@ pub fn calibrate_points(
 ) -> Result<(Calibration, PointCalibrationReport)> {
     check_input(points, color_size, thermal_size, cfg.min_points)?;
     let fit = fundamental_ransac(points, &cfg.ransac)?;
-    let inliers: Vec<Correspondence> = points.iter().zip(&fit.inliers).filter(|(_, k)| **k).map(|(p, _)| *p).collect();
-    let f = refine_fundamental(&fit.model, &inliers).unwrap_or(fit.model);
-    let rect = rectify_uncalibrated(&f, &inliers, color_size, thermal_size, &cfg.rectify)?;
-    let pairs: Vec<_> = inliers.iter().map(|c| (Pt::new(c.thermal.x, c.thermal.y), Pt::new(c.color.x, c.color.y))).collect();
-    let warp = homography_ransac(&pairs, &RansacConfig { threshold_px: 3.0, ..cfg.ransac }).ok().map(|r| r.model);
-    let errors: Vec<f64> = inliers.iter().map(|c| f.epipolar_distance_thermal(c)).collect();
-    let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len().max(1) as f64).sqrt();
-    let summary = EpipolarSummary::from_errors(&errors);
-    let calib = Calibration {
+    let f0 = fit.model.normalized().0;
+    let all = raw_pairs(points);
+    let mut inlier_mask = fit.inliers.clone();
+    let select = |mask: &[bool]| -> Vec<RawPair> {
+        all.iter()
+            .zip(mask)
+            .filter(|(_, &k)| k)
+            .map(|(p, _)| *p)
+            .collect()
+    };
+    let inl = select(&inlier_mask);
+
+    // Model choice.
+    let mut combos: Vec<(usize, usize)> = Vec::new();
+    for &nc in cfg.distortion.color.candidates() {
+        for &nt in cfg.distortion.thermal.candidates() {
+            combos.push((nc, nt));
+        }
+    }
+    combos.sort_by_key(|&(a, b)| (a + b, b));
+    let lens_of = |nc: usize, nt: usize| {
+        (
+            LensParam::centred(color_size, nc),
+            LensParam::centred(thermal_size, nt),
+        )
+    };
+    let mut selection = Vec::new();
+    let (nc, nt) = if combos.len() == 1 || inl.len() < CV_MIN_INLIERS {
+        combos[0]
+    } else {
+        let mut best = (combos[0], f64::INFINITY);
+        for &(a, b) in &combos {
+            let cv = cross_validate(&f0, &inl, lens_of(a, b));
+            selection.push((a, b, cv));
+            if cv < best.1 * (1.0 - AUTO_MIN_GAIN) || !best.1.is_finite() {
+                best = ((a, b), cv);
+            }
+        }
+        best.0
+    };
+    let lens = lens_of(nc, nt);
+    let refit = |pairs: &[RawPair]| -> Result<JointFit> {
+        refine_joint(&f0, pairs, lens).ok_or_else(|| {
+            Error::degenerate("the joint refinement of F and distortion could not start")
+        })
+    };
+    let mut joint = refit(&inl)?;
+    // Re-classify with the full model (distortion can turn RANSAC's edge cases either way)
+    // and refit once if the set changed.
+    let thr = cfg.ransac.threshold_px;
+    let new_mask: Vec<bool> = all.iter().map(|p| joint.residual(p).abs() < thr).collect();
+    if new_mask != inlier_mask && new_mask.iter().filter(|&&k| k).count() >= 8 {
+        inlier_mask = new_mask;
+        joint = refit(&select(&inlier_mask))?;
+    }
+    let dist = Pair::new(
+        lens.0.to_distortion(&joint.k_color),
+        lens.1.to_distortion(&joint.k_thermal),
+    );
+    let inliers: Vec<Correspondence> = points
+        .iter()
+        .zip(&inlier_mask)
+        .filter(|(_, &k)| k)
+        .map(|(p, _)| *p)
+        .collect();
+    let undistorted: Vec<Correspondence> = inliers
+        .iter()
+        .map(|c| {
+            let (cx, cy) = undistort(dist.color.as_ref(), c.color.x, c.color.y);
+            let (tx, ty) = undistort(dist.thermal.as_ref(), c.thermal.x, c.thermal.y);
+            Correspondence::new(cx, cy, tx, ty)
+        })
+        .collect();
+    let f = Fundamental(joint.f);
+    let rect = rectify_uncalibrated(&f, &undistorted, color_size, thermal_size, &cfg.rectify)?;
+    let pairs: Vec<_> = inliers
+        .iter()
+        .map(|c| {
+            (
+                Pt::new(c.thermal.x, c.thermal.y),
+                Pt::new(c.color.x, c.color.y),
+            )
+        })
+        .collect();
+    let warp = homography_ransac(
+        &pairs,
+        &RansacConfig {
+            threshold_px: 3.0,
+            ..cfg.ransac
+        },
+    )
+    .ok()
+    .map(|r| r.model);
+    let mut calib = Calibration {
         color_size,
         thermal_size,
         rectified_size: rect.rectified_size,
-        fundamental: f.normalized().0,
+        fundamental: joint.f,
         h_color: rect.h_color,
         h_thermal: rect.h_thermal,
         disparity: rect.disparity,
-        distortion: Pair::new(None, None),
-        quality: CalibrationQuality {
-            points: points.len(),
-            inliers: inliers.len(),
-            rms_epipolar_px: rms,
-        },
+        distortion: dist,
+        quality: CalibrationQuality::default(),
         warp,
+    };
+    let errors = epipolar_errors(&calib, &inliers)?;
+    let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len().max(1) as f64).sqrt();
+    calib.quality = CalibrationQuality {
+        points: points.len(),
+        inliers: inliers.len(),
+        rms_epipolar_px: rms,
     };
     let report = PointCalibrationReport {
         points: points.len(),
         inliers: inliers.len(),
         rms_epipolar_px: rms,
-        median_epipolar_px: summary.median,
+        median_epipolar_px: summarize(&errors).median,
+        distortion_terms: Pair::new(nc, nt),
+        model_selection: selection,
     };
     Ok((calib, report))
 }
 
-/// Distance, in thermal pixels, from each thermal point to the epipolar line of its colour
-/// point (interim: lens distortion, where a calibration has it, is undone on both points and
-/// the distance measured in undistorted thermal pixels).
+fn undistort(d: Option<&RadialDistortion>, x: f64, y: f64) -> (f64, f64) {
+    d.map_or((x, y), |d| d.undistort(x, y))
+}
+
+/// Distance, raw thermal px, from the raw thermal point of `c` to the epipolar curve of its raw
+/// colour point: the line `F x_c(undistorted)` in undistorted thermal pixels, mapped back
+/// through the thermal distortion. `None` where the curve leaves the invertible range of the
+/// thermal model or F gives no line.
+fn curve_distance(
+    f: &Matrix3<f64>,
+    dc: Option<&RadialDistortion>,
+    dt: Option<&RadialDistortion>,
+    c: &Correspondence,
+) -> Option<f64> {
+    let (ucx, ucy) = undistort(dc, c.color.x, c.color.y);
+    let l = f * Vector3::new(ucx, ucy, 1.0);
+    let n = l[0].hypot(l[1]);
+    if !(n > 0.0 && n.is_finite()) {
+        return None;
+    }
+    let (q, dt) = match dt {
+        None => return Some((l[0] * c.thermal.x + l[1] * c.thermal.y + l[2]).abs() / n),
+        Some(d) => ((c.thermal.x, c.thermal.y), d),
+    };
+    let (nx, ny) = (l[0] / n, l[1] / n);
+    let (utx, uty) = dt.undistort(q.0, q.1);
+    let s = nx * utx + ny * uty + l[2] / n;
+    let foot = (utx - s * nx, uty - s * ny);
+    let dir = (-ny, nx);
+    // Minimise |distort(foot + t dir) − q|² over t by Gauss–Newton: the distortion is near
+    // the identity, so t = 0 is close and a few steps converge.
+    let resid = |t: f64| -> Option<(f64, f64)> {
+        let (x, y) = dt.distort(foot.0 + t * dir.0, foot.1 + t * dir.1)?;
+        Some((x - q.0, y - q.1))
+    };
+    let h = 1e-4;
+    let mut t = 0.0;
+    let mut best = resid(t)?;
+    for _ in 0..CURVE_ITERATIONS {
+        let (a, b) = (resid(t + h)?, resid(t - h)?);
+        let j = ((a.0 - b.0) / (2.0 * h), (a.1 - b.1) / (2.0 * h));
+        let jj = j.0 * j.0 + j.1 * j.1;
+        if jj <= 0.0 {
+            break;
+        }
+        let step = -(j.0 * best.0 + j.1 * best.1) / jj;
+        let next = resid(t + step)?;
+        if next.0.hypot(next.1) > best.0.hypot(best.1) {
+            break;
+        }
+        t += step;
+        best = next;
+        if step.abs() < 1e-10 {
+            break;
+        }
+    }
+    Some(best.0.hypot(best.1))
+}
+
+/// Per point, the distance in thermal pixels from the raw thermal point to the epipolar curve
+/// of its raw colour point under the full model of `calib` (colour undistortion, the line
+/// `F x_c` in undistorted thermal pixels, that line mapped back through the thermal
+/// distortion). Errors: `NonFinite` naming a bad point, `Invalid` where a point's curve cannot
+/// be formed (F gives no line, or the thermal distortion is not invertible there).
 pub fn epipolar_errors(calib: &Calibration, points: &[Correspondence]) -> Result<Vec<f64>> {
-    let f = crate::geom::Fundamental(calib.fundamental);
     points
         .iter()
         .enumerate()
@@ -144,9 +427,23 @@ pub fn epipolar_errors(calib: &Calibration, points: &[Correspondence]) -> Result
             if !p.is_finite() {
                 return Err(Error::NonFinite(format!("correspondence {i}")));
             }
-            let (cx, cy) = calib.distortion.color.as_ref().map_or((p.color.x, p.color.y), |d| d.undistort(p.color.x, p.color.y));
-            let (tx, ty) = calib.distortion.thermal.as_ref().map_or((p.thermal.x, p.thermal.y), |d| d.undistort(p.thermal.x, p.thermal.y));
-            Ok(f.epipolar_distance_thermal(&Correspondence::new(cx, cy, tx, ty)))
+            curve_distance(
+                &calib.fundamental,
+                calib.distortion.color.as_ref(),
+                calib.distortion.thermal.as_ref(),
+                p,
+            )
+            .ok_or_else(|| {
+                Error::invalid(
+                    format!("correspondence {i}"),
+                    "its epipolar curve cannot be formed under this calibration (no line, or \
+                     outside the invertible range of the thermal distortion)",
+                )
+            })
         })
         .collect()
 }
+
+#[cfg(test)]
+#[path = "points_tests.rs"]
+mod tests;
