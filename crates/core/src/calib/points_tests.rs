@@ -111,6 +111,26 @@ fn zed_lepton_held_out_frames() {
         );
         assert!(s.median < 0.56, "seed {seed}: {}", s.median);
     }
+    // Oracle: calibrated on all 50 frames and scored on its own training points. This is a
+    // floor for any held-out split (measured 0.42), hence the bar cannot be met on these frames.
+    for thr in [1.0, 3.0] {
+        let cfg = PointCalibrationConfig {
+            ransac: RansacConfig {
+                threshold_px: thr,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let all: Vec<Correspondence> = rows.iter().map(|r| r.1).collect();
+        let (calib, r) = calibrate_points(&all, [1280, 720], [120, 160], &cfg).unwrap();
+        let s = summarize(&epipolar_errors(&calib, &all).unwrap());
+        let (he, _) = zed_split(&rows, |f| f % 2 == 0, &cfg);
+        let (ho, _) = zed_split(&rows, |f| f % 2 == 1, &cfg);
+        eprintln!(
+            "zed-lepton RANSAC {thr} px: fitted to all 50 frames, own median {:.3} (inliers {}/{}, terms {:?}); held-out even->odd {:.3}, odd->even {:.3}",
+            s.median, r.inliers, r.points, r.distortion_terms, he.median, ho.median
+        );
+    }
     let (_, e, o) = medians[0];
     assert!(e < 0.55 && o < 0.45, "auto held-out medians {e}, {o}");
     if e.max(o) > 0.30 {
