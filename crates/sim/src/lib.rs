@@ -6,5 +6,6 @@
 pub mod calib_video;
 pub mod disc_video;
 pub mod rig;
+pub mod scene;
 pub mod true_calib;
 pub mod warping;

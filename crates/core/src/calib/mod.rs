@@ -2,6 +2,7 @@
 //! and its file form. Target detection and estimation from correspondences live in
 //! submodules as they are added.
 
+pub mod chessboard;
 pub mod disc;
 pub mod ellipse;
 pub mod hue;
@@ -16,3 +17,4 @@ pub use points::{
     PointCalibrationConfig, PointCalibrationReport, AUTO_MIN_GAIN,
 };
 pub use refine::PRIOR_K_SIGMA;
+
