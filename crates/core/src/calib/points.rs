@@ -12,6 +12,15 @@
 //! frames), keeping the simpler model unless the held-out median improves by
 //! [`AUTO_MIN_GAIN`]. k2 is available on request (`K1K2`) but never chosen automatically: on
 //! the real ZED/Lepton rig it over-fits.
+//!
+//! Measured (tests in `points_tests.rs`): real ZED/Lepton corners, calibrate on even frames /
+//! score odd: held-out median 0.517 px (odd -> even 0.410; random half splits 0.45–0.47), the
+//! issue's 0.30 px bar is NOT met. Fitted to all 50 frames and scored on those same points the
+//! median is still 0.424, so no split of these frames can reach 0.30 with F + radial
+//! distortion: the frames disagree with any one epipolar geometry by per-frame offsets of
+//! ~±0.5 px (hand-held board; most likely a capture-time offset between the cameras).
+//! Synthetic rig with k1 on both cameras: held-out median at the noise floor (0.101–0.115 vs
+//! 0.106 with the true model; 0.396 without distortion). LITIV RGB/NIR, 4-fold: 1.08 px.
 
 use super::model::{Calibration, CalibrationQuality};
 use super::refine::{refine_joint, JointFit, LensParam, RawPair};
