@@ -17,4 +17,3 @@ pub use points::{
     PointCalibrationConfig, PointCalibrationReport, AUTO_MIN_GAIN,
 };
 pub use refine::PRIOR_K_SIGMA;
-
