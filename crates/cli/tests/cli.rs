@@ -175,7 +175,7 @@ fn bad_point_files_give_one_line_errors_and_write_nothing() {
     let d = tmpdir("planar_src");
     write_rig_csv(&d.join("p.csv"), 80, true, 3);
     let planar = std::fs::read_to_string(d.join("p.csv")).unwrap();
-    assert_calibrate_fails("planar", &planar, &["degenerate", "plane"]);
+    assert_calibrate_fails("planar", &planar, &["degenerate", "planar"]);
 }
 
 #[test]

@@ -76,6 +76,9 @@ pub struct FusionConfig {
     pub roi_margin_px: u32,
     /// Width of the boundary band in which colour alone decides, colour px (0 = the paper's AND).
     pub edge_band_px: u32,
+    /// Colour must confirm at least this fraction of an object's thermal pixels before the
+    /// thermal region fills the holes of its colour silhouette.
+    pub hull_min_support: f64,
     /// Camouflage rule: a trusted track whose fused pixels are fewer than this fraction of its
     /// thermal pixels keeps its thermal pixels.
     pub camouflage_ratio: f64,
@@ -96,6 +99,7 @@ impl Default for FusionConfig {
             min_row_overlap: 0.5,
             roi_margin_px: 6,
             edge_band_px: 2,
+            hull_min_support: 0.3,
             camouflage_ratio: 0.5,
             camouflage_min_travel: 1.0,
             camouflage_min_aspect: 1.3,
@@ -650,7 +654,9 @@ impl Pipeline {
         let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
         // Per ROI pixel: thermal says foreground, colour (relaxed) says foreground, part index.
         let mut t_fg = vec![false; rw * rh];
+        let mut t_loose = vec![false; rw * rh];
         let mut c_fg = vec![false; rw * rh];
+        let z_loose = self.thermal.config().z_threshold;
         let mut part_of = vec![0u8; rw * rh];
         let rows = SampleRows::new(&reg.samples);
         for y in roi[1]..roi[3] {
@@ -673,12 +679,14 @@ impl Pipeline {
                     continue;
                 }
                 let (ix, iy) = (ix as u32, iy as u32);
-                t_fg[i] = match self.method {
-                    Method::Thermal => local_t.get(ix, iy),
-                    _ => self
-                        .thermal
-                        .is_foreground_joint(ix, iy, sample_thermal(thermal, tx, ty)),
-                };
+                match self.method {
+                    Method::Thermal => t_fg[i] = local_t.get(ix, iy),
+                    _ => {
+                        let value = sample_thermal(thermal, tx, ty);
+                        t_fg[i] = self.thermal.is_foreground_joint(ix, iy, value);
+                        t_loose[i] = self.thermal.is_foreground_at(ix, iy, value, z_loose);
+                    }
+                }
                 if self.method != Method::Thermal {
                     c_fg[i] =
                         !self
@@ -696,25 +704,15 @@ impl Pipeline {
             let n_f = f.iter().filter(|v| **v).count();
             if reg.trusted && n_t > 0 && (n_f as f64) < self.cfg.camouflage_ratio * n_t as f64 {
                 // Colour misses most of a moving, person-shaped warm track: camouflage.
-                f = t_fg;
+                f = t_loose;
             } else {
-                // Edges: grow the fused region into pixels colour calls foreground.
-                for _ in 0..self.cfg.edge_band_px {
-                    let prev = f.clone();
-                    for yy in 0..rh {
-                        for xx in 0..rw {
-                            let i = yy * rw + xx;
-                            if prev[i] || !c_fg[i] {
-                                continue;
-                            }
-                            let near = (yy > 0 && prev[i - rw])
-                                || (yy + 1 < rh && prev[i + rw])
-                                || (xx > 0 && prev[i - 1])
-                                || (xx + 1 < rw && prev[i + 1]);
-                            f[i] = near;
-                        }
-                    }
+                if n_t > 0 && n_f as f64 >= self.cfg.hull_min_support * n_t as f64 {
+                    hull_fill(&mut f, &t_fg, rw, rh);
                 }
+                // Edges: grow the region into pixels both colour and the first-tier thermal
+                // test call foreground (ε₂' is for rejecting warm objects, not for edges).
+                let band: Vec<bool> = c_fg.iter().zip(&t_loose).map(|(c, t)| *c && *t).collect();
+                grow_into(&mut f, &band, rw, rh, self.cfg.edge_band_px);
             }
         }
         let mut boxes: Vec<Option<[u32; 4]>> = vec![None; reg.parts.len()];
@@ -777,6 +775,47 @@ fn color_rgb(frame: ColorFrame<'_>, x: u32, y: u32) -> [u8; 3] {
     match frame {
         ColorFrame::Rgb(i) => i.get_pixel(x, y).0,
         ColorFrame::Gray(i) => [i.get_pixel(x, y).0[0]; 3],
+    }
+}
+
+/// Region from the fused evidence: thermal pixels between the leftmost and rightmost fused
+/// pixel of their row, or between the top and bottom fused pixel of their column, join the
+/// region (colour holes in clothing that matches the background), while warm pixels outside
+/// the fused extent (a chair beside the person) stay out.
+fn hull_fill(f: &mut [bool], t: &[bool], w: usize, h: usize) {
+    let src = f.to_vec();
+    for y in 0..h {
+        let row = &src[y * w..(y + 1) * w];
+        if let (Some(a), Some(b)) = (row.iter().position(|v| *v), row.iter().rposition(|v| *v)) {
+            for x in a..=b {
+                f[y * w + x] |= t[y * w + x];
+            }
+        }
+    }
+    for x in 0..w {
+        let top = (0..h).find(|&y| src[y * w + x]);
+        let bottom = (0..h).rev().find(|&y| src[y * w + x]);
+        if let (Some(a), Some(b)) = (top, bottom) {
+            for y in a..=b {
+                f[y * w + x] |= t[y * w + x];
+            }
+        }
+    }
+}
+
+/// Grows `f` by up to `steps` 4-connected pixels into pixels where `allowed` holds.
+fn grow_into(f: &mut [bool], allowed: &[bool], w: usize, h: usize, steps: u32) {
+    for _ in 0..steps {
+        let prev = f.to_vec();
+        for y in 0..h {
+            for x in 0..w {
+                let i = y * w + x;
+                if prev[i] || !allowed[i] {
+                    continue;
+                }
+                f[i] = (y > 0 && prev[i - w]) || (y + 1 < h && prev[i + w]) || (x > 0 && prev[i - 1]) || (x + 1 < w && prev[i + 1]);
+            }
+        }
     }
 }
 
@@ -1080,6 +1119,7 @@ mod tests {
 
     #[test]
     fn a_camouflaged_moving_person_is_kept_and_edges_come_from_colour() {
+        let mut plain_recall = 1.0;
         for (camo, edge_band, rule) in [
             (true, 2, 0.5),
             (true, 2, 0.0),
@@ -1100,10 +1140,11 @@ mod tests {
                 let x0 = 10 + 3 * f;
                 person(&mut c, &mut t, &mut gt, x0, -2, 12..60, [200, 40, 40], camo);
                 if !camo {
-                    // Thermal one pixel narrower on each side (blur, lower resolution).
+                    // Thermal edges only lukewarm (blur, lower resolution): above the first-tier
+                    // threshold, below Algorithm 2's raised one.
                     for y in 12..60 {
                         for x in [x0, x0 + 11] {
-                            t.put_pixel((x as i32 - 2) as u32, y, Luma([60]));
+                            t.put_pixel((x as i32 - 2) as u32, y, Luma([64]));
                         }
                     }
                 }
@@ -1127,12 +1168,11 @@ mod tests {
                     s.recall
                 );
             } else if edge_band == 0 {
-                assert!(
-                    s.recall < 0.9,
-                    "the plain AND loses the edge columns: {s:?}"
-                );
+                plain_recall = s.recall;
+                assert!(s.recall < 0.95, "the plain AND loses the edge columns: {s:?}");
             } else {
                 assert!(s.f1 > 0.97, "the edge band recovers them: {s:?}");
+                assert!(s.recall > plain_recall + 0.05, "{s:?} vs plain recall {plain_recall}");
             }
         }
     }
