@@ -19,9 +19,10 @@
 //! 5. Disc tests: axis ratio, RMS residual, and agreement of the covered area with the
 //!    ellipse's `π a b`. The paper says only "least-square ellipse fitting"; these tests are
 //!    ours, to turn ambiguous frames into reported rejections rather than bad points.
-//! 6. Among the candidates that pass, the one with the highest contrast wins, unless the
-//!    runner-up comes within [`DiscShapeConfig::ambiguity_ratio`] of it (then the frame is
-//!    rejected as [`Rejection::SeveralCandidates`]).
+//! 6. Among the candidates that pass, the best wins (thermal: the hottest interior, as the
+//!    paper's plate is heated above everything else; colour: the highest contrast), unless
+//!    the runner-up comes close (see [`DiscShapeConfig::ambiguity_ratio`]); then the frame is
+//!    rejected as [`Rejection::SeveralCandidates`].
 //!
 //! ## Ellipse centre versus the image of the disc centre
 //! Under perspective the image of a circle's centre is not the centre of its image ellipse.
@@ -57,6 +58,8 @@ use std::fmt;
 
 /// Pixels of margin around a candidate's box for its membership window.
 const WINDOW_MARGIN: usize = 4;
+/// Least fraction of its bounding box a disc-like component fills.
+const MIN_BOX_FILL: f64 = 0.45;
 /// A component whose box comes this close to the image edge is cut off by it.
 const BORDER_MARGIN: usize = 2;
 
@@ -191,8 +194,9 @@ pub struct DiscShapeConfig {
     pub max_area_mismatch: f64,
     /// Boundary points farther than this from the first fit are dropped before the refit.
     pub outlier_px: f64,
-    /// The runner-up makes the frame ambiguous if its contrast is at least this fraction of
-    /// the winner's.
+    /// The runner-up makes the frame ambiguous if its rank (thermal: interior level, so the
+    /// hottest plate wins; colour: contrast) is within `(1 − ratio)` of the winner's
+    /// contrast below the winner's rank.
     pub ambiguity_ratio: f64,
     /// Residual (pixels) at which the fit term of the confidence is 0.5.
     pub confidence_residual_px: f64,
@@ -211,7 +215,7 @@ impl Default for DiscShapeConfig {
             max_residual_px: 0.3,
             max_area_mismatch: 0.2,
             outlier_px: 1.0,
-            ambiguity_ratio: 0.6,
+            ambiguity_ratio: 0.7,
             confidence_residual_px: 0.15,
             confidence_area_px: 40.0,
             ellipse: EllipseFitConfig {
@@ -227,6 +231,22 @@ impl Default for DiscShapeConfig {
 #[derive(Debug, Clone)]
 pub(crate) struct Candidate {
     pub det: DiscDetection,
+    /// What "best" means for this view: the interior level (thermal: hottest wins) or the
+    /// contrast (colour), in the same units as `det.contrast`.
+    pub rank: f64,
+}
+
+/// A candidate's membership window and how to rank it.
+pub(crate) struct Membership {
+    /// 0 on the local background, 1 on the target's interior, per window pixel.
+    pub m: Vec<f32>,
+    /// Interior minus background level (view units).
+    pub contrast: f64,
+    /// Larger = better candidate (see [`Candidate::rank`]).
+    pub rank: f64,
+    /// Reject the candidate if its half-level region spills out of it (thermal: a piece of
+    /// a larger warm object cut out by a high threshold level).
+    pub check_leak: bool,
 }
 
 /// A window of the image with the component's own pixels and the pixels allowed for
@@ -290,15 +310,47 @@ fn touches_border(b: &BoxPx, w: usize, h: usize) -> bool {
         || b.y1 + BORDER_MARGIN >= h
 }
 
+/// Whether the candidate's half-level region (pixels with `m ≥ 0.5` 8-connected to the
+/// component) reaches outside the pixels allowed for its boundary. That happens for a
+/// warm head seen at a threshold that cuts it off its body, or a plate touching an object of
+/// the same colour: the component is then a piece of something larger, not a plate.
+fn leaks(win: &Window, ms: &[f32]) -> bool {
+    let (ww, wh) = (win.b.width(), win.b.height());
+    let mut seen = vec![false; ww * wh];
+    let mut stack: Vec<usize> = (0..ww * wh).filter(|&i| win.own[i] != 0).collect();
+    for &i in &stack {
+        seen[i] = true;
+    }
+    while let Some(i) = stack.pop() {
+        if win.allow[i] == 0 {
+            return true;
+        }
+        let (x, y) = (i % ww, i / ww);
+        for ny in y.saturating_sub(1)..=(y + 1).min(wh - 1) {
+            for nx in x.saturating_sub(1)..=(x + 1).min(ww - 1) {
+                let j = ny * ww + nx;
+                if !seen[j] && ms[j] >= 0.5 {
+                    seen[j] = true;
+                    stack.push(j);
+                }
+            }
+        }
+    }
+    false
+}
+
 /// Fits and tests one candidate from its membership window `m` (0 background, 1 target).
 pub(crate) fn evaluate_candidate(
     win: &Window,
-    m: &[f32],
-    contrast: f64,
+    mem: &Membership,
     cfg: &DiscShapeConfig,
 ) -> std::result::Result<Candidate, String> {
+    let (m, contrast) = (&mem.m, mem.contrast);
     let (ww, wh) = (win.b.width(), win.b.height());
     let ms = regions::smooth3(m, ww, wh);
+    if mem.check_leak && leaks(win, &ms) {
+        return Err("part of a larger region (its half level extends beyond the component)".into());
+    }
     let origin = (win.b.x0 as f64, win.b.y0 as f64);
     let mut pts = regions::level_crossings(&ms, &win.allow, ww, wh, 0.5, origin);
     let first = fit_ellipse_with(&pts, &cfg.ellipse).map_err(|e| e.to_string())?;
@@ -350,26 +402,37 @@ pub(crate) fn evaluate_candidate(
             boundary_points: fit.n_points,
             contrast,
         },
+        rank: mem.rank,
     })
 }
 
-/// Shared selection: runs `membership` for each usable component and picks the winner.
-/// `membership(window) -> Option<(m, contrast)>`; `None` = no usable contrast.
-pub(crate) fn select_disc(
+/// Candidates of one mask: those passing the disc tests, and the rejection to report if
+/// none does.
+pub(crate) struct Collected {
+    pub passed: Vec<Candidate>,
+    pub failure: Rejection,
+}
+
+/// Runs `membership` and the disc tests on each usable component of one mask.
+/// `membership(window) -> Ok((m, contrast))` or the reason it has no usable contrast.
+pub(crate) fn collect_candidates(
     labels: &[u32],
     comps: &[Component],
     w: usize,
     h: usize,
     cfg: &DiscShapeConfig,
-    mut membership: impl FnMut(&Window) -> std::result::Result<(Vec<f32>, f64), String>,
-) -> DetectionResult {
+    mut membership: impl FnMut(&Window) -> std::result::Result<Membership, String>,
+) -> Collected {
+    let mut passed: Vec<Candidate> = Vec::new();
     if comps.is_empty() {
-        return Err(Rejection::NoTarget);
+        return Collected {
+            passed,
+            failure: Rejection::NoTarget,
+        };
     }
     let max_area = (cfg.max_area_fraction * (w * h) as f64) as usize;
     let mut order: Vec<&Component> = comps.iter().collect();
     order.sort_by_key(|c| std::cmp::Reverse(c.area));
-    let mut passed: Vec<Candidate> = Vec::new();
     let mut first_failure: Option<Rejection> = None;
     let largest = order[0].area;
     for c in order {
@@ -382,9 +445,18 @@ pub(crate) fn select_disc(
             })
         } else if touches_border(&c.bbox, w, h) {
             Some(Rejection::TouchesBorder)
+        } else if (c.area as f64) < MIN_BOX_FILL * (c.bbox.width() * c.bbox.height()) as f64 {
+            // Cheap pre-test before any window is built: an ellipse fills at least ~63 % of
+            // its bounding box (axis ratio 0.5 at 45°), less a margin for rasterisation.
+            Some(Rejection::NotDiscLike {
+                reason: format!(
+                    "region fills {:.0} % of its bounding box",
+                    100.0 * c.area as f64 / (c.bbox.width() * c.bbox.height()) as f64
+                ),
+            })
         } else {
             let win = Window::new(labels, w, h, c);
-            match membership(&win).and_then(|(m, k)| evaluate_candidate(&win, &m, k, cfg)) {
+            match membership(&win).and_then(|m| evaluate_candidate(&win, &m, cfg)) {
                 Ok(cand) => {
                     passed.push(cand);
                     None
@@ -396,37 +468,71 @@ pub(crate) fn select_disc(
             first_failure = fail;
         }
     }
-    if passed.is_empty() {
-        return Err(first_failure.unwrap_or(Rejection::TooSmall {
+    Collected {
+        passed,
+        failure: first_failure.unwrap_or(Rejection::TooSmall {
             area_px: largest,
             min_area_px: cfg.min_area_px,
-        }));
+        }),
     }
-    passed.sort_by(|a, b| b.det.contrast.total_cmp(&a.det.contrast));
-    let best_contrast = passed[0].det.contrast;
+}
+
+/// Picks the winner among passing candidates (highest contrast), or rejects the frame as
+/// ambiguous; `failure` is reported when there is none.
+pub(crate) fn choose(
+    mut passed: Vec<Candidate>,
+    failure: Rejection,
+    cfg: &DiscShapeConfig,
+) -> DetectionResult {
+    if passed.is_empty() {
+        return Err(failure);
+    }
+    passed.sort_by(|a, b| b.rank.total_cmp(&a.rank));
+    let (best_rank, best_contrast) = (passed[0].rank, passed[0].det.contrast);
+    // A rival within (1 − ratio) of the winner's contrast is too close to call.
+    let margin = (1.0 - cfg.ambiguity_ratio) * best_contrast;
     let rivals = passed
         .iter()
-        .filter(|c| c.det.contrast >= cfg.ambiguity_ratio * best_contrast)
+        .filter(|c| c.rank >= best_rank - margin)
         .count();
     if rivals > 1 {
         return Err(Rejection::SeveralCandidates { count: rivals });
     }
     let mut det = passed.swap_remove(0);
-    // Uniqueness term: how far the runner-up (if any) is below the winner.
-    if let Some(second) = passed.iter().map(|c| c.det.contrast).reduce(f64::max) {
-        det.det.confidence *= 1.0 - second / best_contrast;
+    // Uniqueness term: the runner-up's distance below the winner, in winner contrasts.
+    if let Some(second) = passed.iter().map(|c| c.rank).reduce(f64::max) {
+        det.det.confidence *= ((best_rank - second) / best_contrast).clamp(0.0, 1.0);
     }
     Ok(det.det)
+}
+
+/// Single-mask selection: [`collect_candidates`] then [`choose`].
+pub(crate) fn select_disc(
+    labels: &[u32],
+    comps: &[Component],
+    w: usize,
+    h: usize,
+    cfg: &DiscShapeConfig,
+    membership: impl FnMut(&Window) -> std::result::Result<Membership, String>,
+) -> DetectionResult {
+    let c = collect_candidates(labels, comps, w, h, cfg, membership);
+    choose(c.passed, c.failure, cfg)
 }
 
 /// How the thermal frame is thresholded into "hot" pixels.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum ThermalThreshold {
-    /// `median + k σ`, σ the robust spread (1.4826 × MAD, at least `sigma_floor`).
-    /// Default: a small target (a few dozen pixels) barely moves the frame's statistics, so
-    /// this works at any target size, where Otsu needs the target to be a sizeable class.
-    SigmaAboveMedian { k: f64, sigma_floor: f64 },
-    /// Otsu's threshold on a 256-bin histogram between the frame's min and max.
+    /// Default. `levels` thresholds stepped evenly from just below the frame's maximum down
+    /// to `median + k σ_noise`; the disc-like candidates of all levels are pooled (one per
+    /// object, the best-fitting) and the hottest wins. A single threshold cannot serve real
+    /// scenes: people, lamps and warm walls spread the frame's values, and a plate in front
+    /// of a warm region merges with it at any threshold low enough to catch the plate's rim.
+    Levels { k: f64, levels: usize },
+    /// One threshold `median + k σ_noise`. A small target barely moves the frame's median,
+    /// so this works at any target size on a uniform background.
+    SigmaAboveMedian { k: f64 },
+    /// Otsu's threshold on a 256-bin histogram between the frame's min and max (needs the
+    /// target to be a sizeable share of the frame).
     Otsu,
 }
 
@@ -434,20 +540,20 @@ pub enum ThermalThreshold {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ThermalDiscConfig {
     pub threshold: ThermalThreshold,
-    /// Least contrast of a candidate's interior over its surroundings, in robust σ of the
-    /// frame, for it to be considered at all.
+    /// Least contrast of a candidate's interior over its surroundings, in σ_noise.
     pub min_contrast_sigma: f64,
+    /// Floor of the noise estimate σ_noise, in input units (quantisation of a clean 8-bit
+    /// frame can make the estimate zero).
+    pub noise_floor: f64,
     pub shape: DiscShapeConfig,
 }
 
 impl Default for ThermalDiscConfig {
     fn default() -> Self {
         ThermalDiscConfig {
-            threshold: ThermalThreshold::SigmaAboveMedian {
-                k: 6.0,
-                sigma_floor: 1.0,
-            },
+            threshold: ThermalThreshold::Levels { k: 6.0, levels: 8 },
             min_contrast_sigma: 8.0,
+            noise_floor: 0.5,
             shape: DiscShapeConfig::default(),
         }
     }
@@ -468,7 +574,7 @@ pub fn detect_thermal_disc_u16(
     detect_thermal_disc(&v, img.width() as usize, img.height() as usize, cfg)
 }
 
-/// Median of a slice (copied); `None` when empty.
+/// Median of a slice (reordered in place); `None` when empty.
 pub(crate) fn median(v: &mut [f32]) -> Option<f32> {
     if v.is_empty() {
         return None;
@@ -476,6 +582,17 @@ pub(crate) fn median(v: &mut [f32]) -> Option<f32> {
     let k = v.len() / 2;
     let (_, m, _) = v.select_nth_unstable_by(k, f32::total_cmp);
     Some(*m)
+}
+
+/// Pixel noise σ from horizontal neighbour differences (`1.4826 · median|Δ| / √2`): scene
+/// structure occupies few differences, so unlike the spread of the values this measures
+/// the sensor noise.
+fn noise_sigma(v: &[f32], w: usize) -> f64 {
+    let mut d: Vec<f32> = v
+        .chunks_exact(w)
+        .flat_map(|row| row.windows(2).map(|p| (p[1] - p[0]).abs()))
+        .collect();
+    median(&mut d).map_or(0.0, |m| 1.4826 * m as f64 / std::f64::consts::SQRT_2)
 }
 
 /// Detects the heated plate in a thermal frame of `w × h` intensities (row-major; any
@@ -497,20 +614,23 @@ pub fn detect_thermal_disc(
         return Err(Error::NonFinite("thermal frame".into()));
     }
     let mut tmp = v.to_vec();
-    let med = median(&mut tmp).unwrap_or(0.0);
-    for t in tmp.iter_mut() {
-        *t = (*t - med).abs();
-    }
-    let mad = median(&mut tmp).unwrap_or(0.0);
-    let floor = match cfg.threshold {
-        ThermalThreshold::SigmaAboveMedian { sigma_floor, .. } => sigma_floor,
-        ThermalThreshold::Otsu => 1e-6,
-    };
-    let sigma = (1.4826 * mad as f64).max(floor);
-    let thr = match cfg.threshold {
-        ThermalThreshold::SigmaAboveMedian { k, .. } => med as f64 + k * sigma,
+    let med = median(&mut tmp).unwrap_or(0.0) as f64;
+    let top = v.iter().fold(f32::NEG_INFINITY, |a, &b| a.max(b)) as f64;
+    let sigma = noise_sigma(v, w).max(cfg.noise_floor);
+    let thresholds: Vec<f64> = match cfg.threshold {
+        ThermalThreshold::Levels { k, levels } => {
+            let base = med + k * sigma;
+            if top <= base {
+                return Ok(Err(Rejection::NoTarget));
+            }
+            let n = levels.max(1);
+            (1..=n)
+                .map(|i| top - (top - base) * i as f64 / n as f64)
+                .collect()
+        }
+        ThermalThreshold::SigmaAboveMedian { k } => vec![med + k * sigma],
         ThermalThreshold::Otsu => match otsu(v) {
-            Some(t) => t,
+            Some(t) => vec![t],
             None => {
                 return Ok(Err(Rejection::NoModel {
                     reason: "flat thermal frame".into(),
@@ -518,35 +638,70 @@ pub fn detect_thermal_disc(
             }
         },
     };
-    let mask: Vec<u8> = v.iter().map(|&x| (x as f64 > thr) as u8).collect();
-    let mask = regions::open_close(&mask, w, h);
-    let (labels, comps) = regions::label(&mask, w, h);
     let min_contrast = cfg.min_contrast_sigma * sigma;
-    Ok(select_disc(&labels, &comps, w, h, &cfg.shape, |win| {
-        let (ww, b) = (win.b.width(), win.b);
-        let at = |i: usize| v[(b.y0 + i / ww) * w + b.x0 + i % ww];
-        let mut ring: Vec<f32> = (0..win.len())
-            .filter(|&i| win.ring[i] != 0)
-            .map(at)
-            .collect();
-        let mut inner: Vec<f32> = (0..win.len())
-            .filter(|&i| win.interior[i] != 0)
-            .map(at)
-            .collect();
-        let bg = median(&mut ring).ok_or("no background around the region")?;
-        let fg = median(&mut inner).ok_or("empty region")?;
-        let contrast = (fg - bg) as f64;
-        if contrast < min_contrast {
-            return Err(format!(
-                "contrast {contrast:.1} below {min_contrast:.1} ({} σ)",
-                cfg.min_contrast_sigma
-            ));
+    let mut pool: Vec<Candidate> = Vec::new();
+    let mut failure = Rejection::NoTarget;
+    for &thr in &thresholds {
+        let mask: Vec<u8> = v.iter().map(|&x| (x as f64 > thr) as u8).collect();
+        let mask = regions::open_close(&mask, w, h);
+        let (labels, comps) = regions::label(&mask, w, h);
+        let got = collect_candidates(&labels, &comps, w, h, &cfg.shape, |win| {
+            thermal_membership(v, w, win, min_contrast, cfg.min_contrast_sigma)
+        });
+        // The lowest (most inclusive) level's reason is the one reported.
+        failure = got.failure;
+        for c in got.passed {
+            // One candidate per object: the same plate passes at several levels.
+            let same = pool.iter().position(|p| {
+                let d = (p.det.center.0 - c.det.center.0).hypot(p.det.center.1 - c.det.center.1);
+                d < 0.5 * p.det.axes.1.min(c.det.axes.1)
+            });
+            match same {
+                Some(i) if pool[i].det.residual_px <= c.det.residual_px => {}
+                Some(i) => pool[i] = c,
+                None => pool.push(c),
+            }
         }
-        let m = (0..win.len())
-            .map(|i| (at(i) - bg) / (fg - bg))
-            .collect::<Vec<f32>>();
-        Ok((m, contrast))
-    }))
+    }
+    Ok(choose(pool, failure, &cfg.shape))
+}
+
+/// Thermal membership of a window: `(T − bg) / (fg − bg)` with the medians of the ring and
+/// of the interior.
+fn thermal_membership(
+    v: &[f32],
+    w: usize,
+    win: &Window,
+    min_contrast: f64,
+    min_contrast_sigma: f64,
+) -> std::result::Result<Membership, String> {
+    let (ww, b) = (win.b.width(), win.b);
+    let at = |i: usize| v[(b.y0 + i / ww) * w + b.x0 + i % ww];
+    let mut ring: Vec<f32> = (0..win.len())
+        .filter(|&i| win.ring[i] != 0)
+        .map(at)
+        .collect();
+    let mut inner: Vec<f32> = (0..win.len())
+        .filter(|&i| win.interior[i] != 0)
+        .map(at)
+        .collect();
+    let bg = median(&mut ring).ok_or("no background around the region")?;
+    let fg = median(&mut inner).ok_or("empty region")?;
+    let contrast = (fg - bg) as f64;
+    if contrast < min_contrast {
+        return Err(format!(
+            "contrast {contrast:.1} below {min_contrast:.1} ({min_contrast_sigma} σ)"
+        ));
+    }
+    let m = (0..win.len())
+        .map(|i| (at(i) - bg) / (fg - bg))
+        .collect::<Vec<f32>>();
+    Ok(Membership {
+        m,
+        contrast,
+        rank: fg as f64,
+        check_leak: true,
+    })
 }
 
 /// Otsu's threshold over a 256-bin histogram spanning `[min, max]`; `None` for a flat frame.

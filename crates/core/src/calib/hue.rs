@@ -22,7 +22,7 @@
 //! Illumination changes move value and saturation more than hue, which is why the paper
 //! classifies on hue; the value/saturation gates only remove pixels whose hue is undefined.
 
-use super::disc::{select_disc, DetectionResult, DiscShapeConfig, Rejection, Window};
+use super::disc::{select_disc, DetectionResult, DiscShapeConfig, Membership, Rejection, Window};
 use super::regions;
 use crate::{Error, Result};
 use image::RgbImage;
@@ -321,7 +321,7 @@ fn color_membership(
     img: &RgbImage,
     win: &Window,
     min_contrast: f64,
-) -> std::result::Result<(Vec<f32>, f64), String> {
+) -> std::result::Result<Membership, String> {
     let w = img.width() as usize;
     let raw = img.as_raw();
     let ww = win.b.width();
@@ -356,7 +356,14 @@ fn color_membership(
             ((c[0] - bg[0]) * dir[0] + (c[1] - bg[1]) * dir[1] + (c[2] - bg[2]) * dir[2]) / n2
         })
         .collect();
-    Ok((m, contrast))
+    // No leak test: the component is already a connected region of the target hue, while
+    // the projection on one colour axis can exceed 0.5 on unrelated bright background.
+    Ok(Membership {
+        m,
+        contrast,
+        rank: contrast,
+        check_leak: false,
+    })
 }
 
 /// Detects the plate in one colour frame, `cfg.target_hue_deg` being required. `Err` only

@@ -52,26 +52,24 @@ fn square_filter(mask: &[u8], w: usize, h: usize, r: usize, dilate: bool) -> Vec
     let mut tmp = vec![0u8; w * h];
     for y in 0..h {
         let row = &mask[y * w..(y + 1) * w];
-        for x in 0..w {
+        let out = &mut tmp[y * w..(y + 1) * w];
+        for (x, o) in out.iter_mut().enumerate() {
             let lo = x.saturating_sub(r);
             let hi = (x + r).min(w - 1);
-            let mut v = row[lo];
-            for &p in &row[lo..=hi] {
-                v = pick(v, p);
-            }
-            tmp[y * w + x] = v;
+            *o = row[lo..=hi].iter().fold(row[lo], |a, &b| pick(a, b));
         }
     }
+    // Column pass row by row, so the inner loop runs along contiguous memory.
     let mut out = vec![0u8; w * h];
-    for x in 0..w {
-        for y in 0..h {
-            let lo = y.saturating_sub(r);
-            let hi = (y + r).min(h - 1);
-            let mut v = tmp[lo * w + x];
-            for yy in lo..=hi {
-                v = pick(v, tmp[yy * w + x]);
+    for y in 0..h {
+        let lo = y.saturating_sub(r);
+        let hi = (y + r).min(h - 1);
+        let dst = &mut out[y * w..(y + 1) * w];
+        dst.copy_from_slice(&tmp[lo * w..(lo + 1) * w]);
+        for yy in lo + 1..=hi {
+            for (d, &v) in dst.iter_mut().zip(&tmp[yy * w..(yy + 1) * w]) {
+                *d = pick(*d, v);
             }
-            out[y * w + x] = v;
         }
     }
     out
