@@ -1,0 +1,8 @@
+//! One module per command.
+
+pub mod calibrate;
+pub mod check_calib;
+pub mod demo;
+pub mod eval;
+pub mod segment;
+pub mod simulate;
