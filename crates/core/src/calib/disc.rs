@@ -545,6 +545,12 @@ pub struct ThermalDiscConfig {
     /// Floor of the noise estimate σ_noise, in input units (quantisation of a clean 8-bit
     /// frame can make the estimate zero).
     pub noise_floor: f64,
+    /// Reject a hot component whose half-level region runs on beyond it (a piece of a
+    /// larger warm object, such as a head above its body, cut out by a high threshold
+    /// level). On real scenes with people this halves the ambiguous frames (TNO test), but it
+    /// also rejects a plate held by a hand or arm warmer than halfway between the background
+    /// and the plate: turn it off for hand-held plates in scenes without other people.
+    pub reject_attached: bool,
     pub shape: DiscShapeConfig,
 }
 
@@ -554,6 +560,7 @@ impl Default for ThermalDiscConfig {
             threshold: ThermalThreshold::Levels { k: 6.0, levels: 8 },
             min_contrast_sigma: 8.0,
             noise_floor: 0.5,
+            reject_attached: true,
             shape: DiscShapeConfig::default(),
         }
     }
@@ -646,7 +653,14 @@ pub fn detect_thermal_disc(
         let mask = regions::open_close(&mask, w, h);
         let (labels, comps) = regions::label(&mask, w, h);
         let got = collect_candidates(&labels, &comps, w, h, &cfg.shape, |win| {
-            thermal_membership(v, w, win, min_contrast, cfg.min_contrast_sigma)
+            thermal_membership(
+                v,
+                w,
+                win,
+                min_contrast,
+                cfg.min_contrast_sigma,
+                cfg.reject_attached,
+            )
         });
         // The lowest (most inclusive) level's reason is the one reported.
         failure = got.failure;
@@ -674,6 +688,7 @@ fn thermal_membership(
     win: &Window,
     min_contrast: f64,
     min_contrast_sigma: f64,
+    reject_attached: bool,
 ) -> std::result::Result<Membership, String> {
     let (ww, b) = (win.b.width(), win.b);
     let at = |i: usize| v[(b.y0 + i / ww) * w + b.x0 + i % ww];
@@ -700,7 +715,7 @@ fn thermal_membership(
         m,
         contrast,
         rank: fg as f64,
-        check_leak: true,
+        check_leak: reject_attached,
     })
 }
 
