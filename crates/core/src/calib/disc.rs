@@ -4,8 +4,12 @@
 //! both views, and the thermal detector; the colour classifier is in [`super::hue`].
 //!
 //! ## Pipeline (both views)
-//! 1. A binary mask of target-like pixels (thermal: a threshold relative to the frame; colour:
-//!    the hue mixture classifier), cleaned by a 3×3 opening and closing.
+//! 1. A binary mask of target-like pixels, cleaned by a 3×3 opening and closing. Colour: the
+//!    hue mixture classifier ([`super::hue`]). Thermal: the paper's "simple threshold",
+//!    relative to the frame: by default several levels from the frame's maximum down to
+//!    `median + 6 σ_noise` (σ_noise from neighbour differences, so scene structure does not
+//!    inflate it), pooling the disc-like candidates of all levels (see [`ThermalThreshold`]);
+//!    a single `median + k σ` or Otsu threshold are options.
 //! 2. 8-connected components; each one large enough and away from the border is a candidate.
 //! 3. Per candidate a *membership* image on a small window: `m = 0` on the local background
 //!    level, `m = 1` on the target's interior level, linear in between (thermal: intensity;

@@ -547,6 +547,34 @@ mod tests {
         }
     }
 
+    proptest::proptest! {
+        /// Fitting commutes with similarity transforms of the points (the normalisation
+        /// makes the fit independent of where and how large the ellipse is).
+        #[test]
+        fn fit_is_similarity_equivariant(
+            cx in -2000.0f64..2000.0, cy in -2000.0f64..2000.0,
+            a in 3.0f64..300.0, ratio in 0.3f64..1.0, angle in -1.5f64..1.5,
+            tx in -500.0f64..500.0, ty in -500.0f64..500.0, rot in -3.1f64..3.1, scale in 0.1f64..10.0,
+            seed in 0u64..1000,
+        ) {
+            let e = Ellipse { center: (cx, cy), axes: (a, a * ratio), angle };
+            let mut rng = Rng::new(seed);
+            let pts = sample(&e, 40, 0.0, std::f64::consts::TAU, 0.02 * a, &mut rng);
+            let (s, c) = rot.sin_cos();
+            let map = |(x, y): (f64, f64)| (scale * (c * x - s * y) + tx, scale * (s * x + c * y) + ty);
+            let moved: Vec<(f64, f64)> = pts.iter().map(|&p| map(p)).collect();
+            let cfg = EllipseFitConfig { max_relative_residual: 1.0, ..Default::default() };
+            let f1 = fit_ellipse_with(&pts, &cfg).unwrap();
+            let f2 = fit_ellipse_with(&moved, &cfg).unwrap();
+            let mc = map(f1.ellipse.center);
+            let tol = 1e-6 * scale * (a + cx.abs() + cy.abs());
+            proptest::prop_assert!((f2.ellipse.center.0 - mc.0).abs() < tol + 1e-9);
+            proptest::prop_assert!((f2.ellipse.center.1 - mc.1).abs() < tol + 1e-9);
+            proptest::prop_assert!((f2.ellipse.axes.0 - scale * f1.ellipse.axes.0).abs() < 1e-6 * scale * a);
+            proptest::prop_assert!((f2.rms_residual - scale * f1.rms_residual).abs() < 1e-6 * scale * a);
+        }
+    }
+
     #[test]
     fn conic_roundtrip_via_parameters() {
         // Conic of a known ellipse, built by hand, converts back.
