@@ -42,24 +42,35 @@ pub(crate) struct Component {
 }
 
 /// Erosion (`min`) or dilation (`max`) of a 0/1 mask with a `(2r+1)²` square, separable.
-fn square_filter(mask: &[u8], w: usize, h: usize, r: usize, dilate: bool) -> Vec<u8> {
+/// Outside the image counts as background for dilation and as foreground for erosion, so
+/// erosion does not eat objects at the border (they are rejected separately). Every inner
+/// loop runs over whole shifted rows so that it vectorises.
+fn square_filter<const DILATE: bool>(mask: &[u8], w: usize, h: usize, r: usize) -> Vec<u8> {
+    #[inline(always)]
+    fn pick<const DILATE: bool>(a: u8, b: u8) -> u8 {
+        if DILATE {
+            a.max(b)
+        } else {
+            a.min(b)
+        }
+    }
     if r == 0 {
         return mask.to_vec();
     }
-    let pick = |a: u8, b: u8| if dilate { a.max(b) } else { a.min(b) };
-    // Outside the image counts as background for dilation and as foreground for erosion, so
-    // erosion does not eat objects at the border (they are rejected separately).
-    let mut tmp = vec![0u8; w * h];
+    let mut tmp = mask.to_vec();
     for y in 0..h {
         let row = &mask[y * w..(y + 1) * w];
         let out = &mut tmp[y * w..(y + 1) * w];
-        for (x, o) in out.iter_mut().enumerate() {
-            let lo = x.saturating_sub(r);
-            let hi = (x + r).min(w - 1);
-            *o = row[lo..=hi].iter().fold(row[lo], |a, &b| pick(a, b));
+        for d in 1..=r.min(w.saturating_sub(1)) {
+            // Left neighbour at distance d, then right neighbour.
+            for (o, &v) in out[d..].iter_mut().zip(&row[..w - d]) {
+                *o = pick::<DILATE>(*o, v);
+            }
+            for (o, &v) in out[..w - d].iter_mut().zip(&row[d..]) {
+                *o = pick::<DILATE>(*o, v);
+            }
         }
     }
-    // Column pass row by row, so the inner loop runs along contiguous memory.
     let mut out = vec![0u8; w * h];
     for y in 0..h {
         let lo = y.saturating_sub(r);
@@ -68,7 +79,7 @@ fn square_filter(mask: &[u8], w: usize, h: usize, r: usize, dilate: bool) -> Vec
         dst.copy_from_slice(&tmp[lo * w..(lo + 1) * w]);
         for yy in lo + 1..=hi {
             for (d, &v) in dst.iter_mut().zip(&tmp[yy * w..(yy + 1) * w]) {
-                *d = pick(*d, v);
+                *d = pick::<DILATE>(*d, v);
             }
         }
     }
@@ -76,11 +87,11 @@ fn square_filter(mask: &[u8], w: usize, h: usize, r: usize, dilate: bool) -> Vec
 }
 
 pub(crate) fn erode(mask: &[u8], w: usize, h: usize, r: usize) -> Vec<u8> {
-    square_filter(mask, w, h, r, false)
+    square_filter::<false>(mask, w, h, r)
 }
 
 pub(crate) fn dilate(mask: &[u8], w: usize, h: usize, r: usize) -> Vec<u8> {
-    square_filter(mask, w, h, r, true)
+    square_filter::<true>(mask, w, h, r)
 }
 
 /// Opening then closing with a 3×3 square: removes isolated noise pixels, fills pinholes.
