@@ -105,7 +105,11 @@ fn thermal_detector_on_real_thermal_frames() {
         eprintln!("skipping: no TNO thermal frames readable");
         return;
     }
-    let cfg = ThermalDiscConfig::default();
+    // Crowded scenes, plate not held: the setting for that (see `reject_attached`).
+    let cfg = ThermalDiscConfig {
+        reject_attached: true,
+        ..Default::default()
+    };
     let mut false_hits = 0;
     let (mut errs, mut conf_true, mut conf_false) = (Vec::new(), Vec::new(), Vec::new());
     let mut rng = Rng::new(11);

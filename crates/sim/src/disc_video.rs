@@ -627,27 +627,46 @@ impl DiscScene {
     /// Renders one frame pair with the given plates (0, 1 or more); `shade` scales the
     /// plate's colour (illumination) in `(0, 1]`.
     pub fn render(&self, discs: &[DiscPose], shade: f64, rng: &mut Rng) -> DiscFrame {
+        self.render_impl(discs, shade, None, rng)
+    }
+
+    /// Like [`DiscScene::render`], with each plate held from below by an arm: a band half
+    /// the plate's image radius wide, from inside the plate's image down to three radii
+    /// below its centre, behind the plate, at `arm_c` °C and skin-coloured. This is the
+    /// paper's plate "moved around" by a person, whose arm touches the plate in both views.
+    pub fn render_held(
+        &self,
+        discs: &[DiscPose],
+        shade: f64,
+        arm_c: f64,
+        rng: &mut Rng,
+    ) -> DiscFrame {
+        self.render_impl(discs, shade, Some(arm_c), rng)
+    }
+
+    fn render_impl(
+        &self,
+        discs: &[DiscPose],
+        shade: f64,
+        arm_c: Option<f64>,
+        rng: &mut Rng,
+    ) -> DiscFrame {
+        const SKIN: [f64; 3] = [200.0, 150.0, 120.0];
         let cv = &self.rig.color;
         let (w, h) = (cv.width as usize, cv.height as usize);
         let mut col = self.color_bg_blurred.clone();
         let plate = self.plate_rgb.map(|c| c * shade);
-        let kc = gaussian_kernel(self.config.blur_px.0).len() / 2;
         for pose in discs {
-            if let Some((x0, y0, bw, bh, cov)) = Self::coverage(cv, pose, kc) {
-                let delta: Vec<[f64; 3]> = (0..bw * bh)
-                    .map(|i| {
-                        let bg = self.color_bg[(y0 + i / bw) * w + x0 + i % bw];
-                        [0, 1, 2].map(|c| cov[i] * (plate[c] - bg[c]))
-                    })
-                    .collect();
-                let bl = blur(&delta, bw, bh, self.config.blur_px.0);
-                for i in 0..bw * bh {
-                    let p = &mut col[(y0 + i / bw) * w + x0 + i % bw];
-                    for c in 0..3 {
-                        p[c] += bl[i][c];
-                    }
-                }
-            }
+            let arm = arm_c.and_then(|_| arm_rect(cv, pose)).map(|r| (r, SKIN));
+            composite(
+                cv,
+                pose,
+                &self.color_bg,
+                &mut col,
+                plate,
+                arm,
+                self.config.blur_px.0,
+            );
         }
         let noise_c = self.config.noise.0;
         let color = RgbImage::from_fn(w as u32, h as u32, |x, y| {
@@ -657,23 +676,16 @@ impl DiscScene {
 
         let tv = &self.rig.thermal;
         let (tw, th) = (tv.width as usize, tv.height as usize);
-        let mut thm = self.thermal_bg_blurred.clone();
-        let kt = gaussian_kernel(self.config.blur_px.1).len() / 2;
-        let hot = kelvin_counts(self.plate_c);
+        let mut thm: Vec<[f64; 1]> = self.thermal_bg_blurred.iter().map(|&v| [v]).collect();
+        let bg: Vec<[f64; 1]> = self.thermal_bg.iter().map(|&v| [v]).collect();
+        let hot = [kelvin_counts(self.plate_c)];
         for pose in discs {
-            if let Some((x0, y0, bw, bh, cov)) = Self::coverage(tv, pose, kt) {
-                let delta: Vec<[f64; 1]> = (0..bw * bh)
-                    .map(|i| [cov[i] * (hot - self.thermal_bg[(y0 + i / bw) * tw + x0 + i % bw])])
-                    .collect();
-                let bl = blur(&delta, bw, bh, self.config.blur_px.1);
-                for i in 0..bw * bh {
-                    thm[(y0 + i / bw) * tw + x0 + i % bw] += bl[i][0];
-                }
-            }
+            let arm = arm_c.and_then(|t| arm_rect(tv, pose).map(|r| (r, [kelvin_counts(t)])));
+            composite(tv, pose, &bg, &mut thm, hot, arm, self.config.blur_px.1);
         }
         let noise_t = self.config.noise.1;
         let thermal = Gray16Image::from_fn(tw as u32, th as u32, |x, y| {
-            let v = thm[y as usize * tw + x as usize] + noise_t * rng.normal();
+            let v = thm[y as usize * tw + x as usize][0] + noise_t * rng.normal();
             Luma([v.round().clamp(0.0, u16::MAX as f64) as u16])
         });
 
@@ -705,6 +717,71 @@ impl DiscScene {
             color,
             thermal,
             truth,
+        }
+    }
+}
+
+/// The arm holding `pose` in `view` (see [`DiscScene::render_held`]), image space.
+fn arm_rect(view: &PinholeView, pose: &DiscPose) -> Option<Rect> {
+    let (cx, cy) = view.project(&pose.center)?;
+    let z = (view.rotation * pose.center + view.translation).z;
+    let r = view.focal_px * pose.radius / z;
+    Some((cx - 0.25 * r, cx + 0.25 * r, cy + 0.5 * r, cy + 3.0 * r))
+}
+
+/// Adds one plate (and the arm behind it, if any) to the blurred frame `out`:
+/// `out += blur(v − bg)` over the affected window, `v` being the unblurred composite
+/// `bg → arm → plate` by exact coverage (the blur is linear, so the static background is
+/// blurred once per video).
+fn composite<const C: usize>(
+    view: &PinholeView,
+    pose: &DiscPose,
+    bg: &[[f64; C]],
+    out: &mut [[f64; C]],
+    plate: [f64; C],
+    arm: Option<(Rect, [f64; C])>,
+    sigma: f64,
+) {
+    let (w, h) = (view.width as usize, view.height as usize);
+    let grow = gaussian_kernel(sigma).len() / 2;
+    let Some((px0, py0, pw, ph, cov)) = DiscScene::coverage(view, pose, grow) else {
+        return;
+    };
+    // Window: the plate's, grown to hold the arm and its blur.
+    let (mut x0, mut y0, mut x1, mut y1) = (px0, py0, px0 + pw - 1, py0 + ph - 1);
+    if let Some((r, _)) = arm {
+        let g = grow as f64 + 2.0;
+        x0 = x0.min((r.0 - g).floor().max(0.0) as usize);
+        y0 = y0.min((r.2 - g).floor().max(0.0) as usize);
+        x1 = x1.max(((r.1 + g).ceil().max(0.0) as usize).min(w - 1));
+        y1 = y1.max(((r.3 + g).ceil().max(0.0) as usize).min(h - 1));
+    }
+    let (bw, bh) = (x1 - x0 + 1, y1 - y0 + 1);
+    let mut delta = vec![[0.0; C]; bw * bh];
+    for (i, d) in delta.iter_mut().enumerate() {
+        let (x, y) = (x0 + i % bw, y0 + i / bw);
+        let b = bg[y * w + x];
+        let mut under = b;
+        if let Some((r, v)) = arm {
+            let a = rect_coverage(x, y, r);
+            for c in 0..C {
+                under[c] += a * (v[c] - under[c]);
+            }
+        }
+        let c_plate = if x >= px0 && y >= py0 && x < px0 + pw && y < py0 + ph {
+            cov[(y - py0) * pw + (x - px0)]
+        } else {
+            0.0
+        };
+        for c in 0..C {
+            d[c] = under[c] + c_plate * (plate[c] - under[c]) - b[c];
+        }
+    }
+    let bl = blur(&delta, bw, bh, sigma);
+    for (i, v) in bl.iter().enumerate() {
+        let p = &mut out[(y0 + i / bw) * w + x0 + i % bw];
+        for c in 0..C {
+            p[c] += v[c];
         }
     }
 }

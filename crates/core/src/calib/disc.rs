@@ -551,9 +551,11 @@ pub struct ThermalDiscConfig {
     pub noise_floor: f64,
     /// Reject a hot component whose half-level region runs on beyond it (a piece of a
     /// larger warm object, such as a head above its body, cut out by a high threshold
-    /// level). On real scenes with people this halves the ambiguous frames (TNO test), but it
-    /// also rejects a plate held by a hand or arm warmer than halfway between the background
-    /// and the plate: turn it off for hand-held plates in scenes without other people.
+    /// level). Off by default: the paper's plate is moved around by a person, and an arm
+    /// warmer than halfway between the background and the plate touches it (simulated held
+    /// plate: 35/36 frames found with it off, 12/36 with it on). Turn it on for a plate on a
+    /// stand or stick in scenes with other people (real TNO frames with a composited plate:
+    /// 31/36 found with it on, 23/36 with it off, where pieces of people compete).
     pub reject_attached: bool,
     pub shape: DiscShapeConfig,
 }
@@ -564,7 +566,7 @@ impl Default for ThermalDiscConfig {
             threshold: ThermalThreshold::Levels { k: 6.0, levels: 8 },
             min_contrast_sigma: 8.0,
             noise_floor: 0.5,
-            reject_attached: true,
+            reject_attached: false,
             shape: DiscShapeConfig::default(),
         }
     }

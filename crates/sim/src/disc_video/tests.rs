@@ -267,3 +267,60 @@ fn oblique_close_plates_show_the_perspective_offset() {
     // The offset is real and dominates at these poses.
     assert!(mo > me, "offset {mo} vs detector error {me}");
 }
+
+/// The plate held by an arm (31 °C) touching it from below, plate heated 15–20 K above
+/// ambient. With `reject_attached` off (the default) the plate is found at its true centre;
+/// with it on, the leak test rejects most such frames (its documented trade-off).
+#[test]
+fn held_plate_and_the_attached_region_trade_off() {
+    let cfg = DiscVideoConfig {
+        heat_k: (15.0, 20.0),
+        depth_m: (1.5, 6.0),
+        ..Default::default()
+    };
+    let loose = ThermalDiscConfig::default();
+    let strict = ThermalDiscConfig {
+        reject_attached: true,
+        ..Default::default()
+    };
+    let (mut errs_t, mut errs_c) = (Vec::new(), Vec::new());
+    let (mut n, mut strict_found) = (0usize, 0usize);
+    for seed in 0..3u64 {
+        let mut rng = Rng::new(4000 + seed);
+        let rig = DiscRig::random(&mut rng);
+        let scene = DiscScene::new(rig, cfg.clone(), &mut rng);
+        let ccfg = color_cfg(scene.plate_hue_deg);
+        for _ in 0..12 {
+            let Some(pose) = scene.random_pose(&mut rng, true, true) else {
+                continue;
+            };
+            let f = scene.render_held(&[pose], 1.0, 31.0, &mut rng);
+            let t = &f.truth[0];
+            n += 1;
+            if let Some(e) = err(
+                &detect_thermal_disc_u16(&f.thermal, &loose).unwrap(),
+                t.thermal,
+            ) {
+                errs_t.push(e);
+            }
+            strict_found += detect_thermal_disc_u16(&f.thermal, &strict)
+                .unwrap()
+                .is_ok() as usize;
+            if let Some(e) = err(&detect_color_disc(&f.color, &ccfg).unwrap(), t.color) {
+                errs_c.push(e);
+            }
+        }
+    }
+    let (ft, fc) = (errs_t.len(), errs_c.len());
+    let (mt, mc) = (median(&mut errs_t), median(&mut errs_c));
+    eprintln!(
+        "held plate, {n} frames: thermal (default, reject_attached off) found {ft}, median error {mt:.3} px; \
+         thermal (reject_attached on) found {strict_found}; colour found {fc}, median error {mc:.3} px"
+    );
+    assert!(ft * 10 >= n * 7, "thermal found {ft} of {n}");
+    assert!(mt < 0.3 && mc < 0.3, "medians {mt} {mc}");
+    assert!(
+        strict_found < ft,
+        "the leak test should cost detections here"
+    );
+}
