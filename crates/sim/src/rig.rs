@@ -106,6 +106,64 @@ impl StereoRig {
         })
     }
 
+    /// The same rig with both images scaled by `s` (e.g. 2 for 640×480 from 320×240): focal
+    /// lengths and principal points scale about pixel edges, distortion coefficients by the
+    /// matching power of `s`, poses are unchanged.
+    pub fn scaled(&self, s: f64) -> Result<Self> {
+        if !(s.is_finite() && s > 0.0) {
+            return Err(Error::invalid(
+                "rig scale",
+                format!("{s}; must be positive"),
+            ));
+        }
+        fn cam<S: Space>(c: &Camera<S>, s: f64) -> Result<Camera<S>> {
+            let k = &c.intrinsics;
+            let px = |v: f64| s * (v + 0.5) - 0.5;
+            let ki = Intrinsics::new(s * k.fx, s * k.fy, s * k.skew, px(k.cx), px(k.cy))?;
+            let lens = match &c.lens {
+                None => None,
+                Some(l) => {
+                    let radial = l
+                        .radial
+                        .iter()
+                        .enumerate()
+                        .map(|(i, k)| k / s.powi(2 * (i as i32 + 1)))
+                        .collect();
+                    let tangential = l
+                        .tangential
+                        .iter()
+                        .enumerate()
+                        .map(|(i, d)| {
+                            if i < 2 {
+                                d / s
+                            } else {
+                                d / s.powi(2 * (i as i32 - 1))
+                            }
+                        })
+                        .collect();
+                    Some(LensDistortion::new(
+                        [px(l.center[0]), px(l.center[1])],
+                        radial,
+                        tangential,
+                    )?)
+                }
+            };
+            Ok(Camera::new(ki, *c.rotation(), *c.translation())?.with_lens(lens))
+        }
+        let size = |v: [u32; 2]| {
+            [
+                (v[0] as f64 * s).round() as u32,
+                (v[1] as f64 * s).round() as u32,
+            ]
+        };
+        StereoRig::new(
+            cam(&self.color, s)?,
+            cam(&self.thermal, s)?,
+            size(self.color_size),
+            size(self.thermal_size),
+        )
+    }
+
     /// Distance between the two camera centres, metres.
     pub fn baseline_m(&self) -> f64 {
         (self.thermal.centre() - self.color.centre()).norm()
@@ -123,6 +181,23 @@ impl StereoRig {
             .project(x)
             .filter(|p| in_image(p, self.thermal_size))?;
         Some((c, t))
+    }
+
+    /// Rectified disparity `x'_t − x'_c` of a world point under the rectification `(hc, ht)`
+    /// (which act on undistorted pixels, as the calibration file's do): the point's raw
+    /// pixels in both cameras are undistorted with the true lens models and rectified. `None`
+    /// if the point is not visible in both images. This is how `truth.json`'s `center_m`
+    /// gives the true disparity under any calibration.
+    pub fn disparity_under(
+        &self,
+        x: &Point3<f64>,
+        hc: &Homography<ColorPx, RectPx>,
+        ht: &Homography<ThermalPx, RectPx>,
+    ) -> Option<f64> {
+        let (c, t) = self.project_visible(x)?;
+        let rc = hc.apply(self.color.undistort(c))?;
+        let rt = ht.apply(self.thermal.undistort(t))?;
+        Some(rt.x - rc.x)
     }
 
     /// Calibrated rectification from the true cameras (Fusiello, Trucco & Verri's construction):
@@ -236,6 +311,20 @@ mod tests {
     use super::*;
 
     #[test]
+    fn scaled_rig_projects_to_scaled_pixels() {
+        let rig = StereoRig::paper_table2();
+        let big = rig.scaled(2.0).unwrap();
+        let p = Point3::new(0.3, -0.2, 4.0);
+        let (a, b) = (
+            rig.project_visible(&p).unwrap(),
+            big.project_visible(&p).unwrap(),
+        );
+        assert!((b.0.x - (2.0 * (a.0.x + 0.5) - 0.5)).abs() < 1e-9);
+        assert!((b.1.y - (2.0 * (a.1.y + 0.5) - 0.5)).abs() < 1e-9);
+        assert_eq!(big.color_size, [1280, 960]);
+    }
+
+    #[test]
     fn paper_rig_numbers() {
         let rig = StereoRig::paper_table2();
         assert!((rig.color.intrinsics.fx - 1428.571428).abs() < 1e-3);
@@ -277,9 +366,33 @@ mod tests {
             n += 1;
         }
         assert!(n > 100);
-        let (hc, ht) = StereoRig::paper_table2().true_rectification().unwrap();
+        let paper = StereoRig::paper_table2();
+        let (hc, ht) = paper.true_rectification().unwrap();
+        let d = paper
+            .disparity_under(&Point3::new(0.2, 0.1, 4.0), &hc, &ht)
+            .unwrap();
+        assert!((d + 1428.571428 * 0.1 / 4.0).abs() < 1e-4, "{d}");
         assert!((hc.matrix() - Matrix3::identity()).abs().max() < 1e-9);
         assert!((ht.matrix() - Matrix3::identity()).abs().max() < 1e-9);
+    }
+
+    #[test]
+    fn disparity_under_undoes_the_lens() {
+        let plain = StereoRig::paper_table2();
+        let mut lensed = plain.clone();
+        lensed.thermal.lens =
+            Some(LensDistortion::new([320.0, 240.0], vec![2e-7], vec![1e-6, -1e-6]).unwrap());
+        let (hc, ht) = plain.true_rectification().unwrap();
+        let x = Point3::new(-0.3, 0.2, 3.0);
+        let (_, t_plain) = plain.project_visible(&x).unwrap();
+        let (_, t_lensed) = lensed.project_visible(&x).unwrap();
+        assert!(
+            t_plain.dist(&t_lensed) > 1.0,
+            "the lens moves the raw pixel"
+        );
+        let a = plain.disparity_under(&x, &hc, &ht).unwrap();
+        let b = lensed.disparity_under(&x, &hc, &ht).unwrap();
+        assert!((a - b).abs() < 1e-6, "{a} vs {b}");
     }
 
     #[test]
