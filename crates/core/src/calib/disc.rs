@@ -58,6 +58,7 @@ use super::regions::{self, BoxPx, Component};
 use crate::geom::Correspondence;
 use crate::{Error, Result};
 use image::{GrayImage, ImageBuffer, Luma};
+use serde::{Deserialize, Serialize};
 use std::fmt;
 
 /// Pixels of margin around a candidate's box for its membership window.
@@ -184,7 +185,8 @@ pub fn perspective_bias_px(e: &Ellipse, focal_px: f64) -> f64 {
 }
 
 /// Shape tests and selection rules shared by both views.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct DiscShapeConfig {
     /// Smallest component (pixels) considered; below it a centre is not reliable.
     pub min_area_px: usize,
@@ -524,7 +526,7 @@ pub(crate) fn select_disc(
 }
 
 /// How the thermal frame is thresholded into "hot" pixels.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum ThermalThreshold {
     /// Default. `levels` thresholds stepped evenly from just below the frame's maximum down
     /// to `median + k σ_noise`; the disc-like candidates of all levels are pooled (one per
@@ -541,7 +543,8 @@ pub enum ThermalThreshold {
 }
 
 /// Configuration of the thermal-view detector.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct ThermalDiscConfig {
     pub threshold: ThermalThreshold,
     /// Least contrast of a candidate's interior over its surroundings, in σ_noise.
@@ -956,6 +959,24 @@ mod tests {
         assert_eq!(r.color, None);
         assert_eq!(r.thermal, Some(Rejection::NoTarget));
         assert!(r.to_string().contains("thermal"));
+    }
+
+    #[test]
+    fn configs_round_trip_through_toml_and_fill_defaults() {
+        let cfg = ThermalDiscConfig {
+            threshold: ThermalThreshold::SigmaAboveMedian { k: 5.0 },
+            ..Default::default()
+        };
+        let text = toml::to_string(&cfg).unwrap();
+        let back: ThermalDiscConfig = toml::from_str(&text).unwrap();
+        assert_eq!(back, cfg);
+        let partial: ThermalDiscConfig = toml::from_str("reject_attached = true").unwrap();
+        assert!(partial.reject_attached);
+        assert_eq!(partial.shape, DiscShapeConfig::default());
+        let c: crate::calib::hue::ColorDiscConfig =
+            toml::from_str("target_hue_deg = 320.0").unwrap();
+        assert_eq!(c.target_hue_deg, Some(320.0));
+        assert_eq!(c.components, 6);
     }
 
     #[test]

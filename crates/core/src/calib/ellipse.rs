@@ -19,6 +19,7 @@
 
 use crate::{Error, Result};
 use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
 
 /// Five points determine a conic; a sixth is the least that over-determines it.
 pub const MIN_POINTS: usize = 6;
@@ -70,7 +71,8 @@ impl Ellipse {
 }
 
 /// Options of [`fit_ellipse_with`].
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct EllipseFitConfig {
     /// Least angular coverage (degrees of the ellipse's parameter) the points must span.
     /// A 180° arc still fixes the centre well; much shorter arcs leave it to noise.

@@ -26,6 +26,7 @@ use super::disc::{select_disc, DetectionResult, DiscShapeConfig, Membership, Rej
 use super::regions;
 use crate::{Error, Result};
 use image::RgbImage;
+use serde::{Deserialize, Serialize};
 
 /// Hue histogram bins per degree is 1.
 const HUE_BINS: usize = 360;
@@ -239,7 +240,8 @@ fn initial_means(hist: &[f64], k: usize, seed: Option<f64>) -> Vec<f64> {
 }
 
 /// Configuration of the colour-view detector.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct ColorDiscConfig {
     /// Target hue, degrees; `None` until learned (see [`learn_target_hue`]).
     pub target_hue_deg: Option<f64>,
