@@ -42,47 +42,56 @@ pub(crate) struct Component {
 }
 
 /// Erosion (`min`) or dilation (`max`) of a 0/1 mask with a `(2r+1)²` square, separable.
-fn square_filter(mask: &[u8], w: usize, h: usize, r: usize, dilate: bool) -> Vec<u8> {
+/// Outside the image counts as background for dilation and as foreground for erosion, so
+/// erosion does not eat objects at the border (they are rejected separately). Every inner
+/// loop runs over whole shifted rows so that it vectorises.
+fn square_filter<const DILATE: bool>(mask: &[u8], w: usize, h: usize, r: usize) -> Vec<u8> {
+    #[inline(always)]
+    fn pick<const DILATE: bool>(a: u8, b: u8) -> u8 {
+        if DILATE {
+            a.max(b)
+        } else {
+            a.min(b)
+        }
+    }
     if r == 0 {
         return mask.to_vec();
     }
-    let pick = |a: u8, b: u8| if dilate { a.max(b) } else { a.min(b) };
-    // Outside the image counts as background for dilation and as foreground for erosion, so
-    // erosion does not eat objects at the border (they are rejected separately).
-    let mut tmp = vec![0u8; w * h];
+    let mut tmp = mask.to_vec();
     for y in 0..h {
         let row = &mask[y * w..(y + 1) * w];
-        for x in 0..w {
-            let lo = x.saturating_sub(r);
-            let hi = (x + r).min(w - 1);
-            let mut v = row[lo];
-            for &p in &row[lo..=hi] {
-                v = pick(v, p);
+        let out = &mut tmp[y * w..(y + 1) * w];
+        for d in 1..=r.min(w.saturating_sub(1)) {
+            // Left neighbour at distance d, then right neighbour.
+            for (o, &v) in out[d..].iter_mut().zip(&row[..w - d]) {
+                *o = pick::<DILATE>(*o, v);
             }
-            tmp[y * w + x] = v;
+            for (o, &v) in out[..w - d].iter_mut().zip(&row[d..]) {
+                *o = pick::<DILATE>(*o, v);
+            }
         }
     }
     let mut out = vec![0u8; w * h];
-    for x in 0..w {
-        for y in 0..h {
-            let lo = y.saturating_sub(r);
-            let hi = (y + r).min(h - 1);
-            let mut v = tmp[lo * w + x];
-            for yy in lo..=hi {
-                v = pick(v, tmp[yy * w + x]);
+    for y in 0..h {
+        let lo = y.saturating_sub(r);
+        let hi = (y + r).min(h - 1);
+        let dst = &mut out[y * w..(y + 1) * w];
+        dst.copy_from_slice(&tmp[lo * w..(lo + 1) * w]);
+        for yy in lo + 1..=hi {
+            for (d, &v) in dst.iter_mut().zip(&tmp[yy * w..(yy + 1) * w]) {
+                *d = pick::<DILATE>(*d, v);
             }
-            out[y * w + x] = v;
         }
     }
     out
 }
 
 pub(crate) fn erode(mask: &[u8], w: usize, h: usize, r: usize) -> Vec<u8> {
-    square_filter(mask, w, h, r, false)
+    square_filter::<false>(mask, w, h, r)
 }
 
 pub(crate) fn dilate(mask: &[u8], w: usize, h: usize, r: usize) -> Vec<u8> {
-    square_filter(mask, w, h, r, true)
+    square_filter::<true>(mask, w, h, r)
 }
 
 /// Opening then closing with a 3×3 square: removes isolated noise pixels, fills pinholes.
