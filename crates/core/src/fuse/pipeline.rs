@@ -674,8 +674,17 @@ impl Pipeline {
                 let Some((tx, ty)) = maps[k].apply(x as f64, y as f64) else {
                     continue;
                 };
+                if self.method != Method::Thermal {
+                    c_fg[i] = !self.codebook.matches_background_relaxed(x, y, color_rgb(color, x, y));
+                }
                 let (ix, iy) = (tx.round(), ty.round());
                 if ix < 0.0 || iy < 0.0 || ix >= tw as f64 || iy >= th as f64 {
+                    // Outside the thermal camera's view colour is the only witness: beyond the
+                    // paper, it decides alone there rather than the pixel being lost.
+                    if self.method == Method::Fused {
+                        t_fg[i] = c_fg[i];
+                        t_loose[i] = c_fg[i];
+                    }
                     continue;
                 }
                 let (ix, iy) = (ix as u32, iy as u32);
@@ -686,12 +695,6 @@ impl Pipeline {
                         t_fg[i] = self.thermal.is_foreground_joint(ix, iy, value);
                         t_loose[i] = self.thermal.is_foreground_at(ix, iy, value, z_loose);
                     }
-                }
-                if self.method != Method::Thermal {
-                    c_fg[i] =
-                        !self
-                            .codebook
-                            .matches_background_relaxed(x, y, color_rgb(color, x, y));
                 }
             }
         }
