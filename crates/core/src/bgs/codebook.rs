@@ -42,8 +42,9 @@ use super::{check_size, ByteReader, ByteWriter, Learning};
 use crate::mask::Mask;
 use crate::{Error, Result};
 
-/// Default α (Kim: 0.4–0.7). Low enough to accept shadows darkening to about half.
-pub const ALPHA: f32 = 0.5;
+/// Default α (Kim: 0.4–0.7). Low enough to accept shadows darkening to about half, and
+/// to leave room (Ǐ/α) above a range that has absorbed shadows while learning.
+pub const ALPHA: f32 = 0.45;
 /// Default β (Kim: 1.1–1.5).
 pub const BETA: f32 = 1.3;
 /// Default ε₁, colour-distortion threshold in training (8-bit units).
@@ -891,7 +892,10 @@ mod tests {
 
     #[test]
     fn brightness_bounds_follow_kim() {
-        let cfg = CodebookConfig::default();
+        let cfg = CodebookConfig {
+            alpha: 0.5,
+            ..CodebookConfig::default()
+        };
         // Ǐ = 80, Î = 100: I_lo = 50, I_hi = min(130, 160) = 130.
         let (lo2, hi2) = cfg.bounds2(80.0, 100.0);
         assert!((lo2.sqrt() - 50.0).abs() < 1e-3 && (hi2.sqrt() - 130.0).abs() < 1e-3);
@@ -906,7 +910,11 @@ mod tests {
         let bg = [150.0, 120.0, 90.0];
         let frames: Vec<RgbImage> = (0..30).map(|_| noisy(4, 4, bg, 2.0, &mut rng)).collect();
         let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
-        let m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
+        let cfg = CodebookConfig {
+            alpha: 0.5,
+            ..CodebookConfig::default()
+        };
+        let m = CodebookModel::train(cfg, &refs).unwrap();
         let p = |c: [f64; 3]| c.map(|v| v.round() as u8);
         assert!(m.matches_background(0, 0, p(bg)));
         assert!(m.matches_background(0, 0, p(bg.map(|v| v * 0.6)))); // shadow

@@ -19,8 +19,12 @@
 //!   remembers the depth it was trained on and refuses the other.
 //! - Optional slow adaptation (paper: offline model; we add an exponential update of μ and
 //!   σ² on pixels classified background, rate [`ThermalConfig::learning_rate`]) so that
-//!   slow ambient drift does not turn into foreground. Foreground pixels (people, warm
-//!   chairs) never feed the model.
+//!   slow ambient drift does not turn into foreground. The update is gated by its own,
+//!   wider |z| bound ([`ThermalConfig::adapt_gate_z`], 3.5): gating σ² with the detection
+//!   threshold (|z| ≤ 2) would feed it a truncated sample whose variance is 0.77 σ², so σ
+//!   would shrink frame after frame down to the floor and the false-alarm rate would climb
+//!   (measured: 7 % → 24 % over 260 frames). At 3.5 the truncation bias is 0.6 % and the
+//!   estimate is stable. People and freshly warmed chairs (|z| ≫ 3.5) never feed the model.
 
 use image::{GrayImage, ImageBuffer, Luma};
 
@@ -41,7 +45,9 @@ pub const SIGMA_FLOOR_8BIT: f32 = 1.0;
 /// temporal noise; 1 grey level of an 8-bit stretch is ~16–64 counts).
 pub const SIGMA_FLOOR_16BIT: f32 = 4.0;
 /// Default adaptation rate on background pixels (per frame; 0 = offline model as in the paper).
-pub const LEARNING_RATE: f32 = 0.005;
+pub const LEARNING_RATE: f32 = 0.02;
+/// Default |z| bound below which a pixel feeds the adaptation (module doc).
+pub const ADAPT_GATE_Z: f32 = 3.5;
 
 const MAGIC: &[u8; 4] = b"TVTM";
 const VERSION: u32 = 1;
@@ -93,6 +99,8 @@ pub struct ThermalConfig {
     pub sigma_floor_16bit: f32,
     /// Exponential adaptation rate of μ, σ² on background pixels while learning; 0 = none.
     pub learning_rate: f32,
+    /// Pixels with |z| ≤ this feed the adaptation (≥ `z_threshold`).
+    pub adapt_gate_z: f32,
 }
 
 impl Default for ThermalConfig {
@@ -103,6 +111,7 @@ impl Default for ThermalConfig {
             sigma_floor_8bit: SIGMA_FLOOR_8BIT,
             sigma_floor_16bit: SIGMA_FLOOR_16BIT,
             learning_rate: LEARNING_RATE,
+            adapt_gate_z: ADAPT_GATE_Z,
         }
     }
 }
@@ -124,6 +133,15 @@ impl ThermalConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Error::invalid(name, format!("{v}; must be finite and >= 0")));
             }
+        }
+        if !(self.adapt_gate_z.is_finite() && self.adapt_gate_z >= self.z_threshold) {
+            return Err(Error::invalid(
+                "thermal adapt_gate_z",
+                format!(
+                    "{}; must be finite and >= z_threshold ({})",
+                    self.adapt_gate_z, self.z_threshold
+                ),
+            ));
         }
         let r = self.learning_rate;
         if !(r.is_finite() && (0.0..1.0).contains(&r)) {
@@ -305,12 +323,19 @@ impl ThermalModel {
             return Ok(());
         }
         let z2 = self.config.z_threshold * self.config.z_threshold;
+        let g = self.config.adapt_gate_z / self.config.z_threshold;
         let f = self.config.sigma_floor(self.depth);
         let f2 = f * f;
         let o = out.as_raw_mut();
+        let p = AdaptParams {
+            rate,
+            z2,
+            f2,
+            gate2: g * g,
+        };
         match frame {
-            ThermalFrame::U8(img) => adapt(img.as_raw(), self, rate, z2, f2, o),
-            ThermalFrame::U16(img) => adapt(img.as_raw(), self, rate, z2, f2, o),
+            ThermalFrame::U8(img) => adapt(img.as_raw(), self, p, o),
+            ThermalFrame::U16(img) => adapt(img.as_raw(), self, p, o),
         }
         Ok(())
     }
@@ -353,6 +378,7 @@ impl ThermalModel {
             c.sigma_floor_8bit,
             c.sigma_floor_16bit,
             c.learning_rate,
+            c.adapt_gate_z,
         ] {
             w.f32(v);
         }
@@ -380,6 +406,7 @@ impl ThermalModel {
             sigma_floor_8bit: r.f32_finite("sigma_floor_8bit")?,
             sigma_floor_16bit: r.f32_finite("sigma_floor_16bit")?,
             learning_rate: r.f32_finite("learning_rate")?,
+            adapt_gate_z: r.f32_finite("adapt_gate_z")?,
         };
         config
             .validate()
@@ -441,15 +468,23 @@ fn classify(frame: ThermalFrame<'_>, mean: &[f32], thr: &[f32], scale: f32, out:
     }
 }
 
-/// Classify and adapt μ, σ² on background pixels (exponential forgetting).
-fn adapt<T: Copy + Into<f32>>(
-    px: &[T],
-    m: &mut ThermalModel,
+#[derive(Clone, Copy)]
+struct AdaptParams {
     rate: f32,
+    /// z_threshold², floor², (adapt_gate_z / z_threshold)².
     z2: f32,
     f2: f32,
-    out: &mut [u8],
-) {
+    gate2: f32,
+}
+
+/// Classify and adapt μ, σ² on pixels within the adaptation gate (exponential forgetting).
+fn adapt<T: Copy + Into<f32>>(px: &[T], m: &mut ThermalModel, p: AdaptParams, out: &mut [u8]) {
+    let AdaptParams {
+        rate,
+        z2,
+        f2,
+        gate2,
+    } = p;
     for ((((&t, mu), var), th), o) in px
         .iter()
         .zip(m.mean.iter_mut())
@@ -461,7 +496,7 @@ fn adapt<T: Copy + Into<f32>>(
         let d2 = d * d;
         let fg = d2 > *th;
         *o = (fg as u8).wrapping_neg();
-        let r = if fg { 0.0 } else { rate };
+        let r = if d2 > gate2 * *th { 0.0 } else { rate };
         *mu += r * d;
         *var += r * (d2 - *var);
         *th = z2 * var.max(f2);
@@ -626,5 +661,33 @@ mod tests {
         let (r2, r3) = (n2 as f64 / tot as f64, n3 as f64 / tot as f64);
         assert!((0.03..0.07).contains(&r2), "rate at z>2: {r2}");
         assert!(r3 < 0.01, "rate at z>3: {r3}");
+    }
+
+    #[test]
+    fn adaptation_does_not_shrink_sigma() {
+        // Learning on stationary noise for 400 frames: σ stays near the truth (3) and the
+        // |z| > 2 false-alarm rate stays near 4.6 % (a detection-gated update collapses σ).
+        let mut rng = Rng::new(12);
+        let frames: Vec<GrayImage> =
+            (0..50).map(|_| noisy_u8(40, 30, 100.0, 3.0, &mut rng)).collect();
+        let refs: Vec<ThermalFrame> = frames.iter().map(|f| f.into()).collect();
+        let mut m = ThermalModel::train(ThermalConfig::default(), &refs).unwrap();
+        let mut mask = Mask::new(40, 30);
+        let mut late = 0;
+        for k in 0..400 {
+            let f = noisy_u8(40, 30, 100.0, 3.0, &mut rng);
+            m.apply((&f).into(), &mut mask).unwrap();
+            if k >= 300 {
+                late += mask.count_foreground();
+            }
+        }
+        let rate = late as f64 / (100.0 * 1200.0);
+        let mean_sigma: f32 = (0..30)
+            .flat_map(|y| (0..40).map(move |x| (x, y)))
+            .map(|(x, y)| m.sigma_at(x, y).unwrap())
+            .sum::<f32>()
+            / 1200.0;
+        assert!((2.7..3.2).contains(&mean_sigma), "mean sigma {mean_sigma}");
+        assert!((0.03..0.07).contains(&rate), "false-alarm rate {rate}");
     }
 }
