@@ -63,7 +63,7 @@ impl Default for LayeredConfig {
             tail_frames: 40,
             color_noise: 3.0,
             thermal_noise: 1.5,
-            shadow_factor: 0.55,
+            shadow_factor: 0.6,
             highlight_gain: 1.25,
             final_gain: 1.2,
             chair_warmth: 40.0,
