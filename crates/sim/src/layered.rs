@@ -140,9 +140,17 @@ impl Person {
             Some(Part::Head)
         } else if inside(self.cx, self.feet - 0.6 * s, 0.13 * s, 0.22 * s) {
             Some(Part::Torso)
-        } else if inside(self.cx - 0.05 * s + self.swing, self.feet - 0.22 * s, 0.05 * s, 0.23 * s)
-            || inside(self.cx + 0.05 * s - self.swing, self.feet - 0.22 * s, 0.05 * s, 0.23 * s)
-        {
+        } else if inside(
+            self.cx - 0.05 * s + self.swing,
+            self.feet - 0.22 * s,
+            0.05 * s,
+            0.23 * s,
+        ) || inside(
+            self.cx + 0.05 * s - self.swing,
+            self.feet - 0.22 * s,
+            0.05 * s,
+            0.23 * s,
+        ) {
             Some(Part::Legs)
         } else {
             None
@@ -205,7 +213,13 @@ impl LayeredScene {
                 } else if yf >= floor_y {
                     let grout = (xf % tile) < 1.0 || ((yf - floor_y) % (tile * 0.5)) < 1.0;
                     let checker = ((xf / tile) as i64 + ((yf - floor_y) / (tile * 0.5)) as i64) % 2;
-                    let k = if grout { -45.0 } else if checker == 0 { 10.0 } else { -10.0 };
+                    let k = if grout {
+                        -45.0
+                    } else if checker == 0 {
+                        10.0
+                    } else {
+                        -10.0
+                    };
                     ([170.0 + k, 150.0 + k, 120.0 + k * 0.8], 74.0)
                 } else if let Some(p) = posters
                     .iter()
@@ -343,13 +357,17 @@ impl LayeredScene {
                 if part.is_some() {
                     out.person.set(x, y, true);
                 }
-                let px = rgb.map(|v| (v + c.color_noise * rng.normal()).round().clamp(0.0, 255.0) as u8);
+                let px =
+                    rgb.map(|v| (v + c.color_noise * rng.normal()).round().clamp(0.0, 255.0) as u8);
                 out.color.put_pixel(x, y, Rgb(px));
                 let tv = temp + c.thermal_noise * rng.normal();
                 out.thermal
                     .put_pixel(x, y, Luma([tv.round().clamp(0.0, 255.0) as u8]));
-                out.thermal16
-                    .put_pixel(x, y, Luma([(tv * 64.0).round().clamp(0.0, 65535.0) as u16]));
+                out.thermal16.put_pixel(
+                    x,
+                    y,
+                    Luma([(tv * 64.0).round().clamp(0.0, 65535.0) as u16]),
+                );
             }
         }
         out

@@ -10,7 +10,9 @@ use thermovis::mask::Mask;
 use thermovis_sim::layered::{Counts, LayeredConfig, LayeredFrame, LayeredScene};
 
 fn frames(scene: &LayeredScene) -> Vec<LayeredFrame> {
-    (0..scene.config().frames()).map(|t| scene.frame(t)).collect()
+    (0..scene.config().frames())
+        .map(|t| scene.frame(t))
+        .collect()
 }
 
 fn artefact_dir() -> Option<std::path::PathBuf> {
@@ -57,7 +59,9 @@ fn run_color(seed: u64, learning: Learning, save: bool) -> ColorScores {
         }
         if let Some(d) = &dir {
             if f.t % 20 == 0 {
-                f.color.save(d.join(format!("color_{:03}.png", f.t))).unwrap();
+                f.color
+                    .save(d.join(format!("color_{:03}.png", f.t)))
+                    .unwrap();
                 mask.as_gray()
                     .save(d.join(format!("color_mask_{:03}.png", f.t)))
                     .unwrap();
@@ -86,12 +90,20 @@ fn colour_codebook_on_layered_sequence() {
         );
         assert!(s.raw.f1() >= 0.9, "seed {seed}: colour F1 {}", s.raw.f1());
         assert!(s.shadow_bg >= 0.9, "seed {seed}: shadow bg {}", s.shadow_bg);
-        assert!(s.highlight_bg >= 0.9, "seed {seed}: highlight bg {}", s.highlight_bg);
+        assert!(
+            s.highlight_bg >= 0.9,
+            "seed {seed}: highlight bg {}",
+            s.highlight_bg
+        );
         f1s.push(s.raw.f1());
     }
     // Frozen: the same model without updates (drift of 20 % stays within β, so it works too).
     let s = run_color(1, Learning::Frozen, false);
-    eprintln!("colour frozen seed 1: F1 {:.3}, shadow bg {:.3}", s.raw.f1(), s.shadow_bg);
+    eprintln!(
+        "colour frozen seed 1: F1 {:.3}, shadow bg {:.3}",
+        s.raw.f1(),
+        s.shadow_bg
+    );
 }
 
 #[test]
@@ -107,7 +119,8 @@ fn thermal_model_on_layered_sequence() {
         let (w, h) = m.dimensions();
         let (mut mask, mut opened, mut joint) = (Mask::new(w, h), Mask::new(w, h), Mask::new(w, h));
         let mut morph = Morphology::new(StructuringElement::Square(1)).unwrap();
-        let (mut raw, mut clean, mut joint_c) = (Counts::default(), Counts::default(), Counts::default());
+        let (mut raw, mut clean, mut joint_c) =
+            (Counts::default(), Counts::default(), Counts::default());
         let (mut chair, mut chair_fg, mut chair_joint) = (0usize, 0usize, 0usize);
         for f in &fr[cfg.train_frames as usize..] {
             m.apply((&f.thermal).into(), &mut mask).unwrap();
@@ -137,9 +150,20 @@ fn thermal_model_on_layered_sequence() {
             raw.f1(), raw.precision(), raw.recall(), clean.f1(), joint_c.f1(), chair_frac,
             chair_joint as f64 / chair.max(1) as f64
         );
-        assert!(clean.f1() >= 0.9, "seed {seed}: thermal F1 after opening {}", clean.f1());
-        assert!(joint_c.f1() >= 0.9, "seed {seed}: thermal joint F1 {}", joint_c.f1());
-        assert!(chair_frac >= 0.8, "seed {seed}: warm chair reported {chair_frac}");
+        assert!(
+            clean.f1() >= 0.9,
+            "seed {seed}: thermal F1 after opening {}",
+            clean.f1()
+        );
+        assert!(
+            joint_c.f1() >= 0.9,
+            "seed {seed}: thermal joint F1 {}",
+            joint_c.f1()
+        );
+        assert!(
+            chair_frac >= 0.8,
+            "seed {seed}: warm chair reported {chair_frac}"
+        );
     }
 }
 
@@ -160,7 +184,8 @@ fn thermal_sixteen_bit_matches_eight_bit() {
     let (w, h) = m8.dimensions();
     let (mut a, mut b) = (Mask::new(w, h), Mask::new(w, h));
     m8.classify_joint((&late.thermal).into(), &mut a).unwrap();
-    m16.classify_joint((&late.thermal16).into(), &mut b).unwrap();
+    m16.classify_joint((&late.thermal16).into(), &mut b)
+        .unwrap();
     let mut c8 = Counts::default();
     c8.add(&a, &late.person, None);
     let mut c16 = Counts::default();
@@ -179,7 +204,12 @@ fn generator_is_deterministic_and_has_its_ingredients() {
     let b = LayeredScene::new(LayeredConfig::default(), 9).frame(100);
     assert_eq!(a.color, b.color);
     assert_eq!(a.thermal16, b.thermal16);
-    assert_ne!(a.color, LayeredScene::new(LayeredConfig::default(), 10).frame(100).color);
+    assert_ne!(
+        a.color,
+        LayeredScene::new(LayeredConfig::default(), 10)
+            .frame(100)
+            .color
+    );
     let walking = s.frame(cfg.train_frames + 20);
     assert!(walking.person.count_foreground() > 300);
     assert!(walking.shadow.count_foreground() > 100);

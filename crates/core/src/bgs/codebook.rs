@@ -163,7 +163,10 @@ impl Default for CodebookConfig {
 impl CodebookConfig {
     pub fn validate(&self) -> Result<()> {
         let bad = |what: &str, v: f32, why: &str| {
-            Err(Error::invalid(format!("codebook {what}"), format!("{v}; {why}")))
+            Err(Error::invalid(
+                format!("codebook {what}"),
+                format!("{v}; {why}"),
+            ))
         };
         if !(self.alpha.is_finite() && self.alpha > 0.0 && self.alpha < 1.0) {
             return bad("alpha", self.alpha, "must be in (0, 1)");
@@ -187,7 +190,9 @@ impl CodebookConfig {
                 return bad(what, v, "must be finite and >= 0");
             }
         }
-        if !(self.mnrl_fraction.is_finite() && self.mnrl_fraction > 0.0 && self.mnrl_fraction <= 1.0)
+        if !(self.mnrl_fraction.is_finite()
+            && self.mnrl_fraction > 0.0
+            && self.mnrl_fraction <= 1.0)
         {
             return bad("mnrl_fraction", self.mnrl_fraction, "must be in (0, 1]");
         }
@@ -222,6 +227,56 @@ struct Hot {
     /// I_lo², I_hi².
     lo2: f32,
     hi2: f32,
+}
+
+/// The hot parts of all background codewords, one plane per slot and field
+/// (`v₀, v₁, v₂, ‖v‖², I_lo², I_hi²`), so that detection of slot 0 over consecutive pixels
+/// is a branch-free vectorisable pass over contiguous arrays.
+#[derive(Debug, Clone, PartialEq)]
+struct HotPlanes {
+    n: usize,
+    data: Vec<f32>,
+}
+
+const HOT_FIELDS: usize = 6;
+
+impl HotPlanes {
+    fn new(n: usize, slots: usize) -> Self {
+        HotPlanes {
+            n,
+            data: vec![0.0; n * slots * HOT_FIELDS],
+        }
+    }
+    #[inline(always)]
+    fn get(&self, s: usize, i: usize) -> Hot {
+        let b = s * HOT_FIELDS * self.n + i;
+        let d = &self.data;
+        let n = self.n;
+        Hot {
+            v: [d[b], d[b + n], d[b + 2 * n]],
+            vv: d[b + 3 * n],
+            lo2: d[b + 4 * n],
+            hi2: d[b + 5 * n],
+        }
+    }
+    #[inline(always)]
+    fn set(&mut self, s: usize, i: usize, h: Hot) {
+        let b = s * HOT_FIELDS * self.n + i;
+        let n = self.n;
+        let d = &mut self.data;
+        d[b] = h.v[0];
+        d[b + n] = h.v[1];
+        d[b + 2 * n] = h.v[2];
+        d[b + 3 * n] = h.vv;
+        d[b + 4 * n] = h.lo2;
+        d[b + 5 * n] = h.hi2;
+    }
+    /// The six field planes of slot `s`.
+    fn slot(&self, s: usize) -> [&[f32]; HOT_FIELDS] {
+        let n = self.n;
+        let b = s * HOT_FIELDS * n;
+        std::array::from_fn(|f| &self.data[b + f * n..b + (f + 1) * n])
+    }
 }
 
 /// The bookkeeping of a codeword (Kim's aux tuple).
@@ -385,10 +440,10 @@ impl CodebookTrainer {
             }
             book.retain(|c| c.cold.lambda <= t_m);
             // Most frequent first: detection usually stops at slot 0.
-            book.sort_by(|a, b| b.cold.f.cmp(&a.cold.f));
+            book.sort_by_key(|c| std::cmp::Reverse(c.cold.f));
             book.truncate(k);
             for (s, c) in book.iter().enumerate() {
-                m.hot[s * n + i] = c.hot;
+                m.hot.set(s, i, c.hot);
                 m.cold[s * n + i] = c.cold;
             }
             m.n_bg[i] = book.len() as u8;
@@ -407,7 +462,7 @@ pub struct CodebookModel {
     /// Current frame number (training frames are 1..=N).
     t: u32,
     n_bg: Vec<u8>,
-    hot: Vec<Hot>,
+    hot: HotPlanes,
     cold: Vec<Cold>,
     n_cache: Vec<u8>,
     cache: Vec<Codeword>,
@@ -429,7 +484,7 @@ impl CodebookModel {
             learning: Learning::On,
             t: 0,
             n_bg: vec![0; n],
-            hot: vec![Hot::default(); n * k],
+            hot: HotPlanes::new(n, k),
             cold: vec![Cold::default(); n * k],
             n_cache: vec![0; n],
             cache: vec![blank; n * kc],
@@ -511,27 +566,47 @@ impl CodebookModel {
 
     fn detect_frozen(&self, frame: ColorFrame<'_>, out: &mut [u8]) {
         let eps2 = self.config.eps_detect * self.config.eps_detect;
-        let n = self.pixels();
-        let run = |i: usize, x: [f32; 3]| -> u8 {
+        // Pass 1: slot 0 (the most frequent codeword) for every pixel, branch-free.
+        let [v0, v1, v2, vv, lo2, hi2] = self.hot.slot(0);
+        #[inline(always)]
+        fn one(x: [f32; 3], h: [f32; 6], nb: u8, eps2: f32) -> u8 {
             let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
-            let nb = self.n_bg[i] as usize;
-            for s in 0..nb {
-                if matches(&self.hot[s * n + i], x, xx, eps2) {
-                    return 0;
-                }
-            }
-            255
-        };
+            let dot = h[0] * x[0] + h[1] * x[1] + h[2] * x[2];
+            let ok = (nb > 0)
+                & (xx >= h[4])
+                & (xx <= h[5])
+                & ((xx <= eps2) | ((xx - eps2) * h[3] < dot * dot));
+            (!ok as u8).wrapping_neg()
+        }
+        let nbs = &self.n_bg[..];
         match frame {
             ColorFrame::Rgb(img) => {
-                for (i, (px, o)) in img.as_raw().chunks_exact(3).zip(out.iter_mut()).enumerate() {
-                    *o = run(i, [px[0] as f32, px[1] as f32, px[2] as f32]);
+                let px = img.as_raw();
+                for i in 0..out.len().min(nbs.len()) {
+                    let x = [px[3 * i] as f32, px[3 * i + 1] as f32, px[3 * i + 2] as f32];
+                    let h = [v0[i], v1[i], v2[i], vv[i], lo2[i], hi2[i]];
+                    out[i] = one(x, h, nbs[i], eps2);
                 }
             }
             ColorFrame::Gray(img) => {
-                for (i, (&g, o)) in img.as_raw().iter().zip(out.iter_mut()).enumerate() {
-                    *o = run(i, [g as f32; 3]);
+                let px = img.as_raw();
+                for i in 0..out.len().min(nbs.len()) {
+                    let g = px[i] as f32;
+                    let h = [v0[i], v1[i], v2[i], vv[i], lo2[i], hi2[i]];
+                    out[i] = one([g; 3], h, nbs[i], eps2);
                 }
+            }
+        }
+        // Pass 2: the remaining slots, only where slot 0 failed.
+        for (i, o) in out.iter_mut().enumerate() {
+            let nb = self.n_bg[i] as usize;
+            if *o == 0 || nb < 2 {
+                continue;
+            }
+            let x = frame.pixel(i);
+            let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
+            if (1..nb).any(|s| matches(&self.hot.get(s, i), x, xx, eps2)) {
+                *o = 0;
             }
         }
     }
@@ -547,21 +622,24 @@ impl CodebookModel {
             let x = frame.pixel(i);
             let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
             let nb = self.n_bg[i] as usize;
-            let hit = (0..nb).find(|&s| matches(&self.hot[s * n + i], x, xx, eps2));
+            let hit = (0..nb).find(|&s| matches(&self.hot.get(s, i), x, xx, eps2));
             if let Some(s) = hit {
                 *o = 0;
                 let mut c = Codeword {
-                    hot: self.hot[s * n + i],
+                    hot: self.hot.get(s, i),
                     cold: self.cold[s * n + i],
                 };
                 c.update(x, t, &cfg);
-                self.hot[s * n + i] = c.hot;
+                self.hot.set(s, i, c.hot);
                 self.cold[s * n + i] = c.cold;
             } else {
                 *o = 255;
                 let nc = self.n_cache[i] as usize;
                 let cache = &mut self.cache[i * kc..i * kc + kc];
-                if let Some(h) = cache[..nc].iter_mut().find(|h| matches(&h.hot, x, xx, eps2)) {
+                if let Some(h) = cache[..nc]
+                    .iter_mut()
+                    .find(|h| matches(&h.hot, x, xx, eps2))
+                {
                     h.update(x, t, &cfg);
                 } else if nc < kc {
                     cache[nc] = Codeword::new(x, t, &cfg);
@@ -595,11 +673,9 @@ impl CodebookModel {
                     self.n_bg[i] += 1;
                     nb
                 } else {
-                    (0..nb)
-                        .min_by_key(|&k| self.cold[k * n + i].q)
-                        .unwrap_or(0)
+                    (0..nb).min_by_key(|&k| self.cold[k * n + i].q).unwrap_or(0)
                 };
-                self.hot[slot * n + i] = h.hot;
+                self.hot.set(slot, i, h.hot);
                 self.cold[slot * n + i] = h.cold;
             }
             if stale || promote {
@@ -622,7 +698,8 @@ impl CodebookModel {
             for s in 0..nb {
                 if t - self.cold[s * n + i].q <= limit {
                     if w != s {
-                        self.hot[w * n + i] = self.hot[s * n + i];
+                        let h = self.hot.get(s, i);
+                        self.hot.set(w, i, h);
                         self.cold[w * n + i] = self.cold[s * n + i];
                     }
                     w += 1;
@@ -660,7 +737,7 @@ impl CodebookModel {
         let eps2 = self.config.eps_detect * self.config.eps_detect;
         let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
         (0..self.n_bg[i] as usize).any(|s| {
-            let h = &self.hot[s * n + i];
+            let h = &self.hot.get(s, i);
             match relax {
                 None => matches(h, x, xx, eps2),
                 Some((below, above)) => {
@@ -697,7 +774,7 @@ impl CodebookModel {
         for (i, px) in img.pixels_mut().enumerate() {
             let best = (0..self.n_bg[i] as usize).max_by_key(|&s| self.cold[s * n + i].f);
             if let Some(s) = best {
-                let v = self.hot[s * n + i].v;
+                let v = self.hot.get(s, i).v;
                 *px = Rgb(v.map(|c| c.round().clamp(0.0, 255.0) as u8));
             }
         }
@@ -744,7 +821,7 @@ impl CodebookModel {
         for i in 0..n {
             w.u8(self.n_bg[i]);
             for s in 0..self.n_bg[i] as usize {
-                put(&mut w, &self.hot[s * n + i], &self.cold[s * n + i]);
+                put(&mut w, &self.hot.get(s, i), &self.cold[s * n + i]);
             }
             w.u8(self.n_cache[i]);
             for h in &self.cache[i * kc..i * kc + self.n_cache[i] as usize] {
@@ -799,7 +876,11 @@ impl CodebookModel {
         m.t = t;
         let kc = config.max_cache as usize;
         let get = |r: &mut ByteReader| -> Result<Codeword> {
-            let v = [r.f32_finite("colour")?, r.f32_finite("colour")?, r.f32_finite("colour")?];
+            let v = [
+                r.f32_finite("colour")?,
+                r.f32_finite("colour")?,
+                r.f32_finite("colour")?,
+            ];
             let i_min = r.f32_finite("brightness")?;
             let i_max = r.f32_finite("brightness")?;
             let mut c = Codeword {
@@ -835,7 +916,7 @@ impl CodebookModel {
             }
             for s in 0..nb as usize {
                 let c = get(&mut r)?;
-                m.hot[s * n + i] = c.hot;
+                m.hot.set(s, i, c.hot);
                 m.cold[s * n + i] = c.cold;
             }
             m.n_bg[i] = nb;
@@ -922,8 +1003,8 @@ mod tests {
         assert!(!m.matches_background(0, 0, p(bg.map(|v| v * 0.3)))); // too dark
         assert!(!m.matches_background(0, 0, p(bg.map(|v| v * 1.6)))); // too bright
         assert!(!m.matches_background(0, 0, [90, 120, 150])); // another hue
-        // Relaxed range (Algorithm 2) accepts a little more: 0.47 · 212 ≈ 100 is below
-        // I_lo = 0.5 · Î ≈ 107 but above I_lo − 10.
+                                                              // Relaxed range (Algorithm 2) accepts a little more: 0.47 · 212 ≈ 100 is below
+                                                              // I_lo = 0.5 · Î ≈ 107 but above I_lo − 10.
         let dark = p(bg.map(|v| v * 0.47));
         assert!(!m.matches_background(0, 0, dark));
         assert!(m.matches_background_relaxed(0, 0, dark));
@@ -1035,8 +1116,9 @@ mod tests {
     #[test]
     fn frozen_means_frozen_and_bytes_round_trip() {
         let mut rng = Rng::new(4);
-        let frames: Vec<RgbImage> =
-            (0..20).map(|_| noisy(8, 5, [90.0, 140.0, 60.0], 3.0, &mut rng)).collect();
+        let frames: Vec<RgbImage> = (0..20)
+            .map(|_| noisy(8, 5, [90.0, 140.0, 60.0], 3.0, &mut rng))
+            .collect();
         let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
         let mut m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
         let mut mask = Mask::new(8, 5);
@@ -1051,7 +1133,11 @@ mod tests {
         m.set_learning(Learning::Frozen);
         let before = m.to_bytes();
         for k in 0..30 {
-            let c = if k % 2 == 0 { [90.0, 140.0, 60.0] } else { [10.0, 10.0, 250.0] };
+            let c = if k % 2 == 0 {
+                [90.0, 140.0, 60.0]
+            } else {
+                [10.0, 10.0, 250.0]
+            };
             let f = noisy(8, 5, c, 3.0, &mut rng);
             m.apply((&f).into(), &mut mask).unwrap();
         }
@@ -1065,13 +1151,22 @@ mod tests {
         }
         let mut v = b.clone();
         v[4] = 2;
-        assert!(CodebookModel::from_bytes(&v).unwrap_err().to_string().contains("version 2"));
+        assert!(CodebookModel::from_bytes(&v)
+            .unwrap_err()
+            .to_string()
+            .contains("version 2"));
         let mut g = b.clone();
         g[1] = b'?';
-        assert!(CodebookModel::from_bytes(&g).unwrap_err().to_string().contains("magic"));
+        assert!(CodebookModel::from_bytes(&g)
+            .unwrap_err()
+            .to_string()
+            .contains("magic"));
         let mut t = b.clone();
         t.push(1);
-        assert!(CodebookModel::from_bytes(&t).unwrap_err().to_string().contains("trailing"));
+        assert!(CodebookModel::from_bytes(&t)
+            .unwrap_err()
+            .to_string()
+            .contains("trailing"));
         let mut s = b.clone();
         s[8] = 9; // width 8 -> 9
         assert!(CodebookModel::from_bytes(&s).is_err());
@@ -1101,7 +1196,17 @@ mod tests {
         let b = solid(4, 4, [1, 2, 3]);
         let e = CodebookModel::train(CodebookConfig::default(), &[(&a).into(), (&b).into()])
             .unwrap_err();
-        assert!(matches!(e, Error::SizeMismatch { got_w: 4, want_w: 5, .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                Error::SizeMismatch {
+                    got_w: 4,
+                    want_w: 5,
+                    ..
+                }
+            ),
+            "{e}"
+        );
         let mut m = CodebookModel::train(CodebookConfig::default(), &[(&a).into()]).unwrap();
         let mut mask = Mask::new(5, 4);
         assert!(matches!(
@@ -1114,6 +1219,9 @@ mod tests {
             alpha: 1.5,
             ..CodebookConfig::default()
         };
-        assert!(CodebookModel::train(cfg, &[(&a).into()]).unwrap_err().to_string().contains("alpha"));
+        assert!(CodebookModel::train(cfg, &[(&a).into()])
+            .unwrap_err()
+            .to_string()
+            .contains("alpha"));
     }
 }

@@ -36,6 +36,14 @@ pub enum BitDepth {
 }
 
 impl BitDepth {
+    /// Largest pixel value.
+    pub fn max_value(self) -> f32 {
+        match self {
+            BitDepth::Eight => u8::MAX as f32,
+            BitDepth::Sixteen => u16::MAX as f32,
+        }
+    }
+
     pub fn bits(self) -> u32 {
         match self {
             BitDepth::Eight => 8,

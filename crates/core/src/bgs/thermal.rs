@@ -131,7 +131,10 @@ impl ThermalConfig {
             ("thermal sigma_floor_16bit", self.sigma_floor_16bit),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(Error::invalid(name, format!("{v}; must be finite and >= 0")));
+                return Err(Error::invalid(
+                    name,
+                    format!("{v}; must be finite and >= 0"),
+                ));
             }
         }
         if !(self.adapt_gate_z.is_finite() && self.adapt_gate_z >= self.z_threshold) {
@@ -173,6 +176,9 @@ pub struct ThermalModel {
     var: Vec<f32>,
     /// Cached z_threshold² · max(σ², floor²), the right-hand side of eq. 8.
     thr: Vec<f32>,
+    /// Cached integer form of eq. 8 at `z_threshold`: foreground iff T < lo or T > hi.
+    lo: Vec<u16>,
+    hi: Vec<u16>,
 }
 
 impl ThermalModel {
@@ -190,7 +196,11 @@ impl ThermalModel {
         let mut sum = vec![0f64; n];
         let mut sum2 = vec![0f64; n];
         for (k, f) in frames.iter().enumerate() {
-            check_size(&format!("thermal training frame {k}"), f.dimensions(), (w, h))?;
+            check_size(
+                &format!("thermal training frame {k}"),
+                f.dimensions(),
+                (w, h),
+            )?;
             if f.depth() != depth {
                 return Err(Error::invalid(
                     format!("thermal training frame {k}"),
@@ -237,7 +247,46 @@ impl ThermalModel {
             mean,
             var,
             thr: Vec::new(),
+            lo: Vec::new(),
+            hi: Vec::new(),
         };
+        m.refresh_thresholds();
+        Ok(m)
+    }
+
+    /// Robust training for frames that may contain people passing through (e.g. a real
+    /// sequence without an empty stretch): μ = per-pixel temporal median, σ = 1.4826 × the
+    /// median absolute deviation (the consistent estimate for Gaussian noise). A person
+    /// covering a pixel in fewer than half the frames does not move either estimate much.
+    /// Needs at least 3 frames.
+    pub fn train_median(config: ThermalConfig, frames: &[ThermalFrame<'_>]) -> Result<Self> {
+        if frames.len() < 3 {
+            return Err(Error::NotEnough {
+                what: "thermal training frames for the median model",
+                needed: 3,
+                got: frames.len(),
+            });
+        }
+        // Size and depth checks (and a model to fill) from the plain estimate.
+        let mut m = Self::train(config, frames)?;
+        let n = m.mean.len();
+        let mut vals = vec![0f32; frames.len()];
+        for i in 0..n {
+            for (v, f) in vals.iter_mut().zip(frames) {
+                *v = match f {
+                    ThermalFrame::U8(img) => img.as_raw()[i] as f32,
+                    ThermalFrame::U16(img) => img.as_raw()[i] as f32,
+                };
+            }
+            let med = median(&mut vals);
+            for v in vals.iter_mut() {
+                *v = (*v - med).abs();
+            }
+            let mad = median(&mut vals);
+            m.mean[i] = med;
+            let sigma = MAD_TO_SIGMA * mad;
+            m.var[i] = sigma * sigma;
+        }
         m.refresh_thresholds();
         Ok(m)
     }
@@ -247,6 +296,15 @@ impl ThermalModel {
         let f = self.config.sigma_floor(self.depth);
         let f2 = f * f;
         self.thr = self.var.iter().map(|&v| z2 * v.max(f2)).collect();
+        let maxv = self.depth.max_value();
+        let (lo, hi): (Vec<u16>, Vec<u16>) = self
+            .mean
+            .iter()
+            .zip(&self.thr)
+            .map(|(&m, &t)| int_bounds(m, t, maxv))
+            .unzip();
+        self.lo = lo;
+        self.hi = hi;
     }
 
     pub fn config(&self) -> &ThermalConfig {
@@ -276,8 +334,7 @@ impl ThermalModel {
     }
 
     fn index(&self, x: u32, y: u32) -> Option<usize> {
-        (x < self.width && y < self.height)
-            .then(|| y as usize * self.width as usize + x as usize)
+        (x < self.width && y < self.height).then(|| y as usize * self.width as usize + x as usize)
     }
 
     /// z = (T − μ) / σ at (x, y) for a temperature value in the model's units.
@@ -319,7 +376,7 @@ impl ThermalModel {
         self.check_frame(&frame, out)?;
         let rate = self.config.learning_rate;
         if self.learning == Learning::Frozen || rate == 0.0 {
-            classify(frame, &self.mean, &self.thr, 1.0, out.as_raw_mut());
+            classify_int(frame, &self.lo, &self.hi, out.as_raw_mut());
             return Ok(());
         }
         let z2 = self.config.z_threshold * self.config.z_threshold;
@@ -417,9 +474,9 @@ impl ThermalModel {
             v => return Err(r.err(format!("learning flag {v}, expected 0 or 1"))),
         };
         let n = width as usize * height as usize;
-        let need = n.checked_mul(8).ok_or_else(|| {
-            r.err(format!("size {width}x{height} too large"))
-        })?;
+        let need = n
+            .checked_mul(8)
+            .ok_or_else(|| r.err(format!("size {width}x{height} too large")))?;
         if r.remaining() != need {
             return Err(r.err(format!(
                 "size {width}x{height} needs {need} bytes of statistics, found {}",
@@ -448,13 +505,54 @@ impl ThermalModel {
             mean,
             var,
             thr: Vec::new(),
+            lo: Vec::new(),
+            hi: Vec::new(),
         };
         m.refresh_thresholds();
         Ok(m)
     }
 }
 
-/// The frozen hot loop: fg where (T − μ)² > scale · thr. Branch-free so it vectorises.
+/// Ratio of σ to the median absolute deviation for Gaussian data (1 / Φ⁻¹(3/4)).
+const MAD_TO_SIGMA: f32 = 1.4826;
+
+/// Median of a non-empty slice (mean of the middle two for even lengths); reorders it.
+fn median(v: &mut [f32]) -> f32 {
+    v.sort_unstable_by(f32::total_cmp);
+    let k = v.len();
+    if k % 2 == 1 {
+        v[k / 2]
+    } else {
+        0.5 * (v[k / 2 - 1] + v[k / 2])
+    }
+}
+
+/// Integer bounds equivalent to (T − μ)² > thr for integer T: fg iff T < lo or T > hi.
+#[inline(always)]
+fn int_bounds(mean: f32, thr: f32, maxv: f32) -> (u16, u16) {
+    let s = thr.sqrt();
+    let lo = (mean - s).ceil().clamp(0.0, maxv);
+    let hi = (mean + s).floor().clamp(0.0, maxv);
+    (lo as u16, hi as u16)
+}
+
+/// The frozen first-tier hot loop: integer compares only, so it vectorises well.
+fn classify_int(frame: ThermalFrame<'_>, lo: &[u16], hi: &[u16], out: &mut [u8]) {
+    fn run<T: Copy + Into<u16>>(px: &[T], lo: &[u16], hi: &[u16], out: &mut [u8]) {
+        let n = px.len().min(lo.len()).min(hi.len()).min(out.len());
+        let (px, lo, hi, out) = (&px[..n], &lo[..n], &hi[..n], &mut out[..n]);
+        for i in 0..n {
+            let t: u16 = px[i].into();
+            out[i] = (((t < lo[i]) | (t > hi[i])) as u8).wrapping_neg();
+        }
+    }
+    match frame {
+        ThermalFrame::U8(img) => run(img.as_raw(), lo, hi, out),
+        ThermalFrame::U16(img) => run(img.as_raw(), lo, hi, out),
+    }
+}
+
+/// The float form of eq. 8 (any threshold scale): fg where (T − μ)² > scale · thr. Branch-free so it vectorises.
 fn classify(frame: ThermalFrame<'_>, mean: &[f32], thr: &[f32], scale: f32, out: &mut [u8]) {
     fn run<T: Copy + Into<f32>>(px: &[T], mean: &[f32], thr: &[f32], scale: f32, out: &mut [u8]) {
         for (((&t, &m), &th), o) in px.iter().zip(mean).zip(thr).zip(out.iter_mut()) {
@@ -485,12 +583,15 @@ fn adapt<T: Copy + Into<f32>>(px: &[T], m: &mut ThermalModel, p: AdaptParams, ou
         f2,
         gate2,
     } = p;
-    for ((((&t, mu), var), th), o) in px
+    let maxv = m.depth.max_value();
+    for ((((((&t, mu), var), th), o), lo), hi) in px
         .iter()
         .zip(m.mean.iter_mut())
         .zip(m.var.iter_mut())
         .zip(m.thr.iter_mut())
         .zip(out.iter_mut())
+        .zip(m.lo.iter_mut())
+        .zip(m.hi.iter_mut())
     {
         let d = t.into() - *mu;
         let d2 = d * d;
@@ -500,6 +601,7 @@ fn adapt<T: Copy + Into<f32>>(px: &[T], m: &mut ThermalModel, p: AdaptParams, ou
         *mu += r * d;
         *var += r * (d2 - *var);
         *th = z2 * var.max(f2);
+        (*lo, *hi) = int_bounds(*mu, *th, maxv);
     }
 }
 
@@ -519,8 +621,7 @@ mod tests {
         // Two frames 10 and 20 at every pixel: μ = 15, σ = 5.
         let a = GrayImage::from_pixel(3, 2, Luma([10]));
         let b = GrayImage::from_pixel(3, 2, Luma([20]));
-        let m = ThermalModel::train(ThermalConfig::default(), &[(&a).into(), (&b).into()])
-            .unwrap();
+        let m = ThermalModel::train(ThermalConfig::default(), &[(&a).into(), (&b).into()]).unwrap();
         assert_eq!(m.mean()[0], 15.0);
         assert_eq!(m.sigma_at(0, 0), Some(5.0));
         // |z| > 2 ⇔ |T − 15| > 10.
@@ -551,8 +652,7 @@ mod tests {
         // Values that collide after a down-conversion to 8 bits (all >> 8 == 39).
         let a = Gray16Image::from_pixel(2, 1, Luma([10_000]));
         let b = Gray16Image::from_pixel(2, 1, Luma([10_010]));
-        let m = ThermalModel::train(ThermalConfig::default(), &[(&a).into(), (&b).into()])
-            .unwrap();
+        let m = ThermalModel::train(ThermalConfig::default(), &[(&a).into(), (&b).into()]).unwrap();
         assert_eq!(m.mean()[0], 10_005.0);
         assert_eq!(m.sigma_at(0, 0), Some(5.0));
         let f = Gray16Image::from_fn(2, 1, |x, _| Luma([[10_012, 10_020][x as usize]]));
@@ -574,7 +674,17 @@ mod tests {
         let mut mask = Mask::new(4, 3);
         let small = GrayImage::new(3, 3);
         let e = m.apply((&small).into(), &mut mask).unwrap_err();
-        assert!(matches!(e, Error::SizeMismatch { got_w: 3, want_w: 4, .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                Error::SizeMismatch {
+                    got_w: 3,
+                    want_w: 4,
+                    ..
+                }
+            ),
+            "{e}"
+        );
         let deep = Gray16Image::new(4, 3);
         let e = m.apply((&deep).into(), &mut mask).unwrap_err();
         let msg = e.to_string();
@@ -582,8 +692,10 @@ mod tests {
         let e = ThermalModel::train(ThermalConfig::default(), &[(&a).into(), (&deep).into()])
             .unwrap_err();
         assert!(e.to_string().contains("16-bit"), "{e}");
-        let mut bad = ThermalConfig::default();
-        bad.learning_rate = 1.5;
+        let bad = ThermalConfig {
+            learning_rate: 1.5,
+            ..ThermalConfig::default()
+        };
         assert!(ThermalModel::train(bad, &[(&a).into()]).is_err());
         assert!(m.classify_with((&a).into(), f32::NAN, &mut mask).is_err());
     }
@@ -591,7 +703,9 @@ mod tests {
     #[test]
     fn bytes_round_trip_and_errors() {
         let mut rng = Rng::new(3);
-        let frames: Vec<GrayImage> = (0..5).map(|_| noisy_u8(6, 4, 80.0, 2.0, &mut rng)).collect();
+        let frames: Vec<GrayImage> = (0..5)
+            .map(|_| noisy_u8(6, 4, 80.0, 2.0, &mut rng))
+            .collect();
         let refs: Vec<ThermalFrame> = frames.iter().map(|f| f.into()).collect();
         let m = ThermalModel::train(ThermalConfig::default(), &refs).unwrap();
         let b = m.to_bytes();
@@ -603,13 +717,22 @@ mod tests {
         }
         let mut v = b.clone();
         v[4] = 9;
-        assert!(ThermalModel::from_bytes(&v).unwrap_err().to_string().contains("version 9"));
+        assert!(ThermalModel::from_bytes(&v)
+            .unwrap_err()
+            .to_string()
+            .contains("version 9"));
         let mut g = b.clone();
         g[0] = b'X';
-        assert!(ThermalModel::from_bytes(&g).unwrap_err().to_string().contains("magic"));
+        assert!(ThermalModel::from_bytes(&g)
+            .unwrap_err()
+            .to_string()
+            .contains("magic"));
         let mut s = b.clone();
         s[8] = 7; // width 6 -> 7
-        assert!(ThermalModel::from_bytes(&s).unwrap_err().to_string().contains("7x4"));
+        assert!(ThermalModel::from_bytes(&s)
+            .unwrap_err()
+            .to_string()
+            .contains("7x4"));
         let mut t = b.clone();
         t.push(0);
         assert!(ThermalModel::from_bytes(&t).is_err());
@@ -618,7 +741,9 @@ mod tests {
     #[test]
     fn frozen_model_does_not_change_and_learning_adapts() {
         let mut rng = Rng::new(5);
-        let frames: Vec<GrayImage> = (0..20).map(|_| noisy_u8(8, 8, 80.0, 2.0, &mut rng)).collect();
+        let frames: Vec<GrayImage> = (0..20)
+            .map(|_| noisy_u8(8, 8, 80.0, 2.0, &mut rng))
+            .collect();
         let refs: Vec<ThermalFrame> = frames.iter().map(|f| f.into()).collect();
         let mut m = ThermalModel::train(ThermalConfig::default(), &refs).unwrap();
         let mut mask = Mask::new(8, 8);
@@ -644,8 +769,9 @@ mod tests {
         // With Gaussian noise σ = 3 and 100 training frames, |z| > 2 flags ≈ 4.6 % and
         // |z| > 3 ≈ 0.27 % of background pixels.
         let mut rng = Rng::new(11);
-        let frames: Vec<GrayImage> =
-            (0..100).map(|_| noisy_u8(50, 40, 100.0, 3.0, &mut rng)).collect();
+        let frames: Vec<GrayImage> = (0..100)
+            .map(|_| noisy_u8(50, 40, 100.0, 3.0, &mut rng))
+            .collect();
         let refs: Vec<ThermalFrame> = frames.iter().map(|f| f.into()).collect();
         let m = ThermalModel::train(ThermalConfig::default(), &refs).unwrap();
         let mut mask = Mask::new(50, 40);
@@ -668,8 +794,9 @@ mod tests {
         // Learning on stationary noise for 400 frames: σ stays near the truth (3) and the
         // |z| > 2 false-alarm rate stays near 4.6 % (a detection-gated update collapses σ).
         let mut rng = Rng::new(12);
-        let frames: Vec<GrayImage> =
-            (0..50).map(|_| noisy_u8(40, 30, 100.0, 3.0, &mut rng)).collect();
+        let frames: Vec<GrayImage> = (0..50)
+            .map(|_| noisy_u8(40, 30, 100.0, 3.0, &mut rng))
+            .collect();
         let refs: Vec<ThermalFrame> = frames.iter().map(|f| f.into()).collect();
         let mut m = ThermalModel::train(ThermalConfig::default(), &refs).unwrap();
         let mut mask = Mask::new(40, 30);
@@ -689,5 +816,83 @@ mod tests {
             / 1200.0;
         assert!((2.7..3.2).contains(&mean_sigma), "mean sigma {mean_sigma}");
         assert!((0.03..0.07).contains(&rate), "false-alarm rate {rate}");
+    }
+
+    #[test]
+    fn median_training_ignores_a_passing_object() {
+        // 9 frames of noise around 80; a hot object (200) covers pixel 0 in 3 of them.
+        let mut rng = Rng::new(21);
+        let frames: Vec<GrayImage> = (0..9)
+            .map(|k| {
+                let mut f = noisy_u8(4, 4, 80.0, 2.0, &mut rng);
+                if k < 3 {
+                    f.put_pixel(0, 0, Luma([200]));
+                }
+                f
+            })
+            .collect();
+        let refs: Vec<ThermalFrame> = frames.iter().map(|f| f.into()).collect();
+        let robust = ThermalModel::train_median(ThermalConfig::default(), &refs).unwrap();
+        let plain = ThermalModel::train(ThermalConfig::default(), &refs).unwrap();
+        assert!(
+            (robust.mean()[0] - 80.0).abs() < 3.0,
+            "{}",
+            robust.mean()[0]
+        );
+        assert!(robust.sigma_at(0, 0).unwrap() < 6.0);
+        assert!(plain.mean()[0] > 110.0);
+        assert!(robust.is_foreground_joint(0, 0, 200.0));
+        assert!(!plain.is_foreground_joint(0, 0, 200.0)); // σ inflated by the object
+        assert!(matches!(
+            ThermalModel::train_median(ThermalConfig::default(), &refs[..2]),
+            Err(Error::NotEnough {
+                needed: 3,
+                got: 2,
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn integer_fast_path_equals_eq8() {
+        // The frozen apply (integer bounds) and classify_with (float eq. 8) agree, up to
+        // rounding at exact ties |T − μ| = zσ (integer data makes a few of those).
+        let mut rng = Rng::new(31);
+        let frames: Vec<GrayImage> = (0..10)
+            .map(|_| noisy_u8(64, 48, 120.0, 4.0, &mut rng))
+            .collect();
+        let refs: Vec<ThermalFrame> = frames.iter().map(|f| f.into()).collect();
+        let mut m = ThermalModel::train(ThermalConfig::default(), &refs).unwrap();
+        m.set_learning(Learning::Frozen);
+        let (mut a, mut b) = (Mask::new(64, 48), Mask::new(64, 48));
+        for _ in 0..10 {
+            let f = noisy_u8(64, 48, 121.0, 6.0, &mut rng);
+            m.apply((&f).into(), &mut a).unwrap();
+            m.classify_with((&f).into(), ThermalConfig::default().z_threshold, &mut b)
+                .unwrap();
+            let diff = a
+                .as_raw()
+                .iter()
+                .zip(b.as_raw())
+                .filter(|(x, y)| x != y)
+                .count();
+            assert!(diff <= 4, "{diff} of 3072 pixels differ");
+            assert!(a.count_foreground() > 100);
+        }
+        // 16-bit too, near the top of the range.
+        let f16: Vec<Gray16Image> = (0..10)
+            .map(|_| {
+                Gray16Image::from_fn(20, 10, |_, _| {
+                    Luma([(65_500.0 + 20.0 * rng.normal()).clamp(0.0, 65535.0) as u16])
+                })
+            })
+            .collect();
+        let refs: Vec<ThermalFrame> = f16.iter().map(|f| f.into()).collect();
+        let mut m = ThermalModel::train(ThermalConfig::default(), &refs).unwrap();
+        m.set_learning(Learning::Frozen);
+        let (mut a, mut b) = (Mask::new(20, 10), Mask::new(20, 10));
+        m.apply((&f16[0]).into(), &mut a).unwrap();
+        m.classify_with((&f16[0]).into(), 2.0, &mut b).unwrap();
+        assert_eq!(a, b);
     }
 }

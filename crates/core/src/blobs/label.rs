@@ -46,13 +46,13 @@ impl Labeler {
         Self::default()
     }
 
-    /// Labels `mask`; calls `visit(component, spans)` once per component, components in
-    /// raster order of their first pixel, spans in raster order.
+    /// Labels `mask`; calls `visit(component, area, spans)` once per component,
+    /// components in raster order of their first pixel, spans in raster order.
     pub fn label(
         &mut self,
         mask: &Mask,
         conn: Connectivity,
-        mut visit: impl FnMut(usize, &mut dyn Iterator<Item = Span>),
+        mut visit: impl FnMut(usize, u32, &mut dyn Iterator<Item = Span>),
     ) -> usize {
         self.find_runs(mask);
         self.join(conn);
@@ -71,8 +71,10 @@ impl Labeler {
         }
         // Group runs by component with a counting sort (stable, keeps raster order).
         let mut start = vec![0usize; n_comp as usize + 1];
-        for &c in &self.comp {
+        let mut area = vec![0u32; n_comp as usize];
+        for (i, &c) in self.comp.iter().enumerate() {
             start[c as usize + 1] += 1;
+            area[c as usize] += self.runs[i].len();
         }
         for k in 0..n_comp as usize {
             start[k + 1] += start[k];
@@ -86,7 +88,7 @@ impl Labeler {
         for k in 0..n_comp as usize {
             let runs = &self.runs;
             let mut it = order[start[k]..start[k + 1]].iter().map(|&i| runs[i]);
-            visit(k, &mut it);
+            visit(k, area[k], &mut it);
         }
         n_comp as usize
     }

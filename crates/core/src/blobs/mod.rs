@@ -178,28 +178,28 @@ impl BlobExtractor {
         }
         let cfg = self.config;
         let bitmap = &mut self.bitmap;
-        self.labeler.label(mask, cfg.connectivity, |_, spans| {
-            let spans: Vec<Span> = spans.collect();
-            let area: u32 = spans.iter().map(|s| s.len()).sum();
-            if area < cfg.min_area {
-                return;
-            }
-            if let Some(mut b) = Blob::from_spans(spans) {
-                if cfg.contours {
-                    let bb = b.bbox;
-                    contour::trace(
-                        &b.spans,
-                        bb.x0,
-                        bb.y0,
-                        bb.width(),
-                        bb.height(),
-                        bitmap,
-                        &mut b.contour,
-                    );
+        self.labeler
+            .label(mask, cfg.connectivity, |_, area, spans| {
+                if area < cfg.min_area {
+                    return;
                 }
-                out.push(b);
-            }
-        });
+                let spans: Vec<Span> = spans.collect();
+                if let Some(mut b) = Blob::from_spans(spans) {
+                    if cfg.contours {
+                        let bb = b.bbox;
+                        contour::trace(
+                            &b.spans,
+                            bb.x0,
+                            bb.y0,
+                            bb.width(),
+                            bb.height(),
+                            bitmap,
+                            &mut b.contour,
+                        );
+                    }
+                    out.push(b);
+                }
+            });
         Ok(())
     }
 }
@@ -246,10 +246,26 @@ mod tests {
         let b8 = blobs(&m, all(Connectivity::Eight)).unwrap();
         assert_eq!(b8.len(), 3);
         assert_eq!(b8[0].area, 4);
-        assert_eq!(b8[0].bbox, BBox { x0: 0, y0: 0, x1: 1, y1: 1 });
+        assert_eq!(
+            b8[0].bbox,
+            BBox {
+                x0: 0,
+                y0: 0,
+                x1: 1,
+                y1: 1
+            }
+        );
         assert_eq!(b8[0].centroid, (0.5, 0.5));
         assert_eq!(b8[1].area, 3); // the diagonal
-        assert_eq!(b8[1].bbox, BBox { x0: 4, y0: 0, x1: 6, y1: 2 });
+        assert_eq!(
+            b8[1].bbox,
+            BBox {
+                x0: 4,
+                y0: 0,
+                x1: 6,
+                y1: 2
+            }
+        );
         assert_eq!(b8[2].centroid, (1.0, 4.0));
         let b4 = blobs(&m, all(Connectivity::Four)).unwrap();
         assert_eq!(b4.len(), 5);
@@ -275,8 +291,20 @@ mod tests {
         assert_eq!(b.len(), 1);
         assert_eq!(b[0].area, 9);
         let rc = b[0].row_crossings();
-        assert_eq!(rc[0], RowCrossings { y: 0, xs: vec![0, 0, 4, 4] });
-        assert_eq!(rc[2], RowCrossings { y: 2, xs: vec![0, 4] });
+        assert_eq!(
+            rc[0],
+            RowCrossings {
+                y: 0,
+                xs: vec![0, 0, 4, 4]
+            }
+        );
+        assert_eq!(
+            rc[2],
+            RowCrossings {
+                y: 2,
+                xs: vec![0, 4]
+            }
+        );
         assert_eq!(b[0].spans_in_row(1).len(), 2);
         assert!(b[0].spans_in_row(7).is_empty());
         let mut d = Mask::new(5, 3);
@@ -330,7 +358,10 @@ mod tests {
                     for dy in -1..=1 {
                         for dx in -1..=1 {
                             let (nx, ny) = (cx + dx, cy + dy);
-                            if nx >= 0 && ny >= 0 && nx < w && ny < h
+                            if nx >= 0
+                                && ny >= 0
+                                && nx < w
+                                && ny < h
                                 && m.get(nx as u32, ny as u32)
                                 && !seen[(ny * w + nx) as usize]
                             {

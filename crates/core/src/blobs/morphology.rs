@@ -310,6 +310,13 @@ mod tests {
         assert!(Morphology::new(StructuringElement::Disc(1000)).is_err());
         let mut m = Morphology::new(StructuringElement::Square(1)).unwrap();
         let e = m.erode(&Mask::new(4, 4), &mut Mask::new(3, 4)).unwrap_err();
-        assert!(matches!(e, Error::SizeMismatch { got_w: 3, want_w: 4, .. }));
+        assert!(matches!(
+            e,
+            Error::SizeMismatch {
+                got_w: 3,
+                want_w: 4,
+                ..
+            }
+        ));
     }
 }
