@@ -330,9 +330,10 @@ impl Codeword {
 
     /// Kim's update of a matched codeword at time t.
     fn update(&mut self, x: [f32; 3], t: u32, cfg: &CodebookConfig) {
-        let f = self.cold.f as f32;
+        // Running mean (f v + x) / (f + 1), with one division.
+        let k = 1.0 / (self.cold.f as f32 + 1.0);
         for (vk, xk) in self.hot.v.iter_mut().zip(x) {
-            *vk = (f * *vk + xk) / (f + 1.0);
+            *vk += (xk - *vk) * k;
         }
         let i = norm(x);
         let c = &mut self.cold;
@@ -579,21 +580,22 @@ impl CodebookModel {
             (!ok as u8).wrapping_neg()
         }
         let nbs = &self.n_bg[..];
+        // Zipped iterators (no bounds checks) so the loop body is straight-line code.
+        let planes = v0.iter().zip(v1).zip(v2).zip(vv).zip(lo2).zip(hi2).zip(nbs);
         match frame {
             ColorFrame::Rgb(img) => {
-                let px = img.as_raw();
-                for i in 0..out.len().min(nbs.len()) {
-                    let x = [px[3 * i] as f32, px[3 * i + 1] as f32, px[3 * i + 2] as f32];
-                    let h = [v0[i], v1[i], v2[i], vv[i], lo2[i], hi2[i]];
-                    out[i] = one(x, h, nbs[i], eps2);
+                for ((px, o), ((((((&a, &b), &c), &d), &e), &f), &nb)) in
+                    img.as_raw().chunks_exact(3).zip(out.iter_mut()).zip(planes)
+                {
+                    let x = [px[0] as f32, px[1] as f32, px[2] as f32];
+                    *o = one(x, [a, b, c, d, e, f], nb, eps2);
                 }
             }
             ColorFrame::Gray(img) => {
-                let px = img.as_raw();
-                for i in 0..out.len().min(nbs.len()) {
-                    let g = px[i] as f32;
-                    let h = [v0[i], v1[i], v2[i], vv[i], lo2[i], hi2[i]];
-                    out[i] = one([g; 3], h, nbs[i], eps2);
+                for ((&g, o), ((((((&a, &b), &c), &d), &e), &f), &nb)) in
+                    img.as_raw().iter().zip(out.iter_mut()).zip(planes)
+                {
+                    *o = one([g as f32; 3], [a, b, c, d, e, f], nb, eps2);
                 }
             }
         }

@@ -165,7 +165,7 @@ impl ThermalConfig {
 }
 
 /// The per-pixel Gaussian ambient-temperature model of eq. 8.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct ThermalModel {
     config: ThermalConfig,
     width: u32,
@@ -177,8 +177,21 @@ pub struct ThermalModel {
     /// Cached z_threshold² · max(σ², floor²), the right-hand side of eq. 8.
     thr: Vec<f32>,
     /// Cached integer form of eq. 8 at `z_threshold`: foreground iff T < lo or T > hi.
+    /// Recomputed lazily after learning (`bounds_stale`).
     lo: Vec<u16>,
     hi: Vec<u16>,
+    bounds_stale: bool,
+}
+
+/// Models are equal when their statistics and settings are (caches are not compared).
+impl PartialEq for ThermalModel {
+    fn eq(&self, o: &Self) -> bool {
+        self.config == o.config
+            && (self.width, self.height, self.depth, self.learning)
+                == (o.width, o.height, o.depth, o.learning)
+            && self.mean == o.mean
+            && self.var == o.var
+    }
 }
 
 impl ThermalModel {
@@ -249,6 +262,7 @@ impl ThermalModel {
             thr: Vec::new(),
             lo: Vec::new(),
             hi: Vec::new(),
+            bounds_stale: false,
         };
         m.refresh_thresholds();
         Ok(m)
@@ -296,6 +310,10 @@ impl ThermalModel {
         let f = self.config.sigma_floor(self.depth);
         let f2 = f * f;
         self.thr = self.var.iter().map(|&v| z2 * v.max(f2)).collect();
+        self.refresh_bounds();
+    }
+
+    fn refresh_bounds(&mut self) {
         let maxv = self.depth.max_value();
         let (lo, hi): (Vec<u16>, Vec<u16>) = self
             .mean
@@ -305,6 +323,7 @@ impl ThermalModel {
             .unzip();
         self.lo = lo;
         self.hi = hi;
+        self.bounds_stale = false;
     }
 
     pub fn config(&self) -> &ThermalConfig {
@@ -376,6 +395,9 @@ impl ThermalModel {
         self.check_frame(&frame, out)?;
         let rate = self.config.learning_rate;
         if self.learning == Learning::Frozen || rate == 0.0 {
+            if self.bounds_stale {
+                self.refresh_bounds();
+            }
             classify_int(frame, &self.lo, &self.hi, out.as_raw_mut());
             return Ok(());
         }
@@ -394,6 +416,7 @@ impl ThermalModel {
             ThermalFrame::U8(img) => adapt(img.as_raw(), self, p, o),
             ThermalFrame::U16(img) => adapt(img.as_raw(), self, p, o),
         }
+        self.bounds_stale = true;
         Ok(())
     }
 
@@ -507,6 +530,7 @@ impl ThermalModel {
             thr: Vec::new(),
             lo: Vec::new(),
             hi: Vec::new(),
+            bounds_stale: false,
         };
         m.refresh_thresholds();
         Ok(m)
@@ -530,10 +554,16 @@ fn median(v: &mut [f32]) -> f32 {
 /// Integer bounds equivalent to (T − μ)² > thr for integer T: fg iff T < lo or T > hi.
 #[inline(always)]
 fn int_bounds(mean: f32, thr: f32, maxv: f32) -> (u16, u16) {
+    // floor / ceil through an integer cast: `f32::floor` is a libm call on baseline x86-64
+    // (no SSE4.1), which made the learning loop 5× slower. Saturating casts keep huge
+    // values in range before the clamp.
     let s = thr.sqrt();
-    let lo = (mean - s).ceil().clamp(0.0, maxv);
-    let hi = (mean + s).floor().clamp(0.0, maxv);
-    (lo as u16, hi as u16)
+    let (a, b) = (mean - s, mean + s);
+    let ta = a as i32 as f32;
+    let lo = if ta < a { ta + 1.0 } else { ta };
+    let tb = b as i32 as f32;
+    let hi = if tb > b { tb - 1.0 } else { tb };
+    (lo.clamp(0.0, maxv) as u16, hi.clamp(0.0, maxv) as u16)
 }
 
 /// The frozen first-tier hot loop: integer compares only, so it vectorises well.
@@ -583,15 +613,12 @@ fn adapt<T: Copy + Into<f32>>(px: &[T], m: &mut ThermalModel, p: AdaptParams, ou
         f2,
         gate2,
     } = p;
-    let maxv = m.depth.max_value();
-    for ((((((&t, mu), var), th), o), lo), hi) in px
+    for ((((&t, mu), var), th), o) in px
         .iter()
         .zip(m.mean.iter_mut())
         .zip(m.var.iter_mut())
         .zip(m.thr.iter_mut())
         .zip(out.iter_mut())
-        .zip(m.lo.iter_mut())
-        .zip(m.hi.iter_mut())
     {
         let d = t.into() - *mu;
         let d2 = d * d;
@@ -601,7 +628,6 @@ fn adapt<T: Copy + Into<f32>>(px: &[T], m: &mut ThermalModel, p: AdaptParams, ou
         *mu += r * d;
         *var += r * (d2 - *var);
         *th = z2 * var.max(f2);
-        (*lo, *hi) = int_bounds(*mu, *th, maxv);
     }
 }
 
