@@ -34,7 +34,9 @@
 //! Codewords live in fixed slots per pixel, slot-major (`slot * pixels + pixel`), split in
 //! a hot part read by detection (colour, ‖v‖², squared brightness bounds) and a cold part
 //! (Ǐ, Î, frequency, λ, first and last access). Detection reads slot 0 of consecutive
-//! pixels contiguously, and needs no square root or division.
+//! pixels contiguously, and needs no square root or division. Frozen detection uses a
+//! fixed-point copy of slot 0 (10 bytes a pixel, rebuilt after any learning) in a
+//! vectorised pass, then the exact test on the other slots of the few pixels that failed.
 
 use image::{GrayImage, Rgb, RgbImage};
 
@@ -346,6 +348,36 @@ impl Codeword {
     }
 }
 
+/// De-interleaves pixels `start..start + len` of a frame into f32 lanes.
+fn fill_lanes(
+    frame: ColorFrame<'_>,
+    start: usize,
+    len: usize,
+    r: &mut [f32],
+    g: &mut [f32],
+    b: &mut [f32],
+) {
+    match frame {
+        ColorFrame::Rgb(img) => {
+            let px = &img.as_raw()[3 * start..3 * (start + len)];
+            for (k, c) in px.chunks_exact(3).enumerate() {
+                r[k] = c[0] as f32;
+                g[k] = c[1] as f32;
+                b[k] = c[2] as f32;
+            }
+        }
+        ColorFrame::Gray(img) => {
+            let px = &img.as_raw()[start..start + len];
+            for (k, &c) in px.iter().enumerate() {
+                let v = c as f32;
+                r[k] = v;
+                g[k] = v;
+                b[k] = v;
+            }
+        }
+    }
+}
+
 fn norm(x: [f32; 3]) -> f32 {
     (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt()
 }
@@ -454,7 +486,7 @@ impl CodebookTrainer {
 }
 
 /// The codebook background model with its cache layer.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct CodebookModel {
     config: CodebookConfig,
     width: u32,
@@ -467,7 +499,41 @@ pub struct CodebookModel {
     cold: Vec<Cold>,
     n_cache: Vec<u8>,
     cache: Vec<Codeword>,
+    /// Compact copy of slot 0 for frozen detection; rebuilt after learning.
+    fast: FastSlot0,
 }
+
+/// Models are equal when their codewords and settings are (the detection copy is not
+/// compared).
+impl PartialEq for CodebookModel {
+    fn eq(&self, o: &Self) -> bool {
+        self.config == o.config
+            && (self.width, self.height, self.learning, self.t)
+                == (o.width, o.height, o.learning, o.t)
+            && self.n_bg == o.n_bg
+            && self.hot == o.hot
+            && self.cold == o.cold
+            && self.n_cache == o.n_cache
+            && self.cache == o.cache
+    }
+}
+
+/// Fixed-point copy of every pixel's slot-0 codeword: colour × 64 and the brightness
+/// bounds (not squared) × 128 in u16 — 10 bytes a pixel instead of 24, so a 320×240
+/// model fits in L2 and frozen detection is not memory-bound. Rounding: colour to 1/128
+/// grey level; I_lo rounded down and I_hi up by < 1/128, so the copy never rejects a
+/// pixel the exact test accepts (it may accept one within 1/128 of a bound).
+/// Pixels without codewords get an empty range.
+#[derive(Debug, Clone, Default)]
+struct FastSlot0 {
+    stale: bool,
+    v: [Vec<u16>; 3],
+    lo: Vec<u16>,
+    hi: Vec<u16>,
+}
+
+const FAST_V: f32 = 64.0;
+const FAST_I: f32 = 128.0;
 
 impl CodebookModel {
     fn empty(config: CodebookConfig, width: u32, height: u32) -> Self {
@@ -489,6 +555,10 @@ impl CodebookModel {
             cold: vec![Cold::default(); n * k],
             n_cache: vec![0; n],
             cache: vec![blank; n * kc],
+            fast: FastSlot0 {
+                stale: true,
+                ..FastSlot0::default()
+            },
         }
     }
 
@@ -552,7 +622,12 @@ impl CodebookModel {
     pub fn apply(&mut self, frame: ColorFrame<'_>, out: &mut Mask) -> Result<()> {
         self.check(&frame, out)?;
         match self.learning {
-            Learning::Frozen => self.detect_frozen(frame, out.as_raw_mut()),
+            Learning::Frozen => {
+                if self.fast.stale {
+                    self.rebuild_fast();
+                }
+                self.detect_fast(frame, out.as_raw_mut());
+            }
             Learning::On => self.detect_learning(frame, out.as_raw_mut()),
         }
         Ok(())
@@ -561,7 +636,11 @@ impl CodebookModel {
     /// Eq. 9 without any update (same as `apply` while frozen).
     pub fn classify(&self, frame: ColorFrame<'_>, out: &mut Mask) -> Result<()> {
         self.check(&frame, out)?;
-        self.detect_frozen(frame, out.as_raw_mut());
+        if self.fast.stale {
+            self.detect_frozen(frame, out.as_raw_mut());
+        } else {
+            self.detect_fast(frame, out.as_raw_mut());
+        }
         Ok(())
     }
 
@@ -569,51 +648,123 @@ impl CodebookModel {
         let eps2 = self.config.eps_detect * self.config.eps_detect;
         // Pass 1: slot 0 (the most frequent codeword) for every pixel, branch-free.
         let [v0, v1, v2, vv, lo2, hi2] = self.hot.slot(0);
-        #[inline(always)]
-        fn one(x: [f32; 3], h: [f32; 6], nb: u8, eps2: f32) -> u8 {
-            let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
-            let dot = h[0] * x[0] + h[1] * x[1] + h[2] * x[2];
-            let ok = (nb > 0)
-                & (xx >= h[4])
-                & (xx <= h[5])
-                & ((xx <= eps2) | ((xx - eps2) * h[3] < dot * dot));
-            (!ok as u8).wrapping_neg()
-        }
         let nbs = &self.n_bg[..];
-        // Zipped iterators (no bounds checks) so the loop body is straight-line code.
-        let planes = v0.iter().zip(v1).zip(v2).zip(vv).zip(lo2).zip(hi2).zip(nbs);
-        match frame {
-            ColorFrame::Rgb(img) => {
-                for ((px, o), ((((((&a, &b), &c), &d), &e), &f), &nb)) in
-                    img.as_raw().chunks_exact(3).zip(out.iter_mut()).zip(planes)
-                {
-                    let x = [px[0] as f32, px[1] as f32, px[2] as f32];
-                    *o = one(x, [a, b, c, d, e, f], nb, eps2);
-                }
+        let n = out.len().min(nbs.len());
+        // Blocks of pixels: de-interleave the frame into f32 lanes, then one straight-line
+        // loop over contiguous arrays that the compiler vectorises.
+        const B: usize = 64;
+        let (mut r, mut g, mut b) = ([0f32; B], [0f32; B], [0f32; B]);
+        let mut start = 0;
+        while start < n {
+            let len = B.min(n - start);
+            fill_lanes(frame, start, len, &mut r, &mut g, &mut b);
+            let rng = start..start + len;
+            let (a0, a1, a2) = (&v0[rng.clone()], &v1[rng.clone()], &v2[rng.clone()]);
+            let (avv, alo, ahi) = (&vv[rng.clone()], &lo2[rng.clone()], &hi2[rng.clone()]);
+            let (anb, o) = (&nbs[rng.clone()], &mut out[rng]);
+            let (r, g, b) = (&r[..len], &g[..len], &b[..len]);
+            for k in 0..len {
+                let xx = r[k] * r[k] + g[k] * g[k] + b[k] * b[k];
+                let dot = a0[k] * r[k] + a1[k] * g[k] + a2[k] * b[k];
+                let ok = (xx >= alo[k])
+                    & (xx <= ahi[k])
+                    & ((xx <= eps2) | ((xx - eps2) * avv[k] < dot * dot));
+                o[k] = (!ok as u8).wrapping_neg();
             }
-            ColorFrame::Gray(img) => {
-                for ((&g, o), ((((((&a, &b), &c), &d), &e), &f), &nb)) in
-                    img.as_raw().iter().zip(out.iter_mut()).zip(planes)
-                {
-                    *o = one([g as f32; 3], [a, b, c, d, e, f], nb, eps2);
-                }
+            // Pixels without codewords (slot 0 unused) are foreground.
+            for (ok, &nb) in o.iter_mut().zip(anb) {
+                *ok |= ((nb == 0) as u8).wrapping_neg();
             }
+            start += len;
         }
         // Pass 2: the remaining slots, only where slot 0 failed.
-        for (i, o) in out.iter_mut().enumerate() {
-            let nb = self.n_bg[i] as usize;
-            if *o == 0 || nb < 2 {
+        self.detect_other_slots(frame, out, eps2);
+    }
+
+    fn rebuild_fast(&mut self) {
+        let n = self.pixels();
+        let f = &mut self.fast;
+        for p in f.v.iter_mut().chain([&mut f.lo, &mut f.hi]) {
+            p.clear();
+            p.resize(n, 0);
+        }
+        for i in 0..n {
+            if self.n_bg[i] == 0 {
+                f.lo[i] = u16::MAX;
+                f.hi[i] = 0;
                 continue;
             }
-            let x = frame.pixel(i);
-            let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
-            if (1..nb).any(|s| matches(&self.hot.get(s, i), x, xx, eps2)) {
-                *o = 0;
+            let h = self.hot.get(0, i);
+            for c in 0..3 {
+                f.v[c][i] = (h.v[c] * FAST_V).round().clamp(0.0, u16::MAX as f32) as u16;
+            }
+            f.lo[i] = (h.lo2.sqrt() * FAST_I).floor().clamp(0.0, u16::MAX as f32) as u16;
+            f.hi[i] = (h.hi2.sqrt() * FAST_I).ceil().clamp(0.0, u16::MAX as f32) as u16;
+        }
+        f.stale = false;
+    }
+
+    /// Frozen detection from the compact slot-0 copy, then the exact test on the other
+    /// slots where slot 0 failed.
+    fn detect_fast(&self, frame: ColorFrame<'_>, out: &mut [u8]) {
+        let eps2 = self.config.eps_detect * self.config.eps_detect;
+        let f = &self.fast;
+        let n = out.len().min(f.lo.len());
+        const B: usize = 64;
+        let (mut r, mut g, mut b) = ([0f32; B], [0f32; B], [0f32; B]);
+        let (kv, ki) = (1.0 / FAST_V, 1.0 / FAST_I);
+        let mut start = 0;
+        while start < n {
+            let len = B.min(n - start);
+            fill_lanes(frame, start, len, &mut r, &mut g, &mut b);
+            let rng = start..start + len;
+            let (a0, a1, a2) = (
+                &f.v[0][rng.clone()],
+                &f.v[1][rng.clone()],
+                &f.v[2][rng.clone()],
+            );
+            let (alo, ahi, o) = (&f.lo[rng.clone()], &f.hi[rng.clone()], &mut out[rng]);
+            let (r, g, b) = (&r[..len], &g[..len], &b[..len]);
+            for k in 0..len {
+                let (v0, v1, v2) = (a0[k] as f32 * kv, a1[k] as f32 * kv, a2[k] as f32 * kv);
+                let (lo, hi) = (alo[k] as f32 * ki, ahi[k] as f32 * ki);
+                let xx = r[k] * r[k] + g[k] * g[k] + b[k] * b[k];
+                let dot = v0 * r[k] + v1 * g[k] + v2 * b[k];
+                let vv = v0 * v0 + v1 * v1 + v2 * v2;
+                let ok = (xx >= lo * lo)
+                    & (xx <= hi * hi)
+                    & ((xx <= eps2) | ((xx - eps2) * vv < dot * dot));
+                o[k] = (!ok as u8).wrapping_neg();
+            }
+            start += len;
+        }
+        self.detect_other_slots(frame, out, eps2);
+    }
+
+    fn detect_other_slots(&self, frame: ColorFrame<'_>, out: &mut [u8], eps2: f32) {
+        // Foreground after slot 0 is sparse: skip all-background blocks of 16 pixels.
+        const C: usize = 16;
+        for (c, block) in out.chunks_mut(C).enumerate() {
+            if block.iter().fold(0u8, |a, &v| a | v) == 0 {
+                continue;
+            }
+            for (k, o) in block.iter_mut().enumerate() {
+                let i = c * C + k;
+                let nb = self.n_bg[i] as usize;
+                if *o == 0 || nb < 2 {
+                    continue;
+                }
+                let x = frame.pixel(i);
+                let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
+                if (1..nb).any(|s| matches(&self.hot.get(s, i), x, xx, eps2)) {
+                    *o = 0;
+                }
             }
         }
     }
 
     fn detect_learning(&mut self, frame: ColorFrame<'_>, out: &mut [u8]) {
+        self.fast.stale = true;
         self.t = self.t.saturating_add(1);
         let t = self.t;
         let cfg = self.config;
@@ -1225,5 +1376,40 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("alpha"));
+    }
+
+    #[test]
+    fn compact_frozen_path_agrees_with_exact_test() {
+        let mut rng = Rng::new(17);
+        let frames: Vec<RgbImage> = (0..20)
+            .map(|k| {
+                let c = if k % 4 == 0 {
+                    [60.0, 160.0, 90.0]
+                } else {
+                    [150.0, 120.0, 90.0]
+                };
+                noisy(40, 30, c, 4.0, &mut rng)
+            })
+            .collect();
+        let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
+        let mut m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
+        m.set_learning(Learning::Frozen);
+        let (mut a, mut b) = (vec![0u8; 1200], vec![0u8; 1200]);
+        m.rebuild_fast();
+        let mut diff = 0;
+        for k in 0..20 {
+            // Test colours around the learnt ones, including shadows and other hues.
+            let c = [
+                [150.0, 120.0, 90.0],
+                [90.0, 72.0, 54.0],
+                [60.0, 160.0, 90.0],
+                [200.0, 40.0, 40.0],
+            ][k % 4];
+            let f = noisy(40, 30, c, 12.0, &mut rng);
+            m.detect_frozen((&f).into(), &mut a);
+            m.detect_fast((&f).into(), &mut b);
+            diff += a.iter().zip(&b).filter(|(x, y)| x != y).count();
+        }
+        assert!(diff <= 3, "{diff} of 24000 pixels differ");
     }
 }

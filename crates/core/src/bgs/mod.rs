@@ -13,8 +13,8 @@
 pub mod codebook;
 pub mod thermal;
 
-pub use codebook::{CodebookConfig, CodebookModel, ColorFrame};
-pub use thermal::{ThermalConfig, ThermalFrame, ThermalModel};
+pub use codebook::{CodebookConfig, CodebookModel, CodebookTrainer, ColorFrame};
+pub use thermal::{Gray16Image, ThermalConfig, ThermalFrame, ThermalModel};
 
 use crate::{Error, Result};
 
