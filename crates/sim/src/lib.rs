@@ -5,6 +5,7 @@
 
 pub mod calib_video;
 pub mod disc_video;
+pub mod layered;
 pub mod rig;
 pub mod scene;
 pub mod true_calib;

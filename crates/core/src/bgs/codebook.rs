@@ -34,7 +34,9 @@
 //! Codewords live in fixed slots per pixel, slot-major (`slot * pixels + pixel`), split in
 //! a hot part read by detection (colour, ‖v‖², squared brightness bounds) and a cold part
 //! (Ǐ, Î, frequency, λ, first and last access). Detection reads slot 0 of consecutive
-//! pixels contiguously, and needs no square root or division.
+//! pixels contiguously, and needs no square root or division. Frozen detection uses a
+//! fixed-point copy of slot 0 (10 bytes a pixel, rebuilt after any learning) in a
+//! vectorised pass, then the exact test on the other slots of the few pixels that failed.
 
 use image::{GrayImage, Rgb, RgbImage};
 
@@ -42,8 +44,9 @@ use super::{check_size, ByteReader, ByteWriter, Learning};
 use crate::mask::Mask;
 use crate::{Error, Result};
 
-/// Default α (Kim: 0.4–0.7). Low enough to accept shadows darkening to about half.
-pub const ALPHA: f32 = 0.5;
+/// Default α (Kim: 0.4–0.7). Low enough to accept shadows darkening to about half, and
+/// to leave room (Ǐ/α) above a range that has absorbed shadows while learning.
+pub const ALPHA: f32 = 0.45;
 /// Default β (Kim: 1.1–1.5).
 pub const BETA: f32 = 1.3;
 /// Default ε₁, colour-distortion threshold in training (8-bit units).
@@ -228,6 +231,56 @@ struct Hot {
     hi2: f32,
 }
 
+/// The hot parts of all background codewords, one plane per slot and field
+/// (`v₀, v₁, v₂, ‖v‖², I_lo², I_hi²`), so that detection of slot 0 over consecutive pixels
+/// is a branch-free vectorisable pass over contiguous arrays.
+#[derive(Debug, Clone, PartialEq)]
+struct HotPlanes {
+    n: usize,
+    data: Vec<f32>,
+}
+
+const HOT_FIELDS: usize = 6;
+
+impl HotPlanes {
+    fn new(n: usize, slots: usize) -> Self {
+        HotPlanes {
+            n,
+            data: vec![0.0; n * slots * HOT_FIELDS],
+        }
+    }
+    #[inline(always)]
+    fn get(&self, s: usize, i: usize) -> Hot {
+        let b = s * HOT_FIELDS * self.n + i;
+        let d = &self.data;
+        let n = self.n;
+        Hot {
+            v: [d[b], d[b + n], d[b + 2 * n]],
+            vv: d[b + 3 * n],
+            lo2: d[b + 4 * n],
+            hi2: d[b + 5 * n],
+        }
+    }
+    #[inline(always)]
+    fn set(&mut self, s: usize, i: usize, h: Hot) {
+        let b = s * HOT_FIELDS * self.n + i;
+        let n = self.n;
+        let d = &mut self.data;
+        d[b] = h.v[0];
+        d[b + n] = h.v[1];
+        d[b + 2 * n] = h.v[2];
+        d[b + 3 * n] = h.vv;
+        d[b + 4 * n] = h.lo2;
+        d[b + 5 * n] = h.hi2;
+    }
+    /// The six field planes of slot `s`.
+    fn slot(&self, s: usize) -> [&[f32]; HOT_FIELDS] {
+        let n = self.n;
+        let b = s * HOT_FIELDS * n;
+        std::array::from_fn(|f| &self.data[b + f * n..b + (f + 1) * n])
+    }
+}
+
 /// The bookkeeping of a codeword (Kim's aux tuple).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 struct Cold {
@@ -279,9 +332,10 @@ impl Codeword {
 
     /// Kim's update of a matched codeword at time t.
     fn update(&mut self, x: [f32; 3], t: u32, cfg: &CodebookConfig) {
-        let f = self.cold.f as f32;
+        // Running mean (f v + x) / (f + 1), with one division.
+        let k = 1.0 / (self.cold.f as f32 + 1.0);
         for (vk, xk) in self.hot.v.iter_mut().zip(x) {
-            *vk = (f * *vk + xk) / (f + 1.0);
+            *vk += (xk - *vk) * k;
         }
         let i = norm(x);
         let c = &mut self.cold;
@@ -291,6 +345,36 @@ impl Codeword {
         c.lambda = c.lambda.max(t.saturating_sub(c.q));
         c.q = t;
         self.refresh(cfg);
+    }
+}
+
+/// De-interleaves pixels `start..start + len` of a frame into f32 lanes.
+fn fill_lanes(
+    frame: ColorFrame<'_>,
+    start: usize,
+    len: usize,
+    r: &mut [f32],
+    g: &mut [f32],
+    b: &mut [f32],
+) {
+    match frame {
+        ColorFrame::Rgb(img) => {
+            let px = &img.as_raw()[3 * start..3 * (start + len)];
+            for (k, c) in px.chunks_exact(3).enumerate() {
+                r[k] = c[0] as f32;
+                g[k] = c[1] as f32;
+                b[k] = c[2] as f32;
+            }
+        }
+        ColorFrame::Gray(img) => {
+            let px = &img.as_raw()[start..start + len];
+            for (k, &c) in px.iter().enumerate() {
+                let v = c as f32;
+                r[k] = v;
+                g[k] = v;
+                b[k] = v;
+            }
+        }
     }
 }
 
@@ -389,10 +473,10 @@ impl CodebookTrainer {
             }
             book.retain(|c| c.cold.lambda <= t_m);
             // Most frequent first: detection usually stops at slot 0.
-            book.sort_by(|a, b| b.cold.f.cmp(&a.cold.f));
+            book.sort_by_key(|c| std::cmp::Reverse(c.cold.f));
             book.truncate(k);
             for (s, c) in book.iter().enumerate() {
-                m.hot[s * n + i] = c.hot;
+                m.hot.set(s, i, c.hot);
                 m.cold[s * n + i] = c.cold;
             }
             m.n_bg[i] = book.len() as u8;
@@ -402,7 +486,7 @@ impl CodebookTrainer {
 }
 
 /// The codebook background model with its cache layer.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct CodebookModel {
     config: CodebookConfig,
     width: u32,
@@ -411,11 +495,45 @@ pub struct CodebookModel {
     /// Current frame number (training frames are 1..=N).
     t: u32,
     n_bg: Vec<u8>,
-    hot: Vec<Hot>,
+    hot: HotPlanes,
     cold: Vec<Cold>,
     n_cache: Vec<u8>,
     cache: Vec<Codeword>,
+    /// Compact copy of slot 0 for frozen detection; rebuilt after learning.
+    fast: FastSlot0,
 }
+
+/// Models are equal when their codewords and settings are (the detection copy is not
+/// compared).
+impl PartialEq for CodebookModel {
+    fn eq(&self, o: &Self) -> bool {
+        self.config == o.config
+            && (self.width, self.height, self.learning, self.t)
+                == (o.width, o.height, o.learning, o.t)
+            && self.n_bg == o.n_bg
+            && self.hot == o.hot
+            && self.cold == o.cold
+            && self.n_cache == o.n_cache
+            && self.cache == o.cache
+    }
+}
+
+/// Fixed-point copy of every pixel's slot-0 codeword: colour × 64 and the brightness
+/// bounds (not squared) × 128 in u16 — 10 bytes a pixel instead of 24, so a 320×240
+/// model fits in L2 and frozen detection is not memory-bound. Rounding: colour to 1/128
+/// grey level; I_lo rounded down and I_hi up by < 1/128, so the copy never rejects a
+/// pixel the exact test accepts (it may accept one within 1/128 of a bound).
+/// Pixels without codewords get an empty range.
+#[derive(Debug, Clone, Default)]
+struct FastSlot0 {
+    stale: bool,
+    v: [Vec<u16>; 3],
+    lo: Vec<u16>,
+    hi: Vec<u16>,
+}
+
+const FAST_V: f32 = 64.0;
+const FAST_I: f32 = 128.0;
 
 impl CodebookModel {
     fn empty(config: CodebookConfig, width: u32, height: u32) -> Self {
@@ -433,10 +551,14 @@ impl CodebookModel {
             learning: Learning::On,
             t: 0,
             n_bg: vec![0; n],
-            hot: vec![Hot::default(); n * k],
+            hot: HotPlanes::new(n, k),
             cold: vec![Cold::default(); n * k],
             n_cache: vec![0; n],
             cache: vec![blank; n * kc],
+            fast: FastSlot0 {
+                stale: true,
+                ..FastSlot0::default()
+            },
         }
     }
 
@@ -500,7 +622,12 @@ impl CodebookModel {
     pub fn apply(&mut self, frame: ColorFrame<'_>, out: &mut Mask) -> Result<()> {
         self.check(&frame, out)?;
         match self.learning {
-            Learning::Frozen => self.detect_frozen(frame, out.as_raw_mut()),
+            Learning::Frozen => {
+                if self.fast.stale {
+                    self.rebuild_fast();
+                }
+                self.detect_fast(frame, out.as_raw_mut());
+            }
             Learning::On => self.detect_learning(frame, out.as_raw_mut()),
         }
         Ok(())
@@ -509,38 +636,135 @@ impl CodebookModel {
     /// Eq. 9 without any update (same as `apply` while frozen).
     pub fn classify(&self, frame: ColorFrame<'_>, out: &mut Mask) -> Result<()> {
         self.check(&frame, out)?;
-        self.detect_frozen(frame, out.as_raw_mut());
+        if self.fast.stale {
+            self.detect_frozen(frame, out.as_raw_mut());
+        } else {
+            self.detect_fast(frame, out.as_raw_mut());
+        }
         Ok(())
     }
 
     fn detect_frozen(&self, frame: ColorFrame<'_>, out: &mut [u8]) {
         let eps2 = self.config.eps_detect * self.config.eps_detect;
+        // Pass 1: slot 0 (the most frequent codeword) for every pixel, branch-free.
+        let [v0, v1, v2, vv, lo2, hi2] = self.hot.slot(0);
+        let nbs = &self.n_bg[..];
+        let n = out.len().min(nbs.len());
+        // Blocks of pixels: de-interleave the frame into f32 lanes, then one straight-line
+        // loop over contiguous arrays that the compiler vectorises.
+        const B: usize = 64;
+        let (mut r, mut g, mut b) = ([0f32; B], [0f32; B], [0f32; B]);
+        let mut start = 0;
+        while start < n {
+            let len = B.min(n - start);
+            fill_lanes(frame, start, len, &mut r, &mut g, &mut b);
+            let rng = start..start + len;
+            let (a0, a1, a2) = (&v0[rng.clone()], &v1[rng.clone()], &v2[rng.clone()]);
+            let (avv, alo, ahi) = (&vv[rng.clone()], &lo2[rng.clone()], &hi2[rng.clone()]);
+            let (anb, o) = (&nbs[rng.clone()], &mut out[rng]);
+            let (r, g, b) = (&r[..len], &g[..len], &b[..len]);
+            for k in 0..len {
+                let xx = r[k] * r[k] + g[k] * g[k] + b[k] * b[k];
+                let dot = a0[k] * r[k] + a1[k] * g[k] + a2[k] * b[k];
+                let ok = (xx >= alo[k])
+                    & (xx <= ahi[k])
+                    & ((xx <= eps2) | ((xx - eps2) * avv[k] < dot * dot));
+                o[k] = (!ok as u8).wrapping_neg();
+            }
+            // Pixels without codewords (slot 0 unused) are foreground.
+            for (ok, &nb) in o.iter_mut().zip(anb) {
+                *ok |= ((nb == 0) as u8).wrapping_neg();
+            }
+            start += len;
+        }
+        // Pass 2: the remaining slots, only where slot 0 failed.
+        self.detect_other_slots(frame, out, eps2);
+    }
+
+    fn rebuild_fast(&mut self) {
         let n = self.pixels();
-        let run = |i: usize, x: [f32; 3]| -> u8 {
-            let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
-            let nb = self.n_bg[i] as usize;
-            for s in 0..nb {
-                if matches(&self.hot[s * n + i], x, xx, eps2) {
-                    return 0;
-                }
+        let f = &mut self.fast;
+        for p in f.v.iter_mut().chain([&mut f.lo, &mut f.hi]) {
+            p.clear();
+            p.resize(n, 0);
+        }
+        for i in 0..n {
+            if self.n_bg[i] == 0 {
+                f.lo[i] = u16::MAX;
+                f.hi[i] = 0;
+                continue;
             }
-            255
-        };
-        match frame {
-            ColorFrame::Rgb(img) => {
-                for (i, (px, o)) in img.as_raw().chunks_exact(3).zip(out.iter_mut()).enumerate() {
-                    *o = run(i, [px[0] as f32, px[1] as f32, px[2] as f32]);
-                }
+            let h = self.hot.get(0, i);
+            for c in 0..3 {
+                f.v[c][i] = (h.v[c] * FAST_V).round().clamp(0.0, u16::MAX as f32) as u16;
             }
-            ColorFrame::Gray(img) => {
-                for (i, (&g, o)) in img.as_raw().iter().zip(out.iter_mut()).enumerate() {
-                    *o = run(i, [g as f32; 3]);
+            f.lo[i] = (h.lo2.sqrt() * FAST_I).floor().clamp(0.0, u16::MAX as f32) as u16;
+            f.hi[i] = (h.hi2.sqrt() * FAST_I).ceil().clamp(0.0, u16::MAX as f32) as u16;
+        }
+        f.stale = false;
+    }
+
+    /// Frozen detection from the compact slot-0 copy, then the exact test on the other
+    /// slots where slot 0 failed.
+    fn detect_fast(&self, frame: ColorFrame<'_>, out: &mut [u8]) {
+        let eps2 = self.config.eps_detect * self.config.eps_detect;
+        let f = &self.fast;
+        let n = out.len().min(f.lo.len());
+        const B: usize = 64;
+        let (mut r, mut g, mut b) = ([0f32; B], [0f32; B], [0f32; B]);
+        let (kv, ki) = (1.0 / FAST_V, 1.0 / FAST_I);
+        let mut start = 0;
+        while start < n {
+            let len = B.min(n - start);
+            fill_lanes(frame, start, len, &mut r, &mut g, &mut b);
+            let rng = start..start + len;
+            let (a0, a1, a2) = (
+                &f.v[0][rng.clone()],
+                &f.v[1][rng.clone()],
+                &f.v[2][rng.clone()],
+            );
+            let (alo, ahi, o) = (&f.lo[rng.clone()], &f.hi[rng.clone()], &mut out[rng]);
+            let (r, g, b) = (&r[..len], &g[..len], &b[..len]);
+            for k in 0..len {
+                let (v0, v1, v2) = (a0[k] as f32 * kv, a1[k] as f32 * kv, a2[k] as f32 * kv);
+                let (lo, hi) = (alo[k] as f32 * ki, ahi[k] as f32 * ki);
+                let xx = r[k] * r[k] + g[k] * g[k] + b[k] * b[k];
+                let dot = v0 * r[k] + v1 * g[k] + v2 * b[k];
+                let vv = v0 * v0 + v1 * v1 + v2 * v2;
+                let ok = (xx >= lo * lo)
+                    & (xx <= hi * hi)
+                    & ((xx <= eps2) | ((xx - eps2) * vv < dot * dot));
+                o[k] = (!ok as u8).wrapping_neg();
+            }
+            start += len;
+        }
+        self.detect_other_slots(frame, out, eps2);
+    }
+
+    fn detect_other_slots(&self, frame: ColorFrame<'_>, out: &mut [u8], eps2: f32) {
+        // Foreground after slot 0 is sparse: skip all-background blocks of 16 pixels.
+        const C: usize = 16;
+        for (c, block) in out.chunks_mut(C).enumerate() {
+            if block.iter().fold(0u8, |a, &v| a | v) == 0 {
+                continue;
+            }
+            for (k, o) in block.iter_mut().enumerate() {
+                let i = c * C + k;
+                let nb = self.n_bg[i] as usize;
+                if *o == 0 || nb < 2 {
+                    continue;
+                }
+                let x = frame.pixel(i);
+                let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
+                if (1..nb).any(|s| matches(&self.hot.get(s, i), x, xx, eps2)) {
+                    *o = 0;
                 }
             }
         }
     }
 
     fn detect_learning(&mut self, frame: ColorFrame<'_>, out: &mut [u8]) {
+        self.fast.stale = true;
         self.t = self.t.saturating_add(1);
         let t = self.t;
         let cfg = self.config;
@@ -551,15 +775,15 @@ impl CodebookModel {
             let x = frame.pixel(i);
             let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
             let nb = self.n_bg[i] as usize;
-            let hit = (0..nb).find(|&s| matches(&self.hot[s * n + i], x, xx, eps2));
+            let hit = (0..nb).find(|&s| matches(&self.hot.get(s, i), x, xx, eps2));
             if let Some(s) = hit {
                 *o = 0;
                 let mut c = Codeword {
-                    hot: self.hot[s * n + i],
+                    hot: self.hot.get(s, i),
                     cold: self.cold[s * n + i],
                 };
                 c.update(x, t, &cfg);
-                self.hot[s * n + i] = c.hot;
+                self.hot.set(s, i, c.hot);
                 self.cold[s * n + i] = c.cold;
             } else {
                 *o = 255;
@@ -604,7 +828,7 @@ impl CodebookModel {
                 } else {
                     (0..nb).min_by_key(|&k| self.cold[k * n + i].q).unwrap_or(0)
                 };
-                self.hot[slot * n + i] = h.hot;
+                self.hot.set(slot, i, h.hot);
                 self.cold[slot * n + i] = h.cold;
             }
             if stale || promote {
@@ -627,7 +851,8 @@ impl CodebookModel {
             for s in 0..nb {
                 if t - self.cold[s * n + i].q <= limit {
                     if w != s {
-                        self.hot[w * n + i] = self.hot[s * n + i];
+                        let h = self.hot.get(s, i);
+                        self.hot.set(w, i, h);
                         self.cold[w * n + i] = self.cold[s * n + i];
                     }
                     w += 1;
@@ -665,7 +890,7 @@ impl CodebookModel {
         let eps2 = self.config.eps_detect * self.config.eps_detect;
         let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
         (0..self.n_bg[i] as usize).any(|s| {
-            let h = &self.hot[s * n + i];
+            let h = &self.hot.get(s, i);
             match relax {
                 None => matches(h, x, xx, eps2),
                 Some((below, above)) => {
@@ -702,7 +927,7 @@ impl CodebookModel {
         for (i, px) in img.pixels_mut().enumerate() {
             let best = (0..self.n_bg[i] as usize).max_by_key(|&s| self.cold[s * n + i].f);
             if let Some(s) = best {
-                let v = self.hot[s * n + i].v;
+                let v = self.hot.get(s, i).v;
                 *px = Rgb(v.map(|c| c.round().clamp(0.0, 255.0) as u8));
             }
         }
@@ -749,7 +974,7 @@ impl CodebookModel {
         for i in 0..n {
             w.u8(self.n_bg[i]);
             for s in 0..self.n_bg[i] as usize {
-                put(&mut w, &self.hot[s * n + i], &self.cold[s * n + i]);
+                put(&mut w, &self.hot.get(s, i), &self.cold[s * n + i]);
             }
             w.u8(self.n_cache[i]);
             for h in &self.cache[i * kc..i * kc + self.n_cache[i] as usize] {
@@ -844,7 +1069,7 @@ impl CodebookModel {
             }
             for s in 0..nb as usize {
                 let c = get(&mut r)?;
-                m.hot[s * n + i] = c.hot;
+                m.hot.set(s, i, c.hot);
                 m.cold[s * n + i] = c.cold;
             }
             m.n_bg[i] = nb;
@@ -901,7 +1126,10 @@ mod tests {
 
     #[test]
     fn brightness_bounds_follow_kim() {
-        let cfg = CodebookConfig::default();
+        let cfg = CodebookConfig {
+            alpha: 0.5,
+            ..CodebookConfig::default()
+        };
         // Ǐ = 80, Î = 100: I_lo = 50, I_hi = min(130, 160) = 130.
         let (lo2, hi2) = cfg.bounds2(80.0, 100.0);
         assert!((lo2.sqrt() - 50.0).abs() < 1e-3 && (hi2.sqrt() - 130.0).abs() < 1e-3);
@@ -916,7 +1144,11 @@ mod tests {
         let bg = [150.0, 120.0, 90.0];
         let frames: Vec<RgbImage> = (0..30).map(|_| noisy(4, 4, bg, 2.0, &mut rng)).collect();
         let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
-        let m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
+        let cfg = CodebookConfig {
+            alpha: 0.5,
+            ..CodebookConfig::default()
+        };
+        let m = CodebookModel::train(cfg, &refs).unwrap();
         let p = |c: [f64; 3]| c.map(|v| v.round() as u8);
         assert!(m.matches_background(0, 0, p(bg)));
         assert!(m.matches_background(0, 0, p(bg.map(|v| v * 0.6)))); // shadow
@@ -1144,5 +1376,40 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("alpha"));
+    }
+
+    #[test]
+    fn compact_frozen_path_agrees_with_exact_test() {
+        let mut rng = Rng::new(17);
+        let frames: Vec<RgbImage> = (0..20)
+            .map(|k| {
+                let c = if k % 4 == 0 {
+                    [60.0, 160.0, 90.0]
+                } else {
+                    [150.0, 120.0, 90.0]
+                };
+                noisy(40, 30, c, 4.0, &mut rng)
+            })
+            .collect();
+        let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
+        let mut m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
+        m.set_learning(Learning::Frozen);
+        let (mut a, mut b) = (vec![0u8; 1200], vec![0u8; 1200]);
+        m.rebuild_fast();
+        let mut diff = 0;
+        for k in 0..20 {
+            // Test colours around the learnt ones, including shadows and other hues.
+            let c = [
+                [150.0, 120.0, 90.0],
+                [90.0, 72.0, 54.0],
+                [60.0, 160.0, 90.0],
+                [200.0, 40.0, 40.0],
+            ][k % 4];
+            let f = noisy(40, 30, c, 12.0, &mut rng);
+            m.detect_frozen((&f).into(), &mut a);
+            m.detect_fast((&f).into(), &mut b);
+            diff += a.iter().zip(&b).filter(|(x, y)| x != y).count();
+        }
+        assert!(diff <= 3, "{diff} of 24000 pixels differ");
     }
 }

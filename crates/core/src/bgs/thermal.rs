@@ -19,8 +19,12 @@
 //!   remembers the depth it was trained on and refuses the other.
 //! - Optional slow adaptation (paper: offline model; we add an exponential update of μ and
 //!   σ² on pixels classified background, rate [`ThermalConfig::learning_rate`]) so that
-//!   slow ambient drift does not turn into foreground. Foreground pixels (people, warm
-//!   chairs) never feed the model.
+//!   slow ambient drift does not turn into foreground. The update is gated by its own,
+//!   wider |z| bound ([`ThermalConfig::adapt_gate_z`], 3.5): gating σ² with the detection
+//!   threshold (|z| ≤ 2) would feed it a truncated sample whose variance is 0.77 σ², so σ
+//!   would shrink frame after frame down to the floor and the false-alarm rate would climb
+//!   (measured: 7 % → 24 % over 260 frames). At 3.5 the truncation bias is 0.6 % and the
+//!   estimate is stable. People and freshly warmed chairs (|z| ≫ 3.5) never feed the model.
 
 use image::{GrayImage, ImageBuffer, Luma};
 
@@ -41,7 +45,9 @@ pub const SIGMA_FLOOR_8BIT: f32 = 1.0;
 /// temporal noise; 1 grey level of an 8-bit stretch is ~16–64 counts).
 pub const SIGMA_FLOOR_16BIT: f32 = 4.0;
 /// Default adaptation rate on background pixels (per frame; 0 = offline model as in the paper).
-pub const LEARNING_RATE: f32 = 0.005;
+pub const LEARNING_RATE: f32 = 0.02;
+/// Default |z| bound below which a pixel feeds the adaptation (module doc).
+pub const ADAPT_GATE_Z: f32 = 3.5;
 
 const MAGIC: &[u8; 4] = b"TVTM";
 const VERSION: u32 = 1;
@@ -93,6 +99,8 @@ pub struct ThermalConfig {
     pub sigma_floor_16bit: f32,
     /// Exponential adaptation rate of μ, σ² on background pixels while learning; 0 = none.
     pub learning_rate: f32,
+    /// Pixels with |z| ≤ this feed the adaptation (≥ `z_threshold`).
+    pub adapt_gate_z: f32,
 }
 
 impl Default for ThermalConfig {
@@ -103,6 +111,7 @@ impl Default for ThermalConfig {
             sigma_floor_8bit: SIGMA_FLOOR_8BIT,
             sigma_floor_16bit: SIGMA_FLOOR_16BIT,
             learning_rate: LEARNING_RATE,
+            adapt_gate_z: ADAPT_GATE_Z,
         }
     }
 }
@@ -128,6 +137,15 @@ impl ThermalConfig {
                 ));
             }
         }
+        if !(self.adapt_gate_z.is_finite() && self.adapt_gate_z >= self.z_threshold) {
+            return Err(Error::invalid(
+                "thermal adapt_gate_z",
+                format!(
+                    "{}; must be finite and >= z_threshold ({})",
+                    self.adapt_gate_z, self.z_threshold
+                ),
+            ));
+        }
         let r = self.learning_rate;
         if !(r.is_finite() && (0.0..1.0).contains(&r)) {
             return Err(Error::invalid(
@@ -147,7 +165,7 @@ impl ThermalConfig {
 }
 
 /// The per-pixel Gaussian ambient-temperature model of eq. 8.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct ThermalModel {
     config: ThermalConfig,
     width: u32,
@@ -158,6 +176,22 @@ pub struct ThermalModel {
     var: Vec<f32>,
     /// Cached z_threshold² · max(σ², floor²), the right-hand side of eq. 8.
     thr: Vec<f32>,
+    /// Cached integer form of eq. 8 at `z_threshold`: foreground iff T < lo or T > hi.
+    /// Recomputed lazily after learning (`bounds_stale`).
+    lo: Vec<u16>,
+    hi: Vec<u16>,
+    bounds_stale: bool,
+}
+
+/// Models are equal when their statistics and settings are (caches are not compared).
+impl PartialEq for ThermalModel {
+    fn eq(&self, o: &Self) -> bool {
+        self.config == o.config
+            && (self.width, self.height, self.depth, self.learning)
+                == (o.width, o.height, o.depth, o.learning)
+            && self.mean == o.mean
+            && self.var == o.var
+    }
 }
 
 impl ThermalModel {
@@ -226,7 +260,47 @@ impl ThermalModel {
             mean,
             var,
             thr: Vec::new(),
+            lo: Vec::new(),
+            hi: Vec::new(),
+            bounds_stale: false,
         };
+        m.refresh_thresholds();
+        Ok(m)
+    }
+
+    /// Robust training for frames that may contain people passing through (e.g. a real
+    /// sequence without an empty stretch): μ = per-pixel temporal median, σ = 1.4826 × the
+    /// median absolute deviation (the consistent estimate for Gaussian noise). A person
+    /// covering a pixel in fewer than half the frames does not move either estimate much.
+    /// Needs at least 3 frames.
+    pub fn train_median(config: ThermalConfig, frames: &[ThermalFrame<'_>]) -> Result<Self> {
+        if frames.len() < 3 {
+            return Err(Error::NotEnough {
+                what: "thermal training frames for the median model",
+                needed: 3,
+                got: frames.len(),
+            });
+        }
+        // Size and depth checks (and a model to fill) from the plain estimate.
+        let mut m = Self::train(config, frames)?;
+        let n = m.mean.len();
+        let mut vals = vec![0f32; frames.len()];
+        for i in 0..n {
+            for (v, f) in vals.iter_mut().zip(frames) {
+                *v = match f {
+                    ThermalFrame::U8(img) => img.as_raw()[i] as f32,
+                    ThermalFrame::U16(img) => img.as_raw()[i] as f32,
+                };
+            }
+            let med = median(&mut vals);
+            for v in vals.iter_mut() {
+                *v = (*v - med).abs();
+            }
+            let mad = median(&mut vals);
+            m.mean[i] = med;
+            let sigma = MAD_TO_SIGMA * mad;
+            m.var[i] = sigma * sigma;
+        }
         m.refresh_thresholds();
         Ok(m)
     }
@@ -236,6 +310,20 @@ impl ThermalModel {
         let f = self.config.sigma_floor(self.depth);
         let f2 = f * f;
         self.thr = self.var.iter().map(|&v| z2 * v.max(f2)).collect();
+        self.refresh_bounds();
+    }
+
+    fn refresh_bounds(&mut self) {
+        let maxv = self.depth.max_value();
+        let (lo, hi): (Vec<u16>, Vec<u16>) = self
+            .mean
+            .iter()
+            .zip(&self.thr)
+            .map(|(&m, &t)| int_bounds(m, t, maxv))
+            .unzip();
+        self.lo = lo;
+        self.hi = hi;
+        self.bounds_stale = false;
     }
 
     pub fn config(&self) -> &ThermalConfig {
@@ -307,17 +395,28 @@ impl ThermalModel {
         self.check_frame(&frame, out)?;
         let rate = self.config.learning_rate;
         if self.learning == Learning::Frozen || rate == 0.0 {
-            classify(frame, &self.mean, &self.thr, 1.0, out.as_raw_mut());
+            if self.bounds_stale {
+                self.refresh_bounds();
+            }
+            classify_int(frame, &self.lo, &self.hi, out.as_raw_mut());
             return Ok(());
         }
         let z2 = self.config.z_threshold * self.config.z_threshold;
+        let g = self.config.adapt_gate_z / self.config.z_threshold;
         let f = self.config.sigma_floor(self.depth);
         let f2 = f * f;
         let o = out.as_raw_mut();
+        let p = AdaptParams {
+            rate,
+            z2,
+            f2,
+            gate2: g * g,
+        };
         match frame {
-            ThermalFrame::U8(img) => adapt(img.as_raw(), self, rate, z2, f2, o),
-            ThermalFrame::U16(img) => adapt(img.as_raw(), self, rate, z2, f2, o),
+            ThermalFrame::U8(img) => adapt(img.as_raw(), self, p, o),
+            ThermalFrame::U16(img) => adapt(img.as_raw(), self, p, o),
         }
+        self.bounds_stale = true;
         Ok(())
     }
 
@@ -359,6 +458,7 @@ impl ThermalModel {
             c.sigma_floor_8bit,
             c.sigma_floor_16bit,
             c.learning_rate,
+            c.adapt_gate_z,
         ] {
             w.f32(v);
         }
@@ -386,6 +486,7 @@ impl ThermalModel {
             sigma_floor_8bit: r.f32_finite("sigma_floor_8bit")?,
             sigma_floor_16bit: r.f32_finite("sigma_floor_16bit")?,
             learning_rate: r.f32_finite("learning_rate")?,
+            adapt_gate_z: r.f32_finite("adapt_gate_z")?,
         };
         config
             .validate()
@@ -427,13 +528,61 @@ impl ThermalModel {
             mean,
             var,
             thr: Vec::new(),
+            lo: Vec::new(),
+            hi: Vec::new(),
+            bounds_stale: false,
         };
         m.refresh_thresholds();
         Ok(m)
     }
 }
 
-/// The frozen hot loop: fg where (T − μ)² > scale · thr. Branch-free so it vectorises.
+/// Ratio of σ to the median absolute deviation for Gaussian data (1 / Φ⁻¹(3/4)).
+const MAD_TO_SIGMA: f32 = 1.4826;
+
+/// Median of a non-empty slice (mean of the middle two for even lengths); reorders it.
+fn median(v: &mut [f32]) -> f32 {
+    v.sort_unstable_by(f32::total_cmp);
+    let k = v.len();
+    if k % 2 == 1 {
+        v[k / 2]
+    } else {
+        0.5 * (v[k / 2 - 1] + v[k / 2])
+    }
+}
+
+/// Integer bounds equivalent to (T − μ)² > thr for integer T: fg iff T < lo or T > hi.
+#[inline(always)]
+fn int_bounds(mean: f32, thr: f32, maxv: f32) -> (u16, u16) {
+    // floor / ceil through an integer cast: `f32::floor` is a libm call on baseline x86-64
+    // (no SSE4.1), which made the learning loop 5× slower. Saturating casts keep huge
+    // values in range before the clamp.
+    let s = thr.sqrt();
+    let (a, b) = (mean - s, mean + s);
+    let ta = a as i32 as f32;
+    let lo = if ta < a { ta + 1.0 } else { ta };
+    let tb = b as i32 as f32;
+    let hi = if tb > b { tb - 1.0 } else { tb };
+    (lo.clamp(0.0, maxv) as u16, hi.clamp(0.0, maxv) as u16)
+}
+
+/// The frozen first-tier hot loop: integer compares only, so it vectorises well.
+fn classify_int(frame: ThermalFrame<'_>, lo: &[u16], hi: &[u16], out: &mut [u8]) {
+    fn run<T: Copy + Into<u16>>(px: &[T], lo: &[u16], hi: &[u16], out: &mut [u8]) {
+        let n = px.len().min(lo.len()).min(hi.len()).min(out.len());
+        let (px, lo, hi, out) = (&px[..n], &lo[..n], &hi[..n], &mut out[..n]);
+        for i in 0..n {
+            let t: u16 = px[i].into();
+            out[i] = (((t < lo[i]) | (t > hi[i])) as u8).wrapping_neg();
+        }
+    }
+    match frame {
+        ThermalFrame::U8(img) => run(img.as_raw(), lo, hi, out),
+        ThermalFrame::U16(img) => run(img.as_raw(), lo, hi, out),
+    }
+}
+
+/// The float form of eq. 8 (any threshold scale): fg where (T − μ)² > scale · thr. Branch-free so it vectorises.
 fn classify(frame: ThermalFrame<'_>, mean: &[f32], thr: &[f32], scale: f32, out: &mut [u8]) {
     fn run<T: Copy + Into<f32>>(px: &[T], mean: &[f32], thr: &[f32], scale: f32, out: &mut [u8]) {
         for (((&t, &m), &th), o) in px.iter().zip(mean).zip(thr).zip(out.iter_mut()) {
@@ -447,15 +596,23 @@ fn classify(frame: ThermalFrame<'_>, mean: &[f32], thr: &[f32], scale: f32, out:
     }
 }
 
-/// Classify and adapt μ, σ² on background pixels (exponential forgetting).
-fn adapt<T: Copy + Into<f32>>(
-    px: &[T],
-    m: &mut ThermalModel,
+#[derive(Clone, Copy)]
+struct AdaptParams {
     rate: f32,
+    /// z_threshold², floor², (adapt_gate_z / z_threshold)².
     z2: f32,
     f2: f32,
-    out: &mut [u8],
-) {
+    gate2: f32,
+}
+
+/// Classify and adapt μ, σ² on pixels within the adaptation gate (exponential forgetting).
+fn adapt<T: Copy + Into<f32>>(px: &[T], m: &mut ThermalModel, p: AdaptParams, out: &mut [u8]) {
+    let AdaptParams {
+        rate,
+        z2,
+        f2,
+        gate2,
+    } = p;
     for ((((&t, mu), var), th), o) in px
         .iter()
         .zip(m.mean.iter_mut())
@@ -467,7 +624,7 @@ fn adapt<T: Copy + Into<f32>>(
         let d2 = d * d;
         let fg = d2 > *th;
         *o = (fg as u8).wrapping_neg();
-        let r = if fg { 0.0 } else { rate };
+        let r = if d2 > gate2 * *th { 0.0 } else { rate };
         *mu += r * d;
         *var += r * (d2 - *var);
         *th = z2 * var.max(f2);
@@ -561,8 +718,10 @@ mod tests {
         let e = ThermalModel::train(ThermalConfig::default(), &[(&a).into(), (&deep).into()])
             .unwrap_err();
         assert!(e.to_string().contains("16-bit"), "{e}");
-        let mut bad = ThermalConfig::default();
-        bad.learning_rate = 1.5;
+        let bad = ThermalConfig {
+            learning_rate: 1.5,
+            ..ThermalConfig::default()
+        };
         assert!(ThermalModel::train(bad, &[(&a).into()]).is_err());
         assert!(m.classify_with((&a).into(), f32::NAN, &mut mask).is_err());
     }
@@ -654,5 +813,112 @@ mod tests {
         let (r2, r3) = (n2 as f64 / tot as f64, n3 as f64 / tot as f64);
         assert!((0.03..0.07).contains(&r2), "rate at z>2: {r2}");
         assert!(r3 < 0.01, "rate at z>3: {r3}");
+    }
+
+    #[test]
+    fn adaptation_does_not_shrink_sigma() {
+        // Learning on stationary noise for 400 frames: σ stays near the truth (3) and the
+        // |z| > 2 false-alarm rate stays near 4.6 % (a detection-gated update collapses σ).
+        let mut rng = Rng::new(12);
+        let frames: Vec<GrayImage> = (0..50)
+            .map(|_| noisy_u8(40, 30, 100.0, 3.0, &mut rng))
+            .collect();
+        let refs: Vec<ThermalFrame> = frames.iter().map(|f| f.into()).collect();
+        let mut m = ThermalModel::train(ThermalConfig::default(), &refs).unwrap();
+        let mut mask = Mask::new(40, 30);
+        let mut late = 0;
+        for k in 0..400 {
+            let f = noisy_u8(40, 30, 100.0, 3.0, &mut rng);
+            m.apply((&f).into(), &mut mask).unwrap();
+            if k >= 300 {
+                late += mask.count_foreground();
+            }
+        }
+        let rate = late as f64 / (100.0 * 1200.0);
+        let mean_sigma: f32 = (0..30)
+            .flat_map(|y| (0..40).map(move |x| (x, y)))
+            .map(|(x, y)| m.sigma_at(x, y).unwrap())
+            .sum::<f32>()
+            / 1200.0;
+        assert!((2.7..3.2).contains(&mean_sigma), "mean sigma {mean_sigma}");
+        assert!((0.03..0.07).contains(&rate), "false-alarm rate {rate}");
+    }
+
+    #[test]
+    fn median_training_ignores_a_passing_object() {
+        // 9 frames of noise around 80; a hot object (200) covers pixel 0 in 3 of them.
+        let mut rng = Rng::new(21);
+        let frames: Vec<GrayImage> = (0..9)
+            .map(|k| {
+                let mut f = noisy_u8(4, 4, 80.0, 2.0, &mut rng);
+                if k < 3 {
+                    f.put_pixel(0, 0, Luma([200]));
+                }
+                f
+            })
+            .collect();
+        let refs: Vec<ThermalFrame> = frames.iter().map(|f| f.into()).collect();
+        let robust = ThermalModel::train_median(ThermalConfig::default(), &refs).unwrap();
+        let plain = ThermalModel::train(ThermalConfig::default(), &refs).unwrap();
+        assert!(
+            (robust.mean()[0] - 80.0).abs() < 3.0,
+            "{}",
+            robust.mean()[0]
+        );
+        assert!(robust.sigma_at(0, 0).unwrap() < 6.0);
+        assert!(plain.mean()[0] > 110.0);
+        assert!(robust.is_foreground_joint(0, 0, 200.0));
+        assert!(!plain.is_foreground_joint(0, 0, 200.0)); // σ inflated by the object
+        assert!(matches!(
+            ThermalModel::train_median(ThermalConfig::default(), &refs[..2]),
+            Err(Error::NotEnough {
+                needed: 3,
+                got: 2,
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn integer_fast_path_equals_eq8() {
+        // The frozen apply (integer bounds) and classify_with (float eq. 8) agree, up to
+        // rounding at exact ties |T − μ| = zσ (integer data makes a few of those).
+        let mut rng = Rng::new(31);
+        let frames: Vec<GrayImage> = (0..10)
+            .map(|_| noisy_u8(64, 48, 120.0, 4.0, &mut rng))
+            .collect();
+        let refs: Vec<ThermalFrame> = frames.iter().map(|f| f.into()).collect();
+        let mut m = ThermalModel::train(ThermalConfig::default(), &refs).unwrap();
+        m.set_learning(Learning::Frozen);
+        let (mut a, mut b) = (Mask::new(64, 48), Mask::new(64, 48));
+        for _ in 0..10 {
+            let f = noisy_u8(64, 48, 121.0, 6.0, &mut rng);
+            m.apply((&f).into(), &mut a).unwrap();
+            m.classify_with((&f).into(), ThermalConfig::default().z_threshold, &mut b)
+                .unwrap();
+            let diff = a
+                .as_raw()
+                .iter()
+                .zip(b.as_raw())
+                .filter(|(x, y)| x != y)
+                .count();
+            assert!(diff <= 4, "{diff} of 3072 pixels differ");
+            assert!(a.count_foreground() > 100);
+        }
+        // 16-bit too, near the top of the range.
+        let f16: Vec<Gray16Image> = (0..10)
+            .map(|_| {
+                Gray16Image::from_fn(20, 10, |_, _| {
+                    Luma([(65_500.0 + 20.0 * rng.normal()).clamp(0.0, 65535.0) as u16])
+                })
+            })
+            .collect();
+        let refs: Vec<ThermalFrame> = f16.iter().map(|f| f.into()).collect();
+        let mut m = ThermalModel::train(ThermalConfig::default(), &refs).unwrap();
+        m.set_learning(Learning::Frozen);
+        let (mut a, mut b) = (Mask::new(20, 10), Mask::new(20, 10));
+        m.apply((&f16[0]).into(), &mut a).unwrap();
+        m.classify_with((&f16[0]).into(), 2.0, &mut b).unwrap();
+        assert_eq!(a, b);
     }
 }

@@ -178,28 +178,28 @@ impl BlobExtractor {
         }
         let cfg = self.config;
         let bitmap = &mut self.bitmap;
-        self.labeler.label(mask, cfg.connectivity, |_, spans| {
-            let spans: Vec<Span> = spans.collect();
-            let area: u32 = spans.iter().map(|s| s.len()).sum();
-            if area < cfg.min_area {
-                return;
-            }
-            if let Some(mut b) = Blob::from_spans(spans) {
-                if cfg.contours {
-                    let bb = b.bbox;
-                    contour::trace(
-                        &b.spans,
-                        bb.x0,
-                        bb.y0,
-                        bb.width(),
-                        bb.height(),
-                        bitmap,
-                        &mut b.contour,
-                    );
+        self.labeler
+            .label(mask, cfg.connectivity, |_, area, spans| {
+                if area < cfg.min_area {
+                    return;
                 }
-                out.push(b);
-            }
-        });
+                let spans: Vec<Span> = spans.collect();
+                if let Some(mut b) = Blob::from_spans(spans) {
+                    if cfg.contours {
+                        let bb = b.bbox;
+                        contour::trace(
+                            &b.spans,
+                            bb.x0,
+                            bb.y0,
+                            bb.width(),
+                            bb.height(),
+                            bitmap,
+                            &mut b.contour,
+                        );
+                    }
+                    out.push(b);
+                }
+            });
         Ok(())
     }
 }
