@@ -290,7 +290,7 @@ mod tests {
         let svg = line_chart("t", "x", "y", &series, Some((0.0, 1.0)));
         assert!(svg.starts_with("<svg") && svg.ends_with("</svg>"));
         assert!(svg.contains("fused &lt;x&gt;"));
-        assert_eq!(svg.matches('M').count() >= 2, true);
+        assert!(svg.matches('M').count() >= 2);
         let r = Report {
             title: "demo".into(),
             scene: vec![("preset".into(), "hallway".into())],

@@ -5,7 +5,9 @@
 
 use image::GrayImage;
 use nalgebra::Point3;
-use thermovis::bgs::{CodebookConfig, CodebookModel, ColorFrame, ThermalConfig, ThermalFrame, ThermalModel};
+use thermovis::bgs::{
+    CodebookConfig, CodebookModel, ColorFrame, ThermalConfig, ThermalFrame, ThermalModel,
+};
 use thermovis::calib::Calibration;
 use thermovis::eval::{BoundaryCounts, Counts};
 use thermovis::fuse::{FusionConfig, Method, Pipeline, RigGeometry};
@@ -24,9 +26,15 @@ struct Rendered {
 fn render(name: &str, seed: u64) -> Rendered {
     let scene = preset(name, seed, None).unwrap();
     let r = scene.renderer();
-    let background = (0..scene.background_frames).map(|i| r.render_background(i)).collect();
+    let background = (0..scene.background_frames)
+        .map(|i| r.render_background(i))
+        .collect();
     let frames = (0..scene.frames).map(|i| r.render_frame(i)).collect();
-    Rendered { scene, background, frames }
+    Rendered {
+        scene,
+        background,
+        frames,
+    }
 }
 
 fn thermal(t: &ThermalImage) -> ThermalFrame<'_> {
@@ -82,7 +90,11 @@ fn count_and(a: &GrayImage, b: &GrayImage) -> (u64, u64) {
 }
 
 fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> Outcome {
-    let cf: Vec<ColorFrame> = r.background.iter().map(|f| ColorFrame::Rgb(&f.color)).collect();
+    let cf: Vec<ColorFrame> = r
+        .background
+        .iter()
+        .map(|f| ColorFrame::Rgb(&f.color))
+        .collect();
     let tf: Vec<ThermalFrame> = r.background.iter().map(|f| thermal(&f.thermal)).collect();
     let cb = CodebookModel::train(CodebookConfig::default(), &cf).unwrap();
     let th = ThermalModel::train(ThermalConfig::default(), &tf).unwrap();
@@ -93,7 +105,9 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
         ..Outcome::default()
     };
     for (i, f) in r.frames.iter().enumerate() {
-        let out = p.process(ColorFrame::Rgb(&f.color), thermal(&f.thermal)).unwrap();
+        let out = p
+            .process(ColorFrame::Rgb(&f.color), thermal(&f.thermal))
+            .unwrap();
         if i < WARM_UP {
             continue;
         }
@@ -103,10 +117,15 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
                 let d = std::path::Path::new(&dir);
                 let _ = std::fs::create_dir_all(d);
                 let tag = format!("{}_{}_{i:03}", r.scene.name, method.name());
-                let _ = thermovis::eval::truth_overlay(&f.color, m, &f.gt_color).unwrap().save(d.join(format!("{tag}_overlay.png")));
+                let _ = thermovis::eval::truth_overlay(&f.color, m, &f.gt_color)
+                    .unwrap()
+                    .save(d.join(format!("{tag}_overlay.png")));
                 let _ = f.shadow_color.save(d.join(format!("{tag}_shadow.png")));
                 let _ = out.color.as_gray().save(d.join(format!("{tag}_color.png")));
-                let _ = out.thermal.as_gray().save(d.join(format!("{tag}_thermal.png")));
+                let _ = out
+                    .thermal
+                    .as_gray()
+                    .save(d.join(format!("{tag}_thermal.png")));
                 let _ = f.color.save(d.join(format!("{tag}_frame.png")));
             }
         }
@@ -126,7 +145,11 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
             }
         }
         // Disparity of each confirmed object against the person it overlaps most.
-        let visible: Vec<_> = f.people.iter().filter(|p| p.bbox_color.is_some() && p.visible_px_color > 200).collect();
+        let visible: Vec<_> = f
+            .people
+            .iter()
+            .filter(|p| p.bbox_color.is_some() && p.visible_px_color > 200)
+            .collect();
         let mut good_people = 0;
         for person in &visible {
             let b = person.bbox_color.unwrap();
@@ -148,7 +171,10 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
             && visible.iter().enumerate().any(|(a, p)| {
                 visible.iter().skip(a + 1).any(|q| {
                     let (pb, qb) = (p.bbox_color.unwrap(), q.bbox_color.unwrap());
-                    overlap(&[pb[0] as f64, pb[1] as f64, pb[2] as f64, pb[3] as f64], &qb) > 0.0
+                    overlap(
+                        &[pb[0] as f64, pb[1] as f64, pb[2] as f64, pb[3] as f64],
+                        &qb,
+                    ) > 0.0
                 })
             });
         if overlapping {
@@ -208,13 +234,27 @@ fn assert_paper_pattern(name: &str, outs: &[(Method, Outcome)]) {
     let fused = &outs[0].1;
     let sf = fused.counts.scores();
     for (m, o) in &outs[1..] {
-        assert!(sf.f1 > o.counts.scores().f1, "{name}: fused F1 {:.4} must beat {} {:.4}", sf.f1, m.name(), o.counts.scores().f1);
+        assert!(
+            sf.f1 > o.counts.scores().f1,
+            "{name}: fused F1 {:.4} must beat {} {:.4}",
+            sf.f1,
+            m.name(),
+            o.counts.scores().f1
+        );
     }
     let color = outs[1].1.counts.scores();
     assert!(sf.fnr <= 0.02, "{name}: fused FNR {:.4} > 2 %", sf.fnr);
-    assert!(sf.fpr <= color.fpr, "{name}: fused FPR {:.5} above colour-only {:.5}", sf.fpr, color.fpr);
+    assert!(
+        sf.fpr <= color.fpr,
+        "{name}: fused FPR {:.5} above colour-only {:.5}",
+        sf.fpr,
+        color.fpr
+    );
     let dm = median(&fused.disparity_errors);
-    assert!(dm <= 1.0, "{name}: median disparity error {dm:.3} px > 1 px");
+    assert!(
+        dm <= 1.0,
+        "{name}: median disparity error {dm:.3} px > 1 px"
+    );
 }
 
 #[test]
@@ -225,9 +265,20 @@ fn stress_scene_fused_beats_every_baseline_and_rejects_shadows_and_the_warm_chai
     let fused = &outs[0].1;
     let shadow = fused.shadow_fg as f64 / fused.shadow_px.max(1) as f64;
     let chair = fused.chair_fg as f64 / fused.chair_px.max(1) as f64;
-    assert!(fused.shadow_px > 0 && fused.chair_px > 0, "the scene must have shadows and a warm chair");
-    assert!(shadow < 0.02, "shadow pixels surviving fusion: {:.2} %", 100.0 * shadow);
-    assert!(chair < 0.02, "warm-chair pixels surviving fusion: {:.2} %", 100.0 * chair);
+    assert!(
+        fused.shadow_px > 0 && fused.chair_px > 0,
+        "the scene must have shadows and a warm chair"
+    );
+    assert!(
+        shadow < 0.02,
+        "shadow pixels surviving fusion: {:.2} %",
+        100.0 * shadow
+    );
+    assert!(
+        chair < 0.02,
+        "warm-chair pixels surviving fusion: {:.2} %",
+        100.0 * chair
+    );
     // The thermal model alone does report the chair.
     let thermal = &outs[2].1;
     assert!(thermal.chair_fg as f64 > 0.2 * thermal.chair_px as f64 || thermal.chair_px == 0);
@@ -238,18 +289,36 @@ fn whiteboard_scene_occlusions_are_split_by_disparity() {
     let (_, _, outs) = all_methods("whiteboard", 1);
     assert_paper_pattern("whiteboard", &outs);
     let fused = &outs[0].1;
-    println!("whiteboard: occlusion frames {}, split correctly {}", fused.overlap_frames, fused.overlap_split);
-    assert!(fused.overlap_frames >= 3, "the scene must contain occlusions");
-    assert!(2 * fused.overlap_split > fused.overlap_frames, "split in {} of {} occlusion frames", fused.overlap_split, fused.overlap_frames);
+    println!(
+        "whiteboard: occlusion frames {}, split correctly {}",
+        fused.overlap_frames, fused.overlap_split
+    );
+    assert!(
+        fused.overlap_frames >= 3,
+        "the scene must contain occlusions"
+    );
+    assert!(
+        2 * fused.overlap_split > fused.overlap_frames,
+        "split in {} of {} occlusion frames",
+        fused.overlap_split,
+        fused.overlap_frames
+    );
 }
 
 fn camouflage_check(outs: &[(Method, Outcome)]) {
     for (m, o) in outs {
         for (k, (n, kept)) in o.person_px.iter().enumerate() {
-            println!("stress: {:<8} person {k}: kept {kept} of {n} pixels ({:.1} %)", m.name(), 100.0 * *kept as f64 / (*n).max(1) as f64);
+            println!(
+                "stress: {:<8} person {k}: kept {kept} of {n} pixels ({:.1} %)",
+                m.name(),
+                100.0 * *kept as f64 / (*n).max(1) as f64
+            );
         }
     }
     // Person 0 of the stress preset wears the wall's colour.
     let (n, kept) = outs[0].1.person_px[0];
-    assert!(kept as f64 >= 0.95 * n as f64, "camouflaged person kept {kept} of {n}");
+    assert!(
+        kept as f64 >= 0.95 * n as f64,
+        "camouflaged person kept {kept} of {n}"
+    );
 }

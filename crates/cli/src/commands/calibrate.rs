@@ -81,13 +81,21 @@ pub struct VideoReport {
     pub hue_deg: Option<f64>,
 }
 
+/// Correspondences found in a target video, with the frame sizes and the per-frame report.
+pub struct VideoPoints {
+    pub points: Vec<Correspondence>,
+    pub color_size: [u32; 2],
+    pub thermal_size: [u32; 2],
+    pub report: VideoReport,
+}
+
 /// Correspondences from a target video: one per frame for the disc, one per corner for a
 /// chessboard; every frame without one is reported with its reason.
 pub fn video_correspondences(
     color_dir: &Path,
     thermal_dir: &Path,
     target: &Target,
-) -> Result<(Vec<Correspondence>, [u32; 2], [u32; 2], VideoReport)> {
+) -> Result<VideoPoints> {
     let pairs = pair_dirs(color_dir, thermal_dir, false)?;
     let first_c = read_color(&pairs[0].color)?;
     let first_t = read_thermal(&pairs[0].thermal)?;
@@ -190,7 +198,12 @@ pub fn video_correspondences(
             }
         }
     }
-    Ok((points, color_size, thermal_size, report))
+    Ok(VideoPoints {
+        points,
+        color_size,
+        thermal_size,
+        report,
+    })
 }
 
 /// Luminance of a frame for the chessboard detector: grey as is (16-bit kept in full), colour
@@ -268,8 +281,12 @@ pub fn calibrate_video(
     target: &Target,
     seed: u64,
 ) -> Result<(Calibration, VideoReport)> {
-    let (points, color_size, thermal_size, report) =
-        video_correspondences(color_dir, thermal_dir, target)?;
+    let VideoPoints {
+        points,
+        color_size,
+        thermal_size,
+        report,
+    } = video_correspondences(color_dir, thermal_dir, target)?;
     check_positions(&points, color_size, thermal_size, &report)?;
     let mut cfg = PointCalibrationConfig::default();
     cfg.ransac.seed = seed;

@@ -465,7 +465,8 @@ impl Pipeline {
             let est = if owners.len() > 1 {
                 estimate_disparity(&union, &rt, range, &paper)
             } else {
-                estimate_disparity(&union, &rt, range, &scan).or_else(|| estimate_disparity(&union, &rt, range, &paper))
+                estimate_disparity(&union, &rt, range, &scan)
+                    .or_else(|| estimate_disparity(&union, &rt, range, &paper))
             };
             let modes: Vec<f64> = est
                 .as_ref()
@@ -675,7 +676,10 @@ impl Pipeline {
                     continue;
                 };
                 if self.method != Method::Thermal {
-                    c_fg[i] = !self.codebook.matches_background_relaxed(x, y, color_rgb(color, x, y));
+                    c_fg[i] =
+                        !self
+                            .codebook
+                            .matches_background_relaxed(x, y, color_rgb(color, x, y));
                 }
                 let (ix, iy) = (tx.round(), ty.round());
                 if ix < 0.0 || iy < 0.0 || ix >= tw as f64 || iy >= th as f64 {
@@ -816,7 +820,10 @@ fn grow_into(f: &mut [bool], allowed: &[bool], w: usize, h: usize, steps: u32) {
                 if prev[i] || !allowed[i] {
                     continue;
                 }
-                f[i] = (y > 0 && prev[i - w]) || (y + 1 < h && prev[i + w]) || (x > 0 && prev[i - 1]) || (x + 1 < w && prev[i + 1]);
+                f[i] = (y > 0 && prev[i - w])
+                    || (y + 1 < h && prev[i + w])
+                    || (x > 0 && prev[i - 1])
+                    || (x + 1 < w && prev[i + 1]);
             }
         }
     }
@@ -1172,10 +1179,16 @@ mod tests {
                 );
             } else if edge_band == 0 {
                 plain_recall = s.recall;
-                assert!(s.recall < 0.95, "the plain AND loses the edge columns: {s:?}");
+                assert!(
+                    s.recall < 0.95,
+                    "the plain AND loses the edge columns: {s:?}"
+                );
             } else {
                 assert!(s.f1 > 0.97, "the edge band recovers them: {s:?}");
-                assert!(s.recall > plain_recall + 0.05, "{s:?} vs plain recall {plain_recall}");
+                assert!(
+                    s.recall > plain_recall + 0.05,
+                    "{s:?} vs plain recall {plain_recall}"
+                );
             }
         }
     }

@@ -132,7 +132,9 @@ pub fn estimate_disparity(
         // Crossings come in (enter, leave) pairs: one run each.
         for (rc, rt) in xc.chunks_exact(2).zip(xt.chunks_exact(2)) {
             let (wc, wt) = (rc[1] - rc[0], rt[1] - rt[0]);
-            let tol = cfg.max_width_mismatch_px.max(cfg.max_width_mismatch_fraction * wt.abs());
+            let tol = cfg
+                .max_width_mismatch_px
+                .max(cfg.max_width_mismatch_fraction * wt.abs());
             if (wc - wt).abs() > tol {
                 est.runs_width_mismatch += 1;
                 continue;
@@ -276,15 +278,26 @@ mod tests {
     fn width_check_drops_lines_where_a_shadow_widens_one_side() {
         // Colour: person x 100..130 plus an attached shadow x 130..150 on the lower 40 rows,
         // so those lines have 2 crossings in both views but a wrong right edge.
-        let c = BoundarySegments::<RectPx>::from_region(100, 20, 60, 80, |x, y| x < 130 || (y >= 60 && x < 150));
+        let c = BoundarySegments::<RectPx>::from_region(100, 20, 60, 80, |x, y| {
+            x < 130 || (y >= 60 && x < 150)
+        });
         let t = rect_blob(100, 20, 30, 80).map(|p| Some(Pt::<RectPx>::new(p.x - 10.0, p.y)));
-        let paper = ScanLineConfig { max_width_mismatch_px: f64::INFINITY, ..ScanLineConfig::default() };
+        let paper = ScanLineConfig {
+            max_width_mismatch_px: f64::INFINITY,
+            ..ScanLineConfig::default()
+        };
         let e = estimate_disparity(&c, &t, RANGE, &ScanLineConfig::default()).unwrap();
         assert_eq!(e.runs_width_mismatch, 40);
         assert!((e.disparity + 10.0).abs() < 1e-9);
         // Without the check half of the shadowed lines' samples are wrong (-30).
         let e = estimate_disparity(&c, &t, RANGE, &paper).unwrap();
-        assert_eq!(e.samples.iter().filter(|s| (s.d + 30.0).abs() < 1e-9).count(), 40);
+        assert_eq!(
+            e.samples
+                .iter()
+                .filter(|s| (s.d + 30.0).abs() < 1e-9)
+                .count(),
+            40
+        );
     }
 
     #[test]
