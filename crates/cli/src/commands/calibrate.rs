@@ -95,7 +95,9 @@ pub fn video_correspondences(
     color_dir: &Path,
     thermal_dir: &Path,
     target: &Target,
+    quiet: bool,
 ) -> Result<VideoPoints> {
+    let bar = crate::progress::bar(0, "target", quiet);
     let pairs = pair_dirs(color_dir, thermal_dir, false)?;
     let first_c = read_color(&pairs[0].color)?;
     let first_t = read_thermal(&pairs[0].thermal)?;
@@ -129,7 +131,9 @@ pub fn video_correspondences(
             ccfg.target_hue_deg = Some(hue);
             report.hue_deg = Some(hue);
             let tcfg = ThermalDiscConfig::default();
+            bar.set_length(pairs.len() as u64);
             for p in &pairs {
+                bar.inc(1);
                 let c = read_color(&p.color)?;
                 if [c.width(), c.height()] != color_size {
                     bail!(
@@ -166,7 +170,9 @@ pub fn video_correspondences(
         }
         Target::Chessboard { cols, rows } => {
             let cfg = ChessboardConfig::default();
+            bar.set_length(pairs.len() as u64);
             for p in &pairs {
+                bar.inc(1);
                 let lc = luminance(&p.color)?;
                 let lt = luminance(&p.thermal)?;
                 if [lc.width as u32, lc.height as u32] != color_size
@@ -198,6 +204,7 @@ pub fn video_correspondences(
             }
         }
     }
+    bar.finish_and_clear();
     Ok(VideoPoints {
         points,
         color_size,
@@ -280,13 +287,14 @@ pub fn calibrate_video(
     thermal_dir: &Path,
     target: &Target,
     seed: u64,
+    quiet: bool,
 ) -> Result<(Calibration, VideoReport)> {
     let VideoPoints {
         points,
         color_size,
         thermal_size,
         report,
-    } = video_correspondences(color_dir, thermal_dir, target)?;
+    } = video_correspondences(color_dir, thermal_dir, target, quiet)?;
     check_positions(&points, color_size, thermal_size, &report)?;
     let mut cfg = PointCalibrationConfig::default();
     cfg.ransac.seed = seed;
@@ -407,7 +415,13 @@ fn run_video(args: &Args, global: Global) -> Result<()> {
             args.out.display()
         );
     }
-    let (calib, report) = calibrate_video(color, thermal, &args.target, args.seed)?;
+    let (calib, report) = calibrate_video(
+        color,
+        thermal,
+        &args.target,
+        args.seed,
+        global.quiet || args.json,
+    )?;
     write_atomic(
         &args.out,
         calib.to_toml().as_bytes(),

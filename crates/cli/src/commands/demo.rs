@@ -146,6 +146,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         &seq.join("calib/thermal"),
         &Target::Disc { hue: None },
         args.seed,
+        global.quiet || args.json,
     )?;
     write_atomic(
         &args.out.join("calib.toml"),

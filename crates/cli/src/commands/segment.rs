@@ -130,12 +130,12 @@ pub fn train_models(
 ) -> Result<(CodebookModel, ThermalModel)> {
     let bg_c = seq.join("background/color");
     let bg_t = seq.join("background/thermal");
-    let training: Vec<FramePaths> =
-        if bg_c.is_dir() && bg_t.is_dir() && !list_frames(&bg_c)?.is_empty() {
-            pair_dirs(&bg_c, &bg_t, allow_unpaired)?
-        } else {
-            pairs.iter().take(n.max(1)).cloned().collect()
-        };
+    let empty_scene = bg_c.is_dir() && bg_t.is_dir() && !list_frames(&bg_c)?.is_empty();
+    let training: Vec<FramePaths> = if empty_scene {
+        pair_dirs(&bg_c, &bg_t, allow_unpaired)?
+    } else {
+        pairs.iter().take(n.max(1)).cloned().collect()
+    };
     if training.is_empty() {
         bail!(
             "no frames to train the background models on in {}",
@@ -154,8 +154,14 @@ pub fn train_models(
     let tf: Vec<ThermalFrame> = thermals.iter().map(thermal_frame).collect();
     let codebook = CodebookModel::train(CodebookConfig::default(), &cf)
         .context("cannot train the colour model")?;
-    let thermal = ThermalModel::train(ThermalConfig::default(), &tf)
-        .context("cannot train the thermal model")?;
+    // The sequence's own first frames may show people: the median model ignores them where
+    // they pass (a mean would take them into the background).
+    let thermal = if empty_scene || tf.len() < 3 {
+        ThermalModel::train(ThermalConfig::default(), &tf)
+    } else {
+        ThermalModel::train_median(ThermalConfig::default(), &tf)
+    }
+    .context("cannot train the thermal model")?;
     Ok((codebook, thermal))
 }
 

@@ -534,7 +534,11 @@ impl Pipeline {
                 trusted |= obj.travelled
                     >= self.cfg.camouflage_min_travel * bt.bbox.width().max(1) as f64
                     && height >= self.cfg.camouflage_min_aspect * bt.bbox.width() as f64;
-                if let Some(d) = obj.disparity.update(obs_for[k]) {
+                // Registered streams are pixel-aligned by definition: until Algorithm 1 has
+                // measured an object, its disparity is taken as 0 (a faint or camouflaged
+                // person in colour is then still registered).
+                let prior = self.geometry.is_registered().then_some(0.0);
+                if let Some(d) = obj.disparity.update(obs_for[k]).or(prior) {
                     parts.push(Part { track: id, d });
                 }
             }
