@@ -464,3 +464,63 @@ fn run_video(args: &Args, global: Global) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid(n: usize, spread: f64) -> Vec<Correspondence> {
+        (0..n)
+            .map(|i| {
+                let (u, v) = (
+                    (i % 4) as f64 / 3.0,
+                    (i / 4) as f64 / ((n / 4).max(2) - 1) as f64,
+                );
+                Correspondence::new(
+                    100.0 + spread * 400.0 * u,
+                    80.0 + spread * 300.0 * v,
+                    20.0 + spread * 100.0 * u,
+                    15.0 + spread * 80.0 * v,
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn positions_must_be_numerous_and_spread() {
+        let report = VideoReport::default();
+        assert!(check_positions(&grid(16, 1.0), [640, 480], [160, 120], &report).is_ok());
+        let e = check_positions(&grid(16, 0.1), [640, 480], [160, 120], &report)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("too clustered"), "{e}");
+        let few = VideoReport {
+            used: 3,
+            rejected: vec![("000007".into(), "colour: no target-like region".into())],
+            hue_deg: None,
+        };
+        let e = check_positions(&grid(8, 1.0), [640, 480], [160, 120], &few)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("only 8") && e.contains("000007"), "{e}");
+    }
+
+    #[test]
+    fn targets_parse_with_clear_errors() {
+        assert_eq!("disc".parse::<Target>(), Ok(Target::Disc { hue: None }));
+        assert_eq!(
+            "disc:120".parse::<Target>(),
+            Ok(Target::Disc { hue: Some(120.0) })
+        );
+        assert_eq!(
+            "chessboard:4x6".parse::<Target>(),
+            Ok(Target::Chessboard { cols: 4, rows: 6 })
+        );
+        assert!("disc:400".parse::<Target>().unwrap_err().contains("360"));
+        assert!("chessboard".parse::<Target>().is_err());
+        assert!("square"
+            .parse::<Target>()
+            .unwrap_err()
+            .contains("unknown target"));
+    }
+}
