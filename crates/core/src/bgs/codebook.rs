@@ -877,6 +877,12 @@ impl CodebookModel {
         )
     }
 
+    /// Whether the pixel could be the background in shadow: a background codeword's colour at
+    /// any lower brightness (Kim's colour distortion, with no lower brightness bound).
+    pub fn matches_background_shadowed(&self, x: u32, y: u32, rgb: [u8; 3]) -> bool {
+        self.match_at(x, y, rgb, Some((f32::INFINITY, self.config.relaxed_above)))
+    }
+
     fn match_at(&self, x: u32, y: u32, rgb: [u8; 3], relax: Option<(f32, f32)>) -> bool {
         let Some(i) = self.index(x, y) else {
             return false;

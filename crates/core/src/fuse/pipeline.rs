@@ -661,6 +661,7 @@ impl Pipeline {
         let mut t_fg = vec![false; rw * rh];
         let mut t_loose = vec![false; rw * rh];
         let mut c_fg = vec![false; rw * rh];
+        let mut shadowed = vec![false; rw * rh];
         let z_loose = self.thermal.config().z_threshold;
         let mut part_of = vec![0u8; rw * rh];
         let rows = SampleRows::new(&reg.samples);
@@ -680,10 +681,9 @@ impl Pipeline {
                     continue;
                 };
                 if self.method != Method::Thermal {
-                    c_fg[i] =
-                        !self
-                            .codebook
-                            .matches_background_relaxed(x, y, color_rgb(color, x, y));
+                    let rgb = color_rgb(color, x, y);
+                    c_fg[i] = !self.codebook.matches_background_relaxed(x, y, rgb);
+                    shadowed[i] = c_fg[i] && self.codebook.matches_background_shadowed(x, y, rgb);
                 }
                 let (ix, iy) = (tx.round(), ty.round());
                 if ix < 0.0 || iy < 0.0 || ix >= tw as f64 || iy >= th as f64 {
@@ -722,7 +722,10 @@ impl Pipeline {
                 }
                 // Edges: grow the region into pixels both colour and the first-tier thermal
                 // test call foreground (ε₂' is for rejecting warm objects, not for edges).
-                let band: Vec<bool> = c_fg.iter().zip(&t_loose).map(|(c, t)| *c && *t).collect();
+                // Shadow-like pixels (the background's colour, darker) never join through the band.
+                let band: Vec<bool> = (0..rw * rh)
+                    .map(|i| c_fg[i] && t_loose[i] && !shadowed[i])
+                    .collect();
                 grow_into(&mut f, &band, rw, rh, self.cfg.edge_band_px);
             }
         }

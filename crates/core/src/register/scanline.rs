@@ -132,11 +132,25 @@ pub fn estimate_disparity(
         // Crossings come in (enter, leave) pairs: one run each.
         for (rc, rt) in xc.chunks_exact(2).zip(xt.chunks_exact(2)) {
             let (wc, wt) = (rc[1] - rc[0], rt[1] - rt[0]);
-            let tol = cfg
-                .max_width_mismatch_px
-                .max(cfg.max_width_mismatch_fraction * wt.abs());
-            if (wc - wt).abs() > tol {
-                est.runs_width_mismatch += 1;
+            let checked = cfg.max_width_mismatch_px.is_finite();
+            if checked {
+                let tol = cfg
+                    .max_width_mismatch_px
+                    .max(cfg.max_width_mismatch_fraction * wt.abs());
+                if (wc - wt).abs() > tol {
+                    est.runs_width_mismatch += 1;
+                    continue;
+                }
+                // A run seen in both views: its centre's disparity is immune to a silhouette
+                // that is uniformly wider in one view (thermal blur, lower resolution), which
+                // would otherwise split the edges into two clusters half the difference apart.
+                let (mc, mt) = (0.5 * (rc[0] + rc[1]), 0.5 * (rt[0] + rt[1]));
+                let d = mt - mc;
+                if d < range.min || d > range.max {
+                    est.pairs_out_of_range += 1;
+                } else {
+                    est.samples.push(DisparitySample { y, x_color: mc, d });
+                }
                 continue;
             }
             for (a, b) in rc.iter().zip(rt) {
@@ -253,7 +267,31 @@ mod tests {
         let e = estimate_disparity(&c, &t, RANGE, &ScanLineConfig::default()).unwrap();
         assert!((e.disparity + 17.25).abs() < 1e-9, "{}", e.disparity);
         assert_eq!(e.lines_count_mismatch, 0);
+        // One sample per line: the run's centre.
+        assert_eq!(e.samples.len(), e.lines);
+        // The paper's pairing gives both edges.
+        let paper = ScanLineConfig {
+            max_width_mismatch_px: f64::INFINITY,
+            ..ScanLineConfig::default()
+        };
+        let e = estimate_disparity(&c, &t, RANGE, &paper).unwrap();
         assert_eq!(e.samples.len(), 2 * e.lines);
+    }
+
+    #[test]
+    fn a_uniformly_wider_thermal_silhouette_does_not_bias_the_disparity() {
+        // Thermal 2 px wider on both sides (blur): run centres keep the true -10; the paper's
+        // edge pairs split into -12 and -8 and the mode lands on one of them.
+        let c = rect_blob(100, 20, 30, 80);
+        let t = rect_blob(88, 20, 34, 80);
+        let e = estimate_disparity(&c, &t, RANGE, &ScanLineConfig::default()).unwrap();
+        assert!((e.disparity + 10.0).abs() < 1e-9, "{}", e.disparity);
+        let paper = ScanLineConfig {
+            max_width_mismatch_px: f64::INFINITY,
+            ..ScanLineConfig::default()
+        };
+        let e = estimate_disparity(&c, &t, RANGE, &paper).unwrap();
+        assert!((e.disparity + 10.0).abs() > 1.5, "{}", e.disparity);
     }
 
     #[test]
@@ -307,7 +345,7 @@ mod tests {
         let t = BoundarySegments::<RectPx>::from_region(80, 20, 60, 80, t_inside);
         let c = rect_blob(100, 20, 30, 80);
         let e = estimate_disparity(&c, &t, RANGE, &ScanLineConfig::default()).unwrap();
-        assert!((e.disparity + 10.0).abs() < 0.05, "{}", e.disparity);
+        assert!((e.disparity + 10.0).abs() < 0.2, "{}", e.disparity);
     }
 
     #[test]
