@@ -79,6 +79,8 @@ pub struct FusionConfig {
     /// Colour must confirm at least this fraction of an object's thermal pixels before the
     /// thermal region fills the holes of its colour silhouette.
     pub hull_min_support: f64,
+    /// Widest colour hole (colour px, along a row or a column) that the thermal region fills.
+    pub hull_max_gap_px: usize,
     /// Camouflage rule: a trusted track whose fused pixels are fewer than this fraction of its
     /// thermal pixels keeps its thermal pixels.
     pub camouflage_ratio: f64,
@@ -100,6 +102,7 @@ impl Default for FusionConfig {
             roi_margin_px: 6,
             edge_band_px: 2,
             hull_min_support: 0.3,
+            hull_max_gap_px: 30,
             camouflage_ratio: 0.5,
             camouflage_min_travel: 1.0,
             camouflage_min_aspect: 1.3,
@@ -718,7 +721,7 @@ impl Pipeline {
                 f = t_loose;
             } else {
                 if n_t > 0 && n_f as f64 >= self.cfg.hull_min_support * n_t as f64 {
-                    hull_fill(&mut f, &t_fg, rw, rh);
+                    hull_fill(&mut f, &t_fg, rw, rh, self.cfg.hull_max_gap_px);
                 }
                 // Edges: grow the region into pixels both colour and the first-tier thermal
                 // test call foreground (ε₂' is for rejecting warm objects, not for edges).
@@ -792,28 +795,32 @@ fn color_rgb(frame: ColorFrame<'_>, x: u32, y: u32) -> [u8; 3] {
     }
 }
 
-/// Region from the fused evidence: thermal pixels between the leftmost and rightmost fused
-/// pixel of their row, or between the top and bottom fused pixel of their column, join the
-/// region (colour holes in clothing that matches the background), while warm pixels outside
-/// the fused extent (a chair beside the person) stay out.
-fn hull_fill(f: &mut [bool], t: &[bool], w: usize, h: usize) {
+/// Region from the fused evidence: a gap of at most `max_gap` pixels between two fused pixels
+/// of a row or a column is filled with the thermal pixels in it (colour holes where clothing
+/// matches the background), while warm pixels beyond the fused extent, or across a wider gap (a
+/// chair or a radiator beside the person), stay out.
+fn hull_fill(f: &mut [bool], t: &[bool], w: usize, h: usize, max_gap: usize) {
     let src = f.to_vec();
-    for y in 0..h {
-        let row = &src[y * w..(y + 1) * w];
-        if let (Some(a), Some(b)) = (row.iter().position(|v| *v), row.iter().rposition(|v| *v)) {
-            for x in a..=b {
-                f[y * w + x] |= t[y * w + x];
+    let mut fill_line = |idx: &dyn Fn(usize) -> usize, len: usize| {
+        let mut last: Option<usize> = None;
+        for k in 0..len {
+            if src[idx(k)] {
+                if let Some(l) = last {
+                    if k - l > 1 && k - l - 1 <= max_gap {
+                        for m in l + 1..k {
+                            f[idx(m)] |= t[idx(m)];
+                        }
+                    }
+                }
+                last = Some(k);
             }
         }
+    };
+    for y in 0..h {
+        fill_line(&|x| y * w + x, w);
     }
     for x in 0..w {
-        let top = (0..h).find(|&y| src[y * w + x]);
-        let bottom = (0..h).rev().find(|&y| src[y * w + x]);
-        if let (Some(a), Some(b)) = (top, bottom) {
-            for y in a..=b {
-                f[y * w + x] |= t[y * w + x];
-            }
-        }
+        fill_line(&|y| y * w + x, h);
     }
 }
 
