@@ -130,7 +130,13 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         scene.frames,
         seq.display()
     ));
-    thermovis_sim::scene::write_sequence(&scene, &seq)?;
+    let bar = crate::progress::bar(
+        (scene.frames + scene.background_frames) as u64,
+        "render",
+        global.quiet || args.json,
+    );
+    thermovis_sim::scene::write_sequence_with_progress(&scene, &seq, &|| bar.inc(1))?;
+    bar.finish_and_clear();
     let calib_frames = thermovis_sim::calib_video::write_disc_video(
         &scene.rig,
         &seq.join("calib"),

@@ -57,7 +57,14 @@ pub fn run(cmd: SimulateCommand, global: Global) -> Result<()> {
         } => {
             crate::commands::segment::prepare_out(&out, &[], force)?;
             let scene = thermovis_sim::scene::preset(&preset, seed, frames)?;
-            let w = thermovis_sim::scene::write_sequence(&scene, &out)?;
+            let bar = crate::progress::bar(
+                (scene.frames + scene.background_frames) as u64,
+                "render",
+                global.quiet,
+            );
+            let w =
+                thermovis_sim::scene::write_sequence_with_progress(&scene, &out, &|| bar.inc(1))?;
+            bar.finish_and_clear();
             let n = thermovis_sim::calib_video::write_disc_video(
                 &scene.rig,
                 &out.join("calib"),

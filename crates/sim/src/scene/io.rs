@@ -139,6 +139,16 @@ fn save_frame(f: &RenderedFrame, color_dir: &Path, thermal_dir: &Path) -> Result
 
 /// Render `scene` and write it to `dir` (created if needed; existing files are overwritten).
 pub fn write_sequence(scene: &Scene, dir: &Path) -> Result<WriteSummary, SceneError> {
+    write_sequence_with_progress(scene, dir, &|| {})
+}
+
+/// [`write_sequence`], calling `tick` once per frame written (background frames included), from
+/// any thread, so a caller can show progress.
+pub fn write_sequence_with_progress(
+    scene: &Scene,
+    dir: &Path,
+    tick: &(dyn Fn() + Sync),
+) -> Result<WriteSummary, SceneError> {
     let start = Instant::now();
     let dirs = [
         "color",
@@ -168,7 +178,11 @@ pub fn write_sequence(scene: &Scene, dir: &Path) -> Result<WriteSummary, SceneEr
     };
     (0..scene.background_frames)
         .into_par_iter()
-        .try_for_each(|i| save_frame(&timed(&|| r.render_background(i)), bg_color, bg_thermal))?;
+        .try_for_each(|i| {
+            save_frame(&timed(&|| r.render_background(i)), bg_color, bg_thermal)?;
+            tick();
+            Ok::<(), SceneError>(())
+        })?;
     let truth = (0..scene.frames)
         .into_par_iter()
         .map(|i| {
@@ -180,6 +194,7 @@ pub fn write_sequence(scene: &Scene, dir: &Path) -> Result<WriteSummary, SceneEr
             save(&f.shadow_color, shadow.join(&name))?;
             save(&f.warm_chair_color, warm.join(&name))?;
             save(&f.warm_chair_thermal, warm_t.join(&name))?;
+            tick();
             Ok((f.stem, f.people))
         })
         .collect::<Result<Vec<_>, SceneError>>()?;

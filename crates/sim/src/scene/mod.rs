@@ -62,7 +62,7 @@ pub mod truth;
 #[cfg(test)]
 mod tests;
 
-pub use io::{truth_json, write_sequence, SceneError, WriteSummary};
+pub use io::{truth_json, write_sequence, write_sequence_with_progress, SceneError, WriteSummary};
 pub use person::{Action, Heat, Look, Person, PersonState};
 pub use presets::{preset, PRESETS};
 pub use render::{RenderedFrame, Renderer, ThermalImage};
