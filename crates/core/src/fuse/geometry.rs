@@ -154,12 +154,8 @@ impl RigGeometry {
     /// undistorted pixels. With the contract's `d = x'_t − x'_c` the rectified shift from the
     /// thermal to the colour point is `−d`; the paper's `[1 0 d]` is written for the opposite
     /// sign convention.
-    pub fn blob_homography(&self, d: f64) -> Option<Homography<ThermalPx, ColorPx>> {
-        let shift = Matrix3::new(1.0, 0.0, -d, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0);
-        let h_c_inv = self.h_color.inverse()?;
-        Some(Homography::from_matrix_unchecked(
-            h_c_inv.matrix() * shift * self.h_thermal.matrix(),
-        ))
+    pub fn blob_homography(&self, d: f64) -> Homography<ThermalPx, ColorPx> {
+        crate::geom::blob_homography(&self.h_color, &self.h_thermal, d)
     }
 }
 
@@ -242,7 +238,7 @@ mod tests {
         let mut c = calib();
         c.distortion = Pair::new(None, None);
         let g = RigGeometry::calibrated(&c).unwrap();
-        let h = g.blob_homography(-12.0).unwrap();
+        let h = g.blob_homography(-12.0);
         let (tx, ty) = g.object_map(-12.0).apply(150.0, 90.0).unwrap();
         let back = h.apply(Pt::new(tx, ty)).unwrap();
         assert!((back.x - 150.0).abs() < 1e-9 && (back.y - 90.0).abs() < 1e-9);

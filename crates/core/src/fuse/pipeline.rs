@@ -606,7 +606,7 @@ impl Pipeline {
 
     /// The thermal blob's box mapped into colour pixels by the blob homography.
     fn thermal_box_in_color(&self, bt: &Blob, d: f64) -> Option<BBox> {
-        let h = self.geometry.blob_homography(d)?;
+        let h = self.geometry.blob_homography(d);
         let b = bt.bbox;
         let corners = [
             (b.x0 as f64 - 0.5, b.y0 as f64 - 0.5),
