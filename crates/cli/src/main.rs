@@ -36,6 +36,12 @@ enum Command {
     Calibrate(commands::calibrate::Args),
     /// Score a calibration on correspondences it did not see.
     CheckCalib(commands::check_calib::Args),
+    /// Print the pipeline configuration (TOML) with its default values.
+    Config {
+        /// The defaults (the only form so far).
+        #[arg(long)]
+        default: bool,
+    },
     /// Render the built-in synthetic scene, calibrate, segment with every method, evaluate and report.
     Demo(commands::demo::Args),
     /// Segment a sequence directory.
@@ -60,6 +66,10 @@ fn main() -> ExitCode {
         Command::Bench(args) => commands::bench::run(args, global),
         Command::Calibrate(args) => commands::calibrate::run(args, global),
         Command::CheckCalib(args) => commands::check_calib::run(args, global),
+        Command::Config { default: _ } => {
+            print!("{}", thermovis::fuse::PipelineConfig::default().to_toml());
+            Ok(())
+        }
         Command::Demo(args) => commands::demo::run(args, global),
         Command::Segment(args) => commands::segment::run(args, global),
         Command::Eval(args) => commands::eval::run(args, global),

@@ -773,3 +773,58 @@ fn calibration_video_without_a_usable_target_is_an_error_naming_frames() {
         assert!(!out.exists());
     }
 }
+
+#[test]
+fn segment_reads_a_config_file_and_names_unknown_keys() {
+    let d = tmpdir("config");
+    let seq = d.join("seq");
+    let o = thermovis(&[
+        "simulate",
+        "scene",
+        "--out",
+        seq.to_str().unwrap(),
+        "--preset",
+        "hallway",
+        "--frames",
+        "4",
+        "--calib-frames",
+        "2",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let defaults = thermovis(&["config", "--default"]);
+    assert!(defaults.status.success());
+    let text = String::from_utf8(defaults.stdout).unwrap();
+    assert!(
+        text.contains("[fusion]") && text.contains("[thermal]") && text.contains("[codebook]"),
+        "{text}"
+    );
+    std::fs::write(d.join("good.toml"), "[fusion]\nedge_band_px = 1\n").unwrap();
+    std::fs::write(d.join("bad.toml"), "[fusion]\nedge_band = 1\n").unwrap();
+    let run = |cfg: &str, out: &str| {
+        thermovis(&[
+            "segment",
+            seq.to_str().unwrap(),
+            "--registered",
+            "--out",
+            d.join(out).to_str().unwrap(),
+            "--config",
+            d.join(cfg).to_str().unwrap(),
+            "--quiet",
+        ])
+    };
+    let o = run("bad.toml", "o_bad");
+    assert!(!o.status.success());
+    let msg = stderr_line(&o);
+    assert!(
+        msg.contains("edge_band") && msg.contains("bad.toml"),
+        "{msg}"
+    );
+    assert!(
+        !d.join("o_bad").exists(),
+        "nothing written for a bad configuration"
+    );
+    let o = run("good.toml", "o_good");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(d.join("o_good/summary.json").is_file());
+}

@@ -187,6 +187,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
                 } else {
                     None
                 },
+                config: thermovis::fuse::PipelineConfig::default(),
                 quiet: global.quiet || args.json,
             },
             &pairs,

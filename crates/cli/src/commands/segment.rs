@@ -10,10 +10,8 @@ use image::RgbImage;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use thermovis::bgs::{
-    CodebookConfig, CodebookModel, ColorFrame, ThermalConfig, ThermalFrame, ThermalModel,
-};
-use thermovis::fuse::{FrameOutput, FusionConfig, Method, Pipeline, RigGeometry};
+use thermovis::bgs::{CodebookModel, ColorFrame, ThermalFrame, ThermalModel};
+use thermovis::fuse::{FrameOutput, Method, Pipeline, PipelineConfig, RigGeometry};
 use thermovis::privacy::{apply_privacy, PrivacyMode};
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
@@ -63,6 +61,10 @@ pub struct Args {
     /// Write into an existing non-empty output folder.
     #[arg(long)]
     pub force: bool,
+    /// Pipeline parameters (TOML with [thermal], [codebook], [fusion]; missing keys keep their
+    /// defaults, unknown keys are errors).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
 }
 
 pub fn method(m: MethodArg) -> Method {
@@ -127,6 +129,7 @@ pub fn train_models(
     pairs: &[FramePaths],
     n: usize,
     allow_unpaired: bool,
+    config: &PipelineConfig,
 ) -> Result<(CodebookModel, ThermalModel)> {
     let bg_c = seq.join("background/color");
     let bg_t = seq.join("background/thermal");
@@ -152,14 +155,14 @@ pub fn train_models(
         .collect::<Result<_>>()?;
     let cf: Vec<ColorFrame> = colors.iter().map(ColorFrame::Rgb).collect();
     let tf: Vec<ThermalFrame> = thermals.iter().map(thermal_frame).collect();
-    let codebook = CodebookModel::train(CodebookConfig::default(), &cf)
-        .context("cannot train the colour model")?;
+    let codebook =
+        CodebookModel::train(config.codebook, &cf).context("cannot train the colour model")?;
     // The sequence's own first frames may show people: the median model ignores them where
     // they pass (a mean would take them into the background).
     let thermal = if empty_scene || tf.len() < 3 {
-        ThermalModel::train(ThermalConfig::default(), &tf)
+        ThermalModel::train(config.thermal, &tf)
     } else {
-        ThermalModel::train_median(ThermalConfig::default(), &tf)
+        ThermalModel::train_median(config.thermal, &tf)
     }
     .context("cannot train the thermal model")?;
     Ok((codebook, thermal))
@@ -221,6 +224,7 @@ pub struct RunOptions<'a> {
     pub allow_unpaired: bool,
     pub warp:
         Option<thermovis::geom::Homography<thermovis::geom::ThermalPx, thermovis::geom::ColorPx>>,
+    pub config: PipelineConfig,
     pub quiet: bool,
 }
 
@@ -231,9 +235,10 @@ pub fn run_sequence(
     pairs: &[FramePaths],
     geometry: RigGeometry,
 ) -> Result<RunResult> {
-    let (codebook, thermal) = train_models(o.seq, pairs, o.train_frames, o.allow_unpaired)?;
+    let (codebook, thermal) =
+        train_models(o.seq, pairs, o.train_frames, o.allow_unpaired, &o.config)?;
     let mut pipeline = Pipeline::new(
-        FusionConfig::default(),
+        o.config.fusion,
         o.method,
         geometry,
         codebook,
@@ -324,6 +329,14 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         (Method::Warp, None) => Some(thermovis::geom::Homography::identity()),
         _ => None,
     };
+    let config = match &args.config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read {}", p.display()))?;
+            PipelineConfig::from_toml(&text, &p.display().to_string())?
+        }
+        None => PipelineConfig::default(),
+    };
     prepare_out(&args.out, &[args.seq.as_path()], args.force)?;
     let r = run_sequence(
         &RunOptions {
@@ -334,6 +347,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
             train_frames: args.train_frames,
             allow_unpaired: args.allow_unpaired,
             warp,
+            config,
             quiet: global.quiet,
         },
         &pairs,

@@ -115,7 +115,8 @@ impl<'a> From<&'a GrayImage> for ColorFrame<'a> {
 }
 
 /// Parameters of the codebook model; `Default` holds Kim's / the seed paper's values.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct CodebookConfig {
     /// α: lower brightness bound I_lo = αÎ, upper Ǐ/α (0 < α < 1).
     pub alpha: f32,

@@ -87,7 +87,8 @@ impl<'a> From<&'a Gray16Image> for ThermalFrame<'a> {
 }
 
 /// Parameters of the thermal model; `Default` holds the paper's values (module doc).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ThermalConfig {
     /// First-tier threshold on |T − μ| / σ (paper ε₂ = 2, read on |z|).
     pub z_threshold: f32,

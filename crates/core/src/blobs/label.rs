@@ -9,7 +9,8 @@
 use crate::mask::Mask;
 
 /// Pixel adjacency used to join foreground pixels into one component.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Connectivity {
     Four,
     #[default]

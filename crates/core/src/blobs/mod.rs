@@ -127,7 +127,8 @@ impl Blob {
 }
 
 /// How masks become blobs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct BlobConfig {
     /// Blobs smaller than this many pixels are dropped.
     pub min_area: u32,

@@ -17,7 +17,8 @@ use crate::{Error, Result};
 pub const MAX_RADIUS: u32 = 64;
 
 /// Shape of a structuring element, by radius (radius 1 = 3×3 window).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum StructuringElement {
     /// (2r+1)×(2r+1) square.
     Square(u32),

@@ -5,4 +5,6 @@ mod geometry;
 mod pipeline;
 
 pub use geometry::{ObjectMap, RigGeometry, REGISTERED_DISPARITY_WINDOW_PX};
-pub use pipeline::{FrameOutput, FusionConfig, Method, ObjectReport, Pipeline, StageTimes};
+pub use pipeline::{
+    FrameOutput, FusionConfig, Method, ObjectReport, Pipeline, PipelineConfig, StageTimes,
+};

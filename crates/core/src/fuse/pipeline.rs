@@ -61,8 +61,33 @@ impl Method {
     }
 }
 
+/// Every parameter of the pipeline, as one TOML document (`segment --config FILE`): the two
+/// local background models and the fusion stages. Unknown keys are errors that name the key.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PipelineConfig {
+    pub thermal: crate::bgs::ThermalConfig,
+    pub codebook: crate::bgs::CodebookConfig,
+    pub fusion: FusionConfig,
+}
+
+impl PipelineConfig {
+    /// Parses TOML; `source` names the file in errors.
+    pub fn from_toml(text: &str, source: &str) -> Result<Self> {
+        toml::from_str(text).map_err(|e| Error::Parse {
+            what: format!("configuration {source}"),
+            why: e.message().to_string(),
+        })
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+}
+
 /// Parameters of the per-frame stages that belong to fusion itself.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct FusionConfig {
     /// Structuring element for the open/close of each local mask.
     pub morphology: StructuringElement,
@@ -931,6 +956,19 @@ mod tests {
     use super::*;
     use crate::bgs::{CodebookConfig, ThermalConfig};
     use crate::eval::Counts;
+
+    #[test]
+    fn pipeline_config_round_trips_and_names_unknown_keys() {
+        let c = PipelineConfig::default();
+        assert_eq!(PipelineConfig::from_toml(&c.to_toml(), "x").unwrap(), c);
+        let e = PipelineConfig::from_toml("[fusion]\nedge_band_pz = 3\n", "my.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("edge_band_pz") && e.contains("my.toml"), "{e}");
+        let partial = PipelineConfig::from_toml("[thermal]\nz_threshold = 2.5\n", "x").unwrap();
+        assert_eq!(partial.thermal.z_threshold, 2.5);
+        assert_eq!(partial.fusion, FusionConfig::default());
+    }
     use crate::rng::Rng;
     use image::{GrayImage, Luma, Rgb};
 
