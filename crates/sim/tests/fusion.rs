@@ -11,7 +11,7 @@ use thermovis::bgs::{
 use thermovis::calib::Calibration;
 use thermovis::eval::{BoundaryCounts, Counts};
 use thermovis::fuse::{FusionConfig, Method, Pipeline, RigGeometry};
-use thermovis_sim::scene::{preset, RenderedFrame, Scene, ThermalImage};
+use thermovis_sim::scene::{preset, RenderedFrame, Scene};
 use thermovis_sim::true_calib::true_calibration;
 
 /// Frames at the start of a sequence not scored (trackers confirming, disparities settling).
@@ -34,13 +34,6 @@ fn render(name: &str, seed: u64) -> Rendered {
         scene,
         background,
         frames,
-    }
-}
-
-fn thermal(t: &ThermalImage) -> ThermalFrame<'_> {
-    match t {
-        ThermalImage::Eight(i) => ThermalFrame::U8(i),
-        ThermalImage::Sixteen(i) => ThermalFrame::U16(i),
     }
 }
 
@@ -95,7 +88,7 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
         .iter()
         .map(|f| ColorFrame::Rgb(&f.color))
         .collect();
-    let tf: Vec<ThermalFrame> = r.background.iter().map(|f| thermal(&f.thermal)).collect();
+    let tf: Vec<ThermalFrame> = r.background.iter().map(|f| f.thermal.as_frame()).collect();
     let cb = CodebookModel::train(CodebookConfig::default(), &cf).unwrap();
     let th = ThermalModel::train(ThermalConfig::default(), &tf).unwrap();
     let geometry = RigGeometry::calibrated(calib).unwrap();
@@ -106,7 +99,7 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
     };
     for (i, f) in r.frames.iter().enumerate() {
         let out = p
-            .process(ColorFrame::Rgb(&f.color), thermal(&f.thermal))
+            .process(ColorFrame::Rgb(&f.color), f.thermal.as_frame())
             .unwrap();
         if i < WARM_UP {
             continue;

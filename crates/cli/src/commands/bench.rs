@@ -11,7 +11,7 @@ use thermovis::bgs::{
 };
 use thermovis::fuse::{FusionConfig, Method, Pipeline, RigGeometry};
 use thermovis::privacy::{apply_privacy, PrivacyMode};
-use thermovis_sim::scene::{preset, RenderedFrame, ThermalImage};
+use thermovis_sim::scene::{preset, RenderedFrame};
 use thermovis_sim::true_calib::true_calibration;
 
 #[derive(clap::Args, Debug)]
@@ -25,13 +25,6 @@ pub struct Args {
     /// Frames per measurement (the scene's frames are cycled).
     #[arg(long, default_value_t = 300)]
     frames: usize,
-}
-
-fn thermal(t: &ThermalImage) -> ThermalFrame<'_> {
-    match t {
-        ThermalImage::Eight(i) => ThermalFrame::U8(i),
-        ThermalImage::Sixteen(i) => ThermalFrame::U16(i),
-    }
 }
 
 struct Scene {
@@ -64,7 +57,7 @@ fn pipeline(s: &Scene) -> Result<Pipeline> {
         .iter()
         .map(|f| ColorFrame::Rgb(&f.color))
         .collect();
-    let tf: Vec<ThermalFrame> = s.background.iter().map(|f| thermal(&f.thermal)).collect();
+    let tf: Vec<ThermalFrame> = s.background.iter().map(|f| f.thermal.as_frame()).collect();
     let cb = CodebookModel::train(CodebookConfig::default(), &cf)?;
     let th = ThermalModel::train(ThermalConfig::default(), &tf)?;
     Ok(Pipeline::new(
@@ -84,7 +77,7 @@ fn one_thread(s: &Scene, n: usize) -> Result<serde_json::Map<String, serde_json:
     let started = Instant::now();
     for i in 0..n {
         let f = &s.frames[i % s.frames.len()];
-        let out = p.process(ColorFrame::Rgb(&f.color), thermal(&f.thermal))?;
+        let out = p.process(ColorFrame::Rgb(&f.color), f.thermal.as_frame())?;
         let t = Instant::now();
         let mut frame = f.color.clone();
         apply_privacy(&mut frame, out.mask.as_gray(), PrivacyMode::default(), None)?;
@@ -121,7 +114,7 @@ fn all_threads(s: &Scene, n: usize) -> Result<(usize, f64)> {
                     let mut p = pipeline(s)?;
                     for i in 0..n {
                         let f = &s.frames[i % s.frames.len()];
-                        p.process(ColorFrame::Rgb(&f.color), thermal(&f.thermal))?;
+                        p.process(ColorFrame::Rgb(&f.color), f.thermal.as_frame())?;
                     }
                     Ok(())
                 })

@@ -1014,11 +1014,7 @@ impl CodebookModel {
         config
             .validate()
             .map_err(|e| r.err(format!("stored config: {e}")))?;
-        let learning = match r.u8("learning flag")? {
-            0 => Learning::On,
-            1 => Learning::Frozen,
-            v => return Err(r.err(format!("learning flag {v}, expected 0 or 1"))),
-        };
+        let learning = r.learning()?;
         let t = r.u32("frame counter")?;
         let n = (width as usize)
             .checked_mul(height as usize)

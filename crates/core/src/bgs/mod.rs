@@ -134,6 +134,14 @@ impl<'a> ByteReader<'a> {
     pub fn u8(&mut self, field: &str) -> Result<u8> {
         Ok(self.take(1, field)?[0])
     }
+    /// The learning flag both model formats store (0 = on, 1 = frozen).
+    pub fn learning(&mut self) -> Result<Learning> {
+        match self.u8("learning flag")? {
+            0 => Ok(Learning::On),
+            1 => Ok(Learning::Frozen),
+            v => Err(self.err(format!("learning flag {v}, expected 0 or 1"))),
+        }
+    }
     pub fn u32(&mut self, field: &str) -> Result<u32> {
         let s = self.take(4, field)?;
         Ok(u32::from_le_bytes([s[0], s[1], s[2], s[3]]))

@@ -492,11 +492,7 @@ impl ThermalModel {
         config
             .validate()
             .map_err(|e| r.err(format!("stored config: {e}")))?;
-        let learning = match r.u8("learning flag")? {
-            0 => Learning::On,
-            1 => Learning::Frozen,
-            v => return Err(r.err(format!("learning flag {v}, expected 0 or 1"))),
-        };
+        let learning = r.learning()?;
         let n = width as usize * height as usize;
         let need = n
             .checked_mul(8)

@@ -32,6 +32,14 @@ pub enum ThermalImage {
 }
 
 impl ThermalImage {
+    /// The frame as the background models take it.
+    pub fn as_frame(&self) -> thermovis::bgs::ThermalFrame<'_> {
+        match self {
+            ThermalImage::Eight(i) => thermovis::bgs::ThermalFrame::U8(i),
+            ThermalImage::Sixteen(i) => thermovis::bgs::ThermalFrame::U16(i),
+        }
+    }
+
     pub fn dimensions(&self) -> (u32, u32) {
         match self {
             ThermalImage::Eight(i) => i.dimensions(),
