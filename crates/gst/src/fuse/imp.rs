@@ -118,6 +118,8 @@ struct State {
     caps_pending: bool,
     segment_pending: bool,
     segment_sent: bool,
+    /// The colour pad's upstream stream id, the base of the src pads' ids.
+    upstream_stream_id: Option<String>,
     combiner: gst_base::UniqueFlowCombiner,
 }
 
@@ -276,7 +278,8 @@ impl ThermovisFuse {
             self.count_drop(color);
             return Ok(gst::FlowSuccess::Ok);
         };
-        if st.side(!color).eos {
+        // The other pad ended and nothing of it is left to pair with.
+        if st.side(!color).eos && st.side(!color).queue.is_empty() {
             self.count_drop(color);
             return Err(gst::FlowError::Eos);
         }
@@ -310,6 +313,7 @@ impl ThermovisFuse {
             let t = st.thermal.queue.front().map(|q| q.running);
             match (c, t) {
                 (Some(c), Some(t)) if c.abs_diff(t) <= tol => {
+                    gst::trace!(CAT, imp = self, "pair: color {c} ns, thermal {t} ns");
                     let (Some(qc), Some(qt)) =
                         (st.color.queue.pop_front(), st.thermal.queue.pop_front())
                     else {
@@ -319,6 +323,7 @@ impl ThermovisFuse {
                 }
                 (Some(c), Some(t)) => {
                     let older_color = c < t;
+                    gst::debug!(CAT, imp = self, "no pair: color {c} ns, thermal {t} ns");
                     st.side_mut(older_color).queue.pop_front();
                     self.count_drop(older_color);
                 }
@@ -387,8 +392,13 @@ impl ThermovisFuse {
     fn ensure_started(&self, st: &mut State) {
         if !st.started {
             let group = gst::GroupId::next();
+            let upstream = st
+                .upstream_stream_id
+                .clone()
+                .unwrap_or_else(|| format!("thermovisfuse/{}", self.obj().name()));
             for (pad, id) in self.srcs().into_iter().zip(["mask", "video", "tracks"]) {
-                let stream_id = pad.create_stream_id(&*self.obj(), Some(id));
+                // Built by hand: gst_pad_create_stream_id can return NULL here.
+                let stream_id = format!("{upstream}/{id}");
                 pad.push_event(
                     gst::event::StreamStart::builder(&stream_id)
                         .group_id(group)
@@ -480,9 +490,7 @@ impl ThermovisFuse {
                 let r = pad.push(buf);
                 flow = st.combiner.update_pad_flow(pad, r);
             }
-            if flow.is_err() {
-                return flow;
-            }
+            flow?;
         }
         flow
     }
@@ -650,7 +658,13 @@ impl ThermovisFuse {
                 true
             }
             // Generated per src pad instead.
-            EventView::StreamStart(_) | EventView::Tag(_) => true,
+            EventView::StreamStart(s) => {
+                if color {
+                    self.lock().upstream_stream_id = Some(s.stream_id().to_string());
+                }
+                true
+            }
+            EventView::Tag(_) => true,
             _ if !color && event.is_serialized() => true,
             _ => gst::Pad::event_default(pad, Some(&*self.obj()), event),
         }
