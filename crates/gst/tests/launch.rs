@@ -1,0 +1,242 @@
+//! `gst-launch-1.0` with the built plugin (`GST_PLUGIN_PATH`), over files made from a simulated
+//! scene, checked against the library run the way `thermovis segment` runs it:
+//! - PNG sequences (`multifilesrc ! pngdec`): lossless, masks and privacy frames bit-identical;
+//! - FFV1 in Matroska through `filesrc ! decodebin ! videoconvert`, the README's pipeline shape:
+//!   FFV1 is lossless (BGRx for colour, GRAY8 for thermal), so bit-identical too.
+//!
+//! Skips with a printed reason when `gst-launch-1.0`, the elements used or the built plugin
+//! cannot be found.
+
+use image::{GrayImage, RgbImage};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+use thermovis::bgs::{CodebookModel, ColorFrame, ThermalModel};
+use thermovis::fuse::{Method, Pipeline, PipelineConfig, RigGeometry};
+use thermovis::privacy::{apply_privacy, PrivacyMode};
+use thermovis_sim::scene::ThermalImage;
+use thermovis_sim::true_calib::true_calibration;
+
+const FRAMES: usize = 20;
+const TRAIN: usize = 6;
+const TIMEOUT: Duration = Duration::from_secs(120);
+
+fn have(tool: &str, arg: &str) -> bool {
+    Command::new(tool)
+        .arg(arg)
+        .output()
+        .map(|o| o.status.success())
+        .unwrap_or(false)
+}
+
+/// A folder holding only the plugin built with this test (cargo leaves it beside the test
+/// binary), so the scan sees nothing else; `None` (with a reason) when it is missing.
+fn plugin_dir(elements: &[&str]) -> Option<PathBuf> {
+    if !have("gst-launch-1.0", "--version") {
+        eprintln!("skipping: gst-launch-1.0 not found (apt package gstreamer1.0-tools)");
+        return None;
+    }
+    for e in elements {
+        if !have("gst-inspect-1.0", e) {
+            eprintln!("skipping: GStreamer element {e} not installed");
+            return None;
+        }
+    }
+    let exe = std::env::current_exe().ok()?;
+    let so = exe.parent()?.join("libgstthermovis.so");
+    if !so.is_file() {
+        eprintln!("skipping: built plugin {} not found", so.display());
+        return None;
+    }
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("gst-thermovis-plugin");
+    std::fs::create_dir_all(&dir).ok()?;
+    std::fs::copy(&so, dir.join("libgstthermovis.so")).ok()?;
+    Some(dir)
+}
+
+/// Runs gst-launch-1.0 with the plugin; panics on failure or when it runs past [`TIMEOUT`].
+fn launch(plugin: &Path, work: &Path, args: &str) {
+    let mut child = Command::new("gst-launch-1.0")
+        .arg("-q")
+        .args(args.split_whitespace())
+        .current_dir(work)
+        .env("GST_PLUGIN_PATH", plugin)
+        .env("GST_REGISTRY", work.join("registry.bin"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("gst-launch-1.0 starts");
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            let mut err = String::new();
+            if let Some(mut e) = child.stderr.take() {
+                use std::io::Read;
+                let _ = e.read_to_string(&mut err);
+            }
+            assert!(status.success(), "gst-launch-1.0 {args} failed: {err}");
+            return;
+        }
+        if start.elapsed() > TIMEOUT {
+            let _ = child.kill();
+            panic!("gst-launch-1.0 {args} hung for {TIMEOUT:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+struct Scene {
+    dir: PathBuf,
+    color: Vec<RgbImage>,
+    thermal: Vec<ThermalImage>,
+    expected_masks: Vec<GrayImage>,
+    expected_privacy: Vec<RgbImage>,
+}
+
+/// Renders the whiteboard scene as PNG sequences plus its true calibration, and the library's
+/// masks and blur-privacy frames for it.
+fn scene(name: &str) -> Scene {
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("gst-launch-{name}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    for d in ["color", "thermal", "out/mask", "out/video"] {
+        std::fs::create_dir_all(dir.join(d)).unwrap();
+    }
+    let s = thermovis_sim::scene::preset("whiteboard", 5, Some(FRAMES)).unwrap();
+    let r = s.renderer();
+    let (color, thermal): (Vec<RgbImage>, Vec<ThermalImage>) = (0..FRAMES)
+        .map(|i| {
+            let f = r.render_frame(i);
+            (f.color, f.thermal)
+        })
+        .unzip();
+    for (i, (c, t)) in color.iter().zip(&thermal).enumerate() {
+        c.save(dir.join(format!("color/{i:06}.png"))).unwrap();
+        match t {
+            ThermalImage::Eight(g) => g.save(dir.join(format!("thermal/{i:06}.png"))).unwrap(),
+            ThermalImage::Sixteen(_) => panic!("the whiteboard preset has 8-bit thermal"),
+        }
+    }
+    let calib = true_calibration(&s.rig, (1.0, 14.0), 3.0, 5).unwrap();
+    std::fs::write(dir.join("calib.toml"), calib.to_toml()).unwrap();
+
+    let cfg = PipelineConfig::default();
+    let cf: Vec<ColorFrame> = color.iter().take(TRAIN).map(ColorFrame::Rgb).collect();
+    let tf: Vec<_> = thermal.iter().take(TRAIN).map(|t| t.as_frame()).collect();
+    let codebook = CodebookModel::train(cfg.codebook, &cf).unwrap();
+    let tm = ThermalModel::train_median(cfg.thermal, &tf).unwrap();
+    let geometry = RigGeometry::calibrated(&calib).unwrap();
+    let mut p = Pipeline::new(cfg.fusion, Method::Fused, geometry, codebook, tm, None).unwrap();
+    let mut expected_masks = Vec::new();
+    let mut expected_privacy = Vec::new();
+    for (c, t) in color.iter().zip(&thermal) {
+        let out = p.process(ColorFrame::Rgb(c), t.as_frame()).unwrap();
+        let mut v = c.clone();
+        let mode = PrivacyMode::Blur { radius: 8 };
+        apply_privacy(&mut v, out.mask.as_gray(), mode, None).unwrap();
+        expected_masks.push(out.mask.into_gray());
+        expected_privacy.push(v);
+    }
+    let fg: usize = expected_masks
+        .iter()
+        .map(|m| m.as_raw().iter().filter(|&&v| v > 0).count())
+        .sum();
+    assert!(fg > 1000, "the scene has people ({fg} foreground pixels)");
+    Scene {
+        dir,
+        color,
+        thermal,
+        expected_masks,
+        expected_privacy,
+    }
+}
+
+/// The element's outputs (mask and privacy PNGs, tracks) against the library's.
+fn check_outputs(s: &Scene) {
+    for i in 0..FRAMES {
+        let m = image::open(s.dir.join(format!("out/mask/{i:06}.png")))
+            .unwrap_or_else(|e| panic!("mask {i}: {e}"))
+            .into_luma8();
+        assert!(
+            m == s.expected_masks[i],
+            "frame {i}: mask differs from the library's"
+        );
+        let v = image::open(s.dir.join(format!("out/video/{i:06}.png")))
+            .unwrap()
+            .into_rgb8();
+        assert!(
+            v == s.expected_privacy[i],
+            "frame {i}: privacy frame differs"
+        );
+    }
+    assert!(!s.dir.join(format!("out/mask/{FRAMES:06}.png")).exists());
+    let tracks = std::fs::read_to_string(s.dir.join("out/tracks.jsonl")).unwrap();
+    assert_eq!(tracks.lines().count(), FRAMES);
+    assert_eq!(s.color.len(), s.thermal.len());
+}
+
+const OUTPUTS: &str = "f.mask ! queue ! pngenc ! multifilesink location=out/mask/%06d.png \
+     f.video ! queue ! pngenc ! multifilesink location=out/video/%06d.png \
+     f.tracks ! queue ! filesink location=out/tracks.jsonl";
+
+#[test]
+fn gst_launch_over_png_sequences_matches_the_library() {
+    let Some(plugin) = plugin_dir(&["multifilesrc", "pngdec", "pngenc", "videoconvert"]) else {
+        return;
+    };
+    let s = scene("png");
+    let src = |d: &str| {
+        format!("multifilesrc location={d}/%06d.png index=0 caps=image/png,framerate=20/1 ! pngdec")
+    };
+    launch(
+        &plugin,
+        &s.dir,
+        &format!(
+            "thermovisfuse name=f calibration=calib.toml train-frames={TRAIN} privacy=blur \
+             {} ! videoconvert ! f.color {} ! f.thermal {OUTPUTS}",
+            src("color"),
+            src("thermal")
+        ),
+    );
+    check_outputs(&s);
+    eprintln!("gst-launch over PNG: {FRAMES} masks bit-identical to the library's");
+}
+
+#[test]
+fn gst_launch_filesrc_decodebin_over_lossless_video_matches_the_library() {
+    let Some(plugin) = plugin_dir(&[
+        "multifilesrc",
+        "pngdec",
+        "pngenc",
+        "videoconvert",
+        "avenc_ffv1",
+        "avdec_ffv1",
+        "matroskamux",
+        "matroskademux",
+        "decodebin",
+    ]) else {
+        return;
+    };
+    let s = scene("ffv1");
+    for (d, format) in [("color", "BGRx"), ("thermal", "GRAY8")] {
+        launch(
+            &plugin,
+            &s.dir,
+            &format!(
+                "multifilesrc location={d}/%06d.png index=0 caps=image/png,framerate=20/1 ! pngdec \
+                 ! videoconvert ! video/x-raw,format={format} ! avenc_ffv1 ! matroskamux \
+                 ! filesink location={d}.mkv"
+            ),
+        );
+    }
+    launch(
+        &plugin,
+        &s.dir,
+        &format!(
+            "thermovisfuse name=f calibration=calib.toml train-frames={TRAIN} privacy=blur \
+             filesrc location=color.mkv ! decodebin ! videoconvert ! f.color \
+             filesrc location=thermal.mkv ! decodebin ! videoconvert ! f.thermal {OUTPUTS}"
+        ),
+    );
+    check_outputs(&s);
+    eprintln!("gst-launch over FFV1/Matroska: {FRAMES} masks bit-identical to the library's");
+}
