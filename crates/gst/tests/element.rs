@@ -635,3 +635,45 @@ fn missing_or_unreadable_calibration_fails_at_start() {
     let err = run.error.expect("an error on the bus");
     assert!(err.contains("/nonexistent/calib.toml"), "{err}");
 }
+
+#[test]
+fn stopping_while_one_pad_waits_for_the_other_does_not_hang() {
+    if !gst_ready() {
+        return;
+    }
+    // Colour runs far ahead of a thermal pad that never gets anything (not even EOS): the colour
+    // streaming thread waits in the element; going to NULL must still return.
+    let f = whiteboard();
+    let (c, _) = feeds(f, ColorFormat::Rgb, |_| true, 0);
+    let pipeline = gst::parse::launch(&format!(
+        "appsrc name=c format=time max-bytes=0 ! thermovisfuse name=f calibration={} train-frames=2 \
+         appsrc name=t format=time caps=video/x-raw,format=GRAY8,width=320,height=240,framerate=20/1 ! f.thermal \
+         f.mask ! queue ! fakesink f.video ! queue ! fakesink f.tracks ! queue ! fakesink",
+        f.calib_path.display()
+    ))
+    .unwrap()
+    .downcast::<gst::Pipeline>()
+    .unwrap();
+    let csrc = pipeline
+        .by_name("c")
+        .unwrap()
+        .downcast::<gst_app::AppSrc>()
+        .unwrap();
+    csrc.set_caps(Some(&c[0].2));
+    pipeline.set_state(gst::State::Playing).unwrap();
+    for (pts, mut buf, _) in c {
+        buf.make_mut().set_pts(gst::ClockTime::from_nseconds(pts));
+        csrc.push_buffer(buf).unwrap();
+    }
+    // Let the colour thread reach the element's wait.
+    std::thread::sleep(Duration::from_millis(500));
+    let (tx, rx) = std::sync::mpsc::channel();
+    let p = pipeline.clone();
+    std::thread::spawn(move || {
+        let _ = tx.send(p.set_state(gst::State::Null));
+    });
+    let r = rx
+        .recv_timeout(Duration::from_secs(30))
+        .expect("set_state(Null) returned within 30 s");
+    assert!(r.is_ok(), "{r:?}");
+}

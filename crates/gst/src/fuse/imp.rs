@@ -21,6 +21,8 @@ use std::sync::{Condvar, LazyLock, Mutex, MutexGuard};
 
 /// Buffers one sink pad may queue ahead of the other before its streaming thread waits.
 pub const MAX_QUEUE: usize = 8;
+/// How often a waiting pad re-checks whether it is being deactivated.
+const WAIT_POLL: std::time::Duration = std::time::Duration::from_millis(100);
 /// Default pairing tolerance, ns (under half the frame period of 25 fps streams).
 pub const DEFAULT_TOLERANCE_NS: u64 = 20_000_000;
 
@@ -301,7 +303,16 @@ impl ThermovisFuse {
             if st.side(color).queue.len() <= MAX_QUEUE || st.side(!color).eos {
                 return Ok(gst::FlowSuccess::Ok);
             }
-            st = self.cond.wait(st).unwrap_or_else(|e| e.into_inner());
+            // GStreamer marks a pad flushing before it deactivates it: also seen when the
+            // state change that should have woken us never reached this element.
+            if pad.pad_flags().contains(gst::PadFlags::FLUSHING) {
+                return Err(gst::FlowError::Flushing);
+            }
+            st = self
+                .cond
+                .wait_timeout(st, WAIT_POLL)
+                .map(|(g, _)| g)
+                .unwrap_or_else(|e| e.into_inner().0);
         }
     }
 

@@ -10,7 +10,10 @@
 //! - src `tracks`: `application/x-json`, one buffer per frame holding one JSON line
 //!   `{"frame": N, "pts": NS, "objects": [{"id", "bbox", "disparity_px", "state"}]}`.
 //!
-//! All outputs carry the colour buffer's timestamps and the colour pad's segment.
+//! All outputs carry the colour buffer's timestamps and the colour pad's segment. The three
+//! outputs of a pair are pushed one after the other from one streaming thread, so, as after a
+//! demuxer, put a `queue` after each linked src pad (a sink prerolling on one would otherwise
+//! block the others). Unlinked src pads are fine.
 //!
 //! Pairing: buffers are paired by running time; a colour and a thermal buffer pair when their
 //! running times differ by at most `tolerance` ns. The older of two unpaired heads is dropped
