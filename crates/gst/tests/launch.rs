@@ -199,6 +199,88 @@ fn gst_launch_over_png_sequences_matches_the_library() {
     );
     check_outputs(&s);
     eprintln!("gst-launch over PNG: {FRAMES} masks bit-identical to the library's");
+    compare_with_cli(&s);
+}
+
+fn newest_mtime(dir: &Path) -> Option<std::time::SystemTime> {
+    let mut newest = None;
+    for e in std::fs::read_dir(dir).ok()?.flatten() {
+        let p = e.path();
+        let t = if p.is_dir() {
+            newest_mtime(&p)
+        } else {
+            e.metadata().and_then(|m| m.modified()).ok()
+        };
+        newest = newest.max(t);
+    }
+    newest
+}
+
+/// `thermovis segment` itself on the same PNG sequence, when its binary was built by the same
+/// cargo run (`cargo test --workspace` builds it for the CLI's tests).
+fn compare_with_cli(s: &Scene) {
+    let Some(bin) = std::env::current_exe()
+        .ok()
+        .and_then(|e| Some(e.parent()?.parent()?.join("thermovis")))
+        .filter(|b| b.is_file())
+    else {
+        eprintln!("skipping the thermovis segment comparison: the CLI binary is not built");
+        return;
+    };
+    let built = std::fs::metadata(&bin).and_then(|m| m.modified()).ok();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let newest_source = ["core/src", "cli/src"]
+        .iter()
+        .filter_map(|d| newest_mtime(&root.join(d)))
+        .max();
+    if built.is_none() || newest_source > built {
+        eprintln!(
+            "skipping the thermovis segment comparison: {} is older than the sources",
+            bin.display()
+        );
+        return;
+    }
+    let out = s.dir.with_extension("segment");
+    let _ = std::fs::remove_dir_all(&out);
+    let status = Command::new(&bin)
+        .arg("--quiet")
+        .arg("segment")
+        .arg(&s.dir)
+        .arg("--calib")
+        .arg(s.dir.join("calib.toml"))
+        .arg("--out")
+        .arg(&out)
+        .args(["--train-frames", &TRAIN.to_string(), "--privacy", "blur"])
+        .status()
+        .expect("thermovis runs");
+    assert!(status.success(), "thermovis segment failed");
+    for i in 0..FRAMES {
+        let name = format!("{i:06}.png");
+        let cli = image::open(out.join("mask").join(&name))
+            .unwrap()
+            .into_luma8();
+        let element = image::open(s.dir.join("out/mask").join(&name))
+            .unwrap()
+            .into_luma8();
+        assert!(
+            cli == element,
+            "frame {i}: element mask differs from thermovis segment's"
+        );
+        let cli = image::open(out.join("privacy").join(&name))
+            .unwrap()
+            .into_rgb8();
+        let element = image::open(s.dir.join("out/video").join(&name))
+            .unwrap()
+            .into_rgb8();
+        assert!(
+            cli == element,
+            "frame {i}: privacy frame differs from thermovis segment's"
+        );
+    }
+    eprintln!(
+        "gst-launch over PNG: {FRAMES} masks equal thermovis segment's ({})",
+        bin.display()
+    );
 }
 
 #[test]
