@@ -98,6 +98,8 @@ struct Side {
     segment: Option<gst::FormattedSegment<gst::ClockTime>>,
     eos: bool,
     received: u64,
+    /// Between flush-start and flush-stop on this pad, or stopping.
+    flushing: bool,
 }
 
 /// Timestamps of the colour buffer an output belongs to.
@@ -111,7 +113,6 @@ struct Tag {
 struct State {
     color: Side,
     thermal: Side,
-    flushing: bool,
     failed: bool,
     finished: bool,
     fuser: Option<Fuser<Tag>>,
@@ -253,7 +254,7 @@ impl ThermovisFuse {
     ) -> Result<gst::FlowSuccess, gst::FlowError> {
         let color = pad == &self.color_sink;
         let mut st = self.lock();
-        if st.flushing {
+        if st.side(color).flushing {
             return Err(gst::FlowError::Flushing);
         }
         if st.failed {
@@ -294,7 +295,7 @@ impl ThermovisFuse {
         self.cond.notify_all();
         flow?;
         loop {
-            if st.flushing {
+            if st.side(color).flushing {
                 return Err(gst::FlowError::Flushing);
             }
             if st.failed {
@@ -648,7 +649,7 @@ impl ThermovisFuse {
                     p.push_event(event.clone());
                 }
                 let mut st = self.lock();
-                st.flushing = true;
+                st.side_mut(color).flushing = true;
                 self.cond.notify_all();
                 true
             }
@@ -658,7 +659,7 @@ impl ThermovisFuse {
                     let side = st.side_mut(color);
                     side.queue.clear();
                     side.eos = false;
-                    st.flushing = false;
+                    side.flushing = false;
                     st.failed = false;
                     st.finished = false;
                     st.combiner.reset();
@@ -931,7 +932,8 @@ impl ElementImpl for ThermovisFuse {
             }
             gst::StateChange::PausedToReady => {
                 let mut st = self.lock();
-                st.flushing = true;
+                st.color.flushing = true;
+                st.thermal.flushing = true;
                 self.cond.notify_all();
             }
             _ => {}
