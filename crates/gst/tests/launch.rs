@@ -322,3 +322,109 @@ fn gst_launch_filesrc_decodebin_over_lossless_video_matches_the_library() {
     check_outputs(&s);
     eprintln!("gst-launch over FFV1/Matroska: {FRAMES} masks bit-identical to the library's");
 }
+
+/// A flushing seek on a file pipeline: both branches flush and restart at the seek position,
+/// the element keeps its trained models and pairs again, and the stream still ends.
+#[test]
+fn a_flushing_seek_restarts_pairing_on_both_branches() {
+    use gst::prelude::*;
+    let Some(plugin) = plugin_dir(&[
+        "multifilesrc",
+        "pngdec",
+        "videoconvert",
+        "avenc_ffv1",
+        "avdec_ffv1",
+        "matroskamux",
+        "matroskademux",
+        "decodebin",
+    ]) else {
+        return;
+    };
+    if let Err(e) = gst::init().and_then(|_| {
+        gstthermovis::plugin_register_static()
+            .map_err(|e| gst::glib::Error::new(gst::CoreError::Failed, &e.to_string()))
+    }) {
+        eprintln!("skipping: {e}");
+        return;
+    }
+    let s = scene("seek");
+    for (d, format) in [("color", "BGRx"), ("thermal", "GRAY8")] {
+        launch(
+            &plugin,
+            &s.dir,
+            &format!(
+                "multifilesrc location={d}/%06d.png index=0 caps=image/png,framerate=20/1 ! pngdec \
+                 ! videoconvert ! video/x-raw,format={format} ! avenc_ffv1 ! matroskamux \
+                 ! filesink location={d}.mkv"
+            ),
+        );
+    }
+    let p = |f: &str| s.dir.join(f).display().to_string();
+    let pipeline = gst::parse::launch(&format!(
+        "thermovisfuse name=f calibration={} train-frames={TRAIN} \
+         filesrc location={} ! decodebin ! videoconvert ! f.color \
+         filesrc location={} ! decodebin ! videoconvert ! f.thermal \
+         f.mask ! queue ! appsink name=m sync=false",
+        p("calib.toml"),
+        p("color.mkv"),
+        p("thermal.mkv")
+    ))
+    .unwrap()
+    .downcast::<gst::Pipeline>()
+    .unwrap();
+    let sink = pipeline
+        .by_name("m")
+        .unwrap()
+        .downcast::<gst_app::AppSink>()
+        .unwrap();
+    let pts = std::sync::Arc::new(std::sync::Mutex::new(Vec::<u64>::new()));
+    let store = pts.clone();
+    sink.set_callbacks(
+        gst_app::AppSinkCallbacks::builder()
+            .new_sample(move |s| {
+                let sample = s.pull_sample().map_err(|_| gst::FlowError::Eos)?;
+                if let Some(t) = sample.buffer().and_then(|b| b.pts()) {
+                    store.lock().unwrap().push(t.nseconds());
+                }
+                Ok(gst::FlowSuccess::Ok)
+            })
+            .build(),
+    );
+    let bus = pipeline.bus().unwrap();
+    let wait = |types: &[gst::MessageType]| -> gst::Message {
+        let mut all = types.to_vec();
+        all.push(gst::MessageType::Error);
+        let m = bus
+            .timed_pop_filtered(gst::ClockTime::from_seconds(TIMEOUT.as_secs()), &all)
+            .expect("the pipeline answered in time");
+        if let gst::MessageView::Error(e) = m.view() {
+            panic!("bus error: {} ({:?})", e.error(), e.debug());
+        }
+        m
+    };
+    pipeline.set_state(gst::State::Paused).unwrap();
+    wait(&[gst::MessageType::AsyncDone]);
+    let seek_to = 10 * 50_000_000u64;
+    pipeline
+        .seek_simple(
+            gst::SeekFlags::FLUSH | gst::SeekFlags::ACCURATE,
+            gst::ClockTime::from_nseconds(seek_to),
+        )
+        .unwrap();
+    wait(&[gst::MessageType::AsyncDone]);
+    pipeline.set_state(gst::State::Playing).unwrap();
+    wait(&[gst::MessageType::Eos]);
+    let pairs: u64 = pipeline.by_name("f").unwrap().property("pairs");
+    pipeline.set_state(gst::State::Null).unwrap();
+    let pts = pts.lock().unwrap().clone();
+    // After the seek: every frame from the seek position to the end, once, in order.
+    let want: Vec<u64> = (10..FRAMES as u64).map(|i| i * 50_000_000).collect();
+    let tail = &pts[pts.len().saturating_sub(want.len())..];
+    assert_eq!(tail, &want[..], "mask timestamps {pts:?}");
+    assert!(pairs >= want.len() as u64 + TRAIN as u64, "{pairs} pairs");
+    eprintln!(
+        "seek: {} masks in all, {} after the seek, {pairs} pairs",
+        pts.len(),
+        want.len()
+    );
+}
