@@ -677,3 +677,26 @@ fn stopping_while_one_pad_waits_for_the_other_does_not_hang() {
         .expect("set_state(Null) returned within 30 s");
     assert!(r.is_ok(), "{r:?}");
 }
+
+#[test]
+fn a_format_change_mid_stream_is_followed() {
+    if !gst_ready() {
+        return;
+    }
+    // Same frames, colour switching from RGB to BGRx after training: the same masks.
+    let f = whiteboard();
+    let (rgb, t) = feeds(f, ColorFormat::Rgb, |_| true, 0);
+    let (bgrx, _) = feeds(f, ColorFormat::Bgrx, |_| true, 0);
+    let c: Feed = rgb
+        .into_iter()
+        .take(12)
+        .chain(bgrx.into_iter().skip(12))
+        .collect();
+    let run = run_element(&props_calibrated(f, "fused", "fill", 6), c, t);
+    let colors: Vec<&RgbImage> = f.color.iter().collect();
+    let thermals: Vec<&ThermalImage> = f.thermal.iter().collect();
+    let geometry = RigGeometry::calibrated(&f.calib).unwrap();
+    let expected = library_run(&colors, &thermals, geometry, Method::Fused, None, 6);
+    let pts: Vec<u64> = (0..colors.len() as u64).map(|i| i * PERIOD_NS).collect();
+    check_equal(&run, &expected, &colors, &pts, Some(PrivacyMode::default()));
+}
