@@ -31,7 +31,7 @@ fn have(tool: &str, arg: &str) -> bool {
 
 /// A folder holding only the plugin built with this test (cargo leaves it beside the test
 /// binary), so the scan sees nothing else; `None` (with a reason) when it is missing.
-fn plugin_dir(elements: &[&str]) -> Option<PathBuf> {
+fn plugin_dir(tag: &str, elements: &[&str]) -> Option<PathBuf> {
     if !have("gst-launch-1.0", "--version") {
         eprintln!("skipping: gst-launch-1.0 not found (apt package gstreamer1.0-tools)");
         return None;
@@ -48,9 +48,14 @@ fn plugin_dir(elements: &[&str]) -> Option<PathBuf> {
         eprintln!("skipping: built plugin {} not found", so.display());
         return None;
     }
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("gst-thermovis-plugin");
+    // One folder per test, written by rename: a running gst-launch of another test keeps the
+    // file it mapped (overwriting a loaded library in place crashes the process using it).
+    let dir =
+        PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("gst-thermovis-plugin-{tag}"));
     std::fs::create_dir_all(&dir).ok()?;
-    std::fs::copy(&so, dir.join("libgstthermovis.so")).ok()?;
+    let part = dir.join("libgstthermovis.so.part");
+    std::fs::copy(&so, &part).ok()?;
+    std::fs::rename(&part, dir.join("libgstthermovis.so")).ok()?;
     Some(dir)
 }
 
@@ -180,7 +185,8 @@ const OUTPUTS: &str = "f.mask ! queue ! pngenc ! multifilesink location=out/mask
 
 #[test]
 fn gst_launch_over_png_sequences_matches_the_library() {
-    let Some(plugin) = plugin_dir(&["multifilesrc", "pngdec", "pngenc", "videoconvert"]) else {
+    let Some(plugin) = plugin_dir("png", &["multifilesrc", "pngdec", "pngenc", "videoconvert"])
+    else {
         return;
     };
     let s = scene("png");
@@ -285,17 +291,20 @@ fn compare_with_cli(s: &Scene) {
 
 #[test]
 fn gst_launch_filesrc_decodebin_over_lossless_video_matches_the_library() {
-    let Some(plugin) = plugin_dir(&[
-        "multifilesrc",
-        "pngdec",
-        "pngenc",
-        "videoconvert",
-        "avenc_ffv1",
-        "avdec_ffv1",
-        "matroskamux",
-        "matroskademux",
-        "decodebin",
-    ]) else {
+    let Some(plugin) = plugin_dir(
+        "ffv1",
+        &[
+            "multifilesrc",
+            "pngdec",
+            "pngenc",
+            "videoconvert",
+            "avenc_ffv1",
+            "avdec_ffv1",
+            "matroskamux",
+            "matroskademux",
+            "decodebin",
+        ],
+    ) else {
         return;
     };
     let s = scene("ffv1");
@@ -328,16 +337,19 @@ fn gst_launch_filesrc_decodebin_over_lossless_video_matches_the_library() {
 #[test]
 fn a_flushing_seek_restarts_pairing_on_both_branches() {
     use gst::prelude::*;
-    let Some(plugin) = plugin_dir(&[
-        "multifilesrc",
-        "pngdec",
-        "videoconvert",
-        "avenc_ffv1",
-        "avdec_ffv1",
-        "matroskamux",
-        "matroskademux",
-        "decodebin",
-    ]) else {
+    let Some(plugin) = plugin_dir(
+        "seek",
+        &[
+            "multifilesrc",
+            "pngdec",
+            "videoconvert",
+            "avenc_ffv1",
+            "avdec_ffv1",
+            "matroskamux",
+            "matroskademux",
+            "decodebin",
+        ],
+    ) else {
         return;
     };
     if let Err(e) = gst::init().and_then(|_| {
