@@ -53,6 +53,16 @@ struct Outcome {
     /// disparity within 1 px of its own truth.
     overlap_frames: usize,
     overlap_split: usize,
+    /// FNV-1a over every frame's fused, colour and thermal masks and object reports: the
+    /// performance work must leave it unchanged.
+    digest: u64,
+}
+
+fn fnv(h: &mut u64, bytes: &[u8]) {
+    for b in bytes {
+        *h ^= *b as u64;
+        *h = h.wrapping_mul(0x100_0000_01b3);
+    }
 }
 
 fn true_disparity(r: &Rendered, calib: &Calibration, c: [f64; 3]) -> Option<f64> {
@@ -95,12 +105,22 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
     let mut p = Pipeline::new(cfg, method, geometry, cb, th, calib.warp).unwrap();
     let mut o = Outcome {
         person_px: vec![(0, 0); r.scene.people.len()],
+        digest: 0xcbf2_9ce4_8422_2325,
         ..Outcome::default()
     };
     for (i, f) in r.frames.iter().enumerate() {
         let out = p
             .process(ColorFrame::Rgb(&f.color), f.thermal.as_frame())
             .unwrap();
+        for m in [&out.mask, &out.color, &out.thermal] {
+            fnv(&mut o.digest, m.as_gray().as_raw());
+        }
+        for ob in &out.objects {
+            fnv(&mut o.digest, &ob.id.to_le_bytes());
+            for v in ob.bbox.iter().chain(&ob.disparity_px) {
+                fnv(&mut o.digest, &v.to_le_bytes());
+            }
+        }
         if i < WARM_UP {
             continue;
         }
@@ -209,6 +229,39 @@ fn table(name: &str, rows: &[(Method, &Outcome)]) {
             median(&o.disparity_errors)
         );
     }
+    for (m, o) in rows {
+        println!("{name}: {:<8} digest {:#018x}", m.name(), o.digest);
+    }
+}
+
+/// Every frame's masks and reports, hashed, as the pipeline gave them before the performance
+/// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
+/// a deliberate change of the algorithm updates them (the test prints the new digests).
+const GOLDEN: &[(&str, &str, u64)] = &[
+    ("stress", "fused", 0xd9ca9f1776443ed3),
+    ("stress", "color", 0x85a8cb6e04c4437e),
+    ("stress", "thermal", 0xa76cad6214d84d02),
+    ("stress", "warp", 0xdc89db3aecde0fd2),
+    ("whiteboard", "fused", 0x564d827a9eacac94),
+    ("whiteboard", "color", 0xc1d607aabdbdf43f),
+    ("whiteboard", "thermal", 0xf291f4e299071cb9),
+    ("whiteboard", "warp", 0x64d05efc5ccdc208),
+];
+
+fn check_golden(name: &str, outs: &[(Method, Outcome)]) {
+    for (m, o) in outs {
+        let want = GOLDEN
+            .iter()
+            .find(|g| g.0 == name && g.1 == m.name())
+            .map(|g| g.2);
+        assert_eq!(
+            Some(o.digest),
+            want,
+            "{name} {}: masks differ from the recorded run (digest {:#018x})",
+            m.name(),
+            o.digest
+        );
+    }
 }
 
 fn all_methods(name: &str, seed: u64) -> (Rendered, Calibration, Vec<(Method, Outcome)>) {
@@ -220,6 +273,7 @@ fn all_methods(name: &str, seed: u64) -> (Rendered, Calibration, Vec<(Method, Ou
         .collect::<Vec<_>>();
     let rows: Vec<(Method, &Outcome)> = outs.iter().map(|(m, o)| (*m, o)).collect();
     table(name, &rows);
+    check_golden(name, &outs);
     (r, calib, outs)
 }
 

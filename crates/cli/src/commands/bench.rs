@@ -25,6 +25,12 @@ pub struct Args {
     /// Frames per measurement (the scene's frames are cycled).
     #[arg(long, default_value_t = 300)]
     frames: usize,
+    /// Colour sizes to measure, as scales of the preset's 320x240 (1 = 320x240, 2 = 640x480).
+    #[arg(long, value_delimiter = ',', default_values_t = [1.0, 2.0])]
+    scales: Vec<f64>,
+    /// Skip the all-threads measurement.
+    #[arg(long)]
+    one_thread: bool,
 }
 
 struct Scene {
@@ -142,14 +148,18 @@ pub fn peak_rss_mib() -> Option<f64> {
 
 pub fn run(args: Args, global: Global) -> Result<()> {
     let mut sizes = Vec::new();
-    for scale in [1.0, 2.0] {
+    for &scale in &args.scales {
         if !global.quiet && !args.json {
             eprintln!("rendering '{}' at scale {scale}...", args.preset);
         }
         let s = render(&args.preset, scale)
             .with_context(|| format!("cannot render '{}'", args.preset))?;
         let fps = one_thread(&s, args.frames)?;
-        let (threads, all) = all_threads(&s, args.frames)?;
+        let (threads, all) = if args.one_thread {
+            (1, f64::NAN)
+        } else {
+            all_threads(&s, args.frames)?
+        };
         sizes.push(serde_json::json!({
             "width": s.size[0], "height": s.size[1], "fps": fps,
             "all_threads": {"threads": threads, "pipeline_fps": all},

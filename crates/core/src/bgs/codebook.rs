@@ -770,45 +770,91 @@ impl CodebookModel {
         let t = self.t;
         let cfg = self.config;
         let eps2 = cfg.eps_detect * cfg.eps_detect;
-        let n = self.pixels();
-        let kc = cfg.max_cache as usize;
-        for (i, o) in out.iter_mut().enumerate() {
-            let x = frame.pixel(i);
-            let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
-            let nb = self.n_bg[i] as usize;
-            let hit = (0..nb).find(|&s| matches(&self.hot.get(s, i), x, xx, eps2));
-            if let Some(s) = hit {
-                *o = 0;
-                let mut c = Codeword {
-                    hot: self.hot.get(s, i),
-                    cold: self.cold[s * n + i],
-                };
-                c.update(x, t, &cfg);
-                self.hot.set(s, i, c.hot);
-                self.cold[s * n + i] = c.cold;
-            } else {
-                *o = 255;
-                let nc = self.n_cache[i] as usize;
-                let cache = &mut self.cache[i * kc..i * kc + kc];
-                if let Some(h) = cache[..nc]
-                    .iter_mut()
-                    .find(|h| matches(&h.hot, x, xx, eps2))
-                {
-                    h.update(x, t, &cfg);
-                } else if nc < kc {
-                    cache[nc] = Codeword::new(x, t, &cfg);
-                    self.n_cache[i] += 1;
-                } else if let Some(old) = cache.iter_mut().min_by_key(|h| h.cold.q) {
-                    *old = Codeword::new(x, t, &cfg);
+        let n = out.len().min(self.pixels());
+        // Blocks of pixels: slot 0 (the most frequent codeword, the match for most pixels) is
+        // tested for the whole block in one vectorisable pass, as in frozen detection; then
+        // each pixel is updated. Pixels are independent, so this is the per-pixel order.
+        const B: usize = 64;
+        let (mut r, mut g, mut b) = ([0f32; B], [0f32; B], [0f32; B]);
+        let mut hit0 = [false; B];
+        let mut start = 0;
+        while start < n {
+            let len = B.min(n - start);
+            fill_lanes(frame, start, len, &mut r, &mut g, &mut b);
+            {
+                let rng = start..start + len;
+                let [v0, v1, v2, vv, lo2, hi2] = self.hot.slot(0);
+                let (a0, a1, a2) = (&v0[rng.clone()], &v1[rng.clone()], &v2[rng.clone()]);
+                let (avv, alo, ahi) = (&vv[rng.clone()], &lo2[rng.clone()], &hi2[rng.clone()]);
+                let anb = &self.n_bg[rng];
+                let (r, g, b, h) = (&r[..len], &g[..len], &b[..len], &mut hit0[..len]);
+                for k in 0..len {
+                    let xx = r[k] * r[k] + g[k] * g[k] + b[k] * b[k];
+                    let dot = a0[k] * r[k] + a1[k] * g[k] + a2[k] * b[k];
+                    h[k] = (anb[k] > 0)
+                        & (xx >= alo[k])
+                        & (xx <= ahi[k])
+                        & ((xx <= eps2) | ((xx - eps2) * avv[k] < dot * dot));
                 }
             }
-            if self.n_cache[i] > 0 {
-                self.maintain_cache(i, t);
+            for k in 0..len {
+                let i = start + k;
+                let x = [r[k], g[k], b[k]];
+                out[i] = if hit0[k] {
+                    self.update_codeword(0, i, x, t);
+                    0
+                } else {
+                    self.learn_unmatched_slot0(i, x, t, eps2)
+                };
+                if self.n_cache[i] > 0 {
+                    self.maintain_cache(i, t);
+                }
             }
+            start += len;
         }
         if t % DELETE_SWEEP_PERIOD == 0 {
             self.sweep_background(t);
         }
+    }
+
+    /// Kim's update of background codeword `s` at pixel `i`.
+    #[inline(always)]
+    fn update_codeword(&mut self, s: usize, i: usize, x: [f32; 3], t: u32) {
+        let n = self.pixels();
+        let mut c = Codeword {
+            hot: self.hot.get(s, i),
+            cold: self.cold[s * n + i],
+        };
+        c.update(x, t, &self.config);
+        self.hot.set(s, i, c.hot);
+        self.cold[s * n + i] = c.cold;
+    }
+
+    /// A pixel slot 0 did not match: the other slots, else the cache (Kim's layered update).
+    /// Returns the mask value.
+    fn learn_unmatched_slot0(&mut self, i: usize, x: [f32; 3], t: u32, eps2: f32) -> u8 {
+        let cfg = self.config;
+        let kc = cfg.max_cache as usize;
+        let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
+        let nb = self.n_bg[i] as usize;
+        if let Some(s) = (1..nb).find(|&s| matches(&self.hot.get(s, i), x, xx, eps2)) {
+            self.update_codeword(s, i, x, t);
+            return 0;
+        }
+        let nc = self.n_cache[i] as usize;
+        let cache = &mut self.cache[i * kc..i * kc + kc];
+        if let Some(h) = cache[..nc]
+            .iter_mut()
+            .find(|h| matches(&h.hot, x, xx, eps2))
+        {
+            h.update(x, t, &cfg);
+        } else if nc < kc {
+            cache[nc] = Codeword::new(x, t, &cfg);
+            self.n_cache[i] += 1;
+        } else if let Some(old) = cache.iter_mut().min_by_key(|h| h.cold.q) {
+            *old = Codeword::new(x, t, &cfg);
+        }
+        255
     }
 
     /// Drops cache codewords unseen for T_H; promotes those older than T_add.

@@ -12,7 +12,9 @@
 //! a residual misalignment of a few pixels is still estimated per object.
 
 use crate::calib::{Calibration, DisparityRange};
-use crate::geom::{ColorPx, Homography, Pt, RadialDistortion, RectPx, ThermalPx};
+use crate::geom::{
+    ColorPx, Homography, InverseRadialTable, Pt, RadialDistortion, RectPx, ThermalPx,
+};
 use crate::{Error, Result};
 use nalgebra::Matrix3;
 
@@ -93,6 +95,11 @@ impl RigGeometry {
         Ok(())
     }
 
+    /// The thermal camera's lens model, if any.
+    pub fn thermal_distortion(&self) -> Option<&RadialDistortion> {
+        self.distortion_thermal.as_ref()
+    }
+
     /// Raw colour pixel to undistorted colour pixel.
     pub fn undistort_color(&self, x: f64, y: f64) -> (f64, f64) {
         self.distortion_color
@@ -147,6 +154,7 @@ impl RigGeometry {
             m,
             undistort: self.distortion_color.as_ref(),
             distort: self.distortion_thermal.as_ref(),
+            distort_table: None,
         }
     }
 
@@ -165,14 +173,30 @@ pub struct ObjectMap<'a> {
     m: Matrix3<f64>,
     undistort: Option<&'a RadialDistortion>,
     distort: Option<&'a RadialDistortion>,
+    distort_table: Option<&'a InverseRadialTable>,
 }
 
-impl ObjectMap<'_> {
+impl<'a> ObjectMap<'a> {
+    /// Applies the thermal lens distortion from a table of its inverse (see
+    /// [`RadialDistortion::distort_from_table`]) instead of iterating from scratch.
+    pub fn with_distort_table(self, table: Option<&'a InverseRadialTable>) -> Self {
+        ObjectMap {
+            distort_table: table,
+            ..self
+        }
+    }
+
     pub fn apply(&self, x: f64, y: f64) -> Option<(f64, f64)> {
         let (x, y) = match self.undistort {
             Some(d) => d.undistort(x, y),
             None => (x, y),
         };
+        self.apply_undistorted(x, y)
+    }
+
+    /// The map from an already undistorted colour pixel.
+    #[inline]
+    pub fn apply_undistorted(&self, x: f64, y: f64) -> Option<(f64, f64)> {
         let m = &self.m;
         let w = m[(2, 0)] * x + m[(2, 1)] * y + m[(2, 2)];
         if w.abs() < 1e-12 {
@@ -180,9 +204,10 @@ impl ObjectMap<'_> {
         }
         let tx = (m[(0, 0)] * x + m[(0, 1)] * y + m[(0, 2)]) / w;
         let ty = (m[(1, 0)] * x + m[(1, 1)] * y + m[(1, 2)]) / w;
-        match self.distort {
-            Some(d) => d.distort(tx, ty),
-            None => Some((tx, ty)),
+        match (self.distort, self.distort_table) {
+            (Some(d), Some(t)) => d.distort_from_table(t, tx, ty),
+            (Some(d), None) => d.distort(tx, ty),
+            (None, _) => Some((tx, ty)),
         }
     }
 }

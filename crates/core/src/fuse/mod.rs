@@ -3,6 +3,7 @@
 
 mod geometry;
 mod pipeline;
+mod tables;
 
 pub use geometry::{ObjectMap, RigGeometry, REGISTERED_DISPARITY_WINDOW_PX};
 pub use pipeline::{

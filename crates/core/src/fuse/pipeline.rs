@@ -21,6 +21,7 @@
 //!   The paper's "a pixel is foreground only where both say so" then holds per object.
 
 use super::geometry::RigGeometry;
+use super::tables::{GeometryTables, PointGrid};
 use crate::bgs::{CodebookModel, ColorFrame, ThermalFrame, ThermalModel};
 use crate::blobs::{Blob, BlobConfig, BlobExtractor, Morphology, StructuringElement};
 use crate::geom::{ColorPx, Homography, Pt, RectPx, ThermalPx};
@@ -233,6 +234,7 @@ pub struct Pipeline {
     morph: Morphology,
     extractor: BlobExtractor,
     raw: Pair<Mask>,
+    tables: GeometryTables,
     times: StageTimes,
 }
 
@@ -278,6 +280,7 @@ impl Pipeline {
                 "needs the global homography of the calibration",
             ));
         }
+        let tables = GeometryTables::new(&geometry);
         Ok(Pipeline {
             cfg,
             method,
@@ -293,6 +296,7 @@ impl Pipeline {
             morph: Morphology::new(cfg.morphology)?,
             extractor: BlobExtractor::new(cfg.blobs),
             raw: Pair::new(Mask::new(cw, ch), Mask::new(tw, th)),
+            tables,
             times: StageTimes::default(),
         })
     }
@@ -451,13 +455,13 @@ impl Pipeline {
     ) -> Vec<Registered> {
         let rect_c: Vec<BoundarySegments<RectPx>> = blobs_c
             .iter()
-            .map(|b| boundary::<ColorPx>(b).map(|p| self.geometry.color_to_rect(p)))
+            .map(|b| rect_boundary::<ColorPx>(b, &self.tables.color_corner_rect))
             .collect();
         let range = self.geometry.disparity;
         let scan = self.cfg.scanline;
         let mut registered = Vec::new();
         for (ti, bt) in blobs_t.iter().enumerate() {
-            let rt = boundary::<ThermalPx>(bt).map(|p| self.geometry.thermal_to_rect(p));
+            let rt = rect_boundary::<ThermalPx>(bt, &self.tables.thermal_corner_rect);
             let Some((ty0, ty1)) = rt.y_range() else {
                 continue;
             };
@@ -681,7 +685,11 @@ impl Pipeline {
         let maps: Vec<_> = reg
             .parts
             .iter()
-            .map(|p| self.geometry.object_map(p.d))
+            .map(|p| {
+                self.geometry
+                    .object_map(p.d)
+                    .with_distort_table(self.tables.thermal_distort.as_ref())
+            })
             .collect();
         let (tw, th) = thermal.dimensions();
         let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
@@ -691,45 +699,57 @@ impl Pipeline {
         let mut c_fg = vec![false; rw * rh];
         let mut shadowed = vec![false; rw * rh];
         let z_loose = self.thermal.config().z_threshold;
+        let z_joint = self.thermal.config().z_threshold_joint;
         let mut part_of = vec![0u8; rw * rh];
         let rows = SampleRows::new(&reg.samples);
         for y in roi[1]..roi[3] {
             for x in roi[0]..roi[2] {
                 let i = (y - roi[1]) as usize * rw + (x - roi[0]) as usize;
+                let (xu, yu) = (x as usize, y as usize);
                 let k = if maps.len() > 1 {
-                    self.geometry
-                        .color_to_rect(Pt::new(x as f64, y as f64))
-                        .and_then(|r| rows.nearest(r.y, r.x))
+                    self.tables
+                        .color_rect
+                        .get(xu, yu)
+                        .and_then(|(rx, ry)| rows.nearest(ry, rx))
                         .unwrap_or(0)
                 } else {
                     0
                 };
                 part_of[i] = k as u8;
-                let Some((tx, ty)) = maps[k].apply(x as f64, y as f64) else {
+                let Some((ux, uy)) = self.tables.color_undistorted.get(xu, yu) else {
                     continue;
                 };
-                if self.method != Method::Thermal {
+                let Some((tx, ty)) = maps[k].apply_undistorted(ux, uy) else {
+                    continue;
+                };
+                // Colour is consulted only where its answer is used: outside the thermal view
+                // and where either thermal threshold fires (the joint test, the edge band).
+                let colour = |c_fg: &mut [bool], shadowed: &mut [bool]| {
                     let rgb = color_rgb(color, x, y);
                     c_fg[i] = !self.codebook.matches_background_relaxed(x, y, rgb);
                     shadowed[i] = c_fg[i] && self.codebook.matches_background_shadowed(x, y, rgb);
-                }
-                let (ix, iy) = (tx.round(), ty.round());
-                if ix < 0.0 || iy < 0.0 || ix >= tw as f64 || iy >= th as f64 {
+                };
+                let (Some(ix), Some(iy)) = (round_index(tx, tw), round_index(ty, th)) else {
                     // Outside the thermal camera's view colour is the only witness: beyond the
                     // paper, it decides alone there rather than the pixel being lost.
                     if self.method == Method::Fused {
+                        colour(&mut c_fg, &mut shadowed);
                         t_fg[i] = c_fg[i];
                         t_loose[i] = c_fg[i];
                     }
                     continue;
-                }
-                let (ix, iy) = (ix as u32, iy as u32);
+                };
                 match self.method {
                     Method::Thermal => t_fg[i] = local_t.get(ix, iy),
                     _ => {
                         let value = sample_thermal(thermal, tx, ty);
-                        t_fg[i] = self.thermal.is_foreground_joint(ix, iy, value);
-                        t_loose[i] = self.thermal.is_foreground_at(ix, iy, value, z_loose);
+                        if let Some(z) = self.thermal.z_score_at(ix, iy, value) {
+                            t_fg[i] = z.abs() > z_joint;
+                            t_loose[i] = z.abs() > z_loose;
+                        }
+                        if t_fg[i] || t_loose[i] {
+                            colour(&mut c_fg, &mut shadowed);
+                        }
                     }
                 }
             }
@@ -796,11 +816,10 @@ impl Pipeline {
                 let Some((tx, ty)) = self.geometry.distort_thermal(t.x, t.y) else {
                     continue;
                 };
-                let (ix, iy) = (tx.round(), ty.round());
-                if ix < 0.0 || iy < 0.0 || ix >= tw as f64 || iy >= th as f64 {
+                let (Some(ix), Some(iy)) = (round_index(tx, tw), round_index(ty, th)) else {
                     continue;
-                }
-                if local_t.get(ix as u32, iy as u32)
+                };
+                if local_t.get(ix, iy)
                     && !self
                         .codebook
                         .matches_background_relaxed(x, y, color_rgb(color, x, y))
@@ -870,18 +889,41 @@ fn grow_into(f: &mut [bool], allowed: &[bool], w: usize, h: usize, steps: u32) {
 
 /// Bilinear sample of a thermal frame in its own units.
 fn sample_thermal(frame: ThermalFrame<'_>, x: f64, y: f64) -> f32 {
-    let (w, h) = frame.dimensions();
+    match frame {
+        ThermalFrame::U8(i) => bilinear(i.as_raw(), i.width(), i.height(), x, y),
+        ThermalFrame::U16(i) => bilinear(i.as_raw(), i.width(), i.height(), x, y),
+    }
+}
+
+/// `x.round()` (half away from zero) as an index in `0..n`, `None` outside (or NaN). Exact,
+/// and without the libm call `f64::round` costs on baseline x86-64 (no SSE4.1).
+#[inline]
+fn round_index(x: f64, n: u32) -> Option<u32> {
+    // round(x) ∈ [0, n) exactly when −½ < x < n − ½.
+    if !(x > -0.5 && x < n as f64 - 0.5) {
+        return None;
+    }
+    let i = x as i64; // truncates; |x| < 2³² so `x − i` is exact
+    Some((i + (x - i as f64 >= 0.5) as i64) as u32)
+}
+
+/// `x.floor()` as an integer (exact for |x| < 2⁶³), without a libm call.
+#[inline]
+fn floor_i64(x: f64) -> i64 {
+    let i = x as i64;
+    i - ((i as f64) > x) as i64
+}
+
+/// Bilinear sample of a grey image, edges clamped.
+#[inline]
+fn bilinear<T: Copy + Into<f64>>(raw: &[T], w: u32, h: u32, x: f64, y: f64) -> f32 {
     let at = |xi: i64, yi: i64| -> f64 {
-        let xi = xi.clamp(0, w as i64 - 1) as u32;
-        let yi = yi.clamp(0, h as i64 - 1) as u32;
-        match frame {
-            ThermalFrame::U8(i) => i.get_pixel(xi, yi).0[0] as f64,
-            ThermalFrame::U16(i) => i.get_pixel(xi, yi).0[0] as f64,
-        }
+        let xi = xi.clamp(0, w as i64 - 1) as usize;
+        let yi = yi.clamp(0, h as i64 - 1) as usize;
+        raw[yi * w as usize + xi].into()
     };
-    let (x0, y0) = (x.floor(), y.floor());
-    let (fx, fy) = (x - x0, y - y0);
-    let (xi, yi) = (x0 as i64, y0 as i64);
+    let (xi, yi) = (floor_i64(x), floor_i64(y));
+    let (fx, fy) = (x - xi as f64, y - yi as f64);
     let top = at(xi, yi) * (1.0 - fx) + at(xi + 1, yi) * fx;
     let bottom = at(xi, yi + 1) * (1.0 - fx) + at(xi + 1, yi + 1) * fx;
     (top * (1.0 - fy) + bottom * fy) as f32
@@ -896,11 +938,23 @@ fn bbox_of(b: &Blob) -> BBox {
     )
 }
 
-fn boundary<S: crate::geom::Space>(b: &Blob) -> BoundarySegments<S> {
+/// A blob's crack-edge boundary, its corners read from the rectifying table.
+fn rect_boundary<S: crate::geom::Space>(b: &Blob, corners: &PointGrid) -> BoundarySegments<RectPx> {
     let bb = b.bbox;
-    BoundarySegments::from_region(bb.x0, bb.y0, bb.width(), bb.height(), |x, y| {
-        b.spans_in_row(y).iter().any(|s| s.x0 <= x && x <= s.x1)
-    })
+    BoundarySegments::<S>::from_rows(
+        bb.x0,
+        bb.y0,
+        bb.width(),
+        bb.height(),
+        |y, row| {
+            for s in b.spans_in_row(y) {
+                let (a, z) = (s.x0.max(bb.x0) - bb.x0, s.x1 + 1 - bb.x0);
+                let z = (z as usize).min(row.len());
+                row[a as usize..z].fill(true);
+            }
+        },
+        |p| GeometryTables::corner(corners, p),
+    )
 }
 
 fn x_range(b: &BoundarySegments<RectPx>) -> (f64, f64) {
@@ -953,6 +1007,31 @@ fn color_reports(tracker: &LocalTracker, ids: &[Vec<u32>]) -> Vec<ObjectReport> 
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn round_index_and_floor_match_the_float_functions() {
+        let mut rng = crate::rng::Rng::new(7);
+        let mut xs: Vec<f64> = (0..20_000).map(|_| rng.range(-3.0, 12.0)).collect();
+        for k in -4..14 {
+            let k = k as f64;
+            xs.extend([k, k + 0.5, k - 0.5, k + 0.5 - 1e-15, k - 0.5 + 1e-15, -0.0]);
+        }
+        xs.extend([
+            0.49999999999999994,
+            -0.49999999999999994,
+            f64::NAN,
+            1e300,
+            -1e300,
+        ]);
+        for x in xs {
+            let r = x.round();
+            let want = (0.0..10.0).contains(&r).then_some(r as u32);
+            assert_eq!(round_index(x, 10), want, "round {x}");
+            if x.abs() < 1e15 {
+                assert_eq!(floor_i64(x), x.floor() as i64, "floor {x}");
+            }
+        }
+    }
+
     use super::*;
     use crate::bgs::{CodebookConfig, ThermalConfig};
     use crate::eval::Counts;

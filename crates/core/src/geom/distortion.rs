@@ -62,8 +62,54 @@ impl RadialDistortion {
         if ru == 0.0 {
             return Some((x, y));
         }
-        // Solve r f(r²) = ru for r by Newton from r = ru.
-        let mut r = ru;
+        let r = self.solve_radius(ru, ru)?;
+        let s = r / ru;
+        Some((self.center[0] + s * ux, self.center[1] + s * uy))
+    }
+
+    /// [`RadialDistortion::distort`] started from a tabulated radius: the same iteration and
+    /// checks, converging in one or two steps instead of four or five. The result agrees with
+    /// `distort` to the iteration's tolerance (1e-12 relative); for radii off the table it is
+    /// `distort` itself.
+    pub fn distort_from_table(
+        &self,
+        table: &InverseRadialTable,
+        x: f64,
+        y: f64,
+    ) -> Option<(f64, f64)> {
+        let (ux, uy) = (x - self.center[0], y - self.center[1]);
+        let ru = (ux * ux + uy * uy).sqrt();
+        if ru == 0.0 {
+            return Some((x, y));
+        }
+        let r = self.solve_radius(ru, table.start(ru))?;
+        let s = r / ru;
+        Some((self.center[0] + s * ux, self.center[1] + s * uy))
+    }
+
+    /// Tabulates the raw radius of undistorted radii `0, step, 2 step, ... ≥ max_radius`.
+    pub fn inverse_table(&self, max_radius: f64, step: f64) -> InverseRadialTable {
+        let step = if step.is_finite() && step > 0.0 {
+            step
+        } else {
+            1.0
+        };
+        let n = (max_radius.max(0.0) / step).ceil().min(1e6) as usize + 2;
+        let r = (0..n)
+            .map(|k| {
+                let ru = k as f64 * step;
+                if ru == 0.0 {
+                    0.0
+                } else {
+                    self.solve_radius(ru, ru).unwrap_or(f64::NAN)
+                }
+            })
+            .collect();
+        InverseRadialTable { step, r }
+    }
+
+    /// Solves `r f(r²) = ru` for r by Newton from `r`; `None` where the map folds.
+    fn solve_radius(&self, ru: f64, mut r: f64) -> Option<f64> {
         for _ in 0..50 {
             let g = r * self.factor(r * r) - ru;
             let dg = self.radius_derivative(r);
@@ -84,8 +130,29 @@ impl RadialDistortion {
         {
             return None;
         }
-        let s = r / ru;
-        Some((self.center[0] + s * ux, self.center[1] + s * uy))
+        Some(r)
+    }
+}
+
+/// Raw radius as a function of undistorted radius, sampled for [`RadialDistortion::distort_from_table`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct InverseRadialTable {
+    step: f64,
+    /// NaN where the model has no inverse.
+    r: Vec<f64>,
+}
+
+impl InverseRadialTable {
+    /// Starting radius for `ru`: linear between the two samples around it, or `ru` itself
+    /// off the table or next to a fold (where `distort`'s own start is used).
+    #[inline]
+    fn start(&self, ru: f64) -> f64 {
+        let t = ru / self.step;
+        let k = t as usize;
+        match (self.r.get(k), self.r.get(k + 1)) {
+            (Some(&a), Some(&b)) if !a.is_nan() && !b.is_nan() => a + (b - a) * (t - k as f64),
+            _ => ru,
+        }
     }
 }
 
@@ -95,6 +162,23 @@ mod tests {
     use proptest::prelude::*;
 
     proptest! {
+        #[test]
+        fn tabulated_distort_agrees_with_distort(
+            k1 in -3e-6f64..3e-6, k2 in -1e-11f64..1e-11,
+            x in -100.0f64..300.0, y in -100.0f64..250.0,
+        ) {
+            let d = RadialDistortion::new([80.0, 60.0], vec![k1, k2]).unwrap();
+            let t = d.inverse_table(200.0, 0.5);
+            match (d.distort(x, y), d.distort_from_table(&t, x, y)) {
+                (Some(a), Some(b)) => {
+                    prop_assert!((a.0 - b.0).abs() <= 1e-9 && (a.1 - b.1).abs() <= 1e-9,
+                        "{a:?} vs {b:?}");
+                }
+                (None, None) => {}
+                (a, b) => prop_assert!(false, "{a:?} vs {b:?}"),
+            }
+        }
+
         #[test]
         fn distort_undistort_round_trip(k1 in -3e-7f64..3e-7, k2 in -1e-12f64..1e-12,
                                         x in 0.0f64..640.0, y in 0.0f64..480.0) {

@@ -40,64 +40,102 @@ impl<S: Space> BoundarySegments<S> {
         h: u32,
         inside: impl Fn(u32, u32) -> bool,
     ) -> Self {
-        let at = |x: i64, y: i64| -> bool {
-            x >= x0 as i64
-                && y >= y0 as i64
-                && x < (x0 + w) as i64
-                && y < (y0 + h) as i64
-                && inside(x as u32, y as u32)
-        };
+        Self::from_rows(
+            x0,
+            y0,
+            w,
+            h,
+            |y, row| {
+                for (k, v) in row.iter_mut().enumerate() {
+                    *v = inside(x0 + k as u32, y);
+                }
+            },
+            Some,
+        )
+    }
+
+    /// The same boundary from whole rows at a time: `fill_row(y, row)` sets `row[k]` for the
+    /// pixel `x0 + k` of row `y` (the row arrives all `false`). Each endpoint goes through `map`
+    /// as the segment is made (segments with an endpoint that does not map are dropped), so a
+    /// blob's boundary reaches the rectified frame without an intermediate copy.
+    ///
+    /// Segments come in the order of the pixel-by-pixel definition: horizontal edges row by
+    /// row, left to right, then vertical edges column by column, top to bottom. Cost is a few
+    /// byte compares per box pixel (this runs on every blob of every frame).
+    pub fn from_rows<T: Space>(
+        x0: u32,
+        y0: u32,
+        w: u32,
+        h: u32,
+        mut fill_row: impl FnMut(u32, &mut [bool]),
+        map: impl Fn(Pt<S>) -> Option<Pt<T>>,
+    ) -> BoundarySegments<T> {
+        let wu = w as usize;
+        let max_run = MAX_RUN_PX as i64;
+        let mut above = vec![false; wu];
+        let mut below = vec![false; wu];
         let mut segments = Vec::new();
-        let (x0, y0, x1, y1) = (x0 as i64, y0 as i64, (x0 + w) as i64, (y0 + h) as i64);
-        // Horizontal edges: between row y-1 and row y, at height y - 0.5.
+        let mut push = |a: Pt<S>, b: Pt<S>| {
+            if let (Some(a), Some(b)) = (map(a), map(b)) {
+                segments.push(Segment { a, b });
+            }
+        };
+        // Vertical unit edges (x of the edge's right pixel, row, foreground is right).
+        let mut vertical: Vec<(i64, i64, bool)> = Vec::new();
+        let (x0, y0, y1) = (x0 as i64, y0 as i64, (y0 + h) as i64);
         for y in y0..=y1 {
+            below.fill(false);
+            if y < y1 {
+                fill_row(y as u32, &mut below);
+            }
+            // Horizontal edges between row y-1 and row y, at height y - 0.5.
             let mut run: Option<(i64, bool)> = None; // (start x, foreground is below)
-            for x in x0..=x1 {
-                let edge = if x < x1 {
-                    let (above, below) = (at(x, y - 1), at(x, y));
-                    (above != below).then_some(below)
+            for k in 0..=wu {
+                let x = x0 + k as i64;
+                let edge = if k < wu {
+                    (above[k] != below[k]).then_some(below[k])
                 } else {
                     None
                 };
                 match (run, edge) {
-                    (Some((s, side)), Some(e)) if e == side && x - s < MAX_RUN_PX as i64 => {}
+                    (Some((s, side)), Some(e)) if e == side && x - s < max_run => {}
                     _ => {
                         if let Some((s, _)) = run {
                             let yy = y as f64 - 0.5;
-                            segments.push(Segment {
-                                a: Pt::new(s as f64 - 0.5, yy),
-                                b: Pt::new(x as f64 - 0.5, yy),
-                            });
+                            push(Pt::new(s as f64 - 0.5, yy), Pt::new(x as f64 - 0.5, yy));
                         }
                         run = edge.map(|e| (x, e));
                     }
                 }
             }
-        }
-        // Vertical edges: between column x-1 and column x, at x - 0.5.
-        for x in x0..=x1 {
-            let mut run: Option<(i64, bool)> = None;
-            for y in y0..=y1 {
-                let edge = if y < y1 {
-                    let (left, right) = (at(x - 1, y), at(x, y));
-                    (left != right).then_some(right)
-                } else {
-                    None
-                };
-                match (run, edge) {
-                    (Some((s, side)), Some(e)) if e == side && y - s < MAX_RUN_PX as i64 => {}
-                    _ => {
-                        if let Some((s, _)) = run {
-                            let xx = x as f64 - 0.5;
-                            segments.push(Segment {
-                                a: Pt::new(xx, s as f64 - 0.5),
-                                b: Pt::new(xx, y as f64 - 0.5),
-                            });
-                        }
-                        run = edge.map(|e| (y, e));
+            if y < y1 {
+                for k in 0..=wu {
+                    let left = k > 0 && below[k - 1];
+                    let right = k < wu && below[k];
+                    if left != right {
+                        vertical.push((x0 + k as i64, y, right));
                     }
                 }
             }
+            std::mem::swap(&mut above, &mut below);
+        }
+        // Vertical edges column by column, merged into runs down each column.
+        vertical.sort_unstable_by_key(|&(x, y, _)| (x, y));
+        let mut run: Option<(i64, i64, i64, bool)> = None; // (x, start y, last y, side)
+        for &(x, y, side) in &vertical {
+            if let Some((rx, s, last, rs)) = run {
+                if rx == x && y == last + 1 && side == rs && y - s < max_run {
+                    run = Some((rx, s, y, rs));
+                    continue;
+                }
+                let xx = rx as f64 - 0.5;
+                push(Pt::new(xx, s as f64 - 0.5), Pt::new(xx, last as f64 + 0.5));
+            }
+            run = Some((x, y, y, side));
+        }
+        if let Some((rx, s, last, _)) = run {
+            let xx = rx as f64 - 0.5;
+            push(Pt::new(xx, s as f64 - 0.5), Pt::new(xx, last as f64 + 0.5));
         }
         BoundarySegments { segments }
     }
@@ -176,6 +214,93 @@ mod tests {
         for k in 0..50 {
             b.crossings(-1.0 + 0.13 * k as f64, &mut xs);
             assert_eq!(xs.len() % 2, 0);
+        }
+    }
+
+    /// The pixel-by-pixel definition the row-wise builder must reproduce exactly.
+    fn reference<S: Space>(
+        x0: u32,
+        y0: u32,
+        w: u32,
+        h: u32,
+        inside: impl Fn(u32, u32) -> bool,
+    ) -> BoundarySegments<S> {
+        let at = |x: i64, y: i64| -> bool {
+            x >= x0 as i64
+                && y >= y0 as i64
+                && x < (x0 + w) as i64
+                && y < (y0 + h) as i64
+                && inside(x as u32, y as u32)
+        };
+        let mut segments = Vec::new();
+        let (x0, y0, x1, y1) = (x0 as i64, y0 as i64, (x0 + w) as i64, (y0 + h) as i64);
+        // Horizontal edges: between row y-1 and row y, at height y - 0.5.
+        for y in y0..=y1 {
+            let mut run: Option<(i64, bool)> = None; // (start x, foreground is below)
+            for x in x0..=x1 {
+                let edge = if x < x1 {
+                    let (above, below) = (at(x, y - 1), at(x, y));
+                    (above != below).then_some(below)
+                } else {
+                    None
+                };
+                match (run, edge) {
+                    (Some((s, side)), Some(e)) if e == side && x - s < MAX_RUN_PX as i64 => {}
+                    _ => {
+                        if let Some((s, _)) = run {
+                            let yy = y as f64 - 0.5;
+                            segments.push(Segment {
+                                a: Pt::new(s as f64 - 0.5, yy),
+                                b: Pt::new(x as f64 - 0.5, yy),
+                            });
+                        }
+                        run = edge.map(|e| (x, e));
+                    }
+                }
+            }
+        }
+        // Vertical edges: between column x-1 and column x, at x - 0.5.
+        for x in x0..=x1 {
+            let mut run: Option<(i64, bool)> = None;
+            for y in y0..=y1 {
+                let edge = if y < y1 {
+                    let (left, right) = (at(x - 1, y), at(x, y));
+                    (left != right).then_some(right)
+                } else {
+                    None
+                };
+                match (run, edge) {
+                    (Some((s, side)), Some(e)) if e == side && y - s < MAX_RUN_PX as i64 => {}
+                    _ => {
+                        if let Some((s, _)) = run {
+                            let xx = x as f64 - 0.5;
+                            segments.push(Segment {
+                                a: Pt::new(xx, s as f64 - 0.5),
+                                b: Pt::new(xx, y as f64 - 0.5),
+                            });
+                        }
+                        run = edge.map(|e| (y, e));
+                    }
+                }
+            }
+        }
+        BoundarySegments { segments }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn row_builder_equals_the_pixel_definition(
+            w in 1u32..24, h in 1u32..24, bits in proptest::collection::vec(0u8..3, 576),
+            x0 in 0u32..5, y0 in 0u32..5,
+        ) {
+            // Sparse, blocky and noisy patterns, from the random bits.
+            let inside = |x: u32, y: u32| {
+                let (i, j) = ((x - x0) as usize, (y - y0) as usize);
+                bits[(j * 24 + i) % 576] == 0
+            };
+            let fast = BoundarySegments::<ColorPx>::from_region(x0, y0, w, h, inside);
+            let slow = reference::<ColorPx>(x0, y0, w, h, inside);
+            proptest::prop_assert_eq!(fast, slow);
         }
     }
 
