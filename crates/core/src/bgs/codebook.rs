@@ -930,6 +930,39 @@ impl CodebookModel {
         self.match_at(x, y, rgb, Some((f32::INFINITY, self.config.relaxed_above)))
     }
 
+    /// Both of Algorithm 2's colour answers at one pixel in one pass over its codewords:
+    /// `(foreground, shadow)` = (not [`Self::matches_background_relaxed`], foreground and
+    /// [`Self::matches_background_shadowed`]). The shadow range contains the relaxed one, so a
+    /// relaxed match settles both.
+    pub fn relaxed_and_shadowed(&self, x: u32, y: u32, rgb: [u8; 3]) -> (bool, bool) {
+        let Some(i) = self.index(x, y) else {
+            return (true, false);
+        };
+        let x = [rgb[0] as f32, rgb[1] as f32, rgb[2] as f32];
+        let n = self.pixels();
+        let cfg = &self.config;
+        let eps2 = cfg.eps_detect * cfg.eps_detect;
+        let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
+        let mut shadow = false;
+        for s in 0..self.n_bg[i] as usize {
+            let h = &self.hot.get(s, i);
+            let c = &self.cold[s * n + i];
+            let (lo2, hi2) = cfg.bounds2(c.i_min, c.i_max);
+            let hi = hi2.sqrt() + cfg.relaxed_above;
+            let dot = h.v[0] * x[0] + h.v[1] * x[1] + h.v[2] * x[2];
+            if !(xx <= hi * hi && color_ok(xx, dot, h.vv, eps2)) {
+                continue;
+            }
+            // Same expressions as `match_index` (the shadow bound is (√lo2 − ∞)⁺ = 0).
+            let lo = (lo2.sqrt() - cfg.relaxed_below).max(0.0);
+            if xx >= lo * lo {
+                return (false, false);
+            }
+            shadow |= xx >= 0.0;
+        }
+        (true, shadow)
+    }
+
     fn match_at(&self, x: u32, y: u32, rgb: [u8; 3], relax: Option<(f32, f32)>) -> bool {
         let Some(i) = self.index(x, y) else {
             return false;

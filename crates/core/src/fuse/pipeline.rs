@@ -725,9 +725,9 @@ impl Pipeline {
                 // Colour is consulted only where its answer is used: outside the thermal view
                 // and where either thermal threshold fires (the joint test, the edge band).
                 let colour = |c_fg: &mut [bool], shadowed: &mut [bool]| {
-                    let rgb = color_rgb(color, x, y);
-                    c_fg[i] = !self.codebook.matches_background_relaxed(x, y, rgb);
-                    shadowed[i] = c_fg[i] && self.codebook.matches_background_shadowed(x, y, rgb);
+                    (c_fg[i], shadowed[i]) =
+                        self.codebook
+                            .relaxed_and_shadowed(x, y, color_rgb(color, x, y));
                 };
                 let (Some(ix), Some(iy)) = (round_index(tx, tw), round_index(ty, th)) else {
                     // Outside the thermal camera's view colour is the only witness: beyond the

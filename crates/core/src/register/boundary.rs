@@ -163,6 +163,49 @@ impl<S: Space> BoundarySegments<S> {
         Some(it.fold((first, first), |(lo, hi), y| (lo.min(y), hi.max(y))))
     }
 
+    /// [`Self::crossings`] of every line `y_k = y0 + (k + ½) step`, `k < lines`, at once:
+    /// each segment visits only the lines it spans, instead of each line visiting every
+    /// segment. Same values, same order.
+    pub fn crossings_on_lines(&self, y0: f64, step: f64, lines: usize) -> LineCrossings {
+        let line_y = |k: usize| y0 + (k as f64 + 0.5) * step;
+        let mut hits: Vec<(usize, f64)> = Vec::new();
+        for s in &self.segments {
+            let (p, q) = if s.a.y <= s.b.y {
+                (s.a, s.b)
+            } else {
+                (s.b, s.a)
+            };
+            if q.y.partial_cmp(&p.y) != Some(std::cmp::Ordering::Greater) || lines == 0 {
+                continue;
+            }
+            // Lines near [p.y, q.y), widened by one and then tested exactly as `crossings` does.
+            let k_of = |y: f64| ((y - y0) / step - 0.5).floor();
+            let lo = (k_of(p.y) - 1.0).max(0.0);
+            let hi = (k_of(q.y) + 1.0).min(lines as f64 - 1.0);
+            if lo.is_nan() || hi.is_nan() || lo > hi {
+                continue;
+            }
+            for k in lo as usize..=hi as usize {
+                let y = line_y(k);
+                if p.y <= y && y < q.y {
+                    hits.push((k, p.x + (y - p.y) * (q.x - p.x) / (q.y - p.y)));
+                }
+            }
+        }
+        hits.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        let mut starts = vec![0usize; lines + 1];
+        for &(k, _) in &hits {
+            starts[k + 1] += 1;
+        }
+        for k in 0..lines {
+            starts[k + 1] += starts[k];
+        }
+        LineCrossings {
+            starts,
+            xs: hits.into_iter().map(|h| h.1).collect(),
+        }
+    }
+
     /// Sorted x positions where the horizontal line at `y` crosses the boundary. Half-open
     /// rule (a segment counts for `min(ya, yb) <= y < max(ya, yb)`) so that a line through a
     /// vertex is counted once and a closed boundary always gives an even count.
@@ -179,6 +222,23 @@ impl<S: Space> BoundarySegments<S> {
             }
         }
         out.sort_by(|a, b| a.total_cmp(b));
+    }
+}
+
+/// Crossings of a set of scan lines (see [`BoundarySegments::crossings_on_lines`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LineCrossings {
+    starts: Vec<usize>,
+    xs: Vec<f64>,
+}
+
+impl LineCrossings {
+    /// Sorted crossings of line `k` (empty past the last line).
+    pub fn line(&self, k: usize) -> &[f64] {
+        match (self.starts.get(k), self.starts.get(k + 1)) {
+            (Some(&a), Some(&b)) => &self.xs[a..b],
+            _ => &[],
+        }
     }
 }
 
@@ -301,6 +361,26 @@ mod tests {
             let fast = BoundarySegments::<ColorPx>::from_region(x0, y0, w, h, inside);
             let slow = reference::<ColorPx>(x0, y0, w, h, inside);
             proptest::prop_assert_eq!(fast, slow);
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn line_crossings_equal_one_line_at_a_time(
+            w in 1u32..20, h in 1u32..20, bits in proptest::collection::vec(0u8..2, 400),
+            y0 in -3.0f64..5.0, step in 0.1f64..2.5, lines in 0usize..60,
+            sx in 0.5f64..2.0, sy in 0.5f64..2.0, shear in -0.3f64..0.3,
+        ) {
+            let b = BoundarySegments::<ColorPx>::from_region(0, 0, w, h, |x, y| {
+                bits[(y * 20 + x) as usize] == 1
+            })
+            .map(|p| Some(Pt::<ColorPx>::new(sx * p.x + shear * p.y, sy * p.y)));
+            let all = b.crossings_on_lines(y0, step, lines);
+            let mut one = Vec::new();
+            for k in 0..lines {
+                b.crossings(y0 + (k as f64 + 0.5) * step, &mut one);
+                proptest::prop_assert_eq!(all.line(k), &one[..], "line {}", k);
+            }
         }
     }
 

@@ -5,7 +5,7 @@
 mod boundary;
 mod scanline;
 
-pub use boundary::{BoundarySegments, Segment};
+pub use boundary::{BoundarySegments, LineCrossings, Segment};
 pub use scanline::{
     disparity_modes, estimate_disparity, DisparityEstimate, DisparityMode, ScanLineConfig,
 };

@@ -111,7 +111,10 @@ pub fn estimate_disparity(
         return None;
     }
     let lines = ((y1 - y0) / step).floor() as usize;
-    let (mut xc, mut xt) = (Vec::new(), Vec::new());
+    let (lc, lt) = (
+        color.crossings_on_lines(y0, step, lines),
+        thermal.crossings_on_lines(y0, step, lines),
+    );
     let mut est = DisparityEstimate {
         disparity: f64::NAN,
         support: 0,
@@ -123,8 +126,7 @@ pub fn estimate_disparity(
     };
     for k in 0..lines {
         let y = y0 + (k as f64 + 0.5) * step;
-        color.crossings(y, &mut xc);
-        thermal.crossings(y, &mut xt);
+        let (xc, xt) = (lc.line(k), lt.line(k));
         if xc.len() != xt.len() {
             est.lines_count_mismatch += 1;
             continue;
