@@ -80,8 +80,14 @@ fn pipeline(s: &Scene) -> Result<Pipeline> {
 fn one_thread(s: &Scene, n: usize) -> Result<serde_json::Map<String, serde_json::Value>> {
     let mut p = pipeline(s)?;
     let mut privacy = std::time::Duration::ZERO;
+    // Resident memory after a tenth of the run and at its end: a streaming pipeline stays
+    // flat however many frames it has seen.
+    let mut rss_early = None;
     let started = Instant::now();
     for i in 0..n {
+        if i == n / 10 {
+            rss_early = rss_mib("VmRSS:");
+        }
         let f = &s.frames[i % s.frames.len()];
         let out = p.process(ColorFrame::Rgb(&f.color), f.thermal.as_frame())?;
         let t = Instant::now();
@@ -104,6 +110,10 @@ fn one_thread(s: &Scene, n: usize) -> Result<serde_json::Map<String, serde_json:
     ] {
         m.insert(k.into(), serde_json::json!(fps(d)));
     }
+    m.insert(
+        "rss_mib".into(),
+        serde_json::json!({"after_tenth": rss_early, "at_end": rss_mib("VmRSS:"), "frames": n}),
+    );
     Ok(m)
 }
 
@@ -140,8 +150,13 @@ fn all_threads(s: &Scene, n: usize) -> Result<(usize, f64)> {
 
 /// Peak resident set size of this process, MiB (Linux; `None` elsewhere).
 pub fn peak_rss_mib() -> Option<f64> {
+    rss_mib("VmHWM:")
+}
+
+/// A memory line of /proc/self/status (`VmHWM:` peak, `VmRSS:` current), MiB.
+fn rss_mib(key: &str) -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let line = status.lines().find(|l| l.starts_with(key))?;
     let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kb / 1024.0)
 }
@@ -154,14 +169,15 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         }
         let s = render(&args.preset, scale)
             .with_context(|| format!("cannot render '{}'", args.preset))?;
-        let fps = one_thread(&s, args.frames)?;
+        let mut fps = one_thread(&s, args.frames)?;
+        let rss = fps.remove("rss_mib");
         let (threads, all) = if args.one_thread {
             (1, f64::NAN)
         } else {
             all_threads(&s, args.frames)?
         };
         sizes.push(serde_json::json!({
-            "width": s.size[0], "height": s.size[1], "fps": fps,
+            "width": s.size[0], "height": s.size[1], "fps": fps, "rss_mib": rss,
             "all_threads": {"threads": threads, "pipeline_fps": all},
         }));
     }
@@ -190,6 +206,14 @@ pub fn run(args: Args, global: Global) -> Result<()> {
             ] {
                 println!("  {k:<13} {:>10.0}", fps[k].as_f64().unwrap_or(f64::NAN));
             }
+            let rss = &s["rss_mib"];
+            println!(
+                "  resident memory {:.1} MiB after {} frames, {:.1} MiB after {}",
+                rss["after_tenth"].as_f64().unwrap_or(f64::NAN),
+                args.frames / 10,
+                rss["at_end"].as_f64().unwrap_or(f64::NAN),
+                args.frames
+            );
             println!(
                 "  pipeline on {} threads (one pipeline each): {:.0}",
                 s["all_threads"]["threads"],
