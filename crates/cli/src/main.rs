@@ -10,6 +10,8 @@ mod io;
 mod progress;
 mod report;
 mod sequence;
+mod stream;
+mod video;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;

@@ -4,13 +4,15 @@
 use crate::commands::check_calib::load_calibration;
 use crate::io::{write_atomic, write_png};
 use crate::sequence::{list_frames, pair_dirs, read_color, read_thermal, FramePaths, ThermalImage};
+use crate::stream::{take_front, DirSource, Frame, FrameFeed, FrameSource, VideoSource};
+use crate::video::VideoWriter;
 use crate::Global;
 use anyhow::{bail, Context, Result};
-use image::RgbImage;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use thermovis::bgs::{CodebookModel, ColorFrame, ThermalFrame, ThermalModel};
+use thermovis::eval::mask_overlay;
 use thermovis::fuse::{FrameOutput, Method, Pipeline, PipelineConfig, RigGeometry};
 use thermovis::privacy::{apply_privacy, PrivacyMode};
 
@@ -32,13 +34,26 @@ pub enum PrivacyArg {
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Sequence directory (color/, thermal/, optional background/).
-    pub seq: PathBuf,
+    /// Sequence directory (color/, thermal/, optional background/). Give either SEQ or
+    /// --color-video with --thermal-video.
+    #[arg(required_unless_present_any = ["color_video", "synthetic"])]
+    pub seq: Option<PathBuf>,
+    /// Colour video file (any format FFmpeg reads); needs --thermal-video.
+    #[arg(long, requires = "thermal_video", conflicts_with = "seq")]
+    pub color_video: Option<PathBuf>,
+    /// Thermal video file: deep grey (gray16le, ...) is read at 16 bits, anything else by
+    /// its luminance.
+    #[arg(long, requires = "color_video", conflicts_with = "seq")]
+    pub thermal_video: Option<PathBuf>,
+    /// For unsynchronised videos: N > 0 skips the first N thermal frames (the thermal
+    /// recording started earlier), N < 0 skips the first |N| colour frames.
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
+    pub frame_offset: i64,
     /// Calibration file (TOML).
     #[arg(
         long,
         conflicts_with = "registered",
-        required_unless_present = "registered"
+        required_unless_present_any = ["registered", "synthetic"]
     )]
     pub calib: Option<PathBuf>,
     /// The two streams are already pixel-aligned (same size).
@@ -52,8 +67,9 @@ pub struct Args {
     /// Also write privacy-rendered colour frames.
     #[arg(long, value_enum)]
     pub privacy: Option<PrivacyArg>,
-    /// Frames used to train the background models when the sequence has no background/.
-    #[arg(long, default_value_t = 30)]
+    /// Frames used to train the background models when there is no background/ folder
+    /// (always, for videos).
+    #[arg(long, alias = "background-frames", default_value_t = 30)]
     pub train_frames: usize,
     /// Skip frames that have no partner in the other camera.
     #[arg(long)]
@@ -65,6 +81,33 @@ pub struct Args {
     /// defaults, unknown keys are errors).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Also write OUT/overlay.mp4 (the mask tinted on the colour frames) and, with
+    /// --privacy, OUT/privacy.mp4.
+    #[arg(long)]
+    pub video_out: bool,
+    /// Frame rate of the written videos (default: the colour video's, else 25).
+    #[arg(long)]
+    pub fps: Option<f64>,
+    /// Live: a reader keeps only the newest frame pair; when processing falls behind,
+    /// pairs are dropped (and counted) instead of queued.
+    #[arg(long)]
+    pub live: bool,
+    /// With --live, deliver pairs at this rate like a camera (default: as fast as they decode).
+    #[arg(long, requires = "live")]
+    pub live_fps: Option<f64>,
+    /// Testing aid: sleep this long after each frame (processing slower than the input).
+    #[arg(long, hide = true, default_value_t = 0)]
+    pub process_delay_ms: u64,
+    /// Flat-memory check: segment N frames of a synthetic scene rendered in memory (the
+    /// preset's frames cycled), with its true calibration; nothing is read from disk.
+    #[arg(long, hide = true, conflicts_with_all = ["seq", "color_video"])]
+    pub synthetic: Option<usize>,
+    /// Preset of --synthetic.
+    #[arg(long, hide = true, default_value = "whiteboard")]
+    pub synthetic_preset: String,
+    /// With --synthetic: print peak resident memory (VmHWM) every this many frames.
+    #[arg(long, hide = true)]
+    pub report_memory_every: Option<usize>,
 }
 
 pub fn method(m: MethodArg) -> Method {
@@ -123,38 +166,18 @@ pub fn prepare_out(out: &Path, inputs: &[&Path], force: bool) -> Result<()> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))
 }
 
-/// Trained models: from `background/` when present, else from the first frames.
-pub fn train_models(
-    seq: &Path,
-    pairs: &[FramePaths],
-    n: usize,
-    allow_unpaired: bool,
+/// Trains the colour and thermal models on `frames`. `empty_scene`: the frames show no one
+/// (a background/ folder), else the sequence's own first frames, which may show people.
+pub fn train_on(
+    frames: &[Frame],
+    empty_scene: bool,
     config: &PipelineConfig,
 ) -> Result<(CodebookModel, ThermalModel)> {
-    let bg_c = seq.join("background/color");
-    let bg_t = seq.join("background/thermal");
-    let empty_scene = bg_c.is_dir() && bg_t.is_dir() && !list_frames(&bg_c)?.is_empty();
-    let training: Vec<FramePaths> = if empty_scene {
-        pair_dirs(&bg_c, &bg_t, allow_unpaired)?
-    } else {
-        pairs.iter().take(n.max(1)).cloned().collect()
-    };
-    if training.is_empty() {
-        bail!(
-            "no frames to train the background models on in {}",
-            seq.display()
-        );
+    if frames.is_empty() {
+        bail!("no frames to train the background models on");
     }
-    let colors: Vec<RgbImage> = training
-        .iter()
-        .map(|p| read_color(&p.color))
-        .collect::<Result<_>>()?;
-    let thermals: Vec<ThermalImage> = training
-        .iter()
-        .map(|p| read_thermal(&p.thermal))
-        .collect::<Result<_>>()?;
-    let cf: Vec<ColorFrame> = colors.iter().map(ColorFrame::Rgb).collect();
-    let tf: Vec<ThermalFrame> = thermals.iter().map(thermal_frame).collect();
+    let cf: Vec<ColorFrame> = frames.iter().map(|f| ColorFrame::Rgb(&f.color)).collect();
+    let tf: Vec<ThermalFrame> = frames.iter().map(|f| thermal_frame(&f.thermal)).collect();
     let codebook =
         CodebookModel::train(config.codebook, &cf).context("cannot train the colour model")?;
     // The sequence's own first frames may show people: the median model ignores them where
@@ -168,12 +191,65 @@ pub fn train_models(
     Ok((codebook, thermal))
 }
 
+/// The `background/` pairs of a sequence, when it has them.
+pub fn background_pairs(seq: &Path, allow_unpaired: bool) -> Result<Option<Vec<FramePaths>>> {
+    let bg_c = seq.join("background/color");
+    let bg_t = seq.join("background/thermal");
+    if bg_c.is_dir() && bg_t.is_dir() && !list_frames(&bg_c)?.is_empty() {
+        Ok(Some(pair_dirs(&bg_c, &bg_t, allow_unpaired)?))
+    } else {
+        Ok(None)
+    }
+}
+
+fn read_all(pairs: &[FramePaths]) -> Result<Vec<Frame>> {
+    let mut src = DirSource::new(pairs.to_vec());
+    let mut v = Vec::with_capacity(pairs.len());
+    while let Some(f) = src.next_frame()? {
+        v.push(f);
+    }
+    Ok(v)
+}
+
 /// What a run over a sequence produced, for the demo and the summary.
 pub struct RunResult {
     pub frames: usize,
     pub seconds: f64,
-    /// Per frame: the stem and the objects reported.
+    /// Frames the live reader dropped (0 unless live).
+    pub dropped: u64,
+    /// Per frame: the stem and the objects reported (only with `keep_objects`).
     pub objects: Vec<(String, Vec<thermovis::fuse::ObjectReport>)>,
+}
+
+/// Geometry for frames of the given sizes: from a calibration file, or registered.
+pub fn geometry_for_sizes(
+    what: &str,
+    color: ((u32, u32), &str),
+    thermal: ((u32, u32), &str),
+    calib: Option<&Path>,
+    registered: bool,
+) -> Result<RigGeometry> {
+    let (cs, ts) = (color.0, thermal.0);
+    if registered {
+        if cs != ts {
+            bail!(
+                "--registered needs frames of one size, but {} is {}x{} and {} is {}x{}",
+                color.1,
+                cs.0,
+                cs.1,
+                thermal.1,
+                ts.0,
+                ts.1
+            );
+        }
+        return Ok(RigGeometry::registered([cs.0, cs.1]));
+    }
+    let path = calib.context("give --calib FILE or --registered")?;
+    let calib = load_calibration(path)?;
+    let g = RigGeometry::calibrated(&calib)?;
+    g.check_sizes(cs, ts)
+        .with_context(|| format!("{} does not fit the frames of {what}", path.display()))?;
+    Ok(g)
 }
 
 /// Geometry for a sequence: from a calibration file, or registered (same-size streams).
@@ -185,33 +261,16 @@ pub fn geometry_for(
 ) -> Result<RigGeometry> {
     let first_c = read_color(&pairs[0].color)?;
     let first_t = read_thermal(&pairs[0].thermal)?;
-    if registered {
-        let (cs, ts) = (first_c.dimensions(), first_t.dimensions());
-        if cs != ts {
-            bail!(
-                "--registered needs frames of one size, but {} is {}x{} and {} is {}x{}",
-                pairs[0].color.display(),
-                cs.0,
-                cs.1,
-                pairs[0].thermal.display(),
-                ts.0,
-                ts.1
-            );
-        }
-        return Ok(RigGeometry::registered([cs.0, cs.1]));
-    }
-    let path = calib.context("give --calib FILE or --registered")?;
-    let calib = load_calibration(path)?;
-    let g = RigGeometry::calibrated(&calib)?;
-    g.check_sizes(first_c.dimensions(), first_t.dimensions())
-        .with_context(|| {
-            format!(
-                "{} does not fit the frames of {}",
-                path.display(),
-                seq.display()
-            )
-        })?;
-    Ok(g)
+    geometry_for_sizes(
+        &seq.display().to_string(),
+        (first_c.dimensions(), &pairs[0].color.display().to_string()),
+        (
+            first_t.dimensions(),
+            &pairs[0].thermal.display().to_string(),
+        ),
+        calib,
+        registered,
+    )
 }
 
 /// Options of one pipeline run.
@@ -228,6 +287,22 @@ pub struct RunOptions<'a> {
     pub quiet: bool,
 }
 
+/// How frames are delivered and what else is written.
+#[derive(Debug, Clone, Default)]
+pub struct StreamOptions {
+    /// Keep only the newest pair (drop when behind); `live_fps` paces the reader.
+    pub live: bool,
+    pub live_fps: Option<f64>,
+    /// Write overlay.mp4 (and privacy.mp4) at this rate.
+    pub video_fps: Option<f64>,
+    /// Sleep after each frame (tests: processing slower than the input).
+    pub process_delay: std::time::Duration,
+    /// Keep every frame's objects in the result (the demo; memory grows with the run).
+    pub keep_objects: bool,
+    /// Print peak resident memory every this many frames.
+    pub report_memory_every: Option<usize>,
+}
+
 /// Runs the pipeline over a sequence and writes the contract's outputs into `o.out` (which
 /// the caller has prepared).
 pub fn run_sequence(
@@ -235,8 +310,166 @@ pub fn run_sequence(
     pairs: &[FramePaths],
     geometry: RigGeometry,
 ) -> Result<RunResult> {
-    let (codebook, thermal) =
-        train_models(o.seq, pairs, o.train_frames, o.allow_unpaired, &o.config)?;
+    let (training, empty_scene) = match background_pairs(o.seq, o.allow_unpaired)? {
+        Some(bg) => (read_all(&bg)?, true),
+        None => {
+            let n = o.train_frames.max(1).min(pairs.len());
+            (read_all(&pairs[..n])?, false)
+        }
+    };
+    let s = StreamOptions {
+        keep_objects: true,
+        ..Default::default()
+    };
+    run_stream(
+        o,
+        &s,
+        Training {
+            frames: training,
+            empty_scene,
+            replay: false,
+        },
+        Box::new(DirSource::new(pairs.to_vec())),
+        geometry,
+    )
+}
+
+/// Frames the models train on.
+pub struct Training {
+    pub frames: Vec<Frame>,
+    /// The frames show the empty scene.
+    pub empty_scene: bool,
+    /// The frames are also the stream's first frames (processed before the source's).
+    pub replay: bool,
+}
+
+/// Peak resident set size of this process, kB (Linux `VmHWM`).
+pub fn peak_rss_kb() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    s.lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+}
+
+/// Per-frame outputs: masks as PNG, the tracks line, optional privacy frame and videos.
+struct Writer<'a> {
+    o: &'a RunOptions<'a>,
+    s: &'a StreamOptions,
+    dirs: Vec<PathBuf>,
+    tracks: std::io::BufWriter<std::fs::File>,
+    tracks_tmp: PathBuf,
+    overlay: Option<VideoWriter>,
+    privacy_video: Option<VideoWriter>,
+}
+
+impl<'a> Writer<'a> {
+    fn new(o: &'a RunOptions<'a>, s: &'a StreamOptions) -> Result<Self> {
+        let dirs = ["mask", "mask_color", "mask_thermal"]
+            .into_iter()
+            .chain(o.privacy.map(|_| "privacy"))
+            .map(|d| {
+                let p = o.out.join(d);
+                std::fs::create_dir_all(&p)
+                    .with_context(|| format!("cannot create {}", p.display()))?;
+                Ok(p)
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let tracks_tmp = o
+            .out
+            .join(format!(".tracks.jsonl.tmp-{}", std::process::id()));
+        let f = std::fs::File::create(&tracks_tmp)
+            .with_context(|| format!("cannot write {}", tracks_tmp.display()))?;
+        Ok(Writer {
+            o,
+            s,
+            dirs,
+            tracks: std::io::BufWriter::new(f),
+            tracks_tmp,
+            overlay: None,
+            privacy_video: None,
+        })
+    }
+
+    fn frame(&mut self, f: &Frame, out: &FrameOutput, pipeline: &Pipeline) -> Result<()> {
+        let name = format!("{}.png", f.stem);
+        for (dir, m) in self.dirs.iter().zip([&out.mask, &out.color, &out.thermal]) {
+            write_png(&dir.join(&name), m.as_gray())?;
+        }
+        let (w, h) = f.color.dimensions();
+        if let Some(fps) = self.s.video_fps {
+            if self.overlay.is_none() {
+                self.overlay = Some(VideoWriter::create(
+                    &self.o.out.join("overlay.mp4"),
+                    w,
+                    h,
+                    fps,
+                )?);
+            }
+            let tinted = mask_overlay(&f.color, out.mask.as_gray(), OVERLAY_TINT)?;
+            if let Some(v) = self.overlay.as_mut() {
+                v.write(&tinted)?;
+            }
+        }
+        if let Some(mode) = self.o.privacy {
+            let mut frame = f.color.clone();
+            let bg = pipeline.background_image();
+            apply_privacy(&mut frame, out.mask.as_gray(), mode, Some(&bg))?;
+            write_png(&self.dirs[3].join(&name), &frame)?;
+            if let Some(fps) = self.s.video_fps {
+                if self.privacy_video.is_none() {
+                    self.privacy_video = Some(VideoWriter::create(
+                        &self.o.out.join("privacy.mp4"),
+                        w,
+                        h,
+                        fps,
+                    )?);
+                }
+                if let Some(v) = self.privacy_video.as_mut() {
+                    v.write(&frame)?;
+                }
+            }
+        }
+        let line = serde_json::json!({ "stem": f.stem, "objects": out.objects });
+        writeln!(self.tracks, "{line}")
+            .with_context(|| format!("cannot write {}", self.tracks_tmp.display()))?;
+        Ok(())
+    }
+
+    fn finish(mut self) -> Result<()> {
+        let path = self.o.out.join("tracks.jsonl");
+        self.tracks
+            .flush()
+            .and_then(|_| self.tracks.get_ref().sync_all())
+            .and_then(|_| std::fs::rename(&self.tracks_tmp, &path))
+            .with_context(|| format!("cannot write {}", path.display()))?;
+        if let Some(v) = self.overlay.take() {
+            v.finish()?;
+        }
+        if let Some(v) = self.privacy_video.take() {
+            v.finish()?;
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Writer<'_> {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.tracks_tmp);
+    }
+}
+
+/// Tint of the mask in overlay.mp4.
+const OVERLAY_TINT: [u8; 3] = [255, 60, 40];
+
+/// Runs the pipeline over a stream of frames and writes the contract's outputs into `o.out`.
+pub fn run_stream(
+    o: &RunOptions<'_>,
+    s: &StreamOptions,
+    training: Training,
+    source: Box<dyn FrameSource>,
+    geometry: RigGeometry,
+) -> Result<RunResult> {
+    let (codebook, thermal) = train_on(&training.frames, training.empty_scene, &o.config)?;
     let mut pipeline = Pipeline::new(
         o.config.fusion,
         o.method,
@@ -245,51 +478,73 @@ pub fn run_sequence(
         thermal,
         o.warp,
     )?;
-    let dirs = ["mask", "mask_color", "mask_thermal"]
-        .into_iter()
-        .chain(o.privacy.map(|_| "privacy"))
-        .map(|d| {
-            let p = o.out.join(d);
-            std::fs::create_dir_all(&p)
-                .with_context(|| format!("cannot create {}", p.display()))?;
-            Ok(p)
-        })
-        .collect::<Result<Vec<_>>>()?;
-    let bar = crate::progress::bar(pairs.len() as u64, o.method.name(), o.quiet);
-    let mut tracks = String::new();
-    let mut objects = Vec::with_capacity(pairs.len());
+    let replay: Vec<Frame> = if training.replay {
+        training.frames
+    } else {
+        Vec::new()
+    };
+    let total = source.remaining().map(|n| n + replay.len()).unwrap_or(0);
+    let bar = crate::progress::bar(total as u64, o.method.name(), o.quiet);
+    let mut writer = Writer::new(o, s)?;
+    let mut objects = Vec::new();
+    let mut frames = 0usize;
     let started = Instant::now();
-    for fp in pairs {
-        let c = read_color(&fp.color)?;
-        let t = read_thermal(&fp.thermal)?;
+    let mut one = |f: Frame, pipeline: &mut Pipeline| -> Result<()> {
         let out: FrameOutput = pipeline
-            .process(ColorFrame::Rgb(&c), thermal_frame(&t))
-            .with_context(|| format!("frame {}", fp.stem))?;
-        let name = format!("{}.png", fp.stem);
-        for (dir, m) in dirs.iter().zip([&out.mask, &out.color, &out.thermal]) {
-            let p = dir.join(&name);
-            write_png(&p, m.as_gray())?;
+            .process(ColorFrame::Rgb(&f.color), thermal_frame(&f.thermal))
+            .with_context(|| format!("frame {}", f.stem))?;
+        writer.frame(&f, &out, pipeline)?;
+        if s.keep_objects {
+            objects.push((f.stem, out.objects));
         }
-        if let Some(mode) = o.privacy {
-            let mut frame = c.clone();
-            let bg = pipeline.background_image();
-            apply_privacy(&mut frame, out.mask.as_gray(), mode, Some(&bg))?;
-            let p = dirs[3].join(&name);
-            write_png(&p, &frame)?;
+        frames += 1;
+        if let Some(every) = s.report_memory_every.filter(|&e| e > 0) {
+            if frames % every == 0 {
+                eprintln!(
+                    "frames {frames}: peak RSS {} kB",
+                    peak_rss_kb().unwrap_or(0)
+                );
+            }
         }
-        let line = serde_json::json!({ "stem": fp.stem, "objects": out.objects });
-        tracks += &line.to_string();
-        tracks.push('\n');
-        objects.push((fp.stem.clone(), out.objects));
+        if !s.process_delay.is_zero() {
+            std::thread::sleep(s.process_delay);
+        }
         bar.inc(1);
+        Ok(())
+    };
+    // Decode-ahead starts before the replayed frames are processed; a live reader starts
+    // after them (the training frames are never dropped).
+    let mut feed: Box<dyn FrameFeed> = if s.live {
+        for f in replay {
+            one(f, &mut pipeline)?;
+        }
+        Box::new(crate::stream::live(source, s.live_fps))
+    } else {
+        let feed = crate::stream::prefetch(source);
+        for f in replay {
+            one(f, &mut pipeline)?;
+        }
+        Box::new(feed)
+    };
+    while let Some(f) = feed.next_frame()? {
+        one(f, &mut pipeline)?;
     }
+    let dropped = feed.dropped();
+    drop(feed);
     bar.finish_and_clear();
     let seconds = started.elapsed().as_secs_f64();
-    write_atomic(&o.out.join("tracks.jsonl"), tracks.as_bytes(), true, &[])?;
-    let summary = serde_json::json!({
-        "frames": pairs.len(), "seconds": seconds, "fps": pairs.len() as f64 / seconds.max(1e-9),
+    writer.finish()?;
+    let mut summary = serde_json::json!({
+        "frames": frames, "seconds": seconds, "fps": frames as f64 / seconds.max(1e-9),
         "method": o.method.name(),
     });
+    if s.live {
+        summary["live"] = true.into();
+        summary["dropped"] = dropped.into();
+    }
+    if let Some(kb) = peak_rss_kb() {
+        summary["peak_rss_kb"] = kb.into();
+    }
     write_atomic(
         &o.out.join("summary.json"),
         summary.to_string().as_bytes(),
@@ -297,30 +552,250 @@ pub fn run_sequence(
         &[],
     )?;
     Ok(RunResult {
-        frames: pairs.len(),
+        frames,
         seconds,
+        dropped,
         objects,
     })
 }
 
-pub fn run(args: Args, global: Global) -> Result<()> {
-    if !args.seq.is_dir() {
-        bail!("sequence folder {} does not exist", args.seq.display());
+/// Moves everything in `stage` into `out` (created if missing), replacing files of the same
+/// name, then removes `stage`.
+fn commit_stage(stage: &Path, out: &Path) -> Result<()> {
+    if !out.exists() {
+        return std::fs::rename(stage, out)
+            .with_context(|| format!("cannot create {}", out.display()));
+    }
+    for entry in
+        std::fs::read_dir(stage).with_context(|| format!("cannot read {}", stage.display()))?
+    {
+        let entry = entry.with_context(|| format!("cannot read {}", stage.display()))?;
+        let dest = out.join(entry.file_name());
+        if entry.path().is_dir() && dest.is_dir() {
+            commit_stage(&entry.path(), &dest)?;
+        } else {
+            std::fs::rename(entry.path(), &dest)
+                .with_context(|| format!("cannot write {}", dest.display()))?;
+        }
+    }
+    std::fs::remove_dir_all(stage).with_context(|| format!("cannot remove {}", stage.display()))
+}
+
+/// A staging folder beside `out`: the run writes there and is moved into `out` only when it
+/// succeeds, so a failed or interrupted run leaves no outputs behind.
+fn stage_for(out: &Path) -> Result<PathBuf> {
+    let name = out
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let parent = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    if !parent.is_dir() {
+        bail!(
+            "cannot write {}: folder {} does not exist",
+            out.display(),
+            parent.display()
+        );
+    }
+    let stage = parent.join(format!(".{name}.partial-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&stage);
+    std::fs::create_dir(&stage).with_context(|| format!("cannot create {}", stage.display()))?;
+    Ok(stage)
+}
+
+/// Refuses an output folder that is an input, is not a folder, or is non-empty (unless
+/// `force`). Creates nothing.
+pub fn check_out(out: &Path, inputs: &[&Path], force: bool) -> Result<()> {
+    for input in inputs {
+        if let (Ok(a), Ok(b)) = (out.canonicalize(), input.canonicalize()) {
+            if a == b || b.starts_with(&a) || a.starts_with(&b) {
+                bail!(
+                    "refusing to write into {}: it overlaps the input {}",
+                    out.display(),
+                    input.display()
+                );
+            }
+        }
+    }
+    if out.exists() {
+        if !out.is_dir() {
+            bail!("--out {} exists and is not a folder", out.display());
+        }
+        let non_empty = std::fs::read_dir(out)
+            .with_context(|| format!("cannot read {}", out.display()))?
+            .next()
+            .is_some();
+        if non_empty && !force {
+            bail!(
+                "--out {} is not empty (use --force to write into it)",
+                out.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// A synthetic scene's frames rendered in memory and cycled (`--synthetic N`).
+struct Synthetic {
+    renderer: thermovis_sim::scene::Renderer<'static>,
+    scene_frames: usize,
+    cache: Vec<Frame>,
+    n: usize,
+    next: usize,
+}
+
+fn sim_frame(f: thermovis_sim::scene::RenderedFrame, stem: String) -> Frame {
+    Frame {
+        stem,
+        color: f.color,
+        thermal: match f.thermal {
+            thermovis_sim::scene::ThermalImage::Eight(i) => ThermalImage::U8(i),
+            thermovis_sim::scene::ThermalImage::Sixteen(i) => ThermalImage::U16(i),
+        },
+    }
+}
+
+impl FrameSource for Synthetic {
+    fn next_frame(&mut self) -> Result<Option<Frame>> {
+        if self.next == self.n {
+            return Ok(None);
+        }
+        let i = self.next;
+        self.next += 1;
+        let k = i % self.scene_frames.max(1);
+        if k == self.cache.len() {
+            let f = self.renderer.render_frame(k);
+            self.cache.push(sim_frame(f, String::new()));
+        }
+        let c = &self.cache[k];
+        Ok(Some(Frame {
+            stem: format!("{i:06}"),
+            color: c.color.clone(),
+            thermal: c.thermal.clone(),
+        }))
+    }
+    fn remaining(&self) -> Option<usize> {
+        Some(self.n - self.next)
+    }
+}
+
+/// The input, opened: frames for training, the stream, and the geometry.
+struct Input {
+    what: PathBuf,
+    training: Training,
+    source: Box<dyn FrameSource>,
+    geometry: RigGeometry,
+    fps: Option<f64>,
+}
+
+fn open_input(args: &Args) -> Result<Input> {
+    if let Some(n) = args.synthetic {
+        let scene: &'static thermovis_sim::scene::Scene = Box::leak(Box::new(
+            thermovis_sim::scene::preset(&args.synthetic_preset, 1, None)?,
+        ));
+        let calib = thermovis_sim::true_calib::true_calibration(&scene.rig, (1.0, 14.0), 3.0, 1)?;
+        let renderer = scene.renderer();
+        let training: Vec<Frame> = (0..scene.background_frames)
+            .map(|i| sim_frame(renderer.render_background(i), String::new()))
+            .collect();
+        return Ok(Input {
+            what: PathBuf::from(format!("synthetic:{}", args.synthetic_preset)),
+            training: Training {
+                frames: training,
+                empty_scene: true,
+                replay: false,
+            },
+            source: Box::new(Synthetic {
+                renderer,
+                scene_frames: scene.frames,
+                cache: Vec::new(),
+                n,
+                next: 0,
+            }),
+            geometry: RigGeometry::calibrated(&calib)?,
+            fps: Some(scene.fps),
+        });
+    }
+    if let (Some(cv), Some(tv)) = (&args.color_video, &args.thermal_video) {
+        let mut source = VideoSource::open(cv, tv, args.frame_offset)?;
+        let fps = source.fps();
+        let what = PathBuf::from(format!("{} + {}", cv.display(), tv.display()));
+        let front = take_front(&mut source, args.train_frames.max(1), &what)?;
+        let geometry = geometry_for_sizes(
+            &what.display().to_string(),
+            (front[0].color.dimensions(), &cv.display().to_string()),
+            (front[0].thermal.dimensions(), &tv.display().to_string()),
+            args.calib.as_deref(),
+            args.registered,
+        )?;
+        return Ok(Input {
+            what,
+            training: Training {
+                frames: front,
+                empty_scene: false,
+                replay: true,
+            },
+            source: Box::new(source),
+            geometry,
+            fps,
+        });
+    }
+    let seq = args
+        .seq
+        .as_deref()
+        .context("give a sequence folder SEQ, or --color-video and --thermal-video")?;
+    if !seq.is_dir() {
+        bail!("sequence folder {} does not exist", seq.display());
     }
     let pairs = pair_dirs(
-        &args.seq.join("color"),
-        &args.seq.join("thermal"),
+        &seq.join("color"),
+        &seq.join("thermal"),
         args.allow_unpaired,
     )?;
     if pairs.is_empty() {
-        bail!("no frame pairs in {}", args.seq.display());
+        bail!("no frame pairs in {}", seq.display());
     }
+    let geometry = geometry_for(seq, &pairs, args.calib.as_deref(), args.registered)?;
+    let (training, source): (Training, Box<dyn FrameSource>) =
+        match background_pairs(seq, args.allow_unpaired)? {
+            Some(bg) => (
+                Training {
+                    frames: read_all(&bg)?,
+                    empty_scene: true,
+                    replay: false,
+                },
+                Box::new(DirSource::new(pairs)),
+            ),
+            None => {
+                let n = args.train_frames.max(1).min(pairs.len());
+                let rest = pairs[n..].to_vec();
+                (
+                    Training {
+                        frames: read_all(&pairs[..n])?,
+                        empty_scene: false,
+                        replay: true,
+                    },
+                    Box::new(DirSource::new(rest)),
+                )
+            }
+        };
+    Ok(Input {
+        what: seq.to_path_buf(),
+        training,
+        source,
+        geometry,
+        fps: None,
+    })
+}
+
+pub fn run(args: Args, global: Global) -> Result<()> {
+    let method = method(args.method);
     let calib = match &args.calib {
         Some(p) if !args.registered => Some(load_calibration(p)?),
         _ => None,
     };
-    let geometry = geometry_for(&args.seq, &pairs, args.calib.as_deref(), args.registered)?;
-    let method = method(args.method);
     let warp = match (method, &calib) {
         (Method::Warp, Some(c)) => Some(
             c.warp
@@ -337,32 +812,69 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         }
         None => PipelineConfig::default(),
     };
-    prepare_out(&args.out, &[args.seq.as_path()], args.force)?;
-    let r = run_sequence(
-        &RunOptions {
-            seq: &args.seq,
-            out: &args.out,
-            method,
-            privacy: args.privacy.map(privacy_mode),
-            train_frames: args.train_frames,
-            allow_unpaired: args.allow_unpaired,
-            warp,
-            config,
-            quiet: global.quiet,
-        },
-        &pairs,
-        geometry,
-    )?;
+    let inputs: Vec<&Path> = [
+        args.seq.as_deref(),
+        args.color_video.as_deref(),
+        args.thermal_video.as_deref(),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
+    check_out(&args.out, &inputs, args.force)?;
+    let input = open_input(&args)?;
+    let stage = stage_for(&args.out)?;
+    let seq_dir = args.seq.clone().unwrap_or_default();
+    let o = RunOptions {
+        seq: &seq_dir,
+        out: &stage,
+        method,
+        privacy: args.privacy.map(privacy_mode),
+        train_frames: args.train_frames,
+        allow_unpaired: args.allow_unpaired,
+        warp,
+        config,
+        quiet: global.quiet,
+    };
+    let s = StreamOptions {
+        live: args.live,
+        live_fps: args.live_fps,
+        video_fps: args
+            .video_out
+            .then(|| args.fps.or(input.fps).unwrap_or(25.0)),
+        process_delay: std::time::Duration::from_millis(args.process_delay_ms),
+        keep_objects: false,
+        report_memory_every: args.report_memory_every,
+    };
+    let what = input.what.clone();
+    let result = run_stream(&o, &s, input.training, input.source, input.geometry)
+        .with_context(|| format!("segmenting {}", what.display()))
+        .and_then(|r| commit_stage(&stage, &args.out).map(|_| r));
+    let r = match result {
+        Ok(r) => r,
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&stage);
+            return Err(e);
+        }
+    };
     if !global.quiet {
         let mut e = std::io::stderr();
         let _ = writeln!(
             e,
-            "segmented {} frames in {:.2} s ({:.1} frames/s); wrote {}",
+            "segmented {} frames in {:.2} s ({:.1} frames/s){}; wrote {}",
             r.frames,
             r.seconds,
             r.frames as f64 / r.seconds.max(1e-9),
+            if args.live {
+                format!("; live: dropped {} frame(s)", r.dropped)
+            } else {
+                String::new()
+            },
             args.out.display()
         );
+    }
+    if args.live && global.quiet {
+        // The drop count matters even when quiet: it is the run's one caveat.
+        eprintln!("dropped {} frame(s)", r.dropped);
     }
     Ok(())
 }

@@ -1,0 +1,442 @@
+//! End-to-end tests of `segment` on video files: a simulated scene written by the tool,
+//! encoded with FFmpeg, segmented from the videos and from the directory; live mode; and
+//! the errors for missing FFmpeg, non-video and damaged files. Tests skip with a printed
+//! reason when ffmpeg/ffprobe are absent.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::OnceLock;
+
+fn thermovis(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_thermovis"))
+        .args(args)
+        .output()
+        .expect("run thermovis")
+}
+
+fn ok(o: &Output) {
+    assert!(
+        o.status.success(),
+        "failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn have_ffmpeg() -> bool {
+    ["ffmpeg", "ffprobe"].iter().all(|p| {
+        Command::new(p)
+            .arg("-version")
+            .output()
+            .is_ok_and(|o| o.status.success())
+    })
+}
+
+fn ffmpeg(args: &[&str]) {
+    let o = Command::new("ffmpeg")
+        .args(["-nostdin", "-v", "error", "-y"])
+        .args(args)
+        .output()
+        .expect("run ffmpeg");
+    assert!(
+        o.status.success(),
+        "ffmpeg {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// A simulated whiteboard scene (20 empty frames, then 40 with people), its calibration,
+/// and the frames as one directory `all/` (stems 000000..000059, empty frames first, no
+/// background/ folder, so the directory and the videos both train on the first 20 frames).
+struct Scene {
+    root: PathBuf,
+    all: PathBuf,
+    calib: PathBuf,
+    frames: usize,
+}
+
+fn scene() -> &'static Scene {
+    static S: OnceLock<Scene> = OnceLock::new();
+    S.get_or_init(|| {
+        let root = tmpdir("video-scene");
+        let seq = root.join("seq");
+        ok(&thermovis(&[
+            "simulate",
+            "scene",
+            "--out",
+            s(&seq),
+            "--preset",
+            "whiteboard",
+            "--frames",
+            "40",
+            "--quiet",
+        ]));
+        let calib = root.join("calib.toml");
+        ok(&thermovis(&[
+            "calibrate",
+            "--color",
+            s(&seq.join("calib/color")),
+            "--thermal",
+            s(&seq.join("calib/thermal")),
+            "--out",
+            s(&calib),
+            "--quiet",
+        ]));
+        let all = root.join("all");
+        let mut k = 0;
+        for part in ["background/", ""] {
+            let c = seq.join(format!("{part}color"));
+            let mut names: Vec<_> = std::fs::read_dir(&c)
+                .unwrap()
+                .map(|e| e.unwrap().file_name())
+                .collect();
+            names.sort();
+            for n in names {
+                for cam in ["color", "thermal"] {
+                    let d = all.join(cam);
+                    std::fs::create_dir_all(&d).unwrap();
+                    std::fs::copy(
+                        seq.join(format!("{part}{cam}")).join(&n),
+                        d.join(format!("{k:06}.png")),
+                    )
+                    .unwrap();
+                }
+                k += 1;
+            }
+        }
+        Scene {
+            root,
+            all,
+            calib,
+            frames: k,
+        }
+    })
+}
+
+fn gray(p: &Path) -> image::GrayImage {
+    image::open(p)
+        .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+        .to_luma8()
+}
+
+/// Pixel F1 of masks `a` against masks `b` over the stems of `b`.
+fn agreement(a: &Path, b: &Path) -> (f64, usize) {
+    let (mut tp, mut fp, mut fn_) = (0u64, 0u64, 0u64);
+    let mut n = 0;
+    for e in std::fs::read_dir(b).unwrap() {
+        let name = e.unwrap().file_name();
+        let (ma, mb) = (gray(&a.join(&name)), gray(&b.join(&name)));
+        for (x, y) in ma.pixels().zip(mb.pixels()) {
+            match (x.0[0] != 0, y.0[0] != 0) {
+                (true, true) => tp += 1,
+                (true, false) => fp += 1,
+                (false, true) => fn_ += 1,
+                _ => {}
+            }
+        }
+        n += 1;
+    }
+    (2.0 * tp as f64 / (2 * tp + fp + fn_).max(1) as f64, n)
+}
+
+fn count(dir: &Path) -> usize {
+    std::fs::read_dir(dir).map(|r| r.count()).unwrap_or(0)
+}
+
+fn summary(out: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+fn segment_dir(sc: &Scene, out: &Path) {
+    ok(&thermovis(&[
+        "segment",
+        s(&sc.all),
+        "--calib",
+        s(&sc.calib),
+        "--out",
+        s(out),
+        "--train-frames",
+        "20",
+        "--quiet",
+    ]));
+}
+
+/// Encodes `all/` as two videos.
+fn encode(sc: &Scene, name: &str, color_codec: &[&str], thermal_codec: &[&str]) -> [PathBuf; 2] {
+    let mut made = Vec::new();
+    for (cam, codec) in [("color", color_codec), ("thermal", thermal_codec)] {
+        let v = sc.root.join(format!("{name}_{cam}.mkv"));
+        let pattern = sc.all.join(cam).join("%06d.png");
+        let mut a = vec!["-framerate", "10", "-i", s(&pattern)];
+        a.extend_from_slice(codec);
+        a.push(s(&v));
+        ffmpeg(&a);
+        made.push(v);
+    }
+    [made[0].clone(), made[1].clone()]
+}
+
+fn segment_video(sc: &Scene, v: &[PathBuf; 2], out: &Path, extra: &[&str]) -> Output {
+    let mut a = vec![
+        "segment",
+        "--color-video",
+        s(&v[0]),
+        "--thermal-video",
+        s(&v[1]),
+        "--calib",
+        s(&sc.calib),
+        "--out",
+        s(out),
+        "--train-frames",
+        "20",
+        "--quiet",
+    ];
+    a.extend_from_slice(extra);
+    thermovis(&a)
+}
+
+#[test]
+fn lossless_videos_give_the_directory_masks_and_lossy_ones_nearly() {
+    if !have_ffmpeg() {
+        eprintln!("skipping: ffmpeg/ffprobe not found");
+        return;
+    }
+    let sc = scene();
+    let dir_out = sc.root.join("out_dir");
+    let _ = std::fs::remove_dir_all(&dir_out);
+    segment_dir(sc, &dir_out);
+    assert_eq!(count(&dir_out.join("mask")), sc.frames);
+
+    // Lossless: FFV1 keeps RGB and grey exactly, so the masks must be identical.
+    let v = encode(
+        sc,
+        "ffv1",
+        &["-c:v", "ffv1"],
+        &["-c:v", "ffv1", "-pix_fmt", "gray"],
+    );
+    let out = sc.root.join("out_ffv1");
+    let _ = std::fs::remove_dir_all(&out);
+    ok(&segment_video(
+        sc,
+        &v,
+        &out,
+        &["--video-out", "--privacy", "fill"],
+    ));
+    for e in std::fs::read_dir(dir_out.join("mask")).unwrap() {
+        let name = e.unwrap().file_name();
+        for d in ["mask", "mask_color", "mask_thermal"] {
+            assert_eq!(
+                gray(&out.join(d).join(&name)),
+                gray(&dir_out.join(d).join(&name)),
+                "{d}/{name:?} differs"
+            );
+        }
+    }
+    assert_eq!(count(&out.join("mask")), sc.frames);
+    assert_eq!(
+        std::fs::read_to_string(out.join("tracks.jsonl")).unwrap(),
+        std::fs::read_to_string(dir_out.join("tracks.jsonl")).unwrap()
+    );
+    // The overlay and privacy videos hold every frame.
+    for name in ["overlay.mp4", "privacy.mp4"] {
+        let o = Command::new("ffprobe")
+            .args(["-v", "error", "-count_frames", "-select_streams", "v:0"])
+            .args(["-show_entries", "stream=nb_read_frames,width,height"])
+            .args(["-of", "csv=p=0"])
+            .arg(out.join(name))
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&o.stdout);
+        assert_eq!(text.trim(), format!("320,240,{}", sc.frames), "{name}");
+    }
+
+    // Lossy H.264 (yuv420p, crf 18, the usual "visually lossless"): codec noise flips a few
+    // boundary pixels.
+    let v = encode(
+        sc,
+        "x264",
+        &["-c:v", "libx264", "-pix_fmt", "yuv420p", "-crf", "18"],
+        &["-c:v", "libx264", "-pix_fmt", "yuv420p", "-crf", "18"],
+    );
+    let out = sc.root.join("out_x264");
+    let _ = std::fs::remove_dir_all(&out);
+    ok(&segment_video(sc, &v, &out, &[]));
+    let (f1, n) = agreement(&out.join("mask"), &dir_out.join("mask"));
+    eprintln!("lossy libx264 crf 18: mask F1 against the directory run {f1:.4} over {n} frames");
+    assert_eq!(n, sc.frames);
+    // Measured 0.976 (ffmpeg 6, this scene); the bar leaves room for other x264 builds.
+    assert!(f1 >= 0.95, "F1 {f1}");
+}
+
+#[test]
+fn frame_offset_skips_the_earlier_stream_and_stems_follow_the_colour_video() {
+    if !have_ffmpeg() {
+        eprintln!("skipping: ffmpeg/ffprobe not found");
+        return;
+    }
+    let sc = scene();
+    let v = encode(
+        sc,
+        "off",
+        &["-c:v", "ffv1"],
+        // The thermal recording starts 3 frames later.
+        &[
+            "-c:v",
+            "ffv1",
+            "-pix_fmt",
+            "gray",
+            "-vf",
+            "trim=start_frame=3",
+        ],
+    );
+    let out = sc.root.join("out_offset");
+    let _ = std::fs::remove_dir_all(&out);
+    ok(&segment_video(sc, &v, &out, &["--frame-offset", "-3"]));
+    let mask = out.join("mask");
+    assert_eq!(count(&mask), sc.frames - 3);
+    assert!(mask.join("000003.png").is_file() && !mask.join("000002.png").exists());
+    assert!(mask.join(format!("{:06}.png", sc.frames - 1)).is_file());
+}
+
+#[test]
+fn live_mode_drops_frames_when_processing_is_slower_than_the_input() {
+    if !have_ffmpeg() {
+        eprintln!("skipping: ffmpeg/ffprobe not found");
+        return;
+    }
+    let sc = scene();
+    let v = encode(
+        sc,
+        "live",
+        &["-c:v", "ffv1"],
+        &["-c:v", "ffv1", "-pix_fmt", "gray"],
+    );
+    let out = sc.root.join("out_live");
+    let _ = std::fs::remove_dir_all(&out);
+    // The reader delivers 100 pairs/s; each frame takes at least 40 ms to process.
+    let o = segment_video(
+        sc,
+        &v,
+        &out,
+        &["--live", "--live-fps", "100", "--process-delay-ms", "40"],
+    );
+    ok(&o);
+    let sm = summary(&out);
+    let (frames, dropped) = (
+        sm["frames"].as_u64().unwrap() as usize,
+        sm["dropped"].as_u64().unwrap() as usize,
+    );
+    eprintln!("live: processed {frames}, dropped {dropped}");
+    assert!(dropped > 0, "{sm}");
+    assert_eq!(frames + dropped, sc.frames, "{sm}");
+    assert_eq!(count(&out.join("mask")), frames);
+    // The 20 training frames are never dropped, and the last frame is always processed.
+    let mask = out.join("mask");
+    assert!((0..20).all(|i| mask.join(format!("{i:06}.png")).is_file()));
+    assert!(mask.join(format!("{:06}.png", sc.frames - 1)).is_file());
+    assert!(String::from_utf8_lossy(&o.stderr).contains(&format!("dropped {dropped} frame(s)")));
+    // Directories work live too.
+    let out2 = sc.root.join("out_live_dir");
+    let _ = std::fs::remove_dir_all(&out2);
+    ok(&thermovis(&[
+        "segment",
+        s(&sc.all),
+        "--calib",
+        s(&sc.calib),
+        "--out",
+        s(&out2),
+        "--train-frames",
+        "20",
+        "--live",
+        "--quiet",
+    ]));
+    let sm = summary(&out2);
+    assert_eq!(
+        sm["frames"].as_u64().unwrap() + sm["dropped"].as_u64().unwrap(),
+        sc.frames as u64
+    );
+}
+
+/// Runs `segment` on videos expecting failure; returns stderr and checks nothing was written.
+fn fails(v: &[PathBuf; 2], out: &Path, env: &[(&str, &str)]) -> String {
+    let _ = std::fs::remove_dir_all(out);
+    let sc = scene();
+    let o = Command::new(env!("CARGO_BIN_EXE_thermovis"))
+        .args(["segment", "--color-video", s(&v[0]), "--thermal-video"])
+        .arg(&v[1])
+        .args(["--calib", s(&sc.calib), "--out", s(out), "--quiet"])
+        .envs(env.iter().copied())
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(!out.exists(), "{} was created", out.display());
+    let parent = out.parent().unwrap();
+    let stray: Vec<_> = std::fs::read_dir(parent)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(".partial-") || n.contains(".tmp-"))
+        .collect();
+    assert!(stray.is_empty(), "left behind: {stray:?}");
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn bad_videos_and_missing_ffmpeg_are_errors_naming_the_file() {
+    if !have_ffmpeg() {
+        eprintln!("skipping: ffmpeg/ffprobe not found");
+        return;
+    }
+    let sc = scene();
+    let good = encode(
+        sc,
+        "bad",
+        &["-c:v", "ffv1"],
+        &["-c:v", "ffv1", "-pix_fmt", "gray"],
+    );
+    let d = tmpdir("video-bad");
+    let out = d.join("out");
+
+    let e = fails(
+        &good,
+        &out,
+        &[("THERMOVIS_FFPROBE", "/nonexistent/ffprobe")],
+    );
+    assert!(
+        e.contains("/nonexistent/ffprobe") && e.contains("not found") && e.contains("bad_color"),
+        "{e}"
+    );
+
+    let text = d.join("notes.mp4");
+    std::fs::write(&text, "not a video\n").unwrap();
+    let e = fails(&[text.clone(), good[1].clone()], &out, &[]);
+    assert!(e.contains("notes.mp4") && e.contains("not a video"), "{e}");
+
+    let zero = d.join("zero.mkv");
+    std::fs::write(&zero, "").unwrap();
+    let e = fails(&[good[0].clone(), zero], &out, &[]);
+    assert!(e.contains("zero.mkv") && e.contains("empty"), "{e}");
+
+    // A video cut short mid-file (an interrupted copy): FFmpeg decodes what is there and
+    // reports the damage, which must fail the run rather than shorten it silently.
+    let bytes = std::fs::read(&good[0]).unwrap();
+    let cut = d.join("cut.mkv");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let before = std::fs::read(&cut).unwrap();
+    let e = fails(&[cut.clone(), good[1].clone()], &out, &[]);
+    assert!(e.contains("cut.mkv") && e.contains("truncated"), "{e}");
+    assert_eq!(std::fs::read(&cut).unwrap(), before, "the input changed");
+
+    // A grey video as colour is fine (replicated); a missing file is named.
+    let e = fails(&[d.join("missing.mp4"), good[1].clone()], &out, &[]);
+    assert!(e.contains("missing.mp4"), "{e}");
+}
