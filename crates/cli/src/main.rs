@@ -6,6 +6,7 @@
 
 mod anim;
 mod commands;
+mod config_doc;
 mod io;
 mod progress;
 mod report;
@@ -38,7 +39,8 @@ enum Command {
     Calibrate(commands::calibrate::Args),
     /// Score a calibration on correspondences it did not see.
     CheckCalib(commands::check_calib::Args),
-    /// Print the pipeline configuration (TOML) with its default values.
+    /// Print every pipeline parameter (TOML) with its default value, commented with the
+    /// paper's symbol and meaning.
     Config {
         /// The defaults (the only form so far).
         #[arg(long)]
@@ -46,7 +48,7 @@ enum Command {
     },
     /// Render the built-in synthetic scene, calibrate, segment with every method, evaluate and report.
     Demo(commands::demo::Args),
-    /// Segment a sequence directory.
+    /// Segment a sequence directory or a pair of video files.
     Segment(commands::segment::Args),
     /// Score predicted masks against ground truth.
     Eval(commands::eval::Args),
@@ -69,7 +71,10 @@ fn main() -> ExitCode {
         Command::Calibrate(args) => commands::calibrate::run(args, global),
         Command::CheckCalib(args) => commands::check_calib::run(args, global),
         Command::Config { default: _ } => {
-            print!("{}", thermovis::fuse::PipelineConfig::default().to_toml());
+            print!(
+                "{}",
+                config_doc::commented_toml(&thermovis::fuse::PipelineConfig::default())
+            );
             Ok(())
         }
         Command::Demo(args) => commands::demo::run(args, global),
