@@ -17,8 +17,7 @@ pub struct PointTable {
 /// Reads a CSV whose header includes `x_color,y_color,x_thermal,y_thermal` (other columns,
 /// e.g. `frame`, are kept or ignored). Every bad row is an error naming the file and line.
 pub fn read_points_csv(path: &Path) -> Result<PointTable> {
-    let text =
-        fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let text = read_text(path)?;
     parse_points_csv(&text).with_context(|| format!("in {}", path.display()))
 }
 
@@ -84,6 +83,22 @@ pub fn parse_points_csv(text: &str) -> Result<PointTable> {
         );
     }
     Ok(table)
+}
+
+/// Reads a text input (calibration, configuration, CSV): a zero-byte file or one that is not
+/// UTF-8 (a binary file given by mistake) is an error naming the file.
+pub fn read_text(path: &Path) -> Result<String> {
+    let bytes = fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    if bytes.is_empty() {
+        bail!("{} is empty (0 bytes)", path.display());
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        anyhow::anyhow!(
+            "{} is not a text file (invalid UTF-8 at byte {})",
+            path.display(),
+            e.utf8_error().valid_up_to()
+        )
+    })
 }
 
 /// Parses `WxH` (e.g. `640x480`).

@@ -22,8 +22,7 @@ pub struct Args {
 }
 
 pub fn load_calibration(path: &std::path::Path) -> Result<Calibration> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let text = crate::io::read_text(path)?;
     Ok(Calibration::from_toml(&text, &path.display().to_string())?)
 }
 

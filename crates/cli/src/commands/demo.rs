@@ -64,8 +64,7 @@ fn prepare(out: &Path) -> Result<()> {
         }
     }
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    std::fs::write(out.join(MARKER), "written by thermovis demo\n")
-        .context("cannot write the demo marker")?;
+    crate::io::write_atomic(&out.join(MARKER), b"written by thermovis demo\n", true, &[])?;
     Ok(())
 }
 

@@ -806,8 +806,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
     };
     let config = match &args.config {
         Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("cannot read {}", p.display()))?;
+            let text = crate::io::read_text(p)?;
             PipelineConfig::from_toml(&text, &p.display().to_string())?
         }
         None => PipelineConfig::default(),

@@ -1,0 +1,421 @@
+//! Every reader against bad input: zero-byte, truncated, corrupt, wrong-depth and wrong-size
+//! frames, calibrations, configurations and point files. Each failing case must give a
+//! one-line error naming the file, write nothing (no OUT folder, no stray temporary files)
+//! and leave the inputs byte-identical. The accepted variants (16-bit colour, colour thermal)
+//! must run.
+
+use std::collections::hash_map::DefaultHasher;
+use std::hash::{Hash, Hasher};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn thermovis(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_thermovis"))
+        .args(args)
+        .output()
+        .expect("run thermovis")
+}
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// Hash of every file name and byte under `dir`.
+fn tree_hash(dir: &Path) -> u64 {
+    fn walk(p: &Path, h: &mut DefaultHasher) {
+        let mut entries: Vec<_> = std::fs::read_dir(p)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+        entries.sort();
+        for e in entries {
+            e.file_name().hash(h);
+            if e.is_dir() {
+                walk(&e, h);
+            } else {
+                std::fs::read(&e).unwrap().hash(h);
+            }
+        }
+    }
+    let mut h = DefaultHasher::new();
+    walk(dir, &mut h);
+    h.finish()
+}
+
+/// A registered sequence of `n` 16×12 frames: a bright square moving on a textured
+/// background, warm in thermal.
+fn sequence(dir: &Path, n: usize) {
+    for sub in ["color", "thermal"] {
+        std::fs::create_dir_all(dir.join(sub)).unwrap();
+    }
+    for i in 0..n {
+        let c = image::RgbImage::from_fn(16, 12, |x, y| {
+            if i > 3 && (x as usize).abs_diff(i) < 3 && (4..9).contains(&y) {
+                image::Rgb([230, 40, 40])
+            } else {
+                image::Rgb([(x * 9) as u8, (y * 13) as u8, 90])
+            }
+        });
+        let t = image::GrayImage::from_fn(16, 12, |x, y| {
+            if i > 3 && (x as usize).abs_diff(i) < 3 && (4..9).contains(&y) {
+                image::Luma([220])
+            } else {
+                image::Luma([60 + ((x + y) % 3) as u8])
+            }
+        });
+        c.save(dir.join(format!("color/{i:06}.png"))).unwrap();
+        t.save(dir.join(format!("thermal/{i:06}.png"))).unwrap();
+    }
+}
+
+/// Runs a command that must fail; checks the one-line message names `file` and contains
+/// `expect`, that `out` was not created, that no temporary file was left in `out`'s
+/// parent, and that `inputs` are unchanged.
+fn must_fail(args: &[&str], out: &Path, inputs: &Path, file: &str, expect: &str) {
+    let before = tree_hash(inputs);
+    let _ = std::fs::remove_dir_all(out);
+    let _ = std::fs::remove_file(out);
+    let o = thermovis(args);
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(!o.status.success(), "{args:?} succeeded");
+    assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+    assert!(
+        err.contains(file) && err.contains(expect),
+        "{args:?}: expected '{file}' and '{expect}' in: {err}"
+    );
+    assert!(!out.exists(), "{} was written for {args:?}", out.display());
+    let parent = out.parent().unwrap();
+    let stray: Vec<String> = std::fs::read_dir(parent)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(".partial-") || n.contains(".tmp-"))
+        .collect();
+    assert!(stray.is_empty(), "left behind: {stray:?}");
+    assert_eq!(tree_hash(inputs), before, "inputs changed by {args:?}");
+}
+
+fn segment_registered(seq: &Path, out: &Path) -> Vec<String> {
+    [
+        "segment",
+        s(seq),
+        "--registered",
+        "--out",
+        s(out),
+        "--train-frames",
+        "3",
+        "--quiet",
+    ]
+    .iter()
+    .map(|a| a.to_string())
+    .collect()
+}
+
+fn strs(v: &[String]) -> Vec<&str> {
+    v.iter().map(|a| a.as_str()).collect()
+}
+
+#[test]
+fn bad_frames_are_named_and_nothing_is_written() {
+    let root = tmpdir("bad_frames");
+    let out = root.join("out");
+    let good = root.join("good");
+    sequence(&good, 8);
+    let ok = thermovis(&strs(&segment_registered(&good, &out)));
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    assert_eq!(std::fs::read_dir(out.join("mask")).unwrap().count(), 8);
+
+    let png = std::fs::read(good.join("color/000007.png")).unwrap();
+    // (name, which frame, bytes or image, expected text). The last frame is damaged, so the
+    // failure happens mid-run, after earlier masks were computed: they must not appear.
+    type Damage = Box<dyn Fn(&Path)>;
+    let cases: Vec<(&str, &str, Damage, &str)> = vec![
+        (
+            "zero-byte",
+            "color/000007.png",
+            Box::new(|p: &Path| std::fs::write(p, b"").unwrap()),
+            "empty (0 bytes)",
+        ),
+        (
+            "truncated",
+            "color/000007.png",
+            Box::new(move |p: &Path| std::fs::write(p, &png[..png.len() / 2]).unwrap()),
+            "cannot decode",
+        ),
+        (
+            "corrupt",
+            "thermal/000007.png",
+            Box::new(|p: &Path| {
+                std::fs::write(
+                    p,
+                    (0..400u32)
+                        .map(|i| (i * 37 % 251) as u8)
+                        .collect::<Vec<_>>(),
+                )
+                .unwrap()
+            }),
+            "cannot decode",
+        ),
+        (
+            "wrong size",
+            "thermal/000007.png",
+            Box::new(|p: &Path| image::GrayImage::new(20, 12).save(p).unwrap()),
+            "20x12",
+        ),
+        (
+            "16-bit colour as thermal",
+            "thermal/000007.png",
+            Box::new(|p: &Path| {
+                image::ImageBuffer::<image::Rgb<u16>, Vec<u16>>::new(16, 12)
+                    .save(p)
+                    .unwrap()
+            }),
+            "16-bit colour is not a thermal format",
+        ),
+    ];
+    for (name, frame, damage, expect) in cases {
+        let seq = root.join(name.replace(' ', "_"));
+        sequence(&seq, 8);
+        let path = seq.join(frame);
+        damage(&path);
+        must_fail(
+            &strs(&segment_registered(&seq, &out)),
+            &out,
+            &seq,
+            s(&path),
+            expect,
+        );
+    }
+
+    // A damaged training frame (read before anything is prepared).
+    let seq = root.join("bad_first");
+    sequence(&seq, 8);
+    std::fs::write(seq.join("color/000000.png"), b"").unwrap();
+    must_fail(
+        &strs(&segment_registered(&seq, &out)),
+        &out,
+        &seq,
+        "000000.png",
+        "empty",
+    );
+}
+
+#[test]
+fn accepted_depths_run() {
+    let root = tmpdir("depths");
+    let seq = root.join("seq");
+    sequence(&seq, 8);
+    // 16-bit colour (reduced to 8 bits) and RGB thermal (read by luminance) are accepted;
+    // so is 16-bit grey thermal (kept at 16 bits), in a sequence of its own.
+    let c16 = image::open(seq.join("color/000005.png"))
+        .unwrap()
+        .to_rgb16();
+    c16.save(seq.join("color/000005.png")).unwrap();
+    let t = image::open(seq.join("thermal/000006.png"))
+        .unwrap()
+        .to_rgb8();
+    t.save(seq.join("thermal/000006.png")).unwrap();
+    let out = root.join("out");
+    let o = thermovis(&strs(&segment_registered(&seq, &out)));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let seq16 = root.join("seq16");
+    sequence(&seq16, 6);
+    for i in 0..6 {
+        let p = seq16.join(format!("thermal/{i:06}.png"));
+        let g = image::open(&p).unwrap().to_luma16();
+        g.save(&p).unwrap();
+    }
+    let out = root.join("out16");
+    let o = thermovis(&strs(&segment_registered(&seq16, &out)));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn bad_calibration_config_and_point_files_are_named() {
+    let root = tmpdir("bad_text");
+    let seq = root.join("seq");
+    sequence(&seq, 6);
+    let out = root.join("out");
+    let inputs = root.join("inputs");
+    std::fs::create_dir_all(&inputs).unwrap();
+
+    // Calibration files.
+    let pts = inputs.join("pts.csv");
+    // A rig seeing points at depths 1.5-9.5 m (non-planar, so F is defined).
+    let mut csv = String::from("x_color,y_color,x_thermal,y_thermal\n");
+    let mut state = 12345u64;
+    let mut rnd = move || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((state >> 11) as f64) / ((1u64 << 53) as f64)
+    };
+    for _ in 0..60 {
+        let z = 1.5 + 8.0 * rnd();
+        let (x, y) = ((rnd() - 0.5) * 0.7 * z, (rnd() - 0.5) * 0.5 * z);
+        let (a, b) = (0.02f64, -0.015f64);
+        let (x1, z1) = (a.cos() * x + a.sin() * z, -a.sin() * x + a.cos() * z);
+        let (y2, z2) = (b.cos() * y - b.sin() * z1, b.sin() * y + b.cos() * z1);
+        csv += &format!(
+            "{},{},{},{}\n",
+            320.0 + 800.0 * x / z,
+            240.0 + 800.0 * y / z,
+            80.0 + 200.0 * (x1 - 0.1) / z2,
+            60.0 + 200.0 * y2 / z2
+        );
+    }
+    std::fs::write(&pts, &csv).unwrap();
+    let good = root.join("good.toml");
+    let o = thermovis(&[
+        "calibrate",
+        "--points",
+        s(&pts),
+        "--color-size",
+        "640x480",
+        "--thermal-size",
+        "160x120",
+        "--out",
+        s(&good),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&good).unwrap();
+    let calibs: [(&str, Vec<u8>, &str); 4] = [
+        ("zero.toml", Vec::new(), "empty (0 bytes)"),
+        (
+            "truncated.toml",
+            text.as_bytes()[..text.len() / 2].to_vec(),
+            "calibration",
+        ),
+        (
+            "binary.toml",
+            vec![0xff, 0xfe, 0x00, 0x9c, 0x80],
+            "not a text file",
+        ),
+        ("garbage.toml", b"[[[ = ".to_vec(), "calibration"),
+    ];
+    for (name, bytes, expect) in &calibs {
+        let p = inputs.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        must_fail(
+            &[
+                "segment",
+                s(&seq),
+                "--calib",
+                s(&p),
+                "--out",
+                s(&out),
+                "--quiet",
+            ],
+            &out,
+            &inputs,
+            name,
+            expect,
+        );
+    }
+
+    // Configuration files.
+    let configs: [(&str, &[u8], &str); 4] = [
+        ("zero_cfg.toml", b"", "empty (0 bytes)"),
+        ("cut_cfg.toml", b"[thermal]\nz_thresh", "configuration"),
+        ("bin_cfg.toml", &[0xc3, 0x28, 0x00], "not a text file"),
+        ("unknown_cfg.toml", b"[thermal]\nzz_top = 1\n", "zz_top"),
+    ];
+    for (name, bytes, expect) in &configs {
+        let p = inputs.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        must_fail(
+            &[
+                "segment",
+                s(&seq),
+                "--registered",
+                "--config",
+                s(&p),
+                "--out",
+                s(&out),
+                "--quiet",
+            ],
+            &out,
+            &inputs,
+            name,
+            expect,
+        );
+    }
+
+    // Point files (calibrate --points writes nothing on failure).
+    let cal_out = root.join("cal_out.toml");
+    let points: [(&str, &[u8], &str); 4] = [
+        ("zero.csv", b"", "empty (0 bytes)"),
+        (
+            "bin.csv",
+            &[0x89, 0x50, 0x4e, 0x47, 0xff, 0xff],
+            "not a text file",
+        ),
+        (
+            "cut.csv",
+            b"x_color,y_color,x_thermal,y_thermal\n1,2,3,4\n5,6,7",
+            "line 3",
+        ),
+        (
+            "header_only.csv",
+            b"x_color,y_color,x_thermal,y_thermal\n",
+            "not enough correspondences",
+        ),
+    ];
+    for (name, bytes, expect) in &points {
+        let p = inputs.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        must_fail(
+            &[
+                "calibrate",
+                "--points",
+                s(&p),
+                "--color-size",
+                "16x12",
+                "--thermal-size",
+                "16x12",
+                "--out",
+                s(&cal_out),
+                "--quiet",
+            ],
+            &cal_out,
+            &inputs,
+            name,
+            expect,
+        );
+    }
+}
+
+#[test]
+fn an_existing_output_folder_is_refused_unless_forced() {
+    let root = tmpdir("force");
+    let seq = root.join("seq");
+    sequence(&seq, 6);
+    let out = root.join("out");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("keep.txt"), "mine").unwrap();
+    let before = tree_hash(&out);
+    let o = thermovis(&strs(&segment_registered(&seq, &out)));
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--force"));
+    assert_eq!(tree_hash(&out), before);
+    let mut args = segment_registered(&seq, &out);
+    args.push("--force".into());
+    let o = thermovis(&strs(&args));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.join("keep.txt").is_file() && out.join("mask/000005.png").is_file());
+    // Forced again over its own outputs: replaced, still one set.
+    let o = thermovis(&strs(&args));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read_dir(out.join("mask")).unwrap().count(), 6);
+}
