@@ -7,6 +7,8 @@
 mod anim;
 mod commands;
 mod config_doc;
+#[cfg(test)]
+mod fuzz;
 mod io;
 mod progress;
 mod report;

@@ -134,6 +134,80 @@ pub fn pair_frames(
     Ok(pairs)
 }
 
+/// Sub-folder name words read as the colour stream (public datasets: `visual` (TNO),
+/// `vi`/`visible` (LLVIP, VIFB, KAIST), `rgb` (LITIV 2018), `syncrgb` (VAP trimodal)).
+pub const COLOR_DIR_WORDS: [&str; 9] = [
+    "color", "colour", "rgb", "visible", "visual", "vi", "vis", "syncrgb", "optical",
+];
+/// Sub-folder name words read as the thermal stream (`thermal` (TNO), `ir`/`infrared`
+/// (LLVIP, VIFB), `lwir` (KAIST, LITIV 2018), `synct` (VAP trimodal)).
+pub const THERMAL_DIR_WORDS: [&str; 7] =
+    ["thermal", "ir", "infrared", "lwir", "synct", "thermo", "ti"];
+/// Words that mark a folder as not a frame stream (ground truth, masks, background).
+const SKIP_DIR_WORDS: [&str; 6] = ["gt", "groundtruth", "mask", "masks", "background", "calib"];
+
+fn words(name: &str) -> Vec<String> {
+    name.to_ascii_lowercase()
+        .split(|c: char| !c.is_ascii_alphanumeric())
+        .filter(|w| !w.is_empty())
+        .map(str::to_string)
+        .collect()
+}
+
+/// The colour and thermal folders of a sequence: `color/` and `thermal/` (the contract),
+/// else the one sub-folder whose name has a colour word and the one with a thermal word
+/// (`visual/` + `thermal/`, `vi/` + `ir/`, `visible/` + `lwir/`, `Train_LLVIP_vi/` + ...).
+/// Several candidates are an error naming them (give `--color-dir` and `--thermal-dir`).
+pub fn stream_dirs(seq: &Path) -> Result<(PathBuf, PathBuf)> {
+    let (c, t) = (seq.join("color"), seq.join("thermal"));
+    if c.is_dir() && t.is_dir() {
+        return Ok((c, t));
+    }
+    let rd =
+        std::fs::read_dir(seq).with_context(|| format!("cannot read folder {}", seq.display()))?;
+    let mut dirs: Vec<PathBuf> = rd
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_dir())
+        .collect();
+    dirs.sort();
+    let pick = |vocab: &[&str], other: &[&str]| -> Vec<PathBuf> {
+        dirs.iter()
+            .filter(|d| {
+                let w = words(
+                    &d.file_name()
+                        .map(|n| n.to_string_lossy())
+                        .unwrap_or_default(),
+                );
+                w.iter().any(|x| vocab.contains(&x.as_str()))
+                    && !w.iter().any(|x| other.contains(&x.as_str()))
+                    && !w.iter().any(|x| SKIP_DIR_WORDS.contains(&x.as_str()))
+            })
+            .cloned()
+            .collect()
+    };
+    let colors = pick(&COLOR_DIR_WORDS, &THERMAL_DIR_WORDS);
+    let thermals = pick(&THERMAL_DIR_WORDS, &COLOR_DIR_WORDS);
+    let names = |v: &[PathBuf]| {
+        v.iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    match (colors.as_slice(), thermals.as_slice()) {
+        ([c], [t]) => Ok((c.clone(), t.clone())),
+        ([], _) | (_, []) => bail!(
+            "no colour and thermal folders in {} (expected color/ and thermal/, or names like visual, vi, rgb, visible / thermal, ir, lwir, infrared)",
+            seq.display()
+        ),
+        _ => bail!(
+            "several colour or thermal folders in {}: colour {}; thermal {} (choose with --color-dir and --thermal-dir)",
+            seq.display(),
+            names(&colors),
+            names(&thermals)
+        ),
+    }
+}
+
 /// Lists and pairs `SEQ/color` with `SEQ/thermal` (or the given sub-folders of `root`).
 pub fn pair_dirs(
     color_dir: &Path,
@@ -157,24 +231,47 @@ pub fn pair_dirs(
     pair_frames(&color, &thermal, allow_unpaired)
 }
 
-fn open(path: &Path) -> Result<DynamicImage> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+/// Largest frame side accepted: a corrupt header claiming a huge image is an error, not a
+/// multi-gigabyte allocation.
+pub const MAX_FRAME_SIDE: u32 = 16384;
+/// Largest decoder allocation, bytes.
+pub const MAX_FRAME_ALLOC: u64 = 1 << 30;
+
+/// Decodes an image file's bytes; `name` names it in errors.
+pub fn decode_image(
+    bytes: &[u8],
+    name: &str,
+    max_side: u32,
+    max_alloc: u64,
+) -> Result<DynamicImage> {
     if bytes.is_empty() {
-        bail!("{} is empty (0 bytes)", path.display());
+        bail!("{name} is empty (0 bytes)");
     }
-    image::ImageReader::new(std::io::Cursor::new(bytes))
+    let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
-        .with_context(|| format!("cannot read {}", path.display()))?
+        .with_context(|| format!("cannot read {name}"))?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(max_side);
+    limits.max_image_height = Some(max_side);
+    limits.max_alloc = Some(max_alloc);
+    reader.limits(limits);
+    reader
         .decode()
-        .with_context(|| {
-            format!(
-                "cannot decode {} (corrupt or unsupported image)",
-                path.display()
-            )
-        })
+        .with_context(|| format!("cannot decode {name} (corrupt or unsupported image)"))
 }
 
-/// Reads a colour frame: RGB, or grey replicated, or RGBA with alpha dropped.
+fn open(path: &Path) -> Result<DynamicImage> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    decode_image(
+        &bytes,
+        &path.display().to_string(),
+        MAX_FRAME_SIDE,
+        MAX_FRAME_ALLOC,
+    )
+}
+
+/// Reads a colour frame: RGB, or grey replicated, or RGBA with alpha dropped; 16-bit colour
+/// is reduced to 8 bits.
 pub fn read_color(path: &Path) -> Result<RgbImage> {
     Ok(open(path)?.to_rgb8())
 }
@@ -182,16 +279,18 @@ pub fn read_color(path: &Path) -> Result<RgbImage> {
 /// Reads a thermal frame: 8- or 16-bit grey kept as is; a 3-channel frame (palette or
 /// replicated grey) is read as its luminance.
 pub fn read_thermal(path: &Path) -> Result<ThermalImage> {
-    Ok(match open(path)? {
+    thermal_image(open(path)?, &path.display().to_string())
+}
+
+/// A decoded image as a thermal frame (see [`read_thermal`]).
+pub fn thermal_image(img: DynamicImage, name: &str) -> Result<ThermalImage> {
+    Ok(match img {
         DynamicImage::ImageLuma8(i) => ThermalImage::U8(i),
         DynamicImage::ImageLuma16(i) => ThermalImage::U16(i),
         DynamicImage::ImageLumaA16(_)
         | DynamicImage::ImageRgb16(_)
         | DynamicImage::ImageRgba16(_) => {
-            bail!(
-                "{}: 16-bit colour is not a thermal format (expected 16-bit grey)",
-                path.display()
-            )
+            bail!("{name}: 16-bit colour is not a thermal format (expected 16-bit grey)")
         }
         other => ThermalImage::U8(other.to_luma8()),
     })
@@ -243,5 +342,85 @@ mod tests {
         let mut v = vec!["f10".to_string(), "f9".to_string()];
         v.sort_by(|a, b| natural_cmp(a, b));
         assert_eq!(v, vec!["f9", "f10"]);
+    }
+
+    fn real_data() -> Option<PathBuf> {
+        let d = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data"));
+        d.is_dir().then_some(d)
+    }
+
+    #[test]
+    fn folder_aliases() {
+        let d = std::env::temp_dir().join(format!("thermovis-alias-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        for (c, t) in [("visible", "lwir"), ("VI", "IR"), ("rgb", "lwir_gt_masks")] {
+            let s = d.join(format!("{c}-{t}"));
+            std::fs::create_dir_all(s.join(c)).unwrap();
+            std::fs::create_dir_all(s.join(t)).unwrap();
+            if t.contains("gt") {
+                // A ground-truth folder is not a stream.
+                assert!(stream_dirs(&s).is_err());
+                std::fs::create_dir_all(s.join("lwir")).unwrap();
+                assert_eq!(stream_dirs(&s).unwrap().1, s.join("lwir"));
+            } else {
+                assert_eq!(stream_dirs(&s).unwrap(), (s.join(c), s.join(t)));
+            }
+        }
+        let s = d.join("two");
+        for n in ["Train_vi", "Test_vi", "Train_ir", "Test_ir"] {
+            std::fs::create_dir_all(s.join(n)).unwrap();
+        }
+        let e = stream_dirs(&s).unwrap_err().to_string();
+        assert!(e.contains("Test_vi") && e.contains("--color-dir"), "{e}");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn real_dataset_layouts_pair_in_place() {
+        let Some(data) = real_data() else {
+            eprintln!("skipping: ../shared/data not found");
+            return;
+        };
+        // (folder, pairs expected, a colour/thermal stem pair)
+        for (seq, n, stems) in [
+            ("tno/seq7400", 23, ("7400v", "7400i")),
+            ("tno/Nato_camp_sequence", 32, ("1800v", "1800i")),
+            ("tno/Tree_sequence", 19, ("4900v", "4900i")),
+            ("vifb", 21, ("carLight", "carLight")),
+            ("zed-lepton", 51, ("20251006_103617", "20251006_103617")),
+        ] {
+            let dir = data.join(seq);
+            if !dir.is_dir() {
+                eprintln!("skipping {seq}: absent");
+                continue;
+            }
+            let (c, t) = stream_dirs(&dir).unwrap();
+            let pairs = pair_dirs(&c, &t, false).unwrap();
+            assert_eq!(pairs.len(), n, "{seq}");
+            assert_eq!(
+                (stem(&pairs[0].color), stem(&pairs[0].thermal)),
+                (stems.0.to_string(), stems.1.to_string()),
+                "{seq}"
+            );
+            // Every frame decodes; LLVIP/VIFB-style 3-channel thermal is read by luminance.
+            let t0 = read_thermal(&pairs[0].thermal).unwrap();
+            let c0 = read_color(&pairs[0].color).unwrap();
+            assert!(t0.dimensions().0 > 0 && c0.width() > 0);
+        }
+        // LLVIP's sample has train and test folders: ambiguous in place, paired per split.
+        let llvip = data.join("llvip");
+        if llvip.is_dir() {
+            assert!(stream_dirs(&llvip).is_err());
+            let pairs = pair_dirs(
+                &llvip.join("Test_LLVIP_vi"),
+                &llvip.join("Test_LLVIP_ir"),
+                false,
+            )
+            .unwrap();
+            assert_eq!(pairs.len(), 12);
+            let t = read_thermal(&pairs[0].thermal).unwrap();
+            assert!(matches!(t, ThermalImage::U8(_)));
+            assert_eq!(t.dimensions(), (1280, 1024));
+        }
     }
 }

@@ -3,7 +3,9 @@
 
 use crate::commands::check_calib::load_calibration;
 use crate::io::{write_atomic, write_png};
-use crate::sequence::{list_frames, pair_dirs, read_color, read_thermal, FramePaths, ThermalImage};
+use crate::sequence::{
+    list_frames, pair_dirs, read_color, read_thermal, stream_dirs, FramePaths, ThermalImage,
+};
 use crate::stream::{take_front, DirSource, Frame, FrameFeed, FrameSource, VideoSource};
 use crate::video::VideoWriter;
 use crate::Global;
@@ -36,8 +38,15 @@ pub enum PrivacyArg {
 pub struct Args {
     /// Sequence directory (color/, thermal/, optional background/). Give either SEQ or
     /// --color-video with --thermal-video.
-    #[arg(required_unless_present_any = ["color_video", "synthetic"])]
+    #[arg(required_unless_present_any = ["color_video", "color_dir", "synthetic"])]
     pub seq: Option<PathBuf>,
+    /// Colour frame folder, for layouts SEQ does not cover (e.g. LLVIP's visible/test);
+    /// needs --thermal-dir. Frames pair by stem or by the last digits of the stem.
+    #[arg(long, requires = "thermal_dir", conflicts_with_all = ["seq", "color_video"])]
+    pub color_dir: Option<PathBuf>,
+    /// Thermal frame folder (with --color-dir).
+    #[arg(long, requires = "color_dir")]
+    pub thermal_dir: Option<PathBuf>,
     /// Colour video file (any format FFmpeg reads); needs --thermal-video.
     #[arg(long, requires = "thermal_video", conflicts_with = "seq")]
     pub color_video: Option<PathBuf>,
@@ -742,18 +751,18 @@ fn open_input(args: &Args) -> Result<Input> {
             fps,
         });
     }
-    let seq = args
-        .seq
-        .as_deref()
-        .context("give a sequence folder SEQ, or --color-video and --thermal-video")?;
-    if !seq.is_dir() {
-        bail!("sequence folder {} does not exist", seq.display());
-    }
-    let pairs = pair_dirs(
-        &seq.join("color"),
-        &seq.join("thermal"),
-        args.allow_unpaired,
-    )?;
+    let (seq, cdir, tdir) = match (&args.color_dir, &args.thermal_dir, args.seq.as_deref()) {
+        (Some(c), Some(t), _) => (c.as_path(), c.clone(), t.clone()),
+        (_, _, Some(seq)) => {
+            if !seq.is_dir() {
+                bail!("sequence folder {} does not exist", seq.display());
+            }
+            let (c, t) = stream_dirs(seq)?;
+            (seq, c, t)
+        }
+        _ => bail!("give a sequence folder SEQ, --color-dir with --thermal-dir, or --color-video with --thermal-video"),
+    };
+    let pairs = pair_dirs(&cdir, &tdir, args.allow_unpaired)?;
     if pairs.is_empty() {
         bail!("no frame pairs in {}", seq.display());
     }
@@ -813,6 +822,8 @@ pub fn run(args: Args, global: Global) -> Result<()> {
     };
     let inputs: Vec<&Path> = [
         args.seq.as_deref(),
+        args.color_dir.as_deref(),
+        args.thermal_dir.as_deref(),
         args.color_video.as_deref(),
         args.thermal_video.as_deref(),
     ]
