@@ -91,3 +91,59 @@ fn tno_in_place_and_llvip_by_folder() {
         eprintln!("skipping LLVIP: absent");
     }
 }
+
+/// LITIV 2014 keeps both streams in one folder (`Vis<n>.jpg` beside `IR<n>.jpg`).
+#[test]
+fn both_streams_in_one_folder_split_by_name() {
+    let d = tmpdir("one_folder");
+    let frames = d.join("videoFrames");
+    std::fs::create_dir_all(&frames).unwrap();
+    for i in 0..6u32 {
+        image::RgbImage::from_fn(12, 10, |x, y| {
+            image::Rgb([(x * 20) as u8, (y * 25) as u8, i as u8])
+        })
+        .save(frames.join(format!("Vis{i}.png")))
+        .unwrap();
+        image::GrayImage::from_fn(12, 10, |x, _| image::Luma([(x * 10) as u8]))
+            .save(frames.join(format!("IR{i}.png")))
+            .unwrap();
+    }
+    let f = frames.to_str().unwrap();
+    let out = d.join("out");
+    let o = run(&[
+        "segment",
+        "--color-dir",
+        f,
+        "--thermal-dir",
+        f,
+        "--color-match",
+        "Vis",
+        "--thermal-match",
+        "IR",
+        "--registered",
+        "--out",
+        out.to_str().unwrap(),
+        "--train-frames",
+        "3",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read_dir(out.join("mask")).unwrap().count(), 6);
+    assert!(out.join("mask/Vis5.png").is_file());
+    // Without the split, the folder's frames cannot pair.
+    let out2 = d.join("out2");
+    let o = run(&[
+        "segment",
+        "--color-dir",
+        f,
+        "--thermal-dir",
+        f,
+        "--color-match",
+        "Nope",
+        "--registered",
+        "--out",
+        out2.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success() && !out2.exists());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("'Nope'"));
+}

@@ -4,7 +4,8 @@
 use crate::commands::check_calib::load_calibration;
 use crate::io::{write_atomic, write_png};
 use crate::sequence::{
-    list_frames, pair_dirs, read_color, read_thermal, stream_dirs, FramePaths, ThermalImage,
+    list_frames, pair_dirs, pair_frames, read_color, read_thermal, stem, stream_dirs, FramePaths,
+    ThermalImage,
 };
 use crate::stream::{take_front, DirSource, Frame, FrameFeed, FrameSource, VideoSource};
 use crate::video::VideoWriter;
@@ -47,6 +48,13 @@ pub struct Args {
     /// Thermal frame folder (with --color-dir).
     #[arg(long, requires = "color_dir")]
     pub thermal_dir: Option<PathBuf>,
+    /// Keep only colour frames whose file stem contains this text (both streams in one
+    /// folder, e.g. LITIV 2014's `Vis*.jpg` beside `IR*.jpg`: --color-match Vis).
+    #[arg(long)]
+    pub color_match: Option<String>,
+    /// Keep only thermal frames whose file stem contains this text (e.g. --thermal-match IR).
+    #[arg(long)]
+    pub thermal_match: Option<String>,
     /// Colour video file (any format FFmpeg reads); needs --thermal-video.
     #[arg(long, requires = "thermal_video", conflicts_with = "seq")]
     pub color_video: Option<PathBuf>,
@@ -762,7 +770,31 @@ fn open_input(args: &Args) -> Result<Input> {
         }
         _ => bail!("give a sequence folder SEQ, --color-dir with --thermal-dir, or --color-video with --thermal-video"),
     };
-    let pairs = pair_dirs(&cdir, &tdir, args.allow_unpaired)?;
+    let pairs = if args.color_match.is_some() || args.thermal_match.is_some() {
+        let pick = |dir: &Path, m: &Option<String>| -> Result<Vec<PathBuf>> {
+            let v: Vec<PathBuf> = list_frames(dir)?
+                .into_iter()
+                .filter(|p| m.as_ref().is_none_or(|m| stem(p).contains(m.as_str())))
+                .collect();
+            if v.is_empty() {
+                bail!(
+                    "no frames in {}{}",
+                    dir.display(),
+                    m.as_ref()
+                        .map(|m| format!(" whose name contains '{m}'"))
+                        .unwrap_or_default()
+                );
+            }
+            Ok(v)
+        };
+        pair_frames(
+            &pick(&cdir, &args.color_match)?,
+            &pick(&tdir, &args.thermal_match)?,
+            args.allow_unpaired,
+        )?
+    } else {
+        pair_dirs(&cdir, &tdir, args.allow_unpaired)?
+    };
     if pairs.is_empty() {
         bail!("no frame pairs in {}", seq.display());
     }
