@@ -194,9 +194,13 @@ pub struct VideoReader {
 
 impl VideoReader {
     pub fn open(path: &Path, decode: Decode) -> Result<Self> {
+        Self::open_with(path, decode, &ffmpeg_program())
+    }
+
+    /// [`VideoReader::open`] with a given `ffmpeg` program.
+    fn open_with(path: &Path, decode: Decode, program: &str) -> Result<Self> {
         let info = probe(path)?;
-        let program = ffmpeg_program();
-        let mut child = Command::new(&program)
+        let mut child = Command::new(program)
             .args(["-nostdin", "-v", "error", "-i"])
             .arg(path)
             .args([
@@ -212,7 +216,7 @@ impl VideoReader {
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
-            .map_err(|e| spawn_error(&program, &format!("to read {}", path.display()), e))?;
+            .map_err(|e| spawn_error(program, &format!("to read {}", path.display()), e))?;
         let stdout = child.stdout.take();
         let stderr = child.stderr.take().map(drain);
         Ok(VideoReader {
@@ -312,7 +316,8 @@ impl VideoReader {
         }
         if got < n {
             let index = self.index;
-            self.finish()?;
+            // The short frame is the clearer message; FFmpeg's own complaint, if any, is moot.
+            let _ = self.finish();
             bail!(
                 "{}: frame {index} is truncated ({got} of {n} bytes)",
                 self.path.display()
@@ -611,6 +616,32 @@ mod tests {
         std::fs::write(&z, b"").unwrap();
         let e = format!("{:#}", VideoReader::thermal(&z).err().unwrap());
         assert!(e.contains("zero.mkv") && e.contains("empty"), "{e}");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    /// A stand-in `ffmpeg` that emits 100 bytes and exits: the reader must report a
+    /// truncated frame naming the file (real FFmpeg only ever writes whole frames).
+    #[test]
+    fn a_partial_frame_is_an_error_naming_the_file() {
+        if !available() {
+            eprintln!("skipping: ffmpeg/ffprobe not found");
+            return;
+        }
+        use std::os::unix::fs::PermissionsExt;
+        let d = tmp("partial");
+        let p = d.join("v.mp4");
+        let mut w = VideoWriter::create(&p, 16, 8, 5.0).unwrap();
+        w.write(&RgbImage::new(16, 8)).unwrap();
+        w.finish().unwrap();
+        let fake = d.join("fake-ffmpeg");
+        std::fs::write(&fake, "#!/bin/sh\nhead -c 100 /dev/zero\n").unwrap();
+        std::fs::set_permissions(&fake, std::fs::Permissions::from_mode(0o755)).unwrap();
+        let mut r = VideoReader::open_with(&p, Decode::Rgb24, fake.to_str().unwrap()).unwrap();
+        let e = format!("{:#}", r.next_color().err().unwrap());
+        assert!(
+            e.contains("v.mp4") && e.contains("truncated") && e.contains("100 of 384 bytes"),
+            "{e}"
+        );
         let _ = std::fs::remove_dir_all(&d);
     }
 

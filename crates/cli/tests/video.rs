@@ -67,8 +67,12 @@ struct Scene {
 
 fn scene() -> &'static Scene {
     static S: OnceLock<Scene> = OnceLock::new();
-    S.get_or_init(|| {
-        let root = tmpdir("video-scene");
+    S.get_or_init(|| build_scene("video-scene", "whiteboard", 40))
+}
+
+fn build_scene(name: &str, preset: &str, frames: usize) -> Scene {
+    {
+        let root = tmpdir(name);
         let seq = root.join("seq");
         ok(&thermovis(&[
             "simulate",
@@ -76,9 +80,9 @@ fn scene() -> &'static Scene {
             "--out",
             s(&seq),
             "--preset",
-            "whiteboard",
+            preset,
             "--frames",
-            "40",
+            &frames.to_string(),
             "--quiet",
         ]));
         let calib = root.join("calib.toml");
@@ -120,7 +124,7 @@ fn scene() -> &'static Scene {
             calib,
             frames: k,
         }
-    })
+    }
 }
 
 fn gray(p: &Path) -> image::GrayImage {
@@ -218,6 +222,22 @@ fn lossless_videos_give_the_directory_masks_and_lossy_ones_nearly() {
     assert_eq!(count(&dir_out.join("mask")), sc.frames);
 
     // Lossless: FFV1 keeps RGB and grey exactly, so the masks must be identical.
+    // (Empty masks on both sides would also agree: the directory run must find people.)
+    let (_, n) = agreement(&dir_out.join("mask"), &dir_out.join("mask"));
+    assert_eq!(n, sc.frames);
+    let fg: usize = std::fs::read_dir(dir_out.join("mask"))
+        .unwrap()
+        .map(|e| {
+            gray(&e.unwrap().path())
+                .pixels()
+                .filter(|p| p.0[0] != 0)
+                .count()
+        })
+        .sum();
+    assert!(
+        fg > 10_000,
+        "only {fg} foreground pixels in the directory run"
+    );
     let v = encode(
         sc,
         "ffv1",
@@ -258,6 +278,26 @@ fn lossless_videos_give_the_directory_masks_and_lossy_ones_nearly() {
             .unwrap();
         let text = String::from_utf8_lossy(&o.stdout);
         assert_eq!(text.trim(), format!("320,240,{}", sc.frames), "{name}");
+    }
+
+    // Lossless H.264 in RGB (libx264rgb -qp 0) for colour: identical masks too.
+    let v = encode(
+        sc,
+        "x264rgb",
+        &["-c:v", "libx264rgb", "-qp", "0"],
+        &["-c:v", "ffv1", "-pix_fmt", "gray"],
+    );
+    let out = sc.root.join("out_x264rgb");
+    let _ = std::fs::remove_dir_all(&out);
+    ok(&segment_video(sc, &v, &out, &[]));
+    let (f1, n) = agreement(&out.join("mask"), &dir_out.join("mask"));
+    assert_eq!((f1, n), (1.0, sc.frames), "libx264rgb -qp 0");
+    for e in std::fs::read_dir(dir_out.join("mask")).unwrap() {
+        let name = e.unwrap().file_name();
+        assert_eq!(
+            gray(&out.join("mask").join(&name)),
+            gray(&dir_out.join("mask").join(&name))
+        );
     }
 
     // Lossy H.264 (yuv420p, crf 18, the usual "visually lossless"): codec noise flips a few
@@ -439,4 +479,39 @@ fn bad_videos_and_missing_ffmpeg_are_errors_naming_the_file() {
     // A grey video as colour is fine (replicated); a missing file is named.
     let e = fails(&[d.join("missing.mp4"), good[1].clone()], &out, &[]);
     assert!(e.contains("missing.mp4"), "{e}");
+}
+
+#[test]
+fn sixteen_bit_thermal_video_is_read_at_16_bits() {
+    if !have_ffmpeg() {
+        eprintln!("skipping: ffmpeg/ffprobe not found");
+        return;
+    }
+    // The stress preset's thermal camera is 16-bit; FFV1 stores gray16le losslessly.
+    let sc = build_scene("video-scene16", "stress", 12);
+    let t0 = image::open(sc.all.join("thermal/000000.png")).unwrap();
+    assert!(matches!(t0, image::DynamicImage::ImageLuma16(_)));
+    let dir_out = sc.root.join("out_dir");
+    segment_dir(&sc, &dir_out);
+    let v = encode(
+        &sc,
+        "ffv1_16",
+        &["-c:v", "ffv1"],
+        &["-c:v", "ffv1", "-pix_fmt", "gray16le"],
+    );
+    let out = sc.root.join("out_ffv1_16");
+    ok(&segment_video(&sc, &v, &out, &[]));
+    for e in std::fs::read_dir(dir_out.join("mask_thermal")).unwrap() {
+        let name = e.unwrap().file_name();
+        assert_eq!(
+            gray(&out.join("mask_thermal").join(&name)),
+            gray(&dir_out.join("mask_thermal").join(&name)),
+            "{name:?}"
+        );
+        assert_eq!(
+            gray(&out.join("mask").join(&name)),
+            gray(&dir_out.join("mask").join(&name)),
+            "{name:?}"
+        );
+    }
 }
