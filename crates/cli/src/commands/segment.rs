@@ -37,7 +37,8 @@ pub enum PrivacyArg {
 
 #[derive(clap::Args, Debug)]
 pub struct Args {
-    /// Sequence directory (color/, thermal/, optional background/). Give either SEQ or
+    /// Sequence directory (color/ and thermal/, or dataset folder names such as visual/ir,
+    /// vi/ir, rgb/lwir; optional background/). Give SEQ, --color-dir with --thermal-dir, or
     /// --color-video with --thermal-video.
     #[arg(required_unless_present_any = ["color_video", "color_dir", "synthetic"])]
     pub seq: Option<PathBuf>,
@@ -832,6 +833,9 @@ fn open_input(args: &Args) -> Result<Input> {
 }
 
 pub fn run(args: Args, global: Global) -> Result<()> {
+    if args.frame_offset != 0 && args.color_video.is_none() {
+        bail!("--frame-offset applies to --color-video/--thermal-video only");
+    }
     let method = method(args.method);
     let calib = match &args.calib {
         Some(p) if !args.registered => Some(load_calibration(p)?),
