@@ -40,6 +40,251 @@ impl<S: Space> BoundarySegments<S> {
         h: u32,
         inside: impl Fn(u32, u32) -> bool,
     ) -> Self {
+        Self::from_rows(
+            x0,
+            y0,
+            w,
+            h,
+            |y, row| {
+                for (k, v) in row.iter_mut().enumerate() {
+                    *v = inside(x0 + k as u32, y);
+                }
+            },
+            Some,
+        )
+    }
+
+    /// The same boundary from whole rows at a time: `fill_row(y, row)` sets `row[k]` for the
+    /// pixel `x0 + k` of row `y` (the row arrives all `false`). Each endpoint goes through `map`
+    /// as the segment is made (segments with an endpoint that does not map are dropped), so a
+    /// blob's boundary reaches the rectified frame without an intermediate copy.
+    ///
+    /// Segments come in the order of the pixel-by-pixel definition: horizontal edges row by
+    /// row, left to right, then vertical edges column by column, top to bottom. Cost is a few
+    /// byte compares per box pixel (this runs on every blob of every frame).
+    pub fn from_rows<T: Space>(
+        x0: u32,
+        y0: u32,
+        w: u32,
+        h: u32,
+        mut fill_row: impl FnMut(u32, &mut [bool]),
+        map: impl Fn(Pt<S>) -> Option<Pt<T>>,
+    ) -> BoundarySegments<T> {
+        let wu = w as usize;
+        let max_run = MAX_RUN_PX as i64;
+        let mut above = vec![false; wu];
+        let mut below = vec![false; wu];
+        let mut segments = Vec::new();
+        let mut push = |a: Pt<S>, b: Pt<S>| {
+            if let (Some(a), Some(b)) = (map(a), map(b)) {
+                segments.push(Segment { a, b });
+            }
+        };
+        // Vertical unit edges (x of the edge's right pixel, row, foreground is right).
+        let mut vertical: Vec<(i64, i64, bool)> = Vec::new();
+        let (x0, y0, y1) = (x0 as i64, y0 as i64, (y0 + h) as i64);
+        for y in y0..=y1 {
+            below.fill(false);
+            if y < y1 {
+                fill_row(y as u32, &mut below);
+            }
+            // Horizontal edges between row y-1 and row y, at height y - 0.5.
+            let mut run: Option<(i64, bool)> = None; // (start x, foreground is below)
+            for k in 0..=wu {
+                let x = x0 + k as i64;
+                let edge = if k < wu {
+                    (above[k] != below[k]).then_some(below[k])
+                } else {
+                    None
+                };
+                match (run, edge) {
+                    (Some((s, side)), Some(e)) if e == side && x - s < max_run => {}
+                    _ => {
+                        if let Some((s, _)) = run {
+                            let yy = y as f64 - 0.5;
+                            push(Pt::new(s as f64 - 0.5, yy), Pt::new(x as f64 - 0.5, yy));
+                        }
+                        run = edge.map(|e| (x, e));
+                    }
+                }
+            }
+            if y < y1 {
+                for k in 0..=wu {
+                    let left = k > 0 && below[k - 1];
+                    let right = k < wu && below[k];
+                    if left != right {
+                        vertical.push((x0 + k as i64, y, right));
+                    }
+                }
+            }
+            std::mem::swap(&mut above, &mut below);
+        }
+        // Vertical edges column by column, merged into runs down each column.
+        vertical.sort_unstable_by_key(|&(x, y, _)| (x, y));
+        let mut run: Option<(i64, i64, i64, bool)> = None; // (x, start y, last y, side)
+        for &(x, y, side) in &vertical {
+            if let Some((rx, s, last, rs)) = run {
+                if rx == x && y == last + 1 && side == rs && y - s < max_run {
+                    run = Some((rx, s, y, rs));
+                    continue;
+                }
+                let xx = rx as f64 - 0.5;
+                push(Pt::new(xx, s as f64 - 0.5), Pt::new(xx, last as f64 + 0.5));
+            }
+            run = Some((x, y, y, side));
+        }
+        if let Some((rx, s, last, _)) = run {
+            let xx = rx as f64 - 0.5;
+            push(Pt::new(xx, s as f64 - 0.5), Pt::new(xx, last as f64 + 0.5));
+        }
+        BoundarySegments { segments }
+    }
+
+    /// Maps every endpoint; segments with an endpoint that does not map are dropped.
+    pub fn map<T: Space>(&self, f: impl Fn(Pt<S>) -> Option<Pt<T>>) -> BoundarySegments<T> {
+        BoundarySegments {
+            segments: self
+                .segments
+                .iter()
+                .filter_map(|s| {
+                    Some(Segment {
+                        a: f(s.a)?,
+                        b: f(s.b)?,
+                    })
+                })
+                .collect(),
+        }
+    }
+
+    /// Vertical extent `(min y, max y)`, or `None` when empty.
+    pub fn y_range(&self) -> Option<(f64, f64)> {
+        let mut it = self.segments.iter().flat_map(|s| [s.a.y, s.b.y]);
+        let first = it.next()?;
+        Some(it.fold((first, first), |(lo, hi), y| (lo.min(y), hi.max(y))))
+    }
+
+    /// [`Self::crossings`] of every line `y_k = y0 + (k + ½) step`, `k < lines`, at once:
+    /// each segment visits only the lines it spans, instead of each line visiting every
+    /// segment. Same values, same order.
+    pub fn crossings_on_lines(&self, y0: f64, step: f64, lines: usize) -> LineCrossings {
+        let line_y = |k: usize| y0 + (k as f64 + 0.5) * step;
+        let mut hits: Vec<(usize, f64)> = Vec::new();
+        for s in &self.segments {
+            let (p, q) = if s.a.y <= s.b.y {
+                (s.a, s.b)
+            } else {
+                (s.b, s.a)
+            };
+            if q.y.partial_cmp(&p.y) != Some(std::cmp::Ordering::Greater) || lines == 0 {
+                continue;
+            }
+            // Lines near [p.y, q.y), widened by one and then tested exactly as `crossings` does.
+            let k_of = |y: f64| ((y - y0) / step - 0.5).floor();
+            let lo = (k_of(p.y) - 1.0).max(0.0);
+            let hi = (k_of(q.y) + 1.0).min(lines as f64 - 1.0);
+            if lo.is_nan() || hi.is_nan() || lo > hi {
+                continue;
+            }
+            for k in lo as usize..=hi as usize {
+                let y = line_y(k);
+                if p.y <= y && y < q.y {
+                    hits.push((k, p.x + (y - p.y) * (q.x - p.x) / (q.y - p.y)));
+                }
+            }
+        }
+        hits.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        let mut starts = vec![0usize; lines + 1];
+        for &(k, _) in &hits {
+            starts[k + 1] += 1;
+        }
+        for k in 0..lines {
+            starts[k + 1] += starts[k];
+        }
+        LineCrossings {
+            starts,
+            xs: hits.into_iter().map(|h| h.1).collect(),
+        }
+    }
+
+    /// Sorted x positions where the horizontal line at `y` crosses the boundary. Half-open
+    /// rule (a segment counts for `min(ya, yb) <= y < max(ya, yb)`) so that a line through a
+    /// vertex is counted once and a closed boundary always gives an even count.
+    pub fn crossings(&self, y: f64, out: &mut Vec<f64>) {
+        out.clear();
+        for s in &self.segments {
+            let (p, q) = if s.a.y <= s.b.y {
+                (s.a, s.b)
+            } else {
+                (s.b, s.a)
+            };
+            if p.y <= y && y < q.y {
+                out.push(p.x + (y - p.y) * (q.x - p.x) / (q.y - p.y));
+            }
+        }
+        out.sort_by(|a, b| a.total_cmp(b));
+    }
+}
+
+/// Crossings of a set of scan lines (see [`BoundarySegments::crossings_on_lines`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LineCrossings {
+    starts: Vec<usize>,
+    xs: Vec<f64>,
+}
+
+impl LineCrossings {
+    /// Sorted crossings of line `k` (empty past the last line).
+    pub fn line(&self, k: usize) -> &[f64] {
+        match (self.starts.get(k), self.starts.get(k + 1)) {
+            (Some(&a), Some(&b)) => &self.xs[a..b],
+            _ => &[],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::ColorPx;
+
+    #[test]
+    fn rectangle_boundary_crossings_are_its_pixel_edges() {
+        // Pixels x in 2..=5, y in 1..=3 inside a 10x10 box.
+        let b = BoundarySegments::<ColorPx>::from_region(0, 0, 10, 10, |x, y| {
+            (2..=5).contains(&x) && (1..=3).contains(&y)
+        });
+        let mut xs = Vec::new();
+        b.crossings(2.0, &mut xs);
+        assert_eq!(xs, vec![1.5, 5.5]);
+        b.crossings(0.4, &mut xs);
+        assert!(xs.is_empty());
+        assert_eq!(b.y_range(), Some((0.5, 3.5)));
+        // Perimeter: 2 * (4 + 3) unit edges, merged into runs.
+        let len: f64 = b.segments.iter().map(|s| s.a.dist(&s.b)).sum();
+        assert_eq!(len, 14.0);
+    }
+
+    #[test]
+    fn hole_and_u_shape_give_even_counts() {
+        // A ring: 5x5 square with the centre pixel missing.
+        let b = BoundarySegments::<ColorPx>::from_region(0, 0, 5, 5, |x, y| !(x == 2 && y == 2));
+        let mut xs = Vec::new();
+        b.crossings(2.0, &mut xs);
+        assert_eq!(xs, vec![-0.5, 1.5, 2.5, 4.5]);
+        for k in 0..50 {
+            b.crossings(-1.0 + 0.13 * k as f64, &mut xs);
+            assert_eq!(xs.len() % 2, 0);
+        }
+    }
+
+    /// The pixel-by-pixel definition the row-wise builder must reproduce exactly.
+    fn reference<S: Space>(
+        x0: u32,
+        y0: u32,
+        w: u32,
+        h: u32,
+        inside: impl Fn(u32, u32) -> bool,
+    ) -> BoundarySegments<S> {
         let at = |x: i64, y: i64| -> bool {
             x >= x0 as i64
                 && y >= y0 as i64
@@ -102,80 +347,40 @@ impl<S: Space> BoundarySegments<S> {
         BoundarySegments { segments }
     }
 
-    /// Maps every endpoint; segments with an endpoint that does not map are dropped.
-    pub fn map<T: Space>(&self, f: impl Fn(Pt<S>) -> Option<Pt<T>>) -> BoundarySegments<T> {
-        BoundarySegments {
-            segments: self
-                .segments
-                .iter()
-                .filter_map(|s| {
-                    Some(Segment {
-                        a: f(s.a)?,
-                        b: f(s.b)?,
-                    })
-                })
-                .collect(),
-        }
-    }
-
-    /// Vertical extent `(min y, max y)`, or `None` when empty.
-    pub fn y_range(&self) -> Option<(f64, f64)> {
-        let mut it = self.segments.iter().flat_map(|s| [s.a.y, s.b.y]);
-        let first = it.next()?;
-        Some(it.fold((first, first), |(lo, hi), y| (lo.min(y), hi.max(y))))
-    }
-
-    /// Sorted x positions where the horizontal line at `y` crosses the boundary. Half-open
-    /// rule (a segment counts for `min(ya, yb) <= y < max(ya, yb)`) so that a line through a
-    /// vertex is counted once and a closed boundary always gives an even count.
-    pub fn crossings(&self, y: f64, out: &mut Vec<f64>) {
-        out.clear();
-        for s in &self.segments {
-            let (p, q) = if s.a.y <= s.b.y {
-                (s.a, s.b)
-            } else {
-                (s.b, s.a)
+    proptest::proptest! {
+        #[test]
+        fn row_builder_equals_the_pixel_definition(
+            w in 1u32..24, h in 1u32..24, bits in proptest::collection::vec(0u8..3, 576),
+            x0 in 0u32..5, y0 in 0u32..5,
+        ) {
+            // Sparse, blocky and noisy patterns, from the random bits.
+            let inside = |x: u32, y: u32| {
+                let (i, j) = ((x - x0) as usize, (y - y0) as usize);
+                bits[(j * 24 + i) % 576] == 0
             };
-            if p.y <= y && y < q.y {
-                out.push(p.x + (y - p.y) * (q.x - p.x) / (q.y - p.y));
-            }
+            let fast = BoundarySegments::<ColorPx>::from_region(x0, y0, w, h, inside);
+            let slow = reference::<ColorPx>(x0, y0, w, h, inside);
+            proptest::prop_assert_eq!(fast, slow);
         }
-        out.sort_by(|a, b| a.total_cmp(b));
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::geom::ColorPx;
-
-    #[test]
-    fn rectangle_boundary_crossings_are_its_pixel_edges() {
-        // Pixels x in 2..=5, y in 1..=3 inside a 10x10 box.
-        let b = BoundarySegments::<ColorPx>::from_region(0, 0, 10, 10, |x, y| {
-            (2..=5).contains(&x) && (1..=3).contains(&y)
-        });
-        let mut xs = Vec::new();
-        b.crossings(2.0, &mut xs);
-        assert_eq!(xs, vec![1.5, 5.5]);
-        b.crossings(0.4, &mut xs);
-        assert!(xs.is_empty());
-        assert_eq!(b.y_range(), Some((0.5, 3.5)));
-        // Perimeter: 2 * (4 + 3) unit edges, merged into runs.
-        let len: f64 = b.segments.iter().map(|s| s.a.dist(&s.b)).sum();
-        assert_eq!(len, 14.0);
     }
 
-    #[test]
-    fn hole_and_u_shape_give_even_counts() {
-        // A ring: 5x5 square with the centre pixel missing.
-        let b = BoundarySegments::<ColorPx>::from_region(0, 0, 5, 5, |x, y| !(x == 2 && y == 2));
-        let mut xs = Vec::new();
-        b.crossings(2.0, &mut xs);
-        assert_eq!(xs, vec![-0.5, 1.5, 2.5, 4.5]);
-        for k in 0..50 {
-            b.crossings(-1.0 + 0.13 * k as f64, &mut xs);
-            assert_eq!(xs.len() % 2, 0);
+    proptest::proptest! {
+        #[test]
+        fn line_crossings_equal_one_line_at_a_time(
+            w in 1u32..20, h in 1u32..20, bits in proptest::collection::vec(0u8..2, 400),
+            y0 in -3.0f64..5.0, step in 0.1f64..2.5, lines in 0usize..60,
+            sx in 0.5f64..2.0, sy in 0.5f64..2.0, shear in -0.3f64..0.3,
+        ) {
+            let b = BoundarySegments::<ColorPx>::from_region(0, 0, w, h, |x, y| {
+                bits[(y * 20 + x) as usize] == 1
+            })
+            .map(|p| Some(Pt::<ColorPx>::new(sx * p.x + shear * p.y, sy * p.y)));
+            let all = b.crossings_on_lines(y0, step, lines);
+            let mut one = Vec::new();
+            for k in 0..lines {
+                b.crossings(y0 + (k as f64 + 0.5) * step, &mut one);
+                proptest::prop_assert_eq!(all.line(k), &one[..], "line {}", k);
+            }
         }
     }
 

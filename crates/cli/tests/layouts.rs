@@ -1,0 +1,157 @@
+//! `segment` on the real datasets' own folder layouts, in place (no renaming or links):
+//! TNO's `visual/` + `thermal/` with `NNNNv`/`NNNNi` stems, LLVIP's `visible/` + `infrared/`,
+//! and one folder holding both streams split by name. Skips when `../shared/data` is absent.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn shared_data() -> Option<PathBuf> {
+    let d = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
+    d.is_dir().then_some(d)
+}
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_thermovis"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn tno_in_place_and_llvip_by_folder() {
+    let Some(data) = shared_data() else {
+        eprintln!("skipping: ../shared/data not found");
+        return;
+    };
+    let d = tmpdir("layouts");
+    let tno = data.join("tno/seq7400");
+    if tno.is_dir() {
+        let out = d.join("tno");
+        let o = run(&[
+            "segment",
+            tno.to_str().unwrap(),
+            "--registered",
+            "--out",
+            out.to_str().unwrap(),
+            "--train-frames",
+            "10",
+            "--quiet",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        // Outputs are named by the colour stems.
+        assert_eq!(std::fs::read_dir(out.join("mask")).unwrap().count(), 23);
+        assert!(out.join("mask/7400v.png").is_file());
+    } else {
+        eprintln!("skipping TNO: absent");
+    }
+    let llvip = data.join("llvip");
+    if llvip.is_dir() {
+        // In place the two splits are ambiguous: the error names them.
+        let out = d.join("llvip_amb");
+        let o = run(&[
+            "segment",
+            llvip.to_str().unwrap(),
+            "--registered",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(!o.status.success() && !out.exists());
+        let e = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            e.contains("Test_LLVIP_vi") && e.contains("--color-dir"),
+            "{e}"
+        );
+        // Three pairs of the test split (1280x1024, ir as 3-channel JPEG read by luminance),
+        // linked into folders of LLVIP's release names (visible/, infrared/), to stay fast.
+        let sub = d.join("llvip_sub");
+        for (from, to) in [("Test_LLVIP_vi", "visible"), ("Test_LLVIP_ir", "infrared")] {
+            std::fs::create_dir_all(sub.join(to)).unwrap();
+            for n in ["190001.jpg", "190002.jpg", "190003.jpg"] {
+                std::os::unix::fs::symlink(llvip.join(from).join(n), sub.join(to).join(n)).unwrap();
+            }
+        }
+        let out = d.join("llvip");
+        let o = run(&[
+            "segment",
+            sub.to_str().unwrap(),
+            "--registered",
+            "--out",
+            out.to_str().unwrap(),
+            "--train-frames",
+            "2",
+            // Trained on two frames with people in them, the thermal model sees hundreds of
+            // blobs and fusion takes seconds a frame at this size; the layout is the point.
+            "--method",
+            "color",
+            "--quiet",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(std::fs::read_dir(out.join("mask")).unwrap().count(), 3);
+        assert!(out.join("mask/190003.png").is_file());
+    } else {
+        eprintln!("skipping LLVIP: absent");
+    }
+}
+
+/// LITIV 2014 keeps both streams in one folder (`Vis<n>.jpg` beside `IR<n>.jpg`).
+#[test]
+fn both_streams_in_one_folder_split_by_name() {
+    let d = tmpdir("one_folder");
+    let frames = d.join("videoFrames");
+    std::fs::create_dir_all(&frames).unwrap();
+    for i in 0..6u32 {
+        image::RgbImage::from_fn(12, 10, |x, y| {
+            image::Rgb([(x * 20) as u8, (y * 25) as u8, i as u8])
+        })
+        .save(frames.join(format!("Vis{i}.png")))
+        .unwrap();
+        image::GrayImage::from_fn(12, 10, |x, _| image::Luma([(x * 10) as u8]))
+            .save(frames.join(format!("IR{i}.png")))
+            .unwrap();
+    }
+    let f = frames.to_str().unwrap();
+    let out = d.join("out");
+    let o = run(&[
+        "segment",
+        "--color-dir",
+        f,
+        "--thermal-dir",
+        f,
+        "--color-match",
+        "Vis",
+        "--thermal-match",
+        "IR",
+        "--registered",
+        "--out",
+        out.to_str().unwrap(),
+        "--train-frames",
+        "3",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(std::fs::read_dir(out.join("mask")).unwrap().count(), 6);
+    assert!(out.join("mask/Vis5.png").is_file());
+    // Without the split, the folder's frames cannot pair.
+    let out2 = d.join("out2");
+    let o = run(&[
+        "segment",
+        "--color-dir",
+        f,
+        "--thermal-dir",
+        f,
+        "--color-match",
+        "Nope",
+        "--registered",
+        "--out",
+        out2.to_str().unwrap(),
+    ]);
+    assert!(!o.status.success() && !out2.exists());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("'Nope'"));
+}
