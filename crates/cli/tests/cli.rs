@@ -827,4 +827,26 @@ fn segment_reads_a_config_file_and_names_unknown_keys() {
     let o = run("good.toml", "o_good");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(d.join("o_good/summary.json").is_file());
+    // Command-line overrides win over the file; a bad one is named and nothing is written.
+    let with_set = |set: &str, out: &str| {
+        thermovis(&[
+            "segment",
+            seq.to_str().unwrap(),
+            "--registered",
+            "--out",
+            d.join(out).to_str().unwrap(),
+            "--config",
+            d.join("good.toml").to_str().unwrap(),
+            "--set",
+            set,
+            "--quiet",
+        ])
+    };
+    let o = with_set("fusion.edge_band_px=3", "o_set");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = with_set("fusion.edge_band_pix=3", "o_set_bad");
+    assert!(!o.status.success());
+    let msg = stderr_line(&o);
+    assert!(msg.contains("edge_band_pix"), "{msg}");
+    assert!(!d.join("o_set_bad").exists());
 }

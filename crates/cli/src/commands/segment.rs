@@ -99,6 +99,11 @@ pub struct Args {
     /// defaults, unknown keys are errors).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Override one pipeline parameter, over the --config file: KEY=VALUE with a dotted key
+    /// as `thermovis config --default` prints them (e.g. --set fusion.edge_band_px=3).
+    /// Repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub overrides: Vec<String>,
     /// Also write OUT/overlay.mp4 (the mask tinted on the colour frames) and, with
     /// --privacy, OUT/privacy.mp4.
     #[arg(long)]
@@ -852,9 +857,13 @@ pub fn run(args: Args, global: Global) -> Result<()> {
     let config = match &args.config {
         Some(p) => {
             let text = crate::io::read_text(p)?;
-            PipelineConfig::from_toml(&text, &p.display().to_string())?
+            PipelineConfig::from_toml_with_overrides(
+                &text,
+                &p.display().to_string(),
+                &args.overrides,
+            )?
         }
-        None => PipelineConfig::default(),
+        None => PipelineConfig::from_toml_with_overrides("", "(defaults)", &args.overrides)?,
     };
     let inputs: Vec<&Path> = [
         args.seq.as_deref(),

@@ -84,6 +84,76 @@ impl PipelineConfig {
     pub fn to_toml(&self) -> String {
         toml::to_string(self).unwrap_or_default()
     }
+
+    /// Parses TOML (`text`, may be empty) and then applies `KEY=VALUE` overrides, where KEY is
+    /// a dotted path such as `fusion.edge_band_px` and VALUE a TOML value (`3`, `0.5`, `true`;
+    /// anything else is taken as a string). The overrides are the command line's, so they win
+    /// over the file. Unknown keys, in the file or in an override, are errors naming them.
+    pub fn from_toml_with_overrides(
+        text: &str,
+        source: &str,
+        overrides: &[String],
+    ) -> Result<Self> {
+        let parse_err = |what: String, why: String| Error::Parse { what, why };
+        let mut table: toml::Table = toml::from_str(text)
+            .map_err(|e| parse_err(format!("configuration {source}"), e.message().to_string()))?;
+        for o in overrides {
+            apply_override(&mut table, o)?;
+        }
+        match decode_config(table) {
+            Ok(c) => Ok(c),
+            Err(why) => {
+                // Name the override at fault: the first that fails on the defaults alone.
+                for o in overrides {
+                    let mut alone = toml::Table::new();
+                    apply_override(&mut alone, o)?;
+                    if let Err(why) = decode_config(alone) {
+                        return Err(parse_err(format!("override '{o}'"), why));
+                    }
+                }
+                Err(parse_err(format!("configuration {source}"), why))
+            }
+        }
+    }
+}
+
+fn decode_config(t: toml::Table) -> std::result::Result<PipelineConfig, String> {
+    toml::Value::Table(t)
+        .try_into()
+        .map_err(|e: toml::de::Error| e.message().to_string())
+}
+
+/// Sets the dotted key of a `KEY=VALUE` override in a TOML table.
+fn apply_override(table: &mut toml::Table, o: &str) -> Result<()> {
+    let Some((key, value)) = o.split_once('=') else {
+        return Err(Error::invalid(
+            format!("override '{o}'"),
+            "expected KEY=VALUE, e.g. fusion.edge_band_px=3",
+        ));
+    };
+    let (key, value) = (key.trim(), value.trim());
+    let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("v = {value}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(value.to_string()));
+    let path: Vec<&str> = key.split('.').collect();
+    if path.iter().any(|p| p.is_empty()) {
+        return Err(Error::invalid(format!("override '{o}'"), "empty key"));
+    }
+    let mut t = table;
+    for part in &path[..path.len() - 1] {
+        let entry = t
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        t = entry.as_table_mut().ok_or_else(|| {
+            Error::invalid(
+                format!("override '{o}'"),
+                format!("'{part}' is not a table"),
+            )
+        })?;
+    }
+    t.insert(path[path.len() - 1].to_string(), parsed);
+    Ok(())
 }
 
 /// Parameters of the per-frame stages that belong to fusion itself.
@@ -1007,6 +1077,38 @@ fn color_reports(tracker: &LocalTracker, ids: &[Vec<u32>]) -> Vec<ObjectReport> 
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn overrides_win_over_the_file_and_unknown_keys_are_named() {
+        let file = "[fusion]\nedge_band_px = 5\nroi_margin_px = 9\n";
+        let c = PipelineConfig::from_toml_with_overrides(
+            file,
+            "f.toml",
+            &[
+                "fusion.edge_band_px=1".into(),
+                "thermal.z_threshold = 2.5".into(),
+            ],
+        )
+        .unwrap();
+        assert_eq!(c.fusion.edge_band_px, 1);
+        assert_eq!(c.fusion.roi_margin_px, 9);
+        assert_eq!(c.thermal.z_threshold, 2.5);
+        assert_eq!(
+            PipelineConfig::from_toml_with_overrides("", "-", &[]).unwrap(),
+            PipelineConfig::default()
+        );
+        for (bad, needle) in [
+            ("fusion.edge_band=1", "edge_band"),
+            ("fusion.edge_band_px=many", "edge_band_px"),
+            ("nothing", "KEY=VALUE"),
+            ("fusion..x=1", "empty key"),
+        ] {
+            let e = PipelineConfig::from_toml_with_overrides(file, "f.toml", &[bad.into()])
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(needle), "{bad}: {e}");
+        }
+    }
+
     #[test]
     fn round_index_and_floor_match_the_float_functions() {
         let mut rng = crate::rng::Rng::new(7);
