@@ -51,7 +51,7 @@ enum Command {
     /// Render the built-in synthetic scene, calibrate, segment with every method, evaluate and report.
     Demo(commands::demo::Args),
     /// Segment a sequence directory or a pair of video files.
-    Segment(commands::segment::Args),
+    Segment(Box<commands::segment::Args>),
     /// Score predicted masks against ground truth.
     Eval(commands::eval::Args),
     /// Synthetic experiments and scenes.
@@ -80,7 +80,7 @@ fn main() -> ExitCode {
             Ok(())
         }
         Command::Demo(args) => commands::demo::run(args, global),
-        Command::Segment(args) => commands::segment::run(args, global),
+        Command::Segment(args) => commands::segment::run(*args, global),
         Command::Eval(args) => commands::eval::run(args, global),
         Command::Simulate(cmd) => commands::simulate::run(cmd, global),
     };
