@@ -188,6 +188,7 @@ struct Run {
     video: Vec<(Option<u64>, RgbImage)>,
     tracks: Vec<String>,
     error: Option<String>,
+    warnings: Vec<String>,
     eos: bool,
     stats: Option<(u64, u64, u64)>,
     pairs: u64,
@@ -316,6 +317,7 @@ fn run_element(props: &[(&str, glib::Value)], color: Feed, thermal: Feed) -> Run
             &[
                 gst::MessageType::Eos,
                 gst::MessageType::Error,
+                gst::MessageType::Warning,
                 gst::MessageType::Element,
             ],
         );
@@ -335,6 +337,11 @@ fn run_element(props: &[(&str, glib::Value)], color: Feed, thermal: Feed) -> Run
                 ));
                 break;
             }
+            gst::MessageView::Warning(w) => run.warnings.push(format!(
+                "{} ({})",
+                w.error(),
+                w.debug().map(|d| d.to_string()).unwrap_or_default()
+            )),
             gst::MessageView::Element(e) => {
                 if let Some(s) = e.structure().filter(|s| s.name() == "thermovisfuse-stats") {
                     let g = |k: &str| s.get::<u64>(k).unwrap();
@@ -550,6 +557,14 @@ fn mismatched_frame_rates_and_dropped_frames_pair_by_timestamp() {
     let dropped_color = f.color.len() as u64 - paired;
     assert_eq!(run.stats, Some((paired, dropped_color, 0)));
     assert_eq!((run.pairs, run.dropped), (paired, (dropped_color, 0)));
+    // The cause reaches the bus as a warning (the run itself goes on).
+    assert!(
+        run.warnings
+            .iter()
+            .any(|w| w.contains(&format!("{dropped_color} colour")) && w.contains("frame rates")),
+        "{:?}",
+        run.warnings
+    );
     eprintln!("mismatched rates: {paired} pairs, {dropped_color} colour buffers dropped");
 }
 

@@ -518,6 +518,22 @@ impl ThermovisFuse {
             .build();
         let obj = self.obj();
         let _ = obj.post_message(gst::message::Element::builder(s).src(&*obj).build());
+        // Unpaired buffers mean the streams' rates or clocks differ (or frames were lost): the
+        // run goes on, pairing by timestamp, but the user hears the cause on the bus.
+        let (dc, dt) = (
+            self.dropped_color.load(Ordering::Relaxed),
+            self.dropped_thermal.load(Ordering::Relaxed),
+        );
+        if dc + dt > 0 {
+            gst::element_imp_warning!(
+                self,
+                gst::StreamError::Format,
+                [
+                    "{dc} colour and {dt} thermal buffers had no partner within the tolerance of {} ms and were dropped: the two streams' frame rates or timestamps differ, or frames were lost",
+                    self.settings().tolerance as f64 / 1e6
+                ]
+            );
+        }
     }
 
     fn sink_caps(&self, color: bool, caps: &gst::CapsRef) -> bool {
