@@ -160,32 +160,7 @@ fn thermal_frame(t: &ThermalImage) -> ThermalFrame<'_> {
 
 /// Refuses an output folder that is an input or is non-empty (unless `force`), then creates it.
 pub fn prepare_out(out: &Path, inputs: &[&Path], force: bool) -> Result<()> {
-    for input in inputs {
-        if let (Ok(a), Ok(b)) = (out.canonicalize(), input.canonicalize()) {
-            if a == b || b.starts_with(&a) || a.starts_with(&b) {
-                bail!(
-                    "refusing to write into {}: it overlaps the input {}",
-                    out.display(),
-                    input.display()
-                );
-            }
-        }
-    }
-    if out.exists() {
-        if !out.is_dir() {
-            bail!("--out {} exists and is not a folder", out.display());
-        }
-        let non_empty = std::fs::read_dir(out)
-            .with_context(|| format!("cannot read {}", out.display()))?
-            .next()
-            .is_some();
-        if non_empty && !force {
-            bail!(
-                "--out {} is not empty (use --force to write into it)",
-                out.display()
-            );
-        }
-    }
+    check_out(out, inputs, force)?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))
 }
 
