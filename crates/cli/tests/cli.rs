@@ -850,3 +850,73 @@ fn segment_reads_a_config_file_and_names_unknown_keys() {
     assert!(msg.contains("edge_band_pix"), "{msg}");
     assert!(!d.join("o_set_bad").exists());
 }
+
+#[test]
+fn segment_batch_of_sequences_equals_one_run_each() {
+    let d = tmpdir("batch");
+    for (name, seed) in [("a", "1"), ("b", "2")] {
+        let o = thermovis(&[
+            "simulate",
+            "scene",
+            "--out",
+            d.join(name).to_str().unwrap(),
+            "--preset",
+            "hallway",
+            "--frames",
+            "6",
+            "--calib-frames",
+            "2",
+            "--seed",
+            seed,
+            "--quiet",
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let seg = |seqs: &[&str], out: &str, extra: &[&str]| {
+        let mut a: Vec<String> = vec!["segment".into()];
+        a.extend(seqs.iter().map(|s| d.join(s).to_str().unwrap().to_string()));
+        a.extend(
+            [
+                "--registered",
+                "--out",
+                d.join(out).to_str().unwrap(),
+                "--quiet",
+            ]
+            .map(String::from),
+        );
+        a.extend(extra.iter().map(|s| s.to_string()));
+        let refs: Vec<&str> = a.iter().map(|s| s.as_str()).collect();
+        thermovis(&refs)
+    };
+    let o = seg(&["a", "b"], "both", &["--jobs", "2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for name in ["a", "b"] {
+        let o = seg(&[name], &format!("one_{name}"), &[]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let mut n = 0;
+        for e in std::fs::read_dir(d.join(format!("one_{name}/mask"))).unwrap() {
+            let e = e.unwrap();
+            let batch = std::fs::read(d.join("both").join(name).join("mask").join(e.file_name()));
+            assert_eq!(
+                batch.ok(),
+                Some(std::fs::read(e.path()).unwrap()),
+                "{name} {:?}",
+                e.file_name()
+            );
+            n += 1;
+        }
+        assert!(n >= 6, "{name}: {n} masks");
+    }
+    // One bad sequence is named; the good one is still written.
+    std::fs::create_dir_all(d.join("empty/color")).unwrap();
+    std::fs::create_dir_all(d.join("empty/thermal")).unwrap();
+    let o = seg(&["a", "empty"], "mixed", &[]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("1 of 2 sequences failed") && err.contains("empty"),
+        "{err}"
+    );
+    assert!(d.join("mixed/a/summary.json").is_file());
+    assert!(!d.join("mixed/empty").exists());
+}

@@ -35,13 +35,20 @@ pub enum PrivacyArg {
     Pixelate,
 }
 
-#[derive(clap::Args, Debug)]
+#[derive(clap::Args, Debug, Clone)]
 pub struct Args {
     /// Sequence directory (color/ and thermal/, or dataset folder names such as visual/ir,
     /// vi/ir, rgb/lwir; optional background/). Give SEQ, --color-dir with --thermal-dir, or
     /// --color-video with --thermal-video.
     #[arg(required_unless_present_any = ["color_video", "color_dir", "synthetic"])]
     pub seq: Option<PathBuf>,
+    /// More sequence directories: each is segmented into OUT/<its folder name>/, one
+    /// sequence per worker, --jobs at a time.
+    #[arg(conflicts_with_all = ["color_video", "color_dir", "synthetic", "live"])]
+    pub more_seqs: Vec<PathBuf>,
+    /// Sequences segmented at once with several SEQ (default: the number of cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
     /// Colour frame folder, for layouts SEQ does not cover (e.g. LLVIP's visible/test);
     /// needs --thermal-dir. Frames pair by stem or by the last digits of the stem.
     #[arg(long, requires = "thermal_dir", conflicts_with_all = ["seq", "color_video"])]
@@ -269,6 +276,84 @@ pub fn geometry_for(
         calib,
         registered,
     )
+}
+
+/// Several sequences, one per worker thread (batch throughput on all cores): each goes to
+/// OUT/<folder name>/ exactly as a single run would write it. A failed sequence does not stop
+/// the others; the command fails at the end naming every failed one.
+fn run_batch(args: Args, global: Global) -> Result<()> {
+    let seqs: Vec<PathBuf> = args.seq.iter().chain(&args.more_seqs).cloned().collect();
+    let mut names = std::collections::BTreeMap::new();
+    for seq in &seqs {
+        let name = seq
+            .canonicalize()
+            .ok()
+            .and_then(|p| p.file_name().map(|n| n.to_os_string()))
+            .with_context(|| format!("{} is not a sequence folder", seq.display()))?;
+        if let Some(other) = names.insert(name.clone(), seq.clone()) {
+            bail!(
+                "{} and {} have the same folder name; OUT/{} cannot hold both",
+                other.display(),
+                seq.display(),
+                name.to_string_lossy()
+            );
+        }
+    }
+    let inputs: Vec<&Path> = seqs.iter().map(|p| p.as_path()).collect();
+    check_out(&args.out, &inputs, args.force)?;
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        })
+        .clamp(1, seqs.len());
+    let queue = std::sync::Mutex::new(names.into_iter().collect::<Vec<_>>());
+    let failures = std::sync::Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for _ in 0..jobs {
+            scope.spawn(|| {
+                while let Some((name, seq)) = queue.lock().map(|mut q| q.pop()).ok().flatten() {
+                    let one = Args {
+                        seq: Some(seq.clone()),
+                        more_seqs: Vec::new(),
+                        out: args.out.join(&name),
+                        ..args.clone()
+                    };
+                    // Several progress bars would interleave: each worker reports one line.
+                    let r = run(one, Global { quiet: true });
+                    match &r {
+                        Ok(()) if !global.quiet => {
+                            eprintln!(
+                                "segmented {} into {}",
+                                seq.display(),
+                                args.out.join(&name).display()
+                            )
+                        }
+                        Ok(()) => {}
+                        Err(e) => {
+                            if let Ok(mut f) = failures.lock() {
+                                f.push(format!("{}: {e:#}", seq.display()));
+                            }
+                        }
+                    }
+                }
+            });
+        }
+    });
+    let failures = failures.into_inner().unwrap_or_default();
+    if !failures.is_empty() {
+        bail!(
+            "{} of {} sequences failed:\n  {}",
+            failures.len(),
+            seqs.len(),
+            failures.join("\n  ")
+        );
+    }
+    Ok(())
 }
 
 /// Options of one pipeline run.
@@ -813,6 +898,9 @@ fn open_input(args: &Args) -> Result<Input> {
 }
 
 pub fn run(args: Args, global: Global) -> Result<()> {
+    if !args.more_seqs.is_empty() {
+        return run_batch(args, global);
+    }
     if args.frame_offset != 0 && args.color_video.is_none() {
         bail!("--frame-offset applies to --color-video/--thermal-video only");
     }
