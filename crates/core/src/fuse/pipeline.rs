@@ -772,6 +772,10 @@ impl Pipeline {
         let z_joint = self.thermal.config().z_threshold_joint;
         let mut part_of = vec![0u8; rw * rh];
         let rows = SampleRows::new(&reg.samples);
+        // Three passes over the region, so that each is a short loop whose long chains of
+        // divisions and roots overlap from one pixel to the next. Pass 1: where each colour
+        // pixel lands in the thermal image.
+        let mut at: Vec<Option<(f64, f64)>> = vec![None; rw * rh];
         for y in roi[1]..roi[3] {
             for x in roi[0]..roi[2] {
                 let i = (y - roi[1]) as usize * rw + (x - roi[0]) as usize;
@@ -786,42 +790,48 @@ impl Pipeline {
                     0
                 };
                 part_of[i] = k as u8;
-                let Some((ux, uy)) = self.tables.color_undistorted.get(xu, yu) else {
-                    continue;
-                };
-                let Some((tx, ty)) = maps[k].apply_undistorted(ux, uy) else {
-                    continue;
-                };
-                // Colour is consulted only where its answer is used: outside the thermal view
-                // and where either thermal threshold fires (the joint test, the edge band).
-                let colour = |c_fg: &mut [bool], shadowed: &mut [bool]| {
-                    (c_fg[i], shadowed[i]) =
-                        self.codebook
-                            .relaxed_and_shadowed(x, y, color_rgb(color, x, y));
-                };
-                let (Some(ix), Some(iy)) = (round_index(tx, tw), round_index(ty, th)) else {
-                    // Outside the thermal camera's view colour is the only witness: beyond the
-                    // paper, it decides alone there rather than the pixel being lost.
-                    if self.method == Method::Fused {
-                        colour(&mut c_fg, &mut shadowed);
-                        t_fg[i] = c_fg[i];
-                        t_loose[i] = c_fg[i];
+                at[i] = self
+                    .tables
+                    .color_undistorted
+                    .get(xu, yu)
+                    .and_then(|(ux, uy)| maps[k].apply_undistorted(ux, uy));
+            }
+        }
+        // Pass 2: the thermal tests. Colour is consulted only where its answer is used:
+        // outside the thermal view and where either thermal threshold fires (the joint test,
+        // the edge band).
+        let mut ask_colour = vec![false; rw * rh];
+        let mut outside = vec![false; rw * rh];
+        for (i, p) in at.iter().enumerate() {
+            let Some((tx, ty)) = *p else { continue };
+            let (Some(ix), Some(iy)) = (round_index(tx, tw), round_index(ty, th)) else {
+                // Outside the thermal camera's view colour is the only witness: beyond the
+                // paper, it decides alone there rather than the pixel being lost.
+                outside[i] = self.method == Method::Fused;
+                ask_colour[i] = outside[i];
+                continue;
+            };
+            match self.method {
+                Method::Thermal => t_fg[i] = local_t.get(ix, iy),
+                _ => {
+                    let value = sample_thermal(thermal, tx, ty);
+                    if let Some(z) = self.thermal.z_score_at(ix, iy, value) {
+                        t_fg[i] = z.abs() > z_joint;
+                        t_loose[i] = z.abs() > z_loose;
                     }
-                    continue;
-                };
-                match self.method {
-                    Method::Thermal => t_fg[i] = local_t.get(ix, iy),
-                    _ => {
-                        let value = sample_thermal(thermal, tx, ty);
-                        if let Some(z) = self.thermal.z_score_at(ix, iy, value) {
-                            t_fg[i] = z.abs() > z_joint;
-                            t_loose[i] = z.abs() > z_loose;
-                        }
-                        if t_fg[i] || t_loose[i] {
-                            colour(&mut c_fg, &mut shadowed);
-                        }
-                    }
+                    ask_colour[i] = t_fg[i] || t_loose[i];
                 }
+            }
+        }
+        // Pass 3: colour where asked.
+        for (i, _) in ask_colour.iter().enumerate().filter(|(_, a)| **a) {
+            let (x, y) = (roi[0] + (i % rw) as u32, roi[1] + (i / rw) as u32);
+            (c_fg[i], shadowed[i]) =
+                self.codebook
+                    .relaxed_and_shadowed(x, y, color_rgb(color, x, y));
+            if outside[i] {
+                t_fg[i] = c_fg[i];
+                t_loose[i] = c_fg[i];
             }
         }
         let mut f: Vec<bool> = match self.method {
