@@ -222,12 +222,17 @@ fn newest_mtime(dir: &Path) -> Option<std::time::SystemTime> {
     newest
 }
 
-/// `thermovis segment` itself on the same PNG sequence, when its binary was built by the same
-/// cargo run (`cargo test --workspace` builds it for the CLI's tests).
+/// `thermovis segment` itself on the same PNG sequence, when its binary is fresh: the one named
+/// by `THERMOVIS_BIN` (the main workspace's test that runs these passes its own), else one
+/// beside this test's build.
 fn compare_with_cli(s: &Scene) {
-    let Some(bin) = std::env::current_exe()
-        .ok()
-        .and_then(|e| Some(e.parent()?.parent()?.join("thermovis")))
+    let Some(bin) = std::env::var_os("THERMOVIS_BIN")
+        .map(PathBuf::from)
+        .or_else(|| {
+            std::env::current_exe()
+                .ok()
+                .and_then(|e| Some(e.parent()?.parent()?.join("thermovis")))
+        })
         .filter(|b| b.is_file())
     else {
         eprintln!("skipping the thermovis segment comparison: the CLI binary is not built");
