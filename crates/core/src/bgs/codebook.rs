@@ -1098,11 +1098,11 @@ impl CodebookModel {
         let n = (width as usize)
             .checked_mul(height as usize)
             .ok_or_else(|| r.err(format!("size {width}x{height} too large")))?;
-        // Every pixel needs at least its two count bytes.
-        if r.remaining() < 2 * n {
+        // Every pixel needs at least its two count bytes (compared by halving: 2n may overflow).
+        if r.remaining() / 2 < n {
             return Err(r.err(format!(
                 "size {width}x{height} needs at least {} bytes, found {}",
-                2 * n,
+                n.saturating_mul(2),
                 r.remaining()
             )));
         }
@@ -1365,6 +1365,11 @@ mod tests {
         let b = m.to_bytes();
         let back = CodebookModel::from_bytes(&b).unwrap();
         assert_eq!(back, m);
+        // A header claiming a huge size is an error, not an overflow (found by the fuzz target).
+        let mut huge = b.clone();
+        huge[8..16].copy_from_slice(&[0xff; 8]);
+        let e = CodebookModel::from_bytes(&huge).unwrap_err().to_string();
+        assert!(e.contains("4294967295x4294967295"), "{e}");
         m.set_learning(Learning::Frozen);
         let before = m.to_bytes();
         for k in 0..30 {
