@@ -292,13 +292,8 @@ impl<T> Fuser<T> {
         let cf: Vec<ColorFrame> = held.iter().map(|(c, _, _)| ColorFrame::Rgb(c)).collect();
         let tf: Vec<ThermalFrame> = held.iter().map(|(_, t, _)| t.as_frame()).collect();
         let codebook = CodebookModel::train(cfg.codebook, &cf)?;
-        // As `segment` without background/: the stream's first frames may show people, and the
-        // median ignores them where they pass.
-        let thermal = if tf.len() < 3 {
-            ThermalModel::train(cfg.thermal, &tf)
-        } else {
-            ThermalModel::train_median(cfg.thermal, &tf)
-        }?;
+        // As `segment` without background/: the stream's first frames may show people.
+        let thermal = ThermalModel::train_for_scene(cfg.thermal, &tf, false)?;
         self.pipeline = Some(Pipeline::new(
             cfg.fusion,
             self.settings.method,
@@ -342,6 +337,28 @@ pub struct ColorLayout {
     pub rgb: [usize; 3],
 }
 
+/// Errors unless `data` holds `height` rows of `row_bytes` at `stride` bytes apart.
+fn check_rows(
+    what: &str,
+    data: &[u8],
+    stride: usize,
+    row_bytes: usize,
+    width: u32,
+    height: u32,
+) -> Result<()> {
+    let h = height as usize;
+    if stride < row_bytes || (h > 0 && data.len() < stride * (h - 1) + row_bytes) {
+        return Err(Error::invalid(
+            what,
+            format!(
+                "{} bytes with stride {stride} are too few for {width}x{height}",
+                data.len()
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Packed rows (with `stride` bytes per row) into an RGB image.
 pub fn color_from_packed(
     data: &[u8],
@@ -352,15 +369,7 @@ pub fn color_from_packed(
 ) -> Result<RgbImage> {
     let (w, h) = (width as usize, height as usize);
     let row_bytes = w * layout.bpp;
-    if stride < row_bytes || (h > 0 && data.len() < stride * (h - 1) + row_bytes) {
-        return Err(Error::invalid(
-            "colour buffer",
-            format!(
-                "{} bytes with stride {stride} are too few for {width}x{height}",
-                data.len()
-            ),
-        ));
-    }
+    check_rows("colour buffer", data, stride, row_bytes, width, height)?;
     let mut out = vec![0u8; w * h * 3];
     for y in 0..h {
         let row = &data[y * stride..y * stride + row_bytes];
@@ -385,15 +394,7 @@ pub fn thermal_from_packed(
 ) -> Result<ThermalOwned> {
     let (w, h) = (width as usize, height as usize);
     let row_bytes = w * if sixteen { 2 } else { 1 };
-    if stride < row_bytes || (h > 0 && data.len() < stride * (h - 1) + row_bytes) {
-        return Err(Error::invalid(
-            "thermal buffer",
-            format!(
-                "{} bytes with stride {stride} are too few for {width}x{height}",
-                data.len()
-            ),
-        ));
-    }
+    check_rows("thermal buffer", data, stride, row_bytes, width, height)?;
     let rows = (0..h).map(|y| &data[y * stride..y * stride + row_bytes]);
     let bad = || Error::invalid("thermal buffer", "size overflow");
     if sixteen {

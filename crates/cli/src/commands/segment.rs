@@ -185,14 +185,8 @@ pub fn train_on(
     let tf: Vec<ThermalFrame> = frames.iter().map(|f| thermal_frame(&f.thermal)).collect();
     let codebook =
         CodebookModel::train(config.codebook, &cf).context("cannot train the colour model")?;
-    // The sequence's own first frames may show people: the median model ignores them where
-    // they pass (a mean would take them into the background).
-    let thermal = if empty_scene || tf.len() < 3 {
-        ThermalModel::train(config.thermal, &tf)
-    } else {
-        ThermalModel::train_median(config.thermal, &tf)
-    }
-    .context("cannot train the thermal model")?;
+    let thermal = ThermalModel::train_for_scene(config.thermal, &tf, empty_scene)
+        .context("cannot train the thermal model")?;
     Ok((codebook, thermal))
 }
 

@@ -269,6 +269,22 @@ impl ThermalModel {
         Ok(m)
     }
 
+    /// The model for a sequence's training frames: [`Self::train`] when they show an empty
+    /// scene (or are fewer than 3), else [`Self::train_median`], because a sequence's own first
+    /// frames may show people and the median ignores them where they pass (a mean would take
+    /// them into the background). `segment` and the GStreamer element both train this way.
+    pub fn train_for_scene(
+        config: ThermalConfig,
+        frames: &[ThermalFrame<'_>],
+        empty_scene: bool,
+    ) -> Result<Self> {
+        if empty_scene || frames.len() < 3 {
+            Self::train(config, frames)
+        } else {
+            Self::train_median(config, frames)
+        }
+    }
+
     /// Robust training for frames that may contain people passing through (e.g. a real
     /// sequence without an empty stretch): μ = per-pixel temporal median, σ = 1.4826 × the
     /// median absolute deviation (the consistent estimate for Gaussian noise). A person
