@@ -75,10 +75,7 @@ pub struct PipelineConfig {
 impl PipelineConfig {
     /// Parses TOML; `source` names the file in errors.
     pub fn from_toml(text: &str, source: &str) -> Result<Self> {
-        toml::from_str(text).map_err(|e| Error::Parse {
-            what: format!("configuration {source}"),
-            why: e.message().to_string(),
-        })
+        Self::from_toml_with_overrides(text, source, &[])
     }
 
     pub fn to_toml(&self) -> String {
@@ -1087,6 +1084,10 @@ fn color_reports(tracker: &LocalTracker, ids: &[Vec<u32>]) -> Vec<ObjectReport> 
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use crate::bgs::{CodebookConfig, ThermalConfig};
+    use crate::eval::Counts;
+
     #[test]
     fn overrides_win_over_the_file_and_unknown_keys_are_named() {
         let file = "[fusion]\nedge_band_px = 5\nroi_margin_px = 9\n";
@@ -1143,10 +1144,6 @@ mod tests {
             }
         }
     }
-
-    use super::*;
-    use crate::bgs::{CodebookConfig, ThermalConfig};
-    use crate::eval::Counts;
 
     #[test]
     fn pipeline_config_round_trips_and_names_unknown_keys() {
