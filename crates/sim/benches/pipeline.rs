@@ -9,11 +9,9 @@
 use std::time::Duration;
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use thermovis::bgs::{
-    CodebookConfig, CodebookModel, ColorFrame, ThermalConfig, ThermalFrame, ThermalModel,
-};
+use thermovis::bgs::ColorFrame;
 use thermovis::fuse::{FusionConfig, Method, Pipeline, RigGeometry};
-use thermovis_sim::scene::{preset, RenderedFrame};
+use thermovis_sim::scene::{preset, train_default_models, RenderedFrame};
 use thermovis_sim::true_calib::true_calibration;
 
 struct Rendered {
@@ -39,14 +37,7 @@ fn render(scale: f64) -> Rendered {
 }
 
 fn pipeline(s: &Rendered, method: Method) -> Pipeline {
-    let cf: Vec<ColorFrame> = s
-        .background
-        .iter()
-        .map(|f| ColorFrame::Rgb(&f.color))
-        .collect();
-    let tf: Vec<ThermalFrame> = s.background.iter().map(|f| f.thermal.as_frame()).collect();
-    let cb = CodebookModel::train(CodebookConfig::default(), &cf).expect("codebook");
-    let th = ThermalModel::train(ThermalConfig::default(), &tf).expect("thermal");
+    let (cb, th) = train_default_models(&s.background).expect("background models");
     Pipeline::new(
         FusionConfig::default(),
         method,

@@ -5,13 +5,11 @@
 
 use image::GrayImage;
 use nalgebra::Point3;
-use thermovis::bgs::{
-    CodebookConfig, CodebookModel, ColorFrame, ThermalConfig, ThermalFrame, ThermalModel,
-};
+use thermovis::bgs::ColorFrame;
 use thermovis::calib::Calibration;
 use thermovis::eval::{BoundaryCounts, Counts};
 use thermovis::fuse::{FusionConfig, Method, Pipeline, RigGeometry};
-use thermovis_sim::scene::{preset, RenderedFrame, Scene};
+use thermovis_sim::scene::{preset, train_default_models, RenderedFrame, Scene};
 use thermovis_sim::true_calib::true_calibration;
 
 /// Frames at the start of a sequence not scored (trackers confirming, disparities settling).
@@ -93,14 +91,7 @@ fn count_and(a: &GrayImage, b: &GrayImage) -> (u64, u64) {
 }
 
 fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> Outcome {
-    let cf: Vec<ColorFrame> = r
-        .background
-        .iter()
-        .map(|f| ColorFrame::Rgb(&f.color))
-        .collect();
-    let tf: Vec<ThermalFrame> = r.background.iter().map(|f| f.thermal.as_frame()).collect();
-    let cb = CodebookModel::train(CodebookConfig::default(), &cf).unwrap();
-    let th = ThermalModel::train(ThermalConfig::default(), &tf).unwrap();
+    let (cb, th) = train_default_models(&r.background).unwrap();
     let geometry = RigGeometry::calibrated(calib).unwrap();
     let mut p = Pipeline::new(cfg, method, geometry, cb, th, calib.warp).unwrap();
     let mut o = Outcome {

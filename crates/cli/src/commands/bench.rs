@@ -6,12 +6,10 @@
 use crate::Global;
 use anyhow::{Context, Result};
 use std::time::Instant;
-use thermovis::bgs::{
-    CodebookConfig, CodebookModel, ColorFrame, ThermalConfig, ThermalFrame, ThermalModel,
-};
+use thermovis::bgs::ColorFrame;
 use thermovis::fuse::{FusionConfig, Method, Pipeline, RigGeometry};
 use thermovis::privacy::{apply_privacy, PrivacyMode};
-use thermovis_sim::scene::{preset, RenderedFrame};
+use thermovis_sim::scene::{preset, train_default_models, RenderedFrame};
 use thermovis_sim::true_calib::true_calibration;
 
 #[derive(clap::Args, Debug)]
@@ -58,14 +56,7 @@ fn render(name: &str, scale: f64) -> Result<Scene> {
 }
 
 fn pipeline(s: &Scene) -> Result<Pipeline> {
-    let cf: Vec<ColorFrame> = s
-        .background
-        .iter()
-        .map(|f| ColorFrame::Rgb(&f.color))
-        .collect();
-    let tf: Vec<ThermalFrame> = s.background.iter().map(|f| f.thermal.as_frame()).collect();
-    let cb = CodebookModel::train(CodebookConfig::default(), &cf)?;
-    let th = ThermalModel::train(ThermalConfig::default(), &tf)?;
+    let (cb, th) = train_default_models(&s.background)?;
     Ok(Pipeline::new(
         FusionConfig::default(),
         Method::Fused,

@@ -74,6 +74,25 @@ pub struct RenderedFrame {
     pub people: Vec<PersonTruth>,
 }
 
+/// Both background models trained on rendered empty-scene frames with default settings, as
+/// the benches and the scene tests start their pipelines.
+pub fn train_default_models(
+    background: &[RenderedFrame],
+) -> thermovis::Result<(thermovis::bgs::CodebookModel, thermovis::bgs::ThermalModel)> {
+    use thermovis::bgs::{
+        CodebookConfig, CodebookModel, ColorFrame, ThermalConfig, ThermalFrame, ThermalModel,
+    };
+    let cf: Vec<ColorFrame> = background
+        .iter()
+        .map(|f| ColorFrame::Rgb(&f.color))
+        .collect();
+    let tf: Vec<ThermalFrame> = background.iter().map(|f| f.thermal.as_frame()).collect();
+    Ok((
+        CodebookModel::train(CodebookConfig::default(), &cf)?,
+        ThermalModel::train(ThermalConfig::default(), &tf)?,
+    ))
+}
+
 #[derive(Debug, Clone, Copy)]
 enum Surf {
     Room { axis: usize, far: bool },
