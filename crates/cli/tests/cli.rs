@@ -272,6 +272,46 @@ fn real_rig_calibrate_and_check_calib_on_unseen_frames() {
         median <= 0.55,
         "median epipolar error on unseen frames {median} px"
     );
+    // The paper's least-squares x row gives another rectified frame with the same rows, so the
+    // same epipolar curves and scores.
+    let ls = d.join("calib_ls.toml");
+    let o = thermovis(&[
+        "calibrate",
+        "--points",
+        d.join("train.csv").to_str().unwrap(),
+        "--color-size",
+        "1280x720",
+        "--thermal-size",
+        "120x160",
+        "--x-row",
+        "disparity",
+        "--out",
+        ls.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (a, b) = (
+        std::fs::read_to_string(&calib).unwrap(),
+        std::fs::read_to_string(&ls).unwrap(),
+    );
+    let color_row = |t: &str| {
+        t.lines()
+            .find(|l| l.starts_with("color ="))
+            .unwrap()
+            .to_string()
+    };
+    assert_ne!(color_row(&a), color_row(&b));
+    let o = thermovis(&[
+        "check-calib",
+        "--calib",
+        ls.to_str().unwrap(),
+        "--points",
+        d.join("test.csv").to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let w: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let m_ls = w["median_epipolar_px"].as_f64().unwrap();
+    assert!((m_ls - median).abs() < 1e-6, "{m_ls} vs {median}");
 }
 
 fn chromium() -> Option<PathBuf> {

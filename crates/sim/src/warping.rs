@@ -46,14 +46,15 @@
 //! ## Results (seed 1, default settings; colour px)
 //! ```text
 //! scenario              warp mean (paper)    warp std (paper)   blob mean  blob std
-//! close-up 0.3-1 m        100.6  (224.5)       134.1 (204.3)      41.61     39.28
-//! conference 1-3 m        30.42  (16.70)       32.52 (13.93)      4.463     4.039
-//! indoor surv. 3-10 m     9.318  (4.674)       8.179 (3.978)      0.8519    0.8666
-//! outdoor mid 10-20 m     2.328  (1.339)       1.886 (0.8405)     0.1332    0.1374
-//! outdoor long 20-30 m    0.6417 (0.3301)      0.3904 (0.2015)    0.02116   0.01952
+//! close-up 0.3-1 m        100.6  (224.5)       134.1 (204.3)      6.520     6.984
+//! conference 1-3 m        30.42  (16.70)       32.52 (13.93)      1.532     1.824
+//! indoor surv. 3-10 m     9.318  (4.674)       8.179 (3.978)      0.2253    0.2614
+//! outdoor mid 10-20 m     2.328  (1.339)       1.886 (0.8405)     0.03649   0.03253
+//! outdoor long 20-30 m    0.6417 (0.3301)      0.3904 (0.2015)    0.01236   0.009643
 //! ```
 //! Over seeds 1–6 the warp/paper ratio of the means is 0.34–1.10 at close-up and 1.5–2.1 in the
-//! other rows. Two things to know when reading them:
+//! other rows, and the blob column stays at 6.5–6.6, 1.5–1.7 and 0.23 px in the three indoor
+//! rows (15×, 18× and 40× below warping). Things to know when reading them:
 //! - The warping errors are heavy-tailed: a homography fitted to a few exact points at
 //!   different depths now and then sends a test point near its vanishing line, so a single
 //!   draw can move a mean several-fold (close-up most, conference sometimes). The paper's one
@@ -64,13 +65,14 @@
 //!   deviation is 20.5, 6.98, 1.68 and 0.583 px for rows 2–5 (ignoring visibility), already
 //!   above the paper's means. The paper's sampling (or error measure) must differ from ours
 //!   in a way the text does not state.
-//! - The blob column with the true rectification is 6.8, 1.6, 0.22, 0.037, 0.012 px (body
-//!   relief alone; 0 for flat objects). With the estimated rectification it is higher
-//!   (41.6 px at close-up) because Hartley's affine fit `H_A` balances the calibration points'
-//!   disparities over all depths, so the estimated rectified frame differs from a Euclidean one
-//!   by an x-shear/scale: a fronto-parallel plane then no longer has one disparity
-//!   (flat objects still show 33.8, 4.6, 1.0 px in the first three rows). The paper's Theorem 31 argument
-//!   (`a11 = 1, a12 = 0`) assumes that Euclidean frame.
+//! - The blob column with the true rectification is 6.8, 1.6, 0.22, 0.037, 0.012 px: the body's
+//!   depth relief alone (0 for flat objects). The estimated rectification reaches the same
+//!   because its colour x row is chosen conformal ([`ColorXRow::Conformal`]). With Hartley &
+//!   Zisserman's least-squares `H_A` ([`ColorXRow::Disparity`]) it was 41.6, 4.46, 0.85,
+//!   0.13, 0.021 px: that fit balances the 20 calibration points' disparities over all depths,
+//!   so the frame picks up an x-shear/scale and a fronto-parallel plane no longer has one
+//!   disparity (flat objects showed 33.8, 4.6, 1.0 px in the first three rows). The paper's
+//!   Theorem 31 argument (`a11 = 1, a12 = 0`) assumes that Euclidean frame.
 
 use crate::rig::StereoRig;
 use nalgebra::{Point3, Vector3};
@@ -78,7 +80,7 @@ use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 use thermovis::geom::{
     blob_homography, fundamental_ransac, homography_ransac, rectify_uncalibrated, ColorPx,
-    Correspondence, Homography, Pt, RansacConfig, RectPx, RectifyConfig, ThermalPx,
+    ColorXRow, Correspondence, Homography, Pt, RansacConfig, RectPx, RectifyConfig, ThermalPx,
 };
 use thermovis::rng::Rng;
 use thermovis::{Error, Result};
@@ -196,6 +198,8 @@ pub struct WarpConfig {
     /// Object extent (width x, height y, depth z), metres.
     pub object_size_m: [f64; 3],
     pub rectification: RectificationSource,
+    /// How the estimated rectification picks the colour map's free x row.
+    pub color_x_row: ColorXRow,
 }
 
 impl Default for WarpConfig {
@@ -209,6 +213,7 @@ impl Default for WarpConfig {
             object_points: 20,
             object_size_m: [0.5, 1.7, 0.5],
             rectification: RectificationSource::Calibration,
+            color_x_row: ColorXRow::Conformal,
         }
     }
 }
@@ -371,7 +376,10 @@ fn calibrate(
                 &inliers,
                 rig.color_size,
                 rig.thermal_size,
-                &RectifyConfig::default(),
+                &RectifyConfig {
+                    color_x_row: cfg.color_x_row,
+                    ..RectifyConfig::default()
+                },
             )
         });
         match rect {
@@ -647,26 +655,33 @@ mod tests {
         warping_error_with(&StereoRig::paper_table2(), &cfg, 1).unwrap()
     }
 
-    /// With the paper's uncalibrated rectification the blob model beats warping by more than
-    /// 5x from 1 m on; at close-up (0.3-1 m) the rectification's own distortion (see the module
-    /// doc) leaves it only about 2x better.
+    /// With the estimated (conformal) rectification the blob model beats warping by more than
+    /// 10x in the three indoor rows (measured 15x, 20x, 41x), and by more than 5x in rows where
+    /// Hartley's least-squares `H_A` leaves it far worse.
     #[test]
     fn blob_far_below_warping_indoors() {
         let rows = table();
-        for r in &rows[1..3] {
+        for r in &rows[..3] {
             assert!(
-                r.blob_mean_px < r.warp_mean_px / 5.0,
+                r.blob_mean_px < r.warp_mean_px / 10.0,
                 "{}: blob {} vs warp {}",
                 r.scenario,
                 r.blob_mean_px,
                 r.warp_mean_px
             );
         }
-        assert!(
-            rows[0].blob_mean_px < rows[0].warp_mean_px / 2.0,
-            "{:?}",
-            rows[0]
-        );
+        let ls = warping_error_with(
+            &StereoRig::paper_table2(),
+            &WarpConfig {
+                color_x_row: ColorXRow::Disparity,
+                ..WarpConfig::default()
+            },
+            1,
+        )
+        .unwrap();
+        for (c, l) in rows[..3].iter().zip(&ls) {
+            assert!(c.blob_mean_px < l.blob_mean_px / 2.5, "{c:?} vs {l:?}");
+        }
         for w in rows.windows(2) {
             assert!(w[1].blob_mean_px < w[0].blob_mean_px, "{w:?}");
         }

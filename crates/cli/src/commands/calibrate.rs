@@ -13,7 +13,7 @@ use thermovis::calib::disc::{
 };
 use thermovis::calib::hue::{detect_color_disc, learn_target_hue, ColorDiscConfig};
 use thermovis::calib::{calibrate_points, Calibration, PointCalibrationConfig};
-use thermovis::geom::Correspondence;
+use thermovis::geom::{ColorXRow, Correspondence};
 
 /// Frames from the start of a target video used to learn the disc's hue.
 const HUE_LEARNING_FRAMES: usize = 12;
@@ -286,7 +286,7 @@ pub fn calibrate_video(
     color_dir: &Path,
     thermal_dir: &Path,
     target: &Target,
-    seed: u64,
+    cfg: &PointCalibrationConfig,
     quiet: bool,
 ) -> Result<(Calibration, VideoReport)> {
     let VideoPoints {
@@ -296,10 +296,8 @@ pub fn calibrate_video(
         report,
     } = video_correspondences(color_dir, thermal_dir, target, quiet)?;
     check_positions(&points, color_size, thermal_size, &report)?;
-    let mut cfg = PointCalibrationConfig::default();
-    cfg.ransac.seed = seed;
     let (calib, _) =
-        calibrate_points(&points, color_size, thermal_size, &cfg).with_context(|| {
+        calibrate_points(&points, color_size, thermal_size, cfg).with_context(|| {
             format!(
                 "calibration from the target video in {} failed",
                 color_dir.display()
@@ -337,9 +335,32 @@ pub struct Args {
     /// RANSAC seed (results are reproducible for a seed).
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// How the colour map's free x row is chosen: `conformal` (no shear at the image centre,
+    /// offset fitted; a fronto-parallel person keeps one disparity) or `disparity` (the
+    /// paper's Hartley least squares over the calibration points' disparities).
+    #[arg(long, value_enum, default_value_t = XRow::Conformal)]
+    x_row: XRow,
     /// Print the summary as one JSON object on stdout.
     #[arg(long)]
     json: bool,
+}
+
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+enum XRow {
+    Conformal,
+    Disparity,
+}
+
+impl Args {
+    fn point_config(&self) -> PointCalibrationConfig {
+        let mut cfg = PointCalibrationConfig::default();
+        cfg.ransac.seed = self.seed;
+        cfg.rectify.color_x_row = match self.x_row {
+            XRow::Conformal => ColorXRow::Conformal,
+            XRow::Disparity => ColorXRow::Disparity,
+        };
+        cfg
+    }
 }
 
 pub fn run(args: Args, global: Global) -> Result<()> {
@@ -357,8 +378,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         );
     }
     let table = read_points_csv(points_path)?;
-    let mut cfg = PointCalibrationConfig::default();
-    cfg.ransac.seed = args.seed;
+    let cfg = args.point_config();
     let (calib, report) = calibrate_points(&table.points, color_size, thermal_size, &cfg)
         .with_context(|| format!("calibration from {} failed", points_path.display()))?;
     write_atomic(
@@ -419,7 +439,7 @@ fn run_video(args: &Args, global: Global) -> Result<()> {
         color,
         thermal,
         &args.target,
-        args.seed,
+        &args.point_config(),
         global.quiet || args.json,
     )?;
     write_atomic(

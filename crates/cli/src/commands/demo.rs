@@ -15,10 +15,11 @@ use image::{GrayImage, RgbImage};
 use nalgebra::Point3;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use thermovis::calib::{epipolar_errors, Calibration, EpipolarSummary};
+use thermovis::calib::{epipolar_errors, Calibration, EpipolarSummary, PointCalibrationConfig};
 use thermovis::eval::{truth_overlay, BoundaryCounts, Counts};
 use thermovis::fuse::{Method, RigGeometry};
 use thermovis::geom::Correspondence;
+use thermovis::geom::RansacConfig;
 use thermovis::privacy::{apply_privacy, PrivacyMode};
 use thermovis::rng::Rng;
 use thermovis_sim::scene::Scene;
@@ -150,7 +151,13 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         &seq.join("calib/color"),
         &seq.join("calib/thermal"),
         &Target::Disc { hue: None },
-        args.seed,
+        &PointCalibrationConfig {
+            ransac: RansacConfig {
+                seed: args.seed,
+                ..RansacConfig::default()
+            },
+            ..PointCalibrationConfig::default()
+        },
         global.quiet || args.json,
     )?;
     write_atomic(

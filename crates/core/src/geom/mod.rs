@@ -46,7 +46,7 @@ pub use fundamental::{fundamental_8point, fundamental_ransac, Fundamental};
 pub use homography::Homography;
 pub use lens::LensDistortion;
 pub use ransac::{RansacConfig, RansacFit};
-pub use rectify::{disparity_range, rectify_uncalibrated, Rectification, RectifyConfig};
+pub use rectify::{disparity_range, rectify_uncalibrated, ColorXRow, Rectification, RectifyConfig};
 pub use refine_f::{refine_fundamental, refine_fundamental_weighted, sampson_cost};
 pub use spaces::{ColorPx, Pt, RectPx, Space, ThermalPx};
 

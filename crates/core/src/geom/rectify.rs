@@ -57,12 +57,37 @@ pub struct RectifyConfig {
     /// the baseline is more vertical than horizontal, and the rectified images would be turned
     /// on their side (disparity along image columns), which the pipeline does not expect.
     pub max_rotation_deg: f64,
+    /// How row 1 of the colour map (rectified x, the one row rectification leaves free) is
+    /// chosen; see [`ColorXRow`].
+    pub color_x_row: ColorXRow,
+}
+
+/// The free row of the colour rectifying map.
+///
+/// Any `H_A = [[a,b,c],[0,1,0],[0,0,1]]` keeps a rectification valid, but only one choice
+/// makes a fronto-parallel plane (a standing person) have a single disparity: the Euclidean
+/// rectified frame. The paper's Hartley fit picks `a, b` by least squares over the
+/// calibration points' disparities, and those points lie at many depths, so `a, b` absorb
+/// whatever correlation the draw has between image position and depth: with 20 points at
+/// 0.3–1 m this shears the frame enough that a person's disparity varies by tens of pixels
+/// from head to foot.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ColorXRow {
+    /// Hartley & Zisserman's `H_A` (a, b, c all by least squares on the x-disparity).
+    Disparity,
+    /// Beyond the paper (the default): the colour map is conformal (a rotation and a scale,
+    /// no shear, square pixels kept square) at the colour image's centre, as the thermal map
+    /// `G R T` is at the thermal centre; only the offset `c` is fitted to the disparities
+    /// (their mean becomes 0). For square pixels and a near-parallel rig this is the
+    /// Euclidean frame up to the one-parameter shift, whatever the depths of the points.
+    Conformal,
 }
 
 impl Default for RectifyConfig {
     /// 10 % of the range plus 2 px on each side; epipole at least 1.5 half-diagonals from the
     /// centre; stretch at most 5×; frame at most 4× the colour image per side; rotation at
-    /// most 60°.
+    /// most 60°; conformal colour x row.
     fn default() -> Self {
         RectifyConfig {
             disparity_margin_px: 2.0,
@@ -71,6 +96,7 @@ impl Default for RectifyConfig {
             max_stretch: 5.0,
             max_size_factor: 4.0,
             max_rotation_deg: 60.0,
+            color_x_row: ColorXRow::Conformal,
         }
     }
 }
@@ -320,7 +346,11 @@ pub fn rectify_uncalibrated(
         .solve(&b, 1e-12 * smax)
         .map_err(|e| Error::degenerate(format!("colour rectification least squares: {e}")))?;
     // r1 · x = r1n · (Tc x)  =>  r1ᵀ = r1nᵀ Tc.
-    let r1 = tc.transpose() * Vector3::new(r1n[0], r1n[1], r1n[2]);
+    let r1_ls = tc.transpose() * Vector3::new(r1n[0], r1n[1], r1n[2]);
+    let r1 = match cfg.color_x_row {
+        ColorXRow::Disparity => r1_ls,
+        ColorXRow::Conformal => conformal_x_row(&r1_ls, &r2, &r3, inliers, &h_t0, color_size)?,
+    };
     let h_c0 = Matrix3::from_rows(&[r1.transpose(), r2.transpose(), r3.transpose()]);
     if h_c0.iter().any(|v| !v.is_finite()) {
         return Err(Error::NonFinite("colour rectifying homography".into()));
@@ -397,6 +427,62 @@ pub fn rectify_uncalibrated(
     })
 }
 
+/// Row 1 of the colour map such that, at the colour centre `p0`, the map's Jacobian is a
+/// rotation and scale: `(∂u/∂x, ∂u/∂y) = ±(∂v/∂y, −∂v/∂x)`, with the sign that keeps the least
+/// squares row's x orientation, plus `Σ (u_i − x'_t,i) = 0` over the inliers. All three
+/// conditions are linear in the row.
+fn conformal_x_row(
+    r1_ls: &Vector3<f64>,
+    r2: &Vector3<f64>,
+    r3: &Vector3<f64>,
+    inliers: &[Correspondence],
+    h_t0: &Matrix3<f64>,
+    color_size: [u32; 2],
+) -> Result<Vector3<f64>> {
+    let (cx, cy) = centre(color_size);
+    let p0 = Vector3::new(cx, cy, 1.0);
+    let w0 = r3.dot(&p0);
+    // d(r·x / w)/dx at p0 is (r_x w0 − (r·p0) r3_x) / w0², linear in r.
+    let grad = |r: &Vector3<f64>| {
+        let n = r.dot(&p0);
+        (
+            (r.x * w0 - n * r3.x) / (w0 * w0),
+            (r.y * w0 - n * r3.y) / (w0 * w0),
+        )
+    };
+    let (vx, vy) = grad(r2);
+    let (ux_ls, uy_ls) = grad(r1_ls);
+    // Same x orientation as the least-squares row (which follows the data).
+    let sign = if ux_ls * vy - uy_ls * vx >= 0.0 {
+        1.0
+    } else {
+        -1.0
+    };
+    let (want_ux, want_uy) = (sign * vy, -sign * vx);
+    // Linear rows: coefficient of r in ∂u/∂x and ∂u/∂y.
+    let dx_row = Vector3::new(w0 - cx * r3.x, -cy * r3.x, -r3.x) / (w0 * w0);
+    let dy_row = Vector3::new(-cx * r3.y, w0 - cy * r3.y, -r3.y) / (w0 * w0);
+    let mut mean_row = Vector3::zeros();
+    let mut target = 0.0;
+    for c in inliers {
+        let x = c.color.homogeneous();
+        let w = r3.dot(&x);
+        mean_row += x / w;
+        target += map(h_t0, &c.thermal.homogeneous()).0;
+    }
+    let n = inliers.len() as f64;
+    let (mean_row, target) = (mean_row / n, target / n);
+    let a = Matrix3::from_rows(&[dx_row.transpose(), dy_row.transpose(), mean_row.transpose()]);
+    let r = a
+        .lu()
+        .solve(&Vector3::new(want_ux, want_uy, target))
+        .filter(|r| r.iter().all(|v| v.is_finite()))
+        .ok_or_else(|| {
+            Error::degenerate("the conformal colour rectification is singular at the image centre")
+        })?;
+    Ok(r)
+}
+
 /// Range of `d = x'_t − x'_c` (rectified px) over `points`, widened by `margin_px` on each
 /// side (§5: the calibration points placed at the extremes of the working volume bound the
 /// disparities searched online).
@@ -442,6 +528,55 @@ mod tests {
     use super::*;
     use crate::geom::test_rig::Rig;
     use crate::rng::Rng;
+
+    /// A plane facing the colour camera should have one disparity (§3.4). Calibrated from 20
+    /// points at 1–15 m, the least-squares `H_A` shears the frame so the plane's disparity
+    /// spreads; the conformal row keeps it flat up to the rig's small verge (±2° here).
+    #[test]
+    fn conformal_row_keeps_a_fronto_parallel_plane_at_one_disparity() {
+        let mut spread = [Vec::new(), Vec::new()];
+        for seed in 0..40u64 {
+            let mut rng = Rng::new(1000 + seed);
+            let rig = Rig::random(&mut rng, [160, 120]);
+            let (noisy, _) = rig.correspondences(&mut rng, 20, 0.2);
+            for (k, mode) in [ColorXRow::Disparity, ColorXRow::Conformal]
+                .into_iter()
+                .enumerate()
+            {
+                let cfg = RectifyConfig {
+                    color_x_row: mode,
+                    ..RectifyConfig::default()
+                };
+                let rect = rectify_uncalibrated(
+                    &rig.f_true(),
+                    &noisy,
+                    rig.color_size,
+                    rig.thermal_size,
+                    &cfg,
+                )
+                .unwrap();
+                let d: Vec<f64> = (0..15)
+                    .flat_map(|i| (0..15).map(move |j| (i, j)))
+                    .filter_map(|(i, j)| {
+                        rig.at_depth(160.0 + 20.0 * i as f64, 100.0 + 20.0 * j as f64, 3.0)
+                    })
+                    .filter_map(|c| rect.disparity_of(&c))
+                    .collect();
+                assert!(d.len() > 50, "seed {seed}: plane barely visible");
+                let (lo, hi) = d
+                    .iter()
+                    .fold((f64::MAX, f64::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+                spread[k].push(hi - lo);
+            }
+        }
+        for s in &mut spread {
+            s.sort_by(f64::total_cmp);
+        }
+        let (ls, conf) = (spread[0][20], spread[1][20]);
+        eprintln!("plane at 3 m, 280x280 px patch: median disparity spread least squares {ls:.2} px, conformal {conf:.2} px");
+        assert!(conf < 0.5 * ls, "conformal {conf} vs least squares {ls}");
+        assert!(conf < 2.0, "conformal spread {conf}");
+    }
 
     #[test]
     fn true_f_rectifies_noise_free_points_exactly() {

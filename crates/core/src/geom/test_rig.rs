@@ -90,6 +90,15 @@ impl Rig {
         }
     }
 
+    /// The images of the colour pixel `(u, v)` back-projected to depth `z` (colour camera
+    /// frame), when the thermal camera sees it.
+    pub fn at_depth(&self, u: f64, v: f64, z: f64) -> Option<Correspondence> {
+        let kci = self.kc.try_inverse().expect("intrinsics invertible");
+        let x = kci * Vector3::new(u, v, 1.0) * z;
+        let pt = Self::project(&self.kt, &(self.r * x + self.t))?;
+        Self::inside(pt, self.thermal_size).then(|| Correspondence::new(u, v, pt.0, pt.1))
+    }
+
     /// `n` correspondences: (noisy with σ px in each image, noise-free).
     pub fn correspondences(
         &self,
