@@ -30,6 +30,7 @@ const DOC: &[(&str, &str, &str)] = &[
     ("fusion", "min_row_overlap", "cross-view blob matching: least fraction of the shorter blob's rectified rows two blobs share (§6.1)"),
     ("fusion", "roi_margin_px", "Algorithm 2 runs within this margin around each object's region, colour px"),
     ("fusion", "edge_band_px", "beyond the paper: boundary band where colour alone decides, colour px (0 = the paper's AND)"),
+    ("fusion", "edge_min_contrast", "beyond the paper: fused boundary pixels go to the nearer colour, the person's just inside or the background codeword's (majority coverage); skipped below this RGB contrast; 0 = off"),
     ("fusion", "hull_min_support", "beyond the paper: least fraction of an object's thermal pixels colour must confirm before thermal fills its colour holes"),
     ("fusion", "hull_max_gap_px", "beyond the paper: widest colour hole (row or column, colour px) the thermal region fills"),
     ("fusion", "camouflage_ratio", "beyond the paper: a trusted track whose fused pixels fall below this fraction of its thermal pixels keeps its thermal pixels"),

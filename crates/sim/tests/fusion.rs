@@ -47,6 +47,8 @@ struct Outcome {
     person_px: Vec<(u64, u64)>,
     /// |d̄ − d_true| of each confirmed object matched to a person.
     disparity_errors: Vec<f64>,
+    /// d̄ − d_true of the same objects (a bias shows here).
+    disparity_signed: Vec<f64>,
     /// Frames where two people overlap in the colour view, and those where each got a
     /// disparity within 1 px of its own truth.
     overlap_frames: usize,
@@ -125,6 +127,9 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
                     .unwrap()
                     .save(d.join(format!("{tag}_overlay.png")));
                 let _ = f.shadow_color.save(d.join(format!("{tag}_shadow.png")));
+                let _ = m.save(d.join(format!("{tag}_mask.png")));
+                let _ = f.gt_color.save(d.join(format!("{tag}_gt.png")));
+                let _ = f.warm_chair_color.save(d.join(format!("{tag}_chair.png")));
                 let _ = out.color.as_gray().save(d.join(format!("{tag}_color.png")));
                 let _ = out
                     .thermal
@@ -166,6 +171,7 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
                 .max_by(|a, b| a.0.total_cmp(&b.0));
             if let (Some((_, d)), Some(t)) = (best, true_disparity(r, calib, person.center_m)) {
                 o.disparity_errors.push((d - t).abs());
+                o.disparity_signed.push(d - t);
                 if (d - t).abs() <= 1.0 {
                     good_people += 1;
                 }
@@ -202,11 +208,11 @@ fn median(v: &[f64]) -> f64 {
 }
 
 fn table(name: &str, rows: &[(Method, &Outcome)]) {
-    println!("\n{name}: method   precision recall  F1      FNR%   FPR%   IoU     boundaryF1 shadow%  chair%  disp.med");
+    println!("\n{name}: method   precision recall  F1      FNR%   FPR%   IoU     boundaryF1 shadow%  chair%  disp.med  disp.signed");
     for (m, o) in rows {
         let s = o.counts.scores();
         println!(
-            "{name}: {:<8} {:.4}    {:.4}  {:.4}  {:5.2}  {:5.2}  {:.4}  {:.4}     {:5.2}    {:5.2}   {:.3}",
+            "{name}: {:<8} {:.4}    {:.4}  {:.4}  {:5.2}  {:5.2}  {:.4}  {:.4}     {:5.2}    {:5.2}   {:.3}     {:+.3}",
             m.name(),
             s.precision,
             s.recall,
@@ -217,7 +223,8 @@ fn table(name: &str, rows: &[(Method, &Outcome)]) {
             o.boundary.f1(),
             100.0 * o.shadow_fg as f64 / o.shadow_px.max(1) as f64,
             100.0 * o.chair_fg as f64 / o.chair_px.max(1) as f64,
-            median(&o.disparity_errors)
+            median(&o.disparity_errors),
+            median(&o.disparity_signed)
         );
     }
     for (m, o) in rows {
@@ -229,11 +236,11 @@ fn table(name: &str, rows: &[(Method, &Outcome)]) {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0xd9ca9f1776443ed3),
+    ("stress", "fused", 0x1c36ef7080f75607),
     ("stress", "color", 0x85a8cb6e04c4437e),
     ("stress", "thermal", 0xa76cad6214d84d02),
     ("stress", "warp", 0xdc89db3aecde0fd2),
-    ("whiteboard", "fused", 0x564d827a9eacac94),
+    ("whiteboard", "fused", 0x041577551274c194),
     ("whiteboard", "color", 0xc1d607aabdbdf43f),
     ("whiteboard", "thermal", 0xf291f4e299071cb9),
     ("whiteboard", "warp", 0x64d05efc5ccdc208),
@@ -256,6 +263,12 @@ fn check_golden(name: &str, outs: &[(Method, Outcome)]) {
 }
 
 fn all_methods(name: &str, seed: u64) -> (Rendered, Calibration, Vec<(Method, Outcome)>) {
+    // FUSION_SEED=N looks at another seed (the digests are recorded for the default only).
+    let recorded = seed;
+    let seed = std::env::var("FUSION_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(seed);
     let r = render(name, seed);
     let calib = true_calibration(&r.scene.rig, (1.0, 14.0), 3.0, seed).unwrap();
     let outs = [Method::Fused, Method::Color, Method::Thermal, Method::Warp]
@@ -264,7 +277,9 @@ fn all_methods(name: &str, seed: u64) -> (Rendered, Calibration, Vec<(Method, Ou
         .collect::<Vec<_>>();
     let rows: Vec<(Method, &Outcome)> = outs.iter().map(|(m, o)| (*m, o)).collect();
     table(name, &rows);
-    check_golden(name, &outs);
+    if seed == recorded {
+        check_golden(name, &outs);
+    }
     (r, calib, outs)
 }
 
@@ -343,7 +358,7 @@ fn stress_scene_fused_against_every_baseline() {
         &outs,
         &Bars {
             beats: &[Method::Color, Method::Warp],
-            max_fnr: 0.07,
+            max_fnr: 0.05,
             max_fpr_vs_color: 0.3,
             max_shadow: 0.45,
             max_chair: 0.12,
@@ -364,8 +379,8 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
         &outs,
         &Bars {
             beats: &[Method::Color, Method::Thermal, Method::Warp],
-            max_fnr: 0.04,
-            max_fpr_vs_color: 1.25,
+            max_fnr: 0.038,
+            max_fpr_vs_color: 1.0,
             max_shadow: 0.3,
             max_chair: 0.2,
         },

@@ -1005,6 +1005,14 @@ impl CodebookModel {
         Ok(())
     }
 
+    /// The colour of the most used background codeword at `(x, y)`, if it has one.
+    pub fn background_colour(&self, x: u32, y: u32) -> Option<[f32; 3]> {
+        let i = self.index(x, y)?;
+        let n = self.pixels();
+        let best = (0..self.n_bg[i] as usize).max_by_key(|&s| self.cold[s * n + i].f)?;
+        Some(self.hot.get(best, i).v)
+    }
+
     /// Background image: per pixel the colour of the most used background codeword
     /// (black where a pixel has none).
     pub fn background_image(&self) -> RgbImage {

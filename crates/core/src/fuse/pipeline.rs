@@ -169,6 +169,14 @@ pub struct FusionConfig {
     pub roi_margin_px: u32,
     /// Width of the boundary band in which colour alone decides, colour px (0 = the paper's AND).
     pub edge_band_px: u32,
+    /// Beyond the paper: each pixel on the fused boundary is finally given to whichever it is
+    /// nearer in colour, the person's colour just inside (the mean of the interior pixels
+    /// within 2 px) or the background codeword. A boundary pixel is a blend of the two in
+    /// proportion to coverage, so this is the majority-coverage rule that ground truth uses,
+    /// where the codebook's fixed threshold keeps low-contrast edge pixels out. Skipped where
+    /// person and background differ by less than this (RGB distance); 0 turns it off, and so
+    /// does `edge_band_px = 0` (the paper's AND).
+    pub edge_min_contrast: f32,
     /// Colour must confirm at least this fraction of an object's thermal pixels before the
     /// thermal region fills the holes of its colour silhouette.
     pub hull_min_support: f64,
@@ -194,6 +202,7 @@ impl Default for FusionConfig {
             min_row_overlap: 0.5,
             roi_margin_px: 6,
             edge_band_px: 2,
+            edge_min_contrast: 12.0,
             hull_min_support: 0.3,
             hull_max_gap_px: 30,
             camouflage_ratio: 0.5,
@@ -852,6 +861,11 @@ impl Pipeline {
                     .map(|i| c_fg[i] && t_loose[i] && !shadowed[i])
                     .collect();
                 grow_into(&mut f, &band, rw, rh, self.cfg.edge_band_px);
+                if self.cfg.edge_min_contrast > 0.0 && self.cfg.edge_band_px > 0 {
+                    let may_join: Vec<bool> =
+                        (0..rw * rh).map(|i| t_loose[i] && !shadowed[i]).collect();
+                    self.refine_edges(color, roi, &mut f, &may_join);
+                }
             }
         }
         let mut boxes: Vec<Option<[u32; 4]>> = vec![None; reg.parts.len()];
@@ -871,6 +885,80 @@ impl Pipeline {
             }
         }
         boxes
+    }
+
+    /// The boundary rule of [`FusionConfig::edge_min_contrast`] over one ROI's mask `f`: one
+    /// pass, decided on the mask as it was (no pixel's change feeds another's). Outside pixels
+    /// may join only where `may_join` (thermal agrees, not a shadow).
+    fn refine_edges(
+        &self,
+        color: ColorFrame<'_>,
+        roi: [u32; 4],
+        f: &mut [bool],
+        may_join: &[bool],
+    ) {
+        let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
+        let at = |f: &[bool], x: isize, y: isize| {
+            x >= 0
+                && y >= 0
+                && (x as usize) < rw
+                && (y as usize) < rh
+                && f[y as usize * rw + x as usize]
+        };
+        let interior = |f: &[bool], x: isize, y: isize| {
+            at(f, x, y) && at(f, x - 1, y) && at(f, x + 1, y) && at(f, x, y - 1) && at(f, x, y + 1)
+        };
+        let rgb = |xx: usize, yy: usize| {
+            let c = color_rgb(color, roi[0] + xx as u32, roi[1] + yy as u32);
+            [c[0] as f32, c[1] as f32, c[2] as f32]
+        };
+        let d2 =
+            |a: [f32; 3], b: [f32; 3]| (0..3).map(|k| (a[k] - b[k]) * (a[k] - b[k])).sum::<f32>();
+        let min_c2 = self.cfg.edge_min_contrast * self.cfg.edge_min_contrast;
+        let old = f.to_vec();
+        const KEEP: f32 = 0.25;
+        for yy in 0..rh {
+            for xx in 0..rw {
+                let (x, y) = (xx as isize, yy as isize);
+                let inside = old[yy * rw + xx];
+                let edge = [(-1, 0), (1, 0), (0, -1), (0, 1)]
+                    .iter()
+                    .any(|(dx, dy)| at(&old, x + dx, y + dy) != inside);
+                if !edge || (!inside && !may_join[yy * rw + xx]) {
+                    continue;
+                }
+                let (mut sum, mut n) = ([0f32; 3], 0u32);
+                for wy in -2..=2 {
+                    for wx in -2..=2 {
+                        if interior(&old, x + wx, y + wy) {
+                            let c = rgb((x + wx) as usize, (y + wy) as usize);
+                            (0..3).for_each(|k| sum[k] += c[k]);
+                            n += 1;
+                        }
+                    }
+                }
+                let Some(bg) = self
+                    .codebook
+                    .background_colour(roi[0] + xx as u32, roi[1] + yy as u32)
+                else {
+                    continue;
+                };
+                if n == 0 {
+                    continue;
+                }
+                let fg = sum.map(|v| v / n as f32);
+                if d2(fg, bg) < min_c2 {
+                    continue;
+                }
+                let c = rgb(xx, yy);
+                let (to_fg, to_bg) = (d2(c, fg), d2(c, bg));
+                f[yy * rw + xx] = if inside {
+                    to_bg > KEEP * KEEP * to_fg
+                } else {
+                    to_fg < to_bg
+                };
+            }
+        }
     }
 
     /// The image-warping baseline: thermal mask through one global homography, fused with the
@@ -1311,6 +1399,58 @@ mod tests {
                 t.put_pixel((x as i32 + d) as u32, y, Luma([120]));
             }
         }
+    }
+
+    /// Antialiased edges: a column 60 % covered by the person is theirs (ground truth's
+    /// majority rule), one 15 % covered is background's, even where the codebook's threshold
+    /// and a thermal blob one pixel wider call both foreground.
+    #[test]
+    fn boundary_pixels_go_to_the_nearer_colour() {
+        let mut fractions = Vec::new();
+        for contrast in [0.0, 12.0] {
+            let cfg = FusionConfig {
+                edge_min_contrast: contrast,
+                ..FusionConfig::default()
+            };
+            let mut p = pipeline_with(Method::Fused, cfg);
+            let mut rng = Rng::new(8);
+            let (mut kept_60, mut kept_15, mut rows) = (0, 0, 0);
+            for f in 0..12u32 {
+                let (mut c, mut t) = background(&mut rng);
+                let mut gt = GrayImage::new(W, H);
+                let x0 = 16 + 2 * f;
+                person(&mut c, &mut t, &mut gt, x0, 0, 12..60, [200, 40, 40], false);
+                for y in 12..60 {
+                    for (x, cover) in [(x0 - 1, 0.6f32), (x0 + 12, 0.15)] {
+                        let b = c.get_pixel(x, y).0;
+                        let mix = |k: usize| {
+                            (cover * [200.0, 40.0, 40.0][k] + (1.0 - cover) * b[k] as f32) as u8
+                        };
+                        c.put_pixel(x, y, Rgb([mix(0), mix(1), mix(2)]));
+                        t.put_pixel(x, y, Luma([120]));
+                    }
+                }
+                let out = p
+                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                    .unwrap();
+                if f >= 5 {
+                    for y in 16..56 {
+                        rows += 1;
+                        kept_60 += out.mask.get(x0 - 1, y) as u32;
+                        kept_15 += out.mask.get(x0 + 12, y) as u32;
+                    }
+                }
+            }
+            let (a, b) = (kept_60 as f64 / rows as f64, kept_15 as f64 / rows as f64);
+            eprintln!(
+                "edge_min_contrast {contrast}: 60 % column kept {a:.2}, 15 % column kept {b:.2}"
+            );
+            fractions.push((a, b));
+        }
+        let (off, on) = (fractions[0], fractions[1]);
+        assert!(on.0 >= 0.95, "60 % column: {on:?}");
+        assert!(on.1 <= 0.05, "15 % column: {on:?}");
+        assert!(on.0 >= off.0 && on.1 <= off.1, "on {on:?} vs off {off:?}");
     }
 
     #[test]
