@@ -97,17 +97,7 @@ fn calibrate_then_check_calib_on_unseen_points() {
     ] {
         assert!(text.contains(key), "missing {key} in\n{text}");
     }
-    let o = thermovis(&[
-        "check-calib",
-        "--calib",
-        calib.to_str().unwrap(),
-        "--points",
-        d.join("test.csv").to_str().unwrap(),
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value =
-        serde_json::from_slice(&o.stdout).expect("one JSON object on stdout");
+    let v = check_calib_json(&calib, &d.join("test.csv"));
     assert_eq!(v["points"], 60);
     let median = v["median_epipolar_px"].as_f64().unwrap();
     assert!(
@@ -253,16 +243,7 @@ fn real_rig_calibrate_and_check_calib_on_unseen_frames() {
     let calib = d.join("calib.toml");
     let o = calibrate_points(&d.join("train.csv"), "1280x720", "120x160", &calib);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let o = thermovis(&[
-        "check-calib",
-        "--calib",
-        calib.to_str().unwrap(),
-        "--points",
-        d.join("test.csv").to_str().unwrap(),
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let v = check_calib_json(&calib, &d.join("test.csv"));
     let median = v["median_epipolar_px"].as_f64().unwrap();
     eprintln!("zed-lepton, calibrated on even frames, scored on odd frames: {v}");
     // The issue asks for <= 0.30 px; on these 50 frames no F + radial model gets below about
@@ -300,18 +281,24 @@ fn real_rig_calibrate_and_check_calib_on_unseen_frames() {
             .to_string()
     };
     assert_ne!(color_row(&a), color_row(&b));
+    let m_ls = check_calib_json(&ls, &d.join("test.csv"))["median_epipolar_px"]
+        .as_f64()
+        .unwrap();
+    assert!((m_ls - median).abs() < 1e-6, "{m_ls} vs {median}");
+}
+
+/// `thermovis check-calib --json` on `points`, asserted successful.
+fn check_calib_json(calib: &Path, points: &Path) -> serde_json::Value {
     let o = thermovis(&[
         "check-calib",
         "--calib",
-        ls.to_str().unwrap(),
+        calib.to_str().unwrap(),
         "--points",
-        d.join("test.csv").to_str().unwrap(),
+        points.to_str().unwrap(),
         "--json",
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let w: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    let m_ls = w["median_epipolar_px"].as_f64().unwrap();
-    assert!((m_ls - median).abs() < 1e-6, "{m_ls} vs {median}");
+    serde_json::from_slice(&o.stdout).unwrap()
 }
 
 fn chromium() -> Option<PathBuf> {
@@ -748,16 +735,7 @@ fn real_rig_chessboard_video_calibration_scores_on_unseen_frames() {
         v["frames_used"].as_u64().unwrap() >= 23,
         "boards found in too few frames: {v}"
     );
-    let o = thermovis(&[
-        "check-calib",
-        "--calib",
-        calib.to_str().unwrap(),
-        "--points",
-        unseen.to_str().unwrap(),
-        "--json",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let s = check_calib_json(&calib, &unseen);
     println!("zed-lepton: calibrated from detected corners of even frames, scored on corners.csv of odd frames: {s}");
     // Issue target 0.30 px; reached 0.48 px (see the notes of the calibration issues).
     assert!(s["median_epipolar_px"].as_f64().unwrap() <= 0.55, "{s}");
