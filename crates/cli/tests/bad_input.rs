@@ -6,26 +6,10 @@
 
 use std::collections::hash_map::DefaultHasher;
 use std::hash::{Hash, Hasher};
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
 
-fn thermovis(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_thermovis"))
-        .args(args)
-        .output()
-        .expect("run thermovis")
-}
-
-fn tmpdir(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
+mod common;
+use common::{s, thermovis, tmpdir};
 
 /// Hash of every file name and byte under `dir`.
 fn tree_hash(dir: &Path) -> u64 {

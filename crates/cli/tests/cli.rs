@@ -3,24 +3,8 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn thermovis(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_thermovis"))
-        .args(args)
-        .output()
-        .expect("run thermovis")
-}
-
-fn tmpdir(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn shared_data() -> Option<PathBuf> {
-    let d = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
-    d.is_dir().then_some(d)
-}
+mod common;
+use common::{shared_data, thermovis, tmpdir};
 
 /// `thermovis calibrate --points CSV --color-size C --thermal-size T --out OUT`.
 fn calibrate_points(csv: &Path, color: &str, thermal: &str, out: &Path) -> Output {

@@ -2,27 +2,8 @@
 //! TNO's `visual/` + `thermal/` with `NNNNv`/`NNNNi` stems, LLVIP's `visible/` + `infrared/`,
 //! and one folder holding both streams split by name. Skips when `../shared/data` is absent.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
-
-fn shared_data() -> Option<PathBuf> {
-    let d = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data");
-    d.is_dir().then_some(d)
-}
-
-fn tmpdir(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_thermovis"))
-        .args(args)
-        .output()
-        .unwrap()
-}
+mod common;
+use common::{shared_data, thermovis, tmpdir};
 
 #[test]
 fn tno_in_place_and_llvip_by_folder() {
@@ -34,7 +15,7 @@ fn tno_in_place_and_llvip_by_folder() {
     let tno = data.join("tno/seq7400");
     if tno.is_dir() {
         let out = d.join("tno");
-        let o = run(&[
+        let o = thermovis(&[
             "segment",
             tno.to_str().unwrap(),
             "--registered",
@@ -55,7 +36,7 @@ fn tno_in_place_and_llvip_by_folder() {
     if llvip.is_dir() {
         // In place the two splits are ambiguous: the error names them.
         let out = d.join("llvip_amb");
-        let o = run(&[
+        let o = thermovis(&[
             "segment",
             llvip.to_str().unwrap(),
             "--registered",
@@ -78,7 +59,7 @@ fn tno_in_place_and_llvip_by_folder() {
             }
         }
         let out = d.join("llvip");
-        let o = run(&[
+        let o = thermovis(&[
             "segment",
             sub.to_str().unwrap(),
             "--registered",
@@ -118,7 +99,7 @@ fn both_streams_in_one_folder_split_by_name() {
     }
     let f = frames.to_str().unwrap();
     let out = d.join("out");
-    let o = run(&[
+    let o = thermovis(&[
         "segment",
         "--color-dir",
         f,
@@ -140,7 +121,7 @@ fn both_streams_in_one_folder_split_by_name() {
     assert!(out.join("mask/Vis5.png").is_file());
     // Without the split, the folder's frames cannot pair.
     let out2 = d.join("out2");
-    let o = run(&[
+    let o = thermovis(&[
         "segment",
         "--color-dir",
         f,

@@ -7,12 +7,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::sync::OnceLock;
 
-fn thermovis(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_thermovis"))
-        .args(args)
-        .output()
-        .expect("run thermovis")
-}
+mod common;
+use common::{s, thermovis, tmpdir};
 
 fn ok(o: &Output) {
     assert!(
@@ -20,13 +16,6 @@ fn ok(o: &Output) {
         "failed: {}",
         String::from_utf8_lossy(&o.stderr)
     );
-}
-
-fn tmpdir(name: &str) -> PathBuf {
-    let d = Path::new(env!("CARGO_TARGET_TMPDIR")).join(name);
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
 }
 
 fn have_ffmpeg() -> bool {
@@ -49,10 +38,6 @@ fn ffmpeg(args: &[&str]) {
         "ffmpeg {args:?}: {}",
         String::from_utf8_lossy(&o.stderr)
     );
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
 }
 
 /// A simulated whiteboard scene (20 empty frames, then 40 with people), its calibration,
