@@ -18,14 +18,23 @@ fn ok(o: &Output) {
     );
 }
 
-fn have_ffmpeg() -> bool {
-    ["ffmpeg", "ffprobe"].iter().all(|p| {
+/// True (after printing why) when ffmpeg or ffprobe is missing and the test must skip.
+fn skip_without_ffmpeg() -> bool {
+    let have = ["ffmpeg", "ffprobe"].iter().all(|p| {
         Command::new(p)
             .arg("-version")
             .output()
             .is_ok_and(|o| o.status.success())
-    })
+    });
+    if !have {
+        eprintln!("skipping: ffmpeg/ffprobe not found");
+    }
+    !have
 }
+
+/// Lossless FFV1 for colour, and for 8-bit grey thermal.
+const FFV1: &[&str] = &["-c:v", "ffv1"];
+const FFV1_GRAY: &[&str] = &["-c:v", "ffv1", "-pix_fmt", "gray"];
 
 fn ffmpeg(args: &[&str]) {
     let o = Command::new("ffmpeg")
@@ -196,8 +205,7 @@ fn segment_video(sc: &Scene, v: &[PathBuf; 2], out: &Path, extra: &[&str]) -> Ou
 
 #[test]
 fn lossless_videos_give_the_directory_masks_and_lossy_ones_nearly() {
-    if !have_ffmpeg() {
-        eprintln!("skipping: ffmpeg/ffprobe not found");
+    if skip_without_ffmpeg() {
         return;
     }
     let sc = scene();
@@ -223,12 +231,7 @@ fn lossless_videos_give_the_directory_masks_and_lossy_ones_nearly() {
         fg > 10_000,
         "only {fg} foreground pixels in the directory run"
     );
-    let v = encode(
-        sc,
-        "ffv1",
-        &["-c:v", "ffv1"],
-        &["-c:v", "ffv1", "-pix_fmt", "gray"],
-    );
+    let v = encode(sc, "ffv1", FFV1, FFV1_GRAY);
     let out = sc.root.join("out_ffv1");
     let _ = std::fs::remove_dir_all(&out);
     ok(&segment_video(
@@ -270,7 +273,7 @@ fn lossless_videos_give_the_directory_masks_and_lossy_ones_nearly() {
         sc,
         "x264rgb",
         &["-c:v", "libx264rgb", "-qp", "0"],
-        &["-c:v", "ffv1", "-pix_fmt", "gray"],
+        FFV1_GRAY,
     );
     let out = sc.root.join("out_x264rgb");
     let _ = std::fs::remove_dir_all(&out);
@@ -305,15 +308,14 @@ fn lossless_videos_give_the_directory_masks_and_lossy_ones_nearly() {
 
 #[test]
 fn frame_offset_skips_the_earlier_stream_and_stems_follow_the_colour_video() {
-    if !have_ffmpeg() {
-        eprintln!("skipping: ffmpeg/ffprobe not found");
+    if skip_without_ffmpeg() {
         return;
     }
     let sc = scene();
     let v = encode(
         sc,
         "off",
-        &["-c:v", "ffv1"],
+        FFV1,
         // The thermal recording starts 3 frames later.
         &[
             "-c:v",
@@ -335,17 +337,11 @@ fn frame_offset_skips_the_earlier_stream_and_stems_follow_the_colour_video() {
 
 #[test]
 fn live_mode_drops_frames_when_processing_is_slower_than_the_input() {
-    if !have_ffmpeg() {
-        eprintln!("skipping: ffmpeg/ffprobe not found");
+    if skip_without_ffmpeg() {
         return;
     }
     let sc = scene();
-    let v = encode(
-        sc,
-        "live",
-        &["-c:v", "ffv1"],
-        &["-c:v", "ffv1", "-pix_fmt", "gray"],
-    );
+    let v = encode(sc, "live", FFV1, FFV1_GRAY);
     let out = sc.root.join("out_live");
     let _ = std::fs::remove_dir_all(&out);
     // The reader delivers 100 pairs/s; each frame takes at least 40 ms to process.
@@ -417,17 +413,11 @@ fn fails(v: &[PathBuf; 2], out: &Path, env: &[(&str, &str)]) -> String {
 
 #[test]
 fn bad_videos_and_missing_ffmpeg_are_errors_naming_the_file() {
-    if !have_ffmpeg() {
-        eprintln!("skipping: ffmpeg/ffprobe not found");
+    if skip_without_ffmpeg() {
         return;
     }
     let sc = scene();
-    let good = encode(
-        sc,
-        "bad",
-        &["-c:v", "ffv1"],
-        &["-c:v", "ffv1", "-pix_fmt", "gray"],
-    );
+    let good = encode(sc, "bad", FFV1, FFV1_GRAY);
     let d = tmpdir("video-bad");
     let out = d.join("out");
 
@@ -468,8 +458,7 @@ fn bad_videos_and_missing_ffmpeg_are_errors_naming_the_file() {
 
 #[test]
 fn sixteen_bit_thermal_video_is_read_at_16_bits() {
-    if !have_ffmpeg() {
-        eprintln!("skipping: ffmpeg/ffprobe not found");
+    if skip_without_ffmpeg() {
         return;
     }
     // The stress preset's thermal camera is 16-bit; FFV1 stores gray16le losslessly.
@@ -481,7 +470,7 @@ fn sixteen_bit_thermal_video_is_read_at_16_bits() {
     let v = encode(
         &sc,
         "ffv1_16",
-        &["-c:v", "ffv1"],
+        FFV1,
         &["-c:v", "ffv1", "-pix_fmt", "gray16le"],
     );
     let out = sc.root.join("out_ffv1_16");
