@@ -803,18 +803,22 @@ fn segment_reads_a_config_file_and_names_unknown_keys() {
     );
     std::fs::write(d.join("good.toml"), "[fusion]\nedge_band_px = 1\n").unwrap();
     std::fs::write(d.join("bad.toml"), "[fusion]\nedge_band = 1\n").unwrap();
-    let run = |cfg: &str, out: &str| {
-        thermovis(&[
+    let run_with = |cfg: &str, out: &str, extra: &[&str]| {
+        let (out, cfg) = (d.join(out), d.join(cfg));
+        let mut args = vec![
             "segment",
             seq.to_str().unwrap(),
             "--registered",
             "--out",
-            d.join(out).to_str().unwrap(),
+            out.to_str().unwrap(),
             "--config",
-            d.join(cfg).to_str().unwrap(),
+            cfg.to_str().unwrap(),
             "--quiet",
-        ])
+        ];
+        args.extend_from_slice(extra);
+        thermovis(&args)
     };
+    let run = |cfg: &str, out: &str| run_with(cfg, out, &[]);
     let o = run("bad.toml", "o_bad");
     assert!(!o.status.success());
     let msg = stderr_line(&o);
@@ -830,20 +834,7 @@ fn segment_reads_a_config_file_and_names_unknown_keys() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(d.join("o_good/summary.json").is_file());
     // Command-line overrides win over the file; a bad one is named and nothing is written.
-    let with_set = |set: &str, out: &str| {
-        thermovis(&[
-            "segment",
-            seq.to_str().unwrap(),
-            "--registered",
-            "--out",
-            d.join(out).to_str().unwrap(),
-            "--config",
-            d.join("good.toml").to_str().unwrap(),
-            "--set",
-            set,
-            "--quiet",
-        ])
-    };
+    let with_set = |set: &str, out: &str| run_with("good.toml", out, &["--set", set]);
     let o = with_set("fusion.edge_band_px=3", "o_set");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let o = with_set("fusion.edge_band_pix=3", "o_set_bad");
