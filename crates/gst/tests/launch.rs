@@ -98,6 +98,33 @@ struct Scene {
     expected_privacy: Vec<RgbImage>,
 }
 
+/// What the FFV1/Matroska tests need besides the plugin.
+const FFV1_ELEMENTS: &[&str] = &[
+    "multifilesrc",
+    "pngdec",
+    "videoconvert",
+    "avenc_ffv1",
+    "avdec_ffv1",
+    "matroskamux",
+    "matroskademux",
+    "decodebin",
+];
+
+/// Encodes a scene's PNG streams as `color.mkv` (BGRx) and `thermal.mkv` (GRAY8), FFV1.
+fn encode_ffv1(plugin: &Path, dir: &Path) {
+    for (d, format) in [("color", "BGRx"), ("thermal", "GRAY8")] {
+        launch(
+            plugin,
+            dir,
+            &format!(
+                "multifilesrc location={d}/%06d.png index=0 caps=image/png,framerate=20/1 ! pngdec \
+                 ! videoconvert ! video/x-raw,format={format} ! avenc_ffv1 ! matroskamux \
+                 ! filesink location={d}.mkv"
+            ),
+        );
+    }
+}
+
 /// Renders the whiteboard scene as PNG sequences plus its true calibration, and the library's
 /// masks and blur-privacy frames for it.
 fn scene(name: &str) -> Scene {
@@ -313,17 +340,7 @@ fn gst_launch_filesrc_decodebin_over_lossless_video_matches_the_library() {
         return;
     };
     let s = scene("ffv1");
-    for (d, format) in [("color", "BGRx"), ("thermal", "GRAY8")] {
-        launch(
-            &plugin,
-            &s.dir,
-            &format!(
-                "multifilesrc location={d}/%06d.png index=0 caps=image/png,framerate=20/1 ! pngdec \
-                 ! videoconvert ! video/x-raw,format={format} ! avenc_ffv1 ! matroskamux \
-                 ! filesink location={d}.mkv"
-            ),
-        );
-    }
+    encode_ffv1(&plugin, &s.dir);
     launch(
         &plugin,
         &s.dir,
@@ -342,19 +359,7 @@ fn gst_launch_filesrc_decodebin_over_lossless_video_matches_the_library() {
 #[test]
 fn a_flushing_seek_restarts_pairing_on_both_branches() {
     use gst::prelude::*;
-    let Some(plugin) = plugin_dir(
-        "seek",
-        &[
-            "multifilesrc",
-            "pngdec",
-            "videoconvert",
-            "avenc_ffv1",
-            "avdec_ffv1",
-            "matroskamux",
-            "matroskademux",
-            "decodebin",
-        ],
-    ) else {
+    let Some(plugin) = plugin_dir("seek", FFV1_ELEMENTS) else {
         return;
     };
     if let Err(e) = gst::init().and_then(|_| {
@@ -365,17 +370,7 @@ fn a_flushing_seek_restarts_pairing_on_both_branches() {
         return;
     }
     let s = scene("seek");
-    for (d, format) in [("color", "BGRx"), ("thermal", "GRAY8")] {
-        launch(
-            &plugin,
-            &s.dir,
-            &format!(
-                "multifilesrc location={d}/%06d.png index=0 caps=image/png,framerate=20/1 ! pngdec \
-                 ! videoconvert ! video/x-raw,format={format} ! avenc_ffv1 ! matroskamux \
-                 ! filesink location={d}.mkv"
-            ),
-        );
-    }
+    encode_ffv1(&plugin, &s.dir);
     let p = |f: &str| s.dir.join(f).display().to_string();
     let pipeline = gst::parse::launch(&format!(
         "thermovisfuse name=f calibration={} train-frames={TRAIN} \
