@@ -862,9 +862,7 @@ impl Pipeline {
                     .collect();
                 grow_into(&mut f, &band, rw, rh, self.cfg.edge_band_px);
                 if self.cfg.edge_min_contrast > 0.0 && self.cfg.edge_band_px > 0 {
-                    let may_join: Vec<bool> =
-                        (0..rw * rh).map(|i| t_loose[i] && !shadowed[i]).collect();
-                    self.refine_edges(color, roi, &mut f, &may_join);
+                    self.refine_edges(color, roi, &mut f, &t_loose, &shadowed);
                 }
             }
         }
@@ -889,13 +887,14 @@ impl Pipeline {
 
     /// The boundary rule of [`FusionConfig::edge_min_contrast`] over one ROI's mask `f`: one
     /// pass, decided on the mask as it was (no pixel's change feeds another's). Outside pixels
-    /// may join only where `may_join` (thermal agrees, not a shadow).
+    /// may join only where the first-tier thermal test fires and the colour is not shadow-like.
     fn refine_edges(
         &self,
         color: ColorFrame<'_>,
         roi: [u32; 4],
         f: &mut [bool],
-        may_join: &[bool],
+        t_loose: &[bool],
+        shadowed: &[bool],
     ) {
         let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
         let at = |f: &[bool], x: isize, y: isize| {
@@ -915,16 +914,20 @@ impl Pipeline {
         let d2 =
             |a: [f32; 3], b: [f32; 3]| (0..3).map(|k| (a[k] - b[k]) * (a[k] - b[k])).sum::<f32>();
         let min_c2 = self.cfg.edge_min_contrast * self.cfg.edge_min_contrast;
-        let old = f.to_vec();
+        // An inside pixel leaves only when its colour is within this fraction of the
+        // person-to-it distance from the background (under ~20 % coverage): rounded bodies
+        // darken towards their silhouette, so "nearer the background" alone cuts them.
         const KEEP: f32 = 0.25;
+        let old = f.to_vec();
         for yy in 0..rh {
             for xx in 0..rw {
-                let (x, y) = (xx as isize, yy as isize);
-                let inside = old[yy * rw + xx];
+                let (x, y, i) = (xx as isize, yy as isize, yy * rw + xx);
+                let inside = old[i];
                 let edge = [(-1, 0), (1, 0), (0, -1), (0, 1)]
                     .iter()
                     .any(|(dx, dy)| at(&old, x + dx, y + dy) != inside);
-                if !edge || (!inside && !may_join[yy * rw + xx]) {
+                let may_join = t_loose[i] && !shadowed[i];
+                if !edge || (!inside && !may_join) {
                     continue;
                 }
                 let (mut sum, mut n) = ([0f32; 3], 0u32);
@@ -952,7 +955,7 @@ impl Pipeline {
                 }
                 let c = rgb(xx, yy);
                 let (to_fg, to_bg) = (d2(c, fg), d2(c, bg));
-                f[yy * rw + xx] = if inside {
+                f[i] = if inside {
                     to_bg > KEEP * KEEP * to_fg
                 } else {
                     to_fg < to_bg

@@ -442,14 +442,11 @@ fn conformal_x_row(
     let (cx, cy) = centre(color_size);
     let p0 = Vector3::new(cx, cy, 1.0);
     let w0 = r3.dot(&p0);
-    // d(r·x / w)/dx at p0 is (r_x w0 − (r·p0) r3_x) / w0², linear in r.
-    let grad = |r: &Vector3<f64>| {
-        let n = r.dot(&p0);
-        (
-            (r.x * w0 - n * r3.x) / (w0 * w0),
-            (r.y * w0 - n * r3.y) / (w0 * w0),
-        )
-    };
+    // ∂(r·x / w)/∂x and /∂y at p0 are (r_x w0 − (r·p0) r3_x) / w0² and likewise in y: linear
+    // in r, with these coefficient rows.
+    let dx_row = Vector3::new(w0 - cx * r3.x, -cy * r3.x, -r3.x) / (w0 * w0);
+    let dy_row = Vector3::new(-cx * r3.y, w0 - cy * r3.y, -r3.y) / (w0 * w0);
+    let grad = |r: &Vector3<f64>| (dx_row.dot(r), dy_row.dot(r));
     let (vx, vy) = grad(r2);
     let (ux_ls, uy_ls) = grad(r1_ls);
     // Same x orientation as the least-squares row (which follows the data).
@@ -459,9 +456,6 @@ fn conformal_x_row(
         -1.0
     };
     let (want_ux, want_uy) = (sign * vy, -sign * vx);
-    // Linear rows: coefficient of r in ∂u/∂x and ∂u/∂y.
-    let dx_row = Vector3::new(w0 - cx * r3.x, -cy * r3.x, -r3.x) / (w0 * w0);
-    let dy_row = Vector3::new(-cx * r3.y, w0 - cy * r3.y, -r3.y) / (w0 * w0);
     let mut mean_row = Vector3::zeros();
     let mut target = 0.0;
     for c in inliers {
