@@ -351,15 +351,21 @@ enum XRow {
     Disparity,
 }
 
+/// The default point calibration with a RANSAC seed and a choice of the colour x row.
+pub fn point_config(seed: u64, x_row: ColorXRow) -> PointCalibrationConfig {
+    let mut cfg = PointCalibrationConfig::default();
+    cfg.ransac.seed = seed;
+    cfg.rectify.color_x_row = x_row;
+    cfg
+}
+
 impl Args {
     fn point_config(&self) -> PointCalibrationConfig {
-        let mut cfg = PointCalibrationConfig::default();
-        cfg.ransac.seed = self.seed;
-        cfg.rectify.color_x_row = match self.x_row {
+        let x_row = match self.x_row {
             XRow::Conformal => ColorXRow::Conformal,
             XRow::Disparity => ColorXRow::Disparity,
         };
-        cfg
+        point_config(self.seed, x_row)
     }
 }
 

@@ -4,7 +4,7 @@
 //! privacy frames and an HTML report.
 
 use crate::anim::write_apng;
-use crate::commands::calibrate::{calibrate_video, Target};
+use crate::commands::calibrate::{calibrate_video, point_config, Target};
 use crate::commands::segment::{run_sequence, RunOptions};
 use crate::io::{write_atomic, write_png};
 use crate::report::{Figure, MethodRow, Report, Series};
@@ -15,11 +15,11 @@ use image::{GrayImage, RgbImage};
 use nalgebra::Point3;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use thermovis::calib::{epipolar_errors, Calibration, EpipolarSummary, PointCalibrationConfig};
+use thermovis::calib::{epipolar_errors, Calibration, EpipolarSummary};
 use thermovis::eval::{truth_overlay, BoundaryCounts, Counts};
 use thermovis::fuse::{Method, RigGeometry};
+use thermovis::geom::ColorXRow;
 use thermovis::geom::Correspondence;
-use thermovis::geom::RansacConfig;
 use thermovis::privacy::{apply_privacy, PrivacyMode};
 use thermovis::rng::Rng;
 use thermovis_sim::scene::Scene;
@@ -151,13 +151,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         &seq.join("calib/color"),
         &seq.join("calib/thermal"),
         &Target::Disc { hue: None },
-        &PointCalibrationConfig {
-            ransac: RansacConfig {
-                seed: args.seed,
-                ..RansacConfig::default()
-            },
-            ..PointCalibrationConfig::default()
-        },
+        &point_config(args.seed, ColorXRow::Conformal),
         global.quiet || args.json,
     )?;
     write_atomic(
