@@ -2,7 +2,7 @@
 //! (memory stays flat however long the sequence), and writes the contract's outputs.
 
 use crate::commands::check_calib::load_calibration;
-use crate::io::{write_atomic, write_png};
+use crate::io::{existing_parent, write_atomic, write_png};
 use crate::sequence::{
     list_frames, pair_dirs, pair_frames, read_color, read_thermal, stem, stream_dirs, FramePaths,
     ThermalImage,
@@ -665,17 +665,7 @@ fn stage_for(out: &Path) -> Result<PathBuf> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "out".into());
-    let parent = match out.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    if !parent.is_dir() {
-        bail!(
-            "cannot write {}: folder {} does not exist",
-            out.display(),
-            parent.display()
-        );
-    }
+    let parent = existing_parent(out)?;
     let stage = parent.join(format!(".{name}.partial-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&stage);
     std::fs::create_dir(&stage).with_context(|| format!("cannot create {}", stage.display()))?;
