@@ -1016,12 +1016,9 @@ impl CodebookModel {
     /// Background image: per pixel the colour of the most used background codeword
     /// (black where a pixel has none).
     pub fn background_image(&self) -> RgbImage {
-        let n = self.pixels();
         let mut img = RgbImage::new(self.width, self.height);
-        for (i, px) in img.pixels_mut().enumerate() {
-            let best = (0..self.n_bg[i] as usize).max_by_key(|&s| self.cold[s * n + i].f);
-            if let Some(s) = best {
-                let v = self.hot.get(s, i).v;
+        for (x, y, px) in img.enumerate_pixels_mut() {
+            if let Some(v) = self.background_colour(x, y) {
                 *px = Rgb(v.map(|c| c.round().clamp(0.0, 255.0) as u8));
             }
         }
