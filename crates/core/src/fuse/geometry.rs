@@ -178,7 +178,7 @@ pub struct ObjectMap<'a> {
 
 impl<'a> ObjectMap<'a> {
     /// Applies the thermal lens distortion from a table of its inverse (see
-    /// [`RadialDistortion::distort_from_table`]) instead of iterating from scratch.
+    /// [`RadialDistortion::distort_from_table`]) instead of iterating.
     pub fn with_distort_table(self, table: Option<&'a InverseRadialTable>) -> Self {
         ObjectMap {
             distort_table: table,

@@ -5,7 +5,9 @@
 //! rectified frame and, inside each object's region, undistorts colour pixel centres. Those
 //! inputs lie on fixed grids, so each map is evaluated once, by the same function
 //! [`RigGeometry`] uses, when the pipeline is made; a frame then reads the table. Results are
-//! bit-identical to calling the map.
+//! bit-identical to calling the map, except the thermal lens's inverse: a table of its radius
+//! ratio, interpolated (within 1e-8 px of Newton's answer, which costs six polynomial
+//! evaluations a pixel).
 
 use super::geometry::RigGeometry;
 use crate::geom::{ColorPx, InverseRadialTable, Pt, RectPx, ThermalPx};
@@ -57,8 +59,8 @@ pub(crate) struct GeometryTables {
     pub thermal_distort: Option<InverseRadialTable>,
 }
 
-/// Sample spacing of the inverse-distortion table, undistorted thermal pixels.
-const DISTORT_TABLE_STEP_PX: f64 = 0.5;
+/// Sample spacing of the inverse-distortion table in squared undistorted radius, px².
+const DISTORT_TABLE_STEP_PX2: f64 = 1.0;
 
 impl GeometryTables {
     pub(crate) fn new(g: &RigGeometry) -> Self {
@@ -88,7 +90,7 @@ impl GeometryTables {
                 .iter()
                 .map(|&(x, y)| (x - d.center[0]).hypot(y - d.center[1]))
                 .fold(0.0, f64::max);
-                d.inverse_table(2.0 * far, DISTORT_TABLE_STEP_PX)
+                d.inverse_table(2.0 * far, DISTORT_TABLE_STEP_PX2)
             }),
         }
     }

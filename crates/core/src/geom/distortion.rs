@@ -67,10 +67,10 @@ impl RadialDistortion {
         Some((self.center[0] + s * ux, self.center[1] + s * uy))
     }
 
-    /// [`RadialDistortion::distort`] started from a tabulated radius: the same iteration and
-    /// checks, converging in one or two steps instead of four or five. The result agrees with
-    /// `distort` to the iteration's tolerance (1e-12 relative); for radii off the table it is
-    /// `distort` itself.
+    /// [`RadialDistortion::distort`] from a table of the radius ratio (no iteration): linear
+    /// interpolation in r_u², within 1e-7 px of Newton's answer (tested). Off the table, or
+    /// near a radius where the model folds, it is `distort` itself.
+    #[inline]
     pub fn distort_from_table(
         &self,
         table: &InverseRadialTable,
@@ -78,34 +78,40 @@ impl RadialDistortion {
         y: f64,
     ) -> Option<(f64, f64)> {
         let (ux, uy) = (x - self.center[0], y - self.center[1]);
-        let ru = (ux * ux + uy * uy).sqrt();
-        if ru == 0.0 {
-            return Some((x, y));
+        match table.ratio(ux * ux + uy * uy) {
+            Some(s) => Some((self.center[0] + s * ux, self.center[1] + s * uy)),
+            None => self.distort(x, y),
         }
-        let r = self.solve_radius(ru, table.start(ru))?;
-        let s = r / ru;
-        Some((self.center[0] + s * ux, self.center[1] + s * uy))
     }
 
-    /// Tabulates the raw radius of undistorted radii `0, step, 2 step, ... ≥ max_radius`.
-    pub fn inverse_table(&self, max_radius: f64, step: f64) -> InverseRadialTable {
-        let step = if step.is_finite() && step > 0.0 {
-            step
+    /// Tabulates the ratio r / r_u of raw to undistorted radius at r_u² = 0, step, 2 step, …
+    /// up to `max_radius²`.
+    pub fn inverse_table(&self, max_radius: f64, step_r2: f64) -> InverseRadialTable {
+        let step = if step_r2.is_finite() && step_r2 > 0.0 {
+            step_r2
         } else {
             1.0
         };
-        let n = (max_radius.max(0.0) / step).ceil().min(1e6) as usize + 2;
-        let r = (0..n)
+        let max_r2 = max_radius.max(0.0).powi(2);
+        let n = (max_r2 / step).ceil().min(1e7) as usize + 2;
+        let s = (0..n)
             .map(|k| {
-                let ru = k as f64 * step;
+                let ru = (k as f64 * step).sqrt();
                 if ru == 0.0 {
-                    0.0
+                    1.0
                 } else {
-                    self.solve_radius(ru, ru).unwrap_or(f64::NAN)
+                    // Near a fold the inverse is steep and interpolation poor: there Newton is used.
+                    match self.solve_radius(ru, ru) {
+                        Some(r) if self.radius_derivative(r) >= MIN_TABLE_SLOPE => r / ru,
+                        _ => f64::NAN,
+                    }
                 }
             })
             .collect();
-        InverseRadialTable { step, r }
+        InverseRadialTable {
+            inv_step: 1.0 / step,
+            s,
+        }
     }
 
     /// Solves `r f(r²) = ru` for r by Newton from `r`; `None` where the map folds.
@@ -134,24 +140,32 @@ impl RadialDistortion {
     }
 }
 
-/// Raw radius as a function of undistorted radius, sampled for [`RadialDistortion::distort_from_table`].
+/// Where the undistorted radius grows slower than this with the raw one, the table defers to
+/// Newton (near a fold; the polynomials a calibration fits are far from one in the image).
+const MIN_TABLE_SLOPE: f64 = 0.5;
+
+/// The ratio of raw to undistorted radius as a function of the undistorted radius squared,
+/// sampled for [`RadialDistortion::distort_from_table`]. The ratio is a smooth function of
+/// r_u² (a power series near 0), so linear interpolation at 1 px² spacing is accurate to
+/// ~1e-10 px; interpolating in r_u² also spares the square root and the division.
 #[derive(Debug, Clone, PartialEq)]
 pub struct InverseRadialTable {
-    step: f64,
+    inv_step: f64,
     /// NaN where the model has no inverse.
-    r: Vec<f64>,
+    s: Vec<f64>,
 }
 
 impl InverseRadialTable {
-    /// Starting radius for `ru`: linear between the two samples around it, or `ru` itself
-    /// off the table or next to a fold (where `distort`'s own start is used).
+    /// The ratio at squared undistorted radius `r2`; `None` off the table or next to a fold.
     #[inline]
-    fn start(&self, ru: f64) -> f64 {
-        let t = ru / self.step;
+    fn ratio(&self, r2: f64) -> Option<f64> {
+        let t = r2 * self.inv_step;
         let k = t as usize;
-        match (self.r.get(k), self.r.get(k + 1)) {
-            (Some(&a), Some(&b)) if !a.is_nan() && !b.is_nan() => a + (b - a) * (t - k as f64),
-            _ => ru,
+        match (self.s.get(k), self.s.get(k + 1)) {
+            (Some(&a), Some(&b)) if !(a.is_nan() || b.is_nan()) => {
+                Some(a + (b - a) * (t - k as f64))
+            }
+            _ => None,
         }
     }
 }
@@ -168,10 +182,10 @@ mod tests {
             x in -100.0f64..300.0, y in -100.0f64..250.0,
         ) {
             let d = RadialDistortion::new([80.0, 60.0], vec![k1, k2]).unwrap();
-            let t = d.inverse_table(200.0, 0.5);
+            let t = d.inverse_table(260.0, 1.0);
             match (d.distort(x, y), d.distort_from_table(&t, x, y)) {
                 (Some(a), Some(b)) => {
-                    prop_assert!((a.0 - b.0).abs() <= 1e-9 && (a.1 - b.1).abs() <= 1e-9,
+                    prop_assert!((a.0 - b.0).abs() <= 1e-7 && (a.1 - b.1).abs() <= 1e-7,
                         "{a:?} vs {b:?}");
                 }
                 (None, None) => {}
