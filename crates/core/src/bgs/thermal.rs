@@ -165,6 +165,23 @@ impl ThermalConfig {
     }
 }
 
+/// Borrowed per-pixel statistics: [`ThermalModel::z_score_at`] without the per-call checks.
+pub(crate) struct ZView<'a> {
+    mean: &'a [f32],
+    var: &'a [f32],
+    floor: f32,
+    width: usize,
+}
+
+impl ZView<'_> {
+    /// z at an in-image pixel: the same arithmetic as [`ThermalModel::z_score_at`].
+    #[inline]
+    pub(crate) fn z(&self, x: u32, y: u32, value: f32) -> f32 {
+        let i = y as usize * self.width + x as usize;
+        (value - self.mean[i]) / self.var[i].sqrt().max(self.floor)
+    }
+}
+
 /// The per-pixel Gaussian ambient-temperature model of eq. 8.
 #[derive(Debug, Clone)]
 pub struct ThermalModel {
@@ -377,6 +394,16 @@ impl ThermalModel {
     pub fn z_score_at(&self, x: u32, y: u32, value: f32) -> Option<f32> {
         let i = self.index(x, y)?;
         Some((value - self.mean[i]) / self.sigma_at(x, y)?)
+    }
+
+    /// The statistics behind [`Self::z_score_at`], for a caller computing z at many pixels.
+    pub(crate) fn z_view(&self) -> ZView<'_> {
+        ZView {
+            mean: &self.mean,
+            var: &self.var,
+            floor: self.config.sigma_floor(self.depth),
+            width: self.width as usize,
+        }
     }
 
     /// Eq. 8 at one pixel with an arbitrary |z| threshold; `false` outside the image.

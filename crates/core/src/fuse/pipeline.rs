@@ -35,6 +35,9 @@ use crate::{Error, Pair, Result};
 use image::RgbImage;
 use std::time::{Duration, Instant};
 
+mod joint;
+use joint::{color_rgb, round_index, RoiScratch};
+
 /// Which segmentation the pipeline outputs as its main mask.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -312,6 +315,7 @@ pub struct Pipeline {
     raw: Pair<Mask>,
     tables: GeometryTables,
     times: StageTimes,
+    scratch: RoiScratch,
 }
 
 /// Wall time spent in each stage, summed over the frames processed (for `thermovis bench`).
@@ -374,6 +378,7 @@ impl Pipeline {
             raw: Pair::new(Mask::new(cw, ch), Mask::new(tw, th)),
             tables,
             times: StageTimes::default(),
+            scratch: RoiScratch::default(),
         })
     }
 
@@ -452,6 +457,7 @@ impl Pipeline {
         if self.method == Method::Warp {
             self.warp_fuse(color, &local_t, &mut out)?;
         } else {
+            let mut scratch = std::mem::take(&mut self.scratch);
             for reg in &registered {
                 let parts: Vec<f64> = reg.parts.iter().map(|p| p.d).collect();
                 let mut roi_box: Option<BBox> = None;
@@ -467,7 +473,8 @@ impl Pipeline {
                 let Some(roi) = self.roi(roi_box) else {
                     continue;
                 };
-                let part_boxes = self.fuse_object(color, thermal, &local_t, roi, reg, &mut out);
+                let part_boxes =
+                    self.fuse_object(color, thermal, &local_t, roi, reg, &mut scratch, &mut out);
                 for (k, pb) in part_boxes.into_iter().enumerate() {
                     let part = &reg.parts[k];
                     if let (Some(pb), true) = (pb, part.track != 0) {
@@ -475,6 +482,7 @@ impl Pipeline {
                     }
                 }
             }
+            self.scratch = scratch;
         }
         let mut fused = Mask::new(cw, ch);
         self.morph.close(&out, &mut fused)?;
@@ -746,224 +754,6 @@ impl Pipeline {
         (x1 > x0 && y1 > y0).then_some([x0, y0, x1, y1])
     }
 
-    /// Algorithm 2 (or the thermal-only baseline) over one object's region, then the
-    /// beyond-the-paper refinements: the edge band decided by colour, and the camouflage rule.
-    /// Returns, per part, the box of the pixels it set.
-    fn fuse_object(
-        &self,
-        color: ColorFrame<'_>,
-        thermal: ThermalFrame<'_>,
-        local_t: &Mask,
-        roi: [u32; 4],
-        reg: &Registered,
-        out: &mut Mask,
-    ) -> Vec<Option<[u32; 4]>> {
-        let maps: Vec<_> = reg
-            .parts
-            .iter()
-            .map(|p| {
-                self.geometry
-                    .object_map(p.d)
-                    .with_distort_table(self.tables.thermal_distort.as_ref())
-            })
-            .collect();
-        let (tw, th) = thermal.dimensions();
-        let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
-        // Per ROI pixel: thermal says foreground, colour (relaxed) says foreground, part index.
-        let mut t_fg = vec![false; rw * rh];
-        let mut t_loose = vec![false; rw * rh];
-        let mut c_fg = vec![false; rw * rh];
-        let mut shadowed = vec![false; rw * rh];
-        let z_loose = self.thermal.config().z_threshold;
-        let z_joint = self.thermal.config().z_threshold_joint;
-        let mut part_of = vec![0u8; rw * rh];
-        let rows = SampleRows::new(&reg.samples);
-        // Three passes over the region, so that each is a short loop whose long chains of
-        // divisions and roots overlap from one pixel to the next. Pass 1: where each colour
-        // pixel lands in the thermal image.
-        let mut at: Vec<Option<(f64, f64)>> = vec![None; rw * rh];
-        for y in roi[1]..roi[3] {
-            for x in roi[0]..roi[2] {
-                let i = (y - roi[1]) as usize * rw + (x - roi[0]) as usize;
-                let (xu, yu) = (x as usize, y as usize);
-                let k = if maps.len() > 1 {
-                    self.tables
-                        .color_rect
-                        .get(xu, yu)
-                        .and_then(|(rx, ry)| rows.nearest(ry, rx))
-                        .unwrap_or(0)
-                } else {
-                    0
-                };
-                part_of[i] = k as u8;
-                at[i] = self
-                    .tables
-                    .color_undistorted
-                    .get(xu, yu)
-                    .and_then(|(ux, uy)| maps[k].apply_undistorted(ux, uy));
-            }
-        }
-        // Pass 2: the thermal tests. Colour is consulted only where its answer is used:
-        // outside the thermal view and where either thermal threshold fires (the joint test,
-        // the edge band).
-        let mut ask_colour = vec![false; rw * rh];
-        let mut outside = vec![false; rw * rh];
-        for (i, p) in at.iter().enumerate() {
-            let Some((tx, ty)) = *p else { continue };
-            let (Some(ix), Some(iy)) = (round_index(tx, tw), round_index(ty, th)) else {
-                // Outside the thermal camera's view colour is the only witness: beyond the
-                // paper, it decides alone there rather than the pixel being lost.
-                outside[i] = self.method == Method::Fused;
-                ask_colour[i] = outside[i];
-                continue;
-            };
-            match self.method {
-                Method::Thermal => t_fg[i] = local_t.get(ix, iy),
-                _ => {
-                    let value = sample_thermal(thermal, tx, ty);
-                    if let Some(z) = self.thermal.z_score_at(ix, iy, value) {
-                        t_fg[i] = z.abs() > z_joint;
-                        t_loose[i] = z.abs() > z_loose;
-                    }
-                    ask_colour[i] = t_fg[i] || t_loose[i];
-                }
-            }
-        }
-        // Pass 3: colour where asked.
-        for (i, _) in ask_colour.iter().enumerate().filter(|(_, a)| **a) {
-            let (x, y) = (roi[0] + (i % rw) as u32, roi[1] + (i / rw) as u32);
-            (c_fg[i], shadowed[i]) =
-                self.codebook
-                    .relaxed_and_shadowed(x, y, color_rgb(color, x, y));
-            if outside[i] {
-                t_fg[i] = c_fg[i];
-                t_loose[i] = c_fg[i];
-            }
-        }
-        let mut f: Vec<bool> = match self.method {
-            Method::Thermal => t_fg.clone(),
-            _ => t_fg.iter().zip(&c_fg).map(|(t, c)| *t && *c).collect(),
-        };
-        if self.method == Method::Fused {
-            let n_t = t_fg.iter().filter(|v| **v).count();
-            let n_f = f.iter().filter(|v| **v).count();
-            if reg.trusted && n_t > 0 && (n_f as f64) < self.cfg.camouflage_ratio * n_t as f64 {
-                // Colour misses most of a moving, person-shaped warm track: camouflage.
-                f = t_loose;
-            } else {
-                if n_t > 0 && n_f as f64 >= self.cfg.hull_min_support * n_t as f64 {
-                    hull_fill(&mut f, &t_fg, rw, rh, self.cfg.hull_max_gap_px);
-                }
-                // Edges: grow the region into pixels both colour and the first-tier thermal
-                // test call foreground (ε₂' is for rejecting warm objects, not for edges).
-                // Shadow-like pixels (the background's colour, darker) never join through the band.
-                let band: Vec<bool> = (0..rw * rh)
-                    .map(|i| c_fg[i] && t_loose[i] && !shadowed[i])
-                    .collect();
-                grow_into(&mut f, &band, rw, rh, self.cfg.edge_band_px);
-                if self.cfg.edge_min_contrast > 0.0 && self.cfg.edge_band_px > 0 {
-                    self.refine_edges(color, roi, &mut f, &t_loose, &shadowed);
-                }
-            }
-        }
-        let mut boxes: Vec<Option<[u32; 4]>> = vec![None; reg.parts.len()];
-        for yy in 0..rh {
-            for xx in 0..rw {
-                let i = yy * rw + xx;
-                if !f[i] {
-                    continue;
-                }
-                let (x, y) = (roi[0] + xx as u32, roi[1] + yy as u32);
-                out.set(x, y, true);
-                let b = &mut boxes[part_of[i] as usize];
-                *b = Some(match *b {
-                    None => [x, y, x + 1, y + 1],
-                    Some(b) => [b[0].min(x), b[1].min(y), b[2].max(x + 1), b[3].max(y + 1)],
-                });
-            }
-        }
-        boxes
-    }
-
-    /// The boundary rule of [`FusionConfig::edge_min_contrast`] over one ROI's mask `f`: one
-    /// pass, decided on the mask as it was (no pixel's change feeds another's). Outside pixels
-    /// may join only where the first-tier thermal test fires and the colour is not shadow-like.
-    fn refine_edges(
-        &self,
-        color: ColorFrame<'_>,
-        roi: [u32; 4],
-        f: &mut [bool],
-        t_loose: &[bool],
-        shadowed: &[bool],
-    ) {
-        let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
-        let at = |f: &[bool], x: isize, y: isize| {
-            x >= 0
-                && y >= 0
-                && (x as usize) < rw
-                && (y as usize) < rh
-                && f[y as usize * rw + x as usize]
-        };
-        let interior = |f: &[bool], x: isize, y: isize| {
-            at(f, x, y) && at(f, x - 1, y) && at(f, x + 1, y) && at(f, x, y - 1) && at(f, x, y + 1)
-        };
-        let rgb = |xx: usize, yy: usize| {
-            let c = color_rgb(color, roi[0] + xx as u32, roi[1] + yy as u32);
-            [c[0] as f32, c[1] as f32, c[2] as f32]
-        };
-        let d2 =
-            |a: [f32; 3], b: [f32; 3]| (0..3).map(|k| (a[k] - b[k]) * (a[k] - b[k])).sum::<f32>();
-        let min_c2 = self.cfg.edge_min_contrast * self.cfg.edge_min_contrast;
-        // An inside pixel leaves only when its colour is within this fraction of the
-        // person-to-it distance from the background (under ~20 % coverage): rounded bodies
-        // darken towards their silhouette, so "nearer the background" alone cuts them.
-        const KEEP: f32 = 0.25;
-        let old = f.to_vec();
-        for yy in 0..rh {
-            for xx in 0..rw {
-                let (x, y, i) = (xx as isize, yy as isize, yy * rw + xx);
-                let inside = old[i];
-                let edge = [(-1, 0), (1, 0), (0, -1), (0, 1)]
-                    .iter()
-                    .any(|(dx, dy)| at(&old, x + dx, y + dy) != inside);
-                let may_join = t_loose[i] && !shadowed[i];
-                if !edge || (!inside && !may_join) {
-                    continue;
-                }
-                let (mut sum, mut n) = ([0f32; 3], 0u32);
-                for wy in -2..=2 {
-                    for wx in -2..=2 {
-                        if interior(&old, x + wx, y + wy) {
-                            let c = rgb((x + wx) as usize, (y + wy) as usize);
-                            (0..3).for_each(|k| sum[k] += c[k]);
-                            n += 1;
-                        }
-                    }
-                }
-                let Some(bg) = self
-                    .codebook
-                    .background_colour(roi[0] + xx as u32, roi[1] + yy as u32)
-                else {
-                    continue;
-                };
-                if n == 0 {
-                    continue;
-                }
-                let fg = sum.map(|v| v / n as f32);
-                if d2(fg, bg) < min_c2 {
-                    continue;
-                }
-                let c = rgb(xx, yy);
-                let (to_fg, to_bg) = (d2(c, fg), d2(c, bg));
-                f[i] = if inside {
-                    to_bg > KEEP * KEEP * to_fg
-                } else {
-                    to_fg < to_bg
-                };
-            }
-        }
-    }
-
     /// The image-warping baseline: thermal mask through one global homography, fused with the
     /// relaxed colour test.
     fn warp_fuse(&self, color: ColorFrame<'_>, local_t: &Mask, out: &mut Mask) -> Result<()> {
@@ -998,103 +788,6 @@ impl Pipeline {
         }
         Ok(())
     }
-}
-
-fn color_rgb(frame: ColorFrame<'_>, x: u32, y: u32) -> [u8; 3] {
-    match frame {
-        ColorFrame::Rgb(i) => i.get_pixel(x, y).0,
-        ColorFrame::Gray(i) => [i.get_pixel(x, y).0[0]; 3],
-    }
-}
-
-/// Region from the fused evidence: a gap of at most `max_gap` pixels between two fused pixels
-/// of a row or a column is filled with the thermal pixels in it (colour holes where clothing
-/// matches the background), while warm pixels beyond the fused extent, or across a wider gap (a
-/// chair or a radiator beside the person), stay out.
-fn hull_fill(f: &mut [bool], t: &[bool], w: usize, h: usize, max_gap: usize) {
-    let src = f.to_vec();
-    let mut fill_line = |idx: &dyn Fn(usize) -> usize, len: usize| {
-        let mut last: Option<usize> = None;
-        for k in 0..len {
-            if src[idx(k)] {
-                if let Some(l) = last {
-                    if k - l > 1 && k - l - 1 <= max_gap {
-                        for m in l + 1..k {
-                            f[idx(m)] |= t[idx(m)];
-                        }
-                    }
-                }
-                last = Some(k);
-            }
-        }
-    };
-    for y in 0..h {
-        fill_line(&|x| y * w + x, w);
-    }
-    for x in 0..w {
-        fill_line(&|y| y * w + x, h);
-    }
-}
-
-/// Grows `f` by up to `steps` 4-connected pixels into pixels where `allowed` holds.
-fn grow_into(f: &mut [bool], allowed: &[bool], w: usize, h: usize, steps: u32) {
-    for _ in 0..steps {
-        let prev = f.to_vec();
-        for y in 0..h {
-            for x in 0..w {
-                let i = y * w + x;
-                if prev[i] || !allowed[i] {
-                    continue;
-                }
-                f[i] = (y > 0 && prev[i - w])
-                    || (y + 1 < h && prev[i + w])
-                    || (x > 0 && prev[i - 1])
-                    || (x + 1 < w && prev[i + 1]);
-            }
-        }
-    }
-}
-
-/// Bilinear sample of a thermal frame in its own units.
-fn sample_thermal(frame: ThermalFrame<'_>, x: f64, y: f64) -> f32 {
-    match frame {
-        ThermalFrame::U8(i) => bilinear(i.as_raw(), i.width(), i.height(), x, y),
-        ThermalFrame::U16(i) => bilinear(i.as_raw(), i.width(), i.height(), x, y),
-    }
-}
-
-/// `x.round()` (half away from zero) as an index in `0..n`, `None` outside (or NaN). Exact,
-/// and without the libm call `f64::round` costs on baseline x86-64 (no SSE4.1).
-#[inline]
-fn round_index(x: f64, n: u32) -> Option<u32> {
-    // round(x) ∈ [0, n) exactly when −½ < x < n − ½.
-    if !(x > -0.5 && x < n as f64 - 0.5) {
-        return None;
-    }
-    let i = x as i64; // truncates; |x| < 2³² so `x − i` is exact
-    Some((i + (x - i as f64 >= 0.5) as i64) as u32)
-}
-
-/// `x.floor()` as an integer (exact for |x| < 2⁶³), without a libm call.
-#[inline]
-fn floor_i64(x: f64) -> i64 {
-    let i = x as i64;
-    i - ((i as f64) > x) as i64
-}
-
-/// Bilinear sample of a grey image, edges clamped.
-#[inline]
-fn bilinear<T: Copy + Into<f64>>(raw: &[T], w: u32, h: u32, x: f64, y: f64) -> f32 {
-    let at = |xi: i64, yi: i64| -> f64 {
-        let xi = xi.clamp(0, w as i64 - 1) as usize;
-        let yi = yi.clamp(0, h as i64 - 1) as usize;
-        raw[yi * w as usize + xi].into()
-    };
-    let (xi, yi) = (floor_i64(x), floor_i64(y));
-    let (fx, fy) = (x - xi as f64, y - yi as f64);
-    let top = at(xi, yi) * (1.0 - fx) + at(xi + 1, yi) * fx;
-    let bottom = at(xi, yi + 1) * (1.0 - fx) + at(xi + 1, yi + 1) * fx;
-    (top * (1.0 - fy) + bottom * fy) as f32
 }
 
 fn bbox_of(b: &Blob) -> BBox {

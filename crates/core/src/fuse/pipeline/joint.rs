@@ -1,0 +1,393 @@
+//! Algorithm 2 (§6.2) over one object's region, and the beyond-the-paper refinements that
+//! follow it there: hull fill, the colour edge band, the boundary rule and the camouflage rule.
+//!
+//! Written by hand for speed (no crate does this): the region's buffers live in a
+//! [`RoiScratch`] reused across objects and frames, the work is split into short passes
+//! (map, thermal tests, colour where asked) whose long division and root chains overlap from
+//! one pixel to the next, per-pixel tests read plain slices instead of going through
+//! bounds-checked accessors, and the boundary rule reads a precomputed interior mask. Every
+//! result is bit for bit what the direct per-pixel formulation gives (pinned by the golden
+//! digests of `crates/sim/tests/fusion.rs`).
+
+use super::{Method, Pipeline, Registered, SampleRows};
+use crate::bgs::{ColorFrame, ThermalFrame};
+use crate::mask::Mask;
+
+/// Per-region buffers, kept between objects and frames so that no pixel pass allocates.
+#[derive(Debug, Default)]
+pub(super) struct RoiScratch {
+    /// Where each colour pixel lands in the thermal image (`None`: nowhere).
+    at: Vec<Option<(f64, f64)>>,
+    part_of: Vec<u8>,
+    /// Per-pixel flags ([`T_FG`], ...).
+    flags: Vec<u8>,
+    /// The fused region, then its copy while a pass reads the previous state.
+    f: Vec<bool>,
+    prev: Vec<bool>,
+    /// `f` widened by one pixel, and its interior (pixel and its 4 neighbours set).
+    interior: Vec<bool>,
+}
+
+/// Thermal (raised threshold ε₂') says foreground.
+const T_FG: u8 = 1;
+/// Thermal (first-tier threshold) says foreground.
+const T_LOOSE: u8 = 2;
+/// Colour (relaxed range) says foreground.
+const C_FG: u8 = 4;
+/// Colour is the background's, darker (shadow-like).
+const SHADOW: u8 = 8;
+/// Outside the thermal view: colour decides alone.
+const OUTSIDE: u8 = 16;
+/// The colour tests are needed here.
+const ASK: u8 = 32;
+
+impl Pipeline {
+    /// Algorithm 2 (or the thermal-only baseline) over one object's region, then the
+    /// beyond-the-paper refinements: the edge band decided by colour, and the camouflage rule.
+    /// Returns, per part, the box of the pixels it set.
+    pub(super) fn fuse_object(
+        &self,
+        color: ColorFrame<'_>,
+        thermal: ThermalFrame<'_>,
+        local_t: &Mask,
+        roi: [u32; 4],
+        reg: &Registered,
+        s: &mut RoiScratch,
+        out: &mut Mask,
+    ) -> Vec<Option<[u32; 4]>> {
+        let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
+        let n = rw * rh;
+        s.at.clear();
+        s.at.resize(n, None);
+        s.part_of.clear();
+        s.part_of.resize(n, 0);
+        s.flags.clear();
+        s.flags.resize(n, 0);
+        self.map_region(roi, reg, s);
+        match thermal {
+            ThermalFrame::U8(img) => self.thermal_tests(img.as_raw(), img.dimensions(), local_t, s),
+            ThermalFrame::U16(img) => {
+                self.thermal_tests(img.as_raw(), img.dimensions(), local_t, s)
+            }
+        }
+        self.colour_tests(color, roi, rw, s);
+
+        let fused = self.method == Method::Fused;
+        s.f.clear();
+        s.f.extend(s.flags.iter().map(|&fl| match self.method {
+            Method::Thermal => fl & T_FG != 0,
+            _ => fl & (T_FG | C_FG) == (T_FG | C_FG),
+        }));
+        if fused {
+            let n_t = s.flags.iter().filter(|&&fl| fl & T_FG != 0).count();
+            let n_f = s.f.iter().filter(|v| **v).count();
+            if reg.trusted && n_t > 0 && (n_f as f64) < self.cfg.camouflage_ratio * n_t as f64 {
+                // Colour misses most of a moving, person-shaped warm track: camouflage.
+                for (f, &fl) in s.f.iter_mut().zip(&s.flags) {
+                    *f = fl & T_LOOSE != 0;
+                }
+            } else {
+                if n_t > 0 && n_f as f64 >= self.cfg.hull_min_support * n_t as f64 {
+                    hull_fill(s, rw, rh, self.cfg.hull_max_gap_px);
+                }
+                // Edges: grow the region into pixels both colour and the first-tier thermal
+                // test call foreground (ε₂' is for rejecting warm objects, not for edges).
+                // Shadow-like pixels (the background's colour, darker) never join the band.
+                grow_into(s, rw, rh, self.cfg.edge_band_px);
+                if self.cfg.edge_min_contrast > 0.0 && self.cfg.edge_band_px > 0 {
+                    self.refine_edges(color, roi, s);
+                }
+            }
+        }
+        let mut boxes: Vec<Option<[u32; 4]>> = vec![None; reg.parts.len()];
+        for yy in 0..rh {
+            let row = &s.f[yy * rw..(yy + 1) * rw];
+            let parts = &s.part_of[yy * rw..(yy + 1) * rw];
+            let y = roi[1] + yy as u32;
+            for (xx, (_, &k)) in row.iter().zip(parts).enumerate().filter(|(_, (f, _))| **f) {
+                let x = roi[0] + xx as u32;
+                out.set(x, y, true);
+                let b = &mut boxes[k as usize];
+                *b = Some(match *b {
+                    None => [x, y, x + 1, y + 1],
+                    Some(b) => [b[0].min(x), b[1].min(y), b[2].max(x + 1), b[3].max(y + 1)],
+                });
+            }
+        }
+        boxes
+    }
+
+    /// Pass 1: where each colour pixel of the region lands in the thermal image, through the
+    /// blob homography of its part.
+    fn map_region(&self, roi: [u32; 4], reg: &Registered, s: &mut RoiScratch) {
+        let maps: Vec<_> = reg
+            .parts
+            .iter()
+            .map(|p| {
+                self.geometry
+                    .object_map(p.d)
+                    .with_distort_table(self.tables.thermal_distort.as_ref())
+            })
+            .collect();
+        let rows = SampleRows::new(&reg.samples);
+        let rw = (roi[2] - roi[0]) as usize;
+        for y in roi[1]..roi[3] {
+            let base = (y - roi[1]) as usize * rw;
+            let at = &mut s.at[base..base + rw];
+            let part_of = &mut s.part_of[base..base + rw];
+            for (k, x) in (roi[0]..roi[2]).enumerate() {
+                let (xu, yu) = (x as usize, y as usize);
+                let p = if maps.len() > 1 {
+                    self.tables
+                        .color_rect
+                        .get(xu, yu)
+                        .and_then(|(rx, ry)| rows.nearest(ry, rx))
+                        .unwrap_or(0)
+                } else {
+                    0
+                };
+                part_of[k] = p as u8;
+                at[k] = self
+                    .tables
+                    .color_undistorted
+                    .get(xu, yu)
+                    .and_then(|(ux, uy)| maps[p].apply_undistorted(ux, uy));
+            }
+        }
+    }
+
+    /// Pass 2: the thermal tests. Colour is consulted only where its answer is used: outside
+    /// the thermal view and where either thermal threshold fires (the joint test, the edge
+    /// band).
+    fn thermal_tests<T: Copy + Into<f64>>(
+        &self,
+        raw: &[T],
+        (tw, th): (u32, u32),
+        local_t: &Mask,
+        s: &mut RoiScratch,
+    ) {
+        let z_loose = self.thermal.config().z_threshold;
+        let z_joint = self.thermal.config().z_threshold_joint;
+        let zv = self.thermal.z_view();
+        let fused = self.method == Method::Fused;
+        for (p, fl) in s.at.iter().zip(s.flags.iter_mut()) {
+            let Some((tx, ty)) = *p else { continue };
+            let (Some(ix), Some(iy)) = (round_index(tx, tw), round_index(ty, th)) else {
+                // Outside the thermal camera's view colour is the only witness: beyond the
+                // paper, it decides alone there rather than the pixel being lost.
+                if fused {
+                    *fl = OUTSIDE | ASK;
+                }
+                continue;
+            };
+            *fl = match self.method {
+                Method::Thermal => T_FG * local_t.get(ix, iy) as u8,
+                _ => {
+                    let z = zv.z(ix, iy, bilinear(raw, tw, th, tx, ty)).abs();
+                    let t = T_FG * (z > z_joint) as u8 | T_LOOSE * (z > z_loose) as u8;
+                    t | ASK * (t != 0) as u8
+                }
+            };
+        }
+    }
+
+    /// Pass 3: the colour tests where pass 2 asked for them.
+    fn colour_tests(&self, color: ColorFrame<'_>, roi: [u32; 4], rw: usize, s: &mut RoiScratch) {
+        for (yy, row) in s.flags.chunks_mut(rw).enumerate() {
+            let y = roi[1] + yy as u32;
+            for (xx, fl) in row.iter_mut().enumerate().filter(|(_, fl)| **fl & ASK != 0) {
+                let x = roi[0] + xx as u32;
+                let (c_fg, shadowed) =
+                    self.codebook
+                        .relaxed_and_shadowed(x, y, color_rgb(color, x, y));
+                *fl |= C_FG * c_fg as u8 | SHADOW * shadowed as u8;
+                if *fl & OUTSIDE != 0 {
+                    *fl |= (T_FG | T_LOOSE) * c_fg as u8;
+                }
+            }
+        }
+    }
+
+    /// The boundary rule of [`super::FusionConfig::edge_min_contrast`] over one region's mask:
+    /// one pass, decided on the mask as it was (no pixel's change feeds another's). Outside
+    /// pixels may join only where the first-tier thermal test fires and the colour is not
+    /// shadow-like.
+    fn refine_edges(&self, color: ColorFrame<'_>, roi: [u32; 4], s: &mut RoiScratch) {
+        let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
+        // The previous mask, padded by 3 pixels of background on every side so that the
+        // 4-neighbour and 5×5-window reads below need no bounds tests.
+        const P: usize = 3;
+        let pw = rw + 2 * P;
+        let ph = rh + 2 * P;
+        s.prev.clear();
+        s.prev.resize(pw * ph, false);
+        for yy in 0..rh {
+            s.prev[(yy + P) * pw + P..(yy + P) * pw + P + rw]
+                .copy_from_slice(&s.f[yy * rw..(yy + 1) * rw]);
+        }
+        s.interior.clear();
+        s.interior.resize(pw * ph, false);
+        for j in 1..ph - 1 {
+            for i in 1..pw - 1 {
+                let q = j * pw + i;
+                let old = &s.prev;
+                s.interior[q] = old[q] && old[q - 1] && old[q + 1] && old[q - pw] && old[q + pw];
+            }
+        }
+        let rgb = |xx: usize, yy: usize| {
+            let c = color_rgb(color, roi[0] + xx as u32, roi[1] + yy as u32);
+            [c[0] as f32, c[1] as f32, c[2] as f32]
+        };
+        let d2 =
+            |a: [f32; 3], b: [f32; 3]| (0..3).map(|k| (a[k] - b[k]) * (a[k] - b[k])).sum::<f32>();
+        let min_c2 = self.cfg.edge_min_contrast * self.cfg.edge_min_contrast;
+        // An inside pixel leaves only when its colour is within this fraction of the
+        // person-to-it distance from the background (under ~20 % coverage): rounded bodies
+        // darken towards their silhouette, so "nearer the background" alone cuts them.
+        const KEEP: f32 = 0.25;
+        for yy in 0..rh {
+            for xx in 0..rw {
+                let i = yy * rw + xx;
+                let q = (yy + P) * pw + xx + P;
+                let old = &s.prev;
+                let inside = old[q];
+                let edge = old[q - 1] != inside
+                    || old[q + 1] != inside
+                    || old[q - pw] != inside
+                    || old[q + pw] != inside;
+                let fl = s.flags[i];
+                let may_join = fl & T_LOOSE != 0 && fl & SHADOW == 0;
+                if !edge || (!inside && !may_join) {
+                    continue;
+                }
+                let (mut sum, mut n) = ([0f32; 3], 0u32);
+                for wy in 0..5 {
+                    let wrow = (yy + P + wy - 2) * pw + xx + P - 2;
+                    for wx in 0..5 {
+                        if s.interior[wrow + wx] {
+                            let c = rgb(xx + wx - 2, yy + wy - 2);
+                            (0..3).for_each(|k| sum[k] += c[k]);
+                            n += 1;
+                        }
+                    }
+                }
+                if n == 0 {
+                    continue;
+                }
+                let Some(bg) = self
+                    .codebook
+                    .background_colour(roi[0] + xx as u32, roi[1] + yy as u32)
+                else {
+                    continue;
+                };
+                let fg = sum.map(|v| v / n as f32);
+                if d2(fg, bg) < min_c2 {
+                    continue;
+                }
+                let c = rgb(xx, yy);
+                let (to_fg, to_bg) = (d2(c, fg), d2(c, bg));
+                s.f[i] = if inside {
+                    to_bg > KEEP * KEEP * to_fg
+                } else {
+                    to_fg < to_bg
+                };
+            }
+        }
+    }
+}
+
+pub(super) fn color_rgb(frame: ColorFrame<'_>, x: u32, y: u32) -> [u8; 3] {
+    match frame {
+        ColorFrame::Rgb(i) => i.get_pixel(x, y).0,
+        ColorFrame::Gray(i) => [i.get_pixel(x, y).0[0]; 3],
+    }
+}
+
+/// Region from the fused evidence: a gap of at most `max_gap` pixels between two fused pixels
+/// of a row or a column is filled with the thermal pixels in it (colour holes where clothing
+/// matches the background), while warm pixels beyond the fused extent, or across a wider gap (a
+/// chair or a radiator beside the person), stay out.
+fn hull_fill(s: &mut RoiScratch, w: usize, h: usize, max_gap: usize) {
+    s.prev.clear();
+    s.prev.extend_from_slice(&s.f);
+    let (src, f, flags) = (&s.prev, &mut s.f, &s.flags);
+    let mut fill_line = |idx: &dyn Fn(usize) -> usize, len: usize| {
+        let mut last: Option<usize> = None;
+        for k in 0..len {
+            if src[idx(k)] {
+                if let Some(l) = last {
+                    if k - l > 1 && k - l - 1 <= max_gap {
+                        for m in l + 1..k {
+                            f[idx(m)] |= flags[idx(m)] & T_FG != 0;
+                        }
+                    }
+                }
+                last = Some(k);
+            }
+        }
+    };
+    for y in 0..h {
+        fill_line(&|x| y * w + x, w);
+    }
+    for x in 0..w {
+        fill_line(&|y| y * w + x, h);
+    }
+}
+
+/// Grows the region by up to `steps` 4-connected pixels into the colour band: pixels both
+/// colour and the first-tier thermal test call foreground, and not shadow-like.
+fn grow_into(s: &mut RoiScratch, w: usize, h: usize, steps: u32) {
+    for _ in 0..steps {
+        s.prev.clear();
+        s.prev.extend_from_slice(&s.f);
+        let (prev, f) = (&s.prev, &mut s.f);
+        for y in 0..h {
+            for x in 0..w {
+                let i = y * w + x;
+                let fl = s.flags[i];
+                let allowed = fl & (C_FG | T_LOOSE | SHADOW) == C_FG | T_LOOSE;
+                if prev[i] || !allowed {
+                    continue;
+                }
+                f[i] = (y > 0 && prev[i - w])
+                    || (y + 1 < h && prev[i + w])
+                    || (x > 0 && prev[i - 1])
+                    || (x + 1 < w && prev[i + 1]);
+            }
+        }
+    }
+}
+
+/// `x.round()` (half away from zero) as an index in `0..n`, `None` outside (or NaN). Exact,
+/// and without the libm call `f64::round` costs on baseline x86-64 (no SSE4.1).
+#[inline]
+pub(super) fn round_index(x: f64, n: u32) -> Option<u32> {
+    // round(x) ∈ [0, n) exactly when −½ < x < n − ½.
+    if !(x > -0.5 && x < n as f64 - 0.5) {
+        return None;
+    }
+    let i = x as i64; // truncates; |x| < 2³² so `x − i` is exact
+    Some((i + (x - i as f64 >= 0.5) as i64) as u32)
+}
+
+/// `x.floor()` as an integer (exact for |x| < 2⁶³), without a libm call.
+#[inline]
+pub(super) fn floor_i64(x: f64) -> i64 {
+    let i = x as i64;
+    i - ((i as f64) > x) as i64
+}
+
+/// Bilinear sample of a grey image, edges clamped.
+#[inline]
+fn bilinear<T: Copy + Into<f64>>(raw: &[T], w: u32, h: u32, x: f64, y: f64) -> f32 {
+    let at = |xi: i64, yi: i64| -> f64 {
+        let xi = xi.clamp(0, w as i64 - 1) as usize;
+        let yi = yi.clamp(0, h as i64 - 1) as usize;
+        raw[yi * w as usize + xi].into()
+    };
+    let (xi, yi) = (floor_i64(x), floor_i64(y));
+    let (fx, fy) = (x - xi as f64, y - yi as f64);
+    let top = at(xi, yi) * (1.0 - fx) + at(xi + 1, yi) * fx;
+    let bottom = at(xi, yi + 1) * (1.0 - fx) + at(xi + 1, yi + 1) * fx;
+    (top * (1.0 - fy) + bottom * fy) as f32
+}
