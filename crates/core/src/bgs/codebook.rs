@@ -274,6 +274,13 @@ impl HotPlanes {
         d[b + 4 * n] = h.lo2;
         d[b + 5 * n] = h.hi2;
     }
+    /// The six field planes of slot `s`, writable.
+    fn slot_mut(&mut self, s: usize) -> [&mut [f32]; HOT_FIELDS] {
+        let n = self.n;
+        let b = s * HOT_FIELDS * n;
+        let mut planes = self.data[b..b + HOT_FIELDS * n].chunks_exact_mut(n.max(1));
+        std::array::from_fn(|_| planes.next().unwrap_or_default())
+    }
     /// The six field planes of slot `s`.
     fn slot(&self, s: usize) -> [&[f32]; HOT_FIELDS] {
         let n = self.n;
@@ -294,6 +301,52 @@ struct Cold {
     /// First access p, last access q (frame numbers, training starts at 1).
     p: u32,
     q: u32,
+}
+
+/// The cold parts of all background codewords, one plane per field, indexed like the hot
+/// planes (`slot * pixels + pixel`), so that the learning update of slot 0 over consecutive
+/// pixels is a pass over contiguous arrays too.
+#[derive(Debug, Clone, PartialEq)]
+struct ColdPlanes {
+    i_min: Vec<f32>,
+    i_max: Vec<f32>,
+    f: Vec<u32>,
+    lambda: Vec<u32>,
+    p: Vec<u32>,
+    q: Vec<u32>,
+}
+
+impl ColdPlanes {
+    fn new(len: usize) -> Self {
+        ColdPlanes {
+            i_min: vec![0.0; len],
+            i_max: vec![0.0; len],
+            f: vec![0; len],
+            lambda: vec![0; len],
+            p: vec![0; len],
+            q: vec![0; len],
+        }
+    }
+    #[inline(always)]
+    fn get(&self, j: usize) -> Cold {
+        Cold {
+            i_min: self.i_min[j],
+            i_max: self.i_max[j],
+            f: self.f[j],
+            lambda: self.lambda[j],
+            p: self.p[j],
+            q: self.q[j],
+        }
+    }
+    #[inline(always)]
+    fn set(&mut self, j: usize, c: Cold) {
+        self.i_min[j] = c.i_min;
+        self.i_max[j] = c.i_max;
+        self.f[j] = c.f;
+        self.lambda[j] = c.lambda;
+        self.p[j] = c.p;
+        self.q[j] = c.q;
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -397,6 +450,121 @@ fn matches(h: &Hot, x: [f32; 3], xx: f32, eps2: f32) -> bool {
     xx >= h.lo2 && xx <= h.hi2 && color_ok(xx, dot, h.vv, eps2)
 }
 
+/// The float part of Kim's update over a block of lanes (see
+/// [`CodebookModel::update_slot0_lanes`]): four lanes at a time in SSE2 on x86-64 (the
+/// compiler's cost model will not vectorise the division and root on the baseline target),
+/// the rest lane by lane. Both paths are the same IEEE operations in the same order
+/// (`minps`/`maxps` are the `<`/`>` selects written below), so the result is bit for bit
+/// the scalar update's.
+fn update_slot0_floats(planes: [&mut [f32]; 8], lanes: [&[f32]; 5], alpha: f32, beta: f32) {
+    let len = lanes[4].len();
+    let [v0, v1, v2, vv, lo2, hi2, imin, imax] = planes;
+    #[cfg(target_arch = "x86_64")]
+    let done = update_slot0_sse2(
+        [
+            &mut *v0, &mut *v1, &mut *v2, &mut *vv, &mut *lo2, &mut *hi2, &mut *imin, &mut *imax,
+        ],
+        lanes,
+        alpha,
+        beta,
+    );
+    #[cfg(not(target_arch = "x86_64"))]
+    let done = 0;
+    let [r, g, b, f_old, sel] = lanes;
+    for k in done..len {
+        let h = sel[k] != 0.0;
+        let kf = 1.0 / (f_old[k] + 1.0);
+        let n0 = v0[k] + (r[k] - v0[k]) * kf;
+        let n1 = v1[k] + (g[k] - v1[k]) * kf;
+        let n2 = v2[k] + (b[k] - v2[k]) * kf;
+        let i = (r[k] * r[k] + g[k] * g[k] + b[k] * b[k]).sqrt();
+        let nmin = if imin[k] < i { imin[k] } else { i };
+        let nmax = if imax[k] > i { imax[k] } else { i };
+        let lo = alpha * nmax;
+        let hi_b = beta * nmax;
+        let hi_i = nmin / alpha;
+        let hi = if hi_b < hi_i { hi_b } else { hi_i };
+        if h {
+            v0[k] = n0;
+            v1[k] = n1;
+            v2[k] = n2;
+            vv[k] = n0 * n0 + n1 * n1 + n2 * n2;
+            lo2[k] = lo * lo;
+            hi2[k] = hi * hi;
+            imin[k] = nmin;
+            imax[k] = nmax;
+        }
+    }
+}
+
+/// Lanes `0..4 * (len / 4)` of [`update_slot0_floats`]; returns how many it did.
+#[cfg(target_arch = "x86_64")]
+fn update_slot0_sse2(
+    [v0, v1, v2, vv, lo2, hi2, imin, imax]: [&mut [f32]; 8],
+    [r, g, b, f_old, sel]: [&[f32]; 5],
+    alpha: f32,
+    beta: f32,
+) -> usize {
+    use std::arch::x86_64::*;
+    let len = sel.len();
+    let n = len / 4 * 4;
+    // Every plane holds at least `len` lanes: the pointer reads and writes below stay inside.
+    let planes_ok = [&*v0, &*v1, &*v2, &*vv, &*lo2, &*hi2, &*imin, &*imax]
+        .iter()
+        .chain([&r, &g, &b, &f_old])
+        .all(|p| p.len() >= len);
+    if !planes_ok {
+        return 0;
+    }
+    // SAFETY: SSE2 is part of the x86-64 baseline; every access is at `k..k + 4` with
+    // `k + 4 <= n <= len`, inside each slice (checked above); unaligned loads and stores.
+    unsafe {
+        let (va, vb, one, zero) = (
+            _mm_set1_ps(alpha),
+            _mm_set1_ps(beta),
+            _mm_set1_ps(1.0),
+            _mm_setzero_ps(),
+        );
+        let ld = |p: &[f32], k: usize| _mm_loadu_ps(p.as_ptr().add(k));
+        for k in (0..n).step_by(4) {
+            let h = _mm_cmpneq_ps(ld(sel, k), zero);
+            let (x0, x1, x2) = (ld(r, k), ld(g, k), ld(b, k));
+            let kf = _mm_div_ps(one, _mm_add_ps(ld(f_old, k), one));
+            let (o0, o1, o2) = (ld(v0, k), ld(v1, k), ld(v2, k));
+            let n0 = _mm_add_ps(o0, _mm_mul_ps(_mm_sub_ps(x0, o0), kf));
+            let n1 = _mm_add_ps(o1, _mm_mul_ps(_mm_sub_ps(x1, o1), kf));
+            let n2 = _mm_add_ps(o2, _mm_mul_ps(_mm_sub_ps(x2, o2), kf));
+            let xx = _mm_add_ps(
+                _mm_add_ps(_mm_mul_ps(x0, x0), _mm_mul_ps(x1, x1)),
+                _mm_mul_ps(x2, x2),
+            );
+            let i = _mm_sqrt_ps(xx);
+            let (omin, omax) = (ld(imin, k), ld(imax, k));
+            // minps(a, b) = a < b ? a : b; maxps(a, b) = a > b ? a : b.
+            let nmin = _mm_min_ps(omin, i);
+            let nmax = _mm_max_ps(omax, i);
+            let lo = _mm_mul_ps(va, nmax);
+            let hi = _mm_min_ps(_mm_mul_ps(vb, nmax), _mm_div_ps(nmin, va));
+            let nvv = _mm_add_ps(
+                _mm_add_ps(_mm_mul_ps(n0, n0), _mm_mul_ps(n1, n1)),
+                _mm_mul_ps(n2, n2),
+            );
+            let sel =
+                |new: __m128, old: __m128| _mm_or_ps(_mm_and_ps(h, new), _mm_andnot_ps(h, old));
+            let st = |p: &mut [f32], v: __m128| _mm_storeu_ps(p.as_mut_ptr().add(k), v);
+            st(v0, sel(n0, o0));
+            st(v1, sel(n1, o1));
+            st(v2, sel(n2, o2));
+            st(vv, sel(nvv, ld(vv, k)));
+            st(lo2, sel(_mm_mul_ps(lo, lo), ld(lo2, k)));
+            st(hi2, sel(_mm_mul_ps(hi, hi), ld(hi2, k)));
+            st(imin, sel(nmin, omin));
+            st(imax, sel(nmax, omax));
+        }
+    }
+    n
+}
+
 /// Builds a codebook model from training frames one at a time (Kim's construction).
 #[derive(Debug, Clone)]
 pub struct CodebookTrainer {
@@ -478,7 +646,7 @@ impl CodebookTrainer {
             book.truncate(k);
             for (s, c) in book.iter().enumerate() {
                 m.hot.set(s, i, c.hot);
-                m.cold[s * n + i] = c.cold;
+                m.cold.set(s * n + i, c.cold);
             }
             m.n_bg[i] = book.len() as u8;
         }
@@ -497,7 +665,7 @@ pub struct CodebookModel {
     t: u32,
     n_bg: Vec<u8>,
     hot: HotPlanes,
-    cold: Vec<Cold>,
+    cold: ColdPlanes,
     n_cache: Vec<u8>,
     cache: Vec<Codeword>,
     /// Compact copy of slot 0 for frozen detection; rebuilt after learning.
@@ -533,6 +701,9 @@ struct FastSlot0 {
     hi: Vec<u16>,
 }
 
+/// Pixels per block of the lane-wise passes of learning.
+const LANE_BLOCK: usize = 64;
+
 const FAST_V: f32 = 64.0;
 const FAST_I: f32 = 128.0;
 
@@ -553,7 +724,7 @@ impl CodebookModel {
             t: 0,
             n_bg: vec![0; n],
             hot: HotPlanes::new(n, k),
-            cold: vec![Cold::default(); n * k],
+            cold: ColdPlanes::new(n * k),
             n_cache: vec![0; n],
             cache: vec![blank; n * kc],
             fast: FastSlot0 {
@@ -774,7 +945,7 @@ impl CodebookModel {
         // Blocks of pixels: slot 0 (the most frequent codeword, the match for most pixels) is
         // tested for the whole block in one vectorisable pass, as in frozen detection; then
         // each pixel is updated. Pixels are independent, so this is the per-pixel order.
-        const B: usize = 64;
+        const B: usize = LANE_BLOCK;
         let (mut r, mut g, mut b) = ([0f32; B], [0f32; B], [0f32; B]);
         let mut hit0 = [false; B];
         let mut start = 0;
@@ -797,14 +968,13 @@ impl CodebookModel {
                         & ((xx <= eps2) | ((xx - eps2) * avv[k] < dot * dot));
                 }
             }
+            self.update_slot0_lanes(start, &hit0[..len], [&r[..len], &g[..len], &b[..len]], t);
             for k in 0..len {
                 let i = start + k;
-                let x = [r[k], g[k], b[k]];
                 out[i] = if hit0[k] {
-                    self.update_codeword(0, i, x, t);
                     0
                 } else {
-                    self.learn_unmatched_slot0(i, x, t, eps2)
+                    self.learn_unmatched_slot0(i, [r[k], g[k], b[k]], t, eps2)
                 };
                 if self.n_cache[i] > 0 {
                     self.maintain_cache(i, t);
@@ -817,17 +987,66 @@ impl CodebookModel {
         }
     }
 
+    /// Kim's update ([`Codeword::update`], the same arithmetic) of slot 0 at the pixels
+    /// `start..` whose `hit` is set, over a block in one branch-free pass the compiler
+    /// vectorises: every lane computes the update, and a select keeps it only where hit.
+    fn update_slot0_lanes(&mut self, start: usize, hit: &[bool], x: [&[f32]; 3], t: u32) {
+        let len = hit.len();
+        let rng = start..start + len;
+        let (alpha, beta) = (self.config.alpha, self.config.beta);
+        let [v0, v1, v2, vv, lo2, hi2] = self.hot.slot_mut(0);
+        let (v0, v1, v2) = (
+            &mut v0[rng.clone()],
+            &mut v1[rng.clone()],
+            &mut v2[rng.clone()],
+        );
+        let (vv, lo2, hi2) = (
+            &mut vv[rng.clone()],
+            &mut lo2[rng.clone()],
+            &mut hi2[rng.clone()],
+        );
+        let c = &mut self.cold;
+        let (imin, imax) = (&mut c.i_min[rng.clone()], &mut c.i_max[rng.clone()]);
+        let (f, lam, q) = (
+            &mut c.f[rng.clone()],
+            &mut c.lambda[rng.clone()],
+            &mut c.q[rng],
+        );
+        let [r, g, b] = x;
+        let (r, g, b) = (&r[..len], &g[..len], &b[..len]);
+        // Integer bookkeeping first (baseline x86-64 has no vector u32 min or conversion),
+        // keeping the frequency before the update for the float pass.
+        let mut f_old = [0f32; LANE_BLOCK];
+        let mut sel = [0f32; LANE_BLOCK];
+        for k in 0..len {
+            let h = hit[k];
+            f_old[k] = f[k] as f32;
+            sel[k] = if h { 1.0 } else { 0.0 };
+            if h {
+                f[k] = f[k].saturating_add(1);
+                lam[k] = lam[k].max(t.saturating_sub(q[k]));
+                q[k] = t;
+            }
+        }
+        update_slot0_floats(
+            [v0, v1, v2, vv, lo2, hi2, imin, imax],
+            [r, g, b, &f_old[..len], &sel[..len]],
+            alpha,
+            beta,
+        );
+    }
+
     /// Kim's update of background codeword `s` at pixel `i`.
     #[inline(always)]
     fn update_codeword(&mut self, s: usize, i: usize, x: [f32; 3], t: u32) {
         let n = self.pixels();
         let mut c = Codeword {
             hot: self.hot.get(s, i),
-            cold: self.cold[s * n + i],
+            cold: self.cold.get(s * n + i),
         };
         c.update(x, t, &self.config);
         self.hot.set(s, i, c.hot);
-        self.cold[s * n + i] = c.cold;
+        self.cold.set(s * n + i, c.cold);
     }
 
     /// A pixel slot 0 did not match: the other slots, else the cache (Kim's layered update).
@@ -873,10 +1092,10 @@ impl CodebookModel {
                     self.n_bg[i] += 1;
                     nb
                 } else {
-                    (0..nb).min_by_key(|&k| self.cold[k * n + i].q).unwrap_or(0)
+                    (0..nb).min_by_key(|&k| self.cold.q[k * n + i]).unwrap_or(0)
                 };
                 self.hot.set(slot, i, h.hot);
-                self.cold[slot * n + i] = h.cold;
+                self.cold.set(slot * n + i, h.cold);
             }
             if stale || promote {
                 let last = self.n_cache[i] as usize - 1;
@@ -896,11 +1115,12 @@ impl CodebookModel {
             let nb = self.n_bg[i] as usize;
             let mut w = 0;
             for s in 0..nb {
-                if t - self.cold[s * n + i].q <= limit {
+                if t - self.cold.q[s * n + i] <= limit {
                     if w != s {
                         let h = self.hot.get(s, i);
                         self.hot.set(w, i, h);
-                        self.cold[w * n + i] = self.cold[s * n + i];
+                        let c = self.cold.get(s * n + i);
+                        self.cold.set(w * n + i, c);
                     }
                     w += 1;
                 }
@@ -946,7 +1166,7 @@ impl CodebookModel {
         let mut shadow = false;
         for s in 0..self.n_bg[i] as usize {
             let h = &self.hot.get(s, i);
-            let c = &self.cold[s * n + i];
+            let c = &self.cold.get(s * n + i);
             let (lo2, hi2) = cfg.bounds2(c.i_min, c.i_max);
             let hi = hi2.sqrt() + cfg.relaxed_above;
             let dot = h.v[0] * x[0] + h.v[1] * x[1] + h.v[2] * x[2];
@@ -980,7 +1200,7 @@ impl CodebookModel {
             match relax {
                 None => matches(h, x, xx, eps2),
                 Some((below, above)) => {
-                    let c = &self.cold[s * n + i];
+                    let c = &self.cold.get(s * n + i);
                     let (lo2, hi2) = self.config.bounds2(c.i_min, c.i_max);
                     let lo = (lo2.sqrt() - below).max(0.0);
                     let hi = hi2.sqrt() + above;
@@ -1009,7 +1229,7 @@ impl CodebookModel {
     pub fn background_colour(&self, x: u32, y: u32) -> Option<[f32; 3]> {
         let i = self.index(x, y)?;
         let n = self.pixels();
-        let best = (0..self.n_bg[i] as usize).max_by_key(|&s| self.cold[s * n + i].f)?;
+        let best = (0..self.n_bg[i] as usize).max_by_key(|&s| self.cold.f[s * n + i])?;
         Some(self.hot.get(best, i).v)
     }
 
@@ -1065,7 +1285,7 @@ impl CodebookModel {
         for i in 0..n {
             w.u8(self.n_bg[i]);
             for s in 0..self.n_bg[i] as usize {
-                put(&mut w, &self.hot.get(s, i), &self.cold[s * n + i]);
+                put(&mut w, &self.hot.get(s, i), &self.cold.get(s * n + i));
             }
             w.u8(self.n_cache[i]);
             for h in &self.cache[i * kc..i * kc + self.n_cache[i] as usize] {
@@ -1157,7 +1377,7 @@ impl CodebookModel {
             for s in 0..nb as usize {
                 let c = get(&mut r)?;
                 m.hot.set(s, i, c.hot);
-                m.cold[s * n + i] = c.cold;
+                m.cold.set(s * n + i, c.cold);
             }
             m.n_bg[i] = nb;
             let nc = r.u8("cache count")?;

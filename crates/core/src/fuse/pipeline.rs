@@ -36,7 +36,7 @@ use image::RgbImage;
 use std::time::{Duration, Instant};
 
 mod joint;
-use joint::{color_rgb, round_index, RoiScratch};
+use joint::{color_rgb, round_index, FrameRefs, RoiScratch};
 
 /// Which segmentation the pipeline outputs as its main mask.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
@@ -473,8 +473,12 @@ impl Pipeline {
                 let Some(roi) = self.roi(roi_box) else {
                     continue;
                 };
-                let part_boxes =
-                    self.fuse_object(color, thermal, &local_t, roi, reg, &mut scratch, &mut out);
+                let frame = FrameRefs {
+                    color,
+                    thermal,
+                    local_t: &local_t,
+                };
+                let part_boxes = self.fuse_object(frame, roi, reg, &mut scratch, &mut out);
                 for (k, pb) in part_boxes.into_iter().enumerate() {
                     let part = &reg.parts[k];
                     if let (Some(pb), true) = (pb, part.track != 0) {
@@ -868,6 +872,7 @@ fn color_reports(tracker: &LocalTracker, ids: &[Vec<u32>]) -> Vec<ObjectReport> 
 
 #[cfg(test)]
 mod tests {
+    use super::joint::floor_i64;
     use super::*;
     use crate::bgs::{CodebookConfig, ThermalConfig};
     use crate::eval::Counts;

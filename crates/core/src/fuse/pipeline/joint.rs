@@ -28,6 +28,14 @@ pub(super) struct RoiScratch {
     interior: Vec<bool>,
 }
 
+/// The frame pair and the thermal camera's local mask, as Algorithm 2 reads them.
+#[derive(Clone, Copy)]
+pub(super) struct FrameRefs<'a> {
+    pub color: ColorFrame<'a>,
+    pub thermal: ThermalFrame<'a>,
+    pub local_t: &'a Mask,
+}
+
 /// Thermal (raised threshold ε₂') says foreground.
 const T_FG: u8 = 1;
 /// Thermal (first-tier threshold) says foreground.
@@ -47,14 +55,17 @@ impl Pipeline {
     /// Returns, per part, the box of the pixels it set.
     pub(super) fn fuse_object(
         &self,
-        color: ColorFrame<'_>,
-        thermal: ThermalFrame<'_>,
-        local_t: &Mask,
+        frame: FrameRefs<'_>,
         roi: [u32; 4],
         reg: &Registered,
         s: &mut RoiScratch,
         out: &mut Mask,
     ) -> Vec<Option<[u32; 4]>> {
+        let FrameRefs {
+            color,
+            thermal,
+            local_t,
+        } = frame;
         let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
         let n = rw * rh;
         s.at.clear();
@@ -184,8 +195,8 @@ impl Pipeline {
                 Method::Thermal => T_FG * local_t.get(ix, iy) as u8,
                 _ => {
                     let z = zv.z(ix, iy, bilinear(raw, tw, th, tx, ty)).abs();
-                    let t = T_FG * (z > z_joint) as u8 | T_LOOSE * (z > z_loose) as u8;
-                    t | ASK * (t != 0) as u8
+                    let t = (T_FG * (z > z_joint) as u8) | (T_LOOSE * (z > z_loose) as u8);
+                    t | (ASK * (t != 0) as u8)
                 }
             };
         }
@@ -200,7 +211,7 @@ impl Pipeline {
                 let (c_fg, shadowed) =
                     self.codebook
                         .relaxed_and_shadowed(x, y, color_rgb(color, x, y));
-                *fl |= C_FG * c_fg as u8 | SHADOW * shadowed as u8;
+                *fl |= (C_FG * c_fg as u8) | (SHADOW * shadowed as u8);
                 if *fl & OUTSIDE != 0 {
                     *fl |= (T_FG | T_LOOSE) * c_fg as u8;
                 }
