@@ -1159,15 +1159,14 @@ impl CodebookModel {
             return (true, false);
         };
         let x = [rgb[0] as f32, rgb[1] as f32, rgb[2] as f32];
-        let n = self.pixels();
         let cfg = &self.config;
         let eps2 = cfg.eps_detect * cfg.eps_detect;
         let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
         let mut shadow = false;
         for s in 0..self.n_bg[i] as usize {
+            // The hot bounds are `bounds2` of the cold range (every write refreshes them).
             let h = &self.hot.get(s, i);
-            let c = &self.cold.get(s * n + i);
-            let (lo2, hi2) = cfg.bounds2(c.i_min, c.i_max);
+            let (lo2, hi2) = (h.lo2, h.hi2);
             let hi = hi2.sqrt() + cfg.relaxed_above;
             let dot = h.v[0] * x[0] + h.v[1] * x[1] + h.v[2] * x[2];
             if !(xx <= hi * hi && color_ok(xx, dot, h.vv, eps2)) {
