@@ -307,10 +307,20 @@ impl Pipeline {
     }
 }
 
+/// The colour at an in-image pixel (grey replicated); black outside (never asked).
+#[inline]
 pub(super) fn color_rgb(frame: ColorFrame<'_>, x: u32, y: u32) -> [u8; 3] {
+    let (w, h) = frame.dimensions();
+    if x >= w || y >= h {
+        return [0; 3];
+    }
+    let i = y as usize * w as usize + x as usize;
     match frame {
-        ColorFrame::Rgb(i) => i.get_pixel(x, y).0,
-        ColorFrame::Gray(i) => [i.get_pixel(x, y).0[0]; 3],
+        ColorFrame::Rgb(img) => {
+            let p = &img.as_raw()[3 * i..3 * i + 3];
+            [p[0], p[1], p[2]]
+        }
+        ColorFrame::Gray(img) => [img.as_raw()[i]; 3],
     }
 }
 
@@ -398,7 +408,18 @@ fn bilinear<T: Copy + Into<f64>>(raw: &[T], w: u32, h: u32, x: f64, y: f64) -> f
     };
     let (xi, yi) = (floor_i64(x), floor_i64(y));
     let (fx, fy) = (x - xi as f64, y - yi as f64);
-    let top = at(xi, yi) * (1.0 - fx) + at(xi + 1, yi) * fx;
-    let bottom = at(xi, yi + 1) * (1.0 - fx) + at(xi + 1, yi + 1) * fx;
+    // Inside the image (nearly always) the four samples are read without clamping.
+    let [a, b, c, d] = if xi >= 0 && yi >= 0 && xi + 1 < w as i64 && yi + 1 < h as i64 {
+        let i = yi as usize * w as usize + xi as usize;
+        let w = w as usize;
+        match (raw.get(i..i + 2), raw.get(i + w..i + w + 2)) {
+            (Some(t), Some(u)) => [t[0].into(), t[1].into(), u[0].into(), u[1].into()],
+            _ => [0.0; 4],
+        }
+    } else {
+        [at(xi, yi), at(xi + 1, yi), at(xi, yi + 1), at(xi + 1, yi + 1)]
+    };
+    let top = a * (1.0 - fx) + b * fx;
+    let bottom = c * (1.0 - fx) + d * fx;
     (top * (1.0 - fy) + bottom * fy) as f32
 }
