@@ -1405,6 +1405,79 @@ mod tests {
         RgbImage::from_pixel(w, h, Rgb(c))
     }
 
+    #[test]
+    fn lane_update_is_kims_update_bit_for_bit() {
+        // Odd length: the SSE2 blocks and the scalar tail both run.
+        const N: usize = 63;
+        let cfg = CodebookConfig::default();
+        let mut rng = Rng::new(7);
+        let mut words = Vec::new();
+        for k in 0..N {
+            let v = [0; 3].map(|_| rng.range(0.0, 255.0) as f32);
+            let mut c = Codeword::new(v, 1, &cfg);
+            c.cold.i_min = rng.range(0.0, 300.0) as f32;
+            c.cold.i_max = c.cold.i_min + rng.range(0.0, 100.0) as f32;
+            c.cold.f = if k == 5 {
+                u32::MAX
+            } else {
+                rng.below(5000) as u32
+            };
+            c.refresh(&cfg);
+            words.push(c);
+        }
+        let x: Vec<[f32; 3]> = (0..N)
+            .map(|_| [0; 3].map(|_| rng.below(256) as f32))
+            .collect();
+        let hit: Vec<bool> = (0..N).map(|_| rng.below(4) != 0).collect();
+        let mut planes: Vec<Vec<f32>> = (0..8).map(|_| vec![0.0; N]).collect();
+        for (k, c) in words.iter().enumerate() {
+            let h = c.hot;
+            let vals = [
+                h.v[0],
+                h.v[1],
+                h.v[2],
+                h.vv,
+                h.lo2,
+                h.hi2,
+                c.cold.i_min,
+                c.cold.i_max,
+            ];
+            for (p, v) in planes.iter_mut().zip(vals) {
+                p[k] = v;
+            }
+        }
+        let lanes: Vec<Vec<f32>> = vec![
+            x.iter().map(|v| v[0]).collect(),
+            x.iter().map(|v| v[1]).collect(),
+            x.iter().map(|v| v[2]).collect(),
+            words.iter().map(|c| c.cold.f as f32).collect(),
+            hit.iter().map(|&h| if h { 1.0 } else { 0.0 }).collect(),
+        ];
+        let mut it = planes.iter_mut();
+        let refs: [&mut [f32]; 8] = std::array::from_fn(|_| it.next().unwrap().as_mut_slice());
+        let lane_refs: [&[f32]; 5] = std::array::from_fn(|i| lanes[i].as_slice());
+        update_slot0_floats(refs, lane_refs, cfg.alpha, cfg.beta);
+        for (k, c) in words.iter_mut().enumerate() {
+            if hit[k] {
+                c.update(x[k], 10, &cfg);
+            }
+            let h = c.hot;
+            let want = [
+                h.v[0],
+                h.v[1],
+                h.v[2],
+                h.vv,
+                h.lo2,
+                h.hi2,
+                c.cold.i_min,
+                c.cold.i_max,
+            ];
+            for (p, w) in planes.iter().zip(want) {
+                assert_eq!(p[k].to_bits(), w.to_bits(), "lane {k}: {} vs {w}", p[k]);
+            }
+        }
+    }
+
     fn noisy(w: u32, h: u32, c: [f64; 3], sigma: f64, rng: &mut Rng) -> RgbImage {
         RgbImage::from_fn(w, h, |_, _| {
             Rgb(c.map(|v| (v + sigma * rng.normal()).round().clamp(0.0, 255.0) as u8))

@@ -417,7 +417,12 @@ fn bilinear<T: Copy + Into<f64>>(raw: &[T], w: u32, h: u32, x: f64, y: f64) -> f
             _ => [0.0; 4],
         }
     } else {
-        [at(xi, yi), at(xi + 1, yi), at(xi, yi + 1), at(xi + 1, yi + 1)]
+        [
+            at(xi, yi),
+            at(xi + 1, yi),
+            at(xi, yi + 1),
+            at(xi + 1, yi + 1),
+        ]
     };
     let top = a * (1.0 - fx) + b * fx;
     let bottom = c * (1.0 - fx) + d * fx;
