@@ -450,6 +450,40 @@ fn matches(h: &Hot, x: [f32; 3], xx: f32, eps2: f32) -> bool {
     xx >= h.lo2 && xx <= h.hi2 && color_ok(xx, dot, h.vv, eps2)
 }
 
+/// The integer part of Kim's update (frequency, λ, last access) at the hit lanes, with the
+/// frequency before it and the hit mask as floats for [`update_slot0_floats`]. Separate
+/// simple loops over distinct slices, which the compiler vectorises.
+fn update_slot0_counts(
+    [f, lam, q]: [&mut [u32]; 3],
+    hit: &[bool],
+    t: u32,
+    f_old: &mut [f32],
+    sel: &mut [f32],
+) {
+    let len = hit.len();
+    let (f, lam, q, f_old, sel) = (
+        &mut f[..len],
+        &mut lam[..len],
+        &mut q[..len],
+        &mut f_old[..len],
+        &mut sel[..len],
+    );
+    for k in 0..len {
+        f_old[k] = f[k] as f32;
+        sel[k] = hit[k] as u8 as f32;
+    }
+    for k in 0..len {
+        let h = hit[k];
+        lam[k] = if h {
+            lam[k].max(t.saturating_sub(q[k]))
+        } else {
+            lam[k]
+        };
+        q[k] = if h { t } else { q[k] };
+        f[k] = if h { f[k].saturating_add(1) } else { f[k] };
+    }
+}
+
 /// The float part of Kim's update over a block of lanes (see
 /// [`CodebookModel::update_slot0_lanes`]): four lanes at a time in SSE2 on x86-64 (the
 /// compiler's cost model will not vectorise the division and root on the baseline target),
@@ -969,6 +1003,14 @@ impl CodebookModel {
                 }
             }
             self.update_slot0_lanes(start, &hit0[..len], [&r[..len], &g[..len], &b[..len]], t);
+            // Most blocks are background throughout with empty caches: nothing else to do.
+            let quiet = hit0[..len].iter().all(|&h| h)
+                && self.n_cache[start..start + len].iter().all(|&c| c == 0);
+            if quiet {
+                out[start..start + len].fill(0);
+                start += len;
+                continue;
+            }
             for k in 0..len {
                 let i = start + k;
                 out[i] = if hit0[k] {
@@ -1014,20 +1056,11 @@ impl CodebookModel {
         );
         let [r, g, b] = x;
         let (r, g, b) = (&r[..len], &g[..len], &b[..len]);
-        // Integer bookkeeping first (baseline x86-64 has no vector u32 min or conversion),
-        // keeping the frequency before the update for the float pass.
+        // Integer bookkeeping first, keeping the frequency before the update for the float
+        // pass.
         let mut f_old = [0f32; LANE_BLOCK];
         let mut sel = [0f32; LANE_BLOCK];
-        for k in 0..len {
-            let h = hit[k];
-            f_old[k] = f[k] as f32;
-            sel[k] = if h { 1.0 } else { 0.0 };
-            if h {
-                f[k] = f[k].saturating_add(1);
-                lam[k] = lam[k].max(t.saturating_sub(q[k]));
-                q[k] = t;
-            }
-        }
+        update_slot0_counts([f, lam, q], hit, t, &mut f_old[..len], &mut sel[..len]);
         update_slot0_floats(
             [v0, v1, v2, vv, lo2, hi2, imin, imax],
             [r, g, b, &f_old[..len], &sel[..len]],

@@ -332,14 +332,16 @@ fn hull_fill(s: &mut RoiScratch, w: usize, h: usize, max_gap: usize) {
     s.prev.clear();
     s.prev.extend_from_slice(&s.f);
     let (src, f, flags) = (&s.prev, &mut s.f, &s.flags);
-    let mut fill_line = |idx: &dyn Fn(usize) -> usize, len: usize| {
+    // One line (a row, or a column) of `len` pixels at `first + k * stride`.
+    let mut fill_line = |first: usize, stride: usize, len: usize| {
         let mut last: Option<usize> = None;
         for k in 0..len {
-            if src[idx(k)] {
+            if src[first + k * stride] {
                 if let Some(l) = last {
                     if k - l > 1 && k - l - 1 <= max_gap {
                         for m in l + 1..k {
-                            f[idx(m)] |= flags[idx(m)] & T_FG != 0;
+                            let i = first + m * stride;
+                            f[i] |= flags[i] & T_FG != 0;
                         }
                     }
                 }
@@ -348,10 +350,10 @@ fn hull_fill(s: &mut RoiScratch, w: usize, h: usize, max_gap: usize) {
         }
     };
     for y in 0..h {
-        fill_line(&|x| y * w + x, w);
+        fill_line(y * w, 1, w);
     }
     for x in 0..w {
-        fill_line(&|y| y * w + x, h);
+        fill_line(x, w, h);
     }
 }
 
