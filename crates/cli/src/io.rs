@@ -126,13 +126,26 @@ where
     P: image::PixelWithColorType,
     [P::Subpixel]: image::EncodableLayout,
 {
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
     let mut bytes = Vec::new();
-    img.write_to(
-        &mut std::io::Cursor::new(&mut bytes),
-        image::ImageFormat::Png,
-    )
-    .with_context(|| format!("cannot encode {}", path.display()))?;
+    // Fast deflate: masks and frames are written every frame, and the default level costs
+    // several times the encode time for a few per cent of size.
+    let enc = PngEncoder::new_with_quality(&mut bytes, CompressionType::Fast, FilterType::Adaptive);
+    img.write_with_encoder(enc)
+        .with_context(|| format!("cannot encode {}", path.display()))?;
     Ok(bytes)
+}
+
+/// Writes an image as PNG into a folder this run owns (the staging folder `segment` moves
+/// into place whole when the run ends, or the demo's own method folders): no temporary file
+/// and no sync per file, since it is the folder that appears atomically.
+pub fn write_png_staged<P>(path: &Path, img: &image::ImageBuffer<P, Vec<P::Subpixel>>) -> Result<()>
+where
+    P: image::PixelWithColorType,
+    [P::Subpixel]: image::EncodableLayout,
+{
+    let bytes = encode_png(path, img)?;
+    fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// Writes an image as PNG, atomically, replacing an earlier output of the same run.

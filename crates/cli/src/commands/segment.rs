@@ -2,7 +2,7 @@
 //! (memory stays flat however long the sequence), and writes the contract's outputs.
 
 use crate::commands::check_calib::load_calibration;
-use crate::io::{existing_parent, write_atomic, write_png};
+use crate::io::{existing_parent, write_atomic, write_png_staged};
 use crate::sequence::{
     list_frames, pair_dirs, pair_frames, read_color, read_thermal, stem, stream_dirs, FramePaths,
     ThermalImage,
@@ -470,7 +470,7 @@ impl<'a> Writer<'a> {
     fn frame(&mut self, f: &Frame, out: &FrameOutput, pipeline: &Pipeline) -> Result<()> {
         let name = format!("{}.png", f.stem);
         for (dir, m) in self.dirs.iter().zip([&out.mask, &out.color, &out.thermal]) {
-            write_png(&dir.join(&name), m.as_gray())?;
+            write_png_staged(&dir.join(&name), m.as_gray())?;
         }
         let (w, h) = f.color.dimensions();
         if let Some(fps) = self.s.video_fps {
@@ -491,7 +491,7 @@ impl<'a> Writer<'a> {
             let mut frame = f.color.clone();
             let bg = pipeline.background_image();
             apply_privacy(&mut frame, out.mask.as_gray(), mode, Some(&bg))?;
-            write_png(&self.dirs[3].join(&name), &frame)?;
+            write_png_staged(&self.dirs[3].join(&name), &frame)?;
             if let Some(fps) = self.s.video_fps {
                 if self.privacy_video.is_none() {
                     self.privacy_video = Some(VideoWriter::create(
