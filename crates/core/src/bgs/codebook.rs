@@ -450,6 +450,14 @@ fn matches(h: &Hot, x: [f32; 3], xx: f32, eps2: f32) -> bool {
     xx >= h.lo2 && xx <= h.hi2 && color_ok(xx, dot, h.vv, eps2)
 }
 
+/// The first frame at which a cache codeword first seen at `p` and last at `q` is stale
+/// (`t − q > T_H`) or, if not, promoted (`t − p > T_add`).
+fn cache_due(cfg: &CodebookConfig, p: u32, q: u32) -> u32 {
+    let stale = q.saturating_add(cfg.cache_timeout).saturating_add(1);
+    let promote = p.saturating_add(cfg.cache_add).saturating_add(1);
+    stale.min(promote)
+}
+
 /// The integer part of Kim's update (frequency, λ, last access) at the hit lanes, with the
 /// frequency before it and the hit mask as floats for [`update_slot0_floats`]. Separate
 /// simple loops over distinct slices, which the compiler vectorises.
@@ -701,6 +709,10 @@ pub struct CodebookModel {
     hot: HotPlanes,
     cold: ColdPlanes,
     n_cache: Vec<u8>,
+    /// Per pixel, a frame number before which none of its cache codewords can be stale or
+    /// promoted (a lower bound: matching only delays both), so `maintain_cache` need not
+    /// read the cache before then.
+    cache_due: Vec<u32>,
     cache: Vec<Codeword>,
     /// Compact copy of slot 0 for frozen detection; rebuilt after learning.
     fast: FastSlot0,
@@ -760,6 +772,7 @@ impl CodebookModel {
             hot: HotPlanes::new(n, k),
             cold: ColdPlanes::new(n * k),
             n_cache: vec![0; n],
+            cache_due: vec![0; n],
             cache: vec![blank; n * kc],
             fast: FastSlot0 {
                 stale: true,
@@ -1005,7 +1018,10 @@ impl CodebookModel {
             self.update_slot0_lanes(start, &hit0[..len], [&r[..len], &g[..len], &b[..len]], t);
             // Most blocks are background throughout with empty caches: nothing else to do.
             let quiet = hit0[..len].iter().all(|&h| h)
-                && self.n_cache[start..start + len].iter().all(|&c| c == 0);
+                && self.n_cache[start..start + len]
+                    .iter()
+                    .zip(&self.cache_due[start..start + len])
+                    .all(|(&c, &due)| c == 0 || due > t);
             if quiet {
                 out[start..start + len].fill(0);
                 start += len;
@@ -1018,7 +1034,7 @@ impl CodebookModel {
                 } else {
                     self.learn_unmatched_slot0(i, [r[k], g[k], b[k]], t, eps2)
                 };
-                if self.n_cache[i] > 0 {
+                if self.n_cache[i] > 0 && t >= self.cache_due[i] {
                     self.maintain_cache(i, t);
                 }
             }
@@ -1100,11 +1116,14 @@ impl CodebookModel {
             .find(|h| matches(&h.hot, x, xx, eps2))
         {
             h.update(x, t, &cfg);
-        } else if nc < kc {
-            cache[nc] = Codeword::new(x, t, &cfg);
-            self.n_cache[i] += 1;
-        } else if let Some(old) = cache.iter_mut().min_by_key(|h| h.cold.q) {
-            *old = Codeword::new(x, t, &cfg);
+        } else {
+            if nc < kc {
+                cache[nc] = Codeword::new(x, t, &cfg);
+                self.n_cache[i] += 1;
+            } else if let Some(old) = cache.iter_mut().min_by_key(|h| h.cold.q) {
+                *old = Codeword::new(x, t, &cfg);
+            }
+            self.cache_due[i] = self.cache_due[i].min(cache_due(&cfg, t, t));
         }
         255
     }
@@ -1138,6 +1157,12 @@ impl CodebookModel {
                 s += 1;
             }
         }
+        let kept = &self.cache[i * kc..i * kc + self.n_cache[i] as usize];
+        self.cache_due[i] = kept
+            .iter()
+            .map(|h| cache_due(&cfg, h.cold.p, h.cold.q))
+            .min()
+            .unwrap_or(u32::MAX);
     }
 
     /// Deletes background codewords not matched for T_delete frames.
