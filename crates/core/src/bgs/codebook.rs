@@ -232,6 +232,21 @@ struct Hot {
     hi2: f32,
 }
 
+impl Hot {
+    /// Algorithm 2's relaxed upper brightness bound, I_hi + `above` (the stored bounds are
+    /// [`CodebookConfig::bounds2`] of the codeword's range: every write refreshes them).
+    #[inline]
+    fn relaxed_hi(&self, above: f32) -> f32 {
+        self.hi2.sqrt() + above
+    }
+
+    /// Algorithm 2's relaxed lower brightness bound, (I_lo − `below`)⁺.
+    #[inline]
+    fn relaxed_lo(&self, below: f32) -> f32 {
+        (self.lo2.sqrt() - below).max(0.0)
+    }
+}
+
 /// The hot parts of all background codewords, one plane per slot and field
 /// (`v₀, v₁, v₂, ‖v‖², I_lo², I_hi²`), so that detection of slot 0 over consecutive pixels
 /// is a branch-free vectorisable pass over contiguous arrays.
@@ -387,7 +402,17 @@ impl Codeword {
     /// Kim's update of a matched codeword at time t.
     fn update(&mut self, x: [f32; 3], t: u32, cfg: &CodebookConfig) {
         // Running mean (f v + x) / (f + 1), with one division.
-        let k = 1.0 / (self.cold.f as f32 + 1.0);
+        self.update_mean_and_range(x, 1.0 / (self.cold.f as f32 + 1.0), cfg);
+        let c = &mut self.cold;
+        c.f = c.f.saturating_add(1);
+        c.lambda = c.lambda.max(t.saturating_sub(c.q));
+        c.q = t;
+    }
+
+    /// The float part of [`Self::update`]: the running mean with weight `k` = 1 / (f + 1),
+    /// the brightness range, and the derived detection bounds.
+    #[inline(always)]
+    fn update_mean_and_range(&mut self, x: [f32; 3], k: f32, cfg: &CodebookConfig) {
         for (vk, xk) in self.hot.v.iter_mut().zip(x) {
             *vk += (xk - *vk) * k;
         }
@@ -395,9 +420,6 @@ impl Codeword {
         let c = &mut self.cold;
         c.i_min = c.i_min.min(i);
         c.i_max = c.i_max.max(i);
-        c.f = c.f.saturating_add(1);
-        c.lambda = c.lambda.max(t.saturating_sub(c.q));
-        c.q = t;
         self.refresh(cfg);
     }
 }
@@ -495,10 +517,10 @@ fn update_slot0_counts(
 /// The float part of Kim's update over a block of lanes (see
 /// [`CodebookModel::update_slot0_lanes`]): four lanes at a time in SSE2 on x86-64 (the
 /// compiler's cost model will not vectorise the division and root on the baseline target),
-/// the rest lane by lane. Both paths are the same IEEE operations in the same order
-/// (`minps`/`maxps` are the `<`/`>` selects written below), so the result is bit for bit
-/// the scalar update's.
-fn update_slot0_floats(planes: [&mut [f32]; 8], lanes: [&[f32]; 5], alpha: f32, beta: f32) {
+/// the rest through [`Codeword::update_mean_and_range`] itself. The SSE2 path is the same IEEE
+/// operations in the same order (`minps`/`maxps` are the `min`/`max` of non-NaN values), so
+/// the result is bit for bit the scalar update's.
+fn update_slot0_floats(planes: [&mut [f32]; 8], lanes: [&[f32]; 5], cfg: &CodebookConfig) {
     let len = lanes[4].len();
     let [v0, v1, v2, vv, lo2, hi2, imin, imax] = planes;
     #[cfg(target_arch = "x86_64")]
@@ -507,35 +529,30 @@ fn update_slot0_floats(planes: [&mut [f32]; 8], lanes: [&[f32]; 5], alpha: f32, 
             &mut *v0, &mut *v1, &mut *v2, &mut *vv, &mut *lo2, &mut *hi2, &mut *imin, &mut *imax,
         ],
         lanes,
-        alpha,
-        beta,
+        cfg.alpha,
+        cfg.beta,
     );
     #[cfg(not(target_arch = "x86_64"))]
     let done = 0;
     let [r, g, b, f_old, sel] = lanes;
-    for k in done..len {
-        let h = sel[k] != 0.0;
-        let kf = 1.0 / (f_old[k] + 1.0);
-        let n0 = v0[k] + (r[k] - v0[k]) * kf;
-        let n1 = v1[k] + (g[k] - v1[k]) * kf;
-        let n2 = v2[k] + (b[k] - v2[k]) * kf;
-        let i = (r[k] * r[k] + g[k] * g[k] + b[k] * b[k]).sqrt();
-        let nmin = if imin[k] < i { imin[k] } else { i };
-        let nmax = if imax[k] > i { imax[k] } else { i };
-        let lo = alpha * nmax;
-        let hi_b = beta * nmax;
-        let hi_i = nmin / alpha;
-        let hi = if hi_b < hi_i { hi_b } else { hi_i };
-        if h {
-            v0[k] = n0;
-            v1[k] = n1;
-            v2[k] = n2;
-            vv[k] = n0 * n0 + n1 * n1 + n2 * n2;
-            lo2[k] = lo * lo;
-            hi2[k] = hi * hi;
-            imin[k] = nmin;
-            imax[k] = nmax;
-        }
+    for k in (done..len).filter(|&k| sel[k] != 0.0) {
+        let mut c = Codeword {
+            hot: Hot {
+                v: [v0[k], v1[k], v2[k]],
+                vv: vv[k],
+                lo2: lo2[k],
+                hi2: hi2[k],
+            },
+            cold: Cold {
+                i_min: imin[k],
+                i_max: imax[k],
+                ..Cold::default()
+            },
+        };
+        c.update_mean_and_range([r[k], g[k], b[k]], 1.0 / (f_old[k] + 1.0), cfg);
+        [v0[k], v1[k], v2[k]] = c.hot.v;
+        (vv[k], lo2[k], hi2[k]) = (c.hot.vv, c.hot.lo2, c.hot.hi2);
+        (imin[k], imax[k]) = (c.cold.i_min, c.cold.i_max);
     }
 }
 
@@ -1046,12 +1063,11 @@ impl CodebookModel {
     }
 
     /// Kim's update ([`Codeword::update`], the same arithmetic) of slot 0 at the pixels
-    /// `start..` whose `hit` is set, over a block in one branch-free pass the compiler
-    /// vectorises: every lane computes the update, and a select keeps it only where hit.
+    /// `start..` whose `hit` is set, over a block of planes: the counts, then the floats
+    /// lane-wise (every lane computes the update, and a select keeps it only where hit).
     fn update_slot0_lanes(&mut self, start: usize, hit: &[bool], x: [&[f32]; 3], t: u32) {
         let len = hit.len();
         let rng = start..start + len;
-        let (alpha, beta) = (self.config.alpha, self.config.beta);
         let [v0, v1, v2, vv, lo2, hi2] = self.hot.slot_mut(0);
         let (v0, v1, v2) = (
             &mut v0[rng.clone()],
@@ -1080,8 +1096,7 @@ impl CodebookModel {
         update_slot0_floats(
             [v0, v1, v2, vv, lo2, hi2, imin, imax],
             [r, g, b, &f_old[..len], &sel[..len]],
-            alpha,
-            beta,
+            &self.config,
         );
     }
 
@@ -1222,16 +1237,14 @@ impl CodebookModel {
         let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
         let mut shadow = false;
         for s in 0..self.n_bg[i] as usize {
-            // The hot bounds are `bounds2` of the cold range (every write refreshes them).
             let h = &self.hot.get(s, i);
-            let (lo2, hi2) = (h.lo2, h.hi2);
-            let hi = hi2.sqrt() + cfg.relaxed_above;
+            let hi = h.relaxed_hi(cfg.relaxed_above);
             let dot = h.v[0] * x[0] + h.v[1] * x[1] + h.v[2] * x[2];
             if !(xx <= hi * hi && color_ok(xx, dot, h.vv, eps2)) {
                 continue;
             }
-            // Same expressions as `match_index` (the shadow bound is (√lo2 − ∞)⁺ = 0).
-            let lo = (lo2.sqrt() - cfg.relaxed_below).max(0.0);
+            // The bounds `match_index` uses (the shadow bound is (√lo2 − ∞)⁺ = 0).
+            let lo = h.relaxed_lo(cfg.relaxed_below);
             if xx >= lo * lo {
                 return (false, false);
             }
@@ -1249,7 +1262,6 @@ impl CodebookModel {
     }
 
     fn match_index(&self, i: usize, x: [f32; 3], relax: Option<(f32, f32)>) -> bool {
-        let n = self.pixels();
         let eps2 = self.config.eps_detect * self.config.eps_detect;
         let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
         (0..self.n_bg[i] as usize).any(|s| {
@@ -1257,10 +1269,7 @@ impl CodebookModel {
             match relax {
                 None => matches(h, x, xx, eps2),
                 Some((below, above)) => {
-                    let c = &self.cold.get(s * n + i);
-                    let (lo2, hi2) = self.config.bounds2(c.i_min, c.i_max);
-                    let lo = (lo2.sqrt() - below).max(0.0);
-                    let hi = hi2.sqrt() + above;
+                    let (lo, hi) = (h.relaxed_lo(below), h.relaxed_hi(above));
                     let dot = h.v[0] * x[0] + h.v[1] * x[1] + h.v[2] * x[2];
                     xx >= lo * lo && xx <= hi * hi && color_ok(xx, dot, h.vv, eps2)
                 }
@@ -1487,10 +1496,10 @@ mod tests {
             .map(|_| [0; 3].map(|_| rng.below(256) as f32))
             .collect();
         let hit: Vec<bool> = (0..N).map(|_| rng.below(4) != 0).collect();
-        let mut planes: Vec<Vec<f32>> = (0..8).map(|_| vec![0.0; N]).collect();
-        for (k, c) in words.iter().enumerate() {
+        // The eight float fields the lane-wise update reads and writes, in its plane order.
+        let fields = |c: &Codeword| {
             let h = c.hot;
-            let vals = [
+            [
                 h.v[0],
                 h.v[1],
                 h.v[2],
@@ -1499,8 +1508,11 @@ mod tests {
                 h.hi2,
                 c.cold.i_min,
                 c.cold.i_max,
-            ];
-            for (p, v) in planes.iter_mut().zip(vals) {
+            ]
+        };
+        let mut planes: Vec<Vec<f32>> = (0..8).map(|_| vec![0.0; N]).collect();
+        for (k, c) in words.iter().enumerate() {
+            for (p, v) in planes.iter_mut().zip(fields(c)) {
                 p[k] = v;
             }
         }
@@ -1514,23 +1526,12 @@ mod tests {
         let mut it = planes.iter_mut();
         let refs: [&mut [f32]; 8] = std::array::from_fn(|_| it.next().unwrap().as_mut_slice());
         let lane_refs: [&[f32]; 5] = std::array::from_fn(|i| lanes[i].as_slice());
-        update_slot0_floats(refs, lane_refs, cfg.alpha, cfg.beta);
+        update_slot0_floats(refs, lane_refs, &cfg);
         for (k, c) in words.iter_mut().enumerate() {
             if hit[k] {
                 c.update(x[k], 10, &cfg);
             }
-            let h = c.hot;
-            let want = [
-                h.v[0],
-                h.v[1],
-                h.v[2],
-                h.vv,
-                h.lo2,
-                h.hi2,
-                c.cold.i_min,
-                c.cold.i_max,
-            ];
-            for (p, w) in planes.iter().zip(want) {
+            for (p, w) in planes.iter().zip(fields(c)) {
                 assert_eq!(p[k].to_bits(), w.to_bits(), "lane {k}: {} vs {w}", p[k]);
             }
         }

@@ -6,7 +6,7 @@
 //! inputs lie on fixed grids, so each map is evaluated once, by the same function
 //! [`RigGeometry`] uses, when the pipeline is made; a frame then reads the table. Results are
 //! bit-identical to calling the map, except the thermal lens's inverse: a table of its radius
-//! ratio, interpolated (within 1e-8 px of Newton's answer, which costs six polynomial
+//! ratio, interpolated (within 1e-7 px of Newton's answer, which costs six polynomial
 //! evaluations a pixel).
 
 use super::geometry::RigGeometry;

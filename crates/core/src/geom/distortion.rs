@@ -151,7 +151,7 @@ const MIN_TABLE_SLOPE: f64 = 0.5;
 #[derive(Debug, Clone, PartialEq)]
 pub struct InverseRadialTable {
     inv_step: f64,
-    /// NaN where the model has no inverse.
+    /// NaN where the model has no inverse or is near a fold.
     s: Vec<f64>,
 }
 
