@@ -323,20 +323,8 @@ fn compare_with_cli(s: &Scene) {
 
 #[test]
 fn gst_launch_filesrc_decodebin_over_lossless_video_matches_the_library() {
-    let Some(plugin) = plugin_dir(
-        "ffv1",
-        &[
-            "multifilesrc",
-            "pngdec",
-            "pngenc",
-            "videoconvert",
-            "avenc_ffv1",
-            "avdec_ffv1",
-            "matroskamux",
-            "matroskademux",
-            "decodebin",
-        ],
-    ) else {
+    // Its outputs are PNG files too.
+    let Some(plugin) = plugin_dir("ffv1", &[FFV1_ELEMENTS, &["pngenc"]].concat()) else {
         return;
     };
     let s = scene("ffv1");
