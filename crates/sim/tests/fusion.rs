@@ -236,17 +236,21 @@ fn table(name: &str, rows: &[(Method, &Outcome)]) {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0x1c36ef7080f75607),
+    ("stress", "fused", 0x8c34212c6484db66),
     ("stress", "color", 0x85a8cb6e04c4437e),
     ("stress", "thermal", 0xa76cad6214d84d02),
     ("stress", "warp", 0xdc89db3aecde0fd2),
-    ("whiteboard", "fused", 0x041577551274c194),
+    ("whiteboard", "fused", 0x1bd614285c6b84c5),
     ("whiteboard", "color", 0xc1d607aabdbdf43f),
     ("whiteboard", "thermal", 0xf291f4e299071cb9),
     ("whiteboard", "warp", 0x64d05efc5ccdc208),
 ];
 
 fn check_golden(name: &str, outs: &[(Method, Outcome)]) {
+    // For trying a change out on the scores before recording it.
+    if std::env::var("FUSION_NO_GOLDEN").is_ok() {
+        return;
+    }
     for (m, o) in outs {
         let want = GOLDEN
             .iter()
@@ -361,7 +365,7 @@ fn stress_scene_fused_against_every_baseline() {
             max_fnr: 0.05,
             max_fpr_vs_color: 0.3,
             max_shadow: 0.45,
-            max_chair: 0.12,
+            max_chair: 0.08,
         },
     );
 }
@@ -382,7 +386,7 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
             max_fnr: 0.038,
             max_fpr_vs_color: 1.0,
             max_shadow: 0.3,
-            max_chair: 0.2,
+            max_chair: 0.07,
         },
     );
     assert!(

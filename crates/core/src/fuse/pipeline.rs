@@ -192,6 +192,10 @@ pub struct FusionConfig {
     pub camouflage_min_travel: f64,
     /// ... and is at least this many times taller than wide (person-shaped).
     pub camouflage_min_aspect: f64,
+    /// Beyond the paper: a pixel the camouflage rule adds must be at least this fraction as
+    /// warm (thermal z-score) as the median of the track's pixels that both modalities confirm
+    /// (human temperature, not a warm chair's). 0 keeps every first-tier thermal pixel.
+    pub camouflage_min_warmth: f64,
 }
 
 impl Default for FusionConfig {
@@ -211,6 +215,7 @@ impl Default for FusionConfig {
             camouflage_ratio: 0.5,
             camouflage_min_travel: 1.0,
             camouflage_min_aspect: 1.3,
+            camouflage_min_warmth: 0.7,
         }
     }
 }
@@ -254,6 +259,8 @@ struct FusedObject {
 struct Part {
     track: u32,
     d: f64,
+    /// This part's own track is a moving, person-shaped warm track.
+    trusted: bool,
 }
 
 /// Tier-1 registration of one thermal blob.
@@ -651,15 +658,20 @@ impl Pipeline {
                         .max((centre[0] - obj.origin[0]).hypot(centre[1] - obj.origin[1]));
                 }
                 let height = bt.bbox.height() as f64;
-                trusted |= obj.travelled
+                let part_trusted = obj.travelled
                     >= self.cfg.camouflage_min_travel * bt.bbox.width().max(1) as f64
                     && height >= self.cfg.camouflage_min_aspect * bt.bbox.width() as f64;
+                trusted |= part_trusted;
                 // Registered streams are pixel-aligned by definition: until Algorithm 1 has
                 // measured an object, its disparity is taken as 0 (a faint or camouflaged
                 // person in colour is then still registered).
                 let prior = self.geometry.is_registered().then_some(0.0);
                 if let Some(d) = obj.disparity.update(obs_for[k]).or(prior) {
-                    parts.push(Part { track: id, d });
+                    parts.push(Part {
+                        track: id,
+                        d,
+                        trusted: part_trusted,
+                    });
                 }
             }
             // Modes that no track claims (people entering already merged) still register
@@ -670,7 +682,11 @@ impl Pipeline {
                     .all(|p| (p.d - m).abs() >= scan.min_mode_separation_px)
                     && !parts.is_empty()
                 {
-                    parts.push(Part { track: 0, d: *m });
+                    parts.push(Part {
+                        track: 0,
+                        d: *m,
+                        trusted: false,
+                    });
                 }
             }
             if parts.is_empty() {
@@ -1100,6 +1116,74 @@ mod tests {
                 t.put_pixel((x as i32 + d) as u32, y, Luma([120]));
             }
         }
+    }
+
+    /// The camouflage rule keeps a person colour cannot see, but not the residual heat of a
+    /// chair their thermal blob merges with as they pass it: the chair is cooler than the
+    /// pixels colour confirms (the head), so `camouflage_min_warmth` keeps it out.
+    #[test]
+    fn camouflage_keeps_the_person_but_not_the_warm_chair_they_pass() {
+        const CHAIR: std::ops::Range<u32> = 64..78;
+        let mut chair_kept = Vec::new();
+        for warmth in [0.0, 0.7] {
+            let cfg = FusionConfig {
+                camouflage_min_warmth: warmth,
+                ..FusionConfig::default()
+            };
+            let mut p = pipeline_with(Method::Fused, cfg);
+            let mut rng = Rng::new(4);
+            let (mut counts, mut chair_fg, mut merged) = (Counts::default(), 0, 0);
+            for f in 0..19u32 {
+                let (mut c, mut t) = background(&mut rng);
+                let mut gt = GrayImage::new(W, H);
+                for y in 40..60 {
+                    for x in CHAIR {
+                        t.put_pixel(x, y, Luma([90]));
+                    }
+                }
+                let x0 = 10 + 3 * f;
+                person(&mut c, &mut t, &mut gt, x0, -2, 12..60, [200, 40, 40], true);
+                let out = p
+                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                    .unwrap();
+                if f < 6 {
+                    continue;
+                }
+                counts += Counts::of(out.mask.as_gray(), &gt).unwrap();
+                let m = out.mask.as_gray();
+                // The chair in the colour view (thermal x + 2, as the person's disparity).
+                let n = (40..60)
+                    .flat_map(|y| CHAIR.map(move |x| (x + 2, y)))
+                    .filter(|&(x, y)| gt.get_pixel(x, y).0[0] == 0 && m.get_pixel(x, y).0[0] > 0)
+                    .count();
+                chair_fg += n;
+                merged += (x0 + 10 >= CHAIR.start) as u32;
+            }
+            assert!(
+                merged >= 4,
+                "the person must pass the chair ({merged} frames)"
+            );
+            let s = counts.scores();
+            eprintln!(
+                "warmth {warmth}: recall {:.3}, chair pixels kept {chair_fg}",
+                s.recall
+            );
+            assert!(
+                s.recall >= 0.95,
+                "warmth {warmth}: camouflaged person keeps {:.3} of their pixels",
+                s.recall
+            );
+            chair_kept.push(chair_fg);
+        }
+        assert!(
+            chair_kept[0] > 100,
+            "without the warmth test the chair joins: {chair_kept:?}"
+        );
+        // What is left are single pixels where the thermal model's σ came out small.
+        assert!(
+            chair_kept[1] * 10 <= chair_kept[0],
+            "chair pixels kept without and with the warmth test: {chair_kept:?}"
+        );
     }
 
     /// Antialiased edges: a column 60 % covered by the person is theirs (ground truth's

@@ -19,6 +19,8 @@ pub(super) struct RoiScratch {
     /// Where each colour pixel lands in the thermal image (`None`: nowhere).
     at: Vec<Option<(f64, f64)>>,
     part_of: Vec<u8>,
+    /// The thermal z-score where the joint test read it (0 elsewhere).
+    z: Vec<f32>,
     /// Per-pixel flags ([`T_FG`], ...).
     flags: Vec<u8>,
     /// The fused region, then its copy while a pass reads the previous state.
@@ -74,6 +76,8 @@ impl Pipeline {
         s.part_of.resize(n, 0);
         s.flags.clear();
         s.flags.resize(n, 0);
+        s.z.clear();
+        s.z.resize(n, 0.0);
         self.map_region(roi, reg, s);
         match thermal {
             ThermalFrame::U8(img) => self.thermal_tests(img.as_raw(), img.dimensions(), local_t, s),
@@ -94,20 +98,17 @@ impl Pipeline {
             let n_f = s.f.iter().filter(|v| **v).count();
             if reg.trusted && n_t > 0 && (n_f as f64) < self.cfg.camouflage_ratio * n_t as f64 {
                 // Colour misses most of a moving, person-shaped warm track: camouflage.
-                for (f, &fl) in s.f.iter_mut().zip(&s.flags) {
-                    *f = fl & T_LOOSE != 0;
-                }
-            } else {
-                if n_t > 0 && n_f as f64 >= self.cfg.hull_min_support * n_t as f64 {
-                    hull_fill(s, rw, rh, self.cfg.hull_max_gap_px);
-                }
-                // Edges: grow the region into pixels both colour and the first-tier thermal
-                // test call foreground (ε₂' is for rejecting warm objects, not for edges).
-                // Shadow-like pixels (the background's colour, darker) never join the band.
-                grow_into(s, rw, rh, self.cfg.edge_band_px);
-                if self.cfg.edge_min_contrast > 0.0 && self.cfg.edge_band_px > 0 {
-                    self.refine_edges(color, roi, s);
-                }
+                self.camouflage_fill(reg, s);
+            }
+            if n_t > 0 && n_f as f64 >= self.cfg.hull_min_support * n_t as f64 {
+                hull_fill(s, rw, rh, self.cfg.hull_max_gap_px);
+            }
+            // Edges: grow the region into pixels both colour and the first-tier thermal
+            // test call foreground (ε₂' is for rejecting warm objects, not for edges).
+            // Shadow-like pixels (the background's colour, darker) never join the band.
+            grow_into(s, rw, rh, self.cfg.edge_band_px);
+            if self.cfg.edge_min_contrast > 0.0 && self.cfg.edge_band_px > 0 {
+                self.refine_edges(color, roi, s);
             }
         }
         let mut boxes: Vec<Option<[u32; 4]>> = vec![None; reg.parts.len()];
@@ -126,6 +127,35 @@ impl Pipeline {
             }
         }
         boxes
+    }
+
+    /// The camouflage rule: in the parts of the region whose own track is trusted, the
+    /// first-tier thermal pixels that are as warm as a person join the region. "As warm as a
+    /// person" is relative to the track itself: at least [`super::FusionConfig::camouflage_min_warmth`]
+    /// of the median z-score over the pixels both modalities confirm, so the residual heat of a
+    /// chair just left (cooler than the body that warmed it) stays out even when its blob has
+    /// merged with the person's.
+    fn camouflage_fill(&self, reg: &Registered, s: &mut RoiScratch) {
+        let mut confirmed: Vec<f32> =
+            s.f.iter()
+                .zip(&s.flags)
+                .zip(&s.z)
+                .filter(|((f, fl), _)| **f && **fl & T_FG != 0)
+                .map(|(_, z)| *z)
+                .collect();
+        // No confirmed pixel at all: nothing to compare with, any first-tier pixel joins.
+        let z_min = match confirmed.len() {
+            0 => 0.0,
+            n => {
+                let (_, median, _) = confirmed.select_nth_unstable_by(n / 2, f32::total_cmp);
+                *median * self.cfg.camouflage_min_warmth as f32
+            }
+        };
+        for (((f, &fl), &k), &z) in s.f.iter_mut().zip(&s.flags).zip(&s.part_of).zip(&s.z) {
+            if reg.parts[k as usize].trusted {
+                *f = fl & T_LOOSE != 0 && (*f || z >= z_min);
+            }
+        }
     }
 
     /// Pass 1: where each colour pixel of the region lands in the thermal image, through the
@@ -181,7 +211,7 @@ impl Pipeline {
         let z_joint = self.thermal.config().z_threshold_joint;
         let zv = self.thermal.z_view();
         let fused = self.method == Method::Fused;
-        for (p, fl) in s.at.iter().zip(s.flags.iter_mut()) {
+        for ((p, fl), zo) in s.at.iter().zip(s.flags.iter_mut()).zip(s.z.iter_mut()) {
             let Some((tx, ty)) = *p else { continue };
             let (Some(ix), Some(iy)) = (round_index(tx, tw), round_index(ty, th)) else {
                 // Outside the thermal camera's view colour is the only witness: beyond the
@@ -195,6 +225,7 @@ impl Pipeline {
                 Method::Thermal => T_FG * local_t.get(ix, iy) as u8,
                 _ => {
                     let z = zv.z(ix, iy, bilinear(raw, tw, th, tx, ty)).abs();
+                    *zo = z;
                     let t = (T_FG * (z > z_joint) as u8) | (T_LOOSE * (z > z_loose) as u8);
                     t | (ASK * (t != 0) as u8)
                 }
