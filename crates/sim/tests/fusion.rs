@@ -49,8 +49,8 @@ struct Outcome {
     disparity_errors: Vec<f64>,
     /// d̄ − d_true of the same objects (a bias shows here).
     disparity_signed: Vec<f64>,
-    /// Frames where two people overlap in the colour view, and those where each got a
-    /// disparity within 1 px of its own truth.
+    /// Frames where two people overlap in the colour view, and those where each of them got
+    /// their own object within 1 px of their own disparity.
     overlap_frames: usize,
     overlap_split: usize,
     /// FNV-1a over every frame's fused, colour and thermal masks and object reports: the
@@ -69,6 +69,16 @@ fn true_disparity(r: &Rendered, calib: &Calibration, c: [f64; 3]) -> Option<f64>
     let p = Point3::new(c[0], c[1], c[2]);
     let (a, b) = r.scene.rig.project_visible(&p)?;
     Some(calib.rectify_thermal(b.x, b.y)?.x - calib.rectify_color(a.x, a.y)?.x)
+}
+
+fn iou(a: &[f64; 4], b: &[u32; 4]) -> f64 {
+    let inter = overlap(a, b);
+    let union = a[2] * a[3] + (b[2] * b[3]) as f64 - inter;
+    if union > 0.0 {
+        inter / union
+    } else {
+        0.0
+    }
 }
 
 fn overlap(a: &[f64; 4], b: &[u32; 4]) -> f64 {
@@ -153,43 +163,64 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
                 e.1 += (*px != 0) as u64;
             }
         }
-        // Disparity of each confirmed object against the person it overlaps most.
-        let visible: Vec<_> = f
+        // Disparity of each tracked object against its person: objects and people are paired
+        // one to one by box IoU (greedy, best first, as in CLEAR-MOT's matching), so that one
+        // merged box can neither serve two people nor crowd out the right object of either.
+        // A person whose centre the thermal camera does not see has no true disparity and is
+        // not scored.
+        let people: Vec<_> = f
             .people
             .iter()
             .filter(|p| p.bbox_color.is_some() && p.visible_px_color > 200)
+            .filter_map(|p| Some((p.bbox_color?, true_disparity(r, calib, p.center_m)?)))
             .collect();
-        let mut good_people = 0;
-        for person in &visible {
-            let b = person.bbox_color.unwrap();
-            let best = out
-                .objects
-                .iter()
-                .filter(|ob| ob.state != thermovis::track::TrackState::Candidate)
-                .filter_map(|ob| Some((overlap(&ob.bbox, &b), ob.disparity_px?)))
-                .filter(|(ov, _)| *ov > 0.0)
-                .max_by(|a, b| a.0.total_cmp(&b.0));
-            if let (Some((_, d)), Some(t)) = (best, true_disparity(r, calib, person.center_m)) {
-                o.disparity_errors.push((d - t).abs());
-                o.disparity_signed.push(d - t);
-                if (d - t).abs() <= 1.0 {
-                    good_people += 1;
+        let objects: Vec<_> = out
+            .objects
+            .iter()
+            .filter(|ob| ob.state != thermovis::track::TrackState::Candidate)
+            .filter_map(|ob| Some((ob.bbox, ob.disparity_px?)))
+            .collect();
+        let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+        for (i, (pb, _)) in people.iter().enumerate() {
+            for (j, (ob, _)) in objects.iter().enumerate() {
+                let v = iou(ob, pb);
+                if v > 0.0 {
+                    pairs.push((v, i, j));
                 }
             }
         }
-        let overlapping = visible.len() >= 2
-            && visible.iter().enumerate().any(|(a, p)| {
-                visible.iter().skip(a + 1).any(|q| {
-                    let (pb, qb) = (p.bbox_color.unwrap(), q.bbox_color.unwrap());
-                    overlap(
-                        &[pb[0] as f64, pb[1] as f64, pb[2] as f64, pb[3] as f64],
-                        &qb,
-                    ) > 0.0
-                })
-            });
-        if overlapping {
+        pairs.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let (mut person_done, mut object_done) =
+            (vec![false; people.len()], vec![false; objects.len()]);
+        let mut good = vec![false; people.len()];
+        for (_, i, j) in pairs {
+            if person_done[i] || object_done[j] {
+                continue;
+            }
+            (person_done[i], object_done[j]) = (true, true);
+            let err = objects[j].1 - people[i].1;
+            o.disparity_errors.push(err.abs());
+            o.disparity_signed.push(err);
+            good[i] = err.abs() <= 1.0;
+        }
+        // Occlusions: two scored people whose boxes overlap; split correctly when each of
+        // them has their own object within 1 px of their own disparity.
+        let mut involved = vec![false; people.len()];
+        for a in 0..people.len() {
+            for b in a + 1..people.len() {
+                let (pa, pb) = (people[a].0, people[b].0);
+                if overlap(
+                    &[pa[0] as f64, pa[1] as f64, pa[2] as f64, pa[3] as f64],
+                    &pb,
+                ) > 0.0
+                {
+                    (involved[a], involved[b]) = (true, true);
+                }
+            }
+        }
+        if involved.iter().any(|v| *v) {
             o.overlap_frames += 1;
-            if good_people == visible.len() {
+            if involved.iter().zip(&good).all(|(inv, ok)| !inv || *ok) {
                 o.overlap_split += 1;
             }
         }
@@ -357,6 +388,11 @@ fn check(name: &str, outs: &[(Method, Outcome)], bars: &Bars) {
 fn stress_scene_fused_against_every_baseline() {
     let (_, _, outs) = all_methods("stress", 1);
     camouflage_check(&outs);
+    let fused = &outs[0].1;
+    println!(
+        "stress: occlusion frames {}, split correctly {}",
+        fused.overlap_frames, fused.overlap_split
+    );
     check(
         "stress",
         &outs,
@@ -392,6 +428,12 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
     assert!(
         fused.overlap_frames >= 3,
         "the scene must contain occlusions"
+    );
+    assert!(
+        2 * fused.overlap_split > fused.overlap_frames,
+        "occlusions split correctly in {} of {} frames (issue: most)",
+        fused.overlap_split,
+        fused.overlap_frames
     );
 }
 
