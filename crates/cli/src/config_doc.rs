@@ -21,6 +21,7 @@ const DOC: &[(&str, &str, &str)] = &[
     ("codebook", "eps_detect", "ε₃, eq. 9 and Algorithm 2: colorDist accepted when detecting (Kim's ε₂)"),
     ("codebook", "relaxed_below", "Ǐ′, Algorithm 2: relaxed brightness margin below I_lo in the joint subtraction (paper §7: 10)"),
     ("codebook", "relaxed_above", "Î′, Algorithm 2: relaxed brightness margin above I_hi (paper §7: 20)"),
+    ("codebook", "shadow_min_ratio", "beyond the paper: a shadow keeps at least this fraction of the background's brightness (darker: not shadow-like)"),
     ("codebook", "mnrl_fraction", "MNRL filter (Kim): keep codewords whose longest absence λ ≤ N·this (Kim: 1/2)"),
     ("codebook", "max_codewords", "background codewords per pixel (1–32)"),
     ("codebook", "max_cache", "cache codewords per pixel of the layered update (1–32)"),

@@ -267,11 +267,11 @@ fn table(name: &str, rows: &[(Method, &Outcome)]) {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0x8c34212c6484db66),
+    ("stress", "fused", 0xefddb53ecb782b04),
     ("stress", "color", 0x85a8cb6e04c4437e),
     ("stress", "thermal", 0xa76cad6214d84d02),
     ("stress", "warp", 0xdc89db3aecde0fd2),
-    ("whiteboard", "fused", 0x1bd614285c6b84c5),
+    ("whiteboard", "fused", 0xb3361a60f6e5fb95),
     ("whiteboard", "color", 0xc1d607aabdbdf43f),
     ("whiteboard", "thermal", 0xf291f4e299071cb9),
     ("whiteboard", "warp", 0x64d05efc5ccdc208),
@@ -397,10 +397,10 @@ fn stress_scene_fused_against_every_baseline() {
         "stress",
         &outs,
         &Bars {
-            beats: &[Method::Color, Method::Warp],
+            beats: &[Method::Color, Method::Thermal, Method::Warp],
             max_fnr: 0.05,
             max_fpr_vs_color: 0.3,
-            max_shadow: 0.45,
+            max_shadow: 0.3,
             max_chair: 0.08,
         },
     );
@@ -419,9 +419,11 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
         &outs,
         &Bars {
             beats: &[Method::Color, Method::Thermal, Method::Warp],
-            max_fnr: 0.038,
+            // 3.96 % since shadow-like pixels outside the thermal view are background (was
+            // 3.65 %, for F1 0.947 -> 0.949, FPR 0.64 -> 0.57 %, shadows 19.5 -> 15.9 %).
+            max_fnr: 0.04,
             max_fpr_vs_color: 1.0,
-            max_shadow: 0.3,
+            max_shadow: 0.2,
             max_chair: 0.07,
         },
     );

@@ -27,6 +27,11 @@
 //!   codebook with "I' = 10 and I' = 20"; OpenCV's bounds are additive margins below and
 //!   above a learnt range, so we expand [I_lo, I_hi] to
 //!   [I_lo − relaxed_below, I_hi + relaxed_above] ([`CodebookModel::classify_relaxed`]).
+//! - Shadow-like (beyond the papers, for Algorithm 2's edge and outside-view rules): a colour
+//!   on a background codeword's line (Kim's colour distortion) below the relaxed range, but
+//!   at least [`CodebookConfig::shadow_min_ratio`] of the codeword's brightness. Kim's
+//!   distortion is absolute, so every dark colour passes it; the floor keeps dark clothing
+//!   from reading as shadow.
 //! - Grey frames are replicated to RGB (then colour distortion is ~0 and only the
 //!   brightness test discriminates).
 //!
@@ -59,6 +64,8 @@ pub const RELAXED_BELOW: f32 = 10.0;
 pub const RELAXED_ABOVE: f32 = 20.0;
 /// Kim's MNRL filter keeps codewords with λ ≤ N · this fraction (Kim: N/2).
 pub const MNRL_FRACTION: f32 = 0.5;
+/// Default floor of a shadow's brightness, as a fraction of the background codeword's.
+pub const SHADOW_MIN_RATIO: f32 = 0.2;
 /// Default background codewords per pixel.
 pub const MAX_CODEWORDS: u8 = 6;
 /// Default cache codewords per pixel.
@@ -75,7 +82,8 @@ pub const DELETE_SWEEP_PERIOD: u32 = 8;
 const TRAIN_MAX_CODEWORDS: usize = 48;
 
 const MAGIC: &[u8; 4] = b"TVCB";
-const VERSION: u32 = 1;
+/// 2: `shadow_min_ratio` in the stored config.
+const VERSION: u32 = 2;
 
 /// One colour frame: RGB, or grey (replicated to RGB).
 #[derive(Debug, Clone, Copy)]
@@ -130,6 +138,10 @@ pub struct CodebookConfig {
     pub relaxed_below: f32,
     /// Algorithm 2: brightness margin above I_hi (seed paper Î').
     pub relaxed_above: f32,
+    /// Beyond the paper: a shadow keeps at least this fraction of the background's brightness
+    /// (‖x‖ ≥ r‖v‖). Darker pixels are not shadow-like: with Kim's absolute colour distortion
+    /// every dark colour is near every hue, so without a floor dark clothing reads as shadow.
+    pub shadow_min_ratio: f32,
     /// MNRL filter: keep codewords with λ ≤ N · `mnrl_fraction` (Kim: 1/2).
     pub mnrl_fraction: f32,
     /// Background codewords per pixel (1–32).
@@ -153,6 +165,7 @@ impl Default for CodebookConfig {
             eps_detect: EPS_DETECT,
             relaxed_below: RELAXED_BELOW,
             relaxed_above: RELAXED_ABOVE,
+            shadow_min_ratio: SHADOW_MIN_RATIO,
             mnrl_fraction: MNRL_FRACTION,
             max_codewords: MAX_CODEWORDS,
             max_cache: MAX_CACHE,
@@ -188,6 +201,7 @@ impl CodebookConfig {
         for (what, v) in [
             ("relaxed_below", self.relaxed_below),
             ("relaxed_above", self.relaxed_above),
+            ("shadow_min_ratio", self.shadow_min_ratio),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(what, v, "must be finite and >= 0");
@@ -1218,9 +1232,11 @@ impl CodebookModel {
     }
 
     /// Whether the pixel could be the background in shadow: a background codeword's colour at
-    /// any lower brightness (Kim's colour distortion, with no lower brightness bound).
+    /// a lower brightness down to [`CodebookConfig::shadow_min_ratio`] of it (Kim's colour
+    /// distortion), or within Algorithm 2's relaxed range.
     pub fn matches_background_shadowed(&self, x: u32, y: u32, rgb: [u8; 3]) -> bool {
-        self.match_at(x, y, rgb, Some((f32::INFINITY, self.config.relaxed_above)))
+        let (fg, shadow) = self.relaxed_and_shadowed(x, y, rgb);
+        !fg || shadow
     }
 
     /// Both of Algorithm 2's colour answers at one pixel in one pass over its codewords:
@@ -1235,6 +1251,7 @@ impl CodebookModel {
         let cfg = &self.config;
         let eps2 = cfg.eps_detect * cfg.eps_detect;
         let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
+        let r2 = cfg.shadow_min_ratio * cfg.shadow_min_ratio;
         let mut shadow = false;
         for s in 0..self.n_bg[i] as usize {
             let h = &self.hot.get(s, i);
@@ -1243,12 +1260,12 @@ impl CodebookModel {
             if !(xx <= hi * hi && color_ok(xx, dot, h.vv, eps2)) {
                 continue;
             }
-            // The bounds `match_index` uses (the shadow bound is (√lo2 − ∞)⁺ = 0).
+            // The bounds `match_index` uses.
             let lo = h.relaxed_lo(cfg.relaxed_below);
             if xx >= lo * lo {
                 return (false, false);
             }
-            shadow |= xx >= 0.0;
+            shadow |= xx >= r2 * h.vv;
         }
         (true, shadow)
     }
@@ -1325,6 +1342,7 @@ impl CodebookModel {
             c.eps_detect,
             c.relaxed_below,
             c.relaxed_above,
+            c.shadow_min_ratio,
             c.mnrl_fraction,
         ] {
             w.f32(v);
@@ -1374,6 +1392,7 @@ impl CodebookModel {
             eps_detect: r.f32_finite("eps_detect")?,
             relaxed_below: r.f32_finite("relaxed_below")?,
             relaxed_above: r.f32_finite("relaxed_above")?,
+            shadow_min_ratio: r.f32_finite("shadow_min_ratio")?,
             mnrl_fraction: r.f32_finite("mnrl_fraction")?,
             max_codewords: r.u8("max_codewords")?,
             max_cache: r.u8("max_cache")?,
@@ -1576,6 +1595,36 @@ mod tests {
         assert!((hi2.sqrt() - 120.0).abs() < 1e-3);
     }
 
+    /// Algorithm 2's shadow-like answer: the background's colour darker than the relaxed range,
+    /// but not darker than `shadow_min_ratio` of it (dark clothing), and never another hue.
+    #[test]
+    fn shadow_like_has_a_brightness_floor() {
+        let mut rng = Rng::new(1);
+        let bg = [150.0, 120.0, 90.0];
+        let frames: Vec<RgbImage> = (0..30).map(|_| noisy(4, 4, bg, 2.0, &mut rng)).collect();
+        let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
+        let p = |k: f64| bg.map(|v| (v * k).round() as u8);
+        for (floor, dark_is_shadow) in [(0.0, true), (SHADOW_MIN_RATIO, false)] {
+            let cfg = CodebookConfig {
+                shadow_min_ratio: floor,
+                ..CodebookConfig::default()
+            };
+            let m = CodebookModel::train(cfg, &refs).unwrap();
+            // Within the relaxed range: background, not a shadow.
+            assert_eq!(m.relaxed_and_shadowed(0, 0, p(1.0)), (false, false));
+            // A deep shadow (the stress scene's are ~0.27 of the lit wall).
+            assert_eq!(m.relaxed_and_shadowed(0, 0, p(0.27)), (true, true));
+            // Near black: Kim's absolute distortion accepts it on any hue.
+            assert_eq!(
+                m.relaxed_and_shadowed(0, 0, p(0.1)),
+                (true, dark_is_shadow),
+                "floor {floor}"
+            );
+            assert_eq!(m.relaxed_and_shadowed(0, 0, [40, 40, 80]), (true, false));
+            assert_eq!(m.matches_background_shadowed(0, 0, p(0.1)), dark_is_shadow);
+        }
+    }
+
     #[test]
     fn shadows_and_highlights_are_background_colour_changes_are_not() {
         let mut rng = Rng::new(1);
@@ -1746,11 +1795,11 @@ mod tests {
             ));
         }
         let mut v = b.clone();
-        v[4] = 2;
+        v[4] = VERSION as u8 + 1;
         assert!(CodebookModel::from_bytes(&v)
             .unwrap_err()
             .to_string()
-            .contains("version 2"));
+            .contains(&format!("version {}", VERSION + 1)));
         let mut g = b.clone();
         g[1] = b'?';
         assert!(CodebookModel::from_bytes(&g)

@@ -215,7 +215,8 @@ impl Pipeline {
             let Some((tx, ty)) = *p else { continue };
             let (Some(ix), Some(iy)) = (round_index(tx, tw), round_index(ty, th)) else {
                 // Outside the thermal camera's view colour is the only witness: beyond the
-                // paper, it decides alone there rather than the pixel being lost.
+                // paper, it decides alone there (shadow-like pixels excepted) rather than the
+                // pixel being lost.
                 if fused {
                     *fl = OUTSIDE | ASK;
                 }
@@ -244,7 +245,8 @@ impl Pipeline {
                         .relaxed_and_shadowed(x, y, color_rgb(color, x, y));
                 *fl |= (C_FG * c_fg as u8) | (SHADOW * shadowed as u8);
                 if *fl & OUTSIDE != 0 {
-                    *fl |= (T_FG | T_LOOSE) * c_fg as u8;
+                    // Colour alone, without thermal to veto a shadow: shadow-like is background.
+                    *fl |= (T_FG | T_LOOSE) * (c_fg && !shadowed) as u8;
                 }
             }
         }
