@@ -1118,6 +1118,62 @@ mod tests {
         }
     }
 
+    /// Outside the thermal camera's view colour decides alone: a person's arm there is kept,
+    /// their cast shadow there (the background's colour, darker) is not.
+    #[test]
+    fn outside_the_thermal_view_colour_keeps_the_person_and_drops_shadow() {
+        // Thermal x = colour x − 6, so colour columns 0–5 are outside its view.
+        const OUT: std::ops::Range<u32> = 0..6;
+        for with_shadow in [false, true] {
+            let mut p = pipeline(Method::Fused);
+            let mut rng = Rng::new(3);
+            let (mut n, mut kept, mut d) = (0, 0, None);
+            for f in 0..12 {
+                let (mut c, mut t) = background(&mut rng);
+                for y in 20..60 {
+                    for x in 6..20 {
+                        c.put_pixel(x, y, Rgb([200, 40, 40]));
+                        t.put_pixel(x - 6, y, Luma([120]));
+                    }
+                }
+                let rows = if with_shadow { 30..60 } else { 40..50 };
+                for y in rows.clone() {
+                    for x in OUT {
+                        let v = c.get_pixel(x, y).0;
+                        let shadow = v.map(|v| (v as f32 * 0.35) as u8);
+                        c.put_pixel(x, y, Rgb(if with_shadow { shadow } else { [200, 40, 40] }));
+                    }
+                }
+                let out = p
+                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                    .unwrap();
+                if f < 3 {
+                    continue;
+                }
+                d = out.objects.iter().find_map(|o| o.disparity_px);
+                for y in rows {
+                    for x in OUT {
+                        n += 1;
+                        kept += out.mask.get(x, y) as u32;
+                    }
+                }
+            }
+            let d = d.expect("the person is registered");
+            assert!((d + 6.0).abs() < 0.5, "disparity {d}");
+            if with_shadow {
+                assert_eq!(
+                    kept, 0,
+                    "{kept} of {n} shadow pixels kept outside the thermal view"
+                );
+            } else {
+                assert!(
+                    kept as f64 >= 0.9 * n as f64,
+                    "arm kept outside the thermal view: {kept} of {n}"
+                );
+            }
+        }
+    }
+
     /// The camouflage rule keeps a person colour cannot see, but not the residual heat of a
     /// chair their thermal blob merges with as they pass it: the chair is cooler than the
     /// pixels colour confirms (the head), so `camouflage_min_warmth` keeps it out.
