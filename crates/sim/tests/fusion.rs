@@ -45,6 +45,10 @@ struct Outcome {
     chair_fg: u64,
     /// Per person (index into scene.people): true foreground pixels and those kept.
     person_px: Vec<(u64, u64)>,
+    /// True person pixels the thermal camera also sees (mapped at their person's true
+    /// disparity), and those of them the mask misses.
+    in_view_px: u64,
+    in_view_missed: u64,
     /// |d̄ − d_true| of each confirmed object matched to a person.
     disparity_errors: Vec<f64>,
     /// d̄ − d_true of the same objects (a bias shows here).
@@ -105,6 +109,7 @@ fn count_and(a: &GrayImage, b: &GrayImage) -> (u64, u64) {
 fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> Outcome {
     let (cb, th) = train_default_models(&r.background).unwrap();
     let geometry = RigGeometry::calibrated(calib).unwrap();
+    let view = RigGeometry::calibrated(calib).unwrap();
     let mut p = Pipeline::new(cfg, method, geometry, cb, th, calib.warp).unwrap();
     let mut o = Outcome {
         person_px: vec![(0, 0); r.scene.people.len()],
@@ -156,6 +161,31 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
         let (n, k) = count_and(m, &f.warm_chair_color);
         o.chair_px += n;
         o.chair_fg += k;
+        // FNR within the common field of view: where the thermal camera sees the person too.
+        let (tw, th) = f.thermal.as_frame().dimensions();
+        let maps: Vec<Option<_>> = (1..=255u32)
+            .take(r.scene.people.len())
+            .map(|id| {
+                let p = f.people.iter().find(|p| p.id == id)?;
+                Some(view.object_map(true_disparity(r, calib, p.center_m)?))
+            })
+            .collect();
+        for (j, (px, &lab)) in m.as_raw().iter().zip(f.labels_color.as_raw()).enumerate() {
+            let Some(Some(map)) = maps.get((lab as usize).wrapping_sub(1)) else {
+                continue;
+            };
+            let (x, y) = (
+                (j % m.width() as usize) as f64,
+                (j / m.width() as usize) as f64,
+            );
+            let seen = map.apply(x, y).is_some_and(|(tx, ty)| {
+                tx > -0.5 && ty > -0.5 && tx < tw as f64 - 0.5 && ty < th as f64 - 0.5
+            });
+            if seen {
+                o.in_view_px += 1;
+                o.in_view_missed += (*px == 0) as u64;
+            }
+        }
         for (px, &lab) in m.as_raw().iter().zip(f.labels_color.as_raw()) {
             if lab > 0 && (lab as usize) <= o.person_px.len() {
                 let e = &mut o.person_px[lab as usize - 1];
@@ -239,11 +269,11 @@ fn median(v: &[f64]) -> f64 {
 }
 
 fn table(name: &str, rows: &[(Method, &Outcome)]) {
-    println!("\n{name}: method   precision recall  F1      FNR%   FPR%   IoU     boundaryF1 shadow%  chair%  disp.med  disp.signed");
+    println!("\n{name}: method   precision recall  F1      FNR%   FPR%   IoU     boundaryF1 shadow%  chair%  disp.med  disp.signed  FNR%(both views)");
     for (m, o) in rows {
         let s = o.counts.scores();
         println!(
-            "{name}: {:<8} {:.4}    {:.4}  {:.4}  {:5.2}  {:5.2}  {:.4}  {:.4}     {:5.2}    {:5.2}   {:.3}     {:+.3}",
+            "{name}: {:<8} {:.4}    {:.4}  {:.4}  {:5.2}  {:5.2}  {:.4}  {:.4}     {:5.2}    {:5.2}   {:.3}     {:+.3}       {:5.2}",
             m.name(),
             s.precision,
             s.recall,
@@ -255,7 +285,8 @@ fn table(name: &str, rows: &[(Method, &Outcome)]) {
             100.0 * o.shadow_fg as f64 / o.shadow_px.max(1) as f64,
             100.0 * o.chair_fg as f64 / o.chair_px.max(1) as f64,
             median(&o.disparity_errors),
-            median(&o.disparity_signed)
+            median(&o.disparity_signed),
+            100.0 * o.in_view_missed as f64 / o.in_view_px.max(1) as f64
         );
     }
     for (m, o) in rows {
@@ -324,6 +355,8 @@ struct Bars {
     /// Baselines the fused F1 must beat.
     beats: &'static [Method],
     max_fnr: f64,
+    /// FNR over the true pixels both cameras see.
+    max_fnr_in_view: f64,
     /// Fused FPR may be at most this multiple of colour-only's (target: 1.0).
     max_fpr_vs_color: f64,
     max_shadow: f64,
@@ -350,6 +383,12 @@ fn check(name: &str, outs: &[(Method, Outcome)], bars: &Bars) {
         "{name}: fused FNR {:.4} > {} (issue target 0.02)",
         sf.fnr,
         bars.max_fnr
+    );
+    let fnr_in_view = fused.in_view_missed as f64 / fused.in_view_px.max(1) as f64;
+    assert!(
+        fused.in_view_px > 0 && fnr_in_view <= bars.max_fnr_in_view,
+        "{name}: fused FNR within both views {fnr_in_view:.4} > {} (issue target 0.02)",
+        bars.max_fnr_in_view
     );
     assert!(
         sf.fpr <= bars.max_fpr_vs_color * color.fpr,
@@ -399,6 +438,7 @@ fn stress_scene_fused_against_every_baseline() {
         &Bars {
             beats: &[Method::Color, Method::Thermal, Method::Warp],
             max_fnr: 0.05,
+            max_fnr_in_view: 0.04,
             max_fpr_vs_color: 0.3,
             max_shadow: 0.3,
             max_chair: 0.08,
@@ -422,6 +462,7 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
             // 3.96 % since shadow-like pixels outside the thermal view are background (was
             // 3.65 %, for F1 0.947 -> 0.949, FPR 0.64 -> 0.57 %, shadows 19.5 -> 15.9 %).
             max_fnr: 0.04,
+            max_fnr_in_view: 0.024,
             max_fpr_vs_color: 1.0,
             max_shadow: 0.2,
             max_chair: 0.07,
