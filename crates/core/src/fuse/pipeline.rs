@@ -850,12 +850,40 @@ fn observation(b: &Blob, color: Option<ColorFrame<'_>>) -> Observation {
     let appearance = color.map(|frame| {
         let mut hist = vec![0f32; 64];
         let mut n = 0f32;
+        let bin = |[r, g, bl]: [u8; 3]| {
+            ((r >> 6) as usize) << 4 | ((g >> 6) as usize) << 2 | (bl >> 6) as usize
+        };
+        let w = frame.dimensions().0 as usize;
         for s in &b.spans {
-            for x in s.x0..=s.x1 {
-                let [r, g, bl] = color_rgb(frame, x, s.y);
-                hist[((r >> 6) as usize) << 4 | ((g >> 6) as usize) << 2 | (bl >> 6) as usize] +=
-                    1.0;
-                n += 1.0;
+            // The span's pixels as one slice of the frame (spans lie inside it; the per-pixel
+            // read is the fallback).
+            let (i0, i1) = (
+                s.y as usize * w + s.x0 as usize,
+                s.y as usize * w + s.x1 as usize + 1,
+            );
+            let row = match frame {
+                ColorFrame::Rgb(img) => img.as_raw().get(3 * i0..3 * i1),
+                ColorFrame::Gray(img) => img.as_raw().get(i0..i1),
+            };
+            match (frame, row) {
+                (ColorFrame::Rgb(_), Some(row)) if s.x1 < w as u32 => {
+                    for p in row.chunks_exact(3) {
+                        hist[bin([p[0], p[1], p[2]])] += 1.0;
+                        n += 1.0;
+                    }
+                }
+                (ColorFrame::Gray(_), Some(row)) if s.x1 < w as u32 => {
+                    for &v in row {
+                        hist[bin([v; 3])] += 1.0;
+                        n += 1.0;
+                    }
+                }
+                _ => {
+                    for x in s.x0..=s.x1 {
+                        hist[bin(color_rgb(frame, x, s.y))] += 1.0;
+                        n += 1.0;
+                    }
+                }
             }
         }
         if n > 0.0 {

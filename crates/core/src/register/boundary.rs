@@ -90,7 +90,15 @@ impl<S: Space> BoundarySegments<S> {
             }
             // Horizontal edges between row y-1 and row y, at height y - 0.5.
             let mut run: Option<(i64, bool)> = None; // (start x, foreground is below)
-            for k in 0..=wu {
+            let mut k = 0;
+            while k <= wu {
+                if run.is_none() {
+                    // Nothing happens until the next edge: skip to it a block at a time.
+                    k = next_mismatch(&above, &below, k);
+                    if k == wu {
+                        break;
+                    }
+                }
                 let x = x0 + k as i64;
                 let edge = if k < wu {
                     (above[k] != below[k]).then_some(below[k])
@@ -107,14 +115,24 @@ impl<S: Space> BoundarySegments<S> {
                         run = edge.map(|e| (x, e));
                     }
                 }
+                k += 1;
             }
-            if y < y1 {
-                for k in 0..=wu {
-                    let left = k > 0 && below[k - 1];
-                    let right = k < wu && below[k];
-                    if left != right {
-                        vertical.push((x0 + k as i64, y, right));
+            if y < y1 && wu > 0 {
+                // Transitions between neighbours, then the two ends of the row.
+                if below[0] {
+                    vertical.push((x0, y, true));
+                }
+                let mut k = 1;
+                loop {
+                    k = 1 + next_mismatch(&below[..wu - 1], &below[1..], k - 1);
+                    if k >= wu {
+                        break;
                     }
+                    vertical.push((x0 + k as i64, y, below[k]));
+                    k += 1;
+                }
+                if below[wu - 1] {
+                    vertical.push((x0 + wu as i64, y, false));
                 }
             }
             std::mem::swap(&mut above, &mut below);
@@ -242,6 +260,21 @@ impl LineCrossings {
     }
 }
 
+/// The first `k ≥ from` with `a[k] != b[k]`, or the shorter length. Whole blocks are
+/// compared first (slice equality of `bool` is a `memcmp`).
+fn next_mismatch(a: &[bool], b: &[bool], from: usize) -> usize {
+    const BLOCK: usize = 32;
+    let n = a.len().min(b.len());
+    let mut k = from.min(n);
+    while k + BLOCK <= n && a[k..k + BLOCK] == b[k..k + BLOCK] {
+        k += BLOCK;
+    }
+    while k < n && a[k] == b[k] {
+        k += 1;
+    }
+    k
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -360,6 +393,21 @@ mod tests {
             };
             let fast = BoundarySegments::<ColorPx>::from_region(x0, y0, w, h, inside);
             let slow = reference::<ColorPx>(x0, y0, w, h, inside);
+            proptest::prop_assert_eq!(fast, slow);
+        }
+
+        /// Wide rows of a few boxes: long stretches without an edge (skipped a block at a time)
+        /// and long runs (cut at `MAX_RUN_PX`).
+        #[test]
+        fn row_builder_equals_the_pixel_definition_on_wide_boxes(
+            w in 1u32..160, h in 1u32..12,
+            boxes in proptest::collection::vec((0u32..160, 0u32..12, 1u32..120, 1u32..12), 0..4),
+        ) {
+            let inside = |x: u32, y: u32| {
+                boxes.iter().any(|&(bx, by, bw, bh)| x >= bx && x < bx + bw && y >= by && y < by + bh)
+            };
+            let fast = BoundarySegments::<ColorPx>::from_region(0, 0, w, h, inside);
+            let slow = reference::<ColorPx>(0, 0, w, h, inside);
             proptest::prop_assert_eq!(fast, slow);
         }
     }
