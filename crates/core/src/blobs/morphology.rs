@@ -91,6 +91,8 @@ pub struct Morphology {
     widths: Vec<usize>,
     /// One row-filtered image per distinct width.
     planes: Vec<Vec<u8>>,
+    /// Per source row: any pixel set (an empty row filters to an empty row).
+    row_set: Vec<bool>,
     tmp: Mask,
 }
 
@@ -107,6 +109,7 @@ impl Morphology {
             rows,
             planes: vec![Vec::new(); widths.len()],
             widths,
+            row_set: Vec::new(),
             tmp: Mask::new(0, 0),
         })
     }
@@ -160,11 +163,17 @@ impl Morphology {
             })?;
         let (w, h) = (src.width() as usize, src.height() as usize);
         let s = src.as_raw();
+        // Masks are mostly empty: an empty row stays empty through the row filter, ends an
+        // erosion that reads it, and adds nothing to a dilation, so those rows are skipped
+        // (the result is the same bytes).
+        self.row_set.clear();
+        self.row_set
+            .extend((0..h).map(|y| s[y * w..(y + 1) * w].iter().fold(0u8, |a, &v| a | v) != 0));
         for (plane, &hw) in self.planes.iter_mut().zip(&self.widths) {
             plane.clear();
             plane.extend_from_slice(s);
             if hw > 0 {
-                for y in 0..h {
+                for y in (0..h).filter(|&y| self.row_set[y]) {
                     let row_in = &s[y * w..(y + 1) * w];
                     let row_out = &mut plane[y * w..(y + 1) * w];
                     row_filter(row_in, row_out, hw, op);
@@ -175,6 +184,19 @@ impl Morphology {
         let init = if op == Op::Erode { 255 } else { 0 };
         for y in 0..h {
             let out = &mut d[y * w..(y + 1) * w];
+            let read = self
+                .rows
+                .iter()
+                .map(|&(dy, _)| y as i64 + dy)
+                .filter(|&yy| yy >= 0 && yy < h as i64);
+            let empty = match op {
+                Op::Erode => read.clone().any(|yy| !self.row_set[yy as usize]),
+                Op::Dilate => read.clone().all(|yy| !self.row_set[yy as usize]),
+            };
+            if empty {
+                out.fill(0);
+                continue;
+            }
             out.fill(init);
             for &(dy, hw) in &self.rows {
                 let yy = y as i64 + dy;
@@ -283,6 +305,35 @@ mod tests {
             prop_assert!(out.as_raw().iter().zip(m.as_raw()).all(|(&o, &i)| o <= i));
             morph.close(&m, &mut out).unwrap();
             prop_assert!(out.as_raw().iter().zip(m.as_raw()).all(|(&o, &i)| o >= i));
+        }
+
+        /// Mostly empty masks (a few boxes), where whole rows are skipped; the same element
+        /// reused across masks of two sizes.
+        #[test]
+        fn matches_definition_on_sparse_masks(
+            w in 1u32..40, h in 1u32..40, se in se_strategy(),
+            boxes in proptest::collection::vec((0u32..40, 0u32..40, 1u32..12, 1u32..12), 0..3),
+        ) {
+            let mut morph = Morphology::new(se).unwrap();
+            for (w, h) in [(w, h), (h, w)] {
+                let mut m = Mask::new(w, h);
+                for &(bx, by, bw, bh) in &boxes {
+                    for y in by..(by + bh).min(h) {
+                        for x in bx..(bx + bw).min(w) {
+                            m.set(x, y, true);
+                        }
+                    }
+                }
+                let mut out = Mask::new(w, h);
+                for op in [Op::Erode, Op::Dilate] {
+                    morph.run(&m, &mut out, op).unwrap();
+                    prop_assert_eq!(&out, &reference(&m, se, op));
+                }
+                let mut tmp = Mask::new(w, h);
+                morph.close(&m, &mut out).unwrap();
+                morph.run(&m, &mut tmp, Op::Dilate).unwrap();
+                prop_assert_eq!(&out, &reference(&tmp, se, Op::Erode));
+            }
         }
     }
 
