@@ -271,8 +271,6 @@ struct Registered {
     parts: Vec<Part>,
     /// Algorithm 1 samples (rectified y, rectified colour x, part) when there are several parts.
     samples: Vec<(f64, f64, usize)>,
-    /// A moving, person-shaped warm track (the camouflage rule may apply).
-    trusted: bool,
 }
 
 /// Samples bucketed by rectified row, to find the part nearest a pixel.
@@ -637,7 +635,6 @@ impl Pipeline {
             }
             let centre = [bt.centroid.0, bt.centroid.1];
             let mut parts = Vec::new();
-            let mut trusted = false;
             for (k, &id) in owners.iter().enumerate() {
                 let idx = match self.objects.iter().position(|o| o.thermal_track == id) {
                     Some(i) => i,
@@ -661,7 +658,6 @@ impl Pipeline {
                 let part_trusted = obj.travelled
                     >= self.cfg.camouflage_min_travel * bt.bbox.width().max(1) as f64
                     && height >= self.cfg.camouflage_min_aspect * bt.bbox.width() as f64;
-                trusted |= part_trusted;
                 // Registered streams are pixel-aligned by definition: until Algorithm 1 has
                 // measured an object, its disparity is taken as 0 (a faint or camouflaged
                 // person in colour is then still registered).
@@ -712,7 +708,6 @@ impl Pipeline {
                 color_blobs,
                 parts,
                 samples,
-                trusted,
             });
         }
         let alive: Vec<u32> = self

@@ -96,7 +96,8 @@ impl Pipeline {
         if fused {
             let n_t = s.flags.iter().filter(|&&fl| fl & T_FG != 0).count();
             let n_f = s.f.iter().filter(|v| **v).count();
-            if reg.trusted && n_t > 0 && (n_f as f64) < self.cfg.camouflage_ratio * n_t as f64 {
+            let trusted = reg.parts.iter().any(|p| p.trusted);
+            if trusted && n_t > 0 && (n_f as f64) < self.cfg.camouflage_ratio * n_t as f64 {
                 // Colour misses most of a moving, person-shaped warm track: camouflage.
                 self.camouflage_fill(reg, s);
             }
