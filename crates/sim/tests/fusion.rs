@@ -108,9 +108,8 @@ fn count_and(a: &GrayImage, b: &GrayImage) -> (u64, u64) {
 
 fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> Outcome {
     let (cb, th) = train_default_models(&r.background).unwrap();
-    let geometry = RigGeometry::calibrated(calib).unwrap();
     let view = RigGeometry::calibrated(calib).unwrap();
-    let mut p = Pipeline::new(cfg, method, geometry, cb, th, calib.warp).unwrap();
+    let mut p = Pipeline::new(cfg, method, view.clone(), cb, th, calib.warp).unwrap();
     let mut o = Outcome {
         person_px: vec![(0, 0); r.scene.people.len()],
         digest: 0xcbf2_9ce4_8422_2325,
@@ -163,8 +162,7 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
         o.chair_fg += k;
         // FNR within the common field of view: where the thermal camera sees the person too.
         let (tw, th) = f.thermal.as_frame().dimensions();
-        let maps: Vec<Option<_>> = (1..=255u32)
-            .take(r.scene.people.len())
+        let maps: Vec<Option<_>> = (1..=r.scene.people.len() as u32)
             .map(|id| {
                 let p = f.people.iter().find(|p| p.id == id)?;
                 Some(view.object_map(true_disparity(r, calib, p.center_m)?))
