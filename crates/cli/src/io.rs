@@ -137,8 +137,8 @@ where
 }
 
 /// Writes an image as PNG into a folder this run owns (the staging folder `segment` moves
-/// into place whole when the run ends, or the demo's own method folders): no temporary file
-/// and no sync per file, since it is the folder that appears atomically.
+/// into place whole when the run ends): no temporary file and no sync per file, since it is
+/// the folder that appears atomically.
 pub fn write_png_staged<P>(path: &Path, img: &image::ImageBuffer<P, Vec<P::Subpixel>>) -> Result<()>
 where
     P: image::PixelWithColorType,
