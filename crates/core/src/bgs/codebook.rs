@@ -1562,6 +1562,14 @@ mod tests {
         })
     }
 
+    /// A model trained on 30 frames of one flat colour (σ = 2) at 4×4.
+    fn trained_on_flat(bg: [f64; 3], cfg: CodebookConfig) -> CodebookModel {
+        let mut rng = Rng::new(1);
+        let frames: Vec<RgbImage> = (0..30).map(|_| noisy(4, 4, bg, 2.0, &mut rng)).collect();
+        let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
+        CodebookModel::train(cfg, &refs).unwrap()
+    }
+
     #[test]
     fn color_distortion_is_kims_formula() {
         // x = (3, 4, 0), v = (1, 0, 0): colordist = sqrt(25 − 9) = 4 (the misprinted
@@ -1599,17 +1607,14 @@ mod tests {
     /// but not darker than `shadow_min_ratio` of it (dark clothing), and never another hue.
     #[test]
     fn shadow_like_has_a_brightness_floor() {
-        let mut rng = Rng::new(1);
         let bg = [150.0, 120.0, 90.0];
-        let frames: Vec<RgbImage> = (0..30).map(|_| noisy(4, 4, bg, 2.0, &mut rng)).collect();
-        let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
         let p = |k: f64| bg.map(|v| (v * k).round() as u8);
         for (floor, dark_is_shadow) in [(0.0, true), (SHADOW_MIN_RATIO, false)] {
             let cfg = CodebookConfig {
                 shadow_min_ratio: floor,
                 ..CodebookConfig::default()
             };
-            let m = CodebookModel::train(cfg, &refs).unwrap();
+            let m = trained_on_flat(bg, cfg);
             // Within the relaxed range: background, not a shadow.
             assert_eq!(m.relaxed_and_shadowed(0, 0, p(1.0)), (false, false));
             // A deep shadow (the stress scene's are ~0.27 of the lit wall).
@@ -1627,15 +1632,12 @@ mod tests {
 
     #[test]
     fn shadows_and_highlights_are_background_colour_changes_are_not() {
-        let mut rng = Rng::new(1);
         let bg = [150.0, 120.0, 90.0];
-        let frames: Vec<RgbImage> = (0..30).map(|_| noisy(4, 4, bg, 2.0, &mut rng)).collect();
-        let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
         let cfg = CodebookConfig {
             alpha: 0.5,
             ..CodebookConfig::default()
         };
-        let m = CodebookModel::train(cfg, &refs).unwrap();
+        let m = trained_on_flat(bg, cfg);
         let p = |c: [f64; 3]| c.map(|v| v.round() as u8);
         assert!(m.matches_background(0, 0, p(bg)));
         assert!(m.matches_background(0, 0, p(bg.map(|v| v * 0.6)))); // shadow
