@@ -52,6 +52,7 @@ const DOC: &[(&str, &str, &str)] = &[
     ("fusion.disparity", "gate", "ε₁, eq. 7: gate on z = 1/(d_max − d̂), relative to the state (the paper's absolute 10 reads as relative here)"),
     ("fusion.disparity", "smoothing", "a, eq. 7: weight of the previous state z_{t−1}"),
     ("fusion.disparity", "reinit_after", "consecutive agreeing gated-out observations after which z is re-initialised (beyond the paper)"),
+    ("fusion.disparity", "window", "observations whose median feeds the gate and the smoothing, 1 to 31 (1: eq. 7 as printed; beyond the paper)"),
     ("fusion.scanline", "line_step_px", "Algorithm 1: spacing of the scan lines, rectified px"),
     ("fusion.scanline", "bin_px", "Algorithm 1: histogram bin of the disparity mode, rectified px"),
     ("fusion.scanline", "min_samples", "Algorithm 1: fewest disparity samples for an estimate (else the tracker's prediction)"),

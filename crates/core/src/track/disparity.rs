@@ -11,10 +11,18 @@
 //!   observation initialises `z`, and after [`DisparityTrackerConfig::reinit_after`]
 //!   consecutive gated-out observations that agree with each other the state jumps to them, so a
 //!   bad first frame (a shadow, a merged blob) cannot lock the object at the wrong depth.
+//! - Beyond the paper: the gate and the smoothing read the median of the last
+//!   [`DisparityTrackerConfig::window`] observations rather than each observation. Algorithm 1
+//!   on a fragmented colour silhouette (a camouflaged person whose cast shadow is the largest
+//!   part of their colour blob) gives single-frame outliers several pixels off; a median drops
+//!   them without the bias that averaging in `z` has (`z` is convex in `d`, so the mean of noisy
+//!   observations lies towards `d_max`; the median commutes with the monotone map). At 7 frames
+//!   it lags a person walking in depth by about 3 frames (0.3 px at the scenes' fastest).
 //! - `d_max − d` is floored at [`MIN_GAP_PX`] so that an observation at the edge of the range
 //!   does not make `z` infinite.
 
 use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
 
 /// Smallest `d_max − d` used, rectified px.
 pub const MIN_GAP_PX: f64 = 0.25;
@@ -28,7 +36,13 @@ pub struct DisparityTrackerConfig {
     pub smoothing: f64,
     /// Consecutive agreeing gated-out observations after which the state is re-initialised.
     pub reinit_after: u32,
+    /// Observations whose median feeds the gate and the smoothing (1: each observation, as
+    /// in the paper; at most [`MAX_WINDOW`]).
+    pub window: u32,
 }
+
+/// Largest [`DisparityTrackerConfig::window`].
+pub const MAX_WINDOW: u32 = 31;
 
 impl Default for DisparityTrackerConfig {
     fn default() -> Self {
@@ -36,6 +50,7 @@ impl Default for DisparityTrackerConfig {
             gate: 0.25,
             smoothing: 0.6,
             reinit_after: 4,
+            window: 7,
         }
     }
 }
@@ -46,6 +61,8 @@ pub struct DisparityTracker {
     d_max: f64,
     z: Option<f64>,
     rejected: Vec<f64>,
+    /// The last observations in `z`, oldest first.
+    recent: VecDeque<f64>,
     cfg: DisparityTrackerConfig,
 }
 
@@ -55,6 +72,7 @@ impl DisparityTracker {
             d_max,
             z: None,
             rejected: Vec::new(),
+            recent: VecDeque::new(),
             cfg,
         }
     }
@@ -67,7 +85,7 @@ impl DisparityTracker {
     /// while the object has never had an observation.
     pub fn update(&mut self, observed: Option<f64>) -> Option<f64> {
         if let Some(d) = observed.filter(|d| d.is_finite()) {
-            let zo = self.to_z(d);
+            let zo = self.median_of_recent(self.to_z(d));
             match self.z {
                 None => self.z = Some(zo),
                 Some(z) if (z - zo).abs() <= self.cfg.gate * z => {
@@ -93,6 +111,23 @@ impl DisparityTracker {
         self.disparity()
     }
 
+    /// Adds an observation to the window and returns the window's median (the upper one of
+    /// an even count).
+    fn median_of_recent(&mut self, zo: f64) -> f64 {
+        let n = self.cfg.window.clamp(1, MAX_WINDOW) as usize;
+        self.recent.push_back(zo);
+        while self.recent.len() > n {
+            self.recent.pop_front();
+        }
+        let mut sorted = [0.0; MAX_WINDOW as usize];
+        let sorted = &mut sorted[..self.recent.len()];
+        for (s, z) in sorted.iter_mut().zip(&self.recent) {
+            *s = *z;
+        }
+        sorted.sort_unstable_by(f64::total_cmp);
+        sorted[sorted.len() / 2]
+    }
+
     /// The current `d̄ = d_max − 1/z`.
     pub fn disparity(&self) -> Option<f64> {
         self.z.map(|z| self.d_max - 1.0 / z)
@@ -103,9 +138,17 @@ impl DisparityTracker {
 mod tests {
     use super::*;
 
+    /// Eq. 7 as printed: each observation feeds the gate and the smoothing.
+    fn paper() -> DisparityTrackerConfig {
+        DisparityTrackerConfig {
+            window: 1,
+            ..DisparityTrackerConfig::default()
+        }
+    }
+
     #[test]
     fn smooths_noise_and_gates_outliers() {
-        let mut t = DisparityTracker::new(-2.0, DisparityTrackerConfig::default());
+        let mut t = DisparityTracker::new(-2.0, paper());
         assert_eq!(t.update(None), None);
         let mut last = 0.0;
         for i in 0..30 {
@@ -118,6 +161,28 @@ mod tests {
         assert!((after - last).abs() < 1e-12);
         // A missing observation keeps the state.
         assert_eq!(t.update(None).unwrap(), after);
+    }
+
+    #[test]
+    fn the_window_median_drops_outliers_inside_the_gate() {
+        // Every third observation is 5 px off, near enough to pass the gate: eq. 7 as printed
+        // follows it, the median of the window does not.
+        let worst = |cfg: DisparityTrackerConfig| {
+            let mut t = DisparityTracker::new(-2.0, cfg);
+            let mut worst: f64 = 0.0;
+            for i in 0..40 {
+                let d = t
+                    .update(Some(if i % 3 == 2 { -25.0 } else { -30.0 }))
+                    .unwrap();
+                if i >= 20 {
+                    worst = worst.max((d + 30.0).abs());
+                }
+            }
+            worst
+        };
+        let (printed, windowed) = (worst(paper()), worst(DisparityTrackerConfig::default()));
+        assert!(printed > 1.0, "eq. 7 alone: {printed}");
+        assert!(windowed < 1e-9, "with the window: {windowed}");
     }
 
     #[test]
