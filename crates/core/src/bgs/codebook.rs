@@ -42,6 +42,9 @@
 //! pixels contiguously, and needs no square root or division. Frozen detection uses a
 //! fixed-point copy of slot 0 (10 bytes a pixel, rebuilt after any learning) in a
 //! vectorised pass, then the exact test on the other slots of the few pixels that failed.
+//! Detection while learning is also compiled for AVX2 and chosen at run time where the CPU has
+//! it (the same operations, eight lanes wide: results are bit for bit the baseline build's,
+//! and the golden digests of `crates/sim/tests/fusion.rs` pin them).
 
 use image::{GrayImage, Rgb, RgbImage};
 
@@ -439,6 +442,7 @@ impl Codeword {
 }
 
 /// De-interleaves pixels `start..start + len` of a frame into f32 lanes.
+#[inline(always)]
 fn fill_lanes(
     frame: ColorFrame<'_>,
     start: usize,
@@ -497,6 +501,7 @@ fn cache_due(cfg: &CodebookConfig, p: u32, q: u32) -> u32 {
 /// The integer part of Kim's update (frequency, λ, last access) at the hit lanes, with the
 /// frequency before it and the hit mask as floats for [`update_slot0_floats`]. Separate
 /// simple loops over distinct slices, which the compiler vectorises.
+#[inline(always)]
 fn update_slot0_counts(
     [f, lam, q]: [&mut [u32]; 3],
     hit: &[bool],
@@ -529,23 +534,57 @@ fn update_slot0_counts(
 }
 
 /// The float part of Kim's update over a block of lanes (see
-/// [`CodebookModel::update_slot0_lanes`]): four lanes at a time in SSE2 on x86-64 (the
-/// compiler's cost model will not vectorise the division and root on the baseline target),
-/// the rest through [`Codeword::update_mean_and_range`] itself. The SSE2 path is the same IEEE
-/// operations in the same order (`minps`/`maxps` are the `min`/`max` of non-NaN values), so
-/// the result is bit for bit the scalar update's.
+/// [`CodebookModel::update_slot0_lanes`]): on x86-64 eight lanes at a time in AVX where the
+/// CPU has it, then four at a time in SSE2 (the compiler's cost model will not vectorise the
+/// division and root on the baseline target), the rest through
+/// [`Codeword::update_mean_and_range`] itself. The vector paths are the same IEEE operations
+/// in the same order (`minps`/`maxps` are the `min`/`max` of non-NaN values), so the result is
+/// bit for bit the scalar update's.
+#[inline(always)]
 fn update_slot0_floats(planes: [&mut [f32]; 8], lanes: [&[f32]; 5], cfg: &CodebookConfig) {
     let len = lanes[4].len();
     let [v0, v1, v2, vv, lo2, hi2, imin, imax] = planes;
     #[cfg(target_arch = "x86_64")]
-    let done = update_slot0_sse2(
-        [
-            &mut *v0, &mut *v1, &mut *v2, &mut *vv, &mut *lo2, &mut *hi2, &mut *imin, &mut *imax,
-        ],
-        lanes,
-        cfg.alpha,
-        cfg.beta,
-    );
+    let done = {
+        let wide = if std::arch::is_x86_feature_detected!("avx") {
+            // SAFETY: the CPU has AVX (checked just above).
+            unsafe {
+                update_slot0_avx(
+                    [
+                        &mut *v0, &mut *v1, &mut *v2, &mut *vv, &mut *lo2, &mut *hi2, &mut *imin,
+                        &mut *imax,
+                    ],
+                    lanes,
+                    cfg.alpha,
+                    cfg.beta,
+                )
+            }
+        } else {
+            0
+        };
+        let [r, g, b, f_old, sel] = lanes;
+        wide + update_slot0_sse2(
+            [
+                &mut v0[wide..],
+                &mut v1[wide..],
+                &mut v2[wide..],
+                &mut vv[wide..],
+                &mut lo2[wide..],
+                &mut hi2[wide..],
+                &mut imin[wide..],
+                &mut imax[wide..],
+            ],
+            [
+                &r[wide..],
+                &g[wide..],
+                &b[wide..],
+                &f_old[wide..],
+                &sel[wide..],
+            ],
+            cfg.alpha,
+            cfg.beta,
+        )
+    };
     #[cfg(not(target_arch = "x86_64"))]
     let done = 0;
     let [r, g, b, f_old, sel] = lanes;
@@ -631,6 +670,74 @@ fn update_slot0_sse2(
             st(vv, sel(nvv, ld(vv, k)));
             st(lo2, sel(_mm_mul_ps(lo, lo), ld(lo2, k)));
             st(hi2, sel(_mm_mul_ps(hi, hi), ld(hi2, k)));
+            st(imin, sel(nmin, omin));
+            st(imax, sel(nmax, omax));
+        }
+    }
+    n
+}
+
+/// Lanes `0..8 * (len / 8)` of [`update_slot0_floats`], eight at a time: the SSE2 kernel's
+/// operations on 256-bit registers (`vminps`/`vmaxps` have the same definition), so bit for
+/// bit the same result. Returns how many lanes it did.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn update_slot0_avx(
+    [v0, v1, v2, vv, lo2, hi2, imin, imax]: [&mut [f32]; 8],
+    [r, g, b, f_old, sel]: [&[f32]; 5],
+    alpha: f32,
+    beta: f32,
+) -> usize {
+    use std::arch::x86_64::*;
+    let len = sel.len();
+    let n = len / 8 * 8;
+    let planes_ok = [&*v0, &*v1, &*v2, &*vv, &*lo2, &*hi2, &*imin, &*imax]
+        .iter()
+        .chain([&r, &g, &b, &f_old])
+        .all(|p| p.len() >= len);
+    if !planes_ok {
+        return 0;
+    }
+    // SAFETY: the caller checked AVX; every access is at `k..k + 8` with `k + 8 <= n <= len`,
+    // inside each slice (checked above); unaligned loads and stores.
+    unsafe {
+        let (va, vb, one, zero) = (
+            _mm256_set1_ps(alpha),
+            _mm256_set1_ps(beta),
+            _mm256_set1_ps(1.0),
+            _mm256_setzero_ps(),
+        );
+        let ld = |p: &[f32], k: usize| _mm256_loadu_ps(p.as_ptr().add(k));
+        for k in (0..n).step_by(8) {
+            let h = _mm256_cmp_ps::<_CMP_NEQ_UQ>(ld(sel, k), zero);
+            let (x0, x1, x2) = (ld(r, k), ld(g, k), ld(b, k));
+            let kf = _mm256_div_ps(one, _mm256_add_ps(ld(f_old, k), one));
+            let (o0, o1, o2) = (ld(v0, k), ld(v1, k), ld(v2, k));
+            let n0 = _mm256_add_ps(o0, _mm256_mul_ps(_mm256_sub_ps(x0, o0), kf));
+            let n1 = _mm256_add_ps(o1, _mm256_mul_ps(_mm256_sub_ps(x1, o1), kf));
+            let n2 = _mm256_add_ps(o2, _mm256_mul_ps(_mm256_sub_ps(x2, o2), kf));
+            let xx = _mm256_add_ps(
+                _mm256_add_ps(_mm256_mul_ps(x0, x0), _mm256_mul_ps(x1, x1)),
+                _mm256_mul_ps(x2, x2),
+            );
+            let i = _mm256_sqrt_ps(xx);
+            let (omin, omax) = (ld(imin, k), ld(imax, k));
+            let nmin = _mm256_min_ps(omin, i);
+            let nmax = _mm256_max_ps(omax, i);
+            let lo = _mm256_mul_ps(va, nmax);
+            let hi = _mm256_min_ps(_mm256_mul_ps(vb, nmax), _mm256_div_ps(nmin, va));
+            let nvv = _mm256_add_ps(
+                _mm256_add_ps(_mm256_mul_ps(n0, n0), _mm256_mul_ps(n1, n1)),
+                _mm256_mul_ps(n2, n2),
+            );
+            let sel = |new: __m256, old: __m256| _mm256_blendv_ps(old, new, h);
+            let st = |p: &mut [f32], v: __m256| _mm256_storeu_ps(p.as_mut_ptr().add(k), v);
+            st(v0, sel(n0, o0));
+            st(v1, sel(n1, o1));
+            st(v2, sel(n2, o2));
+            st(vv, sel(nvv, ld(vv, k)));
+            st(lo2, sel(_mm256_mul_ps(lo, lo), ld(lo2, k)));
+            st(hi2, sel(_mm256_mul_ps(hi, hi), ld(hi2, k)));
             st(imin, sel(nmin, omin));
             st(imax, sel(nmax, omax));
         }
@@ -878,7 +985,15 @@ impl CodebookModel {
                 }
                 self.detect_fast(frame, out.as_raw_mut());
             }
-            Learning::On => self.detect_learning(frame, out.as_raw_mut()),
+            Learning::On => {
+                #[cfg(target_arch = "x86_64")]
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU has AVX2 (checked just above).
+                    unsafe { self.detect_learning_avx2(frame, out.as_raw_mut()) };
+                    return Ok(());
+                }
+                self.detect_learning(frame, out.as_raw_mut())
+            }
         }
         Ok(())
     }
@@ -1013,6 +1128,15 @@ impl CodebookModel {
         }
     }
 
+    /// [`Self::detect_learning`] compiled for AVX2: the same operations, eight lanes wide
+    /// where the compiler vectorises (no FMA: LLVM does not contract Rust's `a * b + c`).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn detect_learning_avx2(&mut self, frame: ColorFrame<'_>, out: &mut [u8]) {
+        self.detect_learning(frame, out)
+    }
+
+    #[inline(always)]
     fn detect_learning(&mut self, frame: ColorFrame<'_>, out: &mut [u8]) {
         self.fast.stale = true;
         self.t = self.t.saturating_add(1);
@@ -1079,6 +1203,7 @@ impl CodebookModel {
     /// Kim's update ([`Codeword::update`], the same arithmetic) of slot 0 at the pixels
     /// `start..` whose `hit` is set, over a block of planes: the counts, then the floats
     /// lane-wise (every lane computes the update, and a select keeps it only where hit).
+    #[inline(always)]
     fn update_slot0_lanes(&mut self, start: usize, hit: &[bool], x: [&[f32]; 3], t: u32) {
         let len = hit.len();
         let rng = start..start + len;
@@ -1129,6 +1254,7 @@ impl CodebookModel {
 
     /// A pixel slot 0 did not match: the other slots, else the cache (Kim's layered update).
     /// Returns the mask value.
+    #[inline(always)]
     fn learn_unmatched_slot0(&mut self, i: usize, x: [f32; 3], t: u32, eps2: f32) -> u8 {
         let cfg = self.config;
         let kc = cfg.max_cache as usize;
@@ -1158,6 +1284,7 @@ impl CodebookModel {
     }
 
     /// Drops cache codewords unseen for T_H; promotes those older than T_add.
+    #[inline(always)]
     fn maintain_cache(&mut self, i: usize, t: u32) {
         let cfg = self.config;
         let kc = cfg.max_cache as usize;
@@ -1493,7 +1620,8 @@ mod tests {
 
     #[test]
     fn lane_update_is_kims_update_bit_for_bit() {
-        // Odd length: the SSE2 blocks and the scalar tail both run.
+        // Odd length: the AVX blocks (where the CPU has AVX), the SSE2 blocks and the scalar
+        // tail all run.
         const N: usize = 63;
         let cfg = CodebookConfig::default();
         let mut rng = Rng::new(7);
