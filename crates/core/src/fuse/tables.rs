@@ -33,15 +33,6 @@ impl PointGrid {
         PointGrid { w, h, xy }
     }
 
-    /// Row `j` of the grid (NaN where undefined); empty off the grid.
-    #[inline]
-    pub(crate) fn row(&self, j: usize) -> &[[f64; 2]] {
-        if j >= self.h {
-            return &[];
-        }
-        &self.xy[j * self.w..(j + 1) * self.w]
-    }
-
     /// The map at grid point (i, j); `None` off the grid or where undefined.
     #[inline]
     pub(crate) fn get(&self, i: usize, j: usize) -> Option<(f64, f64)> {

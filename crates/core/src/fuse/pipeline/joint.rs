@@ -16,6 +16,8 @@ use crate::mask::Mask;
 /// Per-region buffers, kept between objects and frames so that no pixel pass allocates.
 #[derive(Debug, Default)]
 pub(super) struct RoiScratch {
+    /// Where each colour pixel lands in the thermal image (`None`: nowhere).
+    at: Vec<Option<(f64, f64)>>,
     part_of: Vec<u8>,
     /// The thermal z-score where the joint test read it (0 elsewhere).
     z: Vec<f32>,
@@ -68,18 +70,19 @@ impl Pipeline {
         } = frame;
         let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
         let n = rw * rh;
+        s.at.clear();
+        s.at.resize(n, None);
         s.part_of.clear();
         s.part_of.resize(n, 0);
         s.flags.clear();
         s.flags.resize(n, 0);
         s.z.clear();
         s.z.resize(n, 0.0);
+        self.map_region(roi, reg, s);
         match thermal {
-            ThermalFrame::U8(img) => {
-                self.map_and_test_thermal((img.as_raw(), img.dimensions()), local_t, roi, reg, s)
-            }
+            ThermalFrame::U8(img) => self.thermal_tests(img.as_raw(), img.dimensions(), local_t, s),
             ThermalFrame::U16(img) => {
-                self.map_and_test_thermal((img.as_raw(), img.dimensions()), local_t, roi, reg, s)
+                self.thermal_tests(img.as_raw(), img.dimensions(), local_t, s)
             }
         }
         self.colour_tests(color, roi, rw, s);
@@ -156,18 +159,9 @@ impl Pipeline {
         }
     }
 
-    /// Passes 1–2, a row at a time: where each colour pixel of the region lands in the thermal
-    /// image (through the blob homography of its part), and the thermal tests there. Colour is
-    /// consulted later only where its answer is used: outside the thermal view and where
-    /// either thermal threshold fires (the joint test, the edge band).
-    fn map_and_test_thermal<T: Copy + Into<f64>>(
-        &self,
-        (raw, (tw, th)): (&[T], (u32, u32)),
-        local_t: &Mask,
-        roi: [u32; 4],
-        reg: &Registered,
-        s: &mut RoiScratch,
-    ) {
+    /// Pass 1: where each colour pixel of the region lands in the thermal image, through the
+    /// blob homography of its part.
+    fn map_region(&self, roi: [u32; 4], reg: &Registered, s: &mut RoiScratch) {
         let maps: Vec<_> = reg
             .parts
             .iter()
@@ -178,54 +172,66 @@ impl Pipeline {
             })
             .collect();
         let rows = SampleRows::new(&reg.samples);
-        let z_loose = self.thermal.config().z_threshold;
-        let z_joint = self.thermal.config().z_threshold_joint;
-        let zv = self.thermal.z_view();
-        let method = self.method;
         let rw = (roi[2] - roi[0]) as usize;
         for y in roi[1]..roi[3] {
             let base = (y - roi[1]) as usize * rw;
+            let at = &mut s.at[base..base + rw];
             let part_of = &mut s.part_of[base..base + rw];
-            let flags = &mut s.flags[base..base + rw];
-            let zs = &mut s.z[base..base + rw];
-            let undistorted = self.tables.color_undistorted.row(y as usize);
-            let undistorted = &undistorted[roi[0] as usize..roi[2] as usize];
-            for (k, (x, &[ux, uy])) in (roi[0]..roi[2]).zip(undistorted).enumerate() {
+            for (k, x) in (roi[0]..roi[2]).enumerate() {
+                let (xu, yu) = (x as usize, y as usize);
                 let p = if maps.len() > 1 {
                     self.tables
                         .color_rect
-                        .get(x as usize, y as usize)
+                        .get(xu, yu)
                         .and_then(|(rx, ry)| rows.nearest(ry, rx))
                         .unwrap_or(0)
                 } else {
                     0
                 };
                 part_of[k] = p as u8;
-                if ux.is_nan() {
-                    continue;
-                }
-                let Some((tx, ty)) = maps[p].apply_undistorted(ux, uy) else {
-                    continue;
-                };
-                let (Some(ix), Some(iy)) = (round_index(tx, tw), round_index(ty, th)) else {
-                    // Outside the thermal camera's view colour is the only witness: beyond the
-                    // paper, it decides alone there (shadow-like pixels excepted) rather than
-                    // the pixel being lost.
-                    if method == Method::Fused {
-                        flags[k] = OUTSIDE | ASK;
-                    }
-                    continue;
-                };
-                flags[k] = match method {
-                    Method::Thermal => T_FG * local_t.get(ix, iy) as u8,
-                    _ => {
-                        let z = zv.z(ix, iy, bilinear(raw, tw, th, tx, ty)).abs();
-                        zs[k] = z;
-                        let t = (T_FG * (z > z_joint) as u8) | (T_LOOSE * (z > z_loose) as u8);
-                        t | (ASK * (t != 0) as u8)
-                    }
-                };
+                at[k] = self
+                    .tables
+                    .color_undistorted
+                    .get(xu, yu)
+                    .and_then(|(ux, uy)| maps[p].apply_undistorted(ux, uy));
             }
+        }
+    }
+
+    /// Pass 2: the thermal tests. Colour is consulted only where its answer is used: outside
+    /// the thermal view and where either thermal threshold fires (the joint test, the edge
+    /// band).
+    fn thermal_tests<T: Copy + Into<f64>>(
+        &self,
+        raw: &[T],
+        (tw, th): (u32, u32),
+        local_t: &Mask,
+        s: &mut RoiScratch,
+    ) {
+        let z_loose = self.thermal.config().z_threshold;
+        let z_joint = self.thermal.config().z_threshold_joint;
+        let zv = self.thermal.z_view();
+        let fused = self.method == Method::Fused;
+        for ((p, fl), zo) in s.at.iter().zip(s.flags.iter_mut()).zip(s.z.iter_mut()) {
+            let Some((tx, ty)) = *p else { continue };
+            let (Some(ix), Some(iy)) = (round_index(tx, tw), round_index(ty, th)) else {
+                // Outside the thermal camera's view colour is the only witness: beyond the
+                // paper, it decides alone there (shadow-like pixels excepted) rather than the
+                // pixel being lost.
+                if fused {
+                    *fl = OUTSIDE | ASK;
+                }
+                continue;
+            };
+            *fl = match self.method {
+                Method::Thermal => T_FG * local_t.get(ix, iy) as u8,
+                _ => {
+                    let z = zv.z(ix, iy, bilinear(raw, tw, th, tx, ty)).abs();
+                    *zo = z;
+                    let t = (T_FG * (z > z_joint) as u8) | (T_LOOSE * (z > z_loose) as u8);
+                    t | (ASK * (t != 0) as u8)
+                }
+            };
         }
     }
 
