@@ -547,43 +547,19 @@ fn update_slot0_floats(planes: [&mut [f32]; 8], lanes: [&[f32]; 5], cfg: &Codebo
     #[cfg(target_arch = "x86_64")]
     let done = {
         let wide = if std::arch::is_x86_feature_detected!("avx") {
+            let planes = [
+                &mut *v0, &mut *v1, &mut *v2, &mut *vv, &mut *lo2, &mut *hi2, &mut *imin,
+                &mut *imax,
+            ];
             // SAFETY: the CPU has AVX (checked just above).
-            unsafe {
-                update_slot0_avx(
-                    [
-                        &mut *v0, &mut *v1, &mut *v2, &mut *vv, &mut *lo2, &mut *hi2, &mut *imin,
-                        &mut *imax,
-                    ],
-                    lanes,
-                    cfg.alpha,
-                    cfg.beta,
-                )
-            }
+            unsafe { update_slot0_avx(planes, lanes, cfg.alpha, cfg.beta, 0) }
         } else {
             0
         };
-        let [r, g, b, f_old, sel] = lanes;
-        wide + update_slot0_sse2(
-            [
-                &mut v0[wide..],
-                &mut v1[wide..],
-                &mut v2[wide..],
-                &mut vv[wide..],
-                &mut lo2[wide..],
-                &mut hi2[wide..],
-                &mut imin[wide..],
-                &mut imax[wide..],
-            ],
-            [
-                &r[wide..],
-                &g[wide..],
-                &b[wide..],
-                &f_old[wide..],
-                &sel[wide..],
-            ],
-            cfg.alpha,
-            cfg.beta,
-        )
+        let planes = [
+            &mut *v0, &mut *v1, &mut *v2, &mut *vv, &mut *lo2, &mut *hi2, &mut *imin, &mut *imax,
+        ];
+        update_slot0_sse2(planes, lanes, cfg.alpha, cfg.beta, wide)
     };
     #[cfg(not(target_arch = "x86_64"))]
     let done = 0;
@@ -609,140 +585,98 @@ fn update_slot0_floats(planes: [&mut [f32]; 8], lanes: [&[f32]; 5], cfg: &Codebo
     }
 }
 
-/// Lanes `0..4 * (len / 4)` of [`update_slot0_floats`]; returns how many it did.
-#[cfg(target_arch = "x86_64")]
-fn update_slot0_sse2(
-    [v0, v1, v2, vv, lo2, hi2, imin, imax]: [&mut [f32]; 8],
-    [r, g, b, f_old, sel]: [&[f32]; 5],
-    alpha: f32,
-    beta: f32,
-) -> usize {
-    use std::arch::x86_64::*;
-    let len = sel.len();
-    let n = len / 4 * 4;
-    // Every plane holds at least `len` lanes: the pointer reads and writes below stay inside.
-    let planes_ok = [&*v0, &*v1, &*v2, &*vv, &*lo2, &*hi2, &*imin, &*imax]
-        .iter()
-        .chain([&r, &g, &b, &f_old])
-        .all(|p| p.len() >= len);
-    if !planes_ok {
-        return 0;
-    }
-    // SAFETY: SSE2 is part of the x86-64 baseline; every access is at `k..k + 4` with
-    // `k + 4 <= n <= len`, inside each slice (checked above); unaligned loads and stores.
-    unsafe {
-        let (va, vb, one, zero) = (
-            _mm_set1_ps(alpha),
-            _mm_set1_ps(beta),
-            _mm_set1_ps(1.0),
-            _mm_setzero_ps(),
-        );
-        let ld = |p: &[f32], k: usize| _mm_loadu_ps(p.as_ptr().add(k));
-        for k in (0..n).step_by(4) {
-            let h = _mm_cmpneq_ps(ld(sel, k), zero);
-            let (x0, x1, x2) = (ld(r, k), ld(g, k), ld(b, k));
-            let kf = _mm_div_ps(one, _mm_add_ps(ld(f_old, k), one));
-            let (o0, o1, o2) = (ld(v0, k), ld(v1, k), ld(v2, k));
-            let n0 = _mm_add_ps(o0, _mm_mul_ps(_mm_sub_ps(x0, o0), kf));
-            let n1 = _mm_add_ps(o1, _mm_mul_ps(_mm_sub_ps(x1, o1), kf));
-            let n2 = _mm_add_ps(o2, _mm_mul_ps(_mm_sub_ps(x2, o2), kf));
-            let xx = _mm_add_ps(
-                _mm_add_ps(_mm_mul_ps(x0, x0), _mm_mul_ps(x1, x1)),
-                _mm_mul_ps(x2, x2),
-            );
-            let i = _mm_sqrt_ps(xx);
-            let (omin, omax) = (ld(imin, k), ld(imax, k));
-            // minps(a, b) = a < b ? a : b; maxps(a, b) = a > b ? a : b.
-            let nmin = _mm_min_ps(omin, i);
-            let nmax = _mm_max_ps(omax, i);
-            let lo = _mm_mul_ps(va, nmax);
-            let hi = _mm_min_ps(_mm_mul_ps(vb, nmax), _mm_div_ps(nmin, va));
-            let nvv = _mm_add_ps(
-                _mm_add_ps(_mm_mul_ps(n0, n0), _mm_mul_ps(n1, n1)),
-                _mm_mul_ps(n2, n2),
-            );
-            let sel =
-                |new: __m128, old: __m128| _mm_or_ps(_mm_and_ps(h, new), _mm_andnot_ps(h, old));
-            let st = |p: &mut [f32], v: __m128| _mm_storeu_ps(p.as_mut_ptr().add(k), v);
-            st(v0, sel(n0, o0));
-            st(v1, sel(n1, o1));
-            st(v2, sel(n2, o2));
-            st(vv, sel(nvv, ld(vv, k)));
-            st(lo2, sel(_mm_mul_ps(lo, lo), ld(lo2, k)));
-            st(hi2, sel(_mm_mul_ps(hi, hi), ld(hi2, k)));
-            st(imin, sel(nmin, omin));
-            st(imax, sel(nmax, omax));
+/// Slot 0's float update over lanes `from..`, a vector of `$w` lanes at a time, written once
+/// for both vector widths (`$name` is the function, the rest name its intrinsics). Returns the
+/// end of the lanes it did, a multiple of `$w` past `from`. `$select(h, new, old)` keeps the
+/// old value where the hit mask `h` (all ones or all zeros per lane) is clear, and
+/// `min`/`max` are the `min`/`max` of non-NaN values, so every lane is bit for bit the scalar
+/// update's.
+macro_rules! slot0_kernel {
+    (
+        $(#[$meta:meta])*
+        [$($qual:tt)*] fn $name:ident($v:ty, $w:literal);
+        $ld:ident, $st:ident, $set1:ident, $zero:ident, $neq:expr,
+        $add:ident, $sub:ident, $mul:ident, $div:ident, $sqrt:ident,
+        $min:ident, $max:ident, $select:expr
+    ) => {
+        $(#[$meta])*
+        #[cfg(target_arch = "x86_64")]
+        $($qual)* fn $name(
+            [v0, v1, v2, vv, lo2, hi2, imin, imax]: [&mut [f32]; 8],
+            [r, g, b, f_old, sel]: [&[f32]; 5],
+            alpha: f32,
+            beta: f32,
+            from: usize,
+        ) -> usize {
+            use std::arch::x86_64::*;
+            let len = sel.len();
+            let end = from + len.saturating_sub(from) / $w * $w;
+            // Every plane holds at least `len` lanes: the pointer reads and writes below stay
+            // inside.
+            let planes_ok = [&*v0, &*v1, &*v2, &*vv, &*lo2, &*hi2, &*imin, &*imax]
+                .iter()
+                .chain([&r, &g, &b, &f_old])
+                .all(|p| p.len() >= len);
+            if !planes_ok {
+                return from;
+            }
+            // SAFETY: the instructions are available (see the function's doc); every access is
+            // at `k..k + $w` with `k + $w <= end <= len`, inside each slice (checked above);
+            // unaligned loads and stores.
+            unsafe {
+                let (va, vb, one, zero) = ($set1(alpha), $set1(beta), $set1(1.0), $zero());
+                let ld = |p: &[f32], k: usize| $ld(p.as_ptr().add(k));
+                for k in (from..end).step_by($w) {
+                    let h = ($neq)(ld(sel, k), zero);
+                    let (x0, x1, x2) = (ld(r, k), ld(g, k), ld(b, k));
+                    let kf = $div(one, $add(ld(f_old, k), one));
+                    let (o0, o1, o2) = (ld(v0, k), ld(v1, k), ld(v2, k));
+                    let n0 = $add(o0, $mul($sub(x0, o0), kf));
+                    let n1 = $add(o1, $mul($sub(x1, o1), kf));
+                    let n2 = $add(o2, $mul($sub(x2, o2), kf));
+                    let xx = $add($add($mul(x0, x0), $mul(x1, x1)), $mul(x2, x2));
+                    let i = $sqrt(xx);
+                    let (omin, omax) = (ld(imin, k), ld(imax, k));
+                    // min(a, b) = a < b ? a : b; max(a, b) = a > b ? a : b.
+                    let nmin = $min(omin, i);
+                    let nmax = $max(omax, i);
+                    let lo = $mul(va, nmax);
+                    let hi = $min($mul(vb, nmax), $div(nmin, va));
+                    let nvv = $add($add($mul(n0, n0), $mul(n1, n1)), $mul(n2, n2));
+                    let sel = |new: $v, old: $v| ($select)(h, new, old);
+                    let st = |p: &mut [f32], v: $v| $st(p.as_mut_ptr().add(k), v);
+                    st(v0, sel(n0, o0));
+                    st(v1, sel(n1, o1));
+                    st(v2, sel(n2, o2));
+                    st(vv, sel(nvv, ld(vv, k)));
+                    st(lo2, sel($mul(lo, lo), ld(lo2, k)));
+                    st(hi2, sel($mul(hi, hi), ld(hi2, k)));
+                    st(imin, sel(nmin, omin));
+                    st(imax, sel(nmax, omax));
+                }
+            }
+            end
         }
-    }
-    n
+    };
 }
 
-/// Lanes `0..8 * (len / 8)` of [`update_slot0_floats`], eight at a time: the SSE2 kernel's
-/// operations on 256-bit registers (`vminps`/`vmaxps` have the same definition), so bit for
-/// bit the same result. Returns how many lanes it did.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx")]
-unsafe fn update_slot0_avx(
-    [v0, v1, v2, vv, lo2, hi2, imin, imax]: [&mut [f32]; 8],
-    [r, g, b, f_old, sel]: [&[f32]; 5],
-    alpha: f32,
-    beta: f32,
-) -> usize {
-    use std::arch::x86_64::*;
-    let len = sel.len();
-    let n = len / 8 * 8;
-    let planes_ok = [&*v0, &*v1, &*v2, &*vv, &*lo2, &*hi2, &*imin, &*imax]
-        .iter()
-        .chain([&r, &g, &b, &f_old])
-        .all(|p| p.len() >= len);
-    if !planes_ok {
-        return 0;
-    }
-    // SAFETY: the caller checked AVX; every access is at `k..k + 8` with `k + 8 <= n <= len`,
-    // inside each slice (checked above); unaligned loads and stores.
-    unsafe {
-        let (va, vb, one, zero) = (
-            _mm256_set1_ps(alpha),
-            _mm256_set1_ps(beta),
-            _mm256_set1_ps(1.0),
-            _mm256_setzero_ps(),
-        );
-        let ld = |p: &[f32], k: usize| _mm256_loadu_ps(p.as_ptr().add(k));
-        for k in (0..n).step_by(8) {
-            let h = _mm256_cmp_ps::<_CMP_NEQ_UQ>(ld(sel, k), zero);
-            let (x0, x1, x2) = (ld(r, k), ld(g, k), ld(b, k));
-            let kf = _mm256_div_ps(one, _mm256_add_ps(ld(f_old, k), one));
-            let (o0, o1, o2) = (ld(v0, k), ld(v1, k), ld(v2, k));
-            let n0 = _mm256_add_ps(o0, _mm256_mul_ps(_mm256_sub_ps(x0, o0), kf));
-            let n1 = _mm256_add_ps(o1, _mm256_mul_ps(_mm256_sub_ps(x1, o1), kf));
-            let n2 = _mm256_add_ps(o2, _mm256_mul_ps(_mm256_sub_ps(x2, o2), kf));
-            let xx = _mm256_add_ps(
-                _mm256_add_ps(_mm256_mul_ps(x0, x0), _mm256_mul_ps(x1, x1)),
-                _mm256_mul_ps(x2, x2),
-            );
-            let i = _mm256_sqrt_ps(xx);
-            let (omin, omax) = (ld(imin, k), ld(imax, k));
-            let nmin = _mm256_min_ps(omin, i);
-            let nmax = _mm256_max_ps(omax, i);
-            let lo = _mm256_mul_ps(va, nmax);
-            let hi = _mm256_min_ps(_mm256_mul_ps(vb, nmax), _mm256_div_ps(nmin, va));
-            let nvv = _mm256_add_ps(
-                _mm256_add_ps(_mm256_mul_ps(n0, n0), _mm256_mul_ps(n1, n1)),
-                _mm256_mul_ps(n2, n2),
-            );
-            let sel = |new: __m256, old: __m256| _mm256_blendv_ps(old, new, h);
-            let st = |p: &mut [f32], v: __m256| _mm256_storeu_ps(p.as_mut_ptr().add(k), v);
-            st(v0, sel(n0, o0));
-            st(v1, sel(n1, o1));
-            st(v2, sel(n2, o2));
-            st(vv, sel(nvv, ld(vv, k)));
-            st(lo2, sel(_mm256_mul_ps(lo, lo), ld(lo2, k)));
-            st(hi2, sel(_mm256_mul_ps(hi, hi), ld(hi2, k)));
-            st(imin, sel(nmin, omin));
-            st(imax, sel(nmax, omax));
-        }
-    }
-    n
+slot0_kernel! {
+    /// Four lanes at a time in SSE2, part of the x86-64 baseline.
+    [] fn update_slot0_sse2(__m128, 4);
+    _mm_loadu_ps, _mm_storeu_ps, _mm_set1_ps, _mm_setzero_ps, _mm_cmpneq_ps,
+    _mm_add_ps, _mm_sub_ps, _mm_mul_ps, _mm_div_ps, _mm_sqrt_ps,
+    _mm_min_ps, _mm_max_ps,
+    |h, new, old| _mm_or_ps(_mm_and_ps(h, new), _mm_andnot_ps(h, old))
+}
+
+slot0_kernel! {
+    /// Eight lanes at a time in AVX; the caller checks that the CPU has it.
+    [#[target_feature(enable = "avx")] unsafe] fn update_slot0_avx(__m256, 8);
+    _mm256_loadu_ps, _mm256_storeu_ps, _mm256_set1_ps, _mm256_setzero_ps,
+    _mm256_cmp_ps::<_CMP_NEQ_UQ>,
+    _mm256_add_ps, _mm256_sub_ps, _mm256_mul_ps, _mm256_div_ps, _mm256_sqrt_ps,
+    _mm256_min_ps, _mm256_max_ps,
+    |h, new, old| _mm256_blendv_ps(old, new, h)
 }
 
 /// Builds a codebook model from training frames one at a time (Kim's construction).
