@@ -49,6 +49,16 @@ struct Outcome {
     /// disparity), and those of them the mask misses.
     in_view_px: u64,
     in_view_missed: u64,
+    /// Of those misses, the ones on the silhouette's outer ring (a true background pixel
+    /// among their 8 neighbours): edge placement, not a lost region.
+    in_view_missed_ring: u64,
+    /// True person pixels the thermal camera does not see, and those the mask misses.
+    out_of_view_px: u64,
+    out_of_view_missed: u64,
+    /// True pixels of people whose centre the thermal camera does not see (no true
+    /// disparity), and those the mask misses.
+    unmapped_px: u64,
+    unmapped_missed: u64,
     /// |d̄ − d_true| of each confirmed object matched to a person.
     disparity_errors: Vec<f64>,
     /// d̄ − d_true of the same objects (a bias shows here).
@@ -169,7 +179,12 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
             })
             .collect();
         for (j, (px, &lab)) in m.as_raw().iter().zip(f.labels_color.as_raw()).enumerate() {
-            let Some(Some(map)) = maps.get((lab as usize).wrapping_sub(1)) else {
+            let Some(map) = maps.get((lab as usize).wrapping_sub(1)) else {
+                continue;
+            };
+            let Some(map) = map else {
+                o.unmapped_px += 1;
+                o.unmapped_missed += (*px == 0) as u64;
                 continue;
             };
             let (x, y) = (
@@ -182,6 +197,10 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
             if seen {
                 o.in_view_px += 1;
                 o.in_view_missed += (*px == 0) as u64;
+                o.in_view_missed_ring += (*px == 0 && on_outer_ring(&f.gt_color, x, y)) as u64;
+            } else {
+                o.out_of_view_px += 1;
+                o.out_of_view_missed += (*px == 0) as u64;
             }
         }
         for (px, &lab) in m.as_raw().iter().zip(f.labels_color.as_raw()) {
@@ -287,9 +306,39 @@ fn table(name: &str, rows: &[(Method, &Outcome)]) {
             100.0 * o.in_view_missed as f64 / o.in_view_px.max(1) as f64
         );
     }
+    for (m, o) in rows.iter().filter(|(m, _)| *m == Method::Fused) {
+        println!(
+            "{name}: {:<8} misses: within both views {} ({:.1} % on the silhouette's outer pixel ring); outside the thermal view {} of {}; of people whose centre it does not see {} of {}; the last two are {:.2} % of all true pixels",
+            m.name(),
+            o.in_view_missed,
+            100.0 * o.in_view_missed_ring as f64 / o.in_view_missed.max(1) as f64,
+            o.out_of_view_missed,
+            o.out_of_view_px,
+            o.unmapped_missed,
+            o.unmapped_px,
+            100.0 * (o.out_of_view_missed + o.unmapped_missed) as f64
+                / (o.in_view_px + o.out_of_view_px + o.unmapped_px).max(1) as f64
+        );
+    }
     for (m, o) in rows {
         println!("{name}: {:<8} digest {:#018x}", m.name(), o.digest);
     }
+}
+
+/// Whether a true pixel has a true background pixel among its 8 neighbours (the image's edge
+/// does not count).
+fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
+    let (x, y) = (x as i64, y as i64);
+    (-1..=1).any(|dy| {
+        (-1..=1).any(|dx| {
+            let (u, v) = (x + dx, y + dy);
+            u >= 0
+                && v >= 0
+                && u < gt.width() as i64
+                && v < gt.height() as i64
+                && gt.get_pixel(u as u32, v as u32)[0] == 0
+        })
+    })
 }
 
 /// Every frame's masks and reports, hashed, as the pipeline gave them before the performance
