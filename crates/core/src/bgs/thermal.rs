@@ -165,23 +165,6 @@ impl ThermalConfig {
     }
 }
 
-/// Borrowed per-pixel statistics: [`ThermalModel::z_score_at`] without the per-call checks.
-pub(crate) struct ZView<'a> {
-    mean: &'a [f32],
-    var: &'a [f32],
-    floor: f32,
-    width: usize,
-}
-
-impl ZView<'_> {
-    /// z at an in-image pixel: the same arithmetic as [`ThermalModel::z_score_at`].
-    #[inline]
-    pub(crate) fn z(&self, x: u32, y: u32, value: f32) -> f32 {
-        let i = y as usize * self.width + x as usize;
-        (value - self.mean[i]) / self.var[i].sqrt().max(self.floor)
-    }
-}
-
 /// The per-pixel Gaussian ambient-temperature model of eq. 8.
 #[derive(Debug, Clone)]
 pub struct ThermalModel {
@@ -396,14 +379,16 @@ impl ThermalModel {
         Some((value - self.mean[i]) / self.sigma_at(x, y)?)
     }
 
-    /// The statistics behind [`Self::z_score_at`], for a caller computing z at many pixels.
-    pub(crate) fn z_view(&self) -> ZView<'_> {
-        ZView {
-            mean: &self.mean,
-            var: &self.var,
-            floor: self.config.sigma_floor(self.depth),
-            width: self.width as usize,
-        }
+    /// Every pixel's z for one frame of the model's size, into `out` (row-major): the same
+    /// arithmetic as [`Self::z_score_at`]. Algorithm 2 samples this image.
+    pub(crate) fn z_image<T: Copy + Into<f64>>(&self, raw: &[T], out: &mut Vec<f32>) {
+        let floor = self.config.sigma_floor(self.depth);
+        out.clear();
+        out.extend(
+            raw.iter()
+                .zip(self.mean.iter().zip(&self.var))
+                .map(|(&v, (&m, &var))| (v.into() as f32 - m) / var.sqrt().max(floor)),
+        );
     }
 
     /// Eq. 8 at one pixel with an arbitrary |z| threshold; `false` outside the image.

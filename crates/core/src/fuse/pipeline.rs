@@ -321,6 +321,8 @@ pub struct Pipeline {
     tables: GeometryTables,
     times: StageTimes,
     scratch: RoiScratch,
+    /// This frame's thermal z image (Algorithm 2 samples it).
+    z_img: Vec<f32>,
 }
 
 /// Wall time spent in each stage, summed over the frames processed (for `thermovis bench`).
@@ -384,6 +386,7 @@ impl Pipeline {
             tables,
             times: StageTimes::default(),
             scratch: RoiScratch::default(),
+            z_img: Vec::new(),
         })
     }
 
@@ -463,6 +466,13 @@ impl Pipeline {
             self.warp_fuse(color, &local_t, &mut out)?;
         } else {
             let mut scratch = std::mem::take(&mut self.scratch);
+            let mut z_img = std::mem::take(&mut self.z_img);
+            if self.method == Method::Fused && !registered.is_empty() {
+                match thermal {
+                    ThermalFrame::U8(img) => self.thermal.z_image(img.as_raw(), &mut z_img),
+                    ThermalFrame::U16(img) => self.thermal.z_image(img.as_raw(), &mut z_img),
+                }
+            }
             for reg in &registered {
                 let parts: Vec<f64> = reg.parts.iter().map(|p| p.d).collect();
                 let mut roi_box: Option<BBox> = None;
@@ -482,6 +492,7 @@ impl Pipeline {
                     color,
                     thermal,
                     local_t: &local_t,
+                    z: &z_img,
                 };
                 let part_boxes = self.fuse_object(frame, roi, reg, &mut scratch, &mut out);
                 for (k, pb) in part_boxes.into_iter().enumerate() {
@@ -492,6 +503,7 @@ impl Pipeline {
                 }
             }
             self.scratch = scratch;
+            self.z_img = z_img;
         }
         let mut fused = Mask::new(cw, ch);
         self.morph.close(&out, &mut fused)?;

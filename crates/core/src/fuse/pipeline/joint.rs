@@ -36,6 +36,9 @@ pub(super) struct FrameRefs<'a> {
     pub color: ColorFrame<'a>,
     pub thermal: ThermalFrame<'a>,
     pub local_t: &'a Mask,
+    /// The thermal frame's z image (each pixel against its own Gaussian), which pass 2
+    /// samples.
+    pub z: &'a [f32],
 }
 
 /// Thermal (raised threshold ε₂') says foreground.
@@ -67,6 +70,7 @@ impl Pipeline {
             color,
             thermal,
             local_t,
+            z,
         } = frame;
         let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
         let n = rw * rh;
@@ -79,12 +83,7 @@ impl Pipeline {
         s.z.clear();
         s.z.resize(n, 0.0);
         self.map_region(roi, reg, s);
-        match thermal {
-            ThermalFrame::U8(img) => self.thermal_tests(img.as_raw(), img.dimensions(), local_t, s),
-            ThermalFrame::U16(img) => {
-                self.thermal_tests(img.as_raw(), img.dimensions(), local_t, s)
-            }
-        }
+        self.thermal_tests(z, thermal.dimensions(), local_t, s);
         self.colour_tests(color, roi, rw, s);
 
         let fused = self.method == Method::Fused;
@@ -201,16 +200,21 @@ impl Pipeline {
     /// Pass 2: the thermal tests. Colour is consulted only where its answer is used: outside
     /// the thermal view and where either thermal threshold fires (the joint test, the edge
     /// band).
-    fn thermal_tests<T: Copy + Into<f64>>(
+    ///
+    /// The test reads the z image bilinearly: each thermal pixel is compared with its own
+    /// Gaussian, and the z-scores are interpolated. (Interpolating the temperatures and
+    /// comparing them with the nearest pixel's Gaussian, as a first reading of eq. 8 would,
+    /// fires along every static thermal edge: half a pixel off a radiator's edge is tens of σ
+    /// from the nearest pixel's mean.) Over a uniform background the two readings agree.
+    fn thermal_tests(
         &self,
-        raw: &[T],
+        z_img: &[f32],
         (tw, th): (u32, u32),
         local_t: &Mask,
         s: &mut RoiScratch,
     ) {
         let z_loose = self.thermal.config().z_threshold;
         let z_joint = self.thermal.config().z_threshold_joint;
-        let zv = self.thermal.z_view();
         let fused = self.method == Method::Fused;
         for ((p, fl), zo) in s.at.iter().zip(s.flags.iter_mut()).zip(s.z.iter_mut()) {
             let Some((tx, ty)) = *p else { continue };
@@ -226,7 +230,7 @@ impl Pipeline {
             *fl = match self.method {
                 Method::Thermal => T_FG * local_t.get(ix, iy) as u8,
                 _ => {
-                    let z = zv.z(ix, iy, bilinear(raw, tw, th, tx, ty)).abs();
+                    let z = bilinear(z_img, tw, th, tx, ty).abs();
                     *zo = z;
                     let t = (T_FG * (z > z_joint) as u8) | (T_LOOSE * (z > z_loose) as u8);
                     t | (ASK * (t != 0) as u8)
@@ -463,4 +467,85 @@ fn bilinear<T: Copy + Into<f64>>(raw: &[T], w: u32, h: u32, x: f64, y: f64) -> f
     let top = a * (1.0 - fx) + b * fx;
     let bottom = c * (1.0 - fx) + d * fx;
     (top * (1.0 - fy) + bottom * fy) as f32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::bilinear;
+    use crate::bgs::{ThermalConfig, ThermalFrame, ThermalModel};
+    use crate::rng::Rng;
+    use image::{GrayImage, Luma};
+
+    /// A model trained on `level(x)` plus noise, the z image of a frame at the model's mean,
+    /// and the model.
+    fn model_and_z(level: impl Fn(u32) -> f64) -> (ThermalModel, GrayImage, Vec<f32>) {
+        let mut rng = Rng::new(3);
+        let train: Vec<GrayImage> = (0..40)
+            .map(|_| {
+                GrayImage::from_fn(16, 8, |x, _| {
+                    Luma([(level(x) + rng.normal()).round() as u8])
+                })
+            })
+            .collect();
+        let frames: Vec<ThermalFrame> = train.iter().map(ThermalFrame::U8).collect();
+        let model = ThermalModel::train(ThermalConfig::default(), &frames).unwrap();
+        let now = GrayImage::from_fn(16, 8, |x, _| Luma([level(x).round() as u8]));
+        let mut z = Vec::new();
+        model.z_image(now.as_raw(), &mut z);
+        (model, now, z)
+    }
+
+    /// Between the pixels of a static warm edge (a radiator against the wall, part of the
+    /// background), the sampled z image stays near 0, where interpolating the temperatures
+    /// against the nearest pixel's Gaussian reads a person.
+    #[test]
+    fn a_static_thermal_edge_does_not_fire_between_its_pixels() {
+        let (model, now, z) = model_and_z(|x| if x < 8 { 60.0 } else { 120.0 });
+        let z_loose = ThermalConfig::default().z_threshold;
+        for y in 1..7 {
+            // Just left of the midpoint between columns 7 (wall) and 8 (radiator).
+            let (tx, ty) = (7.45, y as f64);
+            let sampled = bilinear(&z, 16, 8, tx, ty).abs();
+            let temperature = bilinear(now.as_raw(), 16, 8, tx, ty);
+            let nearest = model.z_score_at(7, y, temperature).unwrap().abs();
+            assert!(sampled < 1.0, "row {y}: z image sampled {sampled}");
+            assert!(
+                nearest > 10.0 * z_loose,
+                "row {y}: the nearest-model reading {nearest}"
+            );
+        }
+    }
+
+    /// Over a uniform background the two readings agree: z is affine in the temperature when
+    /// the mean and σ do not change from pixel to pixel.
+    #[test]
+    fn over_a_uniform_background_the_z_image_reads_as_the_temperatures_do() {
+        let (model, _, _) = model_and_z(|_| 60.0);
+        // A warm person's edge over that background.
+        let frame = GrayImage::from_fn(16, 8, |x, _| Luma([if x < 8 { 60 } else { 95 }]));
+        let mut z = Vec::new();
+        model.z_image(frame.as_raw(), &mut z);
+        let uniform = ThermalModel::train(
+            ThermalConfig::default(),
+            &[ThermalFrame::U8(&GrayImage::from_pixel(16, 8, Luma([60])))],
+        )
+        .unwrap();
+        let mut zu = Vec::new();
+        uniform.z_image(frame.as_raw(), &mut zu);
+        let mut rng = Rng::new(8);
+        for _ in 0..200 {
+            let (tx, ty) = (rng.range(5.0, 10.0), rng.range(1.0, 6.0));
+            let (ix, iy) = (tx.round() as u32, ty.round() as u32);
+            let temperature = bilinear(frame.as_raw(), 16, 8, tx, ty);
+            let direct = uniform.z_score_at(ix, iy, temperature).unwrap();
+            let sampled = bilinear(&zu, 16, 8, tx, ty);
+            assert!(
+                (direct - sampled).abs() < 1e-3 * direct.abs().max(1.0),
+                "{direct} vs {sampled}"
+            );
+        }
+        // And with the trained (noisy) model the person's edge still reads as foreground.
+        let at_edge = bilinear(&z, 16, 8, 7.6, 3.0);
+        assert!(at_edge > ThermalConfig::default().z_threshold, "{at_edge}");
+    }
 }
