@@ -38,6 +38,7 @@ const DOC: &[(&str, &str, &str)] = &[
     ("fusion", "camouflage_min_travel", "... trusted once it has moved this many of its own widths"),
     ("fusion", "camouflage_min_aspect", "... and is at least this many times taller than wide"),
     ("fusion", "camouflage_min_warmth", "beyond the paper: a camouflage pixel is at least this fraction as warm (z) as the track's confirmed pixels' median (0 = any)"),
+    ("fusion", "shadow_min_warmth", "beyond the paper: a shadow-like pixel stays only where thermal reads at least this fraction of the region's confirmed pixels' median z (0 = keep them all)"),
     ("fusion.morphology", "*", "open/close of each local mask before blobs: square | cross | disc = radius (1 = a 3×3 window)"),
     ("fusion.blobs", "min_area", "blobs smaller than this many pixels are dropped"),
     ("fusion.blobs", "connectivity", "\"eight\" or \"four\" neighbours in the labelling"),

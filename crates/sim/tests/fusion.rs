@@ -345,11 +345,11 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0x587c87c59a8e9ab5),
+    ("stress", "fused", 0xbccbc95290e195e7),
     ("stress", "color", 0x85a8cb6e04c4437e),
     ("stress", "thermal", 0x1dc890792bf4f5c6),
     ("stress", "warp", 0xdc89db3aecde0fd2),
-    ("whiteboard", "fused", 0x3a5353d2c12427ef),
+    ("whiteboard", "fused", 0xa579941603f59acc),
     ("whiteboard", "color", 0xc1d607aabdbdf43f),
     ("whiteboard", "thermal", 0x9d856befa72e8c02),
     ("whiteboard", "warp", 0x64d05efc5ccdc208),
@@ -487,7 +487,7 @@ fn stress_scene_fused_against_every_baseline() {
             max_fnr: 0.05,
             max_fnr_in_view: 0.04,
             max_fpr_vs_color: 0.3,
-            max_shadow: 0.3,
+            max_shadow: 0.25,
             max_chair: 0.08,
         },
     );
@@ -507,12 +507,13 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
         &Bars {
             beats: &[Method::Color, Method::Thermal, Method::Warp],
             // 3.96 % since shadow-like pixels outside the thermal view are background (was
-            // 3.65 %, for F1 0.947 -> 0.949, FPR 0.64 -> 0.57 %, shadows 19.5 -> 15.9 %).
+            // 3.65 %, for F1 0.947 -> 0.949, FPR 0.64 -> 0.57 %, shadows 19.5 -> 15.9 %); 3.97 %
+            // since cool shadow-like pixels leave (F1 0.949 -> 0.954, shadows 15.6 -> 10.6 %).
             max_fnr: 0.04,
             max_fnr_in_view: 0.024,
             max_fpr_vs_color: 1.0,
-            max_shadow: 0.2,
-            max_chair: 0.07,
+            max_shadow: 0.14,
+            max_chair: 0.06,
         },
     );
     assert!(

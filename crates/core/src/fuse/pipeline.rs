@@ -196,6 +196,12 @@ pub struct FusionConfig {
     /// warm (thermal z-score) as the median of the track's pixels that both modalities confirm
     /// (human temperature, not a warm chair's). 0 keeps every first-tier thermal pixel.
     pub camouflage_min_warmth: f64,
+    /// Beyond the paper: a shadow-like pixel (the background's colour, darker) stays in the
+    /// fused region only where thermal reads at least this fraction of the median z-score of
+    /// the region's confirmed, not shadow-like pixels. A cast shadow touching a body is warm
+    /// only through the blur of the body's thermal edge; dark clothing is as warm as the
+    /// person. 0 keeps them all (the paper's AND).
+    pub shadow_min_warmth: f64,
 }
 
 impl Default for FusionConfig {
@@ -216,6 +222,7 @@ impl Default for FusionConfig {
             camouflage_min_travel: 1.0,
             camouflage_min_aspect: 1.3,
             camouflage_min_warmth: 0.7,
+            shadow_min_warmth: 0.2,
         }
     }
 }
@@ -1207,6 +1214,84 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The shadow rule: a cast shadow beside the body (the background's colour, darker) that
+    /// thermal reaches only through the blur of the body's edge leaves the mask, while dark
+    /// trousers of the same shadow-like colour, as warm as the person, stay. (Shadow and blur
+    /// on both sides, so that Algorithm 1's run centres register the body exactly.)
+    #[test]
+    fn cool_shadow_beside_the_body_leaves_but_dark_warm_clothing_stays() {
+        let kept = |warmth: f64| {
+            let cfg = FusionConfig {
+                shadow_min_warmth: warmth,
+                ..FusionConfig::default()
+            };
+            let mut p = pipeline_with(Method::Fused, cfg);
+            let mut rng = Rng::new(9);
+            let (mut shadow, mut shadow_kept, mut legs, mut legs_kept) = (0, 0, 0, 0);
+            for f in 0..12u32 {
+                let (mut c, mut t) = background(&mut rng);
+                let x0 = 20 + 2 * f;
+                let d = -3i32;
+                let dark = |c: &RgbImage, x: u32, y: u32| Rgb(c.get_pixel(x, y).0.map(|v| v / 4));
+                for y in 20..60 {
+                    for x in x0..x0 + 12 {
+                        // Red shirt above, trousers the background's colour at a quarter.
+                        let v = if y < 40 {
+                            Rgb([200, 40, 40])
+                        } else {
+                            dark(&c, x, y)
+                        };
+                        c.put_pixel(x, y, v);
+                        t.put_pixel((x as i32 + d) as u32, y, Luma([120]));
+                    }
+                    for x in [x0 - 1, x0 + 12] {
+                        let v = dark(&c, x, y);
+                        c.put_pixel(x, y, v);
+                        // The body's thermal edge, blurred one pixel into the shadow: about
+                        // 5 σ, a seventh of the body's z.
+                        t.put_pixel((x as i32 + d) as u32, y, Luma([68]));
+                    }
+                }
+                let out = p
+                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                    .unwrap();
+                if f < 4 {
+                    continue;
+                }
+                for y in 20..60 {
+                    for x in [x0 - 1, x0 + 12] {
+                        shadow += 1;
+                        shadow_kept += out.mask.get(x, y) as u32;
+                    }
+                }
+                for y in 40..60 {
+                    for x in x0 + 1..x0 + 11 {
+                        legs += 1;
+                        legs_kept += out.mask.get(x, y) as u32;
+                    }
+                }
+            }
+            (
+                shadow_kept as f64 / shadow as f64,
+                legs_kept as f64 / legs as f64,
+            )
+        };
+        let (shadow_on, legs_on) = kept(FusionConfig::default().shadow_min_warmth);
+        let (shadow_off, legs_off) = kept(0.0);
+        assert!(
+            shadow_on < 0.05,
+            "with the rule {shadow_on} of the warm shadow column kept"
+        );
+        assert!(
+            shadow_off > 0.5,
+            "without it {shadow_off}: the test must reach the rule"
+        );
+        assert!(
+            legs_on > 0.9 && legs_off > 0.9,
+            "dark warm trousers: {legs_on}, {legs_off}"
+        );
     }
 
     /// The camouflage rule keeps a person colour cannot see, but not the residual heat of a

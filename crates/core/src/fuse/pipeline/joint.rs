@@ -110,6 +110,9 @@ impl Pipeline {
             if self.cfg.edge_min_contrast > 0.0 && self.cfg.edge_band_px > 0 {
                 self.refine_edges(color, roi, s);
             }
+            if self.cfg.shadow_min_warmth > 0.0 {
+                self.drop_cool_shadow(s);
+            }
         }
         let mut boxes: Vec<Option<[u32; 4]>> = vec![None; reg.parts.len()];
         for yy in 0..rh {
@@ -154,6 +157,30 @@ impl Pipeline {
         for (((f, &fl), &k), &z) in s.f.iter_mut().zip(&s.flags).zip(&s.part_of).zip(&s.z) {
             if reg.parts[k as usize].trusted {
                 *f = fl & T_LOOSE != 0 && (*f || z >= z_min);
+            }
+        }
+    }
+
+    /// The shadow rule of [`super::FusionConfig::shadow_min_warmth`]: shadow-like pixels of
+    /// the region (inside the thermal view) leave it where thermal is cooler than that
+    /// fraction of the median z of its confirmed, not shadow-like pixels.
+    fn drop_cool_shadow(&self, s: &mut RoiScratch) {
+        let mut warm: Vec<f32> =
+            s.f.iter()
+                .zip(&s.flags)
+                .zip(&s.z)
+                .filter(|((f, fl), _)| **f && **fl & (T_FG | SHADOW) == T_FG)
+                .map(|(_, z)| *z)
+                .collect();
+        let n = warm.len();
+        if n == 0 {
+            return;
+        }
+        let (_, median, _) = warm.select_nth_unstable_by(n / 2, f32::total_cmp);
+        let z_min = *median * self.cfg.shadow_min_warmth as f32;
+        for ((f, &fl), &z) in s.f.iter_mut().zip(&s.flags).zip(&s.z) {
+            if fl & (SHADOW | OUTSIDE) == SHADOW && z < z_min {
+                *f = false;
             }
         }
     }
