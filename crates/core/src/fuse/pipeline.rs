@@ -26,7 +26,9 @@ use crate::bgs::{CodebookModel, ColorFrame, ThermalFrame, ThermalModel};
 use crate::blobs::{Blob, BlobConfig, BlobExtractor, Morphology, StructuringElement};
 use crate::geom::{ColorPx, Homography, Pt, RectPx, ThermalPx};
 use crate::mask::Mask;
-use crate::register::{disparity_modes, estimate_disparity, BoundarySegments, ScanLineConfig};
+use crate::register::{
+    disparity_modes, estimate_disparity_clipped, Borders, BoundarySegments, ScanLineConfig,
+};
 use crate::track::{
     Appearance, BBox, DisparityTracker, DisparityTrackerConfig, LocalTracker, LocalTrackerConfig,
     Observation, TrackState,
@@ -569,11 +571,17 @@ impl Pipeline {
             .iter()
             .map(|b| rect_boundary::<ColorPx>(b, &self.tables.color_corner_rect))
             .collect();
+        let border_c: Vec<Option<BoundarySegments<RectPx>>> = blobs_c
+            .iter()
+            .map(|b| border_boundary::<ColorPx>(b, &self.tables.color_corner_rect))
+            .collect();
         let range = self.geometry.disparity;
         let scan = self.cfg.scanline;
         let mut registered = Vec::new();
         for (ti, bt) in blobs_t.iter().enumerate() {
             let rt = rect_boundary::<ThermalPx>(bt, &self.tables.thermal_corner_rect);
+            let border_t = border_boundary::<ThermalPx>(bt, &self.tables.thermal_corner_rect);
+            let mut border_union: Option<BoundarySegments<RectPx>> = None;
             let Some((ty0, ty1)) = rt.y_range() else {
                 continue;
             };
@@ -597,6 +605,14 @@ impl Pipeline {
                 {
                     color_blobs.push(ci);
                     union.segments.extend_from_slice(&rc.segments);
+                    if let Some(b) = &border_c[ci] {
+                        border_union
+                            .get_or_insert_with(|| BoundarySegments {
+                                segments: Vec::new(),
+                            })
+                            .segments
+                            .extend_from_slice(&b.segments);
+                    }
                 }
             }
             let owners: &[u32] = &ids_t[ti];
@@ -606,11 +622,15 @@ impl Pipeline {
                 max_width_mismatch_px: f64::INFINITY,
                 ..scan
             };
+            let borders = Borders {
+                color: border_union.as_ref(),
+                thermal: border_t.as_ref(),
+            };
             let est = if owners.len() > 1 {
-                estimate_disparity(&union, &rt, range, &paper)
+                estimate_disparity_clipped(&union, &rt, borders, range, &paper)
             } else {
-                estimate_disparity(&union, &rt, range, &scan)
-                    .or_else(|| estimate_disparity(&union, &rt, range, &paper))
+                estimate_disparity_clipped(&union, &rt, borders, range, &scan)
+                    .or_else(|| estimate_disparity_clipped(&union, &rt, borders, range, &paper))
             };
             let modes: Vec<f64> = est
                 .as_ref()
@@ -850,6 +870,37 @@ fn rect_boundary<S: crate::geom::Space>(b: &Blob, corners: &PointGrid) -> Bounda
         },
         |p| GeometryTables::corner(corners, p),
     )
+}
+
+/// The segments of a blob's boundary that lie on the image's left or right border (the edges
+/// where the image, not the blob, ends), mapped like [`rect_boundary`]'s; `None` when the blob
+/// touches neither. Scan lines are horizontal, so only the vertical borders cut their runs.
+fn border_boundary<S: crate::geom::Space>(
+    b: &Blob,
+    corners: &PointGrid,
+) -> Option<BoundarySegments<RectPx>> {
+    let bb = b.bbox;
+    let w = corners.columns().saturating_sub(1) as u32;
+    if bb.x0 > 0 && bb.x1 + 1 < w {
+        return None;
+    }
+    let right = w as f64 - 0.5;
+    Some(BoundarySegments::<S>::from_rows(
+        bb.x0,
+        bb.y0,
+        bb.width(),
+        bb.height(),
+        |y, row| {
+            for s in b.spans_in_row(y) {
+                let (a, z) = (s.x0.max(bb.x0) - bb.x0, s.x1 + 1 - bb.x0);
+                let z = (z as usize).min(row.len());
+                row[a as usize..z].fill(true);
+            }
+        },
+        // Both ends on a border: a vertical border edge. Every other segment has an end off
+        // the border and is dropped.
+        |p| (p.x == -0.5 || p.x == right).then(|| GeometryTables::corner(corners, p))?,
+    ))
 }
 
 fn x_range(b: &BoundarySegments<RectPx>) -> (f64, f64) {

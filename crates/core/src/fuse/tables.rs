@@ -22,6 +22,11 @@ pub(crate) struct PointGrid {
 }
 
 impl PointGrid {
+    /// Grid points per row (for a corner grid, the image's width plus one).
+    pub(crate) fn columns(&self) -> usize {
+        self.w
+    }
+
     fn build(w: usize, h: usize, offset: f64, f: impl Fn(f64, f64) -> Option<(f64, f64)>) -> Self {
         let mut xy = Vec::with_capacity(w * h);
         for j in 0..h {

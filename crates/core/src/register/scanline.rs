@@ -13,6 +13,17 @@
 //! that survive the two filters and not limited to the bin grid. Scan lines are spaced
 //! [`ScanLineConfig::line_step_px`] apart in the rectified frame, offset by half a step from
 //! the top of the overlap.
+//!
+//! Beyond the paper: a blob cut off by the image border has no silhouette edge there, so a
+//! crossing on the border says where the image ends, not where the person does (a person
+//! walking out of the thermal camera's narrower view would otherwise be measured several pixels
+//! off). [`estimate_disparity_clipped`] takes each view's border segments. A run cut by one
+//! view's border at one end gives the disparity of its other end alone (an edge, as in the
+//! paper, rather than the run's centre). A run cut at both ends, or cut at the same end in both
+//! views, gives nothing. The last case is a measured choice, not geometry (the other end is
+//! still an edge in both views): in `stress`, a camouflaged walker leaving both views has only
+//! its cast shadow as a colour edge there, and measuring it moved the walker 2–3 px off and
+//! raised the scene's fused FNR from 4.8 to 5.9 %.
 
 use super::boundary::BoundarySegments;
 use crate::calib::DisparityRange;
@@ -80,6 +91,8 @@ pub struct DisparityEstimate {
     pub pairs_out_of_range: usize,
     /// Runs dropped because their widths differ between the views.
     pub runs_width_mismatch: usize,
+    /// Runs with one end on an image border (measured by their other end alone).
+    pub runs_clipped: usize,
     /// Every surviving sample.
     pub samples: Vec<DisparitySample>,
 }
@@ -99,6 +112,27 @@ pub fn estimate_disparity(
     range: DisparityRange,
     cfg: &ScanLineConfig,
 ) -> Option<DisparityEstimate> {
+    estimate_disparity_clipped(color, thermal, Borders::default(), range, cfg)
+}
+
+/// The parts of each view's boundary that lie on its image border (segments of the boundaries
+/// given to [`estimate_disparity_clipped`], mapped the same way); `None`: the blob does not
+/// touch the border.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Borders<'a> {
+    pub color: Option<&'a BoundarySegments<RectPx>>,
+    pub thermal: Option<&'a BoundarySegments<RectPx>>,
+}
+
+/// [`estimate_disparity`] for blobs that may be cut off by an image border: crossings that
+/// lie on `borders` are not silhouette edges (see the module doc).
+pub fn estimate_disparity_clipped(
+    color: &BoundarySegments<RectPx>,
+    thermal: &BoundarySegments<RectPx>,
+    borders: Borders<'_>,
+    range: DisparityRange,
+    cfg: &ScanLineConfig,
+) -> Option<DisparityEstimate> {
     let (yc0, yc1) = color.y_range()?;
     let (yt0, yt1) = thermal.y_range()?;
     let (y0, y1) = (yc0.max(yt0), yc1.min(yt1));
@@ -115,6 +149,11 @@ pub fn estimate_disparity(
         color.crossings_on_lines(y0, step, lines),
         thermal.crossings_on_lines(y0, step, lines),
     );
+    let border_lines = |b: Option<&BoundarySegments<RectPx>>| {
+        b.filter(|b| !b.segments.is_empty())
+            .map(|b| b.crossings_on_lines(y0, step, lines))
+    };
+    let (bc, bt) = (border_lines(borders.color), border_lines(borders.thermal));
     let mut est = DisparityEstimate {
         disparity: f64::NAN,
         support: 0,
@@ -122,6 +161,7 @@ pub fn estimate_disparity(
         lines_count_mismatch: 0,
         pairs_out_of_range: 0,
         runs_width_mismatch: 0,
+        runs_clipped: 0,
         samples: Vec::new(),
     };
     for k in 0..lines {
@@ -131,8 +171,41 @@ pub fn estimate_disparity(
             est.lines_count_mismatch += 1;
             continue;
         }
+        let (on_bc, on_bt) = (
+            bc.as_ref().map_or(&[][..], |b| b.line(k)),
+            bt.as_ref().map_or(&[][..], |b| b.line(k)),
+        );
+        // The same segment gives the same crossing in both lists; the tolerance only absorbs
+        // the order of floating-point operations.
+        let on = |x: f64, border: &[f64]| border.iter().any(|b| (x - b).abs() < 1e-6);
         // Crossings come in (enter, leave) pairs: one run each.
         for (rc, rt) in xc.chunks_exact(2).zip(xt.chunks_exact(2)) {
+            let ends = |i: usize| (on(rc[i], on_bc), on(rt[i], on_bt));
+            let [(c0, t0), (c1, t1)] = [ends(0), ends(1)];
+            if c0 || t0 || c1 || t1 {
+                est.runs_clipped += 1;
+                // One view cut at one end: the other end is an edge seen in both views. Both
+                // views cut at the same end (the person crossing both borders at once): the
+                // run is dropped (see the module doc).
+                let keep = match ((c0 || t0, c1 || t1), (c0 && t0) || (c1 && t1)) {
+                    ((true, false), false) => Some(1),
+                    ((false, true), false) => Some(0),
+                    _ => None,
+                };
+                if let Some(i) = keep {
+                    let d = rt[i] - rc[i];
+                    if d < range.min || d > range.max {
+                        est.pairs_out_of_range += 1;
+                    } else {
+                        est.samples.push(DisparitySample {
+                            y,
+                            x_color: rc[i],
+                            d,
+                        });
+                    }
+                }
+                continue;
+            }
             let (wc, wt) = (rc[1] - rc[0], rt[1] - rt[0]);
             let checked = cfg.max_width_mismatch_px.is_finite();
             if checked {
@@ -278,6 +351,77 @@ mod tests {
         };
         let e = estimate_disparity(&c, &t, RANGE, &paper).unwrap();
         assert_eq!(e.samples.len(), 2 * e.lines);
+    }
+
+    /// The part of a boundary on the vertical line `x = bx` (a border, for these tests).
+    fn on_line(b: &BoundarySegments<RectPx>, bx: f64) -> BoundarySegments<RectPx> {
+        BoundarySegments {
+            segments: b
+                .segments
+                .iter()
+                .filter(|s| s.a.x == bx && s.b.x == bx)
+                .copied()
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn a_run_cut_by_the_thermal_border_is_measured_by_its_other_edge() {
+        // The person spans colour [99.5, 129.5]; thermal sees them 12 px to the left, but its
+        // image ends at 105.5, so the thermal run is [87.5, 105.5].
+        let c = rect_blob(100, 20, 30, 80);
+        let t = rect_blob(88, 20, 18, 80);
+        let border = on_line(&t, 105.5);
+        let clipped = Borders {
+            color: None,
+            thermal: Some(&border),
+        };
+        let e =
+            estimate_disparity_clipped(&c, &t, clipped, RANGE, &ScanLineConfig::default()).unwrap();
+        assert!((e.disparity + 12.0).abs() < 1e-9, "{}", e.disparity);
+        assert_eq!(e.runs_clipped, e.lines);
+        assert_eq!(e.samples.len(), e.lines);
+        // Without the border the width check drops every run, and the paper's pairing puts
+        // half of its samples at the border's -24.
+        assert!(estimate_disparity(&c, &t, RANGE, &ScanLineConfig::default()).is_none());
+        let paper = ScanLineConfig {
+            max_width_mismatch_px: f64::INFINITY,
+            ..ScanLineConfig::default()
+        };
+        let e = estimate_disparity(&c, &t, RANGE, &paper).unwrap();
+        assert_eq!(
+            e.samples
+                .iter()
+                .filter(|s| (s.d + 24.0).abs() < 1e-9)
+                .count(),
+            e.lines
+        );
+        // With the border, the paper's pairing keeps only the true edge too.
+        let e = estimate_disparity_clipped(&c, &t, clipped, RANGE, &paper).unwrap();
+        assert!(e.samples.iter().all(|s| (s.d + 12.0).abs() < 1e-9));
+    }
+
+    #[test]
+    fn a_run_cut_at_the_same_end_in_both_views_gives_nothing() {
+        let c = rect_blob(100, 20, 30, 80);
+        let t = rect_blob(88, 20, 18, 80);
+        let (bc, bt) = (on_line(&c, 129.5), on_line(&t, 105.5));
+        let both = Borders {
+            color: Some(&bc),
+            thermal: Some(&bt),
+        };
+        assert!(
+            estimate_disparity_clipped(&c, &t, both, RANGE, &ScanLineConfig::default()).is_none()
+        );
+        // Cut at opposite ends (colour at its left, thermal at its right): nothing is left to
+        // measure either.
+        let bc = on_line(&c, 99.5);
+        let opposite = Borders {
+            color: Some(&bc),
+            thermal: Some(&bt),
+        };
+        let e = estimate_disparity_clipped(&c, &t, opposite, RANGE, &ScanLineConfig::default());
+        assert!(e.is_none());
     }
 
     #[test]
