@@ -401,6 +401,38 @@ mod tests {
         assert!(e.samples.iter().all(|s| (s.d + 12.0).abs() < 1e-9));
     }
 
+    proptest::proptest! {
+        /// Any silhouette (one run per row, of random extent) seen shifted by `d` in thermal,
+        /// with the thermal image ending at a column that cuts the right end of some rows:
+        /// every sample is exactly `d`.
+        #[test]
+        fn a_silhouette_cut_by_the_thermal_border_keeps_its_disparity(
+            runs in proptest::collection::vec((0u32..20, 10u32..40), 20..60),
+            d in -40.0f64..-2.0, cut_at in 0.3f64..0.9,
+        ) {
+            let (x0, y0) = (50u32, 10u32);
+            let h = runs.len() as u32;
+            let inside = |x: u32, y: u32| {
+                let (a, len) = runs[(y - y0) as usize];
+                x >= x0 + a && x < x0 + a + len
+            };
+            // The cut lies right of every row's start, so each row keeps a run.
+            let widest = runs.iter().map(|&(a, len)| a + len).max().unwrap();
+            let cut = x0 + 20 + ((widest.saturating_sub(20)) as f64 * cut_at) as u32;
+            let c = BoundarySegments::<RectPx>::from_region(x0, y0, 70, h, inside);
+            let shift = |b: BoundarySegments<RectPx>| b.map(|p| Some(Pt::<RectPx>::new(p.x + d, p.y)));
+            let t = shift(BoundarySegments::from_region(x0, y0, 70, h, |x, y| inside(x, y) && x < cut));
+            let border = on_line(&t, (cut as f64 - 0.5) + d);
+            let borders = Borders { color: None, thermal: Some(&border) };
+            let e = estimate_disparity_clipped(&c, &t, borders, RANGE, &ScanLineConfig::default());
+            let e = e.expect("every row gives a sample");
+            proptest::prop_assert_eq!(e.samples.len(), runs.len());
+            for smp in &e.samples {
+                proptest::prop_assert!((smp.d - d).abs() < 1e-9, "{} against {d}", smp.d);
+            }
+        }
+    }
+
     #[test]
     fn a_run_cut_at_the_same_end_in_both_views_gives_nothing() {
         let c = rect_blob(100, 20, 30, 80);
