@@ -28,6 +28,8 @@ pub(super) struct RoiScratch {
     prev: Vec<bool>,
     /// `f` widened by one pixel, and its interior (pixel and its 4 neighbours set).
     interior: Vec<bool>,
+    /// Per column of the region, the last row of a fused pixel (hull fill).
+    last_row: Vec<u32>,
 }
 
 /// The frame pair and the thermal camera's local mask, as Algorithm 2 reads them.
@@ -74,9 +76,8 @@ impl Pipeline {
         } = frame;
         let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
         let n = rw * rh;
-        s.at.clear();
+        // `map_region` writes every pixel of these two: no need to clear them first.
         s.at.resize(n, None);
-        s.part_of.clear();
         s.part_of.resize(n, 0);
         s.flags.clear();
         s.flags.resize(n, 0);
@@ -397,50 +398,68 @@ fn hull_fill(s: &mut RoiScratch, w: usize, h: usize, max_gap: usize) {
     s.prev.clear();
     s.prev.extend_from_slice(&s.f);
     let (src, f, flags) = (&s.prev, &mut s.f, &s.flags);
-    // One line (a row, or a column) of `len` pixels at `first + k * stride`.
-    let mut fill_line = |first: usize, stride: usize, len: usize| {
-        let mut last: Option<usize> = None;
-        for k in 0..len {
-            if src[first + k * stride] {
-                if let Some(l) = last {
-                    if k - l > 1 && k - l - 1 <= max_gap {
-                        for m in l + 1..k {
-                            let i = first + m * stride;
-                            f[i] |= flags[i] & T_FG != 0;
-                        }
-                    }
-                }
-                last = Some(k);
-            }
-        }
-    };
+    let mut fill = |i: usize| f[i] |= flags[i] & T_FG != 0;
+    // Rows.
     for y in 0..h {
-        fill_line(y * w, 1, w);
+        let mut last: Option<usize> = None;
+        for (x, _) in src[y * w..(y + 1) * w]
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| **v)
+        {
+            if let Some(l) = last {
+                if x - l > 1 && x - l - 1 <= max_gap {
+                    (l + 1..x).for_each(|m| fill(y * w + m));
+                }
+            }
+            last = Some(x);
+        }
     }
-    for x in 0..w {
-        fill_line(x, w, h);
+    // Columns, walked a row at a time (memory order) with each column's last fused row.
+    s.last_row.clear();
+    s.last_row.resize(w, u32::MAX);
+    for y in 0..h {
+        let row = &src[y * w..(y + 1) * w];
+        for (x, last) in s.last_row.iter_mut().enumerate().filter(|(x, _)| row[*x]) {
+            let l = *last as usize;
+            if *last != u32::MAX && y - l > 1 && y - l - 1 <= max_gap {
+                (l + 1..y).for_each(|m| fill(m * w + x));
+            }
+            *last = y as u32;
+        }
     }
 }
 
 /// Grows the region by up to `steps` 4-connected pixels into the colour band: pixels both
 /// colour and the first-tier thermal test call foreground, and not shadow-like.
 fn grow_into(s: &mut RoiScratch, w: usize, h: usize, steps: u32) {
+    // The previous state padded by one pixel of background, so that every pixel reads its
+    // four neighbours without bounds tests (and the loop vectorises).
+    let pw = w + 2;
     for _ in 0..steps {
         s.prev.clear();
-        s.prev.extend_from_slice(&s.f);
-        let (prev, f) = (&s.prev, &mut s.f);
+        s.prev.resize(pw * (h + 2), false);
         for y in 0..h {
-            for x in 0..w {
-                let i = y * w + x;
-                let fl = s.flags[i];
+            s.prev[(y + 1) * pw + 1..(y + 1) * pw + 1 + w]
+                .copy_from_slice(&s.f[y * w..(y + 1) * w]);
+        }
+        let prev = &s.prev;
+        for y in 0..h {
+            let c = (y + 1) * pw + 1;
+            let (up, mid, down) = (
+                &prev[c - pw..c - pw + w],
+                &prev[c..c + w],
+                &prev[c + pw..c + pw + w],
+            );
+            let (left, right) = (&prev[c - 1..c - 1 + w], &prev[c + 1..c + 1 + w]);
+            let flags = &s.flags[y * w..(y + 1) * w];
+            let out = &mut s.f[y * w..(y + 1) * w];
+            let near = up.iter().zip(down).zip(left).zip(right);
+            for ((o, (&fl, &m)), (((&u, &d), &l), &r)) in
+                out.iter_mut().zip(flags.iter().zip(mid)).zip(near)
+            {
                 let allowed = fl & (C_FG | T_LOOSE | SHADOW) == C_FG | T_LOOSE;
-                if prev[i] || !allowed {
-                    continue;
-                }
-                f[i] = (y > 0 && prev[i - w])
-                    || (y + 1 < h && prev[i + w])
-                    || (x > 0 && prev[i - 1])
-                    || (x + 1 < w && prev[i + 1]);
+                *o = m | (allowed & (u | d | l | r));
             }
         }
     }
@@ -498,7 +517,7 @@ fn bilinear<T: Copy + Into<f64>>(raw: &[T], w: u32, h: u32, x: f64, y: f64) -> f
 
 #[cfg(test)]
 mod tests {
-    use super::bilinear;
+    use super::{bilinear, grow_into, hull_fill, RoiScratch, C_FG, SHADOW, T_FG, T_LOOSE};
     use crate::bgs::{ThermalConfig, ThermalFrame, ThermalModel};
     use crate::rng::Rng;
     use image::{GrayImage, Luma};
@@ -574,5 +593,72 @@ mod tests {
         // And with the trained (noisy) model the person's edge still reads as foreground.
         let at_edge = bilinear(&z, 16, 8, 7.6, 3.0);
         assert!(at_edge > ThermalConfig::default().z_threshold, "{at_edge}");
+    }
+
+    /// The hull fill as first written: each row, then each column walked down its stride.
+    fn hull_fill_by_lines(f: &mut [bool], flags: &[u8], w: usize, h: usize, max_gap: usize) {
+        let src = f.to_vec();
+        let mut fill_line = |first: usize, stride: usize, len: usize| {
+            let mut last: Option<usize> = None;
+            for k in 0..len {
+                if src[first + k * stride] {
+                    if let Some(l) = last {
+                        if k - l > 1 && k - l - 1 <= max_gap {
+                            for m in l + 1..k {
+                                let i = first + m * stride;
+                                f[i] |= flags[i] & T_FG != 0;
+                            }
+                        }
+                    }
+                    last = Some(k);
+                }
+            }
+        };
+        (0..h).for_each(|y| fill_line(y * w, 1, w));
+        (0..w).for_each(|x| fill_line(x, w, h));
+    }
+
+    /// Region growing as first written: per pixel, with bounds tests.
+    fn grow_by_pixels(f: &mut [bool], flags: &[u8], w: usize, h: usize, steps: u32) {
+        for _ in 0..steps {
+            let prev = f.to_vec();
+            for y in 0..h {
+                for x in 0..w {
+                    let i = y * w + x;
+                    let allowed = flags[i] & (C_FG | T_LOOSE | SHADOW) == C_FG | T_LOOSE;
+                    if prev[i] || !allowed {
+                        continue;
+                    }
+                    f[i] = (y > 0 && prev[i - w])
+                        || (y + 1 < h && prev[i + w])
+                        || (x > 0 && prev[i - 1])
+                        || (x + 1 < w && prev[i + 1]);
+                }
+            }
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn hull_fill_and_growing_equal_their_per_line_and_per_pixel_forms(
+            w in 1usize..40, h in 1usize..40, gap in 0usize..12, steps in 0u32..4,
+            cells in proptest::collection::vec((proptest::bool::weighted(0.3), 0u8..32), 1600),
+        ) {
+            let n = w * h;
+            let f: Vec<bool> = cells[..n].iter().map(|c| c.0).collect();
+            let flags: Vec<u8> = cells[..n].iter().map(|c| c.1).collect();
+            let mut s = RoiScratch {
+                f: f.clone(),
+                flags: flags.clone(),
+                ..RoiScratch::default()
+            };
+            let mut want = f;
+            hull_fill(&mut s, w, h, gap);
+            hull_fill_by_lines(&mut want, &flags, w, h, gap);
+            proptest::prop_assert_eq!(&s.f, &want);
+            grow_into(&mut s, w, h, steps);
+            grow_by_pixels(&mut want, &flags, w, h, steps);
+            proptest::prop_assert_eq!(&s.f, &want);
+        }
     }
 }
