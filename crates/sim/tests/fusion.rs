@@ -43,6 +43,11 @@ struct Outcome {
     shadow_fg: u64,
     chair_px: u64,
     chair_fg: u64,
+    /// The same two, over the pixels more than one pixel from every true person pixel.
+    shadow_far_px: u64,
+    shadow_far_fg: u64,
+    chair_far_px: u64,
+    chair_far_fg: u64,
     /// Per person (index into scene.people): true foreground pixels and those kept.
     person_px: Vec<(u64, u64)>,
     /// True person pixels the thermal camera also sees (mapped at their person's true
@@ -170,6 +175,13 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
         let (n, k) = count_and(m, &f.warm_chair_color);
         o.chair_px += n;
         o.chair_fg += k;
+        let near = within_one_px(&f.gt_color);
+        let (n, k) = count_and_far(m, &f.shadow_color, &near);
+        o.shadow_far_px += n;
+        o.shadow_far_fg += k;
+        let (n, k) = count_and_far(m, &f.warm_chair_color, &near);
+        o.chair_far_px += n;
+        o.chair_far_fg += k;
         // FNR within the common field of view: where the thermal camera sees the person too.
         let (tw, th) = f.thermal.as_frame().dimensions();
         let maps: Vec<Option<_>> = (1..=r.scene.people.len() as u32)
@@ -321,8 +333,53 @@ fn table(name: &str, rows: &[(Method, &Outcome)]) {
         );
     }
     for (m, o) in rows {
+        println!(
+            "{name}: {:<8} kept beyond 1 px of every person: shadow {} of {} ({:.2} %), warm chair {} of {} ({:.2} %)",
+            m.name(),
+            o.shadow_far_fg,
+            o.shadow_far_px,
+            100.0 * o.shadow_far_fg as f64 / o.shadow_far_px.max(1) as f64,
+            o.chair_far_fg,
+            o.chair_far_px,
+            100.0 * o.chair_far_fg as f64 / o.chair_far_px.max(1) as f64,
+        );
+    }
+    for (m, o) in rows {
         println!("{name}: {:<8} digest {:#018x}", m.name(), o.digest);
     }
+}
+
+/// True person pixels and their 8 neighbours: where a shadow or chair pixel shares the
+/// person's blurred, partly covered edge.
+fn within_one_px(gt: &GrayImage) -> Vec<bool> {
+    let (w, h) = (gt.width() as i64, gt.height() as i64);
+    let g = gt.as_raw();
+    let mut near = vec![false; g.len()];
+    for y in 0..h {
+        for x in 0..w {
+            if g[(y * w + x) as usize] == 0 {
+                continue;
+            }
+            for (u, v) in (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (x + dx, y + dy))) {
+                if u >= 0 && v >= 0 && u < w && v < h {
+                    near[(v * w + u) as usize] = true;
+                }
+            }
+        }
+    }
+    near
+}
+
+/// [`count_and`] over the pixels not `near` a person.
+fn count_and_far(a: &GrayImage, b: &GrayImage, near: &[bool]) -> (u64, u64) {
+    let (mut n, mut both) = (0, 0);
+    for ((x, y), &close) in a.as_raw().iter().zip(b.as_raw()).zip(near) {
+        if *y != 0 && !close {
+            n += 1;
+            both += (*x != 0) as u64;
+        }
+    }
+    (n, both)
 }
 
 /// Whether a true pixel has a true background pixel among its 8 neighbours (the image's edge
