@@ -108,10 +108,15 @@ fn overlap(a: &[f64; 4], b: &[u32; 4]) -> f64 {
 }
 
 fn count_and(a: &GrayImage, b: &GrayImage) -> (u64, u64) {
+    count_and_where(a, b, |_| true)
+}
+
+/// Pixels set in `b`, and of them those set in `a`, over the pixels `keep(i)` accepts.
+fn count_and_where(a: &GrayImage, b: &GrayImage, keep: impl Fn(usize) -> bool) -> (u64, u64) {
     let mut n = 0;
     let mut both = 0;
-    for (x, y) in a.as_raw().iter().zip(b.as_raw()) {
-        if *y != 0 {
+    for (i, (x, y)) in a.as_raw().iter().zip(b.as_raw()).enumerate() {
+        if *y != 0 && keep(i) {
             n += 1;
             if *x != 0 {
                 both += 1;
@@ -176,10 +181,10 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
         o.chair_px += n;
         o.chair_fg += k;
         let near = within_one_px(&f.gt_color);
-        let (n, k) = count_and_far(m, &f.shadow_color, &near);
+        let (n, k) = count_and_where(m, &f.shadow_color, |i| !near[i]);
         o.shadow_far_px += n;
         o.shadow_far_fg += k;
-        let (n, k) = count_and_far(m, &f.warm_chair_color, &near);
+        let (n, k) = count_and_where(m, &f.warm_chair_color, |i| !near[i]);
         o.chair_far_px += n;
         o.chair_far_fg += k;
         // FNR within the common field of view: where the thermal camera sees the person too.
@@ -368,18 +373,6 @@ fn within_one_px(gt: &GrayImage) -> Vec<bool> {
         }
     }
     near
-}
-
-/// [`count_and`] over the pixels not `near` a person.
-fn count_and_far(a: &GrayImage, b: &GrayImage, near: &[bool]) -> (u64, u64) {
-    let (mut n, mut both) = (0, 0);
-    for ((x, y), &close) in a.as_raw().iter().zip(b.as_raw()).zip(near) {
-        if *y != 0 && !close {
-            n += 1;
-            both += (*x != 0) as u64;
-        }
-    }
-    (n, both)
 }
 
 /// Whether a true pixel has a true background pixel among its 8 neighbours (the image's edge

@@ -855,21 +855,7 @@ fn bbox_of(b: &Blob) -> BBox {
 
 /// A blob's crack-edge boundary, its corners read from the rectifying table.
 fn rect_boundary<S: crate::geom::Space>(b: &Blob, corners: &PointGrid) -> BoundarySegments<RectPx> {
-    let bb = b.bbox;
-    BoundarySegments::<S>::from_rows(
-        bb.x0,
-        bb.y0,
-        bb.width(),
-        bb.height(),
-        |y, row| {
-            for s in b.spans_in_row(y) {
-                let (a, z) = (s.x0.max(bb.x0) - bb.x0, s.x1 + 1 - bb.x0);
-                let z = (z as usize).min(row.len());
-                row[a as usize..z].fill(true);
-            }
-        },
-        |p| GeometryTables::corner(corners, p),
-    )
+    blob_boundary::<S>(b, |p| GeometryTables::corner(corners, p))
 }
 
 /// The segments of a blob's boundary that lie on the image's left or right border (the edges
@@ -885,7 +871,20 @@ fn border_boundary<S: crate::geom::Space>(
         return None;
     }
     let right = w as f64 - 0.5;
-    Some(BoundarySegments::<S>::from_rows(
+    // Both ends on a border: a vertical border edge. Every other segment has an end off the
+    // border and is dropped.
+    Some(blob_boundary::<S>(b, |p| {
+        (p.x == -0.5 || p.x == right).then(|| GeometryTables::corner(corners, p))?
+    }))
+}
+
+/// A blob's crack-edge boundary, each segment end through `map`.
+fn blob_boundary<S: crate::geom::Space>(
+    b: &Blob,
+    map: impl Fn(Pt<S>) -> Option<Pt<RectPx>>,
+) -> BoundarySegments<RectPx> {
+    let bb = b.bbox;
+    BoundarySegments::<S>::from_rows(
         bb.x0,
         bb.y0,
         bb.width(),
@@ -897,10 +896,8 @@ fn border_boundary<S: crate::geom::Space>(
                 row[a as usize..z].fill(true);
             }
         },
-        // Both ends on a border: a vertical border edge. Every other segment has an end off
-        // the border and is dropped.
-        |p| (p.x == -0.5 || p.x == right).then(|| GeometryTables::corner(corners, p))?,
-    ))
+        map,
+    )
 }
 
 fn x_range(b: &BoundarySegments<RectPx>) -> (f64, f64) {

@@ -91,10 +91,23 @@ pub struct DisparityEstimate {
     pub pairs_out_of_range: usize,
     /// Runs dropped because their widths differ between the views.
     pub runs_width_mismatch: usize,
-    /// Runs with one end on an image border (measured by their other end alone).
+    /// Runs with an end on an image border: measured by their other end where one view cut
+    /// one end, dropped otherwise.
     pub runs_clipped: usize,
     /// Every surviving sample.
     pub samples: Vec<DisparitySample>,
+}
+
+impl DisparityEstimate {
+    /// Keeps the sample `(y, x_color, d)` if `d` lies in the calibrated range; counts it as
+    /// out of range otherwise.
+    fn record(&mut self, range: DisparityRange, y: f64, x_color: f64, d: f64) {
+        if d < range.min || d > range.max {
+            self.pairs_out_of_range += 1;
+        } else {
+            self.samples.push(DisparitySample { y, x_color, d });
+        }
+    }
 }
 
 /// One mode of the disparity distribution (for splitting merged blobs, §8).
@@ -193,16 +206,7 @@ pub fn estimate_disparity_clipped(
                     _ => None,
                 };
                 if let Some(i) = keep {
-                    let d = rt[i] - rc[i];
-                    if d < range.min || d > range.max {
-                        est.pairs_out_of_range += 1;
-                    } else {
-                        est.samples.push(DisparitySample {
-                            y,
-                            x_color: rc[i],
-                            d,
-                        });
-                    }
+                    est.record(range, y, rc[i], rt[i] - rc[i]);
                 }
                 continue;
             }
@@ -220,21 +224,11 @@ pub fn estimate_disparity_clipped(
                 // that is uniformly wider in one view (thermal blur, lower resolution), which
                 // would otherwise split the edges into two clusters half the difference apart.
                 let (mc, mt) = (0.5 * (rc[0] + rc[1]), 0.5 * (rt[0] + rt[1]));
-                let d = mt - mc;
-                if d < range.min || d > range.max {
-                    est.pairs_out_of_range += 1;
-                } else {
-                    est.samples.push(DisparitySample { y, x_color: mc, d });
-                }
+                est.record(range, y, mc, mt - mc);
                 continue;
             }
             for (a, b) in rc.iter().zip(rt) {
-                let d = b - a;
-                if d < range.min || d > range.max {
-                    est.pairs_out_of_range += 1;
-                } else {
-                    est.samples.push(DisparitySample { y, x_color: *a, d });
-                }
+                est.record(range, y, *a, b - a);
             }
         }
     }
@@ -326,6 +320,14 @@ mod tests {
     use super::*;
     use crate::geom::{Pt, RectPx};
 
+    /// The paper's pairing: every crossing, no width check.
+    fn paper() -> ScanLineConfig {
+        ScanLineConfig {
+            max_width_mismatch_px: f64::INFINITY,
+            ..ScanLineConfig::default()
+        }
+    }
+
     fn rect_blob(x0: u32, y0: u32, w: u32, h: u32) -> BoundarySegments<RectPx> {
         BoundarySegments::from_region(x0, y0, w, h, |_, _| true)
     }
@@ -345,10 +347,7 @@ mod tests {
         // One sample per line: the run's centre.
         assert_eq!(e.samples.len(), e.lines);
         // The paper's pairing gives both edges.
-        let paper = ScanLineConfig {
-            max_width_mismatch_px: f64::INFINITY,
-            ..ScanLineConfig::default()
-        };
+        let paper = paper();
         let e = estimate_disparity(&c, &t, RANGE, &paper).unwrap();
         assert_eq!(e.samples.len(), 2 * e.lines);
     }
@@ -384,10 +383,7 @@ mod tests {
         // Without the border the width check drops every run, and the paper's pairing puts
         // half of its samples at the border's -24.
         assert!(estimate_disparity(&c, &t, RANGE, &ScanLineConfig::default()).is_none());
-        let paper = ScanLineConfig {
-            max_width_mismatch_px: f64::INFINITY,
-            ..ScanLineConfig::default()
-        };
+        let paper = paper();
         let e = estimate_disparity(&c, &t, RANGE, &paper).unwrap();
         assert_eq!(
             e.samples
@@ -464,10 +460,7 @@ mod tests {
         let t = rect_blob(88, 20, 34, 80);
         let e = estimate_disparity(&c, &t, RANGE, &ScanLineConfig::default()).unwrap();
         assert!((e.disparity + 10.0).abs() < 1e-9, "{}", e.disparity);
-        let paper = ScanLineConfig {
-            max_width_mismatch_px: f64::INFINITY,
-            ..ScanLineConfig::default()
-        };
+        let paper = paper();
         let e = estimate_disparity(&c, &t, RANGE, &paper).unwrap();
         assert!((e.disparity + 10.0).abs() > 1.5, "{}", e.disparity);
     }
@@ -498,10 +491,7 @@ mod tests {
             x < 130 || (y >= 60 && x < 150)
         });
         let t = rect_blob(100, 20, 30, 80).map(|p| Some(Pt::<RectPx>::new(p.x - 10.0, p.y)));
-        let paper = ScanLineConfig {
-            max_width_mismatch_px: f64::INFINITY,
-            ..ScanLineConfig::default()
-        };
+        let paper = paper();
         let e = estimate_disparity(&c, &t, RANGE, &ScanLineConfig::default()).unwrap();
         assert_eq!(e.runs_width_mismatch, 40);
         assert!((e.disparity + 10.0).abs() < 1e-9);
@@ -536,10 +526,7 @@ mod tests {
         // The merged blobs have different widths in the two views: the width check (made
         // for one person) drops every line, so the split runs without it.
         assert!(estimate_disparity(&c, &t, RANGE, &ScanLineConfig::default()).is_none());
-        let paper = ScanLineConfig {
-            max_width_mismatch_px: f64::INFINITY,
-            ..ScanLineConfig::default()
-        };
+        let paper = paper();
         let e = estimate_disparity(&c, &t, RANGE, &paper).unwrap();
         let modes = disparity_modes(&e, RANGE, &paper);
         assert_eq!(modes.len(), 2, "{modes:?}");
