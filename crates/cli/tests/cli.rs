@@ -913,3 +913,51 @@ fn segment_batch_of_sequences_equals_one_run_each() {
     assert!(d.join("mixed/a/summary.json").is_file());
     assert!(!d.join("mixed/empty").exists());
 }
+
+#[test]
+fn bench_json_has_the_contract_fields_and_one_thread_is_not_a_nan() {
+    let o = thermovis(&[
+        "--quiet",
+        "bench",
+        "--json",
+        "--frames",
+        "12",
+        "--scales",
+        "1",
+        "--one-thread",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    assert_eq!(
+        (v["width"].as_u64(), v["height"].as_u64()),
+        (Some(320), Some(240))
+    );
+    for stage in [
+        "thermal",
+        "codebook",
+        "blobs",
+        "registration",
+        "joint",
+        "privacy",
+        "pipeline",
+    ] {
+        let fps = v["fps"][stage].as_f64().unwrap_or(f64::NAN);
+        assert!(fps.is_finite() && fps > 0.0, "{stage}: {fps}");
+    }
+    // Skipped with --one-thread: null, never a made-up figure.
+    assert!(v["all_threads"]["pipeline_fps"].is_null(), "{v}");
+
+    let o = thermovis(&[
+        "--quiet",
+        "bench",
+        "--frames",
+        "12",
+        "--scales",
+        "1",
+        "--one-thread",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(!text.contains("NaN"), "{text}");
+    assert!(text.contains("not measured (--one-thread)"), "{text}");
+}

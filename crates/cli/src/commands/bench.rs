@@ -162,10 +162,12 @@ pub fn run(args: Args, global: Global) -> Result<()> {
             .with_context(|| format!("cannot render '{}'", args.preset))?;
         let mut fps = one_thread(&s, args.frames)?;
         let rss = fps.remove("rss_mib");
+        // `None` (JSON null) when skipped, not a NaN that reads as a failed measurement.
         let (threads, all) = if args.one_thread {
-            (1, f64::NAN)
+            (1, None)
         } else {
-            all_threads(&s, args.frames)?
+            let (t, fps) = all_threads(&s, args.frames)?;
+            (t, Some(fps))
         };
         sizes.push(serde_json::json!({
             "width": s.size[0], "height": s.size[1], "fps": fps, "rss_mib": rss,
@@ -205,13 +207,13 @@ pub fn run(args: Args, global: Global) -> Result<()> {
                 rss["at_end"].as_f64().unwrap_or(f64::NAN),
                 args.frames
             );
-            println!(
-                "  pipeline on {} threads (one pipeline each): {:.0}",
-                s["all_threads"]["threads"],
-                s["all_threads"]["pipeline_fps"]
-                    .as_f64()
-                    .unwrap_or(f64::NAN)
-            );
+            match s["all_threads"]["pipeline_fps"].as_f64() {
+                Some(all) => println!(
+                    "  pipeline on {} threads (one pipeline each): {all:.0}",
+                    s["all_threads"]["threads"]
+                ),
+                None => println!("  pipeline on all threads: not measured (--one-thread)"),
+            }
         }
         if let Some(r) = rss {
             println!("peak RSS {r:.1} MiB");
