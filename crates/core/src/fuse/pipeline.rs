@@ -701,7 +701,9 @@ impl Pipeline {
                 // measured an object, its disparity is taken as 0 (a faint or camouflaged
                 // person in colour is then still registered).
                 let prior = self.geometry.is_registered().then_some(0.0);
-                if let Some(d) = obj.disparity.update(obs_for[k]).or(prior) {
+                // A merged blob's modes say nothing of how each of its people moves in depth.
+                let alone = owners.len() == 1;
+                if let Some(d) = obj.disparity.update_moving(obs_for[k], alone).or(prior) {
                     parts.push(Part {
                         track: id,
                         d,

@@ -18,6 +18,17 @@
 //!   them without the bias that averaging in `z` has (`z` is convex in `d`, so the mean of noisy
 //!   observations lies towards `d_max`; the median commutes with the monotone map). At 7 frames
 //!   it lags a person walking in depth by about 3 frames (0.3 px at the scenes' fastest).
+//! - Beyond the paper: when no scan line survives, the paper uses "the tracker's prediction",
+//!   which for eq. 7 as printed is the last state. Here the state carries a velocity on `z`
+//!   (an α-β filter: α = `1 − a`, β = [`DisparityTrackerConfig::velocity_gain`]), so the
+//!   prediction keeps moving with a person walking in depth through frames where their
+//!   silhouette is cut by a border or lost, for up to [`DisparityTrackerConfig::coast_frames`].
+//!   `z` is proportional to depth, so a person at constant speed moves at constant velocity
+//!   in it. The velocity is held while an object is merged with another
+//!   ([`DisparityTracker::update_moving`]): a merged blob's modes jump between its people.
+//!   Measured on the stress scene (seeds 1 / 2 / 3): median disparity error
+//!   1.25 / 1.54 / 1.03 px with β = 0, 1.09 / 0.97 / 1.10 with β = 0.25; whiteboard within
+//!   0.0001 F1. β = 0 is eq. 7 exactly (bit for bit).
 //! - `d_max − d` is floored at [`MIN_GAP_PX`] so that an observation at the edge of the range
 //!   does not make `z` infinite.
 
@@ -39,6 +50,13 @@ pub struct DisparityTrackerConfig {
     /// Observations whose median feeds the gate and the smoothing (1: each observation, as
     /// in the paper; at most [`MAX_WINDOW`]).
     pub window: u32,
+    /// Beyond the paper: gain β of a velocity on `z` (an α-β filter whose α is
+    /// `1 − smoothing`), so that the prediction used when no scan line survives moves with
+    /// the person instead of holding. 0: eq. 7 as printed (the prediction holds).
+    pub velocity_gain: f64,
+    /// Frames without an observation over which the velocity is still extrapolated; the
+    /// state holds after that.
+    pub coast_frames: u32,
 }
 
 /// Largest [`DisparityTrackerConfig::window`].
@@ -51,6 +69,8 @@ impl Default for DisparityTrackerConfig {
             smoothing: 0.6,
             reinit_after: 4,
             window: 7,
+            velocity_gain: 0.25,
+            coast_frames: 15,
         }
     }
 }
@@ -60,6 +80,12 @@ impl Default for DisparityTrackerConfig {
 pub struct DisparityTracker {
     d_max: f64,
     z: Option<f64>,
+    /// Velocity of `z` per frame (0 unless [`DisparityTrackerConfig::velocity_gain`] > 0).
+    #[serde(default)]
+    v: f64,
+    /// Frames since the last accepted observation.
+    #[serde(default)]
+    coasted: u32,
     rejected: Vec<f64>,
     /// The last observations in `z`, oldest first.
     recent: VecDeque<f64>,
@@ -71,6 +97,8 @@ impl DisparityTracker {
         DisparityTracker {
             d_max,
             z: None,
+            v: 0.0,
+            coasted: 0,
             rejected: Vec::new(),
             recent: VecDeque::new(),
             cfg,
@@ -84,15 +112,47 @@ impl DisparityTracker {
     /// Feeds one Algorithm 1 output (`None` when it gave none) and returns `d̄`, or `None`
     /// while the object has never had an observation.
     pub fn update(&mut self, observed: Option<f64>) -> Option<f64> {
-        if let Some(d) = observed.filter(|d| d.is_finite()) {
+        self.update_moving(observed, true)
+    }
+
+    /// [`Self::update`], where `moving = false` holds the velocity (neither extrapolated nor
+    /// updated): for an object merged with another, whose observations are the blob's modes.
+    pub fn update_moving(&mut self, observed: Option<f64>, moving: bool) -> Option<f64> {
+        let v = if moving { self.v } else { 0.0 };
+        // The prediction: one frame of velocity (none once coasting has lasted too long, or
+        // where it would carry the state through infinite depth).
+        let predicted = self.z.map(|z| {
+            let p = z + v;
+            if self.coasted < self.cfg.coast_frames && p > 0.0 && p <= 1.0 / MIN_GAP_PX {
+                p
+            } else {
+                z
+            }
+        });
+        let observed = observed.filter(|d| d.is_finite());
+        if observed.is_none() {
+            self.z = predicted;
+            self.coasted = self.coasted.saturating_add(1);
+        }
+        if let Some(d) = observed {
             let zo = self.median_of_recent(self.to_z(d));
-            match self.z {
-                None => self.z = Some(zo),
+            match predicted {
+                None => {
+                    self.z = Some(zo);
+                    self.coasted = 0;
+                }
                 Some(z) if (z - zo).abs() <= self.cfg.gate * z => {
+                    // With no velocity `z` is the state itself: eq. 7 exactly.
                     self.z = Some(self.cfg.smoothing * z + (1.0 - self.cfg.smoothing) * zo);
+                    if moving {
+                        self.v += self.cfg.velocity_gain * (zo - z);
+                    }
+                    self.coasted = 0;
                     self.rejected.clear();
                 }
-                Some(_) => {
+                Some(z) => {
+                    self.z = Some(z);
+                    self.coasted = self.coasted.saturating_add(1);
                     // Keep only rejected observations that agree with each other.
                     if let Some(&last) = self.rejected.last() {
                         if (last - zo).abs() > self.cfg.gate * last {
@@ -103,6 +163,8 @@ impl DisparityTracker {
                     if self.rejected.len() as u32 >= self.cfg.reinit_after.max(1) {
                         let mean = self.rejected.iter().sum::<f64>() / self.rejected.len() as f64;
                         self.z = Some(mean);
+                        self.v = 0.0;
+                        self.coasted = 0;
                         self.rejected.clear();
                     }
                 }
@@ -142,7 +204,79 @@ mod tests {
     fn paper() -> DisparityTrackerConfig {
         DisparityTrackerConfig {
             window: 1,
+            velocity_gain: 0.0,
             ..DisparityTrackerConfig::default()
+        }
+    }
+
+    /// A person walking towards the cameras at constant speed (depth ∝ `1/(d_max − d)`),
+    /// observed exactly except in frames `gap`: the worst error inside the gap.
+    fn worst_in_gap(cfg: DisparityTrackerConfig, gap: std::ops::Range<usize>) -> f64 {
+        let d_max = -2.0;
+        let truth = |i: usize| d_max - 1.0 / (0.2 - 0.002 * i as f64);
+        let mut t = DisparityTracker::new(d_max, cfg);
+        let mut worst: f64 = 0.0;
+        for i in 0..gap.end {
+            let d = t.update((!gap.contains(&i)).then(|| truth(i))).unwrap();
+            if gap.contains(&i) {
+                worst = worst.max((d - truth(i)).abs());
+            }
+        }
+        worst
+    }
+
+    #[test]
+    fn the_prediction_moves_with_a_person_walking_in_depth() {
+        let held = worst_in_gap(
+            DisparityTrackerConfig {
+                velocity_gain: 0.0,
+                ..DisparityTrackerConfig::default()
+            },
+            60..72,
+        );
+        let moving = worst_in_gap(DisparityTrackerConfig::default(), 60..72);
+        assert!(held > 1.0, "held: {held}");
+        assert!(moving < 0.5 * held, "with velocity {moving}, held {held}");
+    }
+
+    #[test]
+    fn coasting_stops_after_its_frames_and_a_merge_holds_the_velocity() {
+        let cfg = DisparityTrackerConfig {
+            coast_frames: 3,
+            ..DisparityTrackerConfig::default()
+        };
+        let mut t = DisparityTracker::new(-2.0, cfg);
+        for i in 0..40 {
+            t.update(Some(-2.0 - 1.0 / (0.2 - 0.002 * i as f64)));
+        }
+        let coasted: Vec<f64> = (0..6).map(|_| t.update(None).unwrap()).collect();
+        assert!(
+            coasted[0] != coasted[1] && coasted[1] != coasted[2],
+            "{coasted:?}"
+        );
+        assert_eq!(coasted[3], coasted[5], "{coasted:?}");
+        // Merged: neither extrapolated nor changed by the blob's modes.
+        let before = t.disparity().unwrap();
+        assert_eq!(t.update_moving(None, false).unwrap(), before);
+    }
+
+    #[test]
+    fn without_velocity_gain_the_state_is_eq_7_bit_for_bit() {
+        let (a, gate) = (0.6, 0.25);
+        let mut t = DisparityTracker::new(-2.0, paper());
+        let mut z: Option<f64> = None;
+        for i in 0..50 {
+            let obs = (i % 7 != 3).then(|| -30.0 + ((i * 37) % 11) as f64 * 0.3);
+            let got = t.update(obs);
+            if let Some(d) = obs {
+                let zo = 1.0 / (-2.0 - d);
+                z = Some(match z {
+                    None => zo,
+                    Some(z) if (z - zo).abs() <= gate * z => a * z + (1.0 - a) * zo,
+                    Some(z) => z,
+                });
+            }
+            assert_eq!(got, z.map(|z| -2.0 - 1.0 / z), "frame {i}");
         }
     }
 
