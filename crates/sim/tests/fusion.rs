@@ -395,13 +395,13 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0xac64223afe64c27a),
+    ("stress", "fused", 0x865dcfb536c1d3b8),
     ("stress", "color", 0x85a8cb6e04c4437e),
-    ("stress", "thermal", 0x589539da0ee6bc59),
+    ("stress", "thermal", 0xf12344bf70395cd5),
     ("stress", "warp", 0xdc89db3aecde0fd2),
-    ("whiteboard", "fused", 0xdfab3dc3546bcaf8),
+    ("whiteboard", "fused", 0xf6027efe4ed8a1bb),
     ("whiteboard", "color", 0xc1d607aabdbdf43f),
-    ("whiteboard", "thermal", 0x2bed14de576ea2c7),
+    ("whiteboard", "thermal", 0x1851df5453963758),
     ("whiteboard", "warp", 0x64d05efc5ccdc208),
 ];
 
@@ -496,7 +496,7 @@ fn check(name: &str, outs: &[(Method, Outcome)], bars: &Bars) {
     );
     let dm = median(&fused.disparity_errors);
     assert!(
-        dm <= 2.0,
+        dm <= 1.0,
         "{name}: median disparity error {dm:.3} px (issue target 1 px)"
     );
     let shadow = fused.shadow_fg as f64 / fused.shadow_px.max(1) as f64;

@@ -204,6 +204,14 @@ pub struct FusionConfig {
     /// only through the blur of the body's thermal edge; dark clothing is as warm as the
     /// person. 0 keeps them all (the paper's AND).
     pub shadow_min_warmth: f64,
+    /// Beyond the paper: an object's tracked disparity (eq. 7) starts only from an observation
+    /// of it alone, and, where its thermal blob is cut by the image's left or right border,
+    /// only once that blob is at least this fraction as wide as it is tall. A sliver at the
+    /// border measures the border and whatever colour lies beside it, not the person; and in a
+    /// merged blob an object with no disparity yet cannot be told which mode is its own. Until
+    /// it starts, the object's own estimate registers it frame by frame, untracked. 0 lets
+    /// any observation of it alone start it.
+    pub start_min_width_ratio: f64,
 }
 
 impl Default for FusionConfig {
@@ -225,6 +233,7 @@ impl Default for FusionConfig {
             camouflage_min_aspect: 1.3,
             camouflage_min_warmth: 0.7,
             shadow_min_warmth: 0.2,
+            start_min_width_ratio: 0.25,
         }
     }
 }
@@ -703,12 +712,32 @@ impl Pipeline {
                 let prior = self.geometry.is_registered().then_some(0.0);
                 // A merged blob's modes say nothing of how each of its people moves in depth.
                 let alone = owners.len() == 1;
-                if let Some(d) = obj.disparity.update_moving(obs_for[k], alone).or(prior) {
-                    parts.push(Part {
+                // What may start an object's disparity (beyond the paper): an observation of
+                // it alone, and not of a sliver cut by the image border.
+                let starts = obj.disparity.disparity().is_some()
+                    || may_start(
+                        alone,
+                        border_t.is_some(),
+                        bt.bbox,
+                        self.cfg.start_min_width_ratio,
+                    );
+                let obs = obs_for[k].filter(|_| starts);
+                match obj.disparity.update_moving(obs, alone).or(prior) {
+                    Some(d) => parts.push(Part {
                         track: id,
                         d,
                         trusted: part_trusted,
-                    });
+                    }),
+                    // Not started yet: its own estimate registers it for this frame only.
+                    None => {
+                        if let (true, Some(d)) = (alone, obs_for[k]) {
+                            parts.push(Part {
+                                track: 0,
+                                d,
+                                trusted: false,
+                            });
+                        }
+                    }
                 }
             }
             // Modes that no track claims (people entering already merged) still register
@@ -844,6 +873,20 @@ impl Pipeline {
         }
         Ok(())
     }
+}
+
+/// Whether an observation may start an object's tracked disparity
+/// ([`FusionConfig::start_min_width_ratio`]): of the object alone, and not of a thermal blob cut
+/// by the image's left or right border to a sliver narrower than `min_width_ratio` of its height.
+fn may_start(
+    alone: bool,
+    cut_by_border: bool,
+    thermal_box: crate::blobs::BBox,
+    min_width_ratio: f64,
+) -> bool {
+    let sliver = cut_by_border
+        && (thermal_box.width() as f64) < min_width_ratio * thermal_box.height() as f64;
+    alone && !sliver
 }
 
 fn bbox_of(b: &Blob) -> BBox {
@@ -1015,6 +1058,25 @@ mod tests {
                 .to_string();
             assert!(e.contains(needle), "{bad}: {e}");
         }
+    }
+
+    #[test]
+    fn a_disparity_starts_from_an_object_alone_and_not_from_a_border_sliver() {
+        let b = |x0, x1| crate::blobs::BBox {
+            x0,
+            y0: 10,
+            x1,
+            y1: 50,
+        };
+        // 5 px wide, 40 tall, cut by the border: a sliver.
+        assert!(!may_start(true, true, b(0, 5), 0.25));
+        // The same blob away from the border, or once it is a quarter as wide as tall.
+        assert!(may_start(true, false, b(20, 25), 0.25));
+        assert!(may_start(true, true, b(0, 10), 0.25));
+        // Merged with another object: never, whatever its shape.
+        assert!(!may_start(false, false, b(20, 40), 0.25));
+        // 0 lets any observation of it alone start it.
+        assert!(may_start(true, true, b(0, 1), 0.0));
     }
 
     #[test]
