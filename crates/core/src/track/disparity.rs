@@ -26,9 +26,10 @@
 //!   `z` is proportional to depth, so a person at constant speed moves at constant velocity
 //!   in it. The velocity is held while an object is merged with another
 //!   ([`DisparityTracker::update_moving`]): a merged blob's modes jump between its people.
-//!   Measured on the stress scene (seeds 1 / 2 / 3): median disparity error
-//!   1.25 / 1.54 / 1.03 px with β = 0, 1.09 / 0.97 / 1.10 with β = 0.25; whiteboard within
-//!   0.0001 F1. β = 0 is eq. 7 exactly (bit for bit).
+//!   Measured on the stress scene (seeds 1 / 2 / 3, before the start rule of
+//!   `FusionConfig::start_min_width_ratio`): median disparity error 1.25 / 1.54 / 1.03 px with
+//!   β = 0, 1.09 / 0.97 / 1.10 with β = 0.25; whiteboard within 0.0001 F1. β = 0 is eq. 7
+//!   exactly (bit for bit).
 //! - `d_max − d` is floored at [`MIN_GAP_PX`] so that an observation at the edge of the range
 //!   does not make `z` infinite.
 
@@ -54,8 +55,8 @@ pub struct DisparityTrackerConfig {
     /// `1 − smoothing`), so that the prediction used when no scan line survives moves with
     /// the person instead of holding. 0: eq. 7 as printed (the prediction holds).
     pub velocity_gain: f64,
-    /// Frames without an observation over which the velocity is still extrapolated; the
-    /// state holds after that.
+    /// Frames without an accepted observation (none, or gated out) over which the velocity
+    /// is still extrapolated; the state holds after that.
     pub coast_frames: u32,
 }
 
