@@ -14,7 +14,7 @@
 //!
 //! Reading chosen: the paper typesets the factor `(1 + Σ D_{i+2} r^{2i})` inside each row after
 //! the second term, which would scale only one of the two terms; we apply it to the whole
-//! tangential vector, as in Brown's decentring model the paper cites ([4]). The paper states
+//! tangential vector, as in Brown's decentring model the paper cites (\[4\]). The paper states
 //! the two kinds separately; their sum about one centre is the combined model (radial alone
 //! is exactly [`RadialDistortion`]). `r` is in pixels, as in the calibration file, so the
 //! coefficients are small (κ1 ≈ 1e-7 for a few pixels of distortion at a VGA corner).

@@ -4,7 +4,7 @@
 mod disparity;
 mod local;
 
-pub use disparity::{DisparityTracker, DisparityTrackerConfig};
+pub use disparity::{DisparityTracker, DisparityTrackerConfig, MAX_WINDOW};
 pub use local::{
     Appearance, BBox, LocalTracker, LocalTrackerConfig, Observation, Track, TrackState,
 };
