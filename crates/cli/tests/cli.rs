@@ -916,16 +916,20 @@ fn segment_batch_of_sequences_equals_one_run_each() {
 
 #[test]
 fn bench_json_has_the_contract_fields_and_one_thread_is_not_a_nan() {
-    let o = thermovis(&[
-        "--quiet",
-        "bench",
-        "--json",
-        "--frames",
-        "12",
-        "--scales",
-        "1",
-        "--one-thread",
-    ]);
+    // A short one-thread run, as JSON or as text.
+    let bench = |json: &[&str]| {
+        let args = [
+            "--quiet",
+            "bench",
+            "--frames",
+            "12",
+            "--scales",
+            "1",
+            "--one-thread",
+        ];
+        thermovis(&[&args[..], json].concat())
+    };
+    let o = bench(&["--json"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
     assert_eq!(
@@ -947,15 +951,7 @@ fn bench_json_has_the_contract_fields_and_one_thread_is_not_a_nan() {
     // Skipped with --one-thread: null, never a made-up figure.
     assert!(v["all_threads"]["pipeline_fps"].is_null(), "{v}");
 
-    let o = thermovis(&[
-        "--quiet",
-        "bench",
-        "--frames",
-        "12",
-        "--scales",
-        "1",
-        "--one-thread",
-    ]);
+    let o = bench(&[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(!text.contains("NaN"), "{text}");

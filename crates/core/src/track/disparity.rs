@@ -130,30 +130,29 @@ impl DisparityTracker {
                 z
             }
         });
-        let observed = observed.filter(|d| d.is_finite());
-        if observed.is_none() {
-            self.z = predicted;
-            self.coasted = self.coasted.saturating_add(1);
-        }
-        if let Some(d) = observed {
-            let zo = self.median_of_recent(self.to_z(d));
-            match predicted {
-                None => {
-                    self.z = Some(zo);
-                    self.coasted = 0;
+        let zo = observed
+            .filter(|d| d.is_finite())
+            .map(|d| self.median_of_recent(self.to_z(d)));
+        match (predicted, zo) {
+            (None, None) => {}
+            (None, Some(zo)) => {
+                self.z = Some(zo);
+                self.coasted = 0;
+            }
+            (Some(z), Some(zo)) if (z - zo).abs() <= self.cfg.gate * z => {
+                // With no velocity `z` is the state itself: eq. 7 exactly.
+                self.z = Some(self.cfg.smoothing * z + (1.0 - self.cfg.smoothing) * zo);
+                if moving {
+                    self.v += self.cfg.velocity_gain * (zo - z);
                 }
-                Some(z) if (z - zo).abs() <= self.cfg.gate * z => {
-                    // With no velocity `z` is the state itself: eq. 7 exactly.
-                    self.z = Some(self.cfg.smoothing * z + (1.0 - self.cfg.smoothing) * zo);
-                    if moving {
-                        self.v += self.cfg.velocity_gain * (zo - z);
-                    }
-                    self.coasted = 0;
-                    self.rejected.clear();
-                }
-                Some(z) => {
-                    self.z = Some(z);
-                    self.coasted = self.coasted.saturating_add(1);
+                self.coasted = 0;
+                self.rejected.clear();
+            }
+            // No observation, or one gated out: the state follows the prediction.
+            (Some(z), zo) => {
+                self.z = Some(z);
+                self.coasted = self.coasted.saturating_add(1);
+                if let Some(zo) = zo {
                     // Keep only rejected observations that agree with each other.
                     if let Some(&last) = self.rejected.last() {
                         if (last - zo).abs() > self.cfg.gate * last {
