@@ -170,6 +170,12 @@ pub struct FusionConfig {
     pub scanline: ScanLineConfig,
     /// Smallest fraction of the shorter blob's rectified height two blobs must share to match.
     pub min_row_overlap: f64,
+    /// Beyond the paper: once every thermal track a thermal blob holds has a tracked
+    /// disparity, a colour blob matches it only if shifted by a disparity within this margin
+    /// of theirs (rectified px) rather than anywhere in the calibrated range. A highlight or a
+    /// shadow several people-widths away then no longer joins the colour silhouette that
+    /// Algorithm 1 scans. Infinite: the calibrated range, as the paper.
+    pub match_margin_px: f64,
     /// Margin around each object's region in which Algorithm 2 runs, colour px.
     pub roi_margin_px: u32,
     /// Width of the boundary band in which colour alone decides, colour px (0 = the paper's AND).
@@ -223,6 +229,7 @@ impl Default for FusionConfig {
             disparity: DisparityTrackerConfig::default(),
             scanline: ScanLineConfig::default(),
             min_row_overlap: 0.5,
+            match_margin_px: 4.0,
             roi_margin_px: 6,
             edge_band_px: 2,
             edge_min_contrast: 12.0,
@@ -595,6 +602,8 @@ impl Pipeline {
                 continue;
             };
             let (tx0, tx1) = x_range(&rt);
+            let owners: &[u32] = &ids_t[ti];
+            let (match_min, match_max) = self.match_range(owners);
             let mut color_blobs = Vec::new();
             let mut union = BoundarySegments {
                 segments: Vec::new(),
@@ -609,8 +618,8 @@ impl Pipeline {
                 // Rows must overlap, and the colour blob shifted by some disparity in range must
                 // meet the thermal blob.
                 if overlap / shorter >= self.cfg.min_row_overlap
-                    && cx0 + range.min <= tx1 + 1.0
-                    && cx1 + range.max >= tx0 - 1.0
+                    && cx0 + match_min <= tx1 + 1.0
+                    && cx1 + match_max >= tx0 - 1.0
                 {
                     color_blobs.push(ci);
                     union.segments.extend_from_slice(&rc.segments);
@@ -624,7 +633,6 @@ impl Pipeline {
                     }
                 }
             }
-            let owners: &[u32] = &ids_t[ti];
             // One person: lines whose runs differ in width are dropped (shadows); merged people
             // differ in width by nature, so their split uses the paper's lines (§8).
             let paper = ScanLineConfig {
@@ -789,6 +797,31 @@ impl Pipeline {
             .collect();
         self.objects.retain(|o| alive.contains(&o.thermal_track));
         registered
+    }
+
+    /// The disparities at which a colour blob may match a thermal blob holding these thermal
+    /// tracks: the calibrated range, narrowed to their tracked disparities ±
+    /// [`FusionConfig::match_margin_px`] once every one of them has one.
+    fn match_range(&self, owners: &[u32]) -> (f64, f64) {
+        let range = self.geometry.disparity;
+        let tracked: Option<Vec<f64>> = owners
+            .iter()
+            .map(|id| {
+                self.objects
+                    .iter()
+                    .find(|o| o.thermal_track == *id)
+                    .and_then(|o| o.disparity.disparity())
+            })
+            .collect();
+        match tracked {
+            Some(ds) if !ds.is_empty() && self.cfg.match_margin_px.is_finite() => {
+                let lo = ds.iter().copied().fold(f64::INFINITY, f64::min);
+                let hi = ds.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                let m = self.cfg.match_margin_px.max(0.0);
+                ((lo - m).max(range.min), (hi + m).min(range.max))
+            }
+            _ => (range.min, range.max),
+        }
     }
 
     fn clean(&mut self, color: bool, out: &mut Mask) -> Result<()> {
@@ -1058,6 +1091,60 @@ mod tests {
                 .to_string();
             assert!(e.contains(needle), "{bad}: {e}");
         }
+    }
+
+    #[test]
+    fn a_tracked_object_matches_only_colour_blobs_near_its_own_disparity() {
+        // Thermal blob at x 40..52; its person in colour at 43..55 (d = -3); a highlight in
+        // colour only at 30..36, which some disparity of the calibrated range (±6) would put
+        // on the thermal blob, but not one near -3.
+        let rect = |x0: u32, x1: u32| {
+            let mut m = Mask::new(W, H);
+            for y in 20..60 {
+                for x in x0..x1 {
+                    m.set(x, y, true);
+                }
+            }
+            m
+        };
+        let blobs = |p: &mut Pipeline, m: &Mask| {
+            let mut v = Vec::new();
+            p.extractor.extract(m, &mut v).unwrap();
+            v
+        };
+        let mut colour = rect(43, 55);
+        for y in 24..40 {
+            for x in 30..36 {
+                colour.set(x, y, true);
+            }
+        }
+        let matched = |margin: f64, tracked: bool| {
+            let cfg = FusionConfig {
+                match_margin_px: margin,
+                ..FusionConfig::default()
+            };
+            let mut p = pipeline_with(Method::Fused, cfg);
+            let (bc, bt) = (blobs(&mut p, &colour), blobs(&mut p, &rect(40, 52)));
+            assert_eq!((bc.len(), bt.len()), (2, 1));
+            let mut disparity = DisparityTracker::new(6.0, cfg.disparity);
+            if tracked {
+                disparity.update(Some(-3.0));
+            }
+            p.objects.push(FusedObject {
+                thermal_track: 7,
+                disparity,
+                origin: [0.0; 2],
+                travelled: 0.0,
+            });
+            let reg = p.register(&bc, &bt, &[vec![7]]);
+            let mut x0s: Vec<u32> = reg[0].color_blobs.iter().map(|&i| bc[i].bbox.x0).collect();
+            x0s.sort_unstable();
+            x0s
+        };
+        assert_eq!(matched(4.0, true), vec![43]);
+        // The paper's whole range, and an object with no disparity yet: both blobs.
+        assert_eq!(matched(f64::INFINITY, true), vec![30, 43]);
+        assert_eq!(matched(4.0, false), vec![30, 43]);
     }
 
     #[test]
