@@ -399,7 +399,7 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ("stress", "color", 0x85a8cb6e04c4437e),
     ("stress", "thermal", 0xc113588e7d5591b4),
     ("stress", "warp", 0xdc89db3aecde0fd2),
-    ("whiteboard", "fused", 0xccc6750127de3751),
+    ("whiteboard", "fused", 0x9930a4026fef225f),
     ("whiteboard", "color", 0xc1d607aabdbdf43f),
     ("whiteboard", "thermal", 0x26686e24be257bd2),
     ("whiteboard", "warp", 0x64d05efc5ccdc208),

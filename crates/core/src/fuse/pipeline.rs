@@ -202,7 +202,8 @@ pub struct FusionConfig {
     pub camouflage_min_aspect: f64,
     /// Beyond the paper: a pixel the camouflage rule adds must be at least this fraction as
     /// warm (thermal z-score) as the median of the track's pixels that both modalities confirm
-    /// (human temperature, not a warm chair's). 0 keeps every first-tier thermal pixel.
+    /// (human temperature, not a warm chair's); in a frame where colour confirms none, the
+    /// median its track last had while trusted. 0 keeps every first-tier thermal pixel.
     pub camouflage_min_warmth: f64,
     /// Beyond the paper: a shadow-like pixel (the background's colour, darker) stays in the
     /// fused region only where thermal reads at least this fraction of the median z-score of
@@ -276,6 +277,10 @@ struct FusedObject {
     /// Where the track was first seen (thermal px), and the farthest it has been from there.
     origin: [f64; 2],
     travelled: f64,
+    /// The median thermal z-score of the pixels both modalities last confirmed in this track's
+    /// region, while it was trusted: how warm the person is, for the camouflage rule on
+    /// frames where colour confirms nothing (see [`FusionConfig::camouflage_min_warmth`]).
+    warmth: Option<f32>,
 }
 
 /// One registered part of a thermal blob: the thermal track it belongs to (0 for an
@@ -294,6 +299,8 @@ struct Registered {
     thermal_blob: usize,
     color_blobs: Vec<usize>,
     parts: Vec<Part>,
+    /// The largest remembered warmth ([`FusedObject::warmth`]) of the trusted parts' tracks.
+    warmth: Option<f32>,
     /// Algorithm 1 samples (rectified y, rectified colour x, part) when there are several parts.
     samples: Vec<(f64, f64, usize)>,
 }
@@ -519,7 +526,19 @@ impl Pipeline {
                     local_t: &local_t,
                     z: &z_img,
                 };
-                let part_boxes = self.fuse_object(frame, roi, reg, &mut scratch, &mut out);
+                let (part_boxes, warmth) =
+                    self.fuse_object(frame, roi, reg, &mut scratch, &mut out);
+                if let Some(w) = warmth {
+                    for part in reg.parts.iter().filter(|p| p.trusted) {
+                        if let Some(o) = self
+                            .objects
+                            .iter_mut()
+                            .find(|o| o.thermal_track == part.track)
+                        {
+                            o.warmth = Some(w);
+                        }
+                    }
+                }
                 for (k, pb) in part_boxes.into_iter().enumerate() {
                     let part = &reg.parts[k];
                     if let (Some(pb), true) = (pb, part.track != 0) {
@@ -700,6 +719,7 @@ impl Pipeline {
                             disparity: DisparityTracker::new(range.max, self.cfg.disparity),
                             origin: centre,
                             travelled: 0.0,
+                            warmth: None,
                         });
                         self.objects.len() - 1
                     }
@@ -781,10 +801,19 @@ impl Pipeline {
                     }
                 }
             }
+            let warmth = parts
+                .iter()
+                .filter(|p| p.trusted)
+                .filter_map(|p| {
+                    let o = self.objects.iter().find(|o| o.thermal_track == p.track)?;
+                    o.warmth
+                })
+                .reduce(f32::max);
             registered.push(Registered {
                 thermal_blob: ti,
                 color_blobs,
                 parts,
+                warmth,
                 samples,
             });
         }
@@ -1135,6 +1164,7 @@ mod tests {
                 disparity,
                 origin: [0.0; 2],
                 travelled: 0.0,
+                warmth: None,
             });
             let reg = p.register(&bc, &bt, &[vec![7]]);
             let mut x0s: Vec<u32> = reg[0].color_blobs.iter().map(|&i| bc[i].bbox.x0).collect();
@@ -1558,6 +1588,69 @@ mod tests {
         assert!(
             chair_kept[1] * 10 <= chair_kept[0],
             "chair pixels kept without and with the warmth test: {chair_kept:?}"
+        );
+    }
+
+    /// A person walks up to a warm chair and vanishes (behind something) while their blob and
+    /// the chair's are merged: the thermal tracker hands the person's trusted track to the
+    /// chair, which colour does not see. The camouflage rule then compares the chair with the
+    /// warmth the track had as a person, and the chair stays out.
+    #[test]
+    fn a_trusted_track_handed_to_a_chair_does_not_keep_it() {
+        const CHAIR: std::ops::Range<u32> = 64..78;
+        let mut p = pipeline(Method::Fused);
+        let mut rng = Rng::new(4);
+        let (mut chair_fg, mut alone) = (0, 0);
+        for f in 0..24u32 {
+            let (mut c, mut t) = background(&mut rng);
+            let mut gt = GrayImage::new(W, H);
+            let x0 = 10 + 4 * f;
+            let gone = x0 + 12 > CHAIR.start + 4;
+            // The chair's warmth shows once the person reaches it (as a seat's does once they
+            // stand up), so its blob is born merged with theirs.
+            if x0 + 12 >= CHAIR.start {
+                for y in 40..60 {
+                    for x in CHAIR {
+                        t.put_pixel(x, y, Luma([90]));
+                    }
+                }
+            }
+            if !gone {
+                person(
+                    &mut c,
+                    &mut t,
+                    &mut gt,
+                    x0,
+                    -2,
+                    12..60,
+                    [200, 40, 40],
+                    false,
+                );
+            }
+            let out = p
+                .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                .unwrap();
+            if gone {
+                alone += 1;
+                let m = out.mask.as_gray();
+                chair_fg += (40..60)
+                    .flat_map(|y| CHAIR.map(move |x| (x + 2, y)))
+                    .filter(|&(x, y)| m.get_pixel(x, y).0[0] > 0)
+                    .count();
+            }
+        }
+        assert!(alone >= 8, "the chair must be left alone ({alone} frames)");
+        assert!(
+            p.objects
+                .iter()
+                .any(|o| o.warmth.is_some() && o.travelled > 0.0),
+            "the person's track must have been trusted"
+        );
+        // Without the remembered warmth the whole chair (280 px) stayed in every frame.
+        let area = CHAIR.len() * 20;
+        assert!(
+            chair_fg * 10 <= area * alone,
+            "chair pixels kept: {chair_fg} over {alone} frames"
         );
     }
 

@@ -59,7 +59,9 @@ const ASK: u8 = 32;
 impl Pipeline {
     /// Algorithm 2 (or the thermal-only baseline) over one object's region, then the
     /// beyond-the-paper refinements: the edge band decided by colour, and the camouflage rule.
-    /// Returns, per part, the box of the pixels it set.
+    /// Returns, per part, the box of the pixels it set, and, where a part is trusted and both
+    /// modalities confirm some pixels, their median thermal z-score (the person's warmth, for
+    /// the trusted parts' tracks to remember).
     pub(super) fn fuse_object(
         &self,
         frame: FrameRefs<'_>,
@@ -67,7 +69,7 @@ impl Pipeline {
         reg: &Registered,
         s: &mut RoiScratch,
         out: &mut Mask,
-    ) -> Vec<Option<[u32; 4]>> {
+    ) -> (Vec<Option<[u32; 4]>>, Option<f32>) {
         let FrameRefs {
             color,
             thermal,
@@ -88,6 +90,7 @@ impl Pipeline {
         self.colour_tests(color, roi, rw, s);
 
         let fused = self.method == Method::Fused;
+        let mut warmth = None;
         s.f.clear();
         s.f.extend(s.flags.iter().map(|&fl| match self.method {
             Method::Thermal => fl & T_FG != 0,
@@ -97,9 +100,12 @@ impl Pipeline {
             let n_t = s.flags.iter().filter(|&&fl| fl & T_FG != 0).count();
             let n_f = s.f.iter().filter(|v| **v).count();
             let trusted = reg.parts.iter().any(|p| p.trusted);
-            if trusted && n_t > 0 && (n_f as f64) < self.cfg.camouflage_ratio * n_t as f64 {
-                // Colour misses most of a moving, person-shaped warm track: camouflage.
-                self.camouflage_fill(reg, s);
+            if trusted && n_t > 0 {
+                warmth = confirmed_warmth(s);
+                if (n_f as f64) < self.cfg.camouflage_ratio * n_t as f64 {
+                    // Colour misses most of a moving, person-shaped warm track: camouflage.
+                    self.camouflage_fill(reg, s, warmth.or(reg.warmth));
+                }
             }
             if n_t > 0 && n_f as f64 >= self.cfg.hull_min_support * n_t as f64 {
                 hull_fill(s, rw, rh, self.cfg.hull_max_gap_px);
@@ -130,7 +136,7 @@ impl Pipeline {
                 });
             }
         }
-        boxes
+        (boxes, warmth)
     }
 
     /// The camouflage rule: in the parts of the region whose own track is trusted, the
@@ -139,22 +145,13 @@ impl Pipeline {
     /// of the median z-score over the pixels both modalities confirm, so the residual heat of a
     /// chair just left (cooler than the body that warmed it) stays out even when its blob has
     /// merged with the person's.
-    fn camouflage_fill(&self, reg: &Registered, s: &mut RoiScratch) {
-        let mut confirmed: Vec<f32> =
-            s.f.iter()
-                .zip(&s.flags)
-                .zip(&s.z)
-                .filter(|((f, fl), _)| **f && **fl & T_FG != 0)
-                .map(|(_, z)| *z)
-                .collect();
-        // No confirmed pixel at all: nothing to compare with, any first-tier pixel joins.
-        let z_min = match confirmed.len() {
-            0 => 0.0,
-            n => {
-                let (_, median, _) = confirmed.select_nth_unstable_by(n / 2, f32::total_cmp);
-                *median * self.cfg.camouflage_min_warmth as f32
-            }
-        };
+    ///
+    /// `warmth` is that median, or, where colour confirms nothing in this frame, the one the
+    /// track last had: otherwise a trusted track that the thermal tracker has handed to the
+    /// chair its person just left (they walk off, the chair's blob is the nearer) would keep the
+    /// whole chair. With neither, any first-tier pixel joins.
+    fn camouflage_fill(&self, reg: &Registered, s: &mut RoiScratch, warmth: Option<f32>) {
+        let z_min = warmth.map_or(0.0, |w| w * self.cfg.camouflage_min_warmth as f32);
         for (((f, &fl), &k), &z) in s.f.iter_mut().zip(&s.flags).zip(&s.part_of).zip(&s.z) {
             if reg.parts[k as usize].trusted {
                 *f = fl & T_LOOSE != 0 && (*f || z >= z_min);
@@ -371,6 +368,24 @@ impl Pipeline {
             }
         }
     }
+}
+
+/// The median thermal z-score of the region's pixels that both modalities confirm (`None`:
+/// there are none).
+fn confirmed_warmth(s: &RoiScratch) -> Option<f32> {
+    let mut confirmed: Vec<f32> =
+        s.f.iter()
+            .zip(&s.flags)
+            .zip(&s.z)
+            .filter(|((f, fl), _)| **f && **fl & T_FG != 0)
+            .map(|(_, z)| *z)
+            .collect();
+    let n = confirmed.len();
+    if n == 0 {
+        return None;
+    }
+    let (_, median, _) = confirmed.select_nth_unstable_by(n / 2, f32::total_cmp);
+    Some(*median)
 }
 
 /// The colour at an in-image pixel (grey replicated); black outside (never asked).
