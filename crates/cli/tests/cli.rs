@@ -842,6 +842,15 @@ fn segment_reads_a_config_file_and_names_unknown_keys() {
     let msg = stderr_line(&o);
     assert!(msg.contains("edge_band_pix"), "{msg}");
     assert!(!d.join("o_set_bad").exists());
+    // A number out of range (a NaN here) is named too, and nothing is written.
+    let o = with_set("fusion.disparity.gate=nan", "o_set_nan");
+    assert!(!o.status.success());
+    let msg = stderr_line(&o);
+    assert!(
+        msg.contains("fusion.disparity.gate") && msg.contains("NaN"),
+        "{msg}"
+    );
+    assert!(!d.join("o_set_nan").exists());
 }
 
 #[test]

@@ -31,7 +31,7 @@ use crate::register::{
 };
 use crate::track::{
     Appearance, BBox, DisparityTracker, DisparityTrackerConfig, LocalTracker, LocalTrackerConfig,
-    Observation, TrackState,
+    Observation, TrackState, MAX_WINDOW,
 };
 use crate::{Error, Pair, Result};
 use image::RgbImage;
@@ -221,6 +221,140 @@ pub struct FusionConfig {
     pub start_min_width_ratio: f64,
 }
 
+/// What a configuration number may be.
+#[derive(Clone, Copy)]
+enum Allowed {
+    /// Finite and > 0.
+    Positive,
+    /// Finite and ≥ 0.
+    NonNegative,
+    /// ≥ 0, infinity included (a check turned off).
+    NonNegativeOrInf,
+    /// In [0, 1].
+    Fraction,
+}
+
+impl FusionConfig {
+    /// Every number in range, named by its `thermovis config` key where it is not: a NaN or
+    /// a negative from a configuration file is an error here, not a silent default or a
+    /// pipeline that never gates. (The morphology element is checked where it is built.)
+    pub fn validate(&self) -> Result<()> {
+        use Allowed::*;
+        let t = &self.tracker;
+        let d = &self.disparity;
+        let s = &self.scanline;
+        let checks: [(&str, f64, Allowed); 25] = [
+            ("fusion.tracker.alpha", t.alpha, Fraction),
+            (
+                "fusion.tracker.gate_diagonals",
+                t.gate_diagonals,
+                NonNegative,
+            ),
+            ("fusion.tracker.gate_min_px", t.gate_min_px, NonNegative),
+            (
+                "fusion.tracker.appearance_weight",
+                t.appearance_weight,
+                NonNegative,
+            ),
+            ("fusion.tracker.merge_cover", t.merge_cover, Fraction),
+            ("fusion.disparity.gate", d.gate, Positive),
+            ("fusion.disparity.smoothing", d.smoothing, Fraction),
+            ("fusion.disparity.velocity_gain", d.velocity_gain, Fraction),
+            ("fusion.scanline.line_step_px", s.line_step_px, Positive),
+            ("fusion.scanline.bin_px", s.bin_px, Positive),
+            (
+                "fusion.scanline.min_mode_fraction",
+                s.min_mode_fraction,
+                Fraction,
+            ),
+            (
+                "fusion.scanline.min_mode_separation_px",
+                s.min_mode_separation_px,
+                NonNegative,
+            ),
+            (
+                "fusion.scanline.max_width_mismatch_px",
+                s.max_width_mismatch_px,
+                NonNegativeOrInf,
+            ),
+            (
+                "fusion.scanline.max_width_mismatch_fraction",
+                s.max_width_mismatch_fraction,
+                NonNegativeOrInf,
+            ),
+            ("fusion.min_row_overlap", self.min_row_overlap, Fraction),
+            (
+                "fusion.match_margin_px",
+                self.match_margin_px,
+                NonNegativeOrInf,
+            ),
+            (
+                "fusion.edge_min_contrast",
+                self.edge_min_contrast as f64,
+                NonNegative,
+            ),
+            (
+                "fusion.hull_min_support",
+                self.hull_min_support,
+                NonNegative,
+            ),
+            (
+                "fusion.camouflage_ratio",
+                self.camouflage_ratio,
+                NonNegative,
+            ),
+            (
+                "fusion.camouflage_min_travel",
+                self.camouflage_min_travel,
+                NonNegative,
+            ),
+            (
+                "fusion.camouflage_min_aspect",
+                self.camouflage_min_aspect,
+                NonNegative,
+            ),
+            (
+                "fusion.camouflage_min_warmth",
+                self.camouflage_min_warmth,
+                NonNegative,
+            ),
+            (
+                "fusion.shadow_min_warmth",
+                self.shadow_min_warmth,
+                NonNegative,
+            ),
+            (
+                "fusion.start_min_width_ratio",
+                self.start_min_width_ratio,
+                NonNegative,
+            ),
+            (
+                "fusion.disparity.reinit_after",
+                d.reinit_after as f64,
+                Positive,
+            ),
+        ];
+        for (key, v, allowed) in checks {
+            let (ok, want) = match allowed {
+                Positive => (v.is_finite() && v > 0.0, "finite and > 0"),
+                NonNegative => (v.is_finite() && v >= 0.0, "finite and >= 0"),
+                NonNegativeOrInf => (v >= 0.0, ">= 0 (inf turns it off)"),
+                Fraction => ((0.0..=1.0).contains(&v), "within [0, 1]"),
+            };
+            if !ok {
+                return Err(Error::invalid(key, format!("{v}; must be {want}")));
+            }
+        }
+        if !(1..=MAX_WINDOW).contains(&d.window) {
+            return Err(Error::invalid(
+                "fusion.disparity.window",
+                format!("{}; must be within [1, {MAX_WINDOW}]", d.window),
+            ));
+        }
+        Ok(())
+    }
+}
+
 impl Default for FusionConfig {
     fn default() -> Self {
         FusionConfig {
@@ -393,6 +527,7 @@ impl Pipeline {
         let (cw, ch) = codebook.dimensions();
         let (tw, th) = thermal.dimensions();
         geometry.check_sizes((cw, ch), (tw, th))?;
+        cfg.validate()?;
         if method == Method::Warp && warp.is_none() {
             return Err(Error::invalid(
                 "method warp",
@@ -1123,6 +1258,47 @@ mod tests {
     }
 
     #[test]
+    fn bad_fusion_numbers_are_errors_naming_their_key() {
+        assert!(FusionConfig::default().validate().is_ok());
+        let overrides = [
+            ("fusion.scanline.bin_px=nan", "fusion.scanline.bin_px"),
+            (
+                "fusion.scanline.line_step_px=0",
+                "fusion.scanline.line_step_px",
+            ),
+            ("fusion.disparity.gate=nan", "fusion.disparity.gate"),
+            (
+                "fusion.disparity.smoothing=-3",
+                "fusion.disparity.smoothing",
+            ),
+            ("fusion.disparity.window=0", "fusion.disparity.window"),
+            ("fusion.disparity.window=99", "fusion.disparity.window"),
+            ("fusion.tracker.alpha=1.5", "fusion.tracker.alpha"),
+            ("fusion.match_margin_px=-1", "fusion.match_margin_px"),
+            (
+                "fusion.camouflage_min_warmth=inf",
+                "fusion.camouflage_min_warmth",
+            ),
+        ];
+        for (o, key) in overrides {
+            let cfg = PipelineConfig::from_toml_with_overrides("", "f.toml", &[o.into()]).unwrap();
+            let e = cfg.fusion.validate().unwrap_err().to_string();
+            assert!(e.contains(key), "{o}: {e}");
+            // And the pipeline refuses it.
+            let e = try_pipeline_with(Method::Fused, cfg.fusion).err();
+            assert!(e.is_some_and(|e| e.to_string().contains(key)), "{o}");
+        }
+        // Infinity turns a check off where the key says so.
+        for o in [
+            "fusion.match_margin_px=inf",
+            "fusion.scanline.max_width_mismatch_px=inf",
+        ] {
+            let cfg = PipelineConfig::from_toml_with_overrides("", "f.toml", &[o.into()]).unwrap();
+            assert!(cfg.fusion.validate().is_ok(), "{o}");
+        }
+    }
+
+    #[test]
     fn a_tracked_object_matches_only_colour_blobs_near_its_own_disparity() {
         // Thermal blob at x 40..52; its person in colour at 43..55 (d = -3); a highlight in
         // colour only at 30..36, which some disparity of the calibrated range (±6) would put
@@ -1357,13 +1533,17 @@ mod tests {
     }
 
     fn pipeline_with(method: Method, cfg: FusionConfig) -> Pipeline {
+        try_pipeline_with(method, cfg).unwrap()
+    }
+
+    fn try_pipeline_with(method: Method, cfg: FusionConfig) -> Result<Pipeline> {
         let mut rng = Rng::new(5);
         let bgs: Vec<(RgbImage, GrayImage)> = (0..20).map(|_| background(&mut rng)).collect();
         let cf: Vec<ColorFrame> = bgs.iter().map(|(c, _)| ColorFrame::Rgb(c)).collect();
         let tf: Vec<ThermalFrame> = bgs.iter().map(|(_, t)| ThermalFrame::U8(t)).collect();
         let cb = CodebookModel::train(CodebookConfig::default(), &cf).unwrap();
         let th = ThermalModel::train(ThermalConfig::default(), &tf).unwrap();
-        Pipeline::new(cfg, method, RigGeometry::registered([W, H]), cb, th, None).unwrap()
+        Pipeline::new(cfg, method, RigGeometry::registered([W, H]), cb, th, None)
     }
 
     /// Paints a person: colour box (or nothing where `camo`), warm thermal box shifted by d.
