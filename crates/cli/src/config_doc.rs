@@ -30,6 +30,7 @@ const DOC: &[(&str, &str, &str)] = &[
     ("codebook", "background_delete", "T_delete (Kim), frames: a background codeword unseen this long is removed"),
     ("fusion", "min_row_overlap", "cross-view blob matching: least fraction of the shorter blob's rectified rows two blobs share (§6.1)"),
     ("fusion", "match_margin_px", "beyond the paper: once every track of a thermal blob has a disparity, colour blobs match it only within this margin of those disparities (rectified px; inf = the calibrated range, as the paper)"),
+    ("fusion", "halo_correction", "beyond the paper: Algorithm 1's edge-to-edge pairs are corrected for the thermal silhouette's halo, measured on people alone (false = the paper's pairs)"),
     ("fusion", "roi_margin_px", "Algorithm 2 runs within this margin around each object's region, colour px"),
     ("fusion", "edge_band_px", "beyond the paper: boundary band where colour alone decides, colour px (0 = the paper's AND)"),
     ("fusion", "edge_min_contrast", "beyond the paper: fused boundary pixels go to the nearer colour, the person's just inside or the background codeword's (majority coverage); skipped below this RGB contrast; 0 = off"),

@@ -27,7 +27,8 @@ use crate::blobs::{Blob, BlobConfig, BlobExtractor, Morphology, StructuringEleme
 use crate::geom::{ColorPx, Homography, Pt, RectPx, ThermalPx};
 use crate::mask::Mask;
 use crate::register::{
-    disparity_modes, estimate_disparity_clipped, Borders, BoundarySegments, ScanLineConfig,
+    disparity_modes, estimate_disparity_clipped, estimate_disparity_with_halo, Borders,
+    BoundarySegments, ScanLineConfig,
 };
 use crate::track::{
     Appearance, BBox, DisparityTracker, DisparityTrackerConfig, LocalTracker, LocalTrackerConfig,
@@ -176,6 +177,11 @@ pub struct FusionConfig {
     /// shadow several people-widths away then no longer joins the colour silhouette that
     /// Algorithm 1 scans. Infinite: the calibrated range, as the paper.
     pub match_margin_px: f64,
+    /// Beyond the paper: Algorithm 1's edge-to-edge pairs (merged blobs, and a person's
+    /// fallback when no run passes the width check) are corrected for the thermal
+    /// silhouette's halo, measured on the runs of people alone (see
+    /// [`crate::register::estimate_disparity_with_halo`]). False: the paper's pairs as they are.
+    pub halo_correction: bool,
     /// Margin around each object's region in which Algorithm 2 runs, colour px.
     pub roi_margin_px: u32,
     /// Width of the boundary band in which colour alone decides, colour px (0 = the paper's AND).
@@ -220,6 +226,11 @@ pub struct FusionConfig {
     /// any observation of it alone start it.
     pub start_min_width_ratio: f64,
 }
+
+/// Fewest runs of people alone in a frame for its median width excess to update the halo.
+const HALO_MIN_RUNS: usize = 10;
+/// Weight of the past in the halo's running mean (about ten frames' memory).
+const HALO_MEMORY: f64 = 0.9;
 
 /// What a configuration number may be.
 #[derive(Clone, Copy)]
@@ -365,6 +376,7 @@ impl Default for FusionConfig {
             scanline: ScanLineConfig::default(),
             min_row_overlap: 0.5,
             match_margin_px: 4.0,
+            halo_correction: true,
             roi_margin_px: 6,
             edge_band_px: 2,
             edge_min_contrast: 12.0,
@@ -481,6 +493,10 @@ pub struct Pipeline {
     warp: Option<Homography<ThermalPx, ColorPx>>,
     trackers: Pair<LocalTracker>,
     objects: Vec<FusedObject>,
+    /// How much wider thermal silhouettes are than colour ones (rectified px): a running mean
+    /// of each frame's median [`crate::register::DisparityEstimate::width_excess`] over people
+    /// alone. `None` until a frame has given enough runs.
+    halo: Option<f64>,
     morph: Morphology,
     extractor: BlobExtractor,
     raw: Pair<Mask>,
@@ -547,6 +563,7 @@ impl Pipeline {
                 LocalTracker::new(cfg.tracker),
             ),
             objects: Vec::new(),
+            halo: None,
             morph: Morphology::new(cfg.morphology)?,
             extractor: BlobExtractor::new(cfg.blobs),
             raw: Pair::new(Mask::new(cw, ch), Mask::new(tw, th)),
@@ -747,7 +764,12 @@ impl Pipeline {
             .collect();
         let range = self.geometry.disparity;
         let scan = self.cfg.scanline;
+        let halo = self
+            .halo
+            .filter(|_| self.cfg.halo_correction)
+            .unwrap_or(0.0);
         let mut registered = Vec::new();
+        let mut width_excess: Vec<f64> = Vec::new();
         for (ti, bt) in blobs_t.iter().enumerate() {
             let rt = rect_boundary::<ThermalPx>(bt, &self.tables.thermal_corner_rect);
             let border_t = border_boundary::<ThermalPx>(bt, &self.tables.thermal_corner_rect);
@@ -797,11 +819,16 @@ impl Pipeline {
                 color: border_union.as_ref(),
                 thermal: border_t.as_ref(),
             };
+            let paper_lines =
+                || estimate_disparity_with_halo(&union, &rt, borders, halo, range, &paper);
             let est = if owners.len() > 1 {
-                estimate_disparity_clipped(&union, &rt, borders, range, &paper)
+                paper_lines()
             } else {
-                estimate_disparity_clipped(&union, &rt, borders, range, &scan)
-                    .or_else(|| estimate_disparity_clipped(&union, &rt, borders, range, &paper))
+                let e = estimate_disparity_clipped(&union, &rt, borders, range, &scan);
+                if let Some(e) = &e {
+                    width_excess.extend_from_slice(&e.width_excess);
+                }
+                e.or_else(paper_lines)
             };
             let modes: Vec<f64> = est
                 .as_ref()
@@ -960,7 +987,24 @@ impl Pipeline {
             .map(|t| t.id)
             .collect();
         self.objects.retain(|o| alive.contains(&o.thermal_track));
+        self.update_halo(&mut width_excess);
         registered
+    }
+
+    /// Folds one frame's width excesses (thermal − colour run width, people alone) into the
+    /// halo: their median, averaged over frames (weight [`HALO_MEMORY`] on the past), once a
+    /// frame has at least [`HALO_MIN_RUNS`] of them.
+    fn update_halo(&mut self, width_excess: &mut [f64]) {
+        let n = width_excess.len();
+        if n < HALO_MIN_RUNS {
+            return;
+        }
+        let (_, median, _) = width_excess.select_nth_unstable_by(n / 2, f64::total_cmp);
+        let m = *median;
+        self.halo = Some(
+            self.halo
+                .map_or(m, |h| HALO_MEMORY * h + (1.0 - HALO_MEMORY) * m),
+        );
     }
 
     /// The disparities at which a colour blob may match a thermal blob holding these thermal

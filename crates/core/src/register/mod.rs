@@ -7,6 +7,6 @@ mod scanline;
 
 pub use boundary::{BoundarySegments, LineCrossings, Segment};
 pub use scanline::{
-    disparity_modes, estimate_disparity, estimate_disparity_clipped, Borders, DisparityEstimate,
-    DisparityMode, ScanLineConfig,
+    disparity_modes, estimate_disparity, estimate_disparity_clipped, estimate_disparity_with_halo,
+    Borders, DisparityEstimate, DisparityMode, ScanLineConfig,
 };

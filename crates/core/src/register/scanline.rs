@@ -24,6 +24,15 @@
 //! still an edge in both views): in `stress`, a camouflaged walker leaving both views has only
 //! its cast shadow as a colour edge there, and measuring it moved the walker 2–3 px off and
 //! raised the scene's fused FNR from 4.8 to 5.9 %.
+//!
+//! Beyond the paper: a thermal silhouette is wider than the colour one by a roughly constant
+//! halo (the lower resolution's blur, the threshold below the body's temperature), so each
+//! edge pairs about half the halo off: the left edges measure `d − h/2`, the right ones
+//! `d + h/2`. Runs seen whole in both views are measured by their centres, which the halo does
+//! not move; but the paper's edge-wise pairs (a merged blob, whose edges belong to different
+//! people) split each person's disparity into two modes a halo apart.
+//! [`estimate_disparity_with_halo`] takes the halo, measured by the caller on runs of people
+//! alone ([`DisparityEstimate::width_excess`]), and moves each edge sample by half of it back.
 
 use super::boundary::BoundarySegments;
 use crate::calib::DisparityRange;
@@ -96,6 +105,10 @@ pub struct DisparityEstimate {
     pub runs_clipped: usize,
     /// Every surviving sample.
     pub samples: Vec<DisparitySample>,
+    /// For each run measured by its centre (seen whole in both views, widths within the
+    /// check): thermal width − colour width, rectified px. Its median is the halo that
+    /// [`estimate_disparity_with_halo`] corrects edge samples by.
+    pub width_excess: Vec<f64>,
 }
 
 impl DisparityEstimate {
@@ -146,6 +159,22 @@ pub fn estimate_disparity_clipped(
     range: DisparityRange,
     cfg: &ScanLineConfig,
 ) -> Option<DisparityEstimate> {
+    estimate_disparity_with_halo(color, thermal, borders, 0.0, range, cfg)
+}
+
+/// [`estimate_disparity_clipped`] where the thermal silhouette is `halo_px` wider than the
+/// colour one (rectified px, both sides together): every sample paired edge to edge (the
+/// paper's pairs, and runs where the width check is off) is moved by half of it towards the
+/// run's inside, so that a person's left and right edges agree (see the module doc). Runs
+/// measured by their centres, and the single edges of runs cut by a border, are unchanged.
+pub fn estimate_disparity_with_halo(
+    color: &BoundarySegments<RectPx>,
+    thermal: &BoundarySegments<RectPx>,
+    borders: Borders<'_>,
+    halo_px: f64,
+    range: DisparityRange,
+    cfg: &ScanLineConfig,
+) -> Option<DisparityEstimate> {
     let (yc0, yc1) = color.y_range()?;
     let (yt0, yt1) = thermal.y_range()?;
     let (y0, y1) = (yc0.max(yt0), yc1.min(yt1));
@@ -176,6 +205,13 @@ pub fn estimate_disparity_clipped(
         runs_width_mismatch: 0,
         runs_clipped: 0,
         samples: Vec::new(),
+        width_excess: Vec::new(),
+    };
+    // Left edges read d − h/2, right edges d + h/2.
+    let half = if halo_px.is_finite() {
+        0.5 * halo_px
+    } else {
+        0.0
     };
     for k in 0..lines {
         let y = y0 + (k as f64 + 0.5) * step;
@@ -225,11 +261,11 @@ pub fn estimate_disparity_clipped(
                 // would otherwise split the edges into two clusters half the difference apart.
                 let (mc, mt) = (0.5 * (rc[0] + rc[1]), 0.5 * (rt[0] + rt[1]));
                 est.record(range, y, mc, mt - mc);
+                est.width_excess.push(wt - wc);
                 continue;
             }
-            for (a, b) in rc.iter().zip(rt) {
-                est.record(range, y, *a, b - a);
-            }
+            est.record(range, y, rc[0], rt[0] - rc[0] + half);
+            est.record(range, y, rc[1], rt[1] - rc[1] - half);
         }
     }
     if est.samples.len() < cfg.min_samples.max(1) {
@@ -514,6 +550,45 @@ mod tests {
         let c = rect_blob(100, 20, 30, 80);
         let e = estimate_disparity(&c, &t, RANGE, &ScanLineConfig::default()).unwrap();
         assert!((e.disparity + 10.0).abs() < 0.2, "{}", e.disparity);
+    }
+
+    #[test]
+    fn the_thermal_halo_is_measured_alone_and_taken_out_of_edge_pairs() {
+        // One person alone, their thermal silhouette 2 px wider on each side: measured by the
+        // run centres (unmoved), with a width excess of 4 px on every line.
+        let c = rect_blob(100, 0, 30, 100);
+        let t =
+            BoundarySegments::<RectPx>::from_region(80, 0, 60, 100, |x, _| (88..122).contains(&x));
+        let e = estimate_disparity(&c, &t, RANGE, &ScanLineConfig::default()).unwrap();
+        assert!((e.disparity + 10.0).abs() < 1e-9, "{}", e.disparity);
+        assert_eq!(e.width_excess.len(), e.lines);
+        assert!(e.width_excess.iter().all(|w| (w - 4.0).abs() < 1e-9));
+        // Two people merged (as in the test below, far -8 and near -20), with the same halo:
+        // edge to edge, each person's mode moves 2 px towards the other; given the halo, the
+        // modes are theirs again.
+        let c = rect_blob(100, 0, 60, 100);
+        let t =
+            BoundarySegments::<RectPx>::from_region(80, 0, 80, 100, |x, _| (90..142).contains(&x));
+        let modes_with = |halo: f64| {
+            let e = estimate_disparity_with_halo(&c, &t, Borders::default(), halo, RANGE, &paper())
+                .unwrap();
+            let mut ds: Vec<f64> = disparity_modes(&e, RANGE, &paper())
+                .iter()
+                .map(|m| m.disparity)
+                .collect();
+            ds.sort_by(f64::total_cmp);
+            ds
+        };
+        let off = modes_with(0.0);
+        assert!(
+            (off[0] + 18.0).abs() < 1e-9 && (off[1] + 10.0).abs() < 1e-9,
+            "{off:?}"
+        );
+        let on = modes_with(4.0);
+        assert!(
+            (on[0] + 20.0).abs() < 1e-9 && (on[1] + 8.0).abs() < 1e-9,
+            "{on:?}"
+        );
     }
 
     #[test]
