@@ -19,6 +19,12 @@
 //! - Algorithm 2 runs only inside each object's region (its colour blobs and its thermal blob
 //!   mapped into colour, widened by a margin); everywhere else the fused mask is background.
 //!   The paper's "a pixel is foreground only where both say so" then holds per object.
+//! - Beyond the paper: where the thermal camera does not look, colour is the only witness, and
+//!   it decides alone (shadow-like pixels are background): inside an object's region, and over
+//!   a colour blob that no thermal blob matched, pixel by pixel where it lies beyond the thermal
+//!   view at the median tracked disparity (the range's middle before any). A person walking out
+//!   of the thermal camera's narrower view is kept while colour still sees them; a colour blob
+//!   inside the thermal view with no thermal partner (a highlight) stays out, as in the paper.
 
 use super::geometry::RigGeometry;
 use super::tables::{GeometryTables, PointGrid};
@@ -700,6 +706,9 @@ impl Pipeline {
             }
             self.scratch = scratch;
             self.z_img = z_img;
+            if self.method == Method::Fused {
+                self.colour_beyond_thermal(color, &blobs_c, &registered, (tw, th), &mut out);
+            }
         }
         let mut fused = Mask::new(cw, ch);
         self.morph.close(&out, &mut fused)?;
@@ -989,6 +998,62 @@ impl Pipeline {
         self.objects.retain(|o| alive.contains(&o.thermal_track));
         self.update_halo(&mut width_excess);
         registered
+    }
+
+    /// Colour blobs that no thermal blob matched: their pixels beyond the thermal camera's view
+    /// (at the median tracked disparity) that colour calls foreground and not shadow-like join
+    /// the fused mask (see the module doc).
+    fn colour_beyond_thermal(
+        &self,
+        color: ColorFrame<'_>,
+        blobs_c: &[Blob],
+        registered: &[Registered],
+        (tw, th): (u32, u32),
+        out: &mut Mask,
+    ) {
+        let unmatched: Vec<&Blob> = blobs_c
+            .iter()
+            .enumerate()
+            .filter(|(ci, _)| !registered.iter().any(|r| r.color_blobs.contains(ci)))
+            .map(|(_, b)| b)
+            .collect();
+        if unmatched.is_empty() {
+            return;
+        }
+        let mut ds: Vec<f64> = (self.objects.iter())
+            .filter_map(|o| o.disparity.disparity())
+            .collect();
+        ds.sort_by(f64::total_cmp);
+        let range = self.geometry.disparity;
+        let d = (ds.get(ds.len() / 2).copied()).unwrap_or(0.5 * (range.min + range.max));
+        let map = self
+            .geometry
+            .object_map(d)
+            .with_distort_table(self.tables.thermal_distort.as_ref());
+        for b in unmatched {
+            for sp in &b.spans {
+                for x in sp.x0..=sp.x1 {
+                    let y = sp.y;
+                    let inside = self
+                        .tables
+                        .color_undistorted
+                        .get(x as usize, y as usize)
+                        .and_then(|(ux, uy)| map.apply_undistorted(ux, uy))
+                        .is_some_and(|(tx, ty)| {
+                            round_index(tx, tw).is_some() && round_index(ty, th).is_some()
+                        });
+                    if inside {
+                        continue;
+                    }
+                    let (fg, shadow) =
+                        self.codebook
+                            .relaxed_and_shadowed(x, y, color_rgb(color, x, y));
+                    if fg && !shadow {
+                        out.set(x, y, true);
+                    }
+                }
+            }
+        }
     }
 
     /// Folds one frame's width excesses (thermal − colour run width, people alone) into the
@@ -1664,6 +1729,70 @@ mod tests {
                 assert!(
                     kept as f64 >= 0.9 * n as f64,
                     "arm kept outside the thermal view: {kept} of {n}"
+                );
+            }
+        }
+    }
+
+    /// A person the colour camera sees beyond the thermal camera's view has no thermal blob to
+    /// be registered with: colour decides alone there too (a shadow-like blob excepted), while
+    /// a colour-only blob inside the thermal view (a highlight, no heat) stays out.
+    #[test]
+    fn a_colour_blob_beyond_the_thermal_view_is_kept_without_a_thermal_partner() {
+        // Thermal x = colour x − 6 (the registered person sets the disparity): colour columns
+        // 0–5 are beyond the thermal view.
+        for with_shadow in [false, true] {
+            let mut p = pipeline(Method::Fused);
+            let mut rng = Rng::new(3);
+            let (mut n, mut kept, mut highlight) = (0, 0, 0);
+            for f in 0..12 {
+                let (mut c, mut t) = background(&mut rng);
+                for y in 20..60 {
+                    for x in 40..52 {
+                        c.put_pixel(x, y, Rgb([200, 40, 40]));
+                        t.put_pixel(x - 6, y, Luma([120]));
+                    }
+                    for x in 0..5 {
+                        let v = c.get_pixel(x, y).0;
+                        let shadow = v.map(|v| (v as f32 * 0.35) as u8);
+                        c.put_pixel(x, y, Rgb(if with_shadow { shadow } else { [40, 200, 40] }));
+                    }
+                }
+                for y in 10..30 {
+                    for x in 70..80 {
+                        c.put_pixel(x, y, Rgb([250, 250, 250]));
+                    }
+                }
+                let out = p
+                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                    .unwrap();
+                if f < 3 {
+                    continue;
+                }
+                for y in 20..60 {
+                    for x in 0..5 {
+                        n += 1;
+                        kept += out.mask.get(x, y) as u32;
+                    }
+                }
+                highlight += (10..30)
+                    .flat_map(|y| (70..80).map(move |x| (x, y)))
+                    .filter(|&(x, y)| out.mask.get(x, y))
+                    .count();
+            }
+            assert_eq!(
+                highlight, 0,
+                "the colour-only highlight in the thermal view"
+            );
+            if with_shadow {
+                assert_eq!(
+                    kept, 0,
+                    "{kept} of {n} shadow pixels kept beyond the thermal view"
+                );
+            } else {
+                assert!(
+                    kept as f64 >= 0.9 * n as f64,
+                    "person beyond the thermal view kept: {kept} of {n}"
                 );
             }
         }
