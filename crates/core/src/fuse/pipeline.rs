@@ -1034,15 +1034,17 @@ impl Pipeline {
             for sp in &b.spans {
                 for x in sp.x0..=sp.x1 {
                     let y = sp.y;
-                    let inside = self
+                    // Where the map fails (no thermal point at all) the pixel is background, as
+                    // in an object's region.
+                    let beyond = self
                         .tables
                         .color_undistorted
                         .get(x as usize, y as usize)
                         .and_then(|(ux, uy)| map.apply_undistorted(ux, uy))
                         .is_some_and(|(tx, ty)| {
-                            round_index(tx, tw).is_some() && round_index(ty, th).is_some()
+                            round_index(tx, tw).is_none() || round_index(ty, th).is_none()
                         });
-                    if inside {
+                    if !beyond {
                         continue;
                     }
                     let (fg, shadow) =

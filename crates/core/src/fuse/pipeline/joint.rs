@@ -30,6 +30,8 @@ pub(super) struct RoiScratch {
     interior: Vec<bool>,
     /// Per column of the region, the last row of a fused pixel (hull fill).
     last_row: Vec<u32>,
+    /// z-scores gathered for a median (warmth of the confirmed pixels).
+    zs: Vec<f32>,
 }
 
 /// The frame pair and the thermal camera's local mask, as Algorithm 2 reads them.
@@ -101,7 +103,7 @@ impl Pipeline {
             let n_f = s.f.iter().filter(|v| **v).count();
             let trusted = reg.parts.iter().any(|p| p.trusted);
             if trusted && n_t > 0 {
-                warmth = confirmed_warmth(s);
+                warmth = median_z_where(s, |f, fl| f && fl & T_FG != 0);
                 if (n_f as f64) < self.cfg.camouflage_ratio * n_t as f64 {
                     // Colour misses most of a moving, person-shaped warm track: camouflage.
                     self.camouflage_fill(reg, s, warmth.or(reg.warmth));
@@ -163,19 +165,10 @@ impl Pipeline {
     /// the region (inside the thermal view) leave it where thermal is cooler than that
     /// fraction of the median z of its confirmed, not shadow-like pixels.
     fn drop_cool_shadow(&self, s: &mut RoiScratch) {
-        let mut warm: Vec<f32> =
-            s.f.iter()
-                .zip(&s.flags)
-                .zip(&s.z)
-                .filter(|((f, fl), _)| **f && **fl & (T_FG | SHADOW) == T_FG)
-                .map(|(_, z)| *z)
-                .collect();
-        let n = warm.len();
-        if n == 0 {
+        let Some(median) = median_z_where(s, |f, fl| f && fl & (T_FG | SHADOW) == T_FG) else {
             return;
-        }
-        let (_, median, _) = warm.select_nth_unstable_by(n / 2, f32::total_cmp);
-        let z_min = *median * self.cfg.shadow_min_warmth as f32;
+        };
+        let z_min = median * self.cfg.shadow_min_warmth as f32;
         for ((f, &fl), &z) in s.f.iter_mut().zip(&s.flags).zip(&s.z) {
             if fl & (SHADOW | OUTSIDE) == SHADOW && z < z_min {
                 *f = false;
@@ -370,21 +363,20 @@ impl Pipeline {
     }
 }
 
-/// The median thermal z-score of the region's pixels that both modalities confirm (`None`:
-/// there are none).
-fn confirmed_warmth(s: &RoiScratch) -> Option<f32> {
-    let mut confirmed: Vec<f32> =
-        s.f.iter()
-            .zip(&s.flags)
-            .zip(&s.z)
-            .filter(|((f, fl), _)| **f && **fl & T_FG != 0)
-            .map(|(_, z)| *z)
-            .collect();
-    let n = confirmed.len();
+/// The median thermal z-score of the region's pixels that `keep(fused, flags)` selects (the
+/// upper one of an even count; `None`: there are none), gathered in the scratch's buffer.
+fn median_z_where(s: &mut RoiScratch, keep: impl Fn(bool, u8) -> bool) -> Option<f32> {
+    s.zs.clear();
+    s.zs.extend(
+        (s.f.iter().zip(&s.flags).zip(&s.z))
+            .filter(|((f, fl), _)| keep(**f, **fl))
+            .map(|(_, z)| *z),
+    );
+    let n = s.zs.len();
     if n == 0 {
         return None;
     }
-    let (_, median, _) = confirmed.select_nth_unstable_by(n / 2, f32::total_cmp);
+    let (_, median, _) = s.zs.select_nth_unstable_by(n / 2, f32::total_cmp);
     Some(*median)
 }
 
