@@ -851,6 +851,12 @@ fn segment_reads_a_config_file_and_names_unknown_keys() {
         "{msg}"
     );
     assert!(!d.join("o_set_nan").exists());
+    // The background models' numbers are named by their keys too.
+    let o = with_set("thermal.z_threshold=nan", "o_set_nan_t");
+    assert!(!o.status.success());
+    let msg = stderr_line(&o);
+    assert!(msg.contains("thermal.z_threshold"), "{msg}");
+    assert!(!d.join("o_set_nan_t").exists());
 }
 
 #[test]

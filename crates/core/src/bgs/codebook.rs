@@ -183,7 +183,7 @@ impl CodebookConfig {
     pub fn validate(&self) -> Result<()> {
         let bad = |what: &str, v: f32, why: &str| {
             Err(Error::invalid(
-                format!("codebook {what}"),
+                format!("codebook.{what}"),
                 format!("{v}; {why}"),
             ))
         };
@@ -222,7 +222,7 @@ impl CodebookConfig {
         ] {
             if !(1..=32).contains(&v) {
                 return Err(Error::invalid(
-                    format!("codebook {what}"),
+                    format!("codebook.{what}"),
                     format!("{v}; must be in 1..=32"),
                 ));
             }

@@ -120,16 +120,16 @@ impl Default for ThermalConfig {
 impl ThermalConfig {
     pub fn validate(&self) -> Result<()> {
         for (name, v) in [
-            ("thermal z_threshold", self.z_threshold),
-            ("thermal z_threshold_joint", self.z_threshold_joint),
+            ("thermal.z_threshold", self.z_threshold),
+            ("thermal.z_threshold_joint", self.z_threshold_joint),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::invalid(name, format!("{v}; must be finite and > 0")));
             }
         }
         for (name, v) in [
-            ("thermal sigma_floor_8bit", self.sigma_floor_8bit),
-            ("thermal sigma_floor_16bit", self.sigma_floor_16bit),
+            ("thermal.sigma_floor_8bit", self.sigma_floor_8bit),
+            ("thermal.sigma_floor_16bit", self.sigma_floor_16bit),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(Error::invalid(
@@ -140,7 +140,7 @@ impl ThermalConfig {
         }
         if !(self.adapt_gate_z.is_finite() && self.adapt_gate_z >= self.z_threshold) {
             return Err(Error::invalid(
-                "thermal adapt_gate_z",
+                "thermal.adapt_gate_z",
                 format!(
                     "{}; must be finite and >= z_threshold ({})",
                     self.adapt_gate_z, self.z_threshold
@@ -150,7 +150,7 @@ impl ThermalConfig {
         let r = self.learning_rate;
         if !(r.is_finite() && (0.0..1.0).contains(&r)) {
             return Err(Error::invalid(
-                "thermal learning_rate",
+                "thermal.learning_rate",
                 format!("{r}; must be in [0, 1)"),
             ));
         }
