@@ -837,26 +837,27 @@ fn segment_reads_a_config_file_and_names_unknown_keys() {
     let with_set = |set: &str, out: &str| run_with("good.toml", out, &["--set", set]);
     let o = with_set("fusion.edge_band_px=3", "o_set");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let o = with_set("fusion.edge_band_pix=3", "o_set_bad");
-    assert!(!o.status.success());
-    let msg = stderr_line(&o);
-    assert!(msg.contains("edge_band_pix"), "{msg}");
-    assert!(!d.join("o_set_bad").exists());
-    // A number out of range (a NaN here) is named too, and nothing is written.
-    let o = with_set("fusion.disparity.gate=nan", "o_set_nan");
-    assert!(!o.status.success());
-    let msg = stderr_line(&o);
-    assert!(
-        msg.contains("fusion.disparity.gate") && msg.contains("NaN"),
-        "{msg}"
+    // A bad override fails, its message names every needle, and nothing is written.
+    let fails_naming = |set: &str, out: &str, needles: &[&str]| {
+        let o = with_set(set, out);
+        assert!(!o.status.success(), "{set}");
+        let msg = stderr_line(&o);
+        assert!(needles.iter().all(|n| msg.contains(n)), "{set}: {msg}");
+        assert!(!d.join(out).exists(), "{set}");
+    };
+    fails_naming("fusion.edge_band_pix=3", "o_set_bad", &["edge_band_pix"]);
+    // A number out of range (a NaN here) is named too, in fusion and in the background
+    // models.
+    fails_naming(
+        "fusion.disparity.gate=nan",
+        "o_set_nan",
+        &["fusion.disparity.gate", "NaN"],
     );
-    assert!(!d.join("o_set_nan").exists());
-    // The background models' numbers are named by their keys too.
-    let o = with_set("thermal.z_threshold=nan", "o_set_nan_t");
-    assert!(!o.status.success());
-    let msg = stderr_line(&o);
-    assert!(msg.contains("thermal.z_threshold"), "{msg}");
-    assert!(!d.join("o_set_nan_t").exists());
+    fails_naming(
+        "thermal.z_threshold=nan",
+        "o_set_nan_t",
+        &["thermal.z_threshold"],
+    );
 }
 
 #[test]

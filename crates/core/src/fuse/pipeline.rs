@@ -853,12 +853,7 @@ impl Pipeline {
             {
                 let current: Vec<Option<f64>> = owners
                     .iter()
-                    .map(|id| {
-                        self.objects
-                            .iter()
-                            .find(|o| o.thermal_track == *id)
-                            .and_then(|o| o.disparity.disparity())
-                    })
+                    .map(|&id| self.tracked_disparity(id))
                     .collect();
                 let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
                 for (k, cur) in current.iter().enumerate() {
@@ -975,10 +970,7 @@ impl Pipeline {
             let warmth = parts
                 .iter()
                 .filter(|p| p.trusted)
-                .filter_map(|p| {
-                    let o = self.objects.iter().find(|o| o.thermal_track == p.track)?;
-                    o.warmth
-                })
+                .filter_map(|p| self.object(p.track)?.warmth)
                 .reduce(f32::max);
             registered.push(Registered {
                 thermal_blob: ti,
@@ -1074,6 +1066,18 @@ impl Pipeline {
         );
     }
 
+    /// The fused object of a thermal track.
+    fn object(&self, thermal_track: u32) -> Option<&FusedObject> {
+        self.objects
+            .iter()
+            .find(|o| o.thermal_track == thermal_track)
+    }
+
+    /// A thermal track's eq. 7 disparity, once it has one.
+    fn tracked_disparity(&self, thermal_track: u32) -> Option<f64> {
+        self.object(thermal_track)?.disparity.disparity()
+    }
+
     /// The disparities at which a colour blob may match a thermal blob holding these thermal
     /// tracks: the calibrated range, narrowed to their tracked disparities ±
     /// [`FusionConfig::match_margin_px`] once every one of them has one.
@@ -1081,12 +1085,7 @@ impl Pipeline {
         let range = self.geometry.disparity;
         let tracked: Option<Vec<f64>> = owners
             .iter()
-            .map(|id| {
-                self.objects
-                    .iter()
-                    .find(|o| o.thermal_track == *id)
-                    .and_then(|o| o.disparity.disparity())
-            })
+            .map(|&id| self.tracked_disparity(id))
             .collect();
         match tracked {
             Some(ds) if !ds.is_empty() && self.cfg.match_margin_px.is_finite() => {
