@@ -223,6 +223,22 @@ pub struct FusionConfig {
     /// only through the blur of the body's thermal edge; dark clothing is as warm as the
     /// person. 0 keeps them all (the paper's AND).
     pub shadow_min_warmth: f64,
+    /// Beyond the paper: after the boundary rule, the region grows by up to this many pixels
+    /// (4-connected) into pixels that thermal alone vouches for: inside the thermal view, the
+    /// first-tier test fires, the z-score is at least [`FusionConfig::ring_min_warmth`] of the
+    /// region's confirmed median, and the colour's brightness differs from the background
+    /// codeword's by at least [`FusionConfig::ring_min_brightness_change`]. A rounded body's
+    /// silhouette is shaded: its outer pixel ring is often the background's hue, a little
+    /// darker, which the codebook calls background, while thermal sees the body there. 0
+    /// turns it off.
+    pub ring_px: u32,
+    /// The ring's warmth floor, as a fraction of the median z-score of the pixels both
+    /// modalities confirm (the blur of the body's thermal edge halves z at the silhouette).
+    pub ring_min_warmth: f64,
+    /// The ring's colour test: |brightness / background brightness − 1| at least this. Keeps out
+    /// the background-coloured pixels the thermal halo covers beside the body (and a warm
+    /// chair's, which are the background's own colour); 0 lets any of them in.
+    pub ring_min_brightness_change: f64,
     /// Beyond the paper: an object's tracked disparity (eq. 7) starts only from an observation
     /// of it alone, and, where its thermal blob is cut by the image's left or right border,
     /// only once that blob is at least this fraction as wide as it is tall. A sliver at the
@@ -260,7 +276,7 @@ impl FusionConfig {
         let t = &self.tracker;
         let d = &self.disparity;
         let s = &self.scanline;
-        let checks: [(&str, f64, Allowed); 25] = [
+        let checks: [(&str, f64, Allowed); 27] = [
             ("fusion.tracker.alpha", t.alpha, Fraction),
             (
                 "fusion.tracker.gate_diagonals",
@@ -340,6 +356,12 @@ impl FusionConfig {
                 self.shadow_min_warmth,
                 NonNegative,
             ),
+            ("fusion.ring_min_warmth", self.ring_min_warmth, NonNegative),
+            (
+                "fusion.ring_min_brightness_change",
+                self.ring_min_brightness_change,
+                NonNegative,
+            ),
             (
                 "fusion.start_min_width_ratio",
                 self.start_min_width_ratio,
@@ -393,6 +415,9 @@ impl Default for FusionConfig {
             camouflage_min_aspect: 1.3,
             camouflage_min_warmth: 0.7,
             shadow_min_warmth: 0.2,
+            ring_px: 1,
+            ring_min_warmth: 0.3,
+            ring_min_brightness_change: 0.1,
             start_min_width_ratio: 0.25,
         }
     }
@@ -1797,6 +1822,62 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The thermal ring: a body's shaded outer column (the background's hue, a fifth darker,
+    /// which the codebook calls background) joins where thermal sees the body, while the
+    /// thermal halo over the unchanged background on the other side stays out. (Warm columns on
+    /// both sides in thermal, so that Algorithm 1 registers the body exactly.)
+    #[test]
+    fn a_shaded_silhouette_edge_joins_where_thermal_sees_it_but_the_halo_does_not() {
+        let kept = |ring_px: u32| {
+            let cfg = FusionConfig {
+                ring_px,
+                ..FusionConfig::default()
+            };
+            let mut p = pipeline_with(Method::Fused, cfg);
+            let mut rng = Rng::new(11);
+            let (mut n, mut shaded, mut halo) = (0, 0, 0);
+            for f in 0..12u32 {
+                let (mut c, mut t) = background(&mut rng);
+                let x0 = 20 + 2 * f;
+                let d = -3i32;
+                for y in 20..60 {
+                    for x in x0..x0 + 12 {
+                        c.put_pixel(x, y, Rgb([200, 40, 40]));
+                        t.put_pixel((x as i32 + d) as u32, y, Luma([120]));
+                    }
+                    let v = Rgb(c.get_pixel(x0 - 1, y).0.map(|v| (v as f32 * 0.8) as u8));
+                    c.put_pixel(x0 - 1, y, v);
+                    for x in [x0 - 1, x0 + 12] {
+                        t.put_pixel((x as i32 + d) as u32, y, Luma([90]));
+                    }
+                }
+                let out = p
+                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                    .unwrap();
+                if f < 4 {
+                    continue;
+                }
+                for y in 22..58 {
+                    n += 1;
+                    shaded += out.mask.get(x0 - 1, y) as u32;
+                    halo += out.mask.get(x0 + 12, y) as u32;
+                }
+            }
+            (shaded as f64 / n as f64, halo as f64 / n as f64)
+        };
+        let (shaded_on, halo_on) = kept(FusionConfig::default().ring_px);
+        let (shaded_off, halo_off) = kept(0);
+        assert!(
+            shaded_on > 0.9,
+            "with the ring {shaded_on} of the shaded column kept"
+        );
+        assert!(shaded_off < 0.2, "without it {shaded_off} kept");
+        assert!(
+            halo_on < 0.05 && halo_off < 0.05,
+            "the halo column kept: {halo_on} with the ring, {halo_off} without"
+        );
     }
 
     /// The shadow rule: a cast shadow beside the body (the background's colour, darker) that

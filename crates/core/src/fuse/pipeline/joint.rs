@@ -1,5 +1,6 @@
 //! Algorithm 2 (§6.2) over one object's region, and the beyond-the-paper refinements that
-//! follow it there: hull fill, the colour edge band, the boundary rule and the camouflage rule.
+//! follow it there: hull fill, the colour edge band, the boundary rule, the thermal ring and
+//! the camouflage rule.
 //!
 //! Written by hand for speed (no crate does this): the region's buffers live in a
 //! [`RoiScratch`] reused across objects and frames, the work is split into short passes
@@ -119,6 +120,9 @@ impl Pipeline {
             if self.cfg.edge_min_contrast > 0.0 && self.cfg.edge_band_px > 0 {
                 self.refine_edges(color, roi, s);
             }
+            if self.cfg.ring_px > 0 {
+                self.thermal_ring(color, roi, s);
+            }
             if self.cfg.shadow_min_warmth > 0.0 {
                 self.drop_cool_shadow(s);
             }
@@ -157,6 +161,53 @@ impl Pipeline {
         for (((f, &fl), &k), &z) in s.f.iter_mut().zip(&s.flags).zip(&s.part_of).zip(&s.z) {
             if reg.parts[k as usize].trusted {
                 *f = fl & T_LOOSE != 0 && (*f || z >= z_min);
+            }
+        }
+    }
+
+    /// The thermal ring of [`super::FusionConfig::ring_px`]: up to that many 4-connected steps
+    /// out of the region into pixels inside the thermal view where the first-tier test fires,
+    /// z is at least [`super::FusionConfig::ring_min_warmth`] of the median of the confirmed
+    /// pixels, and the colour is brighter or darker than the background codeword by the
+    /// configured fraction (a pixel without a background codeword is not vetoed by colour).
+    fn thermal_ring(&self, color: ColorFrame<'_>, roi: [u32; 4], s: &mut RoiScratch) {
+        let Some(median) = median_z_where(s, |f, fl| f && fl & T_FG != 0) else {
+            return;
+        };
+        let z_min = median * self.cfg.ring_min_warmth as f32;
+        let c = self.cfg.ring_min_brightness_change as f32;
+        let (lo2, hi2) = ((1.0 - c).max(0.0).powi(2), (1.0 + c).powi(2));
+        let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
+        let pw = rw + 2;
+        for _ in 0..self.cfg.ring_px {
+            pad_into(&s.f, rw, rh, &mut s.prev);
+            let mut grew = false;
+            for yy in 0..rh {
+                for xx in 0..rw {
+                    let i = yy * rw + xx;
+                    let q = (yy + 1) * pw + xx + 1;
+                    let (fl, prev) = (s.flags[i], &s.prev);
+                    let near = prev[q - 1] | prev[q + 1] | prev[q - pw] | prev[q + pw];
+                    if prev[q] || !near || fl & (T_LOOSE | OUTSIDE) != T_LOOSE || s.z[i] < z_min {
+                        continue;
+                    }
+                    let (x, y) = (roi[0] + xx as u32, roi[1] + yy as u32);
+                    if let Some(bg) = self.codebook.background_colour(x, y) {
+                        let b2 = bg.iter().map(|v| v * v).sum::<f32>().max(1.0);
+                        let x2 = color_rgb(color, x, y)
+                            .iter()
+                            .map(|&v| v as f32 * v as f32)
+                            .sum::<f32>();
+                        if x2 > lo2 * b2 && x2 < hi2 * b2 {
+                            continue;
+                        }
+                    }
+                    s.f[i] = true;
+                    grew = true;
+                }
+            }
+            if !grew {
+                break;
             }
         }
     }
@@ -444,12 +495,7 @@ fn grow_into(s: &mut RoiScratch, w: usize, h: usize, steps: u32) {
     // four neighbours without bounds tests (and the loop vectorises).
     let pw = w + 2;
     for _ in 0..steps {
-        s.prev.clear();
-        s.prev.resize(pw * (h + 2), false);
-        for y in 0..h {
-            s.prev[(y + 1) * pw + 1..(y + 1) * pw + 1 + w]
-                .copy_from_slice(&s.f[y * w..(y + 1) * w]);
-        }
+        pad_into(&s.f, w, h, &mut s.prev);
         let prev = &s.prev;
         for y in 0..h {
             let c = (y + 1) * pw + 1;
@@ -469,6 +515,16 @@ fn grow_into(s: &mut RoiScratch, w: usize, h: usize, steps: u32) {
                 *o = m | (allowed & (u | d | l | r));
             }
         }
+    }
+}
+
+/// `f` (`w` × `h`) with a border of one background pixel, into `out`.
+fn pad_into(f: &[bool], w: usize, h: usize, out: &mut Vec<bool>) {
+    let pw = w + 2;
+    out.clear();
+    out.resize(pw * (h + 2), false);
+    for y in 0..h {
+        out[(y + 1) * pw + 1..(y + 1) * pw + 1 + w].copy_from_slice(&f[y * w..(y + 1) * w]);
     }
 }
 
