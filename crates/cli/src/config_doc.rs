@@ -42,7 +42,7 @@ const DOC: &[(&str, &str, &str)] = &[
     ("fusion", "camouflage_min_warmth", "beyond the paper: a camouflage pixel is at least this fraction as warm (z) as the track's confirmed pixels' median (0 = any)"),
     ("fusion", "shadow_min_warmth", "beyond the paper: a shadow-like pixel stays only where thermal reads at least this fraction of the region's confirmed pixels' median z (0 = keep them all)"),
     ("fusion", "ring_px", "beyond the paper: the region then grows by up to this many pixels where thermal alone vouches for the body (first-tier test, warmth and brightness below); 0 = off"),
-    ("fusion", "ring_min_warmth", "... where z is at least this fraction of the region's confirmed pixels' median"),
+    ("fusion", "ring_min_warmth", "... where z is at least this fraction of the median over the region's pixels where the raised thermal test fires"),
     ("fusion", "ring_min_brightness_change", "... and the colour's brightness differs from the background codeword's by at least this fraction (a shaded silhouette edge, not the background beside it)"),
     ("fusion", "start_min_width_ratio", "an object's tracked disparity starts only from an observation of it alone, and, where its thermal blob is cut by the left or right image border, once that blob is at least this fraction as wide as tall; until then its own estimate registers it untracked (0: any lone observation starts it; beyond the paper)"),
     ("fusion.morphology", "*", "open/close of each local mask before blobs: square | cross | disc = radius (1 = a 3×3 window)"),

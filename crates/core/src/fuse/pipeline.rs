@@ -226,14 +226,15 @@ pub struct FusionConfig {
     /// Beyond the paper: after the boundary rule, the region grows by up to this many pixels
     /// (4-connected) into pixels that thermal alone vouches for: inside the thermal view, the
     /// first-tier test fires, the z-score is at least [`FusionConfig::ring_min_warmth`] of the
-    /// region's confirmed median, and the colour's brightness differs from the background
+    /// region's median (below), and the colour's brightness differs from the background
     /// codeword's by at least [`FusionConfig::ring_min_brightness_change`]. A rounded body's
     /// silhouette is shaded: its outer pixel ring is often the background's hue, a little
     /// darker, which the codebook calls background, while thermal sees the body there. 0
     /// turns it off.
     pub ring_px: u32,
-    /// The ring's warmth floor, as a fraction of the median z-score of the pixels both
-    /// modalities confirm (the blur of the body's thermal edge halves z at the silhouette).
+    /// The ring's warmth floor, as a fraction of the median z-score of the region's pixels
+    /// where the raised thermal test (ε₂') fires (the body's own warmth; the blur of its
+    /// thermal edge halves z at the silhouette).
     pub ring_min_warmth: f64,
     /// The ring's colour test: |brightness / background brightness − 1| at least this. Keeps out
     /// the background-coloured pixels the thermal halo covers beside the body (and a warm
