@@ -483,26 +483,49 @@ struct Registered {
     samples: Vec<(f64, f64, usize)>,
 }
 
-/// Samples bucketed by rectified row, to find the part nearest a pixel.
+/// Samples bucketed by rectified row, to find the part nearest a pixel. The rows are a dense
+/// table from the lowest sampled row (a pixel's lookup is an index, not a tree search: it ran
+/// at every pixel of a merged region and was a fifth of Algorithm 2's time).
 struct SampleRows {
-    rows: std::collections::BTreeMap<i64, Vec<(f64, usize)>>,
+    first: i64,
+    rows: Vec<Vec<(f64, usize)>>,
 }
+
+/// Rectified rows beyond this magnitude (or not finite) hold no sample: scan lines lie inside
+/// the image, and the table must stay small whatever a degenerate calibration gives.
+const MAX_SAMPLE_ROW: f64 = 1e6;
 
 impl SampleRows {
     fn new(samples: &[(f64, f64, usize)]) -> Self {
-        let mut rows: std::collections::BTreeMap<i64, Vec<(f64, usize)>> = Default::default();
+        let row_of = |y: f64| (y.abs() <= MAX_SAMPLE_ROW).then(|| round_i64(y));
+        let rows_of = samples.iter().filter_map(|s| row_of(s.0));
+        let (Some(lo), Some(hi)) = (rows_of.clone().min(), rows_of.max()) else {
+            return SampleRows {
+                first: 0,
+                rows: Vec::new(),
+            };
+        };
+        let mut rows = vec![Vec::new(); (hi - lo + 1) as usize];
         for &(y, x, k) in samples {
-            rows.entry(y.round() as i64).or_default().push((x, k));
+            if let Some(r) = row_of(y) {
+                rows[(r - lo) as usize].push((x, k));
+            }
         }
-        SampleRows { rows }
+        SampleRows { first: lo, rows }
     }
 
     /// The part of the sample nearest in x on the nearest row that has samples (within 8 rows).
     fn nearest(&self, y: f64, x: f64) -> Option<usize> {
-        let r = y.round() as i64;
+        if y.is_nan() || y.abs() > MAX_SAMPLE_ROW + 8.0 {
+            return None;
+        }
+        let r = round_i64(y) - self.first;
         for dy in 0..=8 {
             for row in [r - dy, r + dy] {
-                if let Some(v) = self.rows.get(&row) {
+                let Some(v) = usize::try_from(row).ok().and_then(|i| self.rows.get(i)) else {
+                    continue;
+                };
+                if !v.is_empty() {
                     return v
                         .iter()
                         .min_by(|a, b| (a.0 - x).abs().total_cmp(&(b.0 - x).abs()))
@@ -512,6 +535,15 @@ impl SampleRows {
         }
         None
     }
+}
+
+/// `y.round() as i64` (half away from zero) for |y| ≤ 2⁵², without the libm call `f64::round`
+/// costs on baseline x86-64.
+#[inline]
+fn round_i64(y: f64) -> i64 {
+    let i = y as i64; // truncates towards zero; `y − i` is exact here
+    let f = y - i as f64;
+    i + (f >= 0.5) as i64 - (f <= -0.5) as i64
 }
 
 /// The two-tier pipeline. Holds the trained models, the trackers and reusable buffers.
@@ -1360,6 +1392,44 @@ mod tests {
     use super::*;
     use crate::bgs::{CodebookConfig, ThermalConfig};
     use crate::eval::Counts;
+
+    /// The row lookup as first written (a tree of rows, `f64::round`), for the dense table to
+    /// equal.
+    fn nearest_by_tree(samples: &[(f64, f64, usize)], y: f64, x: f64) -> Option<usize> {
+        let mut rows: std::collections::BTreeMap<i64, Vec<(f64, usize)>> = Default::default();
+        for &(sy, sx, k) in samples {
+            rows.entry(sy.round() as i64).or_default().push((sx, k));
+        }
+        let r = y.round() as i64;
+        for dy in 0..=8 {
+            for row in [r - dy, r + dy] {
+                if let Some(v) = rows.get(&row) {
+                    return v
+                        .iter()
+                        .min_by(|a, b| (a.0 - x).abs().total_cmp(&(b.0 - x).abs()))
+                        .map(|s| s.1);
+                }
+            }
+        }
+        None
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_dense_sample_rows_find_the_part_the_tree_did(
+            samples in proptest::collection::vec((-40.0f64..40.0, 0.0f64..50.0, 0usize..3), 0..30),
+            queries in proptest::collection::vec((-60.0f64..60.0, -5.0f64..55.0), 1..40),
+            halves in proptest::collection::vec(-60i32..60, 1..10),
+        ) {
+            let rows = SampleRows::new(&samples);
+            let ys = queries.iter().map(|q| q.0).chain(halves.iter().map(|&h| h as f64 + 0.5));
+            for (y, &(_, x)) in ys.zip(queries.iter().cycle()) {
+                proptest::prop_assert_eq!(rows.nearest(y, x), nearest_by_tree(&samples, y, x));
+                proptest::prop_assert_eq!(round_i64(y), y.round() as i64);
+                proptest::prop_assert_eq!(round_i64(-y), (-y).round() as i64);
+            }
+        }
+    }
 
     #[test]
     fn overrides_win_over_the_file_and_unknown_keys_are_named() {
