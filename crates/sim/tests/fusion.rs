@@ -395,11 +395,11 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0xf09bd3b8ed524179),
+    ("stress", "fused", 0x61dddc8bc9975132),
     ("stress", "color", 0x85a8cb6e04c4437e),
     ("stress", "thermal", 0xec52cf175bdfb4c3),
     ("stress", "warp", 0xdc89db3aecde0fd2),
-    ("whiteboard", "fused", 0xdb17d57d4100dc60),
+    ("whiteboard", "fused", 0x6fac50c18b3a18e6),
     ("whiteboard", "color", 0xc1d607aabdbdf43f),
     ("whiteboard", "thermal", 0xf4e8208dfc9568e3),
     ("whiteboard", "warp", 0x64d05efc5ccdc208),
@@ -559,7 +559,7 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
             // 3.96 % since shadow-like pixels outside the thermal view are background (was
             // 3.65 %, for F1 0.947 -> 0.949, FPR 0.64 -> 0.57 %, shadows 19.5 -> 15.9 %); 3.97 %
             // since cool shadow-like pixels leave (F1 0.949 -> 0.954, shadows 15.6 -> 10.6 %);
-            // 3.02 % (1.29 % within both views: the issue's target) since the thermal ring
+            // 2.96 % (1.23 % within both views: the issue's target) since the thermal ring
             // keeps the shaded silhouette edge (F1 0.957 -> 0.960). What is left is mostly
             // outside the thermal view, where colour alone misses those edges.
             max_fnr: 0.035,
@@ -592,7 +592,7 @@ fn camouflage_check(outs: &[(Method, Outcome)]) {
         }
     }
     // Person 0 of the stress preset wears the wall's colour (issue target: keeps 95 %; seed 1
-    // keeps 95.1 %, seeds 2 and 3 93.6 and 94.3 %).
+    // keeps 95.3 %, seeds 2 and 3 93.8 and 94.4 %).
     let (n, kept) = outs[0].1.person_px[0];
     assert!(
         kept as f64 >= 0.95 * n as f64,

@@ -229,7 +229,8 @@ pub struct FusionConfig {
     /// region's median (below), and the colour's brightness differs from the background
     /// codeword's by at least [`FusionConfig::ring_min_brightness_change`]. A rounded body's
     /// silhouette is shaded: its outer pixel ring is often the background's hue, a little
-    /// darker, which the codebook calls background, while thermal sees the body there. 0
+    /// darker, which the codebook calls background, while thermal sees the body there (two
+    /// steps: the shading and the thermal halo are each about a pixel and a half wide here). 0
     /// turns it off.
     pub ring_px: u32,
     /// The ring's warmth floor, as a fraction of the median z-score of the region's pixels
@@ -416,7 +417,7 @@ impl Default for FusionConfig {
             camouflage_min_aspect: 1.3,
             camouflage_min_warmth: 0.7,
             shadow_min_warmth: 0.2,
-            ring_px: 1,
+            ring_px: 2,
             ring_min_warmth: 0.3,
             ring_min_brightness_change: 0.1,
             start_min_width_ratio: 0.25,
