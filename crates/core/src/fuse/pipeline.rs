@@ -493,8 +493,9 @@ struct SampleRows {
 }
 
 /// Rectified rows beyond this magnitude (or not finite) hold no sample: scan lines lie inside
-/// the image, and the table must stay small whatever a degenerate calibration gives.
-const MAX_SAMPLE_ROW: f64 = 1e6;
+/// the rectified image, far smaller, and the table (at most 2¹⁷ rows, 3 MiB) must stay small
+/// whatever a degenerate calibration gives.
+const MAX_SAMPLE_ROW: f64 = 65536.0;
 
 impl SampleRows {
     fn new(samples: &[(f64, f64, usize)]) -> Self {
