@@ -972,4 +972,11 @@ fn bench_json_has_the_contract_fields_and_one_thread_is_not_a_nan() {
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(!text.contains("NaN"), "{text}");
     assert!(text.contains("not measured (--one-thread)"), "{text}");
+
+    // A rule turned off from the command line, as segment's --set does; a bad key is named.
+    let o = bench(&["--json", "--set", "fusion.ring_px=0"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = bench(&["--set", "fusion.ring_pixels=0"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("ring_pixels"), "{err}");
 }

@@ -7,9 +7,9 @@ use crate::Global;
 use anyhow::{Context, Result};
 use std::time::Instant;
 use thermovis::bgs::ColorFrame;
-use thermovis::fuse::{FusionConfig, Method, Pipeline, RigGeometry};
+use thermovis::fuse::{Method, Pipeline, PipelineConfig, RigGeometry};
 use thermovis::privacy::{apply_privacy, PrivacyMode};
-use thermovis_sim::scene::{preset, train_default_models, RenderedFrame};
+use thermovis_sim::scene::{preset, train_models, RenderedFrame};
 use thermovis_sim::true_calib::true_calibration;
 
 #[derive(clap::Args, Debug)]
@@ -29,6 +29,14 @@ pub struct Args {
     /// Skip the all-threads measurement.
     #[arg(long)]
     one_thread: bool,
+    /// Pipeline parameters, as `segment --config` reads them (the models are trained with
+    /// its [thermal] and [codebook] sections).
+    #[arg(long)]
+    config: Option<std::path::PathBuf>,
+    /// Override one pipeline parameter, as `segment --set` does (e.g. --set fusion.ring_px=0
+    /// to measure what a rule costs). Repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
 }
 
 struct Scene {
@@ -55,10 +63,10 @@ fn render(name: &str, scale: f64) -> Result<Scene> {
     })
 }
 
-fn pipeline(s: &Scene) -> Result<Pipeline> {
-    let (cb, th) = train_default_models(&s.background)?;
+fn pipeline(s: &Scene, cfg: &PipelineConfig) -> Result<Pipeline> {
+    let (cb, th) = train_models(&s.background, &cfg.codebook, &cfg.thermal)?;
     Ok(Pipeline::new(
-        FusionConfig::default(),
+        cfg.fusion,
         Method::Fused,
         s.geometry.clone(),
         cb,
@@ -68,8 +76,12 @@ fn pipeline(s: &Scene) -> Result<Pipeline> {
 }
 
 /// Frames per second of each stage and of the whole pipeline on one thread.
-fn one_thread(s: &Scene, n: usize) -> Result<serde_json::Map<String, serde_json::Value>> {
-    let mut p = pipeline(s)?;
+fn one_thread(
+    s: &Scene,
+    cfg: &PipelineConfig,
+    n: usize,
+) -> Result<serde_json::Map<String, serde_json::Value>> {
+    let mut p = pipeline(s, cfg)?;
     let mut privacy = std::time::Duration::ZERO;
     // Resident memory after a tenth of the run and at its end: a streaming pipeline stays
     // flat however many frames it has seen.
@@ -109,7 +121,7 @@ fn one_thread(s: &Scene, n: usize) -> Result<serde_json::Map<String, serde_json:
 }
 
 /// Aggregate frames per second with one pipeline per core, each over its own copy of the run.
-fn all_threads(s: &Scene, n: usize) -> Result<(usize, f64)> {
+fn all_threads(s: &Scene, cfg: &PipelineConfig, n: usize) -> Result<(usize, f64)> {
     let threads = std::thread::available_parallelism()
         .map(|v| v.get())
         .unwrap_or(1);
@@ -118,7 +130,7 @@ fn all_threads(s: &Scene, n: usize) -> Result<(usize, f64)> {
         let handles: Vec<_> = (0..threads)
             .map(|_| {
                 scope.spawn(|| -> Result<()> {
-                    let mut p = pipeline(s)?;
+                    let mut p = pipeline(s, cfg)?;
                     for i in 0..n {
                         let f = &s.frames[i % s.frames.len()];
                         p.process(ColorFrame::Rgb(&f.color), f.thermal.as_frame())?;
@@ -153,6 +165,14 @@ fn rss_mib(key: &str) -> Option<f64> {
 }
 
 pub fn run(args: Args, global: Global) -> Result<()> {
+    let cfg = match &args.config {
+        Some(p) => PipelineConfig::from_toml_with_overrides(
+            &crate::io::read_text(p)?,
+            &p.display().to_string(),
+            &args.overrides,
+        )?,
+        None => PipelineConfig::from_toml_with_overrides("", "(defaults)", &args.overrides)?,
+    };
     let mut sizes = Vec::new();
     for &scale in &args.scales {
         if !global.quiet && !args.json {
@@ -160,13 +180,13 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         }
         let s = render(&args.preset, scale)
             .with_context(|| format!("cannot render '{}'", args.preset))?;
-        let mut fps = one_thread(&s, args.frames)?;
+        let mut fps = one_thread(&s, &cfg, args.frames)?;
         let rss = fps.remove("rss_mib");
         // `None` (JSON null) when skipped, not a NaN that reads as a failed measurement.
         let (threads, all) = if args.one_thread {
             (1, None)
         } else {
-            let (t, fps) = all_threads(&s, args.frames)?;
+            let (t, fps) = all_threads(&s, &cfg, args.frames)?;
             (t, Some(fps))
         };
         sizes.push(serde_json::json!({

@@ -65,7 +65,7 @@ mod tests;
 pub use io::{truth_json, write_sequence, write_sequence_with_progress, SceneError, WriteSummary};
 pub use person::{Action, Heat, Look, Person, PersonState};
 pub use presets::{preset, PRESETS};
-pub use render::{train_default_models, RenderedFrame, Renderer, ThermalImage};
+pub use render::{train_default_models, train_models, RenderedFrame, Renderer, ThermalImage};
 pub use room::{Chair, Light, Poster, Prop, PropKind, Room, Wall};
 pub use truth::{true_disparity, PersonTruth, TruthFile, TruthFrame};
 

@@ -79,17 +79,24 @@ pub struct RenderedFrame {
 pub fn train_default_models(
     background: &[RenderedFrame],
 ) -> thermovis::Result<(thermovis::bgs::CodebookModel, thermovis::bgs::ThermalModel)> {
-    use thermovis::bgs::{
-        CodebookConfig, CodebookModel, ColorFrame, ThermalConfig, ThermalFrame, ThermalModel,
-    };
+    train_models(background, &Default::default(), &Default::default())
+}
+
+/// The two background models trained on the background frames with the given parameters.
+pub fn train_models(
+    background: &[RenderedFrame],
+    codebook: &thermovis::bgs::CodebookConfig,
+    thermal: &thermovis::bgs::ThermalConfig,
+) -> thermovis::Result<(thermovis::bgs::CodebookModel, thermovis::bgs::ThermalModel)> {
+    use thermovis::bgs::{CodebookModel, ColorFrame, ThermalFrame, ThermalModel};
     let cf: Vec<ColorFrame> = background
         .iter()
         .map(|f| ColorFrame::Rgb(&f.color))
         .collect();
     let tf: Vec<ThermalFrame> = background.iter().map(|f| f.thermal.as_frame()).collect();
     Ok((
-        CodebookModel::train(CodebookConfig::default(), &cf)?,
-        ThermalModel::train(ThermalConfig::default(), &tf)?,
+        CodebookModel::train(*codebook, &cf)?,
+        ThermalModel::train(*thermal, &tf)?,
     ))
 }
 
