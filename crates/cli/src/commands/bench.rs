@@ -165,14 +165,7 @@ fn rss_mib(key: &str) -> Option<f64> {
 }
 
 pub fn run(args: Args, global: Global) -> Result<()> {
-    let cfg = match &args.config {
-        Some(p) => PipelineConfig::from_toml_with_overrides(
-            &crate::io::read_text(p)?,
-            &p.display().to_string(),
-            &args.overrides,
-        )?,
-        None => PipelineConfig::from_toml_with_overrides("", "(defaults)", &args.overrides)?,
-    };
+    let cfg = super::segment::load_config(args.config.as_deref(), &args.overrides)?;
     let mut sizes = Vec::new();
     for &scale in &args.scales {
         if !global.quiet && !args.json {

@@ -140,6 +140,18 @@ pub struct Args {
     pub report_memory_every: Option<usize>,
 }
 
+/// The pipeline parameters of `--config FILE` (defaults without one), then each `--set`.
+pub fn load_config(file: Option<&Path>, overrides: &[String]) -> Result<PipelineConfig> {
+    Ok(match file {
+        Some(p) => PipelineConfig::from_toml_with_overrides(
+            &crate::io::read_text(p)?,
+            &p.display().to_string(),
+            overrides,
+        )?,
+        None => PipelineConfig::from_toml_with_overrides("", "(defaults)", overrides)?,
+    })
+}
+
 pub fn method(m: MethodArg) -> Method {
     match m {
         MethodArg::Fused => Method::Fused,
@@ -901,17 +913,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         (Method::Warp, None) => Some(thermovis::geom::Homography::identity()),
         _ => None,
     };
-    let config = match &args.config {
-        Some(p) => {
-            let text = crate::io::read_text(p)?;
-            PipelineConfig::from_toml_with_overrides(
-                &text,
-                &p.display().to_string(),
-                &args.overrides,
-            )?
-        }
-        None => PipelineConfig::from_toml_with_overrides("", "(defaults)", &args.overrides)?,
-    };
+    let config = load_config(args.config.as_deref(), &args.overrides)?;
     let inputs: Vec<&Path> = [
         args.seq.as_deref(),
         args.color_dir.as_deref(),
