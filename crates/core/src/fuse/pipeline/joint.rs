@@ -168,8 +168,9 @@ impl Pipeline {
     /// The thermal ring of [`super::FusionConfig::ring_px`]: up to that many 4-connected steps
     /// out of the region into pixels inside the thermal view where the first-tier test fires,
     /// z is at least [`super::FusionConfig::ring_min_warmth`] of the median over the region's
-    /// pixels where the raised test fires, and the colour is brighter or darker than the background codeword by the
-    /// configured fraction (a pixel without a background codeword is not vetoed by colour).
+    /// pixels where the raised test fires, and the colour is brighter or darker than the
+    /// background codeword by the configured fraction (a pixel without a background codeword
+    /// is not vetoed by colour).
     fn thermal_ring(&self, color: ColorFrame<'_>, roi: [u32; 4], s: &mut RoiScratch) {
         let Some(median) = median_z_where(s, |f, fl| f && fl & T_FG != 0) else {
             return;
