@@ -10,7 +10,7 @@
 //! evaluations a pixel).
 
 use super::geometry::RigGeometry;
-use crate::geom::{ColorPx, InverseRadialTable, Pt, RectPx, ThermalPx};
+use crate::geom::{ColorPx, InverseRadialTable, Pt, RectPx, ThermalPx, INVERSE_TABLE_STEP_PX2};
 
 /// A map sampled on a `w × h` grid of points `(i + offset, j + offset)`; NaN where it is
 /// undefined.
@@ -64,9 +64,6 @@ pub(crate) struct GeometryTables {
     pub thermal_distort: Option<InverseRadialTable>,
 }
 
-/// Sample spacing of the inverse-distortion table in squared undistorted radius, px².
-const DISTORT_TABLE_STEP_PX2: f64 = 1.0;
-
 impl GeometryTables {
     pub(crate) fn new(g: &RigGeometry) -> Self {
         let [cw, ch] = g.color_size.map(|v| v as usize);
@@ -95,7 +92,7 @@ impl GeometryTables {
                 .iter()
                 .map(|&(x, y)| (x - d.center[0]).hypot(y - d.center[1]))
                 .fold(0.0, f64::max);
-                d.inverse_table(2.0 * far, DISTORT_TABLE_STEP_PX2)
+                d.inverse_table(2.0 * far, INVERSE_TABLE_STEP_PX2)
             }),
         }
     }

@@ -68,7 +68,7 @@ impl RadialDistortion {
     }
 
     /// [`RadialDistortion::distort`] from a table of the radius ratio (no iteration): linear
-    /// interpolation in r_u², within 1e-7 px of Newton's answer (tested). Off the table, or
+    /// interpolation in r_u², within 1e-5 px of Newton's answer (tested). Off the table, or
     /// near a radius where the model folds, it is `distort` itself.
     #[inline]
     pub fn distort_from_table(
@@ -144,10 +144,17 @@ impl RadialDistortion {
 /// Newton (near a fold; the polynomials a calibration fits are far from one in the image).
 const MIN_TABLE_SLOPE: f64 = 0.5;
 
+/// Sample spacing, in squared undistorted radius (px²), of the table the pipeline's object maps
+/// read. At 1 px² a 160×120 lens's table was 320 KiB and every pixel's lookup missed the L1
+/// cache (the map pass's largest stall); at 16 px² it is 20 KiB, within 1e-5 px of
+/// Newton (the property test below runs at this step), and the fusion goldens are unchanged.
+pub const INVERSE_TABLE_STEP_PX2: f64 = 16.0;
+
 /// The ratio of raw to undistorted radius as a function of the undistorted radius squared,
 /// sampled for [`RadialDistortion::distort_from_table`]. The ratio is a smooth function of
-/// r_u² (a power series near 0), so linear interpolation at 1 px² spacing is accurate to
-/// ~1e-10 px; interpolating in r_u² also spares the square root and the division.
+/// r_u² (a power series near 0), so linear interpolation in r_u² is accurate to far below a
+/// pixel at [`INVERSE_TABLE_STEP_PX2`]; interpolating in r_u² also spares the square root and
+/// the division.
 #[derive(Debug, Clone, PartialEq)]
 pub struct InverseRadialTable {
     inv_step: f64,
@@ -182,10 +189,10 @@ mod tests {
             x in -100.0f64..300.0, y in -100.0f64..250.0,
         ) {
             let d = RadialDistortion::new([80.0, 60.0], vec![k1, k2]).unwrap();
-            let t = d.inverse_table(260.0, 1.0);
+            let t = d.inverse_table(260.0, INVERSE_TABLE_STEP_PX2);
             match (d.distort(x, y), d.distort_from_table(&t, x, y)) {
                 (Some(a), Some(b)) => {
-                    prop_assert!((a.0 - b.0).abs() <= 1e-7 && (a.1 - b.1).abs() <= 1e-7,
+                    prop_assert!((a.0 - b.0).abs() <= 1e-5 && (a.1 - b.1).abs() <= 1e-5,
                         "{a:?} vs {b:?}");
                 }
                 (None, None) => {}

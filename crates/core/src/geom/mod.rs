@@ -40,7 +40,7 @@ pub(crate) mod test_rig;
 pub use camera::{
     blob_homography, plane_homography, AffineCamera, Camera, Intrinsics, ParallelModel,
 };
-pub use distortion::{InverseRadialTable, RadialDistortion};
+pub use distortion::{InverseRadialTable, RadialDistortion, INVERSE_TABLE_STEP_PX2};
 pub use estimate_h::{homography_dlt, homography_ransac, transfer_error};
 pub use fundamental::{fundamental_8point, fundamental_ransac, Fundamental};
 pub use homography::Homography;
