@@ -210,6 +210,89 @@ impl<'a> ObjectMap<'a> {
             (None, _) => Some((tx, ty)),
         }
     }
+
+    /// [`Self::apply_undistorted`] over a row of undistorted points (NaN: undefined) into two
+    /// planes (NaN: `None`), with the same IEEE operations in the same order, so each defined
+    /// result is bit for bit the per-point one. The hot loop has no branch or `Option`, so the
+    /// compiler vectorises it (AVX2 where the CPU has it); the few points it cannot finish
+    /// (beyond the table, next to a fold, a vanishing w) are redone one by one.
+    pub(crate) fn apply_row_undistorted(&self, uxy: &[[f64; 2]], ox: &mut [f64], oy: &mut [f64]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            unsafe { self.apply_row_avx2(uxy, ox, oy) };
+            return;
+        }
+        self.apply_row(uxy, ox, oy);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn apply_row_avx2(&self, uxy: &[[f64; 2]], ox: &mut [f64], oy: &mut [f64]) {
+        self.apply_row(uxy, ox, oy);
+    }
+
+    #[inline(always)]
+    fn apply_row(&self, uxy: &[[f64; 2]], ox: &mut [f64], oy: &mut [f64]) {
+        let n = uxy.len().min(ox.len()).min(oy.len());
+        let (uxy, ox, oy) = (&uxy[..n], &mut ox[..n], &mut oy[..n]);
+        let m = &self.m;
+        let (m00, m01, m02) = (m[(0, 0)], m[(0, 1)], m[(0, 2)]);
+        let (m10, m11, m12) = (m[(1, 0)], m[(1, 1)], m[(1, 2)]);
+        let (m20, m21, m22) = (m[(2, 0)], m[(2, 1)], m[(2, 2)]);
+        match (self.distort, self.distort_table.map(|t| t.samples())) {
+            (Some(d), Some((inv_step, s))) if s.len() >= 2 => {
+                let [cx, cy] = d.center;
+                // Two loops: the divisions vectorise; the table look-ups do not, and would
+                // keep the first loop scalar.
+                for k in 0..n {
+                    let [x, y] = uxy[k];
+                    let w = m20 * x + m21 * y + m22;
+                    let tx = (m00 * x + m01 * y + m02) / w;
+                    let ty = (m10 * x + m11 * y + m12) / w;
+                    ox[k] = if w.abs() >= 1e-12 { tx - cx } else { f64::NAN };
+                    oy[k] = ty - cy;
+                }
+                // t < limit keeps both samples on the table (and is false for NaN).
+                let limit = (s.len() - 1) as f64;
+                for (x, y) in ox.iter_mut().zip(oy.iter_mut()) {
+                    let (ux, uy) = (*x, *y);
+                    let t = (ux * ux + uy * uy) * inv_step;
+                    if t < limit {
+                        let i = t as usize;
+                        let (a, b) = (s[i], s[i + 1]);
+                        // A NaN sample (next to a fold) makes r NaN: redone below.
+                        let r = a + (b - a) * (t - i as f64);
+                        (*x, *y) = (cx + r * ux, cy + r * uy);
+                    } else {
+                        *x = f64::NAN;
+                    }
+                }
+            }
+            (Some(_), _) => ox.fill(f64::NAN),
+            (None, _) => {
+                for k in 0..n {
+                    let [x, y] = uxy[k];
+                    let w = m20 * x + m21 * y + m22;
+                    let tx = (m00 * x + m01 * y + m02) / w;
+                    let ty = (m10 * x + m11 * y + m12) / w;
+                    ox[k] = if w.abs() >= 1e-12 { tx } else { f64::NAN };
+                    oy[k] = ty;
+                }
+            }
+        }
+        for k in 0..n {
+            if ox[k].is_nan() {
+                let [x, y] = uxy[k];
+                let p = if x.is_nan() {
+                    None
+                } else {
+                    self.apply_undistorted(x, y)
+                };
+                (ox[k], oy[k]) = p.unwrap_or((f64::NAN, f64::NAN));
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -255,6 +338,40 @@ mod tests {
                 (rt.x - rc.x + 20.0).abs() < 1e-6 && (rt.y - rc.y).abs() < 1e-6,
                 "{rt:?} {rc:?}"
             );
+        }
+    }
+
+    proptest::proptest! {
+        /// The row kernel against the per-point map, through the table, beyond it, next to a
+        /// fold (strong barrel), without a lens, and at an undefined point.
+        #[test]
+        fn a_row_maps_bit_for_bit_as_its_points_do(
+            k1 in -4e-6f64..4e-6, lens_on in proptest::bool::ANY, d in -40.0f64..0.0,
+            max_r in 50.0f64..400.0, y in -300.0f64..600.0, x0 in -300.0f64..600.0,
+            step in 0.1f64..20.0, nan_at in 0usize..40,
+        ) {
+            let mut c = calib();
+            let lens = RadialDistortion::new([80.0, 60.0], vec![k1]).unwrap();
+            c.distortion = Pair::new(None, lens_on.then(|| lens.clone()));
+            let g = RigGeometry::calibrated(&c).unwrap();
+            let table = lens.inverse_table(max_r, crate::geom::INVERSE_TABLE_STEP_PX2);
+            let row: Vec<[f64; 2]> = (0..32)
+                .map(|k| if k == nan_at { [f64::NAN; 2] } else { [x0 + k as f64 * step, y] })
+                .collect();
+            for map in [g.object_map(d), g.object_map(d).with_distort_table(Some(&table))] {
+                let (mut ox, mut oy) = (vec![0.0; 32], vec![0.0; 32]);
+                map.apply_row_undistorted(&row, &mut ox, &mut oy);
+                for (k, &[x, y]) in row.iter().enumerate() {
+                    let want = if x.is_nan() { None } else { map.apply_undistorted(x, y) };
+                    match want {
+                        Some((a, b)) if !a.is_nan() => proptest::prop_assert!(
+                            a.to_bits() == ox[k].to_bits() && b.to_bits() == oy[k].to_bits(),
+                            "({x}, {y}): {:?} vs ({}, {})", want, ox[k], oy[k]
+                        ),
+                        _ => proptest::prop_assert!(ox[k].is_nan(), "({x}, {y}): {}", ox[k]),
+                    }
+                }
+            }
         }
     }
 

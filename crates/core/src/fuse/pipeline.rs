@@ -490,7 +490,15 @@ struct Registered {
 struct SampleRows {
     first: i64,
     rows: Vec<Vec<(f64, usize)>>,
+    /// Per table row from `first − 8` to 8 past the last, the row [`Self::nearest`] reads
+    /// ([`NO_ROW`]: none within 8): the search is done once per row, not once per pixel.
+    near: Vec<u32>,
 }
+
+/// [`SampleRows::near`]: no row with samples within 8 rows.
+const NO_ROW: u32 = u32::MAX;
+/// How far [`SampleRows::nearest`] looks for a row with samples.
+const NEAR_ROWS: i64 = 8;
 
 /// Rectified rows beyond this magnitude (or not finite) hold no sample: scan lines lie inside
 /// the rectified image, far smaller, and the table (at most 2¹⁷ rows, 3 MiB) must stay small
@@ -505,6 +513,7 @@ impl SampleRows {
             return SampleRows {
                 first: 0,
                 rows: Vec::new(),
+                near: Vec::new(),
             };
         };
         let mut rows = vec![Vec::new(); (hi - lo + 1) as usize];
@@ -513,29 +522,37 @@ impl SampleRows {
                 rows[(r - lo) as usize].push((x, k));
             }
         }
-        SampleRows { first: lo, rows }
+        let filled = |r: i64| {
+            usize::try_from(r)
+                .ok()
+                .filter(|&i| rows.get(i).is_some_and(|v| !v.is_empty()))
+        };
+        // The nearest filled row, the upper one first at equal distance.
+        let near = (-NEAR_ROWS..rows.len() as i64 + NEAR_ROWS)
+            .map(|r| {
+                (0..=NEAR_ROWS)
+                    .find_map(|dy| filled(r - dy).or_else(|| filled(r + dy)))
+                    .map_or(NO_ROW, |i| i as u32)
+            })
+            .collect();
+        SampleRows {
+            first: lo,
+            rows,
+            near,
+        }
     }
 
     /// The part of the sample nearest in x on the nearest row that has samples (within 8 rows).
     fn nearest(&self, y: f64, x: f64) -> Option<usize> {
-        if y.is_nan() || y.abs() > MAX_SAMPLE_ROW + 8.0 {
+        if y.is_nan() || y.abs() > MAX_SAMPLE_ROW + NEAR_ROWS as f64 {
             return None;
         }
-        let r = round_i64(y) - self.first;
-        for dy in 0..=8 {
-            for row in [r - dy, r + dy] {
-                let Some(v) = usize::try_from(row).ok().and_then(|i| self.rows.get(i)) else {
-                    continue;
-                };
-                if !v.is_empty() {
-                    return v
-                        .iter()
-                        .min_by(|a, b| (a.0 - x).abs().total_cmp(&(b.0 - x).abs()))
-                        .map(|s| s.1);
-                }
-            }
-        }
-        None
+        let r = round_i64(y) - self.first + NEAR_ROWS;
+        let &i = usize::try_from(r).ok().and_then(|r| self.near.get(r))?;
+        let v = self.rows.get(i as usize)?;
+        v.iter()
+            .min_by(|a, b| (a.0 - x).abs().total_cmp(&(b.0 - x).abs()))
+            .map(|s| s.1)
     }
 }
 

@@ -6,7 +6,7 @@
 //! inputs lie on fixed grids, so each map is evaluated once, by the same function
 //! [`RigGeometry`] uses, when the pipeline is made; a frame then reads the table. Results are
 //! bit-identical to calling the map, except the thermal lens's inverse: a table of its radius
-//! ratio, interpolated (within 1e-7 px of Newton's answer, which costs six polynomial
+//! ratio, interpolated (within 1e-5 px of Newton's answer, which costs six polynomial
 //! evaluations a pixel).
 
 use super::geometry::RigGeometry;
@@ -36,6 +36,15 @@ impl PointGrid {
             }
         }
         PointGrid { w, h, xy }
+    }
+
+    /// Grid points `i0..i1` of row `j` (NaN where undefined); `None` off the grid.
+    #[inline]
+    pub(crate) fn row(&self, j: usize, i0: usize, i1: usize) -> Option<&[[f64; 2]]> {
+        if j >= self.h || i0 > i1 || i1 > self.w {
+            return None;
+        }
+        self.xy.get(j * self.w + i0..j * self.w + i1)
     }
 
     /// The map at grid point (i, j); `None` off the grid or where undefined.

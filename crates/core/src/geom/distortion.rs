@@ -163,6 +163,12 @@ pub struct InverseRadialTable {
 }
 
 impl InverseRadialTable {
+    /// The table's inverse step (1 / px²) and samples, for row kernels that interpolate it
+    /// exactly as [`Self::ratio`] does.
+    pub(crate) fn samples(&self) -> (f64, &[f64]) {
+        (self.inv_step, &self.s)
+    }
+
     /// The ratio at squared undistorted radius `r2`; `None` off the table or next to a fold.
     #[inline]
     fn ratio(&self, r2: f64) -> Option<f64> {

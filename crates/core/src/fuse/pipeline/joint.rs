@@ -5,7 +5,8 @@
 //! Written by hand for speed (no crate does this): the region's buffers live in a
 //! [`RoiScratch`] reused across objects and frames, the work is split into short passes
 //! (map, thermal tests, colour where asked) whose long division and root chains overlap from
-//! one pixel to the next, per-pixel tests read plain slices instead of going through
+//! one pixel to the next, the map pass runs a whole row through each part's homography in a
+//! loop the compiler vectorises (`ObjectMap::apply_row_undistorted`), per-pixel tests read plain slices instead of going through
 //! bounds-checked accessors, and the boundary rule reads a precomputed interior mask. Every
 //! result is bit for bit what the direct per-pixel formulation gives (pinned by the golden
 //! digests of `crates/sim/tests/fusion.rs`).
@@ -17,8 +18,12 @@ use crate::mask::Mask;
 /// Per-region buffers, kept between objects and frames so that no pixel pass allocates.
 #[derive(Debug, Default)]
 pub(super) struct RoiScratch {
-    /// Where each colour pixel lands in the thermal image (`None`: nowhere).
-    at: Vec<Option<(f64, f64)>>,
+    /// Where each colour pixel lands in the thermal image, x and y (NaN: nowhere).
+    at_x: Vec<f64>,
+    at_y: Vec<f64>,
+    /// One row mapped through one part's homography (merged regions).
+    row_x: Vec<f64>,
+    row_y: Vec<f64>,
     part_of: Vec<u8>,
     /// The thermal z-score where the joint test read it (0 elsewhere).
     z: Vec<f32>,
@@ -82,7 +87,8 @@ impl Pipeline {
         let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
         let n = rw * rh;
         // `map_region` writes every pixel of these two: no need to clear them first.
-        s.at.resize(n, None);
+        s.at_x.resize(n, f64::NAN);
+        s.at_y.resize(n, f64::NAN);
         s.part_of.resize(n, 0);
         s.flags.clear();
         s.flags.resize(n, 0);
@@ -240,29 +246,50 @@ impl Pipeline {
                     .with_distort_table(self.tables.thermal_distort.as_ref())
             })
             .collect();
-        let rows = SampleRows::new(&reg.samples);
         let rw = (roi[2] - roi[0]) as usize;
+        let (x0, x1) = (roi[0] as usize, roi[2] as usize);
+        if maps.len() == 1 {
+            s.part_of.fill(0);
+        } else {
+            let rows = SampleRows::new(&reg.samples);
+            for y in roi[1]..roi[3] {
+                let base = (y - roi[1]) as usize * rw;
+                for (k, x) in (x0..x1).enumerate() {
+                    s.part_of[base + k] = self
+                        .tables
+                        .color_rect
+                        .get(x, y as usize)
+                        .and_then(|(rx, ry)| rows.nearest(ry, rx))
+                        .unwrap_or(0) as u8;
+                }
+            }
+        }
+        s.row_x.resize(rw, 0.0);
+        s.row_y.resize(rw, 0.0);
         for y in roi[1]..roi[3] {
             let base = (y - roi[1]) as usize * rw;
-            let at = &mut s.at[base..base + rw];
-            let part_of = &mut s.part_of[base..base + rw];
-            for (k, x) in (roi[0]..roi[2]).enumerate() {
-                let (xu, yu) = (x as usize, y as usize);
-                let p = if maps.len() > 1 {
-                    self.tables
-                        .color_rect
-                        .get(xu, yu)
-                        .and_then(|(rx, ry)| rows.nearest(ry, rx))
-                        .unwrap_or(0)
-                } else {
-                    0
-                };
-                part_of[k] = p as u8;
-                at[k] = self
-                    .tables
-                    .color_undistorted
-                    .get(xu, yu)
-                    .and_then(|(ux, uy)| maps[p].apply_undistorted(ux, uy));
+            let (at_x, at_y) = (&mut s.at_x[base..base + rw], &mut s.at_y[base..base + rw]);
+            let Some(undistorted) = self.tables.color_undistorted.row(y as usize, x0, x1) else {
+                at_x.fill(f64::NAN);
+                continue;
+            };
+            if maps.len() == 1 {
+                maps[0].apply_row_undistorted(undistorted, at_x, at_y);
+                continue;
+            }
+            // Each part's map over the row, kept where the part owns the pixel: the vector
+            // loop over the whole row beats a per-pixel choice of map.
+            let part_of = &s.part_of[base..base + rw];
+            for (p, map) in maps.iter().enumerate() {
+                if !part_of.contains(&(p as u8)) {
+                    continue;
+                }
+                map.apply_row_undistorted(undistorted, &mut s.row_x, &mut s.row_y);
+                for k in 0..rw {
+                    if part_of[k] == p as u8 {
+                        (at_x[k], at_y[k]) = (s.row_x[k], s.row_y[k]);
+                    }
+                }
             }
         }
     }
@@ -286,8 +313,11 @@ impl Pipeline {
         let z_loose = self.thermal.config().z_threshold;
         let z_joint = self.thermal.config().z_threshold_joint;
         let fused = self.method == Method::Fused;
-        for ((p, fl), zo) in s.at.iter().zip(s.flags.iter_mut()).zip(s.z.iter_mut()) {
-            let Some((tx, ty)) = *p else { continue };
+        let at = s.at_x.iter().zip(&s.at_y);
+        for (((&tx, &ty), fl), zo) in at.zip(s.flags.iter_mut()).zip(s.z.iter_mut()) {
+            if tx.is_nan() {
+                continue;
+            }
             let (Some(ix), Some(iy)) = (round_index(tx, tw), round_index(ty, th)) else {
                 // Outside the thermal camera's view colour is the only witness: beyond the
                 // paper, it decides alone there (shadow-like pixels excepted) rather than the
