@@ -1331,6 +1331,101 @@ impl CodebookModel {
         (true, shadow)
     }
 
+    /// [`Self::relaxed_and_shadowed`] at pixels `x0..x0 + fg.len()` of row `y`, bit for bit
+    /// (the same operations per codeword; its early return only skips codewords whose answers
+    /// would not change the result). Slot by slot over blocks of lanes, which the compiler
+    /// vectorises, instead of codeword by codeword per pixel. Returns false, writing nothing,
+    /// where the frame or the span does not fit the model.
+    pub fn relaxed_and_shadowed_row(
+        &self,
+        frame: ColorFrame<'_>,
+        x0: u32,
+        y: u32,
+        fg: &mut [bool],
+        shadow: &mut [bool],
+    ) -> bool {
+        let len = fg.len().min(shadow.len());
+        if frame.dimensions() != self.dimensions()
+            || y >= self.height
+            || x0 as usize + len > self.width as usize
+        {
+            return false;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            unsafe { self.relaxed_and_shadowed_row_avx2(frame, x0, y, fg, shadow) };
+            return true;
+        }
+        self.relaxed_and_shadowed_lanes(frame, x0, y, fg, shadow);
+        true
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn relaxed_and_shadowed_row_avx2(
+        &self,
+        frame: ColorFrame<'_>,
+        x0: u32,
+        y: u32,
+        fg: &mut [bool],
+        shadow: &mut [bool],
+    ) {
+        self.relaxed_and_shadowed_lanes(frame, x0, y, fg, shadow);
+    }
+
+    #[inline(always)]
+    fn relaxed_and_shadowed_lanes(
+        &self,
+        frame: ColorFrame<'_>,
+        x0: u32,
+        y: u32,
+        fg: &mut [bool],
+        shadow: &mut [bool],
+    ) {
+        let cfg = &self.config;
+        let eps2 = cfg.eps_detect * cfg.eps_detect;
+        let r2 = cfg.shadow_min_ratio * cfg.shadow_min_ratio;
+        let (below, above) = (cfg.relaxed_below, cfg.relaxed_above);
+        let row_start = y as usize * self.width as usize + x0 as usize;
+        let n = fg.len().min(shadow.len());
+        const B: usize = LANE_BLOCK;
+        let (mut r, mut g, mut b, mut xx) = ([0f32; B], [0f32; B], [0f32; B], [0f32; B]);
+        let (mut full, mut sh) = ([false; B], [false; B]);
+        let mut done = 0;
+        while done < n {
+            let len = B.min(n - done);
+            let start = row_start + done;
+            fill_lanes(frame, start, len, &mut r, &mut g, &mut b);
+            let nb = &self.n_bg[start..start + len];
+            for k in 0..len {
+                xx[k] = r[k] * r[k] + g[k] * g[k] + b[k] * b[k];
+            }
+            full[..len].fill(false);
+            sh[..len].fill(false);
+            let slots = nb.iter().copied().max().unwrap_or(0) as usize;
+            for slot in 0..slots {
+                let [v0, v1, v2, vv, lo2, hi2] =
+                    self.hot.slot(slot).map(|p| &p[start..start + len]);
+                for k in 0..len {
+                    let hi = hi2[k].sqrt() + above;
+                    let lo = (lo2[k].sqrt() - below).max(0.0);
+                    let dot = v0[k] * r[k] + v1[k] * g[k] + v2[k] * b[k];
+                    let x2 = xx[k];
+                    let colour = (x2 <= eps2) | ((x2 - eps2) * vv[k] < dot * dot);
+                    let near = (slot < nb[k] as usize) & (x2 <= hi * hi) & colour;
+                    full[k] |= near & (x2 >= lo * lo);
+                    sh[k] |= near & (x2 >= r2 * vv[k]);
+                }
+            }
+            for k in 0..len {
+                fg[done + k] = !full[k];
+                shadow[done + k] = !full[k] & sh[k];
+            }
+            done += len;
+        }
+    }
+
     fn match_at(&self, x: u32, y: u32, rgb: [u8; 3], relax: Option<(f32, f32)>) -> bool {
         let Some(i) = self.index(x, y) else {
             return false;
@@ -1932,6 +2027,80 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("alpha"));
+    }
+
+    #[test]
+    fn the_row_colour_test_is_the_per_pixel_one_bit_for_bit() {
+        // Two background colours per pixel (two codewords, in either slot order), tested with
+        // shadows, highlights, other hues and black, over rows of odd lengths and offsets so
+        // that whole blocks and tails both run.
+        let mut rng = Rng::new(23);
+        let frames: Vec<RgbImage> = (0..24)
+            .map(|k| {
+                let c = if k % 3 == 0 {
+                    [60.0, 160.0, 90.0]
+                } else {
+                    [150.0, 120.0, 90.0]
+                };
+                noisy(150, 6, c, 4.0, &mut rng)
+            })
+            .collect();
+        let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
+        let m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
+        assert!(
+            m.n_bg.iter().any(|&n| n >= 2),
+            "the model has one codeword a pixel"
+        );
+        let (mut fg, mut sh) = (vec![false; 150], vec![false; 150]);
+        let mut seen = [0usize; 3];
+        for (k, c) in [
+            [150.0, 120.0, 90.0],
+            [90.0, 72.0, 54.0],
+            [45.0, 36.0, 27.0],
+            [60.0, 160.0, 90.0],
+            [21.0, 56.0, 32.0],
+            [230.0, 190.0, 140.0],
+            [200.0, 40.0, 40.0],
+            [0.0, 0.0, 0.0],
+        ]
+        .iter()
+        .enumerate()
+        {
+            let f = noisy(150, 6, *c, 6.0, &mut rng);
+            for (y, (x0, len)) in [(0u32, 150usize), (3, 70), (77, 73), (1, 1)]
+                .iter()
+                .enumerate()
+            {
+                let y = (y + k) as u32 % 6;
+                let n = *len;
+                assert!(m.relaxed_and_shadowed_row(
+                    (&f).into(),
+                    *x0,
+                    y,
+                    &mut fg[..n],
+                    &mut sh[..n]
+                ));
+                for i in 0..n {
+                    let x = x0 + i as u32;
+                    let want = m.relaxed_and_shadowed(x, y, f.get_pixel(x, y).0);
+                    assert_eq!((fg[i], sh[i]), want, "pixel ({x}, {y}) of colour {c:?}");
+                    seen[want.0 as usize + want.1 as usize] += 1;
+                }
+            }
+        }
+        assert!(
+            seen.iter().all(|&n| n > 50),
+            "every answer is exercised: {seen:?}"
+        );
+        // A span beyond the model is refused, not read.
+        assert!(!m.relaxed_and_shadowed_row(
+            (&frames[0]).into(),
+            100,
+            0,
+            &mut fg[..60],
+            &mut sh[..60]
+        ));
+        assert!(!m.relaxed_and_shadowed_row((&frames[0]).into(), 0, 6, &mut fg, &mut sh));
     }
 
     #[test]

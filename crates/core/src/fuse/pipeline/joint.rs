@@ -24,6 +24,9 @@ pub(super) struct RoiScratch {
     /// One row mapped through one part's homography (merged regions).
     row_x: Vec<f64>,
     row_y: Vec<f64>,
+    /// One row's colour answers (foreground, shadow-like).
+    row_fg: Vec<bool>,
+    row_shadow: Vec<bool>,
     part_of: Vec<u8>,
     /// The thermal z-score where the joint test read it (0 elsewhere).
     z: Vec<f32>,
@@ -339,15 +342,32 @@ impl Pipeline {
         }
     }
 
-    /// Pass 3: the colour tests where pass 2 asked for them.
+    /// Pass 3: the colour tests where pass 2 asked for them, a row at a time where the row
+    /// has any (the row kernel answers every pixel of it faster than a per-pixel test answers
+    /// the asked ones).
     fn colour_tests(&self, color: ColorFrame<'_>, roi: [u32; 4], rw: usize, s: &mut RoiScratch) {
+        s.row_fg.resize(rw, false);
+        s.row_shadow.resize(rw, false);
         for (yy, row) in s.flags.chunks_mut(rw).enumerate() {
             let y = roi[1] + yy as u32;
+            if !row.iter().any(|fl| fl & ASK != 0) {
+                continue;
+            }
+            let by_row = self.codebook.relaxed_and_shadowed_row(
+                color,
+                roi[0],
+                y,
+                &mut s.row_fg,
+                &mut s.row_shadow,
+            );
             for (xx, fl) in row.iter_mut().enumerate().filter(|(_, fl)| **fl & ASK != 0) {
                 let x = roi[0] + xx as u32;
-                let (c_fg, shadowed) =
+                let (c_fg, shadowed) = if by_row {
+                    (s.row_fg[xx], s.row_shadow[xx])
+                } else {
                     self.codebook
-                        .relaxed_and_shadowed(x, y, color_rgb(color, x, y));
+                        .relaxed_and_shadowed(x, y, color_rgb(color, x, y))
+                };
                 *fl |= (C_FG * c_fg as u8) | (SHADOW * shadowed as u8);
                 if *fl & OUTSIDE != 0 {
                     // Colour alone, without thermal to veto a shadow: shadow-like is background.
