@@ -316,6 +316,17 @@ impl Pipeline {
         let z_loose = self.thermal.config().z_threshold;
         let z_joint = self.thermal.config().z_threshold_joint;
         let fused = self.method == Method::Fused;
+        let z_fits = tw > 0 && th > 0 && z_img.len() >= tw as usize * th as usize;
+        if self.method != Method::Thermal && z_fits {
+            let planes = ThermalPlanes {
+                at_x: &s.at_x,
+                at_y: &s.at_y,
+                flags: &mut s.flags,
+                z: &mut s.z,
+            };
+            z_tests(planes, z_img, (tw, th), (z_loose, z_joint), fused);
+            return;
+        }
         let at = s.at_x.iter().zip(&s.at_y);
         for (((&tx, &ty), fl), zo) in at.zip(s.flags.iter_mut()).zip(s.z.iter_mut()) {
             if tx.is_nan() {
@@ -591,11 +602,99 @@ pub(super) fn round_index(x: f64, n: u32) -> Option<u32> {
     Some((i + (x - i as f64 >= 0.5) as i64) as u32)
 }
 
-/// `x.floor()` as an integer (exact for |x| < 2⁶³), without a libm call.
+/// The region's planes pass 2 reads and writes.
+struct ThermalPlanes<'a> {
+    at_x: &'a [f64],
+    at_y: &'a [f64],
+    flags: &'a mut [u8],
+    z: &'a mut [f32],
+}
+
+/// Pass 2's z-score tests (not the thermal-only baseline) over the whole region, with the same
+/// operations as the per-pixel loop: the view test is `round_index`'s, and the bilinear read
+/// clamps its four taps, which inside the image are the unclamped ones (bit for bit
+/// [`bilinear`]). Without branches or `Option`, so the compiler vectorises it (AVX2 where the
+/// CPU has it). `tw`, `th` > 0 and `z_img` holds at least `tw × th` values.
+fn z_tests(
+    p: ThermalPlanes<'_>,
+    z_img: &[f32],
+    size: (u32, u32),
+    z_thresholds: (f32, f32),
+    fused: bool,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        unsafe { z_tests_avx2(p, z_img, size, z_thresholds, fused) };
+        return;
+    }
+    z_tests_lanes(p, z_img, size, z_thresholds, fused);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn z_tests_avx2(
+    p: ThermalPlanes<'_>,
+    z_img: &[f32],
+    size: (u32, u32),
+    z_thresholds: (f32, f32),
+    fused: bool,
+) {
+    z_tests_lanes(p, z_img, size, z_thresholds, fused);
+}
+
+#[inline(always)]
+fn z_tests_lanes(
+    p: ThermalPlanes<'_>,
+    z_img: &[f32],
+    (tw, th): (u32, u32),
+    (z_loose, z_joint): (f32, f32),
+    fused: bool,
+) {
+    let n = p
+        .at_x
+        .len()
+        .min(p.at_y.len())
+        .min(p.flags.len())
+        .min(p.z.len());
+    let (at_x, at_y, flags, zs) = (&p.at_x[..n], &p.at_y[..n], &mut p.flags[..n], &mut p.z[..n]);
+    let (wf, hf) = (tw as f64 - 0.5, th as f64 - 0.5);
+    let (w, wmax, hmax) = (tw as i64, tw as i64 - 1, th as i64 - 1);
+    let outside = if fused { OUTSIDE | ASK } else { 0 };
+    for k in 0..n {
+        let (x, y) = (at_x[k], at_y[k]);
+        let inside = (x > -0.5) & (x < wf) & (y > -0.5) & (y < hf);
+        let (xi, yi) = (floor_i64(x), floor_i64(y));
+        let (fx, fy) = (x - xi as f64, y - yi as f64);
+        // The taps clamp(i, 0, max) and clamp(i + 1, 0, max), without overflow at i64::MAX.
+        let (xc, yc) = (xi.clamp(-1, wmax), yi.clamp(-1, hmax));
+        let (x0, x1) = (xc.max(0), (xc + 1).min(wmax));
+        let (y0, y1) = (yc.max(0) * w, (yc + 1).min(hmax) * w);
+        let tap = |i: i64| z_img[i as usize] as f64;
+        let (a, b, c, d) = (tap(y0 + x0), tap(y0 + x1), tap(y1 + x0), tap(y1 + x1));
+        let top = a * (1.0 - fx) + b * fx;
+        let bottom = c * (1.0 - fx) + d * fx;
+        let z = ((top * (1.0 - fy) + bottom * fy) as f32).abs();
+        let t = (T_FG * (z > z_joint) as u8) | (T_LOOSE * (z > z_loose) as u8);
+        let in_view = t | (ASK * (t != 0) as u8);
+        // NaN (nowhere) leaves the pixel as it was: no flags, z 0.
+        flags[k] = if inside {
+            in_view
+        } else if x.is_nan() {
+            flags[k]
+        } else {
+            outside
+        };
+        zs[k] = if inside { z } else { zs[k] };
+    }
+}
+
+/// `x.floor()` as an integer (exact for |x| < 2⁶³, saturating beyond; NaN gives 0), without a
+/// libm call.
 #[inline]
 pub(super) fn floor_i64(x: f64) -> i64 {
     let i = x as i64;
-    i - ((i as f64) > x) as i64
+    i.saturating_sub(((i as f64) > x) as i64)
 }
 
 /// Bilinear sample of a grey image, edges clamped.
@@ -631,7 +730,10 @@ fn bilinear<T: Copy + Into<f64>>(raw: &[T], w: u32, h: u32, x: f64, y: f64) -> f
 
 #[cfg(test)]
 mod tests {
-    use super::{bilinear, grow_into, hull_fill, RoiScratch, C_FG, SHADOW, T_FG, T_LOOSE};
+    use super::{
+        bilinear, grow_into, hull_fill, round_index, z_tests, RoiScratch, ThermalPlanes, ASK, C_FG,
+        OUTSIDE, SHADOW, T_FG, T_LOOSE,
+    };
     use crate::bgs::{ThermalConfig, ThermalFrame, ThermalModel};
     use crate::rng::Rng;
     use image::{GrayImage, Luma};
@@ -774,5 +876,68 @@ mod tests {
             grow_by_pixels(&mut want, &flags, w, h, steps);
             proptest::prop_assert_eq!(&s.f, &want);
         }
+    }
+
+    #[test]
+    fn the_vector_z_tests_are_the_per_pixel_ones_bit_for_bit() {
+        let (tw, th) = (7u32, 5u32);
+        let mut rng = Rng::new(11);
+        let z_img: Vec<f32> = (0..35).map(|_| rng.range(-6.0, 6.0) as f32).collect();
+        // Undefined, on and beside the view's edges, far off, and NaN in y alone.
+        let mut xs = vec![
+            f64::NAN,
+            -0.5,
+            -0.49,
+            6.49,
+            6.5,
+            1e300,
+            -1e300,
+            f64::INFINITY,
+            3.0,
+        ];
+        let mut ys = vec![2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, f64::NAN];
+        xs.extend([0.0, 3.0, 3.0, 9e18]);
+        ys.extend([4.49, -0.49, 4.5, 1.0]);
+        for _ in 0..3000 {
+            xs.push(rng.range(-2.0, 9.0));
+            ys.push(rng.range(-2.0, 7.0));
+        }
+        let (z_loose, z_joint) = (2.5f32, 4.0f32);
+        let mut seen = [0usize; 4];
+        for fused in [false, true] {
+            let n = xs.len();
+            let (mut flags, mut z) = (vec![0u8; n], vec![0f32; n]);
+            let planes = ThermalPlanes {
+                at_x: &xs,
+                at_y: &ys,
+                flags: &mut flags,
+                z: &mut z,
+            };
+            z_tests(planes, &z_img, (tw, th), (z_loose, z_joint), fused);
+            for k in 0..n {
+                let (x, y) = (xs[k], ys[k]);
+                let want = if x.is_nan() {
+                    (0, 0.0f32)
+                } else {
+                    match (round_index(x, tw), round_index(y, th)) {
+                        (Some(_), Some(_)) => {
+                            let zk = bilinear(&z_img, tw, th, x, y).abs();
+                            let t =
+                                (T_FG * (zk > z_joint) as u8) | (T_LOOSE * (zk > z_loose) as u8);
+                            (t | (ASK * (t != 0) as u8), zk)
+                        }
+                        _ => (if fused { OUTSIDE | ASK } else { 0 }, 0.0),
+                    }
+                };
+                assert_eq!(
+                    (flags[k], z[k].to_bits()),
+                    (want.0, want.1.to_bits()),
+                    "({x}, {y})"
+                );
+                seen[(want.0 & (T_FG | T_LOOSE)) as usize] += 1;
+            }
+        }
+        // Background, the loose test alone, both tests (the raised one implies the loose one).
+        assert!([0, 2, 3].iter().all(|&i| seen[i] > 100), "{seen:?}");
     }
 }
