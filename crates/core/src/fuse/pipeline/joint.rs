@@ -316,7 +316,8 @@ impl Pipeline {
         let z_loose = self.thermal.config().z_threshold;
         let z_joint = self.thermal.config().z_threshold_joint;
         let fused = self.method == Method::Fused;
-        let z_fits = tw > 0 && th > 0 && z_img.len() >= tw as usize * th as usize;
+        let pixels = tw as usize * th as usize;
+        let z_fits = tw > 0 && th > 0 && pixels < i32::MAX as usize && z_img.len() >= pixels;
         if self.method != Method::Thermal && z_fits {
             let planes = ThermalPlanes {
                 at_x: &s.at_x,
@@ -614,7 +615,7 @@ struct ThermalPlanes<'a> {
 /// operations as the per-pixel loop: the view test is `round_index`'s, and the bilinear read
 /// clamps its four taps, which inside the image are the unclamped ones (bit for bit
 /// [`bilinear`]). Without branches or `Option`, so the compiler vectorises it (AVX2 where the
-/// CPU has it). `tw`, `th` > 0 and `z_img` holds at least `tw × th` values.
+/// CPU has it). `tw`, `th` > 0, `tw × th` < 2³¹, and `z_img` holds at least `tw × th` values.
 fn z_tests(
     p: ThermalPlanes<'_>,
     z_img: &[f32],
@@ -659,33 +660,59 @@ fn z_tests_lanes(
         .min(p.z.len());
     let (at_x, at_y, flags, zs) = (&p.at_x[..n], &p.at_y[..n], &mut p.flags[..n], &mut p.z[..n]);
     let (wf, hf) = (tw as f64 - 0.5, th as f64 - 0.5);
-    let (w, wmax, hmax) = (tw as i64, tw as i64 - 1, th as i64 - 1);
+    let (w, wmax, hmax) = (tw as i32, tw as i32 - 1, th as i32 - 1);
     let outside = if fused { OUTSIDE | ASK } else { 0 };
-    for k in 0..n {
-        let (x, y) = (at_x[k], at_y[k]);
-        let inside = (x > -0.5) & (x < wf) & (y > -0.5) & (y < hf);
-        let (xi, yi) = (floor_i64(x), floor_i64(y));
-        let (fx, fy) = (x - xi as f64, y - yi as f64);
-        // The taps clamp(i, 0, max) and clamp(i + 1, 0, max), without overflow at i64::MAX.
-        let (xc, yc) = (xi.clamp(-1, wmax), yi.clamp(-1, hmax));
-        let (x0, x1) = (xc.max(0), (xc + 1).min(wmax));
-        let (y0, y1) = (yc.max(0) * w, (yc + 1).min(hmax) * w);
-        let tap = |i: i64| z_img[i as usize] as f64;
-        let (a, b, c, d) = (tap(y0 + x0), tap(y0 + x1), tap(y1 + x0), tap(y1 + x1));
-        let top = a * (1.0 - fx) + b * fx;
-        let bottom = c * (1.0 - fx) + d * fx;
-        let z = ((top * (1.0 - fy) + bottom * fy) as f32).abs();
-        let t = (T_FG * (z > z_joint) as u8) | (T_LOOSE * (z > z_loose) as u8);
-        let in_view = t | (ASK * (t != 0) as u8);
-        // NaN (nowhere) leaves the pixel as it was: no flags, z 0.
-        flags[k] = if inside {
-            in_view
-        } else if x.is_nan() {
-            flags[k]
-        } else {
-            outside
-        };
-        zs[k] = if inside { z } else { zs[k] };
+    // 32-bit floors and indices, so that the loops vectorise; coordinates are first clamped a
+    // little beyond the image, which changes nothing inside it (the only place z is used).
+    let floor = |v: f64, hi: f64| {
+        let v = v.max(-2.0).min(hi + 2.0);
+        // SAFETY: v is finite (`max` drops a NaN) and within −2 … 2³¹ − 1.5.
+        let i: i32 = unsafe { v.to_int_unchecked() };
+        (v, i - ((i as f64) > v) as i32)
+    };
+    // Blocks of lanes in three loops: taps and weights, the gathers, the tests. The first and
+    // last vectorise; with the gathers in them they did not (LLVM's cost model).
+    const B: usize = 64;
+    let (mut idx, mut taps) = ([[0i32; 4]; B], [[0f32; 4]; B]);
+    let (mut wx, mut wy) = ([0f64; B], [0f64; B]);
+    let mut start = 0;
+    while start < n {
+        let len = B.min(n - start);
+        let (bx, by) = (&at_x[start..start + len], &at_y[start..start + len]);
+        for k in 0..len {
+            let ((xc, xi), (yc, yi)) = (floor(bx[k], wf), floor(by[k], hf));
+            (wx[k], wy[k]) = (xc - xi as f64, yc - yi as f64);
+            let (x0, x1) = (xi.clamp(0, wmax), (xi + 1).clamp(0, wmax));
+            let (y0, y1) = (yi.clamp(0, hmax) * w, (yi + 1).clamp(0, hmax) * w);
+            idx[k] = [y0 + x0, y0 + x1, y1 + x0, y1 + x1];
+        }
+        for (t, i) in taps[..len].iter_mut().zip(&idx[..len]) {
+            // SAFETY: 0 ≤ y·w + x ≤ (th − 1)·tw + tw − 1 < tw·th ≤ z_img.len() (the caller's
+            // contract, checked by `thermal_tests`), and tw·th < 2³¹ there.
+            *t = i.map(|i| unsafe { *z_img.get_unchecked(i as usize) });
+        }
+        let (fl, zo) = (&mut flags[start..start + len], &mut zs[start..start + len]);
+        for k in 0..len {
+            let (x, y) = (bx[k], by[k]);
+            let inside = (x > -0.5) & (x < wf) & (y > -0.5) & (y < hf);
+            let (fx, fy) = (wx[k], wy[k]);
+            let [a, b, c, d] = taps[k].map(|v| v as f64);
+            let top = a * (1.0 - fx) + b * fx;
+            let bottom = c * (1.0 - fx) + d * fx;
+            let z = ((top * (1.0 - fy) + bottom * fy) as f32).abs();
+            let t = (T_FG * (z > z_joint) as u8) | (T_LOOSE * (z > z_loose) as u8);
+            let in_view = t | (ASK * (t != 0) as u8);
+            // NaN (nowhere) leaves the pixel as it was: no flags, z 0.
+            fl[k] = if inside {
+                in_view
+            } else if x.is_nan() {
+                fl[k]
+            } else {
+                outside
+            };
+            zo[k] = if inside { z } else { zo[k] };
+        }
+        start += len;
     }
 }
 
