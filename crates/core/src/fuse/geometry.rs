@@ -213,9 +213,10 @@ impl<'a> ObjectMap<'a> {
 
     /// [`Self::apply_undistorted`] over a row of undistorted points (NaN: undefined) into two
     /// planes (NaN: `None`), with the same IEEE operations in the same order, so each defined
-    /// result is bit for bit the per-point one. The hot loop has no branch or `Option`, so the
-    /// compiler vectorises it (AVX2 where the CPU has it); the few points it cannot finish
-    /// (beyond the table, next to a fold, a vanishing w) are redone one by one.
+    /// result is bit for bit the per-point one. The homography's loop has no branch or
+    /// `Option`, so the compiler vectorises it (AVX2 where the CPU has it); the lens table is
+    /// read in a second loop, and the few points neither can finish (beyond the table, next to
+    /// a fold, a vanishing w) are redone one by one.
     pub(crate) fn apply_row_undistorted(&self, uxy: &[[f64; 2]], ox: &mut [f64], oy: &mut [f64]) {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {

@@ -3,13 +3,14 @@
 //! the camouflage rule.
 //!
 //! Written by hand for speed (no crate does this): the region's buffers live in a
-//! [`RoiScratch`] reused across objects and frames, the work is split into short passes
-//! (map, thermal tests, colour where asked) whose long division and root chains overlap from
-//! one pixel to the next, the map pass runs a whole row through each part's homography in a
-//! loop the compiler vectorises (`ObjectMap::apply_row_undistorted`), per-pixel tests read plain slices instead of going through
-//! bounds-checked accessors, and the boundary rule reads a precomputed interior mask. Every
-//! result is bit for bit what the direct per-pixel formulation gives (pinned by the golden
-//! digests of `crates/sim/tests/fusion.rs`).
+//! [`RoiScratch`] reused across objects and frames, and the work is split into short passes
+//! (map, thermal tests, colour where asked) that run whole rows or blocks through loops the
+//! compiler vectorises (AVX2 where the CPU has it): `ObjectMap::apply_row_undistorted`,
+//! [`z_tests`] and `CodebookModel::relaxed_and_shadowed_row`. Later passes read plain slices
+//! instead of going through bounds-checked accessors, and the boundary rule reads a
+//! precomputed interior mask. Every result is bit for bit what the direct per-pixel
+//! formulation gives (pinned by the golden digests of `crates/sim/tests/fusion.rs`, and each
+//! kernel by a test against its per-pixel form).
 
 use super::{Method, Pipeline, Registered, SampleRows};
 use crate::bgs::{ColorFrame, ThermalFrame};
@@ -614,8 +615,9 @@ struct ThermalPlanes<'a> {
 /// Pass 2's z-score tests (not the thermal-only baseline) over the whole region, with the same
 /// operations as the per-pixel loop: the view test is `round_index`'s, and the bilinear read
 /// clamps its four taps, which inside the image are the unclamped ones (bit for bit
-/// [`bilinear`]). Without branches or `Option`, so the compiler vectorises it (AVX2 where the
-/// CPU has it). `tw`, `th` > 0, `tw × th` < 2³¹, and `z_img` holds at least `tw × th` values.
+/// [`bilinear`]). Blocks of branch-free loops without `Option`, which the compiler vectorises
+/// (AVX2 where the CPU has it). `tw`, `th` > 0, `tw × th` < 2³¹, and `z_img` holds at least
+/// `tw × th` values.
 fn z_tests(
     p: ThermalPlanes<'_>,
     z_img: &[f32],
