@@ -1106,11 +1106,12 @@ impl CodebookModel {
             }
             self.update_slot0_lanes(start, &hit0[..len], [&r[..len], &g[..len], &b[..len]], t);
             // Most blocks are background throughout with empty caches: nothing else to do.
-            let quiet = hit0[..len].iter().all(|&h| h)
-                && self.n_cache[start..start + len]
+            // (Folds without early exit, which vectorise; `all` did not.)
+            let quiet = hit0[..len].iter().fold(true, |a, &h| a & h)
+                & self.n_cache[start..start + len]
                     .iter()
                     .zip(&self.cache_due[start..start + len])
-                    .all(|(&c, &due)| c == 0 || due > t);
+                    .fold(true, |a, (&c, &due)| a & ((c == 0) | (due > t)));
             if quiet {
                 out[start..start + len].fill(0);
                 start += len;
