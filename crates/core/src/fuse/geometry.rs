@@ -215,8 +215,9 @@ impl<'a> ObjectMap<'a> {
     /// planes (NaN: `None`), with the same IEEE operations in the same order, so each defined
     /// result is bit for bit the per-point one. The homography's loop has no branch or
     /// `Option`, so the compiler vectorises it (AVX2 where the CPU has it); the lens table is
-    /// read in a second loop, and the few points neither can finish (beyond the table, next to
-    /// a fold, a vanishing w) are redone one by one.
+    /// read in blocks whose index and interpolation loops vectorise too, and the few points
+    /// neither can finish (beyond the table, next to a fold, a vanishing w) are redone one by
+    /// one.
     pub(crate) fn apply_row_undistorted(&self, uxy: &[[f64; 2]], ox: &mut [f64], oy: &mut [f64]) {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
@@ -254,20 +255,38 @@ impl<'a> ObjectMap<'a> {
                     ox[k] = if w.abs() >= 1e-12 { tx - cx } else { f64::NAN };
                     oy[k] = ty - cy;
                 }
-                // t < limit keeps both samples on the table (and is false for NaN).
+                // The table in blocks of three loops: indices, the look-ups, the interpolation.
+                // The first and last vectorise; with the look-ups in them they did not.
+                // t < limit keeps both samples on the table (and is false for NaN); the table
+                // has at most 10⁷ + 2 samples, so an index fits an i32.
                 let limit = (s.len() - 1) as f64;
-                for (x, y) in ox.iter_mut().zip(oy.iter_mut()) {
-                    let (ux, uy) = (*x, *y);
-                    let t = (ux * ux + uy * uy) * inv_step;
-                    if t < limit {
-                        let i = t as usize;
-                        let (a, b) = (s[i], s[i + 1]);
-                        // A NaN sample (next to a fold) makes r NaN: redone below.
-                        let r = a + (b - a) * (t - i as f64);
-                        (*x, *y) = (cx + r * ux, cy + r * uy);
-                    } else {
-                        *x = f64::NAN;
+                const B: usize = 64;
+                let (mut idx, mut ab) = ([0i32; B], [[0f64; 2]; B]);
+                let mut start = 0;
+                while start < n {
+                    let len = B.min(n - start);
+                    let (bx, by) = (&mut ox[start..start + len], &mut oy[start..start + len]);
+                    for k in 0..len {
+                        let t = (bx[k] * bx[k] + by[k] * by[k]) * inv_step;
+                        let t = if t < limit { t } else { 0.0 };
+                        // SAFETY: 0 ≤ t < limit ≤ 10⁷ + 1, finite.
+                        idx[k] = unsafe { t.to_int_unchecked() };
                     }
+                    for (v, &i) in ab[..len].iter_mut().zip(&idx[..len]) {
+                        let i = i as usize;
+                        *v = [s[i], s[i + 1]];
+                    }
+                    for k in 0..len {
+                        let (ux, uy) = (bx[k], by[k]);
+                        let t = (ux * ux + uy * uy) * inv_step;
+                        let [a, b] = ab[k];
+                        // `t − i` with i = t truncated, as `InverseRadialTable::ratio` has it. A
+                        // NaN sample (next to a fold) makes r NaN: redone below.
+                        let r = a + (b - a) * (t - idx[k] as f64);
+                        bx[k] = if t < limit { cx + r * ux } else { f64::NAN };
+                        by[k] = cy + r * uy;
+                    }
+                    start += len;
                 }
             }
             (Some(_), _) => ox.fill(f64::NAN),
