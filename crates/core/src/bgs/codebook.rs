@@ -1720,6 +1720,21 @@ mod tests {
         })
     }
 
+    /// `n` noisy (σ = 4) frames of a flat tan background, every `every`-th one green instead:
+    /// training data for two codewords a pixel.
+    fn two_colour_frames(w: u32, h: u32, n: usize, every: usize, rng: &mut Rng) -> Vec<RgbImage> {
+        (0..n)
+            .map(|k| {
+                let c = if k % every == 0 {
+                    [60.0, 160.0, 90.0]
+                } else {
+                    [150.0, 120.0, 90.0]
+                };
+                noisy(w, h, c, 4.0, rng)
+            })
+            .collect()
+    }
+
     /// A model trained on 30 frames of one flat colour (σ = 2) at 4×4.
     fn trained_on_flat(bg: [f64; 3], cfg: CodebookConfig) -> CodebookModel {
         let mut rng = Rng::new(1);
@@ -2036,16 +2051,7 @@ mod tests {
         // shadows, highlights, other hues and black, over rows of odd lengths and offsets so
         // that whole blocks and tails both run.
         let mut rng = Rng::new(23);
-        let frames: Vec<RgbImage> = (0..24)
-            .map(|k| {
-                let c = if k % 3 == 0 {
-                    [60.0, 160.0, 90.0]
-                } else {
-                    [150.0, 120.0, 90.0]
-                };
-                noisy(150, 6, c, 4.0, &mut rng)
-            })
-            .collect();
+        let frames = two_colour_frames(150, 6, 24, 3, &mut rng);
         let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
         let m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
         assert!(
@@ -2107,16 +2113,7 @@ mod tests {
     #[test]
     fn compact_frozen_path_agrees_with_exact_test() {
         let mut rng = Rng::new(17);
-        let frames: Vec<RgbImage> = (0..20)
-            .map(|k| {
-                let c = if k % 4 == 0 {
-                    [60.0, 160.0, 90.0]
-                } else {
-                    [150.0, 120.0, 90.0]
-                };
-                noisy(40, 30, c, 4.0, &mut rng)
-            })
-            .collect();
+        let frames = two_colour_frames(40, 30, 20, 4, &mut rng);
         let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
         let mut m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
         m.set_learning(Learning::Frozen);

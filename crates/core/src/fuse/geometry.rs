@@ -242,19 +242,27 @@ impl<'a> ObjectMap<'a> {
         let (m00, m01, m02) = (m[(0, 0)], m[(0, 1)], m[(0, 2)]);
         let (m10, m11, m12) = (m[(1, 0)], m[(1, 1)], m[(1, 2)]);
         let (m20, m21, m22) = (m[(2, 0)], m[(2, 1)], m[(2, 2)]);
-        match (self.distort, self.distort_table.map(|t| t.samples())) {
-            (Some(d), Some((inv_step, s))) if s.len() >= 2 => {
-                let [cx, cy] = d.center;
-                // Two loops: the divisions vectorise; the table look-ups do not, and would
-                // keep the first loop scalar.
-                for k in 0..n {
-                    let [x, y] = uxy[k];
-                    let w = m20 * x + m21 * y + m22;
-                    let tx = (m00 * x + m01 * y + m02) / w;
-                    let ty = (m10 * x + m11 * y + m12) / w;
-                    ox[k] = if w.abs() >= 1e-12 { tx - cx } else { f64::NAN };
-                    oy[k] = ty - cy;
-                }
+        let table = match (self.distort, self.distort_table.map(|t| t.samples())) {
+            (Some(d), Some((inv_step, s))) if s.len() >= 2 => Some((d.center, inv_step, s)),
+            _ => None,
+        };
+        if self.distort.is_some() && table.is_none() {
+            // A lens without a usable table: every point through the per-point map below.
+            ox.fill(f64::NAN);
+        } else {
+            // Relative to the lens centre where there is a lens (`x − 0.0` is `x`, bit for
+            // bit). Two stages: the divisions vectorise; the table look-ups do not, and would
+            // keep this loop scalar.
+            let [cx, cy] = table.map_or([0.0; 2], |t| t.0);
+            for k in 0..n {
+                let [x, y] = uxy[k];
+                let w = m20 * x + m21 * y + m22;
+                let tx = (m00 * x + m01 * y + m02) / w;
+                let ty = (m10 * x + m11 * y + m12) / w;
+                ox[k] = if w.abs() >= 1e-12 { tx - cx } else { f64::NAN };
+                oy[k] = ty - cy;
+            }
+            if let Some((_, inv_step, s)) = table {
                 // The table in blocks of three loops: indices, the look-ups, the interpolation.
                 // The first and last vectorise; with the look-ups in them they did not.
                 // t < limit keeps both samples on the table (and is false for NaN); the table
@@ -287,17 +295,6 @@ impl<'a> ObjectMap<'a> {
                         by[k] = cy + r * uy;
                     }
                     start += len;
-                }
-            }
-            (Some(_), _) => ox.fill(f64::NAN),
-            (None, _) => {
-                for k in 0..n {
-                    let [x, y] = uxy[k];
-                    let w = m20 * x + m21 * y + m22;
-                    let tx = (m00 * x + m01 * y + m02) / w;
-                    let ty = (m10 * x + m11 * y + m12) / w;
-                    ox[k] = if w.abs() >= 1e-12 { tx } else { f64::NAN };
-                    oy[k] = ty;
                 }
             }
         }
