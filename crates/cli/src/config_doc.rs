@@ -45,6 +45,7 @@ const DOC: &[(&str, &str, &str)] = &[
     ("fusion", "ring_min_warmth", "... where z is at least this fraction of the median over the region's pixels where the raised thermal test fires"),
     ("fusion", "ring_min_brightness_change", "... and the colour's brightness differs from the background codeword's by at least this fraction (a shaded silhouette edge, not the background beside it)"),
     ("fusion", "start_min_width_ratio", "an object's tracked disparity starts only from an observation of it alone, and, where its thermal blob is cut by the left or right image border, once that blob is at least this fraction as wide as tall; until then its own estimate registers it untracked (0: any lone observation starts it; beyond the paper)"),
+    ("fusion", "edge_align_window_px", "the observation of a person alone is refined, within this many rectified px of Algorithm 1's estimate (or of the tracked disparity), to the disparity that lays the thermal silhouette's edges on the colour image's edges (their difference from the background model); 0: Algorithm 1's estimate as it is (beyond the paper)"),
     ("fusion.morphology", "*", "open/close of each local mask before blobs: square | cross | disc = radius (1 = a 3×3 window)"),
     ("fusion.blobs", "min_area", "blobs smaller than this many pixels are dropped"),
     ("fusion.blobs", "connectivity", "\"eight\" or \"four\" neighbours in the labelling"),

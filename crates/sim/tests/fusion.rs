@@ -395,11 +395,11 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0x61dddc8bc9975132),
+    ("stress", "fused", 0xa86ff9ad6b91a638),
     ("stress", "color", 0x85a8cb6e04c4437e),
     ("stress", "thermal", 0xec52cf175bdfb4c3),
     ("stress", "warp", 0xdc89db3aecde0fd2),
-    ("whiteboard", "fused", 0x6fac50c18b3a18e6),
+    ("whiteboard", "fused", 0xa16159016e0ccfce),
     ("whiteboard", "color", 0xc1d607aabdbdf43f),
     ("whiteboard", "thermal", 0xf4e8208dfc9568e3),
     ("whiteboard", "warp", 0x64d05efc5ccdc208),
@@ -534,10 +534,12 @@ fn stress_scene_fused_against_every_baseline() {
         &outs,
         &Bars {
             beats: &[Method::Color, Method::Thermal, Method::Warp],
-            max_fnr: 0.05,
-            max_fnr_in_view: 0.04,
+            // Since the disparity is refined on the image edges (seed 1): FNR 3.49 -> 3.19 %,
+            // within both views 2.85 -> 2.52 %, shadows 22.7 -> 17.7 %, F1 0.864 -> 0.880.
+            max_fnr: 0.04,
+            max_fnr_in_view: 0.03,
             max_fpr_vs_color: 0.3,
-            max_shadow: 0.25,
+            max_shadow: 0.20,
             max_chair: 0.08,
         },
     );
@@ -560,12 +562,14 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
             // 3.65 %, for F1 0.947 -> 0.949, FPR 0.64 -> 0.57 %, shadows 19.5 -> 15.9 %); 3.97 %
             // since cool shadow-like pixels leave (F1 0.949 -> 0.954, shadows 15.6 -> 10.6 %);
             // 2.96 % (1.23 % within both views: the issue's target) since the thermal ring
-            // keeps the shaded silhouette edge (F1 0.957 -> 0.960). What is left is mostly
-            // outside the thermal view, where colour alone misses those edges.
+            // keeps the shaded silhouette edge (F1 0.957 -> 0.960); 2.92 % (1.16 % within both
+            // views) since the disparity is refined on the image edges (F1 0.960 -> 0.962).
+            // What is left is mostly outside the thermal view, where colour alone misses those
+            // edges.
             max_fnr: 0.035,
             max_fnr_in_view: 0.02,
             max_fpr_vs_color: 1.0,
-            max_shadow: 0.14,
+            max_shadow: 0.12,
             max_chair: 0.06,
         },
     );
@@ -591,8 +595,9 @@ fn camouflage_check(outs: &[(Method, Outcome)]) {
             );
         }
     }
-    // Person 0 of the stress preset wears the wall's colour (issue target: keeps 95 %; seed 1
-    // keeps 95.3 %, seeds 2 and 3 93.8 and 94.4 %).
+    // Person 0 of the stress preset wears the wall's colour (issue target: keeps 95 %; seeds
+    // 1 / 2 / 3 keep 95.5 / 95.2 / 95.9 % since their disparity is refined on the image edges,
+    // 95.3 / 93.8 / 94.4 % before).
     let (n, kept) = outs[0].1.person_px[0];
     assert!(
         kept as f64 >= 0.95 * n as f64,

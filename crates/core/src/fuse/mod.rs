@@ -1,6 +1,7 @@
 //! Fusion (paper §5–6): the rig geometry used per frame, the joint thermal-colour background
 //! subtraction of Algorithm 2 and the two-tier pipeline.
 
+mod edge_align;
 mod geometry;
 mod pipeline;
 mod tables;

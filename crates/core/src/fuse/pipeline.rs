@@ -26,6 +26,7 @@
 //!   of the thermal camera's narrower view is kept while colour still sees them; a colour blob
 //!   inside the thermal view with no thermal partner (a highlight) stays out, as in the paper.
 
+use super::edge_align::{edge_disparity, EdgeInputs, EdgeScratch, EdgeSearch};
 use super::geometry::RigGeometry;
 use super::tables::{GeometryTables, PointGrid};
 use crate::bgs::{CodebookModel, ColorFrame, ThermalFrame, ThermalModel};
@@ -247,8 +248,13 @@ pub struct FusionConfig {
     /// border measures the border and whatever colour lies beside it, not the person; and in a
     /// merged blob an object with no disparity yet cannot be told which mode is its own. Until
     /// it starts, the object's own estimate registers it frame by frame, untracked. 0 lets
-    /// any observation of it alone start it.
+    /// any observation of it alone start it. 0.3: a person seen whole is about that wide.
     pub start_min_width_ratio: f64,
+    /// Beyond the paper: the observation of a person alone is refined, within this many
+    /// rectified px of Algorithm 1's estimate (or of the tracked disparity once there is one),
+    /// to the disparity that lays the thermal silhouette's edges on the colour image's edges
+    /// (see `fuse::edge_align`). 0: Algorithm 1's estimate as it is (the paper).
+    pub edge_align_window_px: f64,
 }
 
 /// Fewest runs of people alone in a frame for its median width excess to update the halo.
@@ -278,7 +284,7 @@ impl FusionConfig {
         let t = &self.tracker;
         let d = &self.disparity;
         let s = &self.scanline;
-        let checks: [(&str, f64, Allowed); 27] = [
+        let checks: [(&str, f64, Allowed); 28] = [
             ("fusion.tracker.alpha", t.alpha, Fraction),
             (
                 "fusion.tracker.gate_diagonals",
@@ -370,6 +376,11 @@ impl FusionConfig {
                 NonNegative,
             ),
             (
+                "fusion.edge_align_window_px",
+                self.edge_align_window_px,
+                NonNegative,
+            ),
+            (
                 "fusion.disparity.reinit_after",
                 d.reinit_after as f64,
                 Positive,
@@ -420,7 +431,8 @@ impl Default for FusionConfig {
             ring_px: 2,
             ring_min_warmth: 0.3,
             ring_min_brightness_change: 0.1,
-            start_min_width_ratio: 0.25,
+            start_min_width_ratio: 0.3,
+            edge_align_window_px: 3.0,
         }
     }
 }
@@ -588,6 +600,7 @@ pub struct Pipeline {
     scratch: RoiScratch,
     /// This frame's thermal z image (Algorithm 2 samples it).
     z_img: Vec<f32>,
+    edge_scratch: EdgeScratch,
 }
 
 /// Wall time spent in each stage, summed over the frames processed (for `thermovis bench`).
@@ -654,6 +667,7 @@ impl Pipeline {
             times: StageTimes::default(),
             scratch: RoiScratch::default(),
             z_img: Vec::new(),
+            edge_scratch: EdgeScratch::default(),
         })
     }
 
@@ -722,7 +736,19 @@ impl Pipeline {
         let saved = self.trackers.clone();
         let ids_t = self.trackers.thermal.update(&obs_t);
         self.trackers.color.update(&obs_c);
-        let registered = self.register(&blobs_c, &blobs_t, &ids_t);
+        let mut z_img = std::mem::take(&mut self.z_img);
+        if self.method == Method::Fused && !blobs_t.is_empty() {
+            match thermal {
+                ThermalFrame::U8(img) => self.thermal.z_image(img.as_raw(), &mut z_img),
+                ThermalFrame::U16(img) => self.thermal.z_image(img.as_raw(), &mut z_img),
+            }
+        }
+        let edges = (self.method == Method::Fused).then_some(EdgeInputs {
+            color,
+            z: &z_img,
+            thermal_size: (tw, th),
+        });
+        let registered = self.register(&blobs_c, &blobs_t, &ids_t, edges.as_ref());
         self.trackers = saved;
         self.times.registration += lap(&mut clock);
 
@@ -733,13 +759,6 @@ impl Pipeline {
             self.warp_fuse(color, &local_t, &mut out)?;
         } else {
             let mut scratch = std::mem::take(&mut self.scratch);
-            let mut z_img = std::mem::take(&mut self.z_img);
-            if self.method == Method::Fused && !registered.is_empty() {
-                match thermal {
-                    ThermalFrame::U8(img) => self.thermal.z_image(img.as_raw(), &mut z_img),
-                    ThermalFrame::U16(img) => self.thermal.z_image(img.as_raw(), &mut z_img),
-                }
-            }
             for reg in &registered {
                 let parts: Vec<f64> = reg.parts.iter().map(|p| p.d).collect();
                 let mut roi_box: Option<BBox> = None;
@@ -782,11 +801,11 @@ impl Pipeline {
                 }
             }
             self.scratch = scratch;
-            self.z_img = z_img;
             if self.method == Method::Fused {
                 self.colour_beyond_thermal(color, &blobs_c, &registered, (tw, th), &mut out);
             }
         }
+        self.z_img = z_img;
         let mut fused = Mask::new(cw, ch);
         self.morph.close(&out, &mut fused)?;
 
@@ -839,7 +858,9 @@ impl Pipeline {
         blobs_c: &[Blob],
         blobs_t: &[Blob],
         ids_t: &[Vec<u32>],
+        edges: Option<&EdgeInputs<'_>>,
     ) -> Vec<Registered> {
+        let mut edge_scratch = std::mem::take(&mut self.edge_scratch);
         let rect_c: Vec<BoundarySegments<RectPx>> = blobs_c
             .iter()
             .map(|b| rect_boundary::<ColorPx>(b, &self.tables.color_corner_rect))
@@ -967,6 +988,15 @@ impl Pipeline {
                         self.objects.len() - 1
                     }
                 };
+                let tracked = self.objects[idx].disparity.disparity();
+                let edge_obs = match (edges, tracked.or(obs_for[k])) {
+                    (Some(inputs), Some(centre))
+                        if owners.len() == 1 && self.cfg.edge_align_window_px > 0.0 =>
+                    {
+                        self.edge_observation(inputs, bt, centre, &mut edge_scratch)
+                    }
+                    _ => None,
+                };
                 let obj = &mut self.objects[idx];
                 if owners.len() == 1 {
                     obj.travelled = obj
@@ -992,7 +1022,7 @@ impl Pipeline {
                         bt.bbox,
                         self.cfg.start_min_width_ratio,
                     );
-                let obs = obs_for[k].filter(|_| starts);
+                let obs = edge_obs.or(obs_for[k]).filter(|_| starts);
                 match obj.disparity.update_moving(obs, alone).or(prior) {
                     Some(d) => parts.push(Part {
                         track: id,
@@ -1066,6 +1096,7 @@ impl Pipeline {
             .collect();
         self.objects.retain(|o| alive.contains(&o.thermal_track));
         self.update_halo(&mut width_excess);
+        self.edge_scratch = edge_scratch;
         registered
     }
 
@@ -1210,6 +1241,39 @@ impl Pipeline {
             .iter()
             .fold((f64::MAX, f64::MIN), |a, p| (a.0.min(p.1), a.1.max(p.1)));
         Some(BBox::new(x0, y0, x1 - x0, y1 - y0))
+    }
+
+    /// An object alone: the disparity near `centre` that lays its thermal edges on the colour
+    /// edges (see `edge_align`).
+    fn edge_observation(
+        &self,
+        inputs: &EdgeInputs<'_>,
+        bt: &Blob,
+        centre: f64,
+        s: &mut EdgeScratch,
+    ) -> Option<f64> {
+        let b = self.thermal_box_in_color(bt, centre)?;
+        let table = self.tables.thermal_distort.as_ref();
+        let search = EdgeSearch {
+            undistorted: &self.tables.color_undistorted,
+            background: &self.codebook,
+            map: self.geometry.object_map(centre).with_distort_table(table),
+            map_next: self
+                .geometry
+                .object_map(centre + 1.0)
+                .with_distort_table(table),
+            centre,
+            window_px: self.cfg.edge_align_window_px,
+            silhouette: [b.x, b.y, b.w, b.h],
+            thermal_box: [
+                bt.bbox.x0.saturating_sub(2),
+                bt.bbox.y0.saturating_sub(2),
+                bt.bbox.x1 + 2,
+                bt.bbox.y1 + 2,
+            ],
+        };
+        let range = self.geometry.disparity;
+        edge_disparity(inputs, &search, s).filter(|d| (range.min..=range.max).contains(d))
     }
 
     /// Integer colour-pixel region `[x0, y0, x1, y1)` around a box, widened by the margin.
@@ -1567,7 +1631,7 @@ mod tests {
                 travelled: 0.0,
                 warmth: None,
             });
-            let reg = p.register(&bc, &bt, &[vec![7]]);
+            let reg = p.register(&bc, &bt, &[vec![7]], None);
             let mut x0s: Vec<u32> = reg[0].color_blobs.iter().map(|&i| bc[i].bbox.x0).collect();
             x0s.sort_unstable();
             x0s
