@@ -1031,7 +1031,7 @@ impl Pipeline {
                     }),
                     // Not started yet: its own estimate registers it for this frame only.
                     None => {
-                        if let (true, Some(d)) = (alone, obs_for[k]) {
+                        if let (true, Some(d)) = (alone, edge_obs.or(obs_for[k])) {
                             parts.push(Part {
                                 track: 0,
                                 d,
