@@ -1,4 +1,4 @@
-//! Beyond the paper (§5.2's disparity, refined): an object's disparity from where its thermal
+//! Beyond the paper (§5, Algorithm 1, refined): an object's disparity from where its thermal
 //! silhouette's edges meet colour edges.
 //!
 //! Algorithm 1 pairs the crossings of the colour and the thermal contours on each scan line.
