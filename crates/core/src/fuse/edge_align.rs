@@ -81,7 +81,7 @@ pub(crate) fn edge_disparity(
 ) -> Option<f64> {
     let (cw, ch) = inputs.color.dimensions();
     let (tw, th) = inputs.thermal_size;
-    if inputs.z.len() < tw as usize * th as usize || cw < 3 || ch < 1 {
+    if tw == 0 || th == 0 || inputs.z.len() < tw as usize * th as usize || cw < 3 || ch < 1 {
         return None;
     }
     let q = shift_per_disparity(search, (cw, ch))?;
