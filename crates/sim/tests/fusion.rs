@@ -395,13 +395,13 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0xa86ff9ad6b91a638),
+    ("stress", "fused", 0x59d0782b58adc031),
     ("stress", "color", 0x85a8cb6e04c4437e),
-    ("stress", "thermal", 0xec52cf175bdfb4c3),
+    ("stress", "thermal", 0xb8bbd5f906328d6e),
     ("stress", "warp", 0xdc89db3aecde0fd2),
-    ("whiteboard", "fused", 0xa16159016e0ccfce),
+    ("whiteboard", "fused", 0x15f7fa3ace667d37),
     ("whiteboard", "color", 0xc1d607aabdbdf43f),
-    ("whiteboard", "thermal", 0xf4e8208dfc9568e3),
+    ("whiteboard", "thermal", 0x16abedfc60454f3d),
     ("whiteboard", "warp", 0x64d05efc5ccdc208),
 ];
 
@@ -535,11 +535,13 @@ fn stress_scene_fused_against_every_baseline() {
         &Bars {
             beats: &[Method::Color, Method::Thermal, Method::Warp],
             // Since the disparity is refined on the image edges (seed 1): FNR 3.49 -> 3.19 %,
-            // within both views 2.85 -> 2.52 %, shadows 22.7 -> 17.7 %, F1 0.864 -> 0.880.
-            max_fnr: 0.04,
-            max_fnr_in_view: 0.03,
+            // within both views 2.85 -> 2.52 %, shadows 22.7 -> 17.7 %, F1 0.864 -> 0.880;
+            // since a blob of one track gets no part for a second mode: FNR 2.44 %, within both
+            // views 1.77 % (the issue's target), shadows 16.4 %, F1 0.887.
+            max_fnr: 0.03,
+            max_fnr_in_view: 0.02,
             max_fpr_vs_color: 0.3,
-            max_shadow: 0.20,
+            max_shadow: 0.18,
             max_chair: 0.08,
         },
     );
@@ -596,8 +598,8 @@ fn camouflage_check(outs: &[(Method, Outcome)]) {
         }
     }
     // Person 0 of the stress preset wears the wall's colour (issue target: keeps 95 %; seeds
-    // 1 / 2 / 3 keep 95.5 / 95.2 / 95.9 % since their disparity is refined on the image edges,
-    // 95.3 / 93.8 / 94.4 % before).
+    // 1 / 2 / 3 keep 96.8 / 96.3 / 97.2 %, 95.3 / 93.8 / 94.4 % before their disparity was
+    // refined on the image edges and single-track blobs lost their second-mode parts).
     let (n, kept) = outs[0].1.person_px[0];
     assert!(
         kept as f64 >= 0.95 * n as f64,

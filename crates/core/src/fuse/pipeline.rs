@@ -1042,11 +1042,15 @@ impl Pipeline {
                 }
             }
             // Modes that no track claims (people entering already merged) still register
-            // their part of the blob.
+            // their part of the blob. Only in a blob two or more tracks share: in a blob of one
+            // track a second mode was a fragment (a highlight's or a shadow's colour contour
+            // paired with the wrong thermal edge) far more often than a second person, and it
+            // took whole rows of the person to the wrong disparity.
             for m in &modes {
-                if parts
-                    .iter()
-                    .all(|p| (p.d - m).abs() >= scan.min_mode_separation_px)
+                if owners.len() > 1
+                    && parts
+                        .iter()
+                        .all(|p| (p.d - m).abs() >= scan.min_mode_separation_px)
                     && !parts.is_empty()
                 {
                     parts.push(Part {
