@@ -25,6 +25,10 @@
 //!   view at the median tracked disparity (the range's middle before any). A person walking out
 //!   of the thermal camera's narrower view is kept while colour still sees them; a colour blob
 //!   inside the thermal view with no thermal partner (a highlight) stays out, as in the paper.
+//! - Beyond the paper: the observation of a person alone is refined on the image edges before
+//!   eq. 7 (see `super::edge_align`), and a histogram mode that no track claims gets its own
+//!   part of the region only in a blob that two or more tracks share (in a blob of one track
+//!   it was a highlight's or a shadow's contour far more often than a second person).
 
 use super::edge_align::{edge_disparity, EdgeInputs, EdgeScratch, EdgeSearch};
 use super::geometry::RigGeometry;
