@@ -44,6 +44,8 @@ pub(crate) struct EdgeScratch {
     /// |∂x z| and ‖∂x E‖ over the region, row-major.
     gz: Vec<f32>,
     gl: Vec<f32>,
+    /// The correlation at each shift.
+    score: Vec<f64>,
 }
 
 /// What the search reads.
@@ -136,7 +138,9 @@ pub(crate) fn edge_disparity(
     }
     // S(i) = Σ gl[x] · gz[x − i]: the silhouette moved i colour px to the right.
     let n = 2 * shifts + 1;
-    let mut score = vec![0.0f64; n];
+    s.score.clear();
+    s.score.resize(n, 0.0);
+    let score = &mut s.score;
     let (a0, a1) = (shifts, rw - shifts);
     for r in 0..rows {
         let gl = &s.gl[r * rw + a0..r * rw + a1];
