@@ -395,13 +395,13 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0x59d0782b58adc031),
-    ("stress", "color", 0x85a8cb6e04c4437e),
-    ("stress", "thermal", 0xb8bbd5f906328d6e),
+    ("stress", "fused", 0x8b8e0f4fdb9ce345),
+    ("stress", "color", 0xb19fc95a86071f9d),
+    ("stress", "thermal", 0xcb9c5bd970f74844),
     ("stress", "warp", 0xdc89db3aecde0fd2),
-    ("whiteboard", "fused", 0x15f7fa3ace667d37),
-    ("whiteboard", "color", 0xc1d607aabdbdf43f),
-    ("whiteboard", "thermal", 0x16abedfc60454f3d),
+    ("whiteboard", "fused", 0x6111b9efdf107f6c),
+    ("whiteboard", "color", 0x285e4adf842b700d),
+    ("whiteboard", "thermal", 0x59b52b11aab6d984),
     ("whiteboard", "warp", 0x64d05efc5ccdc208),
 ];
 
@@ -529,6 +529,13 @@ fn stress_scene_fused_against_every_baseline() {
         "stress: occlusion frames {}, split correctly {}",
         fused.overlap_frames, fused.overlap_split
     );
+    // The walker enters at the border already merged with the seated person.
+    assert!(
+        fused.overlap_frames > 0 && 2 * fused.overlap_split > fused.overlap_frames,
+        "stress: occlusions split correctly in {} of {} frames (issue: most)",
+        fused.overlap_split,
+        fused.overlap_frames
+    );
     check(
         "stress",
         &outs,
@@ -537,8 +544,10 @@ fn stress_scene_fused_against_every_baseline() {
             // Since the disparity is refined on the image edges (seed 1): FNR 3.49 -> 3.19 %,
             // within both views 2.85 -> 2.52 %, shadows 22.7 -> 17.7 %, F1 0.864 -> 0.880;
             // since a blob of one track gets no part for a second mode: FNR 2.44 %, within both
-            // views 1.77 % (the issue's target), shadows 16.4 %, F1 0.887.
-            max_fnr: 0.03,
+            // views 1.77 % (the issue's target), shadows 16.4 %, F1 0.887; since a person who
+            // enters merged is searched beside the others' boxes: FNR 1.93 % (the target), within
+            // both views 1.23 %, F1 0.889.
+            max_fnr: 0.02,
             max_fnr_in_view: 0.02,
             max_fpr_vs_color: 0.3,
             max_shadow: 0.18,

@@ -28,6 +28,7 @@
 //! Written by hand: no crate does multimodal edge alignment under a per-object homography.
 
 use super::geometry::ObjectMap;
+use super::sample::bilinear;
 use super::tables::PointGrid;
 use crate::bgs::{CodebookModel, ColorFrame};
 
@@ -120,7 +121,7 @@ pub(crate) fn edge_disparity(
         };
         search.map.apply_row_undistorted(und, &mut s.ox, &mut s.oy);
         for ((z, &x), &y) in s.z_row.iter_mut().zip(&s.ox).zip(&s.oy) {
-            *z = bilinear(inputs.z, tw, th, tb, x, y);
+            *z = z_in_box(inputs.z, tw, th, tb, x, y);
         }
         let gz = &mut s.gz[r * rw + 1..(r + 1) * rw - 1];
         for (g, w) in gz.iter_mut().zip(s.z_row.windows(3)) {
@@ -224,23 +225,15 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
     lanes.iter().sum::<f32>() + tail
 }
 
-/// z at a thermal point, bilinearly, inside the object's thermal box; NaN elsewhere.
-fn bilinear(z: &[f32], tw: u32, th: u32, b: [u32; 4], x: f64, y: f64) -> f32 {
+/// z at a thermal point, bilinearly (as Algorithm 2's thermal tests read it), inside the
+/// object's thermal box; NaN elsewhere.
+fn z_in_box(z: &[f32], tw: u32, th: u32, b: [u32; 4], x: f64, y: f64) -> f32 {
     let (bx0, by0) = (b[0] as f64, b[1] as f64);
     let (bx1, by1) = (b[2].min(tw - 1) as f64, b[3].min(th - 1) as f64);
     if !(x >= bx0 && y >= by0 && x <= bx1 && y <= by1) {
         return f32::NAN;
     }
-    // Non-negative here, so truncation is the floor (and no libm call).
-    let (ix, iy) = (x as usize, y as usize);
-    let (fx, fy) = ((x - ix as f64) as f32, (y - iy as f64) as f32);
-    let w = tw as usize;
-    let ix1 = (ix + 1).min(w - 1);
-    let iy1 = (iy + 1).min(th as usize - 1);
-    let at = |i: usize, j: usize| z[j * w + i];
-    let top = at(ix, iy) * (1.0 - fx) + at(ix1, iy) * fx;
-    let bottom = at(ix, iy1) * (1.0 - fx) + at(ix1, iy1) * fx;
-    top * (1.0 - fy) + bottom * fy
+    bilinear(z, tw, th, x, y)
 }
 
 #[cfg(test)]

@@ -4,6 +4,7 @@
 mod edge_align;
 mod geometry;
 mod pipeline;
+mod sample;
 mod tables;
 
 pub use geometry::{ObjectMap, RigGeometry, REGISTERED_DISPARITY_WINDOW_PX};

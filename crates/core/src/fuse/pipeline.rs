@@ -486,6 +486,9 @@ struct Part {
     d: f64,
     /// This part's own track is a moving, person-shaped warm track.
     trusted: bool,
+    /// Its track's thermal box in colour pixels at `d`, `[x0, y0, x1, y1]`, when it has a track
+    /// and shares its blob with others.
+    color_box: Option<[f64; 4]>,
 }
 
 /// Tier-1 registration of one thermal blob.
@@ -720,9 +723,9 @@ impl Pipeline {
         self.extractor.extract(&local_t, &mut blobs_t)?;
         let obs_c: Vec<Observation> = blobs_c
             .iter()
-            .map(|b| observation(b, Some(color)))
+            .map(|b| observation(b, cw, Some(color)))
             .collect();
-        let obs_t: Vec<Observation> = blobs_t.iter().map(|b| observation(b, None)).collect();
+        let obs_t: Vec<Observation> = blobs_t.iter().map(|b| observation(b, tw, None)).collect();
         self.times.blobs += lap(&mut clock);
 
         if self.method == Method::Color {
@@ -820,7 +823,7 @@ impl Pipeline {
         self.extractor.extract(&fused, &mut blobs_f)?;
         let obs_f: Vec<Observation> = blobs_f
             .iter()
-            .map(|b| observation(b, Some(color)))
+            .map(|b| observation(b, cw, Some(color)))
             .collect();
         self.trackers.thermal.update(&obs_t);
         let ids_f = self.trackers.color.update(&obs_f);
@@ -1001,6 +1004,42 @@ impl Pipeline {
                     }
                     _ => None,
                 };
+                // Beyond the paper: a person who joined a merged blob before their disparity
+                // started (entering at the border beside someone) is searched where the
+                // blob's other, started owners' boxes do not reach.
+                let band_obs = match (edges, tracked, self.trackers.thermal.track(id)) {
+                    (Some(inputs), None, Some(t))
+                        if owners.len() > 1
+                            && self.cfg.edge_align_window_px > 0.0
+                            && t.state != TrackState::Candidate
+                            && t.bbox.h >= PERSON_MIN_ASPECT * t.bbox.w =>
+                    {
+                        let started: Vec<(BBox, f64)> = owners
+                            .iter()
+                            .filter(|&&o| o != id)
+                            .filter_map(|&o| {
+                                Some((
+                                    self.trackers.thermal.track(o)?.bbox,
+                                    self.tracked_disparity(o)?,
+                                ))
+                            })
+                            .collect();
+                        let covers: Vec<BBox> = started.iter().map(|s| s.0).collect();
+                        let centre =
+                            started.iter().map(|s| s.1).sum::<f64>() / started.len().max(1) as f64;
+                        uncovered_band(bt.bbox, &covers).and_then(|b| {
+                            self.edge_observation_in(
+                                inputs,
+                                b,
+                                [b.x0, b.y0, b.x1, b.y1],
+                                centre,
+                                BAND_WINDOW_PX,
+                                &mut edge_scratch,
+                            )
+                        })
+                    }
+                    _ => None,
+                };
                 let obj = &mut self.objects[idx];
                 if owners.len() == 1 {
                     obj.travelled = obj
@@ -1026,12 +1065,13 @@ impl Pipeline {
                         bt.bbox,
                         self.cfg.start_min_width_ratio,
                     );
-                let obs = edge_obs.or(obs_for[k]).filter(|_| starts);
+                let obs = edge_obs.or(obs_for[k]).filter(|_| starts).or(band_obs);
                 match obj.disparity.update_moving(obs, alone).or(prior) {
                     Some(d) => parts.push(Part {
                         track: id,
                         d,
                         trusted: part_trusted,
+                        color_box: None,
                     }),
                     // Not started yet: its own estimate registers it for this frame only.
                     None => {
@@ -1040,6 +1080,7 @@ impl Pipeline {
                                 track: 0,
                                 d,
                                 trusted: false,
+                                color_box: None,
                             });
                         }
                     }
@@ -1061,11 +1102,28 @@ impl Pipeline {
                         track: 0,
                         d: *m,
                         trusted: false,
+                        color_box: None,
                     });
                 }
             }
             if parts.is_empty() {
                 continue;
+            }
+            if parts.len() > 1 {
+                for p in parts.iter_mut().filter(|p| p.track != 0) {
+                    let Some(t) = self.trackers.thermal.track(p.track) else {
+                        continue;
+                    };
+                    let b = crate::blobs::BBox {
+                        x0: t.bbox.x.max(0.0).floor() as u32,
+                        y0: t.bbox.y.max(0.0).floor() as u32,
+                        x1: (t.bbox.x + t.bbox.w).max(1.0).ceil() as u32 - 1,
+                        y1: (t.bbox.y + t.bbox.h).max(1.0).ceil() as u32 - 1,
+                    };
+                    p.color_box = self
+                        .thermal_rect_in_color(b, p.d)
+                        .map(|c| [c.x, c.y, c.x + c.w, c.y + c.h]);
+                }
             }
             let mut samples = Vec::new();
             if parts.len() > 1 {
@@ -1227,8 +1285,12 @@ impl Pipeline {
 
     /// The thermal blob's box mapped into colour pixels by the blob homography.
     fn thermal_box_in_color(&self, bt: &Blob, d: f64) -> Option<BBox> {
+        self.thermal_rect_in_color(bt.bbox, d)
+    }
+
+    /// A thermal pixel box mapped into colour pixels by the blob homography at `d`.
+    fn thermal_rect_in_color(&self, b: crate::blobs::BBox, d: f64) -> Option<BBox> {
         let h = self.geometry.blob_homography(d);
-        let b = bt.bbox;
         let corners = [
             (b.x0 as f64 - 0.5, b.y0 as f64 - 0.5),
             (b.x1 as f64 + 0.5, b.y0 as f64 - 0.5),
@@ -1260,7 +1322,28 @@ impl Pipeline {
         centre: f64,
         s: &mut EdgeScratch,
     ) -> Option<f64> {
-        let b = self.thermal_box_in_color(bt, centre)?;
+        let b = bt.bbox;
+        let read = [
+            b.x0.saturating_sub(2),
+            b.y0.saturating_sub(2),
+            b.x1 + 2,
+            b.y1 + 2,
+        ];
+        self.edge_observation_in(inputs, b, read, centre, self.cfg.edge_align_window_px, s)
+    }
+
+    /// The edge search over the thermal box `b` (z read within `read`, inclusive) around
+    /// `centre`, within `window` rectified px.
+    fn edge_observation_in(
+        &self,
+        inputs: &EdgeInputs<'_>,
+        b: crate::blobs::BBox,
+        read: [u32; 4],
+        centre: f64,
+        window: f64,
+        s: &mut EdgeScratch,
+    ) -> Option<f64> {
+        let sil = self.thermal_rect_in_color(b, centre)?;
         let table = self.tables.thermal_distort.as_ref();
         let search = EdgeSearch {
             undistorted: &self.tables.color_undistorted,
@@ -1271,14 +1354,9 @@ impl Pipeline {
                 .object_map(centre + 1.0)
                 .with_distort_table(table),
             centre,
-            window_px: self.cfg.edge_align_window_px,
-            silhouette: [b.x, b.y, b.w, b.h],
-            thermal_box: [
-                bt.bbox.x0.saturating_sub(2),
-                bt.bbox.y0.saturating_sub(2),
-                bt.bbox.x1 + 2,
-                bt.bbox.y1 + 2,
-            ],
+            window_px: window,
+            silhouette: [sil.x, sil.y, sil.w, sil.h],
+            thermal_box: read,
         };
         let range = self.geometry.disparity;
         edge_disparity(inputs, &search, s).filter(|d| (range.min..=range.max).contains(d))
@@ -1329,6 +1407,55 @@ impl Pipeline {
         }
         Ok(())
     }
+}
+
+/// A thermal track is person-shaped (for the search of [`uncovered_band`]) when its box is at
+/// least this many times as tall as wide.
+const PERSON_MIN_ASPECT: f64 = 1.5;
+/// The search of [`uncovered_band`] looks this far, rectified px, either side of the started
+/// owners' mean disparity.
+const BAND_WINDOW_PX: f64 = 6.0;
+
+/// The largest band of a merged thermal blob's box, at its top, bottom, left or right, that
+/// none of `covers` (its other owners' boxes) reaches: where a person who has no disparity yet
+/// is seen without the others. `None` when no band is at least 3 px across and 4 px long.
+fn uncovered_band(blob: crate::blobs::BBox, covers: &[BBox]) -> Option<crate::blobs::BBox> {
+    if covers.is_empty() {
+        return None;
+    }
+    let u = covers.iter().skip(1).fold(covers[0], |a, b| a.union(b));
+    // The covered box in whole pixels, inclusive.
+    let (cx0, cy0) = (u.x.ceil(), u.y.ceil());
+    let (cx1, cy1) = ((u.x + u.w).floor() - 1.0, (u.y + u.h).floor() - 1.0);
+    let (bx0, by0, bx1, by1) = (
+        blob.x0 as f64,
+        blob.y0 as f64,
+        blob.x1 as f64,
+        blob.y1 as f64,
+    );
+    let bands = [
+        (bx0, by0, bx1, cy0 - 1.0),
+        (bx0, cy1 + 1.0, bx1, by1),
+        (bx0, by0, cx0 - 1.0, by1),
+        (cx1 + 1.0, by0, bx1, by1),
+    ];
+    bands
+        .iter()
+        .map(|&(x0, y0, x1, y1)| (x0.max(bx0), y0.max(by0), x1.min(bx1), y1.min(by1)))
+        .filter(|&(x0, y0, x1, y1)| {
+            let (w, h) = (x1 - x0 + 1.0, y1 - y0 + 1.0);
+            w.min(h) >= 3.0 && w.max(h) >= 4.0
+        })
+        .max_by(|a, b| {
+            let area = |r: &(f64, f64, f64, f64)| (r.2 - r.0 + 1.0) * (r.3 - r.1 + 1.0);
+            area(a).total_cmp(&area(b))
+        })
+        .map(|(x0, y0, x1, y1)| crate::blobs::BBox {
+            x0: x0 as u32,
+            y0: y0 as u32,
+            x1: x1 as u32,
+            y1: y1 as u32,
+        })
 }
 
 /// Whether an observation may start an object's tracked disparity
@@ -1408,8 +1535,9 @@ fn x_range(b: &BoundarySegments<RectPx>) -> (f64, f64) {
         .fold((f64::MAX, f64::MIN), |a, x| (a.0.min(x), a.1.max(x)))
 }
 
-/// A blob as a tracker observation, with a coarse colour histogram when colour is given.
-fn observation(b: &Blob, color: Option<ColorFrame<'_>>) -> Observation {
+/// A blob of an image `width` pixels wide as a tracker observation, with a coarse colour
+/// histogram when colour is given.
+fn observation(b: &Blob, width: u32, color: Option<ColorFrame<'_>>) -> Observation {
     let appearance = color.map(|frame| {
         let mut hist = vec![0f32; 64];
         let mut n = 0f32;
@@ -1457,6 +1585,7 @@ fn observation(b: &Blob, color: Option<ColorFrame<'_>>) -> Observation {
     Observation {
         bbox: bbox_of(b),
         appearance,
+        cut: [b.bbox.x0 == 0, b.bbox.x1 + 1 >= width],
     }
 }
 
@@ -1479,10 +1608,10 @@ fn color_reports(tracker: &LocalTracker, ids: &[Vec<u32>]) -> Vec<ObjectReport> 
 
 #[cfg(test)]
 mod tests {
-    use super::joint::floor_i64;
     use super::*;
     use crate::bgs::{CodebookConfig, ThermalConfig};
     use crate::eval::Counts;
+    use crate::fuse::sample::floor_i64;
 
     /// The row lookup as first written (a tree of rows, `f64::round`), for the dense table to
     /// equal.
@@ -1667,6 +1796,27 @@ mod tests {
         assert!(!may_start(false, false, b(20, 40), 0.25));
         // 0 lets any observation of it alone start it.
         assert!(may_start(true, true, b(0, 1), 0.0));
+    }
+
+    #[test]
+    fn the_uncovered_band_is_the_largest_strip_beside_the_other_owners_boxes() {
+        let blob = crate::blobs::BBox {
+            x0: 0,
+            y0: 51,
+            x1: 40,
+            y1: 119,
+        };
+        // A seated person's box at the right: the strip at the left, the taller one.
+        let seated = BBox::new(16.0, 64.0, 25.0, 56.0);
+        let b = uncovered_band(blob, &[seated]).unwrap();
+        assert_eq!((b.x0, b.y0, b.x1, b.y1), (0, 51, 15, 119));
+        // Covered from x = 4 on: the top strip (13 rows above the box) is the larger.
+        let wide = BBox::new(4.0, 64.0, 37.0, 56.0);
+        let b = uncovered_band(blob, &[wide]).unwrap();
+        assert_eq!((b.x0, b.y0, b.x1, b.y1), (0, 51, 40, 63));
+        // Covered everywhere, or no other owner: nothing to search.
+        assert!(uncovered_band(blob, &[BBox::new(0.0, 50.0, 42.0, 71.0)]).is_none());
+        assert!(uncovered_band(blob, &[]).is_none());
     }
 
     #[test]

@@ -88,6 +88,9 @@ impl Appearance {
 pub struct Observation {
     pub bbox: BBox,
     pub appearance: Option<Appearance>,
+    /// The box is cut by the image's left, right border: its edge there is the image's, not
+    /// the object's.
+    pub cut: [bool; 2],
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -115,6 +118,9 @@ pub struct Track {
     pub misses: u32,
     pub state: TrackState,
     pub appearance: Option<Appearance>,
+    /// The last observed box was cut by the left, right image border.
+    #[serde(default)]
+    pub cut: [bool; 2],
 }
 
 impl Track {
@@ -273,12 +279,13 @@ impl LocalTracker {
                 Some(oi) => {
                     let o = &obs[oi];
                     let (c0, c1) = (t.bbox.center(), o.bbox.center());
-                    let v_hat = [c1[0] - c0[0], c1[1] - c0[1]];
+                    let v_hat = [moved_x(t, o), c1[1] - c0[1]];
                     t.velocity = [
                         alpha * t.velocity[0] + (1.0 - alpha) * v_hat[0],
                         alpha * t.velocity[1] + (1.0 - alpha) * v_hat[1],
                     ];
                     t.bbox = o.bbox;
+                    t.cut = o.cut;
                     t.hits += 1;
                     t.misses = 0;
                     if let Some(a) = &o.appearance {
@@ -324,11 +331,28 @@ impl LocalTracker {
                     misses: 0,
                     state,
                     appearance: o.appearance.clone(),
+                    cut: o.cut,
                 });
                 owners[oi].push(id);
             }
         }
         owners
+    }
+}
+
+/// How far an object moved across the image between its track's box and a new observation.
+/// A box that grows out of (or shrinks into) an image border moves at half the object's speed
+/// (a person entering at the left edge widens the box, and its centre, by half their step), so
+/// the horizontal step is read from the edge no border cuts, in either box, and from the
+/// centre when neither or both borders cut.
+fn moved_x(t: &Track, o: &Observation) -> f64 {
+    let (left, right) = (|b: &BBox| b.x, |b: &BBox| b.x + b.w);
+    let cut_left = t.cut[0] || o.cut[0];
+    let cut_right = t.cut[1] || o.cut[1];
+    match (cut_left, cut_right) {
+        (true, false) => right(&o.bbox) - right(&t.bbox),
+        (false, true) => left(&o.bbox) - left(&t.bbox),
+        _ => o.bbox.center()[0] - t.bbox.center()[0],
     }
 }
 
@@ -340,6 +364,7 @@ mod tests {
         Observation {
             bbox: BBox::new(x, y, 20.0, 50.0),
             appearance: None,
+            cut: [false; 2],
         }
     }
 
@@ -349,6 +374,7 @@ mod tests {
         Observation {
             bbox: BBox::new(x, y, 20.0, 50.0),
             appearance: Some(Appearance(h)),
+            cut: [false; 2],
         }
     }
 
@@ -369,6 +395,46 @@ mod tests {
         }
         tr.update(&[]);
         assert!(tr.tracks().is_empty());
+    }
+
+    #[test]
+    fn a_person_entering_at_the_border_moves_at_their_inner_edges_speed() {
+        let cfg = LocalTrackerConfig {
+            alpha: 0.0,
+            ..LocalTrackerConfig::default()
+        };
+        let mut tr = LocalTracker::new(cfg);
+        // Entering at the left border at 3 px/frame: the box widens by 3, its centre moves 1.5.
+        for (i, w) in [4.0, 7.0, 10.0].into_iter().enumerate() {
+            let ids = tr.update(&[Observation {
+                bbox: BBox::new(0.0, 10.0, w, 50.0),
+                appearance: None,
+                cut: [true, false],
+            }]);
+            assert_eq!(ids, vec![vec![1]], "frame {i}");
+        }
+        assert!((tr.tracks()[0].velocity[0] - 3.0).abs() < 1e-9);
+        // Wholly inside: the right edge moved 3 px more (the last box was cut); then the
+        // centre rules.
+        let inside = |x: f64| Observation {
+            bbox: BBox::new(x, 10.0, 12.0, 50.0),
+            appearance: None,
+            cut: [false; 2],
+        };
+        tr.update(&[inside(1.0)]);
+        assert!((tr.tracks()[0].velocity[0] - 3.0).abs() < 1e-9);
+        tr.update(&[inside(3.0)]);
+        assert!((tr.tracks()[0].velocity[0] - 2.0).abs() < 1e-9);
+        // Leaving at the right border: the left edge is the object's.
+        let mut tr = LocalTracker::new(cfg);
+        for x in [100.0, 102.0] {
+            tr.update(&[Observation {
+                bbox: BBox::new(x, 10.0, 120.0 - x, 50.0),
+                appearance: None,
+                cut: [false, true],
+            }]);
+        }
+        assert!((tr.tracks()[0].velocity[0] - 2.0).abs() < 1e-9);
     }
 
     #[test]
@@ -395,6 +461,7 @@ mod tests {
                 vec![Observation {
                     bbox: u,
                     appearance: None,
+                    cut: [false; 2],
                 }]
             } else {
                 vec![ob_app(xa, 10.0, 0), ob_app(xb, 10.0, 1)]

@@ -14,6 +14,7 @@
 
 use super::{Method, Pipeline, Registered, SampleRows};
 use crate::bgs::{ColorFrame, ThermalFrame};
+use crate::fuse::sample::bilinear;
 use crate::mask::Mask;
 
 /// Per-region buffers, kept between objects and frames so that no pixel pass allocates.
@@ -256,15 +257,24 @@ impl Pipeline {
             s.part_of.fill(0);
         } else {
             let rows = SampleRows::new(&reg.samples);
+            let boxes: Vec<(usize, [f64; 4])> = reg
+                .parts
+                .iter()
+                .enumerate()
+                .filter_map(|(k, p)| Some((k, p.color_box?)))
+                .collect();
             for y in roi[1]..roi[3] {
                 let base = (y - roi[1]) as usize * rw;
                 for (k, x) in (x0..x1).enumerate() {
-                    s.part_of[base + k] = self
-                        .tables
-                        .color_rect
-                        .get(x, y as usize)
-                        .and_then(|(rx, ry)| rows.nearest(ry, rx))
-                        .unwrap_or(0) as u8;
+                    s.part_of[base + k] = match sole_box(&boxes, x as f64, y as f64) {
+                        Some(p) => p,
+                        None => self
+                            .tables
+                            .color_rect
+                            .get(x, y as usize)
+                            .and_then(|(rx, ry)| rows.nearest(ry, rx))
+                            .unwrap_or(0),
+                    } as u8;
                 }
             }
         }
@@ -497,6 +507,20 @@ fn median_z_where(s: &mut RoiScratch, keep: impl Fn(bool, u8) -> bool) -> Option
 
 /// The colour at an in-image pixel (grey replicated); black outside (never asked).
 #[inline]
+/// The one part whose track's box (colour px, `[x0, y0, x1, y1)`) holds the point, when exactly
+/// one does. Where a merged blob's people do not overlap, their own boxes say whose a pixel is
+/// better than the nearest scan-line sample, which a person colour hardly sees (camouflage)
+/// lacks; where the boxes overlap, or no box reaches, the samples decide.
+fn sole_box(boxes: &[(usize, [f64; 4])], x: f64, y: f64) -> Option<usize> {
+    let mut holders = boxes
+        .iter()
+        .filter(|(_, b)| b[0] <= x && x < b[2] && b[1] <= y && y < b[3]);
+    match (holders.next(), holders.next()) {
+        (Some((k, _)), None) => Some(*k),
+        _ => None,
+    }
+}
+
 pub(super) fn color_rgb(frame: ColorFrame<'_>, x: u32, y: u32) -> [u8; 3] {
     let (w, h) = frame.dimensions();
     if x >= w || y >= h {
@@ -718,52 +742,14 @@ fn z_tests_lanes(
     }
 }
 
-/// `x.floor()` as an integer (exact for |x| < 2⁶³, saturating beyond; NaN gives 0), without a
-/// libm call.
-#[inline]
-pub(super) fn floor_i64(x: f64) -> i64 {
-    let i = x as i64;
-    i.saturating_sub(((i as f64) > x) as i64)
-}
-
-/// Bilinear sample of a grey image, edges clamped.
-#[inline]
-fn bilinear<T: Copy + Into<f64>>(raw: &[T], w: u32, h: u32, x: f64, y: f64) -> f32 {
-    let at = |xi: i64, yi: i64| -> f64 {
-        let xi = xi.clamp(0, w as i64 - 1) as usize;
-        let yi = yi.clamp(0, h as i64 - 1) as usize;
-        raw[yi * w as usize + xi].into()
-    };
-    let (xi, yi) = (floor_i64(x), floor_i64(y));
-    let (fx, fy) = (x - xi as f64, y - yi as f64);
-    // Inside the image (nearly always) the four samples are read without clamping.
-    let [a, b, c, d] = if xi >= 0 && yi >= 0 && xi + 1 < w as i64 && yi + 1 < h as i64 {
-        let i = yi as usize * w as usize + xi as usize;
-        let w = w as usize;
-        match (raw.get(i..i + 2), raw.get(i + w..i + w + 2)) {
-            (Some(t), Some(u)) => [t[0].into(), t[1].into(), u[0].into(), u[1].into()],
-            _ => [0.0; 4],
-        }
-    } else {
-        [
-            at(xi, yi),
-            at(xi + 1, yi),
-            at(xi, yi + 1),
-            at(xi + 1, yi + 1),
-        ]
-    };
-    let top = a * (1.0 - fx) + b * fx;
-    let bottom = c * (1.0 - fx) + d * fx;
-    (top * (1.0 - fy) + bottom * fy) as f32
-}
-
 #[cfg(test)]
 mod tests {
     use super::{
-        bilinear, grow_into, hull_fill, round_index, z_tests, RoiScratch, ThermalPlanes, ASK, C_FG,
+        grow_into, hull_fill, round_index, sole_box, z_tests, RoiScratch, ThermalPlanes, ASK, C_FG,
         OUTSIDE, SHADOW, T_FG, T_LOOSE,
     };
     use crate::bgs::{ThermalConfig, ThermalFrame, ThermalModel};
+    use crate::fuse::sample::bilinear;
     use crate::rng::Rng;
     use image::{GrayImage, Luma};
 
@@ -789,6 +775,18 @@ mod tests {
     /// Between the pixels of a static warm edge (a radiator against the wall, part of the
     /// background), the sampled z image stays near 0, where interpolating the temperatures
     /// against the nearest pixel's Gaussian reads a person.
+    #[test]
+    fn a_pixel_belongs_to_the_one_box_that_holds_it_else_to_the_samples() {
+        let boxes = [(0, [0.0, 0.0, 10.0, 20.0]), (1, [8.0, 0.0, 18.0, 20.0])];
+        assert_eq!(sole_box(&boxes, 2.0, 5.0), Some(0));
+        assert_eq!(sole_box(&boxes, 15.0, 5.0), Some(1));
+        // Both boxes, or none: no answer (the scan-line samples decide).
+        assert_eq!(sole_box(&boxes, 9.0, 5.0), None);
+        assert_eq!(sole_box(&boxes, 30.0, 5.0), None);
+        assert_eq!(sole_box(&boxes, 2.0, 20.0), None);
+        assert_eq!(sole_box(&[], 2.0, 5.0), None);
+    }
+
     #[test]
     fn a_static_thermal_edge_does_not_fire_between_its_pixels() {
         let (model, now, z) = model_and_z(|x| if x < 8 { 60.0 } else { 120.0 });
