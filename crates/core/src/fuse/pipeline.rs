@@ -29,6 +29,13 @@
 //!   eq. 7 (see `super::edge_align`), and a histogram mode that no track claims gets its own
 //!   part of the region only in a blob that two or more tracks share (in a blob of one track
 //!   it was a highlight's or a shadow's contour far more often than a second person).
+//! - Beyond the paper: a person who joins a merged blob before their disparity has started (who
+//!   entered at the image border beside someone, so was never seen alone and whole) is
+//!   edge-searched over the band of the blob that the started owners' boxes do not reach,
+//!   within [`BAND_WINDOW_PX`] of their disparities, and that answer starts theirs. In a blob
+//!   of several parts a pixel goes to the one owner whose box (mapped at its disparity) holds
+//!   it, and to the nearest scan-line sample's part where the boxes overlap or none does: a
+//!   person colour hardly sees has few samples, and the nearest one was their neighbour's.
 
 use super::edge_align::{edge_disparity, EdgeInputs, EdgeScratch, EdgeSearch};
 use super::geometry::RigGeometry;

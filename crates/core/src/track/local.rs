@@ -10,6 +10,10 @@
 //! track's predicted box with the appearance (colour histogram) similarity, so each person
 //! gets their own identity back even when their paths crossed.
 //!
+//! Beyond the paper: a box cut by the image's left or right border moves at the speed of its
+//! other edge (see `moved_x`); a person entering the view widens their box, whose centre moves
+//! at half their speed, and a track merged on entry would otherwise coast far behind them.
+//!
 //! A tracker is a plain value: the two-tier scheme of §6.1 clones it before tier 1 and
 //! restores the clone before tier 2.
 
