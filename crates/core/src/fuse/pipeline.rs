@@ -31,8 +31,9 @@
 //!   it was a highlight's or a shadow's contour far more often than a second person).
 //! - Beyond the paper: a person who joins a merged blob before their disparity has started (who
 //!   entered at the image border beside someone, so was never seen alone and whole) is
-//!   edge-searched over the band of the blob that the started owners' boxes do not reach,
-//!   within [`BAND_WINDOW_PX`] of their disparities, and that answer starts theirs. In a blob
+//!   edge-searched, when they are the blob's only such owner, over the band of the blob that
+//!   the started owners' boxes do not reach, within [`BAND_WINDOW_PX`] of those owners'
+//!   disparities; the answer starts theirs. In a blob
 //!   of several parts a pixel goes to the one owner whose box (mapped at its disparity) holds
 //!   it, and to the nearest scan-line sample's part where the boxes overlap or none does: a
 //!   person colour hardly sees has few samples, and the nearest one was their neighbour's.
@@ -1019,7 +1020,13 @@ impl Pipeline {
                         if owners.len() > 1
                             && self.cfg.edge_align_window_px > 0.0
                             && t.state != TrackState::Candidate
-                            && t.bbox.h >= PERSON_MIN_ASPECT * t.bbox.w =>
+                            && t.bbox.h >= PERSON_MIN_ASPECT * t.bbox.w
+                            // The band is one person's: with two unstarted, whose is unknown.
+                            && owners
+                                .iter()
+                                .filter(|&&o| self.tracked_disparity(o).is_none())
+                                .count()
+                                == 1 =>
                     {
                         let started: Vec<(BBox, f64)> = owners
                             .iter()
