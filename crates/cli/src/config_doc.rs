@@ -57,6 +57,7 @@ const DOC: &[(&str, &str, &str)] = &[
     ("fusion.tracker", "max_misses", "M: frames without an observation before a track is deleted (§6.1 'an extended period')"),
     ("fusion.tracker", "appearance_weight", "weight of appearance dissimilarity in the association cost, box diagonals (texture similarity of [37])"),
     ("fusion.tracker", "merge_cover", "a blob merges two tracks when it covers this fraction of each predicted box (occlusion)"),
+    ("fusion.tracker", "stay_cover", "a track already occluded stays in a merged blob that covers this fraction of its predicted box (beyond the paper: its coasting box drifts from the person)"),
     ("fusion.disparity", "gate", "ε₁, eq. 7: gate on z = 1/(d_max − d̂), relative to the state (the paper's absolute 10 reads as relative here)"),
     ("fusion.disparity", "smoothing", "a, eq. 7: weight of the previous state z_{t−1}"),
     ("fusion.disparity", "reinit_after", "consecutive agreeing gated-out observations after which z is re-initialised (beyond the paper)"),

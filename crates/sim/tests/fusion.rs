@@ -395,14 +395,14 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0x8b8e0f4fdb9ce345),
-    ("stress", "color", 0xb19fc95a86071f9d),
-    ("stress", "thermal", 0xcb9c5bd970f74844),
-    ("stress", "warp", 0xdc89db3aecde0fd2),
-    ("whiteboard", "fused", 0x6111b9efdf107f6c),
-    ("whiteboard", "color", 0x285e4adf842b700d),
-    ("whiteboard", "thermal", 0x59b52b11aab6d984),
-    ("whiteboard", "warp", 0x64d05efc5ccdc208),
+    ("stress", "fused", 0x4a019ed26b78e237),
+    ("stress", "color", 0x8f5d59c188549cbd),
+    ("stress", "thermal", 0x524b6be8aba0cf9b),
+    ("stress", "warp", 0x4b083daad6b88e50),
+    ("whiteboard", "fused", 0xa26f159ea4c51a1b),
+    ("whiteboard", "color", 0xa34fa86b9c6d5ed1),
+    ("whiteboard", "thermal", 0x51dfefbb582898cc),
+    ("whiteboard", "warp", 0xa8e1be1a0aef72de),
 ];
 
 fn check_golden(name: &str, outs: &[(Method, Outcome)]) {
@@ -529,9 +529,11 @@ fn stress_scene_fused_against_every_baseline() {
         "stress: occlusion frames {}, split correctly {}",
         fused.overlap_frames, fused.overlap_split
     );
-    // The walker enters at the border already merged with the seated person.
+    // The walker enters at the border already merged with the seated person: split in 0 of 14
+    // frames until they were searched beside the others' boxes (12 of 14), 14 of 14 since an
+    // occluded track stays in its blob while the blob covers a quarter of its box (issue: most).
     assert!(
-        fused.overlap_frames > 0 && 2 * fused.overlap_split > fused.overlap_frames,
+        fused.overlap_frames > 0 && 10 * fused.overlap_split >= 9 * fused.overlap_frames,
         "stress: occlusions split correctly in {} of {} frames (issue: most)",
         fused.overlap_split,
         fused.overlap_frames
@@ -546,7 +548,8 @@ fn stress_scene_fused_against_every_baseline() {
             // since a blob of one track gets no part for a second mode: FNR 2.44 %, within both
             // views 1.77 % (the issue's target), shadows 16.4 %, F1 0.887; since a person who
             // enters merged is searched beside the others' boxes: FNR 1.93 % (the target), within
-            // both views 1.23 %, F1 0.889.
+            // both views 1.23 %, F1 0.889; since an occluded track stays in its blob: 1.89 %,
+            // 1.19 %, F1 0.890.
             max_fnr: 0.02,
             max_fnr_in_view: 0.02,
             max_fpr_vs_color: 0.3,
@@ -574,7 +577,8 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
             // since cool shadow-like pixels leave (F1 0.949 -> 0.954, shadows 15.6 -> 10.6 %);
             // 2.96 % (1.23 % within both views: the issue's target) since the thermal ring
             // keeps the shaded silhouette edge (F1 0.957 -> 0.960); 2.92 % (1.16 % within both
-            // views) since the disparity is refined on the image edges (F1 0.960 -> 0.962).
+            // views) since the disparity is refined on the image edges (F1 0.960 -> 0.962);
+            // 2.80 % (1.01 %) since an occluded track stays in its blob (F1 0.963).
             // What is left is mostly outside the thermal view, where colour alone misses those
             // edges.
             max_fnr: 0.035,
@@ -588,8 +592,10 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
         fused.overlap_frames >= 3,
         "the scene must contain occlusions"
     );
+    // 16 of 17 frames, 17 of 17 since an occluded track stays in its blob while the blob covers
+    // a quarter of its box (issue: most).
     assert!(
-        2 * fused.overlap_split > fused.overlap_frames,
+        10 * fused.overlap_split >= 9 * fused.overlap_frames,
         "occlusions split correctly in {} of {} frames (issue: most)",
         fused.overlap_split,
         fused.overlap_frames
@@ -607,8 +613,9 @@ fn camouflage_check(outs: &[(Method, Outcome)]) {
         }
     }
     // Person 0 of the stress preset wears the wall's colour (issue target: keeps 95 %; seeds
-    // 1 / 2 / 3 keep 96.8 / 96.3 / 97.2 %, 95.3 / 93.8 / 94.4 % before their disparity was
-    // refined on the image edges and single-track blobs lost their second-mode parts).
+    // 1 / 2 / 3 keep 97.8 / 97.1 / 97.9 %, 95.3 / 93.8 / 94.4 % before their disparity was
+    // refined on the image edges, single-track blobs lost their second-mode parts and people
+    // entering merged got their own disparity).
     let (n, kept) = outs[0].1.person_px[0];
     assert!(
         kept as f64 >= 0.95 * n as f64,

@@ -296,7 +296,7 @@ impl FusionConfig {
         let t = &self.tracker;
         let d = &self.disparity;
         let s = &self.scanline;
-        let checks: [(&str, f64, Allowed); 28] = [
+        let checks: [(&str, f64, Allowed); 29] = [
             ("fusion.tracker.alpha", t.alpha, Fraction),
             (
                 "fusion.tracker.gate_diagonals",
@@ -310,6 +310,7 @@ impl FusionConfig {
                 NonNegative,
             ),
             ("fusion.tracker.merge_cover", t.merge_cover, Fraction),
+            ("fusion.tracker.stay_cover", t.stay_cover, Fraction),
             ("fusion.disparity.gate", d.gate, Positive),
             ("fusion.disparity.smoothing", d.smoothing, Fraction),
             ("fusion.disparity.velocity_gain", d.velocity_gain, Fraction),

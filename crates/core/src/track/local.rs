@@ -155,6 +155,10 @@ pub struct LocalTrackerConfig {
     pub appearance_weight: f64,
     /// A blob merges two tracks when it covers this fraction of each predicted box.
     pub merge_cover: f64,
+    /// ... and a track already occluded stays in a merged blob that covers this fraction of
+    /// its predicted box (beyond the paper: a coasting box drifts from the person it stands
+    /// for, and dropping out of the blob loses them until they reappear alone).
+    pub stay_cover: f64,
 }
 
 impl Default for LocalTrackerConfig {
@@ -167,6 +171,7 @@ impl Default for LocalTrackerConfig {
             max_misses: 8,
             appearance_weight: 1.0,
             merge_cover: 0.5,
+            stay_cover: 0.25,
         }
     }
 }
@@ -235,19 +240,25 @@ impl LocalTracker {
         }
 
         // Merge: a confirmed track left without a blob whose predicted box is mostly covered by
-        // a blob that already explains another confirmed track joins that blob as occluded.
+        // a blob that already explains another confirmed track joins that blob as occluded (an
+        // occluded one stays while the blob covers `stay_cover` of its box).
         let mut occluded = vec![false; self.tracks.len()];
         for ti in 0..self.tracks.len() {
             if track_obs[ti].is_some() || !self.tracks[ti].is_confirmed() {
                 continue;
             }
             let p = predicted[ti];
+            let need = if self.tracks[ti].state == TrackState::Occluded {
+                self.cfg.stay_cover
+            } else {
+                self.cfg.merge_cover
+            };
             let best = obs
                 .iter()
                 .enumerate()
                 .filter(|(oi, _)| !owners[*oi].is_empty())
                 .map(|(oi, o)| (oi, o.bbox.intersection_area(&p) / p.area().max(1e-9)))
-                .filter(|(_, cover)| *cover >= self.cfg.merge_cover)
+                .filter(|(_, cover)| *cover >= need)
                 .max_by(|a, b| a.1.total_cmp(&b.1));
             if let Some((oi, _)) = best {
                 occluded[ti] = true;
@@ -439,6 +450,32 @@ mod tests {
             }]);
         }
         assert!((tr.tracks()[0].velocity[0] - 2.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn an_occluded_track_stays_in_its_blob_while_the_blob_covers_stay_cover_of_it() {
+        let run = |stay_cover: f64| {
+            let mut tr = LocalTracker::new(LocalTrackerConfig {
+                stay_cover,
+                ..LocalTrackerConfig::default()
+            });
+            // Two people 40 px apart, confirmed, then one blob over both.
+            for _ in 0..3 {
+                tr.update(&[ob(0.0, 10.0), ob(40.0, 10.0)]);
+            }
+            let blob = |x0: f64, x1: f64| Observation {
+                bbox: BBox::new(x0, 10.0, x1 - x0, 50.0),
+                appearance: None,
+                cut: [false; 2],
+            };
+            let merged = tr.update(&[blob(0.0, 60.0)]);
+            assert_eq!(merged.len(), 1);
+            assert_eq!(merged[0].len(), 2);
+            // The blob shrinks to B's side: it covers 30 % of A's box (x 0–20).
+            tr.update(&[blob(14.0, 60.0)])
+        };
+        assert_eq!(run(0.25)[0].len(), 2, "A stays occluded in the blob");
+        assert_eq!(run(0.5)[0].len(), 1, "A drops out of the blob");
     }
 
     #[test]
