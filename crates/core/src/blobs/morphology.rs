@@ -215,7 +215,7 @@ impl Morphology {
     }
 }
 
-/// out[x] = AND (erode) or OR (dilate) of inp[x−hw ..= x+hw], ignoring outside pixels.
+/// `out[x]` = AND (erode) or OR (dilate) of `inp[x−hw ..= x+hw]`, ignoring outside pixels.
 /// `out` arrives as a copy of `inp`.
 fn row_filter(inp: &[u8], out: &mut [u8], hw: usize, op: Op) {
     let n = inp.len();

@@ -33,10 +33,10 @@
 //!   entered at the image border beside someone, so was never seen alone and whole) is
 //!   edge-searched, when they are the blob's only such owner, over the band of the blob that
 //!   the started owners' boxes do not reach, within [`BAND_WINDOW_PX`] of those owners'
-//!   disparities; the answer starts theirs. In a blob
-//!   of several parts a pixel goes to the one owner whose box (mapped at its disparity) holds
-//!   it, and to the nearest scan-line sample's part where the boxes overlap or none does: a
-//!   person colour hardly sees has few samples, and the nearest one was their neighbour's.
+//!   disparities; the answer starts theirs. In a blob of several parts a pixel goes to the one
+//!   owner whose box (mapped at its disparity) holds it, and to the nearest scan-line sample's
+//!   part where the boxes overlap or none does: a person colour hardly sees has few samples,
+//!   and the nearest one was their neighbour's.
 
 use super::edge_align::{edge_disparity, EdgeInputs, EdgeScratch, EdgeSearch};
 use super::geometry::RigGeometry;

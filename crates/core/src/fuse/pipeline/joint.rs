@@ -505,8 +505,6 @@ fn median_z_where(s: &mut RoiScratch, keep: impl Fn(bool, u8) -> bool) -> Option
     Some(*median)
 }
 
-/// The colour at an in-image pixel (grey replicated); black outside (never asked).
-#[inline]
 /// The one part whose track's box (colour px, `[x0, y0, x1, y1)`) holds the point, when exactly
 /// one does. Where a merged blob's people do not overlap, their own boxes say whose a pixel is
 /// better than the nearest scan-line sample, which a person colour hardly sees (camouflage)
@@ -521,6 +519,8 @@ fn sole_box(boxes: &[(usize, [f64; 4])], x: f64, y: f64) -> Option<usize> {
     }
 }
 
+/// The colour at an in-image pixel (grey replicated); black outside (never asked).
+#[inline]
 pub(super) fn color_rgb(frame: ColorFrame<'_>, x: u32, y: u32) -> [u8; 3] {
     let (w, h) = frame.dimensions();
     if x >= w || y >= h {
