@@ -2522,6 +2522,67 @@ mod tests {
         );
     }
 
+    /// A person (colour + warm) `x0` px from the left, clipped by the image's left border in
+    /// either view.
+    fn entering_person(c: &mut RgbImage, t: &mut GrayImage, x0: i32, d: i32, camo: bool) {
+        let rows = 15..60u32;
+        for y in rows.clone() {
+            for x in x0.max(0)..x0 + 12 {
+                if !camo || y < rows.start + 8 {
+                    c.put_pixel(x as u32, y, Rgb([200, 40, 40]));
+                }
+                if x + d >= 0 {
+                    t.put_pixel((x + d) as u32, y, Luma([120]));
+                }
+            }
+        }
+    }
+
+    /// A camouflaged person enters at the left border and merges with a seated one before
+    /// their thermal blob is ever whole, so no observation of them alone starts their
+    /// disparity. Searched above the seated person's box, where their head is, it starts, and
+    /// their head's Algorithm 1 mode then refines it; without the search they stay at the
+    /// registered prior, 0, in every merged frame.
+    #[test]
+    fn a_person_entering_merged_gets_their_own_disparity() {
+        let mut p = pipeline(Method::Fused);
+        let mut rng = Rng::new(11);
+        let (mut merged, mut own) = (0, 0);
+        for f in 0..21i32 {
+            let (mut c, mut t) = background(&mut rng);
+            let mut gt = GrayImage::new(W, H);
+            // Seated: their box starts below the walker's head.
+            person(
+                &mut c,
+                &mut t,
+                &mut gt,
+                12,
+                -1,
+                32..60,
+                [40, 40, 200],
+                false,
+            );
+            let x0 = -12 + 2 * f;
+            entering_person(&mut c, &mut t, x0, -5, true);
+            let out = p
+                .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                .unwrap();
+            if f >= 10 {
+                merged += 1;
+                let ds: Vec<f64> = out.objects.iter().filter_map(|o| o.disparity_px).collect();
+                if ds.iter().any(|d| (d + 5.0).abs() < 0.75)
+                    && ds.iter().any(|d| (d + 1.0).abs() < 0.75)
+                {
+                    own += 1;
+                }
+            }
+        }
+        assert!(
+            own * 4 >= merged * 3,
+            "own disparities in {own} of {merged} merged frames"
+        );
+    }
+
     #[test]
     fn a_camouflaged_moving_person_is_kept_and_edges_come_from_colour() {
         let mut plain_recall = 1.0;
