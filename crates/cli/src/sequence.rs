@@ -378,7 +378,7 @@ mod tests {
     #[test]
     fn real_dataset_layouts_pair_in_place() {
         let Some(data) = real_data() else {
-            eprintln!("skipping: ../shared/data not found");
+            thermovis::test_support::skip(format_args!("skipping: ../shared/data not found"));
             return;
         };
         // (folder, pairs expected, a colour/thermal stem pair)
@@ -391,7 +391,7 @@ mod tests {
         ] {
             let dir = data.join(seq);
             if !dir.is_dir() {
-                eprintln!("skipping {seq}: absent");
+                thermovis::test_support::skip(format_args!("skipping {seq}: absent"));
                 continue;
             }
             let (c, t) = stream_dirs(&dir).unwrap();

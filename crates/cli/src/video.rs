@@ -573,7 +573,7 @@ mod tests {
     #[test]
     fn write_then_read_back_rgb_lossless_sizes_and_count() {
         if !available() {
-            eprintln!("skipping: ffmpeg/ffprobe not found");
+            thermovis::test_support::skip(format_args!("skipping: ffmpeg/ffprobe not found"));
             return;
         }
         let d = tmp("rt");
@@ -604,7 +604,7 @@ mod tests {
     #[test]
     fn non_video_and_empty_files_are_named() {
         if !available() {
-            eprintln!("skipping: ffmpeg/ffprobe not found");
+            thermovis::test_support::skip(format_args!("skipping: ffmpeg/ffprobe not found"));
             return;
         }
         let d = tmp("bad");
@@ -624,7 +624,7 @@ mod tests {
     #[test]
     fn a_partial_frame_is_an_error_naming_the_file() {
         if !available() {
-            eprintln!("skipping: ffmpeg/ffprobe not found");
+            thermovis::test_support::skip(format_args!("skipping: ffmpeg/ffprobe not found"));
             return;
         }
         use std::os::unix::fs::PermissionsExt;

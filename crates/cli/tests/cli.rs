@@ -194,7 +194,7 @@ fn warping_error_json_has_the_five_scenarios_in_order() {
 #[test]
 fn real_rig_calibrate_and_check_calib_on_unseen_frames() {
     let Some(data) = shared_data() else {
-        eprintln!("skipping: ../shared/data is absent");
+        thermovis::test_support::skip(format_args!("skipping: ../shared/data is absent"));
         return;
     };
     let csv = std::fs::read_to_string(data.join("zed-lepton/corners.csv")).unwrap();
@@ -367,7 +367,9 @@ fn demo_fused_beats_the_baselines_and_agrees_with_eval() {
 #[test]
 fn demo_report_renders_in_headless_chromium_with_every_image() {
     let Some(browser) = chromium() else {
-        eprintln!("skipping: chromium is not installed (.ci/run installs it)");
+        thermovis::test_support::skip(format_args!(
+            "skipping: chromium is not installed (.ci/run installs it)"
+        ));
         return;
     };
     let (out, _) = demo_output();
@@ -512,7 +514,7 @@ fn tracks(out: &Path) -> Vec<serde_json::Value> {
 #[test]
 fn real_tno_and_llvip_run_registered_and_find_people() {
     let Some(data) = shared_data() else {
-        eprintln!("skipping: ../shared/data is absent");
+        thermovis::test_support::skip(format_args!("skipping: ../shared/data is absent"));
         return;
     };
     // Bars are what the fused method reaches today (see the fusion issue's notes): TNO's
@@ -696,7 +698,7 @@ fn zed_split(name: &str) -> Option<(PathBuf, PathBuf)> {
 #[test]
 fn real_rig_chessboard_video_calibration_scores_on_unseen_frames() {
     let Some((video, unseen)) = zed_split("zed_chessboard") else {
-        eprintln!("skipping: ../shared/data is absent");
+        thermovis::test_support::skip(format_args!("skipping: ../shared/data is absent"));
         return;
     };
     let calib = video.parent().unwrap().join("calib.toml");

@@ -21,11 +21,11 @@ fn gstreamer_element_builds_and_passes_its_tests() {
         .args(GST_MODULES)
         .status();
     if !matches!(pkg, Ok(s) if s.success()) {
-        eprintln!(
+        thermovis::test_support::skip(format_args!(
             "skipping: GStreamer development files not found by pkg-config ({}); \
              install libgstreamer1.0-dev and libgstreamer-plugins-base1.0-dev (.ci/run does)",
             GST_MODULES.join(", ")
-        );
+        ));
         return;
     }
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
@@ -50,7 +50,11 @@ fn gstreamer_element_builds_and_passes_its_tests() {
             || l.contains("equal")
             || l.contains("pairs")
     }) {
-        eprintln!("gst: {line}");
+        if line.contains("skipping") {
+            thermovis::test_support::skip(format_args!("gst: {line}"));
+        } else {
+            eprintln!("gst: {line}");
+        }
     }
     assert!(out.status.success(), "crates/gst tests failed:\n{text}");
 }

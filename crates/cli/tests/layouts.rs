@@ -8,7 +8,7 @@ use common::{shared_data, thermovis, tmpdir};
 #[test]
 fn tno_in_place_and_llvip_by_folder() {
     let Some(data) = shared_data() else {
-        eprintln!("skipping: ../shared/data not found");
+        thermovis::test_support::skip(format_args!("skipping: ../shared/data not found"));
         return;
     };
     let d = tmpdir("layouts");
@@ -30,7 +30,7 @@ fn tno_in_place_and_llvip_by_folder() {
         assert_eq!(std::fs::read_dir(out.join("mask")).unwrap().count(), 23);
         assert!(out.join("mask/7400v.png").is_file());
     } else {
-        eprintln!("skipping TNO: absent");
+        thermovis::test_support::skip(format_args!("skipping TNO: absent"));
     }
     let llvip = data.join("llvip");
     if llvip.is_dir() {
@@ -77,7 +77,7 @@ fn tno_in_place_and_llvip_by_folder() {
         assert_eq!(std::fs::read_dir(out.join("mask")).unwrap().count(), 3);
         assert!(out.join("mask/190003.png").is_file());
     } else {
-        eprintln!("skipping LLVIP: absent");
+        thermovis::test_support::skip(format_args!("skipping LLVIP: absent"));
     }
 }
 

@@ -27,7 +27,7 @@ fn skip_without_ffmpeg() -> bool {
             .is_ok_and(|o| o.status.success())
     });
     if !have {
-        eprintln!("skipping: ffmpeg/ffprobe not found");
+        thermovis::test_support::skip(format_args!("skipping: ffmpeg/ffprobe not found"));
     }
     !have
 }

@@ -4,7 +4,8 @@
 //! Zhao & Cheung, "Human segmentation by geometrically fusing visible-light and thermal
 //! imageries", Multimedia Tools and Applications (2012).
 //!
-//! This crate holds every algorithm and no file or terminal I/O; the `thermovis` binary
+//! This crate holds every algorithm and no file or terminal I/O (but for the hidden
+//! `test_support`, which the workspace's tests use); the `thermovis` binary
 //! (crate `thermovis-cli`) reads and writes files around it.
 //!
 //! ## Conventions (see also `CONTRACT.md`)
@@ -28,6 +29,18 @@ pub mod privacy;
 pub mod register;
 pub mod rng;
 pub mod track;
+
+/// Support for this workspace's tests (not part of the library's API).
+#[doc(hidden)]
+pub mod test_support {
+    /// Reports why a test skips (a missing system program or data folder), past libtest's
+    /// output capture: a passing test's `eprintln!` output is never shown, so a plain
+    /// `cargo test` would hide the skip.
+    pub fn skip(reason: std::fmt::Arguments<'_>) {
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), "{reason}");
+    }
+}
 
 pub use error::{Error, Result};
 pub use mask::Mask;

@@ -88,7 +88,7 @@ fn median(v: &mut [f64]) -> f64 {
 fn thermal_detector_on_real_thermal_frames() {
     let root = Path::new(DATA).join("tno");
     if !root.is_dir() {
-        eprintln!("skipping: {} not found", root.display());
+        thermovis::test_support::skip(format_args!("skipping: {} not found", root.display()));
         return;
     }
     let mut frames: Vec<GrayImage> = Vec::new();
@@ -102,7 +102,7 @@ fn thermal_detector_on_real_thermal_frames() {
         }
     }
     if frames.is_empty() {
-        eprintln!("skipping: no TNO thermal frames readable");
+        thermovis::test_support::skip(format_args!("skipping: no TNO thermal frames readable"));
         return;
     }
     // Crowded scenes, plate not held: the setting for that (see `reject_attached`).
@@ -193,7 +193,9 @@ fn color_detector_on_real_colour_frames() {
         }
     }
     if frames.is_empty() {
-        eprintln!("skipping: no LLVIP / zed-lepton colour frames under {DATA}");
+        thermovis::test_support::skip(format_args!(
+            "skipping: no LLVIP / zed-lepton colour frames under {DATA}"
+        ));
         return;
     }
     let plate = [215.0, 35.0, 165.0]; // magenta

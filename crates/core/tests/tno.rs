@@ -114,7 +114,7 @@ fn run_sequence(name: &str) -> SeqResult {
 #[test]
 fn tno_sequences_end_to_end() {
     if !Path::new(DATA).is_dir() {
-        eprintln!("skipping: {DATA} is absent");
+        thermovis::test_support::skip(format_args!("skipping: {DATA} is absent"));
         return;
     }
     for name in ["Nato_camp_sequence", "Tree_sequence", "seq7400"] {

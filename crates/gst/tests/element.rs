@@ -41,7 +41,7 @@ fn gst_ready() -> bool {
     match r {
         Ok(()) => true,
         Err(e) => {
-            eprintln!("skipping: {e}");
+            thermovis::test_support::skip(format_args!("skipping: {e}"));
             false
         }
     }

@@ -33,19 +33,26 @@ fn have(tool: &str, arg: &str) -> bool {
 /// binary), so the scan sees nothing else; `None` (with a reason) when it is missing.
 fn plugin_dir(tag: &str, elements: &[&str]) -> Option<PathBuf> {
     if !have("gst-launch-1.0", "--version") {
-        eprintln!("skipping: gst-launch-1.0 not found (apt package gstreamer1.0-tools)");
+        thermovis::test_support::skip(format_args!(
+            "skipping: gst-launch-1.0 not found (apt package gstreamer1.0-tools)"
+        ));
         return None;
     }
     for e in elements {
         if !have("gst-inspect-1.0", e) {
-            eprintln!("skipping: GStreamer element {e} not installed");
+            thermovis::test_support::skip(format_args!(
+                "skipping: GStreamer element {e} not installed"
+            ));
             return None;
         }
     }
     let exe = std::env::current_exe().ok()?;
     let so = exe.parent()?.join("libgstthermovis.so");
     if !so.is_file() {
-        eprintln!("skipping: built plugin {} not found", so.display());
+        thermovis::test_support::skip(format_args!(
+            "skipping: built plugin {} not found",
+            so.display()
+        ));
         return None;
     }
     // One folder per test, written by rename: a running gst-launch of another test keeps the
@@ -262,7 +269,9 @@ fn compare_with_cli(s: &Scene) {
         })
         .filter(|b| b.is_file())
     else {
-        eprintln!("skipping the thermovis segment comparison: the CLI binary is not built");
+        thermovis::test_support::skip(format_args!(
+            "skipping the thermovis segment comparison: the CLI binary is not built"
+        ));
         return;
     };
     let built = std::fs::metadata(&bin).and_then(|m| m.modified()).ok();
@@ -272,10 +281,10 @@ fn compare_with_cli(s: &Scene) {
         .filter_map(|d| newest_mtime(&root.join(d)))
         .max();
     if built.is_none() || newest_source > built {
-        eprintln!(
+        thermovis::test_support::skip(format_args!(
             "skipping the thermovis segment comparison: {} is older than the sources",
             bin.display()
-        );
+        ));
         return;
     }
     let out = s.dir.with_extension("segment");
@@ -354,7 +363,7 @@ fn a_flushing_seek_restarts_pairing_on_both_branches() {
         gstthermovis::plugin_register_static()
             .map_err(|e| gst::glib::Error::new(gst::CoreError::Failed, &e.to_string()))
     }) {
-        eprintln!("skipping: {e}");
+        thermovis::test_support::skip(format_args!("skipping: {e}"));
         return;
     }
     let s = scene("seek");

@@ -1659,7 +1659,7 @@ mod tests {
         let (mut tried, mut false_boards) = (0, Vec::new());
         for d in dirs {
             let Ok(rd) = std::fs::read_dir(root.join(d)) else {
-                eprintln!("skipping {d}: not present");
+                crate::test_support::skip(format_args!("skipping {d}: not present"));
                 continue;
             };
             let mut files: Vec<_> = rd.filter_map(|e| Some(e.ok()?.path())).collect();
@@ -1686,7 +1686,7 @@ mod tests {
     fn real_zed_lepton_pairs() {
         let dir = std::path::Path::new(DATA);
         if !dir.join("corners.csv").exists() {
-            eprintln!("skipping: {} not present", dir.display());
+            crate::test_support::skip(format_args!("skipping: {} not present", dir.display()));
             return;
         }
         let reference = read_reference(&format!("{DATA}/corners.csv"));

@@ -59,7 +59,9 @@ fn zed_split(
 #[test]
 fn zed_lepton_held_out_frames() {
     let Some(rows) = zed_lepton() else {
-        eprintln!("skipping: {DATA}/zed-lepton/corners.csv not found");
+        crate::test_support::skip(format_args!(
+            "skipping: {DATA}/zed-lepton/corners.csv not found"
+        ));
         return;
     };
     let models = [
@@ -141,7 +143,9 @@ fn zed_lepton_held_out_frames() {
 #[test]
 fn litiv_leave_some_out() {
     let Some(pts) = litiv() else {
-        eprintln!("skipping: {DATA}/litiv-nir/groundtruth.txt not found");
+        crate::test_support::skip(format_args!(
+            "skipping: {DATA}/litiv-nir/groundtruth.txt not found"
+        ));
         return;
     };
     // 4-fold leave-some-out: every 4th point held out in turn, all held-out errors pooled.

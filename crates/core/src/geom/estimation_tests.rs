@@ -320,7 +320,7 @@ fn litiv_nir_groundtruth_sanity() {
         "/../../../shared/data/litiv-nir/groundtruth.txt"
     );
     let Ok(text) = std::fs::read_to_string(path) else {
-        eprintln!("skipping: {path} not found");
+        crate::test_support::skip(format_args!("skipping: {path} not found"));
         return;
     };
     let pts: Vec<Correspondence> = text
