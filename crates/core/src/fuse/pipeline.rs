@@ -779,7 +779,7 @@ impl Pipeline {
                 let parts: Vec<f64> = reg.parts.iter().map(|p| p.d).collect();
                 let mut roi_box: Option<BBox> = None;
                 for &d in &parts {
-                    if let Some(b) = self.thermal_box_in_color(&blobs_t[reg.thermal_blob], d) {
+                    if let Some(b) = self.thermal_box_in_color(blobs_t[reg.thermal_blob].bbox, d) {
                         roi_box = Some(roi_box.map_or(b, |r| r.union(&b)));
                     }
                 }
@@ -1136,7 +1136,7 @@ impl Pipeline {
                         y1: (t.bbox.y + t.bbox.h).max(1.0).ceil() as u32 - 1,
                     };
                     p.color_box = self
-                        .thermal_rect_in_color(b, p.d)
+                        .thermal_box_in_color(b, p.d)
                         .map(|c| [c.x, c.y, c.x + c.w, c.y + c.h]);
                 }
             }
@@ -1298,13 +1298,9 @@ impl Pipeline {
         self.morph.close(&tmp, out)
     }
 
-    /// The thermal blob's box mapped into colour pixels by the blob homography.
-    fn thermal_box_in_color(&self, bt: &Blob, d: f64) -> Option<BBox> {
-        self.thermal_rect_in_color(bt.bbox, d)
-    }
-
-    /// A thermal pixel box mapped into colour pixels by the blob homography at `d`.
-    fn thermal_rect_in_color(&self, b: crate::blobs::BBox, d: f64) -> Option<BBox> {
+    /// A thermal pixel box (a blob's, say) mapped into colour pixels by the blob homography
+    /// at `d`.
+    fn thermal_box_in_color(&self, b: crate::blobs::BBox, d: f64) -> Option<BBox> {
         let h = self.geometry.blob_homography(d);
         let corners = [
             (b.x0 as f64 - 0.5, b.y0 as f64 - 0.5),
@@ -1358,7 +1354,7 @@ impl Pipeline {
         window: f64,
         s: &mut EdgeScratch,
     ) -> Option<f64> {
-        let sil = self.thermal_rect_in_color(b, centre)?;
+        let sil = self.thermal_box_in_color(b, centre)?;
         let table = self.tables.thermal_distort.as_ref();
         let search = EdgeSearch {
             undistorted: &self.tables.color_undistorted,
@@ -2014,19 +2010,22 @@ mod tests {
         c: &mut RgbImage,
         t: &mut GrayImage,
         gt: &mut GrayImage,
-        x0: u32,
+        x0: i32,
         d: i32,
         rows: std::ops::Range<u32>,
         rgb: [u8; 3],
         camo: bool,
     ) {
+        // Clipped by the image's borders in either view (a person entering).
         for y in rows.clone() {
-            for x in x0..x0 + 12 {
+            for x in x0.max(0)..(x0 + 12).min(W as i32) {
                 if !camo || y < rows.start + 8 {
-                    c.put_pixel(x, y, Rgb(rgb));
+                    c.put_pixel(x as u32, y, Rgb(rgb));
                 }
-                gt.put_pixel(x, y, Luma([255]));
-                t.put_pixel((x as i32 + d) as u32, y, Luma([120]));
+                gt.put_pixel(x as u32, y, Luma([255]));
+                if (0..W as i32).contains(&(x + d)) {
+                    t.put_pixel((x + d) as u32, y, Luma([120]));
+                }
             }
         }
     }
@@ -2309,7 +2308,16 @@ mod tests {
                     }
                 }
                 let x0 = 10 + 3 * f;
-                person(&mut c, &mut t, &mut gt, x0, -2, 12..60, [200, 40, 40], true);
+                person(
+                    &mut c,
+                    &mut t,
+                    &mut gt,
+                    x0 as i32,
+                    -2,
+                    12..60,
+                    [200, 40, 40],
+                    true,
+                );
                 let out = p
                     .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
                     .unwrap();
@@ -2382,7 +2390,7 @@ mod tests {
                     &mut c,
                     &mut t,
                     &mut gt,
-                    x0,
+                    x0 as i32,
                     -2,
                     12..60,
                     [200, 40, 40],
@@ -2434,7 +2442,16 @@ mod tests {
                 let (mut c, mut t) = background(&mut rng);
                 let mut gt = GrayImage::new(W, H);
                 let x0 = 16 + 2 * f;
-                person(&mut c, &mut t, &mut gt, x0, 0, 12..60, [200, 40, 40], false);
+                person(
+                    &mut c,
+                    &mut t,
+                    &mut gt,
+                    x0 as i32,
+                    0,
+                    12..60,
+                    [200, 40, 40],
+                    false,
+                );
                 for y in 12..60 {
                     for (x, cover) in [(x0 - 1, 0.6f32), (x0 + 12, 0.15)] {
                         let b = c.get_pixel(x, y).0;
@@ -2483,7 +2500,7 @@ mod tests {
                 &mut c,
                 &mut t,
                 &mut gt,
-                xa,
+                xa as i32,
                 -1,
                 15..60,
                 [200, 40, 40],
@@ -2493,7 +2510,7 @@ mod tests {
                 &mut c,
                 &mut t,
                 &mut gt,
-                xb,
+                xb as i32,
                 -5,
                 18..63,
                 [40, 40, 200],
@@ -2522,22 +2539,6 @@ mod tests {
         );
     }
 
-    /// A person (colour + warm) `x0` px from the left, clipped by the image's left border in
-    /// either view.
-    fn entering_person(c: &mut RgbImage, t: &mut GrayImage, x0: i32, d: i32, camo: bool) {
-        let rows = 15..60u32;
-        for y in rows.clone() {
-            for x in x0.max(0)..x0 + 12 {
-                if !camo || y < rows.start + 8 {
-                    c.put_pixel(x as u32, y, Rgb([200, 40, 40]));
-                }
-                if x + d >= 0 {
-                    t.put_pixel((x + d) as u32, y, Luma([120]));
-                }
-            }
-        }
-    }
-
     /// A camouflaged person enters at the left border and merges with a seated one before
     /// their thermal blob is ever whole, so no observation of them alone starts their
     /// disparity. Searched above the seated person's box, where their head is, it starts, and
@@ -2563,7 +2564,7 @@ mod tests {
                 false,
             );
             let x0 = -12 + 2 * f;
-            entering_person(&mut c, &mut t, x0, -5, true);
+            person(&mut c, &mut t, &mut gt, x0, -5, 15..60, [200, 40, 40], true);
             let out = p
                 .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
                 .unwrap();
@@ -2604,7 +2605,16 @@ mod tests {
                 let (mut c, mut t) = background(&mut rng);
                 let mut gt = GrayImage::new(W, H);
                 let x0 = 10 + 3 * f;
-                person(&mut c, &mut t, &mut gt, x0, -2, 12..60, [200, 40, 40], camo);
+                person(
+                    &mut c,
+                    &mut t,
+                    &mut gt,
+                    x0 as i32,
+                    -2,
+                    12..60,
+                    [200, 40, 40],
+                    camo,
+                );
                 if !camo {
                     // Thermal edges only lukewarm (blur, lower resolution): above the first-tier
                     // threshold, below Algorithm 2's raised one.

@@ -361,13 +361,11 @@ impl LocalTracker {
 /// the horizontal step is read from the edge no border cuts, in either box, and from the
 /// centre when neither or both borders cut.
 fn moved_x(t: &Track, o: &Observation) -> f64 {
-    let (left, right) = (|b: &BBox| b.x, |b: &BBox| b.x + b.w);
-    let cut_left = t.cut[0] || o.cut[0];
-    let cut_right = t.cut[1] || o.cut[1];
-    match (cut_left, cut_right) {
-        (true, false) => right(&o.bbox) - right(&t.bbox),
-        (false, true) => left(&o.bbox) - left(&t.bbox),
-        _ => o.bbox.center()[0] - t.bbox.center()[0],
+    let (a, b) = (&t.bbox, &o.bbox);
+    match (t.cut[0] || o.cut[0], t.cut[1] || o.cut[1]) {
+        (true, false) => (b.x + b.w) - (a.x + a.w),
+        (false, true) => b.x - a.x,
+        _ => b.center()[0] - a.center()[0],
     }
 }
 
