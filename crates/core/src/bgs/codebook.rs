@@ -830,6 +830,8 @@ struct FastSlot0 {
 
 /// Pixels per block of the lane-wise passes of learning.
 const LANE_BLOCK: usize = 64;
+// A block's busy lanes are the bits of a u64.
+const _: () = assert!(LANE_BLOCK <= 64);
 
 const FAST_V: f32 = 64.0;
 const FAST_I: f32 = 128.0;
@@ -1114,25 +1116,26 @@ impl CodebookModel {
                 }
             }
             self.update_slot0_lanes(start, &hit0[..len], [&r[..len], &g[..len], &b[..len]], t);
-            // Most blocks are background throughout with empty caches: nothing else to do.
-            // (Folds without early exit, which vectorise; `all` did not.)
-            let quiet = hit0[..len].iter().fold(true, |a, &h| a & h)
-                & self.n_cache[start..start + len]
-                    .iter()
-                    .zip(&self.cache_due[start..start + len])
-                    .fold(true, |a, (&c, &due)| a & ((c == 0) | (due > t)));
-            if quiet {
-                out[start..start + len].fill(0);
-                start += len;
-                continue;
-            }
+            // The lanes with more to do: slot 0 missed, or a cache codeword may expire or be
+            // promoted. Most blocks have none (background throughout, empty caches), and the
+            // rest a few, visited by their bits rather than by a branchy pass over every lane.
+            let (nc, due) = (
+                &self.n_cache[start..start + len],
+                &self.cache_due[start..start + len],
+            );
+            let mut work = 0u64;
             for k in 0..len {
+                let busy = !hit0[k] | ((nc[k] > 0) & (t >= due[k]));
+                work |= (busy as u64) << k;
+            }
+            out[start..start + len].fill(0);
+            while work != 0 {
+                let k = work.trailing_zeros() as usize;
+                work &= work - 1;
                 let i = start + k;
-                out[i] = if hit0[k] {
-                    0
-                } else {
-                    self.learn_unmatched_slot0(i, [r[k], g[k], b[k]], t, eps2)
-                };
+                if !hit0[k] {
+                    out[i] = self.learn_unmatched_slot0(i, [r[k], g[k], b[k]], t, eps2);
+                }
                 if self.n_cache[i] > 0 && t >= self.cache_due[i] {
                     self.maintain_cache(i, t);
                 }
