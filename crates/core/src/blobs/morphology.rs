@@ -169,15 +169,18 @@ impl Morphology {
         self.row_set.clear();
         self.row_set
             .extend((0..h).map(|y| s[y * w..(y + 1) * w].iter().fold(0u8, |a, &v| a | v) != 0));
+        // Only the set rows of a plane are written and read (an empty source row is skipped
+        // below), and width 0 reads the source itself: no whole-image copies.
         for (plane, &hw) in self.planes.iter_mut().zip(&self.widths) {
-            plane.clear();
-            plane.extend_from_slice(s);
-            if hw > 0 {
-                for y in (0..h).filter(|&y| self.row_set[y]) {
-                    let row_in = &s[y * w..(y + 1) * w];
-                    let row_out = &mut plane[y * w..(y + 1) * w];
-                    row_filter(row_in, row_out, hw, op);
-                }
+            if hw == 0 {
+                continue;
+            }
+            plane.resize(w * h, 0);
+            for y in (0..h).filter(|&y| self.row_set[y]) {
+                let row_in = &s[y * w..(y + 1) * w];
+                let row_out = &mut plane[y * w..(y + 1) * w];
+                row_out.copy_from_slice(row_in);
+                row_filter(row_in, row_out, hw, op);
             }
         }
         let d = dst.as_raw_mut();
@@ -200,11 +203,18 @@ impl Morphology {
             out.fill(init);
             for &(dy, hw) in &self.rows {
                 let yy = y as i64 + dy;
-                if yy < 0 || yy >= h as i64 {
+                // An empty row adds nothing to a dilation (and an erosion reading one was
+                // emptied above).
+                if yy < 0 || yy >= h as i64 || !self.row_set[yy as usize] {
                     continue;
                 }
-                let k = self.widths.binary_search(&hw).unwrap_or(0);
-                let row = &self.planes[k][yy as usize * w..(yy as usize + 1) * w];
+                let yy = yy as usize;
+                let row = if hw == 0 {
+                    &s[yy * w..(yy + 1) * w]
+                } else {
+                    let k = self.widths.binary_search(&hw).unwrap_or(0);
+                    &self.planes[k][yy * w..(yy + 1) * w]
+                };
                 match op {
                     Op::Erode => out.iter_mut().zip(row).for_each(|(o, &v)| *o &= v),
                     Op::Dilate => out.iter_mut().zip(row).for_each(|(o, &v)| *o |= v),
