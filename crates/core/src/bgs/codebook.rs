@@ -680,7 +680,8 @@ slot0_kernel! {
     /// Eight lanes at a time in AVX; the caller checks that the CPU has it. The select is
     /// bitwise, not `blendv`: LLVM folds a `blendv` whose old value is the plane's own load,
     /// stored back, into a masked store (`vmaskmovps`), which AMD's cores run microcoded;
-    /// with the integer counts' masked stores gone too, the learning pass ran 28 % faster.
+    /// with the integer counts' masked stores gone too, the codebook stage of `thermovis
+    /// bench` went from 1 103 to 1 556 frames/s at 320×240 (best of 8 interleaved runs).
     [#[target_feature(enable = "avx")] unsafe] fn update_slot0_avx(__m256, 8);
     _mm256_loadu_ps, _mm256_storeu_ps, _mm256_set1_ps,
     _mm256_add_ps, _mm256_sub_ps, _mm256_mul_ps, _mm256_div_ps, _mm256_sqrt_ps,
