@@ -2284,12 +2284,27 @@ mod tests {
         );
     }
 
+    /// Columns of the warm chair of the two chair tests, in the thermal image (rows 40..60).
+    const CHAIR: std::ops::Range<u32> = 64..78;
+
+    fn paint_chair(t: &mut GrayImage) {
+        for y in 40..60 {
+            for x in CHAIR {
+                t.put_pixel(x, y, Luma([90]));
+            }
+        }
+    }
+
+    /// The chair's pixels in the colour view (thermal x + 2, as the person's disparity).
+    fn chair_in_color() -> impl Iterator<Item = (u32, u32)> {
+        (40..60).flat_map(|y| CHAIR.map(move |x| (x + 2, y)))
+    }
+
     /// The camouflage rule keeps a person colour cannot see, but not the residual heat of a
     /// chair their thermal blob merges with as they pass it: the chair is cooler than the
     /// pixels colour confirms (the head), so `camouflage_min_warmth` keeps it out.
     #[test]
     fn camouflage_keeps_the_person_but_not_the_warm_chair_they_pass() {
-        const CHAIR: std::ops::Range<u32> = 64..78;
         let mut chair_kept = Vec::new();
         for warmth in [0.0, 0.7] {
             let cfg = FusionConfig {
@@ -2302,11 +2317,7 @@ mod tests {
             for f in 0..19u32 {
                 let (mut c, mut t) = background(&mut rng);
                 let mut gt = GrayImage::new(W, H);
-                for y in 40..60 {
-                    for x in CHAIR {
-                        t.put_pixel(x, y, Luma([90]));
-                    }
-                }
+                paint_chair(&mut t);
                 let x0 = 10 + 3 * f;
                 person(
                     &mut c,
@@ -2326,9 +2337,7 @@ mod tests {
                 }
                 counts += Counts::of(out.mask.as_gray(), &gt).unwrap();
                 let m = out.mask.as_gray();
-                // The chair in the colour view (thermal x + 2, as the person's disparity).
-                let n = (40..60)
-                    .flat_map(|y| CHAIR.map(move |x| (x + 2, y)))
+                let n = chair_in_color()
                     .filter(|&(x, y)| gt.get_pixel(x, y).0[0] == 0 && m.get_pixel(x, y).0[0] > 0)
                     .count();
                 chair_fg += n;
@@ -2367,7 +2376,6 @@ mod tests {
     /// warmth the track had as a person, and the chair stays out.
     #[test]
     fn a_trusted_track_handed_to_a_chair_does_not_keep_it() {
-        const CHAIR: std::ops::Range<u32> = 64..78;
         let mut p = pipeline(Method::Fused);
         let mut rng = Rng::new(4);
         let (mut chair_fg, mut alone) = (0, 0);
@@ -2379,11 +2387,7 @@ mod tests {
             // The chair's warmth shows once the person reaches it (as a seat's does once they
             // stand up), so its blob is born merged with theirs.
             if x0 + 12 >= CHAIR.start {
-                for y in 40..60 {
-                    for x in CHAIR {
-                        t.put_pixel(x, y, Luma([90]));
-                    }
-                }
+                paint_chair(&mut t);
             }
             if !gone {
                 person(
@@ -2403,8 +2407,7 @@ mod tests {
             if gone {
                 alone += 1;
                 let m = out.mask.as_gray();
-                chair_fg += (40..60)
-                    .flat_map(|y| CHAIR.map(move |x| (x + 2, y)))
+                chair_fg += chair_in_color()
                     .filter(|&(x, y)| m.get_pixel(x, y).0[0] > 0)
                     .count();
             }
