@@ -1486,6 +1486,40 @@ impl CodebookModel {
         Some(self.hot.get(best, i).v)
     }
 
+    /// [`Self::background_colour`] of the pixels `x0..x0 + out.len()` of row `y` (`None`
+    /// where a pixel has no background codeword or lies outside the image), in one pass over
+    /// the planes that reads the common single-codeword pixel directly.
+    pub fn background_colours_row(&self, x0: u32, y: u32, out: &mut [Option<[f32; 3]>]) {
+        let (w, n) = (self.width as usize, self.pixels());
+        if y >= self.height {
+            out.fill(None);
+            return;
+        }
+        let row = y as usize * w;
+        for (x, o) in (x0 as usize..).zip(out.iter_mut()) {
+            if x >= w {
+                *o = None;
+                continue;
+            }
+            let i = row + x;
+            *o = match self.n_bg[i] as usize {
+                0 => None,
+                1 => Some(self.hot.get(0, i).v),
+                k => {
+                    // The last of equal counts, as `max_by_key` picks.
+                    let f = &self.cold.f[i..];
+                    let (mut best, mut most) = (0, f[0]);
+                    for s in 1..k {
+                        if f[s * n] >= most {
+                            (best, most) = (s, f[s * n]);
+                        }
+                    }
+                    Some(self.hot.get(best, i).v)
+                }
+            };
+        }
+    }
+
     /// Background image: per pixel the colour of the most used background codeword
     /// (black where a pixel has none).
     pub fn background_image(&self) -> RgbImage {
@@ -2121,6 +2155,47 @@ mod tests {
             &mut sh[..60]
         ));
         assert!(!m.relaxed_and_shadowed_row((&frames[0]).into(), 0, 6, &mut fg, &mut sh));
+    }
+
+    #[test]
+    fn the_background_row_is_the_per_pixel_background_colour() {
+        // Pixels with one and with two codewords (either most used), and spans that run off
+        // the image's right edge or lie below it.
+        let mut rng = Rng::new(29);
+        let frames = two_colour_frames(40, 3, 24, 3, &mut rng);
+        let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
+        let mut m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
+        m.n_bg[5] = 1;
+        m.n_bg[7] = 0;
+        // Equal counts: the later codeword is the one `background_colour` picks.
+        let n = m.pixels();
+        let tied = (0..n)
+            .filter(|&i| m.n_bg[i] >= 2)
+            .nth(3)
+            .expect("a pixel with two codewords");
+        m.cold.f[n + tied] = m.cold.f[tied];
+        assert_ne!(m.hot.get(0, tied).v, m.hot.get(1, tied).v);
+        let counts: std::collections::BTreeSet<u8> = m.n_bg.iter().copied().collect();
+        assert!(counts.len() >= 3, "codeword counts {counts:?}");
+        let mut out = vec![Some([1.0; 3]); 50];
+        for (x0, y, len) in [
+            (0u32, 0u32, 40usize),
+            (3, 1, 30),
+            (0, 1, 40),
+            (0, 2, 40),
+            (25, 2, 50),
+            (0, 3, 10),
+            (45, 0, 5),
+        ] {
+            m.background_colours_row(x0, y, &mut out[..len]);
+            for (k, got) in out[..len].iter().enumerate() {
+                assert_eq!(
+                    *got,
+                    m.background_colour(x0 + k as u32, y),
+                    "({x0} + {k}, {y})"
+                );
+            }
+        }
     }
 
     #[test]

@@ -42,6 +42,7 @@ pub(crate) struct EdgeScratch {
     oy: Vec<f64>,
     z_row: Vec<f32>,
     e_row: Vec<[f32; 3]>,
+    bg_row: Vec<Option<[f32; 3]>>,
     /// |∂x z| and ‖∂x E‖ over the region, row-major.
     gz: Vec<f32>,
     gl: Vec<f32>,
@@ -133,7 +134,7 @@ pub(crate) fn edge_disparity(
             search.background,
             y,
             x0,
-            &mut s.e_row,
+            (&mut s.e_row, &mut s.bg_row),
             &mut s.gl[r * rw..(r + 1) * rw],
         );
     }
@@ -192,19 +193,25 @@ fn difference_gradient(
     background: &CodebookModel,
     y: usize,
     x0: usize,
-    e_row: &mut Vec<[f32; 3]>,
+    (e_row, bg_row): (&mut Vec<[f32; 3]>, &mut Vec<Option<[f32; 3]>>),
     out: &mut [f32],
 ) {
+    bg_row.resize(out.len() + 2, None);
+    background.background_colours_row(x0 as u32 - 1, y as u32, bg_row);
     e_row.clear();
-    e_row.extend((x0 - 1..x0 + out.len() + 1).map(|x| {
-        let (x, y) = (x as u32, y as u32);
-        let p = match c {
-            ColorFrame::Rgb(img) => img.get_pixel(x, y).0.map(f32::from),
-            ColorFrame::Gray(img) => [f32::from(img.get_pixel(x, y).0[0]); 3],
-        };
-        let b = background.background_colour(x, y).unwrap_or(p);
-        [p[0] - b[0], p[1] - b[1], p[2] - b[2]]
-    }));
+    e_row.extend(
+        (x0 - 1..x0 + out.len() + 1)
+            .zip(bg_row.iter())
+            .map(|(x, bg)| {
+                let (x, y) = (x as u32, y as u32);
+                let p = match c {
+                    ColorFrame::Rgb(img) => img.get_pixel(x, y).0.map(f32::from),
+                    ColorFrame::Gray(img) => [f32::from(img.get_pixel(x, y).0[0]); 3],
+                };
+                let b = bg.unwrap_or(p);
+                [p[0] - b[0], p[1] - b[1], p[2] - b[2]]
+            }),
+    );
     for (k, g) in out.iter_mut().enumerate() {
         let (a, b) = (e_row[k], e_row[k + 2]);
         *g = (b[0] - a[0]).abs() + (b[1] - a[1]).abs() + (b[2] - a[2]).abs();

@@ -8,7 +8,9 @@
 //! compiler vectorises (AVX2 where the CPU has it): `ObjectMap::apply_row_undistorted`,
 //! [`z_tests`] and `CodebookModel::relaxed_and_shadowed_row`. Later passes read plain slices
 //! instead of going through bounds-checked accessors, and the boundary rule reads a
-//! precomputed interior mask. Every result is bit for bit what the direct per-pixel
+//! precomputed interior mask. The boundary rule and the thermal ring decide only a region's
+//! edge: a branch-free pass over whole rows marks those pixels, and only they take the
+//! per-pixel path (a branch per pixel mispredicted all along the edge). Every result is bit for bit what the direct per-pixel
 //! formulation gives (pinned by the golden digests of `crates/sim/tests/fusion.rs`, and each
 //! kernel by a test against its per-pixel form).
 
@@ -43,6 +45,11 @@ pub(super) struct RoiScratch {
     last_row: Vec<u32>,
     /// z-scores gathered for a median (warmth of the confirmed pixels).
     zs: Vec<f32>,
+    /// One row's candidates of a pass (1: the pass decides this pixel), and the region
+    /// indices of all of them: the tests that pick them run branch-free over whole rows, and
+    /// only the few picked (the region's edge) take the per-pixel path.
+    cand: Vec<u8>,
+    picked: Vec<usize>,
 }
 
 /// The frame pair and the thermal camera's local mask, as Algorithm 2 reads them.
@@ -138,19 +145,42 @@ impl Pipeline {
                 self.drop_cool_shadow(s);
             }
         }
+        // Into the frame's mask (the region lies inside it: `Pipeline::roi` clamps it), and
+        // each part's box from the first and last pixel it sets in a row.
         let mut boxes: Vec<Option<[u32; 4]>> = vec![None; reg.parts.len()];
+        let ow = out.width() as usize;
+        let raw = out.as_raw_mut();
+        let grow = |b: &mut Option<[u32; 4]>, x0: u32, x1: u32, y: u32| {
+            *b = Some(match *b {
+                None => [x0, y, x1 + 1, y + 1],
+                Some(b) => [b[0].min(x0), b[1].min(y), b[2].max(x1 + 1), b[3].max(y + 1)],
+            });
+        };
         for yy in 0..rh {
             let row = &s.f[yy * rw..(yy + 1) * rw];
-            let parts = &s.part_of[yy * rw..(yy + 1) * rw];
             let y = roi[1] + yy as u32;
-            for (xx, (_, &k)) in row.iter().zip(parts).enumerate().filter(|(_, (f, _))| **f) {
-                let x = roi[0] + xx as u32;
-                out.set(x, y, true);
-                let b = &mut boxes[k as usize];
-                *b = Some(match *b {
-                    None => [x, y, x + 1, y + 1],
-                    Some(b) => [b[0].min(x), b[1].min(y), b[2].max(x + 1), b[3].max(y + 1)],
-                });
+            let start = y as usize * ow + roi[0] as usize;
+            for (o, &f) in raw[start..start + rw].iter_mut().zip(row) {
+                *o |= crate::mask::FG * f as u8;
+            }
+            let Some(first) = row.iter().position(|&f| f) else {
+                continue;
+            };
+            let x = |xx: usize| roi[0] + xx as u32;
+            if boxes.len() == 1 {
+                let last = row.iter().rposition(|&f| f).unwrap_or(first);
+                grow(&mut boxes[0], x(first), x(last), y);
+                continue;
+            }
+            let parts = &s.part_of[yy * rw..(yy + 1) * rw];
+            for (xx, (_, &k)) in row
+                .iter()
+                .zip(parts)
+                .enumerate()
+                .skip(first)
+                .filter(|(_, (f, _))| **f)
+            {
+                grow(&mut boxes[k as usize], x(xx), x(xx), y);
             }
         }
         (boxes, warmth)
@@ -193,30 +223,48 @@ impl Pipeline {
         let pw = rw + 2;
         for _ in 0..self.cfg.ring_px {
             pad_into(&s.f, rw, rh, &mut s.prev);
-            let mut grew = false;
+            s.picked.clear();
+            s.cand.resize(rw, 0);
             for yy in 0..rh {
-                for xx in 0..rw {
-                    let i = yy * rw + xx;
-                    let q = (yy + 1) * pw + xx + 1;
-                    let (fl, prev) = (s.flags[i], &s.prev);
-                    let near = prev[q - 1] | prev[q + 1] | prev[q - pw] | prev[q + pw];
-                    if prev[q] || !near || fl & (T_LOOSE | OUTSIDE) != T_LOOSE || s.z[i] < z_min {
+                let c = (yy + 1) * pw + 1;
+                let prev = &s.prev;
+                let (up, mid, down) = (
+                    &prev[c - pw..c - pw + rw],
+                    &prev[c..c + rw],
+                    &prev[c + pw..c + pw + rw],
+                );
+                let (left, right) = (&prev[c - 1..c - 1 + rw], &prev[c + 1..c + 1 + rw]);
+                let (flags, z) = (
+                    &s.flags[yy * rw..(yy + 1) * rw],
+                    &s.z[yy * rw..(yy + 1) * rw],
+                );
+                let near = up.iter().zip(down).zip(left).zip(right);
+                let here = flags.iter().zip(z).zip(mid);
+                for (o, (((&fl, &zv), &m), (((&u, &d), &l), &r))) in
+                    s.cand.iter_mut().zip(here.zip(near))
+                {
+                    // `!(z < z_min)`, not `z >= z_min`: a NaN z is not vetoed here.
+                    #[allow(clippy::neg_cmp_op_on_partial_ord)]
+                    let warm = (fl & (T_LOOSE | OUTSIDE) == T_LOOSE) & !(zv < z_min);
+                    *o = (!m & (u | d | l | r) & warm) as u8;
+                }
+                push_picked(&s.cand, yy * rw, &mut s.picked);
+            }
+            let mut grew = false;
+            for &i in &s.picked {
+                let (x, y) = (roi[0] + (i % rw) as u32, roi[1] + (i / rw) as u32);
+                if let Some(bg) = self.codebook.background_colour(x, y) {
+                    let b2 = bg.iter().map(|v| v * v).sum::<f32>().max(1.0);
+                    let x2 = color_rgb(color, x, y)
+                        .iter()
+                        .map(|&v| v as f32 * v as f32)
+                        .sum::<f32>();
+                    if x2 > lo2 * b2 && x2 < hi2 * b2 {
                         continue;
                     }
-                    let (x, y) = (roi[0] + xx as u32, roi[1] + yy as u32);
-                    if let Some(bg) = self.codebook.background_colour(x, y) {
-                        let b2 = bg.iter().map(|v| v * v).sum::<f32>().max(1.0);
-                        let x2 = color_rgb(color, x, y)
-                            .iter()
-                            .map(|&v| v as f32 * v as f32)
-                            .sum::<f32>();
-                        if x2 > lo2 * b2 && x2 < hi2 * b2 {
-                            continue;
-                        }
-                    }
-                    s.f[i] = true;
-                    grew = true;
                 }
+                s.f[i] = true;
+                grew = true;
             }
             if !grew {
                 break;
@@ -233,9 +281,7 @@ impl Pipeline {
         };
         let z_min = median * self.cfg.shadow_min_warmth as f32;
         for ((f, &fl), &z) in s.f.iter_mut().zip(&s.flags).zip(&s.z) {
-            if fl & (SHADOW | OUTSIDE) == SHADOW && z < z_min {
-                *f = false;
-            }
+            *f &= !((fl & (SHADOW | OUTSIDE) == SHADOW) & (z < z_min));
         }
     }
 
@@ -417,14 +463,47 @@ impl Pipeline {
             s.prev[(yy + P) * pw + P..(yy + P) * pw + P + rw]
                 .copy_from_slice(&s.f[yy * rw..(yy + 1) * rw]);
         }
+        // The interior: only the region's own pixels can be in it (the padding is background).
         s.interior.clear();
         s.interior.resize(pw * ph, false);
-        for j in 1..ph - 1 {
-            for i in 1..pw - 1 {
-                let q = j * pw + i;
-                let old = &s.prev;
-                s.interior[q] = old[q] && old[q - 1] && old[q + 1] && old[q - pw] && old[q + pw];
+        for yy in 0..rh {
+            let c = (yy + P) * pw + P;
+            let old = &s.prev;
+            let (up, mid, down) = (
+                &old[c - pw..c - pw + rw],
+                &old[c..c + rw],
+                &old[c + pw..c + pw + rw],
+            );
+            let (left, right) = (&old[c - 1..c - 1 + rw], &old[c + 1..c + 1 + rw]);
+            let near = up.iter().zip(down).zip(left).zip(right);
+            for (o, (&m, (((&u, &d), &l), &r))) in
+                s.interior[c..c + rw].iter_mut().zip(mid.iter().zip(near))
+            {
+                *o = m & u & d & l & r;
             }
+        }
+        // The pixels the rule decides: on the mask's edge, and inside it or free to join.
+        s.picked.clear();
+        s.cand.resize(rw, 0);
+        for yy in 0..rh {
+            let c = (yy + P) * pw + P;
+            let old = &s.prev;
+            let (up, mid, down) = (
+                &old[c - pw..c - pw + rw],
+                &old[c..c + rw],
+                &old[c + pw..c + pw + rw],
+            );
+            let (left, right) = (&old[c - 1..c - 1 + rw], &old[c + 1..c + 1 + rw]);
+            let flags = &s.flags[yy * rw..(yy + 1) * rw];
+            let near = up.iter().zip(down).zip(left).zip(right);
+            for (o, ((&fl, &m), (((&u, &d), &l), &r))) in
+                s.cand.iter_mut().zip(flags.iter().zip(mid).zip(near))
+            {
+                let edge = (u ^ m) | (d ^ m) | (l ^ m) | (r ^ m);
+                let may_join = fl & (T_LOOSE | SHADOW) == T_LOOSE;
+                *o = (edge & (m | may_join)) as u8;
+            }
+            push_picked(&s.cand, yy * rw, &mut s.picked);
         }
         let rgb = |xx: usize, yy: usize| {
             let c = color_rgb(color, roi[0] + xx as u32, roi[1] + yy as u32);
@@ -437,53 +516,41 @@ impl Pipeline {
         // person-to-it distance from the background (under ~20 % coverage): rounded bodies
         // darken towards their silhouette, so "nearer the background" alone cuts them.
         const KEEP: f32 = 0.25;
-        for yy in 0..rh {
-            for xx in 0..rw {
-                let i = yy * rw + xx;
-                let q = (yy + P) * pw + xx + P;
-                let old = &s.prev;
-                let inside = old[q];
-                let edge = old[q - 1] != inside
-                    || old[q + 1] != inside
-                    || old[q - pw] != inside
-                    || old[q + pw] != inside;
-                let fl = s.flags[i];
-                let may_join = fl & T_LOOSE != 0 && fl & SHADOW == 0;
-                if !edge || (!inside && !may_join) {
-                    continue;
-                }
-                let (mut sum, mut n) = ([0f32; 3], 0u32);
-                for wy in 0..5 {
-                    let wrow = (yy + P + wy - 2) * pw + xx + P - 2;
-                    for wx in 0..5 {
-                        if s.interior[wrow + wx] {
-                            let c = rgb(xx + wx - 2, yy + wy - 2);
-                            (0..3).for_each(|k| sum[k] += c[k]);
-                            n += 1;
-                        }
+        for &i in &s.picked {
+            let (xx, yy) = (i % rw, i / rw);
+            let q = (yy + P) * pw + xx + P;
+            let inside = s.prev[q];
+            let (mut sum, mut n) = ([0f32; 3], 0u32);
+            for wy in 0..5 {
+                let wrow = (yy + P + wy - 2) * pw + xx + P - 2;
+                for wx in 0..5 {
+                    if s.interior[wrow + wx] {
+                        let c = rgb(xx + wx - 2, yy + wy - 2);
+                        (0..3).for_each(|k| sum[k] += c[k]);
+                        n += 1;
                     }
                 }
-                if n == 0 {
-                    continue;
-                }
-                let Some(bg) = self
-                    .codebook
-                    .background_colour(roi[0] + xx as u32, roi[1] + yy as u32)
-                else {
-                    continue;
-                };
-                let fg = sum.map(|v| v / n as f32);
-                if d2(fg, bg) < min_c2 {
-                    continue;
-                }
-                let c = rgb(xx, yy);
-                let (to_fg, to_bg) = (d2(c, fg), d2(c, bg));
-                s.f[i] = if inside {
-                    to_bg > KEEP * KEEP * to_fg
-                } else {
-                    to_fg < to_bg
-                };
             }
+            if n == 0 {
+                continue;
+            }
+            let Some(bg) = self
+                .codebook
+                .background_colour(roi[0] + xx as u32, roi[1] + yy as u32)
+            else {
+                continue;
+            };
+            let fg = sum.map(|v| v / n as f32);
+            if d2(fg, bg) < min_c2 {
+                continue;
+            }
+            let c = rgb(xx, yy);
+            let (to_fg, to_bg) = (d2(c, fg), d2(c, bg));
+            s.f[i] = if inside {
+                to_bg > KEEP * KEEP * to_fg
+            } else {
+                to_fg < to_bg
+            };
         }
     }
 }
@@ -602,6 +669,25 @@ fn grow_into(s: &mut RoiScratch, w: usize, h: usize, steps: u32) {
                 let allowed = fl & (C_FG | T_LOOSE | SHADOW) == C_FG | T_LOOSE;
                 *o = m | (allowed & (u | d | l | r));
             }
+        }
+    }
+}
+
+/// Appends `base + k` for each nonzero `cand[k]`, eight bytes at a time (most are zero).
+fn push_picked(cand: &[u8], base: usize, out: &mut Vec<usize>) {
+    let mut chunks = cand.chunks_exact(8);
+    for (c, chunk) in (&mut chunks).enumerate() {
+        let mut word = u64::from_le_bytes(chunk.try_into().expect("chunks of 8"));
+        while word != 0 {
+            let b = word.trailing_zeros() / 8;
+            out.push(base + c * 8 + b as usize);
+            word &= !(0xff << (8 * b));
+        }
+    }
+    let start = cand.len() - chunks.remainder().len();
+    for (k, &v) in chunks.remainder().iter().enumerate() {
+        if v != 0 {
+            out.push(base + start + k);
         }
     }
 }
@@ -745,8 +831,8 @@ fn z_tests_lanes(
 #[cfg(test)]
 mod tests {
     use super::{
-        grow_into, hull_fill, round_index, sole_box, z_tests, RoiScratch, ThermalPlanes, ASK, C_FG,
-        OUTSIDE, SHADOW, T_FG, T_LOOSE,
+        grow_into, hull_fill, push_picked, round_index, sole_box, z_tests, RoiScratch,
+        ThermalPlanes, ASK, C_FG, OUTSIDE, SHADOW, T_FG, T_LOOSE,
     };
     use crate::bgs::{ThermalConfig, ThermalFrame, ThermalModel};
     use crate::fuse::sample::bilinear;
@@ -882,6 +968,19 @@ mod tests {
     }
 
     proptest::proptest! {
+        #[test]
+        fn the_picked_pixels_are_the_nonzero_candidates_in_order(
+            base in 0usize..1000,
+            cand in proptest::collection::vec(proptest::sample::select(vec![0u8, 0, 0, 1]), 0..70),
+        ) {
+            let mut picked = vec![7];
+            push_picked(&cand, base, &mut picked);
+            let want: Vec<usize> = std::iter::once(7)
+                .chain((0..cand.len()).filter(|&k| cand[k] != 0).map(|k| base + k))
+                .collect();
+            proptest::prop_assert_eq!(picked, want);
+        }
+
         #[test]
         fn hull_fill_and_growing_equal_their_per_line_and_per_pixel_forms(
             w in 1usize..40, h in 1usize..40, gap in 0usize..12, steps in 0u32..4,
