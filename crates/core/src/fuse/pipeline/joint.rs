@@ -122,7 +122,7 @@ impl Pipeline {
             let n_f = s.f.iter().filter(|v| **v).count();
             let trusted = reg.parts.iter().any(|p| p.trusted);
             if trusted && n_t > 0 {
-                warmth = median_z_where(s, |f, fl| f && fl & T_FG != 0);
+                warmth = median_z_where(s, |f, fl| f & (fl & T_FG != 0));
                 if (n_f as f64) < self.cfg.camouflage_ratio * n_t as f64 {
                     // Colour misses most of a moving, person-shaped warm track: camouflage.
                     self.camouflage_fill(reg, s, warmth.or(reg.warmth));
@@ -213,7 +213,7 @@ impl Pipeline {
     /// background codeword by the configured fraction (a pixel without a background codeword
     /// is not vetoed by colour).
     fn thermal_ring(&self, color: ColorFrame<'_>, roi: [u32; 4], s: &mut RoiScratch) {
-        let Some(median) = median_z_where(s, |f, fl| f && fl & T_FG != 0) else {
+        let Some(median) = median_z_where(s, |f, fl| f & (fl & T_FG != 0)) else {
             return;
         };
         let z_min = median * self.cfg.ring_min_warmth as f32;
@@ -276,7 +276,7 @@ impl Pipeline {
     /// the region (inside the thermal view) leave it where thermal is cooler than that
     /// fraction of the median z of its confirmed, not shadow-like pixels.
     fn drop_cool_shadow(&self, s: &mut RoiScratch) {
-        let Some(median) = median_z_where(s, |f, fl| f && fl & (T_FG | SHADOW) == T_FG) else {
+        let Some(median) = median_z_where(s, |f, fl| f & (fl & (T_FG | SHADOW) == T_FG)) else {
             return;
         };
         let z_min = median * self.cfg.shadow_min_warmth as f32;
@@ -558,13 +558,17 @@ impl Pipeline {
 /// The median thermal z-score of the region's pixels that `keep(fused, flags)` selects (the
 /// upper one of an even count; `None`: there are none), gathered in the scratch's buffer.
 fn median_z_where(s: &mut RoiScratch, keep: impl Fn(bool, u8) -> bool) -> Option<f32> {
+    // Every z is written and only the kept ones are counted: no branch on the pixels (the
+    // median does not depend on the order gathered).
     s.zs.clear();
-    s.zs.extend(
-        (s.f.iter().zip(&s.flags).zip(&s.z))
-            .filter(|((f, fl), _)| keep(**f, **fl))
-            .map(|(_, z)| *z),
-    );
-    let n = s.zs.len();
+    s.zs.resize(s.z.len(), 0.0);
+    let mut n = 0;
+    for ((&f, &fl), &z) in s.f.iter().zip(&s.flags).zip(&s.z) {
+        // SAFETY: n counts the pixels kept before this one, so n ≤ its index < zs.len().
+        unsafe { *s.zs.get_unchecked_mut(n) = z };
+        n += keep(f, fl) as usize;
+    }
+    s.zs.truncate(n);
     if n == 0 {
         return None;
     }
@@ -612,34 +616,76 @@ fn hull_fill(s: &mut RoiScratch, w: usize, h: usize, max_gap: usize) {
     s.prev.extend_from_slice(&s.f);
     let (src, f, flags) = (&s.prev, &mut s.f, &s.flags);
     let mut fill = |i: usize| f[i] |= flags[i] & T_FG != 0;
-    // Rows.
+    // Rows: each run's first and last pixel are marked in a branch-free pass; a gap lies
+    // between one run's last pixel and the next run's first.
+    s.cand.resize(w, 0);
     for y in 0..h {
+        run_ends(&src[y * w..(y + 1) * w], &mut s.cand);
+        s.picked.clear();
+        push_picked(&s.cand, 0, &mut s.picked);
         let mut last: Option<usize> = None;
-        for (x, _) in src[y * w..(y + 1) * w]
-            .iter()
-            .enumerate()
-            .filter(|(_, v)| **v)
-        {
-            if let Some(l) = last {
-                if x - l > 1 && x - l - 1 <= max_gap {
+        for &x in &s.picked {
+            let ends = s.cand[x];
+            if let (Some(l), true) = (last, ends & RUN_START != 0) {
+                if x - l - 1 <= max_gap {
                     (l + 1..x).for_each(|m| fill(y * w + m));
                 }
             }
-            last = Some(x);
+            if ends & RUN_END != 0 {
+                last = Some(x);
+            }
         }
     }
-    // Columns, walked a row at a time (memory order) with each column's last fused row.
+    // Columns, a row at a time (memory order) with each column's last fused row: the
+    // columns whose gap closes in this row are marked in a branch-free pass.
     s.last_row.clear();
     s.last_row.resize(w, u32::MAX);
     for y in 0..h {
         let row = &src[y * w..(y + 1) * w];
-        for (x, last) in s.last_row.iter_mut().enumerate().filter(|(x, _)| row[*x]) {
-            let l = *last as usize;
-            if *last != u32::MAX && y - l > 1 && y - l - 1 <= max_gap {
-                (l + 1..y).for_each(|m| fill(m * w + x));
-            }
-            *last = y as u32;
+        let yu = y as u32;
+        for ((c, &set), &l) in s.cand.iter_mut().zip(row).zip(&s.last_row) {
+            // With no fused row yet (u32::MAX) the gap wraps to y, which `l != MAX` vetoes.
+            let gap = yu.wrapping_sub(l).wrapping_sub(1);
+            *c = (set & (l != u32::MAX) & (gap >= 1) & (gap as usize <= max_gap)) as u8;
         }
+        s.picked.clear();
+        push_picked(&s.cand, 0, &mut s.picked);
+        for &x in &s.picked {
+            let l = s.last_row[x] as usize;
+            (l + 1..y).for_each(|m| fill(m * w + x));
+        }
+        for (l, &set) in s.last_row.iter_mut().zip(row) {
+            *l = if set { yu } else { *l };
+        }
+    }
+}
+
+/// Marks of [`run_ends`].
+const RUN_START: u8 = 1;
+const RUN_END: u8 = 2;
+
+/// Per pixel of `row`, [`RUN_START`] where a run of set pixels begins and [`RUN_END`] where
+/// one ends (both for a run of one), into `out`.
+fn run_ends(row: &[bool], out: &mut [u8]) {
+    let n = row.len().min(out.len());
+    if n == 0 {
+        return;
+    }
+    let (row, out) = (&row[..n], &mut out[..n]);
+    let mark = |left: bool, here: bool, right: bool| {
+        ((here & !left) as u8 * RUN_START) | ((here & !right) as u8 * RUN_END)
+    };
+    if n == 1 {
+        out[0] = mark(false, row[0], false);
+        return;
+    }
+    out[0] = mark(false, row[0], row[1]);
+    out[n - 1] = mark(row[n - 2], row[n - 1], false);
+    for (o, ((&l, &c), &r)) in out[1..n - 1]
+        .iter_mut()
+        .zip(row.iter().zip(&row[1..]).zip(&row[2..]))
+    {
+        *o = mark(l, c, r);
     }
 }
 
