@@ -2,15 +2,17 @@
 //!
 //! A structuring element is decomposed into horizontal segments, one per row offset dy
 //! with half-width w(dy); erosion is the AND over dy of the row-eroded mask shifted by dy
-//! (dilation the OR of row-dilations). Each step is a plain loop over byte slices, which
-//! the compiler vectorises; the cost is O(radius) per pixel and row offset, which suits the
-//! small radii used for mask cleaning.
+//! (dilation the OR of row-dilations). Written by hand on bit-packed rows (64 pixels a
+//! word): the mask is packed once, a chain of steps (opening then closing) runs on words,
+//! and the result is unpacked once. The cost is O(radius) word operations per 64 pixels and
+//! row offset, which suits the small radii used for mask cleaning; on bytes it was 8× the
+//! work and, with its empty-row shortcuts, a tenth of the pipeline's mispredicted branches.
 //!
 //! Border: pixels outside the image neither erode nor dilate (erosion treats them as
 //! foreground, dilation as background), so a person touching the frame edge keeps its
 //! extent.
 
-use crate::mask::Mask;
+use crate::mask::{Mask, BG, FG};
 use crate::{Error, Result};
 
 /// Largest accepted structuring-element radius (a 129×129 window).
@@ -82,35 +84,181 @@ enum Op {
     Dilate,
 }
 
+/// Guard words either side of a packed row: a shift of up to 64 pixels reads one word and
+/// the next beyond it.
+const GUARD: usize = 2;
+
+/// A bit-packed mask with guards: pixel `x` of row `y` is bit `x % 64` of word
+/// `(y + guard_rows) * stride + GUARD + x / 64`. The guard words, the guard rows above and
+/// below, and the bits past the width are set to the next operation's neutral value before
+/// it runs (outside pixels neither erode nor dilate), so that each step is a few loops over
+/// the whole buffer with no row ends or image borders to test.
+#[derive(Debug, Clone, Default)]
+struct Bits {
+    w: usize,
+    h: usize,
+    words: usize,
+    stride: usize,
+    guard_rows: usize,
+    data: Vec<u64>,
+}
+
+impl Bits {
+    /// Sizes the buffer (every word is written before it is read, so nothing is cleared).
+    fn shape(&mut self, w: usize, h: usize, guard_rows: usize) {
+        self.w = w;
+        self.h = h;
+        self.words = w.div_ceil(64);
+        self.stride = self.words + 2 * GUARD;
+        self.guard_rows = guard_rows;
+        self.data.resize(self.stride * (h + 2 * guard_rows), 0);
+    }
+
+    fn same_shape(&mut self, o: &Bits) {
+        self.shape(o.w, o.h, o.guard_rows);
+    }
+
+    /// Word index of row `y`'s first pixel.
+    fn start(&self, y: usize) -> usize {
+        (y + self.guard_rows) * self.stride + GUARD
+    }
+
+    /// Everything outside the image (guards, guard rows, bits past the width) to `fill`.
+    fn set_outside(&mut self, fill: u64) {
+        let (s, g, words, h) = (self.stride, self.guard_rows, self.words, self.h);
+        let tail = self.w % 64;
+        let valid = if tail == 0 { !0u64 } else { (1u64 << tail) - 1 };
+        self.data[..g * s].fill(fill);
+        self.data[(g + h) * s..].fill(fill);
+        for row in self.data[g * s..(g + h) * s].chunks_exact_mut(s) {
+            row[..GUARD].fill(fill);
+            row[GUARD + words..].fill(fill);
+            if words > 0 {
+                let last = &mut row[GUARD + words - 1];
+                *last = (*last & valid) | (fill & !valid);
+            }
+        }
+    }
+
+    /// Packs a mask (its codes are 0 and 255 only).
+    fn pack(&mut self, m: &Mask, guard_rows: usize) {
+        let (w, h) = (m.width() as usize, m.height() as usize);
+        self.shape(w, h, guard_rows);
+        if w == 0 {
+            return;
+        }
+        for (y, src) in m.as_raw().chunks_exact(w).enumerate() {
+            let at = self.start(y);
+            for (chunk, word) in src.chunks(64).zip(&mut self.data[at..at + self.words]) {
+                // Masks are mostly background: a whole word of it is one vector test.
+                if chunk.iter().fold(0, |a, &b| a | b) == 0 {
+                    *word = 0;
+                    continue;
+                }
+                let mut bytes = chunk.chunks_exact(8);
+                let mut v = 0u64;
+                for (k, eight) in (&mut bytes).enumerate() {
+                    let eight = u64::from_le_bytes(eight.try_into().expect("8 bytes"));
+                    v |= (gather8(eight) as u64) << (8 * k);
+                }
+                let done = chunk.len() - bytes.remainder().len();
+                for (k, &b) in bytes.remainder().iter().enumerate() {
+                    v |= ((b != 0) as u64) << (done + k);
+                }
+                *word = v;
+            }
+        }
+    }
+
+    /// Writes the packed pixels into a mask of the same size (0 / 255).
+    fn unpack(&self, m: &mut Mask) {
+        let w = self.w;
+        if w == 0 {
+            return;
+        }
+        for (y, dst) in m.as_raw_mut().chunks_exact_mut(w).enumerate() {
+            let at = self.start(y);
+            for (chunk, &word) in dst.chunks_mut(64).zip(&self.data[at..at + self.words]) {
+                if word == 0 {
+                    chunk.fill(BG);
+                    continue;
+                }
+                let full = chunk.len() / 8 * 8;
+                let (eights, rest) = chunk.split_at_mut(full);
+                for (k, eight) in eights.chunks_exact_mut(8).enumerate() {
+                    eight.copy_from_slice(&SPREAD[(word >> (8 * k)) as u8 as usize].to_le_bytes());
+                }
+                for (k, b) in rest.iter_mut().enumerate() {
+                    *b = if (word >> (full + k)) & 1 != 0 {
+                        FG
+                    } else {
+                        BG
+                    };
+                }
+            }
+        }
+    }
+}
+
+/// The eight bytes of `v` (each 0 or 255) as eight bits, byte `k` to bit `k`: each byte
+/// keeps one distinct bit, and the multiplication sums them into the top byte without carries.
+#[inline]
+fn gather8(v: u64) -> u8 {
+    ((v & 0x8040_2010_0804_0201).wrapping_mul(0x0101_0101_0101_0101) >> 56) as u8
+}
+
+/// Per byte value, its eight bits as eight bytes of 0 or 255 (bit `k` to byte `k`).
+static SPREAD: [u64; 256] = {
+    let mut t = [0u64; 256];
+    let mut b = 0;
+    while b < 256 {
+        let mut k = 0;
+        while k < 8 {
+            if (b >> k) & 1 != 0 {
+                t[b] |= 0xff << (8 * k);
+            }
+            k += 1;
+        }
+        b += 1;
+    }
+    t
+};
+
 /// Reusable morphology buffers for one structuring element.
 #[derive(Debug, Clone)]
 pub struct Morphology {
     se: StructuringElement,
-    /// Row offsets and their half-widths, and the distinct half-widths.
-    rows: Vec<(i64, usize)>,
+    /// Row offsets and, per offset, the row-filtered plane it reads (`None`: width 0, the
+    /// source itself).
+    rows: Vec<(i64, Option<usize>)>,
+    /// The distinct non-zero half-widths, and one row-filtered plane for each.
     widths: Vec<usize>,
-    /// One row-filtered image per distinct width.
-    planes: Vec<Vec<u8>>,
-    /// Per source row: any pixel set (an empty row filters to an empty row).
-    row_set: Vec<bool>,
-    tmp: Mask,
+    planes: Vec<Bits>,
+    /// The packed source, result and intermediate.
+    a: Bits,
+    b: Bits,
 }
 
 impl Morphology {
     pub fn new(se: StructuringElement) -> Result<Self> {
         se.validate()?;
         let r = se.radius() as i64;
-        let rows: Vec<(i64, usize)> = (-r..=r).map(|dy| (dy, se.half_width(dy))).collect();
-        let mut widths: Vec<usize> = rows.iter().map(|&(_, w)| w).collect();
+        let mut widths: Vec<usize> = (-r..=r)
+            .map(|dy| se.half_width(dy))
+            .filter(|&w| w > 0)
+            .collect();
         widths.sort_unstable();
         widths.dedup();
+        let rows = (-r..=r)
+            .map(|dy| (dy, widths.binary_search(&se.half_width(dy)).ok()))
+            .collect();
         Ok(Morphology {
             se,
             rows,
-            planes: vec![Vec::new(); widths.len()],
+            planes: vec![Bits::default(); widths.len()],
             widths,
-            row_set: Vec::new(),
-            tmp: Mask::new(0, 0),
+            a: Bits::default(),
+            b: Bits::default(),
         })
     }
 
@@ -119,40 +267,35 @@ impl Morphology {
     }
 
     pub fn erode(&mut self, src: &Mask, dst: &mut Mask) -> Result<()> {
-        self.run(src, dst, Op::Erode)
+        self.chain(src, dst, &[Op::Erode])
     }
 
     pub fn dilate(&mut self, src: &Mask, dst: &mut Mask) -> Result<()> {
-        self.run(src, dst, Op::Dilate)
+        self.chain(src, dst, &[Op::Dilate])
     }
 
     /// Opening (erode then dilate): removes specks smaller than the element.
     pub fn open(&mut self, src: &Mask, dst: &mut Mask) -> Result<()> {
-        let mut tmp = std::mem::replace(&mut self.tmp, Mask::new(0, 0));
-        if tmp.dimensions() != src.dimensions() {
-            tmp = Mask::new(src.width(), src.height());
-        }
-        let r = self
-            .run(src, &mut tmp, Op::Erode)
-            .and_then(|_| self.run(&tmp, dst, Op::Dilate));
-        self.tmp = tmp;
-        r
+        self.chain(src, dst, &[Op::Erode, Op::Dilate])
     }
 
     /// Closing (dilate then erode): fills gaps smaller than the element.
     pub fn close(&mut self, src: &Mask, dst: &mut Mask) -> Result<()> {
-        let mut tmp = std::mem::replace(&mut self.tmp, Mask::new(0, 0));
-        if tmp.dimensions() != src.dimensions() {
-            tmp = Mask::new(src.width(), src.height());
-        }
-        let r = self
-            .run(src, &mut tmp, Op::Dilate)
-            .and_then(|_| self.run(&tmp, dst, Op::Erode));
-        self.tmp = tmp;
-        r
+        self.chain(src, dst, &[Op::Dilate, Op::Erode])
     }
 
+    /// Opening then closing, on the mask packed once (the result is `close(open(src))`).
+    pub fn open_close(&mut self, src: &Mask, dst: &mut Mask) -> Result<()> {
+        self.chain(src, dst, &[Op::Erode, Op::Dilate, Op::Dilate, Op::Erode])
+    }
+
+    #[cfg(test)]
     fn run(&mut self, src: &Mask, dst: &mut Mask, op: Op) -> Result<()> {
+        self.chain(src, dst, &[op])
+    }
+
+    /// `ops` in turn, on the mask packed once (and unpacked once at the end).
+    fn chain(&mut self, src: &Mask, dst: &mut Mask, ops: &[Op]) -> Result<()> {
         src.check_same_size(dst, "morphology output mask")
             .map_err(|_| Error::SizeMismatch {
                 what: "morphology output mask".into(),
@@ -161,85 +304,74 @@ impl Morphology {
                 want_w: src.width(),
                 want_h: src.height(),
             })?;
-        let (w, h) = (src.width() as usize, src.height() as usize);
-        let s = src.as_raw();
-        // Masks are mostly empty: an empty row stays empty through the row filter, ends an
-        // erosion that reads it, and adds nothing to a dilation, so those rows are skipped
-        // (the result is the same bytes).
-        self.row_set.clear();
-        self.row_set
-            .extend((0..h).map(|y| s[y * w..(y + 1) * w].iter().fold(0u8, |a, &v| a | v) != 0));
-        // Only the set rows of a plane are written and read (an empty source row is skipped
-        // below), and width 0 reads the source itself: no whole-image copies.
-        for (plane, &hw) in self.planes.iter_mut().zip(&self.widths) {
-            if hw == 0 {
-                continue;
-            }
-            plane.resize(w * h, 0);
-            for y in (0..h).filter(|&y| self.row_set[y]) {
-                let row_in = &s[y * w..(y + 1) * w];
-                let row_out = &mut plane[y * w..(y + 1) * w];
-                row_out.copy_from_slice(row_in);
-                row_filter(row_in, row_out, hw, op);
-            }
+        let (mut a, mut b) = (std::mem::take(&mut self.a), std::mem::take(&mut self.b));
+        a.pack(src, self.se.radius() as usize);
+        for &op in ops {
+            self.step(&mut a, &mut b, op);
+            std::mem::swap(&mut a, &mut b);
         }
-        let d = dst.as_raw_mut();
-        let init = if op == Op::Erode { 255 } else { 0 };
-        for y in 0..h {
-            let out = &mut d[y * w..(y + 1) * w];
-            let read = self
-                .rows
-                .iter()
-                .map(|&(dy, _)| y as i64 + dy)
-                .filter(|&yy| yy >= 0 && yy < h as i64);
-            let empty = match op {
-                Op::Erode => read.clone().any(|yy| !self.row_set[yy as usize]),
-                Op::Dilate => read.clone().all(|yy| !self.row_set[yy as usize]),
-            };
-            if empty {
-                out.fill(0);
-                continue;
-            }
-            out.fill(init);
-            for &(dy, hw) in &self.rows {
-                let yy = y as i64 + dy;
-                // An empty row adds nothing to a dilation (and an erosion reading one was
-                // emptied above).
-                if yy < 0 || yy >= h as i64 || !self.row_set[yy as usize] {
-                    continue;
-                }
-                let yy = yy as usize;
-                let row = if hw == 0 {
-                    &s[yy * w..(yy + 1) * w]
-                } else {
-                    let k = self.widths.binary_search(&hw).unwrap_or(0);
-                    &self.planes[k][yy * w..(yy + 1) * w]
-                };
-                match op {
-                    Op::Erode => out.iter_mut().zip(row).for_each(|(o, &v)| *o &= v),
-                    Op::Dilate => out.iter_mut().zip(row).for_each(|(o, &v)| *o |= v),
-                }
-            }
-        }
+        a.unpack(dst);
+        (self.a, self.b) = (a, b);
         Ok(())
+    }
+
+    /// One erosion or dilation of `src` into `out`: each distinct half-width's row filter
+    /// over the whole buffer, then the AND (OR) of the filtered planes at the element's row
+    /// offsets.
+    fn step(&mut self, src: &mut Bits, out: &mut Bits, op: Op) {
+        let fill = if op == Op::Erode { !0u64 } else { 0 };
+        src.set_outside(fill);
+        for (plane, &hw) in self.planes.iter_mut().zip(&self.widths) {
+            plane.same_shape(src);
+            row_filter(&src.data, &mut plane.data, hw, op);
+        }
+        out.same_shape(src);
+        let (s, g, h) = (src.stride, src.guard_rows, src.h);
+        let o = &mut out.data[g * s..(g + h) * s];
+        o.fill(fill);
+        for &(dy, plane) in &self.rows {
+            // The guard rows hold the neutral value: rows outside the image neither erode
+            // nor dilate.
+            let from = (g as i64 + dy) as usize * s;
+            let inp = match plane {
+                None => &src.data[from..from + h * s],
+                Some(k) => &self.planes[k].data[from..from + h * s],
+            };
+            match op {
+                Op::Erode => o.iter_mut().zip(inp).for_each(|(o, &v)| *o &= v),
+                Op::Dilate => o.iter_mut().zip(inp).for_each(|(o, &v)| *o |= v),
+            }
+        }
     }
 }
 
-/// `out[x]` = AND (erode) or OR (dilate) of `inp[x−hw ..= x+hw]`, ignoring outside pixels.
-/// `out` arrives as a copy of `inp`.
-fn row_filter(inp: &[u8], out: &mut [u8], hw: usize, op: Op) {
-    let n = inp.len();
-    for k in 1..=hw.min(n.saturating_sub(1)) {
-        let (a, b) = (&mut out[..n - k], &inp[k..]);
-        let (c, e) = (&inp[..n - k], k);
-        match op {
-            Op::Erode => {
-                a.iter_mut().zip(b).for_each(|(o, &v)| *o &= v);
-                out[e..].iter_mut().zip(c).for_each(|(o, &v)| *o &= v);
-            }
-            Op::Dilate => {
-                a.iter_mut().zip(b).for_each(|(o, &v)| *o |= v);
-                out[e..].iter_mut().zip(c).for_each(|(o, &v)| *o |= v);
+/// Word `i` of `out` = AND (erode) or OR (dilate), per pixel, of the packed words' pixels
+/// `x − hw ..= x + hw`, along the buffer (the guard words end each row; the first and last
+/// [`GUARD`] words, guards themselves, are copied).
+fn row_filter(inp: &[u64], out: &mut [u64], hw: usize, op: Op) {
+    let n = inp.len().min(out.len());
+    out[..n].copy_from_slice(&inp[..n]);
+    if n <= 2 * GUARD {
+        return;
+    }
+    for k in 1..=hw {
+        let (q, r) = (k / 64, (k % 64) as u32);
+        let body = &mut out[GUARD..n - GUARD];
+        // Pixel x + k comes from the right, x − k from the left; hw ≤ 64 keeps q + 1 within
+        // the guards.
+        for (j, o) in body.iter_mut().enumerate() {
+            let c = j + GUARD;
+            let (right, left) = if r == 0 {
+                (inp[c + q], inp[c - q])
+            } else {
+                (
+                    (inp[c + q] >> r) | (inp[c + q + 1] << (64 - r)),
+                    (inp[c - q] << r) | (inp[c - q - 1] >> (64 - r)),
+                )
+            };
+            match op {
+                Op::Erode => *o &= right & left,
+                Op::Dilate => *o |= right | left,
             }
         }
     }
@@ -343,6 +475,67 @@ mod tests {
                 morph.close(&m, &mut out).unwrap();
                 morph.run(&m, &mut tmp, Op::Dilate).unwrap();
                 prop_assert_eq!(&out, &reference(&tmp, se, Op::Erode));
+            }
+        }
+    }
+
+    /// Rows of several words (the shifts that cross a word, and the bits past the width),
+    /// and half-widths up to a whole word.
+    #[test]
+    fn packed_rows_across_words_match_the_definition() {
+        let mut rng = crate::rng::Rng::new(5);
+        let sizes = [(63u32, 3u32), (64, 4), (65, 3), (129, 5), (200, 4)];
+        // Sparse masks test dilation, dense ones erosion.
+        for ((w, h), density) in sizes
+            .into_iter()
+            .flat_map(|s| [(s, 0.05), (s, 0.5), (s, 0.97)])
+        {
+            let mut m = Mask::new(w, h);
+            for y in 0..h {
+                for x in 0..w {
+                    m.set(x, y, rng.uniform() < density);
+                }
+            }
+            for se in [
+                StructuringElement::Square(1),
+                StructuringElement::Disc(3),
+                StructuringElement::Cross(63),
+                StructuringElement::Square(64),
+            ] {
+                let mut morph = Morphology::new(se).unwrap();
+                let mut out = Mask::new(w, h);
+                for op in [Op::Erode, Op::Dilate] {
+                    morph.run(&m, &mut out, op).unwrap();
+                    assert_eq!(out, reference(&m, se, op), "{w}x{h} {se:?}");
+                }
+                let (mut opened, mut want) = (Mask::new(w, h), Mask::new(w, h));
+                morph.open(&m, &mut opened).unwrap();
+                morph.close(&opened, &mut want).unwrap();
+                morph.open_close(&m, &mut out).unwrap();
+                assert_eq!(out, want, "{w}x{h} {se:?}: open_close is close(open)");
+            }
+        }
+    }
+
+    /// One pixel set (dilation) or unset (erosion) anywhere in a row of four words: every
+    /// shift, up to a whole word, lands where the definition puts it.
+    #[test]
+    fn one_pixel_spreads_by_the_element_across_words() {
+        for se in [
+            StructuringElement::Cross(64),
+            StructuringElement::Square(2),
+            StructuringElement::Disc(2),
+        ] {
+            let mut morph = Morphology::new(se).unwrap();
+            for x0 in [0u32, 1, 62, 63, 64, 65, 127, 128, 130, 199] {
+                for op in [Op::Erode, Op::Dilate] {
+                    let mut m = Mask::new(200, 3);
+                    m.fill(op == Op::Erode);
+                    m.set(x0, 1, op == Op::Dilate);
+                    let mut out = Mask::new(200, 3);
+                    morph.run(&m, &mut out, op).unwrap();
+                    assert_eq!(out, reference(&m, se, op), "{se:?} pixel {x0}");
+                }
             }
         }
     }

@@ -1293,9 +1293,7 @@ impl Pipeline {
         } else {
             &self.raw.thermal
         };
-        let mut tmp = Mask::new(raw.width(), raw.height());
-        self.morph.open(raw, &mut tmp)?;
-        self.morph.close(&tmp, out)
+        self.morph.open_close(raw, out)
     }
 
     /// A thermal pixel box (a blob's, say) mapped into colour pixels by the blob homography
