@@ -196,22 +196,34 @@ fn difference_gradient(
     (e_row, bg_row): (&mut Vec<[f32; 3]>, &mut Vec<Option<[f32; 3]>>),
     out: &mut [f32],
 ) {
-    bg_row.resize(out.len() + 2, None);
+    let n = out.len() + 2;
+    bg_row.resize(n, None);
     background.background_colours_row(x0 as u32 - 1, y as u32, bg_row);
     e_row.clear();
-    e_row.extend(
-        (x0 - 1..x0 + out.len() + 1)
-            .zip(bg_row.iter())
-            .map(|(x, bg)| {
-                let (x, y) = (x as u32, y as u32);
-                let p = match c {
-                    ColorFrame::Rgb(img) => img.get_pixel(x, y).0.map(f32::from),
-                    ColorFrame::Gray(img) => [f32::from(img.get_pixel(x, y).0[0]); 3],
-                };
-                let b = bg.unwrap_or(p);
-                [p[0] - b[0], p[1] - b[1], p[2] - b[2]]
-            }),
-    );
+    let diff = |p: [f32; 3], bg: &Option<[f32; 3]>| {
+        let b = bg.unwrap_or(p);
+        [p[0] - b[0], p[1] - b[1], p[2] - b[2]]
+    };
+    // The row's pixels x0 − 1 .. x0 + out.len() + 1 as one slice (inside the image, as the
+    // caller keeps them).
+    let start = y * c.dimensions().0 as usize + x0 - 1;
+    match c {
+        ColorFrame::Rgb(img) => {
+            let px = img.as_raw()[3 * start..3 * (start + n)].chunks_exact(3);
+            e_row.extend(
+                px.zip(bg_row.iter())
+                    .map(|(p, bg)| diff([p[0], p[1], p[2]].map(f32::from), bg)),
+            );
+        }
+        ColorFrame::Gray(img) => {
+            let px = &img.as_raw()[start..start + n];
+            e_row.extend(
+                px.iter()
+                    .zip(bg_row.iter())
+                    .map(|(&v, bg)| diff([f32::from(v); 3], bg)),
+            );
+        }
+    }
     for (k, g) in out.iter_mut().enumerate() {
         let (a, b) = (e_row[k], e_row[k + 2]);
         *g = (b[0] - a[0]).abs() + (b[1] - a[1]).abs() + (b[2] - a[2]).abs();
