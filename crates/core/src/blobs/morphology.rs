@@ -5,8 +5,9 @@
 //! (dilation the OR of row-dilations). Written by hand on bit-packed rows (64 pixels a
 //! word): the mask is packed once, a chain of steps (opening then closing) runs on words,
 //! and the result is unpacked once. The cost is O(radius) word operations per 64 pixels and
-//! row offset, which suits the small radii used for mask cleaning; on bytes it was 8× the
-//! work and, with its empty-row shortcuts, a tenth of the pipeline's mispredicted branches.
+//! row offset, which suits the small radii used for mask cleaning. (The byte version before
+//! it skipped empty rows with a branch per row and offset: a tenth of the pipeline's
+//! mispredicted branches, in callgrind's simulation.)
 //!
 //! Border: pixels outside the image neither erode nor dilate (erosion treats them as
 //! foreground, dilation as background), so a person touching the frame edge keeps its

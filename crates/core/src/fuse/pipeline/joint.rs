@@ -8,11 +8,12 @@
 //! compiler vectorises (AVX2 where the CPU has it): `ObjectMap::apply_row_undistorted`,
 //! [`z_tests`] and `CodebookModel::relaxed_and_shadowed_row`. Later passes read plain slices
 //! instead of going through bounds-checked accessors, and the boundary rule reads a
-//! precomputed interior mask. The boundary rule and the thermal ring decide only a region's
-//! edge: a branch-free pass over whole rows marks those pixels, and only they take the
-//! per-pixel path (a branch per pixel mispredicted all along the edge). Every result is bit for bit what the direct per-pixel
-//! formulation gives (pinned by the golden digests of `crates/sim/tests/fusion.rs`, and each
-//! kernel by a test against its per-pixel form).
+//! precomputed interior mask. The boundary rule, the thermal ring and the hull fill act only
+//! along a region's edges: a branch-free pass over whole rows marks those pixels, and only
+//! they take the per-pixel path (a branch per pixel mispredicted all along the edge). Every
+//! result is bit for bit what the direct per-pixel formulation gives (pinned by the golden
+//! digests of `crates/sim/tests/fusion.rs`, and each kernel by a test against its per-pixel
+//! form).
 
 use super::{Method, Pipeline, Registered, SampleRows};
 use crate::bgs::{ColorFrame, ThermalFrame};
