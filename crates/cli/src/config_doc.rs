@@ -41,6 +41,7 @@ const DOC: &[(&str, &str, &str)] = &[
     ("fusion", "camouflage_min_aspect", "... and is at least this many times taller than wide"),
     ("fusion", "camouflage_min_warmth", "beyond the paper: a camouflage pixel is at least this fraction as warm (z) as the track's confirmed pixels' median (0 = any)"),
     ("fusion", "shadow_min_warmth", "beyond the paper: a shadow-like pixel stays only where thermal reads at least this fraction of the region's confirmed pixels' median z (0 = keep them all)"),
+    ("fusion", "outside_shadow_min_ratio", "beyond the paper: where the thermal camera does not look (colour alone), a pixel of the background's colour, darker, down to this fraction of its brightness is a shadow too; at or above codebook.shadow_min_ratio (the default) off; lower catches deep cast shadows and loses dark clothes"),
     ("fusion", "ring_px", "beyond the paper: the region then grows by up to this many pixels where thermal alone vouches for the body (first-tier test, warmth and brightness below); 0 = off"),
     ("fusion", "ring_min_warmth", "... where z is at least this fraction of the median over the region's pixels where the raised thermal test fires"),
     ("fusion", "ring_min_brightness_change", "... and the colour's brightness differs from the background codeword's by at least this fraction (a shaded silhouette edge, not the background beside it)"),

@@ -522,7 +522,8 @@ fn check(name: &str, outs: &[(Method, Outcome)], bars: &Bars) {
 
 #[test]
 fn stress_scene_fused_against_every_baseline() {
-    let (_, _, outs) = all_methods("stress", 1);
+    let (r, calib, outs) = all_methods("stress", 1);
+    outside_shadow_option(&r, &calib, &outs[0].1);
     camouflage_check(&outs);
     let fused = &outs[0].1;
     println!(
@@ -556,6 +557,38 @@ fn stress_scene_fused_against_every_baseline() {
             max_shadow: 0.18,
             max_chair: 0.08,
         },
+    );
+}
+
+/// `fusion.outside_shadow_min_ratio` (off by default): where the thermal camera does not
+/// look, deep cast shadows are caught below the codebook's shadow floor. Measured on stress
+/// seeds 1 / 2 / 3 at 0.15: shadow kept beyond 1 px 8.97 -> 4.32 %, 8.25 -> 4.37, 9.44 -> 4.51;
+/// FNR 1.89 -> 2.09 %, 2.69 -> 2.90, 2.27 -> 2.51 (dark clothes of people the thermal camera
+/// does not see); F1 0.890 -> 0.898, 0.893 -> 0.900, 0.887 -> 0.896.
+fn outside_shadow_option(r: &Rendered, calib: &Calibration, default: &Outcome) {
+    let cfg = FusionConfig {
+        outside_shadow_min_ratio: 0.15,
+        ..FusionConfig::default()
+    };
+    let on = run(r, calib, Method::Fused, cfg);
+    let far = |o: &Outcome| o.shadow_far_fg as f64 / o.shadow_far_px.max(1) as f64;
+    let (s0, s1) = (default.counts.scores(), on.counts.scores());
+    println!(
+        "stress: outside_shadow_min_ratio 0.15: shadow beyond 1 px {:.2} -> {:.2} %, FNR {:.2} -> {:.2} %, F1 {:.4} -> {:.4}",
+        100.0 * far(default),
+        100.0 * far(&on),
+        100.0 * s0.fnr,
+        100.0 * s1.fnr,
+        s0.f1,
+        s1.f1
+    );
+    assert!(
+        far(&on) < 0.6 * far(default),
+        "deep shadows outside the view are caught"
+    );
+    assert!(
+        s1.fnr < s0.fnr + 0.005 && s1.f1 > s0.f1,
+        "at a small cost in FNR"
     );
 }
 

@@ -1345,6 +1345,35 @@ impl CodebookModel {
         (true, shadow)
     }
 
+    /// Whether the pixel is shadow-like (the relaxed test's second answer) with the
+    /// brightness floor at `min_ratio` of the codeword's instead of the configured
+    /// [`CodebookConfig::shadow_min_ratio`]; false where a codeword matches it as background.
+    pub fn shadowed_down_to(&self, x: u32, y: u32, rgb: [u8; 3], min_ratio: f32) -> bool {
+        let Some(i) = self.index(x, y) else {
+            return false;
+        };
+        let x = [rgb[0] as f32, rgb[1] as f32, rgb[2] as f32];
+        let cfg = &self.config;
+        let eps2 = cfg.eps_detect * cfg.eps_detect;
+        let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
+        let r2 = min_ratio * min_ratio;
+        let mut shadow = false;
+        for s in 0..self.n_bg[i] as usize {
+            let h = &self.hot.get(s, i);
+            let hi = h.relaxed_hi(cfg.relaxed_above);
+            let dot = h.v[0] * x[0] + h.v[1] * x[1] + h.v[2] * x[2];
+            if !(xx <= hi * hi && color_ok(xx, dot, h.vv, eps2)) {
+                continue;
+            }
+            let lo = h.relaxed_lo(cfg.relaxed_below);
+            if xx >= lo * lo {
+                return false;
+            }
+            shadow |= xx >= r2 * h.vv;
+        }
+        shadow
+    }
+
     /// [`Self::relaxed_and_shadowed`] at pixels `x0..x0 + fg.len()` of row `y`, bit for bit
     /// (the same operations per codeword; its early return only skips codewords whose answers
     /// would not change the result). Slot by slot over blocks of lanes, which the compiler
@@ -2155,6 +2184,25 @@ mod tests {
             &mut sh[..60]
         ));
         assert!(!m.relaxed_and_shadowed_row((&frames[0]).into(), 0, 6, &mut fg, &mut sh));
+    }
+
+    #[test]
+    fn a_lower_shadow_floor_catches_deeper_shadows_only() {
+        let bg = [150.0, 120.0, 90.0];
+        let m = trained_on_flat(bg, CodebookConfig::default());
+        let p = |k: f64| bg.map(|v| (v * k).round() as u8);
+        // 0.17 of the background's brightness: below the default floor (0.2), so the relaxed
+        // test calls it foreground, not a shadow; a floor of 0.15 calls it a shadow.
+        assert_eq!(m.relaxed_and_shadowed(1, 1, p(0.17)), (true, false));
+        assert!(m.shadowed_down_to(1, 1, p(0.17), 0.15));
+        assert!(!m.shadowed_down_to(1, 1, p(0.17), 0.18));
+        // Another colour, the background itself, and a pixel outside the model: never.
+        assert!(!m.shadowed_down_to(1, 1, [20, 30, 10], 0.1));
+        assert!(!m.shadowed_down_to(1, 1, p(1.0), 0.1));
+        assert!(!m.shadowed_down_to(9, 1, p(0.17), 0.1));
+        // Where the default floor already calls it a shadow, so does a lower one.
+        assert_eq!(m.relaxed_and_shadowed(1, 1, p(0.3)), (true, true));
+        assert!(m.shadowed_down_to(1, 1, p(0.3), 0.15));
     }
 
     #[test]

@@ -236,6 +236,13 @@ pub struct FusionConfig {
     /// only through the blur of the body's thermal edge; dark clothing is as warm as the
     /// person. 0 keeps them all (the paper's AND).
     pub shadow_min_warmth: f64,
+    /// Beyond the paper: where the thermal camera does not look, colour decides alone, and
+    /// there a pixel of the background's colour, darker, down to this fraction of its
+    /// brightness is a shadow too (below the codebook's own `shadow_min_ratio`: a deep cast
+    /// shadow reaches below that floor, but so do dark clothes). At or above the codebook's
+    /// floor (the default): off. 0.15 halves the shadow that survives in `stress` for
+    /// +0.2 points of FNR (README).
+    pub outside_shadow_min_ratio: f64,
     /// Beyond the paper: after the boundary rule, the region grows by up to this many pixels
     /// (4-connected) into pixels that thermal alone vouches for: inside the thermal view, the
     /// first-tier test fires, the z-score is at least [`FusionConfig::ring_min_warmth`] of the
@@ -296,7 +303,7 @@ impl FusionConfig {
         let t = &self.tracker;
         let d = &self.disparity;
         let s = &self.scanline;
-        let checks: [(&str, f64, Allowed); 29] = [
+        let checks: [(&str, f64, Allowed); 30] = [
             ("fusion.tracker.alpha", t.alpha, Fraction),
             (
                 "fusion.tracker.gate_diagonals",
@@ -377,6 +384,11 @@ impl FusionConfig {
                 self.shadow_min_warmth,
                 NonNegative,
             ),
+            (
+                "fusion.outside_shadow_min_ratio",
+                self.outside_shadow_min_ratio,
+                NonNegative,
+            ),
             ("fusion.ring_min_warmth", self.ring_min_warmth, NonNegative),
             (
                 "fusion.ring_min_brightness_change",
@@ -441,6 +453,8 @@ impl Default for FusionConfig {
             camouflage_min_aspect: 1.3,
             camouflage_min_warmth: 0.7,
             shadow_min_warmth: 0.2,
+            // The codebook's default floor: off.
+            outside_shadow_min_ratio: 0.2,
             ring_px: 2,
             ring_min_warmth: 0.3,
             ring_min_brightness_change: 0.1,
@@ -1228,10 +1242,14 @@ impl Pipeline {
                     if !beyond {
                         continue;
                     }
-                    let (fg, shadow) =
-                        self.codebook
-                            .relaxed_and_shadowed(x, y, color_rgb(color, x, y));
-                    if fg && !shadow {
+                    let rgb = color_rgb(color, x, y);
+                    let (fg, shadow) = self.codebook.relaxed_and_shadowed(x, y, rgb);
+                    let r = self.cfg.outside_shadow_min_ratio as f32;
+                    let deep = fg
+                        && !shadow
+                        && r < self.codebook.config().shadow_min_ratio
+                        && self.codebook.shadowed_down_to(x, y, rgb, r);
+                    if fg && !shadow && !deep {
                         out.set(x, y, true);
                     }
                 }
