@@ -1195,6 +1195,13 @@ impl Pipeline {
         registered
     }
 
+    /// Where colour decides alone, whether a pixel colour calls foreground and not
+    /// shadow-like is a deep shadow ([`FusionConfig::outside_shadow_min_ratio`]).
+    fn deep_shadow_alone(&self, x: u32, y: u32, rgb: [u8; 3]) -> bool {
+        let r = self.cfg.outside_shadow_min_ratio as f32;
+        r < self.codebook.config().shadow_min_ratio && self.codebook.shadowed_down_to(x, y, rgb, r)
+    }
+
     /// Colour blobs that no thermal blob matched: their pixels beyond the thermal camera's view
     /// (at the median tracked disparity) that colour calls foreground and not shadow-like join
     /// the fused mask (see the module doc).
@@ -1244,12 +1251,7 @@ impl Pipeline {
                     }
                     let rgb = color_rgb(color, x, y);
                     let (fg, shadow) = self.codebook.relaxed_and_shadowed(x, y, rgb);
-                    let r = self.cfg.outside_shadow_min_ratio as f32;
-                    let deep = fg
-                        && !shadow
-                        && r < self.codebook.config().shadow_min_ratio
-                        && self.codebook.shadowed_down_to(x, y, rgb, r);
-                    if fg && !shadow && !deep {
+                    if fg && !shadow && !self.deep_shadow_alone(x, y, rgb) {
                         out.set(x, y, true);
                     }
                 }

@@ -441,14 +441,9 @@ impl Pipeline {
                 *fl |= (C_FG * c_fg as u8) | (SHADOW * shadowed as u8);
                 if *fl & OUTSIDE != 0 {
                     // Colour alone, without thermal to veto a shadow: shadow-like is background.
-                    let r = self.cfg.outside_shadow_min_ratio as f32;
-                    let deep = c_fg
-                        && !shadowed
-                        && r < self.codebook.config().shadow_min_ratio
-                        && self
-                            .codebook
-                            .shadowed_down_to(x, y, color_rgb(color, x, y), r);
-                    *fl |= (T_FG | T_LOOSE) * (c_fg && !shadowed && !deep) as u8;
+                    let alone =
+                        c_fg && !shadowed && !self.deep_shadow_alone(x, y, color_rgb(color, x, y));
+                    *fl |= (T_FG | T_LOOSE) * alone as u8;
                 }
             }
         }
