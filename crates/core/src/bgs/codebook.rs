@@ -1319,6 +1319,24 @@ impl CodebookModel {
     /// [`Self::matches_background_shadowed`]). The shadow range contains the relaxed one, so a
     /// relaxed match settles both.
     pub fn relaxed_and_shadowed(&self, x: u32, y: u32, rgb: [u8; 3]) -> (bool, bool) {
+        self.relaxed_and_shadowed_down_to(x, y, rgb, self.config.shadow_min_ratio)
+    }
+
+    /// Whether the pixel is shadow-like (the relaxed test's second answer) with the
+    /// brightness floor at `min_ratio` of the codeword's instead of the configured
+    /// [`CodebookConfig::shadow_min_ratio`]; false where a codeword matches it as background.
+    pub fn shadowed_down_to(&self, x: u32, y: u32, rgb: [u8; 3], min_ratio: f32) -> bool {
+        self.relaxed_and_shadowed_down_to(x, y, rgb, min_ratio).1
+    }
+
+    /// [`Self::relaxed_and_shadowed`] with the shadow floor at `min_ratio`.
+    fn relaxed_and_shadowed_down_to(
+        &self,
+        x: u32,
+        y: u32,
+        rgb: [u8; 3],
+        min_ratio: f32,
+    ) -> (bool, bool) {
         let Some(i) = self.index(x, y) else {
             return (true, false);
         };
@@ -1326,7 +1344,7 @@ impl CodebookModel {
         let cfg = &self.config;
         let eps2 = cfg.eps_detect * cfg.eps_detect;
         let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
-        let r2 = cfg.shadow_min_ratio * cfg.shadow_min_ratio;
+        let r2 = min_ratio * min_ratio;
         let mut shadow = false;
         for s in 0..self.n_bg[i] as usize {
             let h = &self.hot.get(s, i);
@@ -1343,35 +1361,6 @@ impl CodebookModel {
             shadow |= xx >= r2 * h.vv;
         }
         (true, shadow)
-    }
-
-    /// Whether the pixel is shadow-like (the relaxed test's second answer) with the
-    /// brightness floor at `min_ratio` of the codeword's instead of the configured
-    /// [`CodebookConfig::shadow_min_ratio`]; false where a codeword matches it as background.
-    pub fn shadowed_down_to(&self, x: u32, y: u32, rgb: [u8; 3], min_ratio: f32) -> bool {
-        let Some(i) = self.index(x, y) else {
-            return false;
-        };
-        let x = [rgb[0] as f32, rgb[1] as f32, rgb[2] as f32];
-        let cfg = &self.config;
-        let eps2 = cfg.eps_detect * cfg.eps_detect;
-        let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
-        let r2 = min_ratio * min_ratio;
-        let mut shadow = false;
-        for s in 0..self.n_bg[i] as usize {
-            let h = &self.hot.get(s, i);
-            let hi = h.relaxed_hi(cfg.relaxed_above);
-            let dot = h.v[0] * x[0] + h.v[1] * x[1] + h.v[2] * x[2];
-            if !(xx <= hi * hi && color_ok(xx, dot, h.vv, eps2)) {
-                continue;
-            }
-            let lo = h.relaxed_lo(cfg.relaxed_below);
-            if xx >= lo * lo {
-                return false;
-            }
-            shadow |= xx >= r2 * h.vv;
-        }
-        shadow
     }
 
     /// [`Self::relaxed_and_shadowed`] at pixels `x0..x0 + fg.len()` of row `y`, bit for bit
