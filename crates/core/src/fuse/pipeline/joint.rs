@@ -227,19 +227,11 @@ impl Pipeline {
             s.picked.clear();
             s.cand.resize(rw, 0);
             for yy in 0..rh {
-                let c = (yy + 1) * pw + 1;
-                let prev = &s.prev;
-                let (up, mid, down) = (
-                    &prev[c - pw..c - pw + rw],
-                    &prev[c..c + rw],
-                    &prev[c + pw..c + pw + rw],
-                );
-                let (left, right) = (&prev[c - 1..c - 1 + rw], &prev[c + 1..c + 1 + rw]);
+                let (mid, near) = with_neighbours(&s.prev, (yy + 1) * pw + 1, pw, rw);
                 let (flags, z) = (
                     &s.flags[yy * rw..(yy + 1) * rw],
                     &s.z[yy * rw..(yy + 1) * rw],
                 );
-                let near = up.iter().zip(down).zip(left).zip(right);
                 let here = flags.iter().zip(z).zip(mid);
                 for (o, (((&fl, &zv), &m), (((&u, &d), &l), &r))) in
                     s.cand.iter_mut().zip(here.zip(near))
@@ -466,42 +458,22 @@ impl Pipeline {
             s.prev[(yy + P) * pw + P..(yy + P) * pw + P + rw]
                 .copy_from_slice(&s.f[yy * rw..(yy + 1) * rw]);
         }
-        // The interior: only the region's own pixels can be in it (the padding is background).
+        // One pass over the region's rows (only its own pixels can be interior: the padding is
+        // background): the interior, and the pixels the rule decides, on the mask's edge and
+        // inside it or free to join.
         s.interior.clear();
         s.interior.resize(pw * ph, false);
-        for yy in 0..rh {
-            let c = (yy + P) * pw + P;
-            let old = &s.prev;
-            let (up, mid, down) = (
-                &old[c - pw..c - pw + rw],
-                &old[c..c + rw],
-                &old[c + pw..c + pw + rw],
-            );
-            let (left, right) = (&old[c - 1..c - 1 + rw], &old[c + 1..c + 1 + rw]);
-            let near = up.iter().zip(down).zip(left).zip(right);
-            for (o, (&m, (((&u, &d), &l), &r))) in
-                s.interior[c..c + rw].iter_mut().zip(mid.iter().zip(near))
-            {
-                *o = m & u & d & l & r;
-            }
-        }
-        // The pixels the rule decides: on the mask's edge, and inside it or free to join.
         s.picked.clear();
         s.cand.resize(rw, 0);
         for yy in 0..rh {
             let c = (yy + P) * pw + P;
-            let old = &s.prev;
-            let (up, mid, down) = (
-                &old[c - pw..c - pw + rw],
-                &old[c..c + rw],
-                &old[c + pw..c + pw + rw],
-            );
-            let (left, right) = (&old[c - 1..c - 1 + rw], &old[c + 1..c + 1 + rw]);
+            let (mid, near) = with_neighbours(&s.prev, c, pw, rw);
             let flags = &s.flags[yy * rw..(yy + 1) * rw];
-            let near = up.iter().zip(down).zip(left).zip(right);
-            for (o, ((&fl, &m), (((&u, &d), &l), &r))) in
-                s.cand.iter_mut().zip(flags.iter().zip(mid).zip(near))
+            let outs = s.interior[c..c + rw].iter_mut().zip(s.cand.iter_mut());
+            for ((inner, o), ((&fl, &m), (((&u, &d), &l), &r))) in
+                outs.zip(flags.iter().zip(mid).zip(near))
             {
+                *inner = m & u & d & l & r;
                 let edge = (u ^ m) | (d ^ m) | (l ^ m) | (r ^ m);
                 let may_join = fl & (T_LOOSE | SHADOW) == T_LOOSE;
                 *o = (edge & (m | may_join)) as u8;
@@ -700,18 +672,10 @@ fn grow_into(s: &mut RoiScratch, w: usize, h: usize, steps: u32) {
     let pw = w + 2;
     for _ in 0..steps {
         pad_into(&s.f, w, h, &mut s.prev);
-        let prev = &s.prev;
         for y in 0..h {
-            let c = (y + 1) * pw + 1;
-            let (up, mid, down) = (
-                &prev[c - pw..c - pw + w],
-                &prev[c..c + w],
-                &prev[c + pw..c + pw + w],
-            );
-            let (left, right) = (&prev[c - 1..c - 1 + w], &prev[c + 1..c + 1 + w]);
+            let (mid, near) = with_neighbours(&s.prev, (y + 1) * pw + 1, pw, w);
             let flags = &s.flags[y * w..(y + 1) * w];
             let out = &mut s.f[y * w..(y + 1) * w];
-            let near = up.iter().zip(down).zip(left).zip(right);
             for ((o, (&fl, &m)), (((&u, &d), &l), &r)) in
                 out.iter_mut().zip(flags.iter().zip(mid)).zip(near)
             {
@@ -739,6 +703,23 @@ fn push_picked(cand: &[u8], base: usize, out: &mut Vec<usize>) {
             out.push(base + start + k);
         }
     }
+}
+
+/// A pixel's four neighbours, `(((up, down), left), right)`.
+type Neighbours<'a> = (((&'a bool, &'a bool), &'a bool), &'a bool);
+
+/// The `n` pixels of a padded plane from index `c` (its row stride `pw`), and alongside them
+/// their four neighbours as `(((up, down), left), right)`: the padding spares the bounds
+/// tests, so the loops over them vectorise.
+fn with_neighbours(
+    p: &[bool],
+    c: usize,
+    pw: usize,
+    n: usize,
+) -> (&[bool], impl Iterator<Item = Neighbours<'_>>) {
+    let (up, down) = (&p[c - pw..c - pw + n], &p[c + pw..c + pw + n]);
+    let (left, right) = (&p[c - 1..c - 1 + n], &p[c + 1..c + 1 + n]);
+    (&p[c..c + n], up.iter().zip(down).zip(left).zip(right))
 }
 
 /// `f` (`w` × `h`) with a border of one background pixel, into `out`.
