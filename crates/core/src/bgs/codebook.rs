@@ -1498,42 +1498,45 @@ impl CodebookModel {
 
     /// The colour of the most used background codeword at `(x, y)`, if it has one.
     pub fn background_colour(&self, x: u32, y: u32) -> Option<[f32; 3]> {
-        let i = self.index(x, y)?;
-        let n = self.pixels();
-        let best = (0..self.n_bg[i] as usize).max_by_key(|&s| self.cold.f[s * n + i])?;
+        self.background_at(self.index(x, y)?)
+    }
+
+    /// [`Self::background_colour`] of pixel index `i`: the common single-codeword pixel read
+    /// directly, and of equal counts the later codeword.
+    #[inline]
+    fn background_at(&self, i: usize) -> Option<[f32; 3]> {
+        let best = match self.n_bg[i] as usize {
+            0 => return None,
+            1 => 0,
+            k => {
+                let (n, f) = (self.pixels(), &self.cold.f[i..]);
+                let (mut best, mut most) = (0, f[0]);
+                for s in 1..k {
+                    if f[s * n] >= most {
+                        (best, most) = (s, f[s * n]);
+                    }
+                }
+                best
+            }
+        };
         Some(self.hot.get(best, i).v)
     }
 
     /// [`Self::background_colour`] of the pixels `x0..x0 + out.len()` of row `y` (`None`
-    /// where a pixel has no background codeword or lies outside the image), in one pass over
-    /// the planes that reads the common single-codeword pixel directly.
+    /// where a pixel has no background codeword or lies outside the image), the row's index
+    /// computed once.
     pub fn background_colours_row(&self, x0: u32, y: u32, out: &mut [Option<[f32; 3]>]) {
-        let (w, n) = (self.width as usize, self.pixels());
+        let w = self.width as usize;
         if y >= self.height {
             out.fill(None);
             return;
         }
         let row = y as usize * w;
         for (x, o) in (x0 as usize..).zip(out.iter_mut()) {
-            if x >= w {
-                *o = None;
-                continue;
-            }
-            let i = row + x;
-            *o = match self.n_bg[i] as usize {
-                0 => None,
-                1 => Some(self.hot.get(0, i).v),
-                k => {
-                    // The last of equal counts, as `max_by_key` picks.
-                    let f = &self.cold.f[i..];
-                    let (mut best, mut most) = (0, f[0]);
-                    for s in 1..k {
-                        if f[s * n] >= most {
-                            (best, most) = (s, f[s * n]);
-                        }
-                    }
-                    Some(self.hot.get(best, i).v)
-                }
+            *o = if x < w {
+                self.background_at(row + x)
+            } else {
+                None
             };
         }
     }
@@ -2212,6 +2215,11 @@ mod tests {
             .expect("a pixel with two codewords");
         m.cold.f[n + tied] = m.cold.f[tied];
         assert_ne!(m.hot.get(0, tied).v, m.hot.get(1, tied).v);
+        let want = (0..m.n_bg[tied] as usize)
+            .max_by_key(|&s| m.cold.f[s * n + tied])
+            .map(|s| m.hot.get(s, tied).v);
+        let (tx, ty) = ((tied % 40) as u32, (tied / 40) as u32);
+        assert_eq!(m.background_colour(tx, ty), want, "max_by_key's pick");
         let counts: std::collections::BTreeSet<u8> = m.n_bg.iter().copied().collect();
         assert!(counts.len() >= 3, "codeword counts {counts:?}");
         let mut out = vec![Some([1.0; 3]); 50];
