@@ -451,22 +451,20 @@ fn fill_lanes(
     g: &mut [f32],
     b: &mut [f32],
 ) {
+    // Cut to `len` first so that the loops carry no bounds checks and vectorise.
+    let (r, g, b) = (&mut r[..len], &mut g[..len], &mut b[..len]);
     match frame {
         ColorFrame::Rgb(img) => {
             let px = &img.as_raw()[3 * start..3 * (start + len)];
-            for (k, c) in px.chunks_exact(3).enumerate() {
-                r[k] = c[0] as f32;
-                g[k] = c[1] as f32;
-                b[k] = c[2] as f32;
+            for (((c, r), g), b) in px.chunks_exact(3).zip(r).zip(g).zip(b) {
+                (*r, *g, *b) = (c[0] as f32, c[1] as f32, c[2] as f32);
             }
         }
         ColorFrame::Gray(img) => {
             let px = &img.as_raw()[start..start + len];
-            for (k, &c) in px.iter().enumerate() {
+            for (((&c, r), g), b) in px.iter().zip(r).zip(g).zip(b) {
                 let v = c as f32;
-                r[k] = v;
-                g[k] = v;
-                b[k] = v;
+                (*r, *g, *b) = (v, v, v);
             }
         }
     }

@@ -632,27 +632,67 @@ struct AdaptParams {
 
 /// Classify and adapt μ, σ² on pixels within the adaptation gate (exponential forgetting).
 fn adapt<T: Copy + Into<f32>>(px: &[T], m: &mut ThermalModel, p: AdaptParams, out: &mut [u8]) {
+    let planes = (&mut m.mean[..], &mut m.var[..], &mut m.thr[..]);
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        unsafe { adapt_avx2(px, planes, p, out) };
+        return;
+    }
+    adapt_lanes(px, planes, p, out);
+}
+
+/// [`adapt_lanes`] compiled for AVX2: the same IEEE operations eight lanes wide.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn adapt_avx2<T: Copy + Into<f32>>(
+    px: &[T],
+    planes: (&mut [f32], &mut [f32], &mut [f32]),
+    p: AdaptParams,
+    out: &mut [u8],
+) {
+    adapt_lanes(px, planes, p, out)
+}
+
+/// The per-pixel update over slices cut to one length, indexed, with the gate a select: the
+/// compiler vectorises this form (the zip of five iterators stayed scalar, about 9.5
+/// instructions a pixel).
+#[inline(always)]
+fn adapt_lanes<T: Copy + Into<f32>>(
+    px: &[T],
+    (mean, var, thr): (&mut [f32], &mut [f32], &mut [f32]),
+    p: AdaptParams,
+    out: &mut [u8],
+) {
     let AdaptParams {
         rate,
         z2,
         f2,
         gate2,
     } = p;
-    for ((((&t, mu), var), th), o) in px
-        .iter()
-        .zip(m.mean.iter_mut())
-        .zip(m.var.iter_mut())
-        .zip(m.thr.iter_mut())
-        .zip(out.iter_mut())
-    {
-        let d = t.into() - *mu;
+    let n = px
+        .len()
+        .min(mean.len())
+        .min(var.len())
+        .min(thr.len())
+        .min(out.len());
+    let (px, mean, var, thr, out) = (
+        &px[..n],
+        &mut mean[..n],
+        &mut var[..n],
+        &mut thr[..n],
+        &mut out[..n],
+    );
+    for k in 0..n {
+        let (mu, v, th) = (mean[k], var[k], thr[k]);
+        let d = px[k].into() - mu;
         let d2 = d * d;
-        let fg = d2 > *th;
-        *o = (fg as u8).wrapping_neg();
-        let r = if d2 > gate2 * *th { 0.0 } else { rate };
-        *mu += r * d;
-        *var += r * (d2 - *var);
-        *th = z2 * var.max(f2);
+        out[k] = ((d2 > th) as u8).wrapping_neg();
+        let r = if d2 > gate2 * th { 0.0 } else { rate };
+        mean[k] = mu + r * d;
+        let nv = v + r * (d2 - v);
+        var[k] = nv;
+        thr[k] = z2 * nv.max(f2);
     }
 }
 
