@@ -60,6 +60,7 @@ struct Outcome {
     /// True person pixels the thermal camera does not see, and those the mask misses.
     out_of_view_px: u64,
     out_of_view_missed: u64,
+    out_of_view_missed_ring: u64,
     /// True pixels of people whose centre the thermal camera does not see (no true
     /// disparity), and those the mask misses.
     unmapped_px: u64,
@@ -218,6 +219,7 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
             } else {
                 o.out_of_view_px += 1;
                 o.out_of_view_missed += (*px == 0) as u64;
+                o.out_of_view_missed_ring += (*px == 0 && on_outer_ring(&f.gt_color, x, y)) as u64;
             }
         }
         for (px, &lab) in m.as_raw().iter().zip(f.labels_color.as_raw()) {
@@ -325,12 +327,13 @@ fn table(name: &str, rows: &[(Method, &Outcome)]) {
     }
     for (m, o) in rows.iter().filter(|(m, _)| *m == Method::Fused) {
         println!(
-            "{name}: {:<8} misses: within both views {} ({:.1} % on the silhouette's outer pixel ring); outside the thermal view {} of {}; of people whose centre it does not see {} of {}; the last two are {:.2} % of all true pixels",
+            "{name}: {:<8} misses: within both views {} ({:.1} % on the silhouette's outer pixel ring); outside the thermal view {} of {} ({:.1} % on the ring); of people whose centre it does not see {} of {}; the last two are {:.2} % of all true pixels",
             m.name(),
             o.in_view_missed,
             100.0 * o.in_view_missed_ring as f64 / o.in_view_missed.max(1) as f64,
             o.out_of_view_missed,
             o.out_of_view_px,
+            100.0 * o.out_of_view_missed_ring as f64 / o.out_of_view_missed.max(1) as f64,
             o.unmapped_missed,
             o.unmapped_px,
             100.0 * (o.out_of_view_missed + o.unmapped_missed) as f64
