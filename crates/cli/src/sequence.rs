@@ -260,26 +260,80 @@ pub fn decode_image(
         .with_context(|| format!("cannot decode {name} (corrupt or unsupported image)"))
 }
 
-fn open(path: &Path) -> Result<DynamicImage> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    decode_image(
-        &bytes,
-        &path.display().to_string(),
-        MAX_FRAME_SIDE,
-        MAX_FRAME_ALLOC,
-    )
-}
-
 /// Reads a colour frame: RGB, or grey replicated, or RGBA with alpha dropped; 16-bit colour
 /// is reduced to 8 bits.
 pub fn read_color(path: &Path) -> Result<RgbImage> {
-    Ok(open(path)?.to_rgb8())
+    read_color_reusing(path, None)
+}
+
+/// [`read_color`], decoding into `spare`'s buffer where the file is an 8-bit RGB PNG (the
+/// usual frame): a fresh buffer per frame is zeroed before the decoder overwrites it, and at
+/// frame sizes the allocator maps it anew each time, paying a page fault per 4 KiB.
+pub fn read_color_reusing(path: &Path, spare: Option<RgbImage>) -> Result<RgbImage> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let spare = spare.map(|i| i.into_raw()).unwrap_or_default();
+    if let Some((w, h, buf)) = decode_png_into(&bytes, image::ColorType::Rgb8, spare) {
+        if let Some(img) = RgbImage::from_raw(w, h, buf) {
+            return Ok(img);
+        }
+    }
+    let name = path.display().to_string();
+    // `into_rgb8` moves an RGB frame's buffer out (`to_rgb8` would copy it).
+    Ok(decode_image(&bytes, &name, MAX_FRAME_SIDE, MAX_FRAME_ALLOC)?.into_rgb8())
 }
 
 /// Reads a thermal frame: 8- or 16-bit grey kept as is; a 3-channel frame (palette or
 /// replicated grey) is read as its luminance.
 pub fn read_thermal(path: &Path) -> Result<ThermalImage> {
-    thermal_image(open(path)?, &path.display().to_string())
+    read_thermal_reusing(path, None)
+}
+
+/// [`read_thermal`], decoding an 8-bit grey PNG into `spare`'s buffer (see
+/// [`read_color_reusing`]).
+pub fn read_thermal_reusing(path: &Path, spare: Option<ThermalImage>) -> Result<ThermalImage> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let spare = match spare {
+        Some(ThermalImage::U8(i)) => i.into_raw(),
+        _ => Vec::new(),
+    };
+    if let Some((w, h, buf)) = decode_png_into(&bytes, image::ColorType::L8, spare) {
+        if let Some(img) = GrayImage::from_raw(w, h, buf) {
+            return Ok(ThermalImage::U8(img));
+        }
+    }
+    let name = path.display().to_string();
+    thermal_image(
+        decode_image(&bytes, &name, MAX_FRAME_SIDE, MAX_FRAME_ALLOC)?,
+        &name,
+    )
+}
+
+/// Decodes a PNG of colour type `want` into `buf` (resized, never zeroed first: the decoder
+/// writes every byte). `None` for anything else, or on any error, so that the general path
+/// reads the file and reports what is wrong with it.
+fn decode_png_into(
+    bytes: &[u8],
+    want: image::ColorType,
+    mut buf: Vec<u8>,
+) -> Option<(u32, u32, Vec<u8>)> {
+    use image::ImageDecoder;
+    if !bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
+        return None;
+    }
+    let mut dec = image::codecs::png::PngDecoder::new(std::io::Cursor::new(bytes)).ok()?;
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(MAX_FRAME_SIDE);
+    limits.max_image_height = Some(MAX_FRAME_SIDE);
+    limits.max_alloc = Some(MAX_FRAME_ALLOC);
+    dec.set_limits(limits).ok()?;
+    if dec.color_type() != want {
+        return None;
+    }
+    let (w, h) = dec.dimensions();
+    let n = usize::try_from(dec.total_bytes()).ok()?;
+    buf.resize(n, 0);
+    dec.read_image(&mut buf).ok()?;
+    Some((w, h, buf))
 }
 
 /// A decoded image as a thermal frame (see [`read_thermal`]).
@@ -422,5 +476,55 @@ mod tests {
             assert!(matches!(t, ThermalImage::U8(_)));
             assert_eq!(t.dimensions(), (1280, 1024));
         }
+    }
+
+    /// A scratch folder of this test's own under the system's temporary folder.
+    fn scratch(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("thermovis-seq-{name}-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    #[test]
+    fn frames_decode_into_the_spare_buffer_and_read_as_before() {
+        let d = scratch("reuse");
+        let rgb = RgbImage::from_fn(37, 11, |x, y| image::Rgb([x as u8 * 7, y as u8 * 23, 5]));
+        let grey = GrayImage::from_fn(37, 11, |x, y| Luma([(x * y) as u8]));
+        let (c, t) = (d.join("c.png"), d.join("t.png"));
+        rgb.save(&c).unwrap();
+        grey.save(&t).unwrap();
+
+        // Into the spare's allocation, with the pixels the general decoder gives.
+        let spare = RgbImage::new(37, 11);
+        let at = spare.as_raw().as_ptr();
+        let got = read_color_reusing(&c, Some(spare)).unwrap();
+        assert_eq!(got.as_raw().as_ptr(), at, "decoded into the spare buffer");
+        assert_eq!(got, rgb);
+        assert_eq!(got, open_general(&c).into_rgb8());
+        let spare = ThermalImage::U8(GrayImage::new(37, 11));
+        let got = read_thermal_reusing(&t, Some(spare)).unwrap();
+        assert!(matches!(&got, ThermalImage::U8(g) if *g == grey));
+
+        // A spare of another size is resized; other kinds of file take the general path.
+        let got = read_color_reusing(&c, Some(RgbImage::new(3, 2))).unwrap();
+        assert_eq!(got, rgb);
+        let as_colour = read_color_reusing(&t, Some(RgbImage::new(37, 11))).unwrap();
+        assert_eq!(as_colour, open_general(&t).into_rgb8());
+        let as_thermal = read_thermal_reusing(&c, None).unwrap();
+        assert!(matches!(as_thermal, ThermalImage::U8(_)));
+
+        // A damaged PNG is still an error that names the file.
+        let bad = d.join("bad.png");
+        let mut bytes = std::fs::read(&c).unwrap();
+        bytes.truncate(bytes.len() / 2);
+        std::fs::write(&bad, bytes).unwrap();
+        let e = read_color_reusing(&bad, Some(RgbImage::new(37, 11))).unwrap_err();
+        assert!(format!("{e:#}").contains("bad.png"), "{e:#}");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    fn open_general(path: &Path) -> DynamicImage {
+        let bytes = std::fs::read(path).unwrap();
+        decode_image(&bytes, "test", MAX_FRAME_SIDE, MAX_FRAME_ALLOC).unwrap()
     }
 }

@@ -9,7 +9,7 @@
 //! - [`live`]: a camera does not wait. The reader keeps only the newest pair; a pair not
 //!   taken before the next one arrives is dropped and counted.
 
-use crate::sequence::{read_color, read_thermal, FramePaths, ThermalImage};
+use crate::sequence::{read_color_reusing, read_thermal_reusing, FramePaths, ThermalImage};
 use crate::video::VideoReader;
 use anyhow::{bail, Context, Result};
 use image::RgbImage;
@@ -32,6 +32,8 @@ pub trait FrameSource: Send {
     fn next_frame(&mut self) -> Result<Option<Frame>>;
     /// Pairs still to come, when known (progress bars).
     fn remaining(&self) -> Option<usize>;
+    /// A processed pair handed back, whose buffers the next frames may be decoded into.
+    fn give_back(&mut self, _frame: Frame) {}
 }
 
 /// Colour and thermal frame sizes.
@@ -42,6 +44,8 @@ pub struct DirSource {
     pairs: Vec<FramePaths>,
     next: usize,
     sizes: Option<PairSizes>,
+    /// Processed pairs whose buffers are decoded into again.
+    spare: Vec<Frame>,
 }
 
 impl DirSource {
@@ -50,6 +54,7 @@ impl DirSource {
             pairs,
             next: 0,
             sizes: None,
+            spare: Vec::new(),
         }
     }
 }
@@ -95,8 +100,12 @@ impl FrameSource for DirSource {
             return Ok(None);
         };
         self.next += 1;
-        let color = read_color(&fp.color)?;
-        let thermal = read_thermal(&fp.thermal)?;
+        let (spare_c, spare_t) = match self.spare.pop() {
+            Some(f) => (Some(f.color), Some(f.thermal)),
+            None => (None, None),
+        };
+        let color = read_color_reusing(&fp.color, spare_c)?;
+        let thermal = read_thermal_reusing(&fp.thermal, spare_t)?;
         size_check(
             &mut self.sizes,
             color.dimensions(),
@@ -112,6 +121,12 @@ impl FrameSource for DirSource {
     }
     fn remaining(&self) -> Option<usize> {
         Some(self.pairs.len() - self.next)
+    }
+    fn give_back(&mut self, frame: Frame) {
+        // Decode-ahead keeps at most a few pairs in flight; more spares would only hold memory.
+        if self.spare.len() < 4 {
+            self.spare.push(frame);
+        }
     }
 }
 
@@ -181,6 +196,9 @@ impl FrameSource for Box<dyn FrameSource> {
     fn remaining(&self) -> Option<usize> {
         (**self).remaining()
     }
+    fn give_back(&mut self, frame: Frame) {
+        (**self).give_back(frame)
+    }
 }
 
 /// Hands frames to the processing loop.
@@ -188,17 +206,25 @@ pub trait FrameFeed {
     fn next_frame(&mut self) -> Result<Option<Frame>>;
     /// Frames dropped so far (always 0 without `--live`).
     fn dropped(&self) -> u64;
+    /// A processed pair handed back for its buffers (see [`FrameSource::give_back`]).
+    fn give_back(&mut self, _frame: Frame) {}
 }
 
-/// Decode-ahead: a reader thread and a channel holding at most two pairs.
+/// Decode-ahead: a reader thread and a channel holding at most two pairs, and a channel
+/// back for processed pairs, whose buffers the reader decodes into again.
 pub struct Prefetch {
     rx: mpsc::Receiver<Result<Frame>>,
+    back: mpsc::Sender<Frame>,
     handle: Option<JoinHandle<()>>,
 }
 
 pub fn prefetch<S: FrameSource + 'static>(mut source: S) -> Prefetch {
     let (tx, rx) = mpsc::sync_channel::<Result<Frame>>(2);
+    let (back, returned) = mpsc::channel::<Frame>();
     let handle = std::thread::spawn(move || loop {
+        while let Ok(f) = returned.try_recv() {
+            source.give_back(f);
+        }
         match source.next_frame() {
             Ok(Some(f)) => {
                 if tx.send(Ok(f)).is_err() {
@@ -214,6 +240,7 @@ pub fn prefetch<S: FrameSource + 'static>(mut source: S) -> Prefetch {
     });
     Prefetch {
         rx,
+        back,
         handle: Some(handle),
     }
 }
@@ -234,6 +261,10 @@ impl FrameFeed for Prefetch {
     }
     fn dropped(&self) -> u64 {
         0
+    }
+    fn give_back(&mut self, frame: Frame) {
+        // The reader may have finished: then the pair is simply dropped.
+        let _ = self.back.send(frame);
     }
 }
 
@@ -359,6 +390,7 @@ pub fn take_front<S: FrameSource>(source: &mut S, n: usize, what: &Path) -> Resu
 mod tests {
     use super::*;
     use image::GrayImage;
+    use std::path::PathBuf;
 
     /// n tiny frames, each taking `delay` to "decode".
     struct Counting {
@@ -396,6 +428,75 @@ mod tests {
             stems.push(f.stem);
         }
         assert_eq!(stems, (0..20).map(|i| i.to_string()).collect::<Vec<_>>());
+    }
+
+    /// `n` pairs of small PNGs, each of its own colour and temperature.
+    fn png_pairs(name: &str, n: u8) -> (PathBuf, Vec<FramePaths>) {
+        let d = std::env::temp_dir().join(format!("thermovis-{name}-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        let pairs = (0..n)
+            .map(|i| {
+                let (c, t) = (d.join(format!("c{i}.png")), d.join(format!("t{i}.png")));
+                RgbImage::from_pixel(16, 8, image::Rgb([i, 2 * i, 3 * i]))
+                    .save(&c)
+                    .unwrap();
+                GrayImage::from_pixel(16, 8, image::Luma([10 + i]))
+                    .save(&t)
+                    .unwrap();
+                FramePaths {
+                    stem: i.to_string(),
+                    color: c,
+                    thermal: t,
+                }
+            })
+            .collect();
+        (d, pairs)
+    }
+
+    fn has_its_own_pixels(f: &Frame) -> bool {
+        let i: u8 = f.stem.parse().unwrap();
+        f.color.pixels().all(|px| px.0 == [i, 2 * i, 3 * i])
+            && matches!(&f.thermal, ThermalImage::U8(g) if g.pixels().all(|px| px.0 == [10 + i]))
+    }
+
+    #[test]
+    fn a_dir_source_decodes_into_the_pair_given_back() {
+        let (d, pairs) = png_pairs("dir-reuse", 3);
+        let mut src = DirSource::new(pairs);
+        let f0 = src.next_frame().unwrap().unwrap();
+        let (c0, t0) = match &f0.thermal {
+            ThermalImage::U8(g) => (f0.color.as_raw().as_ptr(), g.as_raw().as_ptr()),
+            ThermalImage::U16(_) => unreachable!(),
+        };
+        src.give_back(f0);
+        // Were the pair freed rather than kept, these would take its memory.
+        let hold = (vec![1u8; 16 * 8 * 3], vec![1u8; 16 * 8]);
+        let f1 = src.next_frame().unwrap().unwrap();
+        assert_eq!(
+            f1.color.as_raw().as_ptr(),
+            c0,
+            "colour decoded into the spare"
+        );
+        assert!(matches!(&f1.thermal, ThermalImage::U8(g) if g.as_raw().as_ptr() == t0));
+        assert!(has_its_own_pixels(&f1));
+        let f2 = src.next_frame().unwrap().unwrap();
+        assert!(has_its_own_pixels(&f2));
+        drop(hold);
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn prefetch_hands_pairs_back_and_every_frame_keeps_its_pixels() {
+        let (d, pairs) = png_pairs("prefetch-reuse", 8);
+        let mut p = prefetch(DirSource::new(pairs));
+        let mut stems = Vec::new();
+        while let Some(f) = p.next_frame().unwrap() {
+            assert!(has_its_own_pixels(&f), "frame {}", f.stem);
+            stems.push(f.stem.clone());
+            p.give_back(f);
+        }
+        assert_eq!(stems, (0..8).map(|i| i.to_string()).collect::<Vec<_>>());
+        let _ = std::fs::remove_dir_all(&d);
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! (memory stays flat however long the sequence), and writes the contract's outputs.
 
 use crate::commands::check_calib::load_calibration;
-use crate::io::{existing_parent, write_atomic, write_png_staged};
+use crate::io::{existing_parent, write_atomic, write_mask_staged, write_png_staged};
 use crate::sequence::{
     list_frames, pair_dirs, pair_frames, read_color, read_thermal, stem, stream_dirs, FramePaths,
     ThermalImage,
@@ -482,7 +482,7 @@ impl<'a> Writer<'a> {
     fn frame(&mut self, f: &Frame, out: &FrameOutput, pipeline: &Pipeline) -> Result<()> {
         let name = format!("{}.png", f.stem);
         for (dir, m) in self.dirs.iter().zip([&out.mask, &out.color, &out.thermal]) {
-            write_png_staged(&dir.join(&name), m.as_gray())?;
+            write_mask_staged(&dir.join(&name), m.as_gray())?;
         }
         let (w, h) = f.color.dimensions();
         if let Some(fps) = self.s.video_fps {
@@ -578,13 +578,13 @@ pub fn run_stream(
     let mut objects = Vec::new();
     let mut frames = 0usize;
     let started = Instant::now();
-    let mut one = |f: Frame, pipeline: &mut Pipeline| -> Result<()> {
+    let mut one = |f: &Frame, pipeline: &mut Pipeline| -> Result<()> {
         let out: FrameOutput = pipeline
             .process(ColorFrame::Rgb(&f.color), thermal_frame(&f.thermal))
             .with_context(|| format!("frame {}", f.stem))?;
-        writer.frame(&f, &out, pipeline)?;
+        writer.frame(f, &out, pipeline)?;
         if s.keep_objects {
-            objects.push((f.stem, out.objects));
+            objects.push((f.stem.clone(), out.objects));
         }
         frames += 1;
         if let Some(every) = s.report_memory_every.filter(|&e| e > 0) {
@@ -604,19 +604,20 @@ pub fn run_stream(
     // Decode-ahead starts before the replayed frames are processed; a live reader starts
     // after them (the training frames are never dropped).
     let mut feed: Box<dyn FrameFeed> = if s.live {
-        for f in replay {
+        for f in &replay {
             one(f, &mut pipeline)?;
         }
         Box::new(crate::stream::live(source, s.live_fps))
     } else {
         let feed = crate::stream::prefetch(source);
-        for f in replay {
+        for f in &replay {
             one(f, &mut pipeline)?;
         }
         Box::new(feed)
     };
     while let Some(f) = feed.next_frame()? {
-        one(f, &mut pipeline)?;
+        one(&f, &mut pipeline)?;
+        feed.give_back(f);
     }
     let dropped = feed.dropped();
     drop(feed);
