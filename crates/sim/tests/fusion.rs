@@ -22,7 +22,10 @@ struct Rendered {
 }
 
 fn render(name: &str, seed: u64) -> Rendered {
-    let scene = preset(name, seed, None).unwrap();
+    render_scene(preset(name, seed, None).unwrap())
+}
+
+fn render_scene(scene: Scene) -> Rendered {
     let r = scene.renderer();
     let background = (0..scene.background_frames)
         .map(|i| r.render_background(i))
@@ -48,6 +51,12 @@ struct Outcome {
     shadow_far_fg: u64,
     chair_far_px: u64,
     chair_far_fg: u64,
+    /// Pixels lit by the scene's light patch (a highlight), and those the mask keeps; then
+    /// the same beyond one pixel of every true person pixel.
+    highlight_px: u64,
+    highlight_fg: u64,
+    highlight_far_px: u64,
+    highlight_far_fg: u64,
     /// Per person (index into scene.people): true foreground pixels and those kept.
     person_px: Vec<(u64, u64)>,
     /// True person pixels the thermal camera also sees (mapped at their person's true
@@ -188,6 +197,12 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
         let (n, k) = count_and_where(m, &f.warm_chair_color, |i| !near[i]);
         o.chair_far_px += n;
         o.chair_far_fg += k;
+        let (n, k) = count_and(m, &f.highlight_color);
+        o.highlight_px += n;
+        o.highlight_fg += k;
+        let (n, k) = count_and_where(m, &f.highlight_color, |i| !near[i]);
+        o.highlight_far_px += n;
+        o.highlight_far_fg += k;
         // FNR within the common field of view: where the thermal camera sees the person too.
         let (tw, th) = f.thermal.as_frame().dimensions();
         let maps: Vec<Option<_>> = (1..=r.scene.people.len() as u32)
@@ -561,6 +576,57 @@ fn stress_scene_fused_against_every_baseline() {
             max_chair: 0.08,
         },
     );
+}
+
+/// A highlight (paper §6.2: the relaxed brightness range I′ lets shadows and highlights
+/// into the colour test, and the thermal AND removes them): sunlight falls on a patch of
+/// the stress scene's floor from frame 20 on, where the camouflaged walker crosses it in
+/// the last third. Colour-only keeps most of it; the fused mask must not.
+#[test]
+fn stress_scene_with_a_sunlit_floor_patch() {
+    let seed = std::env::var("FUSION_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
+    let mut scene = preset("stress", seed, None).unwrap();
+    scene.light_patch = Some(thermovis_sim::scene::LightPatch {
+        x: [0.6, 2.4],
+        z: [5.0, 6.5],
+        frames: [20, scene.frames],
+        strength: 1.0,
+    });
+    let r = render_scene(scene);
+    let calib = true_calibration(&r.scene.rig, (1.0, 14.0), 3.0, seed).unwrap();
+    let outs: Vec<(Method, Outcome)> = [Method::Fused, Method::Color, Method::Thermal]
+        .into_iter()
+        .map(|m| (m, run(&r, &calib, m, FusionConfig::default())))
+        .collect();
+    let rows: Vec<(Method, &Outcome)> = outs.iter().map(|(m, o)| (*m, o)).collect();
+    table("stress+sunlight", &rows);
+    let share = |k: u64, n: u64| k as f64 / n.max(1) as f64;
+    for (m, o) in &outs {
+        println!(
+            "stress+sunlight: {:<8} highlight kept {} of {} ({:.2} %); beyond 1 px of every person {} of {} ({:.2} %)",
+            m.name(),
+            o.highlight_fg,
+            o.highlight_px,
+            100.0 * share(o.highlight_fg, o.highlight_px),
+            o.highlight_far_fg,
+            o.highlight_far_px,
+            100.0 * share(o.highlight_far_fg, o.highlight_far_px)
+        );
+    }
+    let (fused, color) = (&outs[0].1, &outs[1].1);
+    assert!(fused.highlight_px > 10_000, "the patch is in view");
+    assert!(
+        share(color.highlight_fg, color.highlight_px) > 0.5,
+        "colour alone keeps the highlight"
+    );
+    assert!(
+        share(fused.highlight_far_fg, fused.highlight_far_px) < 0.01,
+        "fusion rejects the highlight"
+    );
+    assert!(fused.counts.scores().f1 > color.counts.scores().f1 + 0.3);
 }
 
 /// `fusion.outside_shadow_min_ratio` (off by default): where the thermal camera does not

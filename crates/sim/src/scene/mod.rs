@@ -42,7 +42,9 @@
 //! `shadow_color` (background pixels darkened by a person's cast shadow; what a colour-only
 //! background subtraction wrongly keeps), `warm_chair_color` / `warm_chair_thermal` (vacated
 //! chairs still more than [`render::WARM_CHAIR_MASK_C`] above ambient; what a thermal-only one
-//! wrongly keeps), `thermal_c` (°C before quantisation) and [`PersonTruth`] per person.
+//! wrongly keeps), `highlight_color` (floor lit by the scene's [`LightPatch`], when it has one:
+//! a highlight colour keeps and thermal does not see), `thermal_c` (°C before quantisation)
+//! and [`PersonTruth`] per person.
 //!
 //! ## Limits (known, by choice)
 //! - Furniture is axis-aligned (chairs face the cameras); people turn instantly; no
@@ -168,6 +170,26 @@ pub struct Scene {
     pub supersample: u32,
     /// Mark partially covered pixels 128 ("don't care") in the ground-truth masks.
     pub mask_dont_care: bool,
+    /// Extra light on part of the floor for a stretch of frames (none in the presets).
+    pub light_patch: Option<LightPatch>,
+}
+
+/// Sunlight through a window falling on a rectangle of the floor for a stretch of frames (a
+/// cloud passes): the floor's own colour, brighter. Kim's brightness bounds make it
+/// foreground for a colour-only model, and §6.2's relaxed range I′ lets part of it through
+/// the colour test of Algorithm 2, so it is the highlight that fusion must reject. It is
+/// seen in colour only: the patch is not modelled as warming the floor, and it lights the
+/// floor only (a person walking through it is not brightened, nor does their body block it).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LightPatch {
+    /// The floor rectangle, metres: its x range and its z range.
+    pub x: [f64; 2],
+    pub z: [f64; 2],
+    /// Frames lit: from the first, up to but not including the second.
+    pub frames: [usize; 2],
+    /// Light added, as a multiple of the light's own colour times the floor's albedo (the
+    /// ambient term's colour at full strength): 0.5 brightens a lit floor by about a third.
+    pub strength: f32,
 }
 
 impl person::Seats for Scene {

@@ -286,6 +286,7 @@ fn hallway(rng: &mut Rng) -> Result<Scene> {
         thermal: ThermalConfig::default(),
         supersample: 2,
         mask_dont_care: false,
+        light_patch: None,
     })
 }
 
@@ -435,6 +436,7 @@ fn whiteboard(rng: &mut Rng) -> Result<Scene> {
         thermal: ThermalConfig::default(),
         supersample: 2,
         mask_dont_care: false,
+        light_patch: None,
     })
 }
 
@@ -537,6 +539,7 @@ fn privacy(rng: &mut Rng) -> Result<Scene> {
         thermal: ThermalConfig::default(),
         supersample: 2,
         mask_dont_care: false,
+        light_patch: None,
     })
 }
 
@@ -653,5 +656,6 @@ fn stress(rng: &mut Rng) -> Result<Scene> {
         },
         supersample: 2,
         mask_dont_care: false,
+        light_patch: None,
     })
 }

@@ -65,6 +65,9 @@ pub struct RenderedFrame {
     pub gt_thermal: GrayImage,
     /// Colour view: background pixels darkened by a person's cast shadow (≥ 50 % of samples).
     pub shadow_color: GrayImage,
+    /// Colour view: background pixels brightened by the scene's light patch (≥ 50 % of
+    /// samples; empty without one).
+    pub highlight_color: GrayImage,
     /// Colour view: pixels of a chair warmer than ambient by more than [`WARM_CHAIR_MASK_C`].
     pub warm_chair_color: GrayImage,
     /// Thermal view: the same in thermal pixels.
@@ -170,8 +173,9 @@ pub type ThermalSample = (
     Pt<thermovis::geom::ThermalPx>,
 );
 
-/// One colour pixel's results: colour, ground truth, owner label, shadow and warm-chair masks.
-type ColorPx8 = ([f32; 3], u8, u8, u8, u8);
+/// One colour pixel's results: colour, ground truth, owner label, shadow, warm-chair and
+/// highlight masks.
+type ColorPx8 = ([f32; 3], u8, u8, u8, u8, u8);
 
 /// Colour lighting of a hit, split so that a person's shadow can be applied later:
 /// `colour = gain · (base + lit_add · visibility)`.
@@ -207,6 +211,8 @@ struct World<'a> {
     persons: Vec<&'a Person>,
     warmth: Vec<f64>,
     gain: [f32; 3],
+    /// The light patch, where it is lit at this instant.
+    patch: Option<super::LightPatch>,
 }
 
 struct ColorSample {
@@ -214,6 +220,8 @@ struct ColorSample {
     person: Option<usize>,
     shadow: bool,
     warm: bool,
+    /// Lit by the light patch.
+    patch: bool,
 }
 
 fn mul(a: [f32; 3], k: f32) -> [f32; 3] {
@@ -308,11 +316,17 @@ impl<'a> Renderer<'a> {
                 }
             })
             .collect();
+        // Frame times are i / fps: the nearest index is the frame's own.
+        let frame = (t * s.fps).round().max(0.0) as usize;
+        let patch = s
+            .light_patch
+            .filter(|p| with_people && (p.frames[0]..p.frames[1]).contains(&frame));
         World {
             bodies,
             persons,
             warmth,
             gain,
+            patch,
         }
     }
 
@@ -539,7 +553,20 @@ impl<'a> Renderer<'a> {
         };
         let pers = lit.static_lit && self.person_shadowed(w, &lit.so, &lit.l, lit.dist);
         let vis = if lit.static_lit && !pers { 1.0 } else { 0.0 };
-        let rgb = [0, 1, 2].map(|c| w.gain[c] * (lit.base[c] + lit.lit_add[c] * vis));
+        // The patch adds the light's colour times the albedo (`base` / ambient) on the floor
+        // (the shadow ray starts just above it).
+        let floor_y = self.scene.room.max.y;
+        let ambient = self.scene.light.ambient;
+        let patch = w.patch.filter(|p| {
+            person.is_none()
+                && ambient > 0.0
+                && (lit.so.y - floor_y).abs() < 1e-3
+                && (p.x[0]..p.x[1]).contains(&lit.so.x)
+                && (p.z[0]..p.z[1]).contains(&lit.so.z)
+        });
+        let extra = patch.map_or(0.0, |p| p.strength / ambient);
+        let rgb = [0, 1, 2]
+            .map(|c| w.gain[c] * (lit.base[c] + lit.lit_add[c] * vis + lit.base[c] * extra));
         let warm = person.is_none()
             && lit
                 .warm
@@ -549,6 +576,7 @@ impl<'a> Renderer<'a> {
             person,
             shadow: shadow_ok && pers,
             warm,
+            patch: patch.is_some(),
         }
     }
 
@@ -676,7 +704,7 @@ impl<'a> Renderer<'a> {
                 for x in 0..cw {
                     let base = (y * cw + x) * nss;
                     let mut acc = [0.0f32; 3];
-                    let (mut sh, mut warm) = (0, 0);
+                    let (mut sh, mut warm, mut lit) = (0, 0, 0);
                     for (k, lab) in labels.iter_mut().enumerate().take(nss) {
                         let j = base + k;
                         let smp = self.shade_color(
@@ -692,6 +720,7 @@ impl<'a> Renderer<'a> {
                         *lab = smp.person.unwrap_or(usize::MAX);
                         sh += smp.shadow as usize;
                         warm += smp.warm as usize;
+                        lit += smp.patch as usize;
                     }
                     let (gt, label) = mask_value(&labels[..nss], half, s.mask_dont_care);
                     // Person pixels are never shadow or chair pixels (2 of 4 samples could be both).
@@ -702,6 +731,7 @@ impl<'a> Renderer<'a> {
                         label,
                         if bg && sh >= half { 255 } else { 0 },
                         if bg && warm >= half { 255 } else { 0 },
+                        if bg && lit >= half { 255 } else { 0 },
                     ));
                 }
                 row
@@ -714,8 +744,9 @@ impl<'a> Renderer<'a> {
         let mut labels_color = GrayImage::new(cr.width, cr.height);
         let mut shadow_color = GrayImage::new(cr.width, cr.height);
         let mut warm_chair_color = GrayImage::new(cr.width, cr.height);
+        let mut highlight_color = GrayImage::new(cr.width, cr.height);
         for (y, row) in rows.iter().enumerate() {
-            for (x, (rgb, gt, label, sh, warm)) in row.iter().enumerate() {
+            for (x, (rgb, gt, label, sh, warm, lit)) in row.iter().enumerate() {
                 let px = rgb.map(|v| {
                     (v as f64 * 255.0 + sigma * rng.normal())
                         .round()
@@ -727,6 +758,7 @@ impl<'a> Renderer<'a> {
                 labels_color.put_pixel(x, y, Luma([*label]));
                 shadow_color.put_pixel(x, y, Luma([*sh]));
                 warm_chair_color.put_pixel(x, y, Luma([*warm]));
+                highlight_color.put_pixel(x, y, Luma([*lit]));
             }
         }
 
@@ -834,6 +866,7 @@ impl<'a> Renderer<'a> {
             gt_color,
             gt_thermal,
             shadow_color,
+            highlight_color,
             warm_chair_color,
             warm_chair_thermal,
             labels_color,

@@ -291,6 +291,61 @@ fn stress_has_cast_shadows_that_keep_chromaticity() {
 }
 
 #[test]
+fn a_light_patch_brightens_its_floor_only_while_lit() {
+    let plain = preset("stress", 9, None).unwrap();
+    let mut lit = plain.clone();
+    lit.light_patch = Some(crate::scene::LightPatch {
+        x: [0.6, 2.4],
+        z: [5.0, 6.5],
+        frames: [10, 20],
+        strength: 1.0,
+    });
+    let (rp, rl) = (plain.renderer(), lit.renderer());
+    // Outside its frames (and in the empty-scene frames) nothing changes, bit for bit.
+    for i in [9, 20] {
+        let (a, b) = (rp.render_frame(i), rl.render_frame(i));
+        assert_eq!(a.color, b.color, "frame {i}");
+        assert_eq!(count(&b.highlight_color, 255), 0);
+    }
+    assert_eq!(rp.render_background(0).color, rl.render_background(0).color);
+    let (a, b) = (rp.render_frame(12), rl.render_frame(12));
+    let n = count(&b.highlight_color, 255);
+    assert!(n > 1000, "highlight pixels: {n}");
+    // Only the patch changes (its pixels, and the half-covered ones at its edge), it is
+    // never a person pixel, and it is the floor's own colour, brighter.
+    let mut edge = 0;
+    for (((pa, pb), h), g) in a
+        .color
+        .pixels()
+        .zip(b.color.pixels())
+        .zip(b.highlight_color.pixels())
+        .zip(b.gt_color.pixels())
+    {
+        if h.0[0] == 255 {
+            assert_eq!(g.0[0], 0);
+        } else if pa != pb {
+            edge += 1;
+        }
+    }
+    assert!(
+        edge < n / 5,
+        "{edge} changed pixels outside the {n} of the patch"
+    );
+    let (before, after) = (
+        mean_rgb(&a.color, &b.highlight_color),
+        mean_rgb(&b.color, &b.highlight_color),
+    );
+    let ratio = [0, 1, 2].map(|c| after[c] / before[c]);
+    eprintln!("light patch: {n} px, brightness ratios {ratio:?}");
+    assert!(ratio.iter().all(|&k| k > 1.5), "{ratio:?}");
+    let spread = ratio.iter().cloned().fold(f64::MIN, f64::max)
+        / ratio.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(spread < 1.15, "chromaticity changed: {ratio:?}");
+    // The thermal camera does not see it.
+    assert_eq!(a.thermal_c, b.thermal_c);
+}
+
+#[test]
 fn vacated_chairs_stay_warm_in_thermal() {
     for (name, frame, chair) in [("whiteboard", 30, 1), ("stress", 40, 0)] {
         let s = preset(name, 11, None).unwrap();
