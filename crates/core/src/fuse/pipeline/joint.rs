@@ -534,20 +534,22 @@ impl Pipeline {
 /// upper one of an even count; `None`: there are none), gathered in the scratch's buffer.
 fn median_z_where(s: &mut RoiScratch, keep: impl Fn(bool, u8) -> bool) -> Option<f32> {
     // Every z is written and only the kept ones are counted: no branch on the pixels (the
-    // median does not depend on the order gathered).
-    s.zs.clear();
-    s.zs.resize(s.z.len(), 0.0);
+    // median does not depend on the order gathered). The buffer only grows: every slot the
+    // median reads is written first, so it is not cleared.
+    if s.zs.len() < s.z.len() {
+        s.zs.resize(s.z.len(), 0.0);
+    }
     let mut n = 0;
     for ((&f, &fl), &z) in s.f.iter().zip(&s.flags).zip(&s.z) {
-        // SAFETY: n counts the pixels kept before this one, so n ≤ its index < zs.len().
+        // SAFETY: n counts the pixels kept before this one, so n ≤ its index < z.len() ≤
+        // zs.len().
         unsafe { *s.zs.get_unchecked_mut(n) = z };
         n += keep(f, fl) as usize;
     }
-    s.zs.truncate(n);
     if n == 0 {
         return None;
     }
-    let (_, median, _) = s.zs.select_nth_unstable_by(n / 2, f32::total_cmp);
+    let (_, median, _) = s.zs[..n].select_nth_unstable_by(n / 2, f32::total_cmp);
     Some(*median)
 }
 
