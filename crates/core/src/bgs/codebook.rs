@@ -590,6 +590,52 @@ fn update_slot0_floats(planes: [&mut [f32]; 8], lanes: [&[f32]; 5], cfg: &Codebo
     }
 }
 
+/// Kim's update ([`Codeword::update`], the same arithmetic) of slot 0 of `planes` at the
+/// pixels `start..` whose `hit` is set, over a block: the counts, then the floats lane-wise
+/// (every lane computes the update, and a select keeps it only where hit). Shared by
+/// detection while learning and by training, whose first codewords are a slot of planes too.
+#[inline(always)]
+fn update_slot0_block(
+    (hot, cold): (&mut HotPlanes, &mut ColdPlanes),
+    start: usize,
+    hit: &[bool],
+    x: [&[f32]; 3],
+    t: u32,
+    cfg: &CodebookConfig,
+) {
+    let len = hit.len();
+    let rng = start..start + len;
+    let [v0, v1, v2, vv, lo2, hi2] = hot.slot_mut(0);
+    let (v0, v1, v2) = (
+        &mut v0[rng.clone()],
+        &mut v1[rng.clone()],
+        &mut v2[rng.clone()],
+    );
+    let (vv, lo2, hi2) = (
+        &mut vv[rng.clone()],
+        &mut lo2[rng.clone()],
+        &mut hi2[rng.clone()],
+    );
+    let c = cold;
+    let (imin, imax) = (&mut c.i_min[rng.clone()], &mut c.i_max[rng.clone()]);
+    let (f, lam, q) = (
+        &mut c.f[rng.clone()],
+        &mut c.lambda[rng.clone()],
+        &mut c.q[rng],
+    );
+    let [r, g, b] = x;
+    let (r, g, b) = (&r[..len], &g[..len], &b[..len]);
+    // Integer bookkeeping first, keeping the frequency before the update for the float pass.
+    let mut f_old = [0f32; LANE_BLOCK];
+    let mut sel = [0f32; LANE_BLOCK];
+    update_slot0_counts([f, lam, q], hit, t, &mut f_old[..len], &mut sel[..len]);
+    update_slot0_floats(
+        [v0, v1, v2, vv, lo2, hi2, imin, imax],
+        [r, g, b, &f_old[..len], &sel[..len]],
+        cfg,
+    );
+}
+
 /// Slot 0's float update over lanes `from..`, a vector of `$w` lanes at a time, written once
 /// for both vector widths (`$name` is the function, the rest name its intrinsics). Returns the
 /// end of the lanes it did, a multiple of `$w` past `from`. `$select(h, new, old)` keeps the
@@ -688,13 +734,25 @@ slot0_kernel! {
 }
 
 /// Builds a codebook model from training frames one at a time (Kim's construction).
+///
+/// Each pixel's first codeword (made from the first frame) lives in planes like the model's
+/// slot 0, and is matched and updated for 64 pixels at a time by the same lane-wise pass as
+/// detection while learning; only the pixels it does not match search the rest of their
+/// codewords, which are kept per pixel in the order made. A static background's pixels never
+/// make a second codeword, so most pixels allocate nothing (a list per pixel cost an
+/// allocation per pixel and 216 bytes of it). The codewords, their order and every update are
+/// those of the one-list-per-pixel construction.
 #[derive(Debug, Clone)]
 pub struct CodebookTrainer {
     config: CodebookConfig,
     width: u32,
     height: u32,
     t: u32,
-    books: Vec<Vec<Codeword>>,
+    /// Every pixel's first codeword, one slot of planes.
+    first_hot: HotPlanes,
+    first_cold: ColdPlanes,
+    /// The rest of each pixel's codewords, in the order made.
+    rest: Vec<Vec<Codeword>>,
 }
 
 impl CodebookTrainer {
@@ -706,7 +764,9 @@ impl CodebookTrainer {
             width,
             height,
             t: 0,
-            books: vec![Vec::new(); n],
+            first_hot: HotPlanes::new(n, 1),
+            first_cold: ColdPlanes::new(n),
+            rest: vec![Vec::new(); n],
         })
     }
 
@@ -719,20 +779,104 @@ impl CodebookTrainer {
         )?;
         self.t += 1;
         let t = self.t;
+        if t == 1 {
+            // Every book is empty: each pixel's first codeword.
+            for i in 0..self.rest.len() {
+                let c = Codeword::new(frame.pixel(i), t, &self.config);
+                self.first_hot.set(0, i, c.hot);
+                self.first_cold.set(i, c.cold);
+            }
+            return Ok(());
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            unsafe { self.add_avx2(frame, t) };
+            return Ok(());
+        }
+        self.add_lanes(frame, t);
+        Ok(())
+    }
+
+    /// [`Self::add_lanes`] compiled for AVX2 (the same operations; see
+    /// `CodebookModel::detect_learning_avx2`).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn add_avx2(&mut self, frame: ColorFrame<'_>, t: u32) {
+        self.add_lanes(frame, t)
+    }
+
+    /// Kim's construction step at frame `t` > 1: the first codeword is tested and updated a
+    /// block of pixels at a time; a pixel it does not match takes the first of its other
+    /// codewords that matches, else makes a new one (replacing the least recently matched of
+    /// all its codewords once it has [`TRAIN_MAX_CODEWORDS`]).
+    #[inline(always)]
+    fn add_lanes(&mut self, frame: ColorFrame<'_>, t: u32) {
         let cfg = self.config;
         let eps2 = cfg.eps_train * cfg.eps_train;
-        for (i, book) in self.books.iter_mut().enumerate() {
-            let x = frame.pixel(i);
-            let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
-            if let Some(c) = book.iter_mut().find(|c| matches(&c.hot, x, xx, eps2)) {
-                c.update(x, t, &cfg);
-            } else if book.len() < TRAIN_MAX_CODEWORDS {
-                book.push(Codeword::new(x, t, &cfg));
-            } else if let Some(stale) = book.iter_mut().min_by_key(|c| c.cold.q) {
-                *stale = Codeword::new(x, t, &cfg);
+        let n = self.rest.len();
+        const B: usize = LANE_BLOCK;
+        let (mut r, mut g, mut b) = ([0f32; B], [0f32; B], [0f32; B]);
+        let mut hit = [false; B];
+        let mut start = 0;
+        while start < n {
+            let len = B.min(n - start);
+            fill_lanes(frame, start, len, &mut r, &mut g, &mut b);
+            let mut missed = 0u64;
+            {
+                let rng = start..start + len;
+                let [v0, v1, v2, vv, lo2, hi2] = self.first_hot.slot(0);
+                let (a0, a1, a2) = (&v0[rng.clone()], &v1[rng.clone()], &v2[rng.clone()]);
+                let (avv, alo, ahi) = (&vv[rng.clone()], &lo2[rng.clone()], &hi2[rng]);
+                let (r, g, b, h) = (&r[..len], &g[..len], &b[..len], &mut hit[..len]);
+                for k in 0..len {
+                    // `matches`, lane by lane.
+                    let xx = r[k] * r[k] + g[k] * g[k] + b[k] * b[k];
+                    let dot = a0[k] * r[k] + a1[k] * g[k] + a2[k] * b[k];
+                    h[k] = (xx >= alo[k]) & (xx <= ahi[k]) & color_ok(xx, dot, avv[k], eps2);
+                }
+                for (k, &h) in h.iter().enumerate() {
+                    missed |= (!h as u64) << k;
+                }
+            }
+            update_slot0_block(
+                (&mut self.first_hot, &mut self.first_cold),
+                start,
+                &hit[..len],
+                [&r[..len], &g[..len], &b[..len]],
+                t,
+                &cfg,
+            );
+            while missed != 0 {
+                let k = missed.trailing_zeros() as usize;
+                missed &= missed - 1;
+                self.add_unmatched(start + k, [r[k], g[k], b[k]], t, eps2);
+            }
+            start += len;
+        }
+    }
+
+    /// A pixel its first codeword did not match (the rest of Kim's step).
+    fn add_unmatched(&mut self, i: usize, x: [f32; 3], t: u32, eps2: f32) {
+        let cfg = self.config;
+        let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
+        let rest = &mut self.rest[i];
+        if let Some(c) = rest.iter_mut().find(|c| matches(&c.hot, x, xx, eps2)) {
+            c.update(x, t, &cfg);
+        } else if 1 + rest.len() < TRAIN_MAX_CODEWORDS {
+            rest.push(Codeword::new(x, t, &cfg));
+        } else {
+            // The first of the least recently matched, the first codeword included.
+            let q0 = self.first_cold.q[i];
+            match rest.iter_mut().min_by_key(|c| c.cold.q) {
+                Some(c) if c.cold.q < q0 => *c = Codeword::new(x, t, &cfg),
+                _ => {
+                    let c = Codeword::new(x, t, &cfg);
+                    self.first_hot.set(0, i, c.hot);
+                    self.first_cold.set(i, c.cold);
+                }
             }
         }
-        Ok(())
     }
 
     /// Frames added so far.
@@ -752,11 +896,18 @@ impl CodebookTrainer {
         }
         let cfg = self.config;
         let t_m = (n_frames as f32 * cfg.mnrl_fraction).floor() as u32;
-        let n = self.books.len();
+        let n = self.rest.len();
         let k = cfg.max_codewords as usize;
         let mut m = CodebookModel::empty(cfg, self.width, self.height);
         m.t = n_frames;
-        for (i, mut book) in self.books.into_iter().enumerate() {
+        let mut book = Vec::new();
+        for (i, rest) in self.rest.into_iter().enumerate() {
+            book.clear();
+            book.push(Codeword {
+                hot: self.first_hot.get(0, i),
+                cold: self.first_cold.get(i),
+            });
+            book.extend(rest);
             for c in book.iter_mut() {
                 // Wrap around: the run before the first and after the last access.
                 let wrap = (n_frames - c.cold.q + c.cold.p).saturating_sub(1);
@@ -1147,42 +1298,11 @@ impl CodebookModel {
     }
 
     /// Kim's update ([`Codeword::update`], the same arithmetic) of slot 0 at the pixels
-    /// `start..` whose `hit` is set, over a block of planes: the counts, then the floats
-    /// lane-wise (every lane computes the update, and a select keeps it only where hit).
+    /// `start..` whose `hit` is set (see [`update_slot0_block`]).
     #[inline(always)]
     fn update_slot0_lanes(&mut self, start: usize, hit: &[bool], x: [&[f32]; 3], t: u32) {
-        let len = hit.len();
-        let rng = start..start + len;
-        let [v0, v1, v2, vv, lo2, hi2] = self.hot.slot_mut(0);
-        let (v0, v1, v2) = (
-            &mut v0[rng.clone()],
-            &mut v1[rng.clone()],
-            &mut v2[rng.clone()],
-        );
-        let (vv, lo2, hi2) = (
-            &mut vv[rng.clone()],
-            &mut lo2[rng.clone()],
-            &mut hi2[rng.clone()],
-        );
-        let c = &mut self.cold;
-        let (imin, imax) = (&mut c.i_min[rng.clone()], &mut c.i_max[rng.clone()]);
-        let (f, lam, q) = (
-            &mut c.f[rng.clone()],
-            &mut c.lambda[rng.clone()],
-            &mut c.q[rng],
-        );
-        let [r, g, b] = x;
-        let (r, g, b) = (&r[..len], &g[..len], &b[..len]);
-        // Integer bookkeeping first, keeping the frequency before the update for the float
-        // pass.
-        let mut f_old = [0f32; LANE_BLOCK];
-        let mut sel = [0f32; LANE_BLOCK];
-        update_slot0_counts([f, lam, q], hit, t, &mut f_old[..len], &mut sel[..len]);
-        update_slot0_floats(
-            [v0, v1, v2, vv, lo2, hi2, imin, imax],
-            [r, g, b, &f_old[..len], &sel[..len]],
-            &self.config,
-        );
+        let cfg = self.config;
+        update_slot0_block((&mut self.hot, &mut self.cold), start, hit, x, t, &cfg);
     }
 
     /// Kim's update of background codeword `s` at pixel `i`.
@@ -1712,6 +1832,77 @@ mod tests {
 
     fn solid(w: u32, h: u32, c: [u8; 3]) -> RgbImage {
         RgbImage::from_pixel(w, h, Rgb(c))
+    }
+
+    /// Kim's construction with one list of codewords per pixel, as the trainer did before its
+    /// first codewords moved into planes: the reference the trainer must equal.
+    fn train_by_lists(cfg: CodebookConfig, frames: &[RgbImage]) -> CodebookModel {
+        let (w, h) = frames[0].dimensions();
+        let n = (w * h) as usize;
+        let mut books: Vec<Vec<Codeword>> = vec![Vec::new(); n];
+        let eps2 = cfg.eps_train * cfg.eps_train;
+        for (k, f) in frames.iter().enumerate() {
+            let t = k as u32 + 1;
+            for (i, book) in books.iter_mut().enumerate() {
+                let x = ColorFrame::Rgb(f).pixel(i);
+                let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
+                if let Some(c) = book.iter_mut().find(|c| matches(&c.hot, x, xx, eps2)) {
+                    c.update(x, t, &cfg);
+                } else if book.len() < TRAIN_MAX_CODEWORDS {
+                    book.push(Codeword::new(x, t, &cfg));
+                } else if let Some(stale) = book.iter_mut().min_by_key(|c| c.cold.q) {
+                    *stale = Codeword::new(x, t, &cfg);
+                }
+            }
+        }
+        // The trainer's finish, from the lists.
+        let mut tr = CodebookTrainer::new(cfg, w, h).unwrap();
+        tr.t = frames.len() as u32;
+        for (i, mut book) in books.into_iter().enumerate() {
+            let first = book.remove(0);
+            tr.first_hot.set(0, i, first.hot);
+            tr.first_cold.set(i, first.cold);
+            tr.rest[i] = book;
+        }
+        tr.finish().unwrap()
+    }
+
+    #[test]
+    fn training_equals_the_one_list_per_pixel_construction() {
+        let mut rng = Rng::new(17);
+        // 67 pixels (a partial lane block); three kinds of pixel: static with noise, two
+        // alternating colours, and a new colour nearly every frame (which fills the book and
+        // replaces the least recently matched codewords, the first one included).
+        let (w, h) = (67, 1);
+        let frames: Vec<RgbImage> = (0..120)
+            .map(|t| {
+                RgbImage::from_fn(w, h, |x, _| {
+                    let c = match x % 3 {
+                        0 => [90.0 + 2.0 * rng.normal(), 60.0 + 2.0 * rng.normal(), 40.0],
+                        1 if t % 2 == 0 => [200.0, 30.0, 30.0],
+                        1 => [30.0, 30.0, 200.0],
+                        _ => [
+                            rng.range(0.0, 255.0),
+                            rng.range(0.0, 255.0),
+                            rng.range(0.0, 255.0),
+                        ],
+                    };
+                    Rgb(c.map(|v: f64| v.round().clamp(0.0, 255.0) as u8))
+                })
+            })
+            .collect();
+        let cfg = CodebookConfig::default();
+        for n in [1, 2, 3, 30, 120] {
+            let refs: Vec<ColorFrame> = frames[..n].iter().map(|f| f.into()).collect();
+            let got = CodebookModel::train(cfg, &refs).unwrap();
+            assert!(got == train_by_lists(cfg, &frames[..n]), "{n} frames");
+        }
+        // The random pixels did fill their books: replacement ran.
+        let mut tr = CodebookTrainer::new(cfg, w, h).unwrap();
+        for f in &frames {
+            tr.add(f.into()).unwrap();
+        }
+        assert!(tr.rest[2].len() + 1 == TRAIN_MAX_CODEWORDS);
     }
 
     #[test]
