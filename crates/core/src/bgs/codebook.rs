@@ -46,6 +46,8 @@
 //! it (the same operations, eight lanes wide: results are bit for bit the baseline build's,
 //! and the golden digests of `crates/sim/tests/fusion.rs` pin them).
 
+mod fused;
+
 use image::{GrayImage, Rgb, RgbImage};
 
 use super::{check_size, ByteReader, ByteWriter, Learning};
@@ -1228,72 +1230,117 @@ impl CodebookModel {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn detect_learning_avx2(&mut self, frame: ColorFrame<'_>, out: &mut [u8]) {
-        self.detect_learning(frame, out)
+        match frame {
+            // SAFETY: AVX2 (this function's contract).
+            ColorFrame::Rgb(img) => unsafe {
+                self.detect_learning_rgb_avx2(frame, img.as_raw(), out)
+            },
+            ColorFrame::Gray(_) => self.detect_learning(frame, out),
+        }
     }
 
     #[inline(always)]
     fn detect_learning(&mut self, frame: ColorFrame<'_>, out: &mut [u8]) {
+        let t = self.begin_learning_frame();
+        let eps2 = self.config.eps_detect * self.config.eps_detect;
+        let n = out.len().min(self.pixels());
+        let mut start = 0;
+        while start < n {
+            let len = LANE_BLOCK.min(n - start);
+            self.learn_block(frame, start, len, t, eps2, out);
+            start += len;
+        }
+        self.end_learning_frame(t);
+    }
+
+    /// The frame count of a learning frame, which starts it.
+    #[inline(always)]
+    fn begin_learning_frame(&mut self) -> u32 {
         self.fast.stale = true;
         self.t = self.t.saturating_add(1);
-        let t = self.t;
-        let cfg = self.config;
-        let eps2 = cfg.eps_detect * cfg.eps_detect;
-        let n = out.len().min(self.pixels());
-        // Blocks of pixels: slot 0 (the most frequent codeword, the match for most pixels) is
-        // tested for the whole block in one vectorisable pass, as in frozen detection; then
-        // each pixel is updated. Pixels are independent, so this is the per-pixel order.
+        self.t
+    }
+
+    /// Kim's deletion of stale background codewords, every [`DELETE_SWEEP_PERIOD`] frames.
+    fn end_learning_frame(&mut self, t: u32) {
+        if t % DELETE_SWEEP_PERIOD == 0 {
+            self.sweep_background(t);
+        }
+    }
+
+    /// Detection while learning over pixels `start..start + len` (at most [`LANE_BLOCK`]):
+    /// slot 0 (the most frequent codeword, the match for most pixels) is tested for the whole
+    /// block in one vectorisable pass, as in frozen detection, and updated lane-wise; then the
+    /// pixels with more to do. Pixels are independent, so this is the per-pixel order.
+    #[inline(always)]
+    fn learn_block(
+        &mut self,
+        frame: ColorFrame<'_>,
+        start: usize,
+        len: usize,
+        t: u32,
+        eps2: f32,
+        out: &mut [u8],
+    ) {
         const B: usize = LANE_BLOCK;
         let (mut r, mut g, mut b) = ([0f32; B], [0f32; B], [0f32; B]);
         let mut hit0 = [false; B];
-        let mut start = 0;
-        while start < n {
-            let len = B.min(n - start);
-            fill_lanes(frame, start, len, &mut r, &mut g, &mut b);
-            {
-                let rng = start..start + len;
-                let [v0, v1, v2, vv, lo2, hi2] = self.hot.slot(0);
-                let (a0, a1, a2) = (&v0[rng.clone()], &v1[rng.clone()], &v2[rng.clone()]);
-                let (avv, alo, ahi) = (&vv[rng.clone()], &lo2[rng.clone()], &hi2[rng.clone()]);
-                let anb = &self.n_bg[rng];
-                let (r, g, b, h) = (&r[..len], &g[..len], &b[..len], &mut hit0[..len]);
-                for k in 0..len {
-                    let xx = r[k] * r[k] + g[k] * g[k] + b[k] * b[k];
-                    let dot = a0[k] * r[k] + a1[k] * g[k] + a2[k] * b[k];
-                    h[k] = (anb[k] > 0)
-                        & (xx >= alo[k])
-                        & (xx <= ahi[k])
-                        & ((xx <= eps2) | ((xx - eps2) * avv[k] < dot * dot));
-                }
-            }
-            self.update_slot0_lanes(start, &hit0[..len], [&r[..len], &g[..len], &b[..len]], t);
-            // The lanes with more to do: slot 0 missed, or a cache codeword may expire or be
-            // promoted. Most blocks have none (background throughout, empty caches), and the
-            // rest a few, visited by their bits rather than by a branchy pass over every lane.
-            let (nc, due) = (
-                &self.n_cache[start..start + len],
-                &self.cache_due[start..start + len],
-            );
-            let mut work = 0u64;
+        fill_lanes(frame, start, len, &mut r, &mut g, &mut b);
+        {
+            let rng = start..start + len;
+            let [v0, v1, v2, vv, lo2, hi2] = self.hot.slot(0);
+            let (a0, a1, a2) = (&v0[rng.clone()], &v1[rng.clone()], &v2[rng.clone()]);
+            let (avv, alo, ahi) = (&vv[rng.clone()], &lo2[rng.clone()], &hi2[rng.clone()]);
+            let anb = &self.n_bg[rng];
+            let (r, g, b, h) = (&r[..len], &g[..len], &b[..len], &mut hit0[..len]);
             for k in 0..len {
-                let busy = !hit0[k] | ((nc[k] > 0) & (t >= due[k]));
-                work |= (busy as u64) << k;
+                let xx = r[k] * r[k] + g[k] * g[k] + b[k] * b[k];
+                let dot = a0[k] * r[k] + a1[k] * g[k] + a2[k] * b[k];
+                h[k] = (anb[k] > 0)
+                    & (xx >= alo[k])
+                    & (xx <= ahi[k])
+                    & ((xx <= eps2) | ((xx - eps2) * avv[k] < dot * dot));
             }
-            out[start..start + len].fill(0);
-            while work != 0 {
-                let k = work.trailing_zeros() as usize;
-                work &= work - 1;
-                let i = start + k;
-                if !hit0[k] {
-                    out[i] = self.learn_unmatched_slot0(i, [r[k], g[k], b[k]], t, eps2);
-                }
-                if self.n_cache[i] > 0 && t >= self.cache_due[i] {
-                    self.maintain_cache(i, t);
-                }
-            }
-            start += len;
         }
-        if t % DELETE_SWEEP_PERIOD == 0 {
-            self.sweep_background(t);
+        self.update_slot0_lanes(start, &hit0[..len], [&r[..len], &g[..len], &b[..len]], t);
+        let (nc, due) = (
+            &self.n_cache[start..start + len],
+            &self.cache_due[start..start + len],
+        );
+        let (mut busy, mut missed) = (0u64, 0u64);
+        for k in 0..len {
+            let more = !hit0[k] | ((nc[k] > 0) & (t >= due[k]));
+            busy |= (more as u64) << k;
+            missed |= (!hit0[k] as u64) << k;
+        }
+        out[start..start + len].fill(0);
+        self.learn_busy(frame, start, (busy, missed), t, eps2, out);
+    }
+
+    /// The lanes of a block with more to do, by their bits (`busy`): slot 0 missed (`missed`),
+    /// or a cache codeword may expire or be promoted. Most blocks have none (background
+    /// throughout, empty caches), and the rest a few, visited by their bits rather than by a
+    /// branchy pass over every lane. The block's mask bytes are 0 already.
+    #[inline(always)]
+    fn learn_busy(
+        &mut self,
+        frame: ColorFrame<'_>,
+        start: usize,
+        (mut busy, missed): (u64, u64),
+        t: u32,
+        eps2: f32,
+        out: &mut [u8],
+    ) {
+        while busy != 0 {
+            let k = busy.trailing_zeros() as usize;
+            busy &= busy - 1;
+            let i = start + k;
+            if missed >> k & 1 != 0 {
+                out[i] = self.learn_unmatched_slot0(i, frame.pixel(i), t, eps2);
+            }
+            if self.n_cache[i] > 0 && t >= self.cache_due[i] {
+                self.maintain_cache(i, t);
+            }
         }
     }
 
@@ -1903,6 +1950,81 @@ mod tests {
             tr.add(f.into()).unwrap();
         }
         assert!(tr.rest[2].len() + 1 == TRAIN_MAX_CODEWORDS);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_fused_kernel_is_the_portable_pass_bit_for_bit() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("skipped: this CPU has no AVX2, so the fused kernel never runs");
+            return;
+        }
+        // 45×7 = 315 pixels: four full blocks and a 59-pixel tail. Short cache timings, so
+        // that cache codewords expire and are promoted, and background ones are deleted.
+        let cfg = CodebookConfig {
+            cache_timeout: 4,
+            cache_add: 12,
+            background_delete: 30,
+            ..CodebookConfig::default()
+        };
+        let (w, h) = (45u32, 7u32);
+        let mut rng = Rng::new(5);
+        let base: Vec<[f64; 3]> = (0..w * h)
+            .map(|_| {
+                [
+                    rng.range(20.0, 230.0),
+                    rng.range(20.0, 230.0),
+                    rng.range(20.0, 230.0),
+                ]
+            })
+            .collect();
+        let frame = |t: u32, rng: &mut Rng| {
+            RgbImage::from_fn(w, h, |x, y| {
+                let i = (y * w + x) as usize;
+                let mut c = base[i].map(|v| v + 2.0 * rng.normal());
+                // A moving block (foreground, then cache codewords), shadows (darker), a
+                // highlight (brighter) and a block that stays (promoted to the background).
+                let xm = (t * 2) % w;
+                if i == 70 {
+                    c = [3.0; 3];
+                } else if x >= xm && x < xm + 6 && y < 4 {
+                    c = [200.0, 40.0, 40.0];
+                } else if x % 9 == 4 {
+                    c = c.map(|v| v * if t % 3 == 0 { 0.6 } else { 1.25 });
+                } else if t > 20 && x < 5 {
+                    c = [30.0, 200.0, 60.0];
+                }
+                Rgb(c.map(|v| v.round().clamp(0.0, 255.0) as u8))
+            })
+        };
+        let train: Vec<RgbImage> = (0..10).map(|_| frame(0, &mut rng)).collect();
+        let refs: Vec<ColorFrame> = train.iter().map(|f| f.into()).collect();
+        let mut fused = CodebookModel::train(cfg, &refs).unwrap();
+        // A frequency of 2³¹ in the second block sends that block to the portable pass. (As
+        // an i32 lane it would be negative: the update's weight 1 / (f + 1) would change sign,
+        // which shows where slot 0's colour is 0 and the pixel near black.)
+        fused.cold.f[70] = 1 << 31;
+        fused.hot.set(
+            0,
+            70,
+            Hot {
+                v: [0.0; 3],
+                vv: 0.0,
+                lo2: 0.0,
+                hi2: 1e6,
+            },
+        );
+        let mut portable = fused.clone();
+        let (mut a, mut b) = (Mask::new(w, h), Mask::new(w, h));
+        for t in 1..80 {
+            let f = frame(t, &mut rng);
+            fused.apply((&f).into(), &mut a).unwrap();
+            portable.detect_learning((&f).into(), b.as_raw_mut());
+            assert_eq!(a, b, "mask at frame {t}");
+            assert!(fused == portable, "model at frame {t}");
+            assert_eq!(fused.cache_due, portable.cache_due, "frame {t}");
+        }
+        assert!(fused.n_cache.iter().any(|&c| c > 0) && fused.n_bg.iter().any(|&c| c > 1));
     }
 
     #[test]
