@@ -5,7 +5,11 @@
 //!
 //! Written by hand for speed: this is the codebook's inner loop, the largest stage of the
 //! fused pipeline, and the compiler's vectorisation of the portable form spent about 50
-//! instructions a pixel. Every operation is the portable form's IEEE operation in the same
+//! instructions a pixel; this kernel spends about 15 on the pixels slot 0 matches. Measured:
+//! `thermovis bench` (320×240, interleaved runs) codebook stage about 1 600 → 2 050 frames/s.
+//! In the `segment` process, where PNG decoding runs on a second thread of the same core,
+//! the gain did not show within this machine's run-to-run noise (the stage there waits on
+//! memory more than on instructions). Every operation is the portable form's IEEE operation in the same
 //! order (no FMA), so the model and the masks are bit for bit the same (pinned by
 //! `the_fused_kernel_is_the_portable_pass_bit_for_bit` and the fusion goldens).
 
@@ -171,9 +175,24 @@ impl CodebookModel {
                 );
                 let hi_ = _mm256_castps_si256(h);
 
+                // More to do: slot 0 missed, or a cache codeword is due (t >= due, unsigned).
+                // Every load of the group comes before its stores: the planes are separate
+                // page-aligned allocations, so a load after a store to another plane at the
+                // same pixel matches it in the address bits the CPU checks first (4K
+                // aliasing) and waits for it; loaded last, `due` was a fifth of this kernel's
+                // time in `segment` (`perf annotate`).
+                let cached = _mm256_cmpgt_epi32(ld8(nc, i), zero_i);
+                let d = ldi(due, i);
+                let is_due = _mm256_cmpeq_epi32(_mm256_max_epu32(d, tv), tv);
+                let more = _mm256_or_ps(
+                    _mm256_andnot_ps(h, _mm256_castsi256_ps(_mm256_cmpeq_epi32(zero_i, zero_i))),
+                    _mm256_castsi256_ps(_mm256_and_si256(cached, is_due)),
+                );
+                let (f, l, q) = (ldi(fq, i), ldi(lam, i), ldi(qq, i));
+                let (omin, omax) = (ldf(imin, i), ldf(imax, i));
+
                 // Counts (`update_slot0_counts`): λ = max(λ, t − q) saturating, q = t,
                 // f + 1 (below 2³¹ here, so it cannot saturate), at the hit lanes.
-                let (f, l, q) = (ldi(fq, i), ldi(lam, i), ldi(qq, i));
                 let f_old = _mm256_cvtepi32_ps(f);
                 let gap = _mm256_sub_epi32(tv, _mm256_min_epu32(tv, q));
                 let st = |p: *mut u32, v: __m256i| _mm256_storeu_si256(p.add(i) as *mut __m256i, v);
@@ -187,7 +206,6 @@ impl CodebookModel {
                 let n1 = _mm256_add_ps(o1, _mm256_mul_ps(_mm256_sub_ps(x1, o1), kf));
                 let n2 = _mm256_add_ps(o2, _mm256_mul_ps(_mm256_sub_ps(x2, o2), kf));
                 let bright = _mm256_sqrt_ps(xx);
-                let (omin, omax) = (ldf(imin, i), ldf(imax, i));
                 let nmin = _mm256_min_ps(omin, bright);
                 let nmax = _mm256_max_ps(omax, bright);
                 let blo = _mm256_mul_ps(va, nmax);
@@ -206,14 +224,6 @@ impl CodebookModel {
                 stf(imin, self_ps(h, nmin, omin));
                 stf(imax, self_ps(h, nmax, omax));
 
-                // More to do: slot 0 missed, or a cache codeword is due (t >= due, unsigned).
-                let cached = _mm256_cmpgt_epi32(ld8(nc, i), zero_i);
-                let d = ldi(due, i);
-                let is_due = _mm256_cmpeq_epi32(_mm256_max_epu32(d, tv), tv);
-                let more = _mm256_or_ps(
-                    _mm256_andnot_ps(h, _mm256_castsi256_ps(_mm256_cmpeq_epi32(zero_i, zero_i))),
-                    _mm256_castsi256_ps(_mm256_and_si256(cached, is_due)),
-                );
                 let hit_bits = _mm256_movemask_ps(h) as u64;
                 busy |= (_mm256_movemask_ps(more) as u64) << (8 * j);
                 missed |= (!hit_bits & 0xff) << (8 * j);
