@@ -157,16 +157,21 @@ where
     P: image::PixelWithColorType,
     [P::Subpixel]: image::EncodableLayout,
 {
-    let bytes = encode_png(path, img)?;
-    fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
+    write_staged(path, &encode_png(path, img)?)
 }
 
 /// [`write_png_staged`] for a 0/255 mask. Every row is filtered by `Up` (the row above
 /// subtracted): a mask's rows mostly repeat the one above, so the files are as small as the
-/// adaptive filter's (which tries all five filters on every row) at half its encode time
-/// (1 330 against 1 329 bytes and 40 against 62 µs for a 320×240 fused mask).
+/// adaptive filter's (which tries all five filters on every row) at about two thirds of its
+/// encode time (1 330 against 1 329 bytes and 40 against 62 µs for a 320×240 fused mask).
 pub fn write_mask_staged(path: &Path, mask: &image::GrayImage) -> Result<()> {
-    let bytes = encode_png_filtered(path, mask, image::codecs::png::FilterType::Up)?;
+    write_staged(
+        path,
+        &encode_png_filtered(path, mask, image::codecs::png::FilterType::Up)?,
+    )
+}
+
+fn write_staged(path: &Path, bytes: &[u8]) -> Result<()> {
     fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
 }
 

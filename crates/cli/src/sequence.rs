@@ -237,6 +237,15 @@ pub const MAX_FRAME_SIDE: u32 = 16384;
 /// Largest decoder allocation, bytes.
 pub const MAX_FRAME_ALLOC: u64 = 1 << 30;
 
+/// The decoder's limits: frame sides and allocations.
+fn decode_limits(max_side: u32, max_alloc: u64) -> image::Limits {
+    let mut limits = image::Limits::default();
+    limits.max_image_width = Some(max_side);
+    limits.max_image_height = Some(max_side);
+    limits.max_alloc = Some(max_alloc);
+    limits
+}
+
 /// Decodes an image file's bytes; `name` names it in errors.
 pub fn decode_image(
     bytes: &[u8],
@@ -250,11 +259,7 @@ pub fn decode_image(
     let mut reader = image::ImageReader::new(std::io::Cursor::new(bytes))
         .with_guessed_format()
         .with_context(|| format!("cannot read {name}"))?;
-    let mut limits = image::Limits::default();
-    limits.max_image_width = Some(max_side);
-    limits.max_image_height = Some(max_side);
-    limits.max_alloc = Some(max_alloc);
-    reader.limits(limits);
+    reader.limits(decode_limits(max_side, max_alloc));
     reader
         .decode()
         .with_context(|| format!("cannot decode {name} (corrupt or unsupported image)"))
@@ -320,13 +325,12 @@ fn decode_png_into(
     if !bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
         return None;
     }
-    let mut dec = image::codecs::png::PngDecoder::new(std::io::Cursor::new(bytes)).ok()?;
-    let mut limits = image::Limits::default();
-    limits.max_image_width = Some(MAX_FRAME_SIDE);
-    limits.max_image_height = Some(MAX_FRAME_SIDE);
-    limits.max_alloc = Some(MAX_FRAME_ALLOC);
-    dec.set_limits(limits).ok()?;
-    if dec.color_type() != want {
+    // The limits go in at construction: the header's ancillary chunks (a compressed ICC
+    // profile, text) are read then, and the PNG decoder caps their allocations by them.
+    let limits = decode_limits(MAX_FRAME_SIDE, MAX_FRAME_ALLOC);
+    let dec =
+        image::codecs::png::PngDecoder::with_limits(std::io::Cursor::new(bytes), limits).ok()?;
+    if dec.color_type() != want || dec.total_bytes() > MAX_FRAME_ALLOC {
         return None;
     }
     let (w, h) = dec.dimensions();
@@ -512,6 +516,23 @@ mod tests {
         assert_eq!(as_colour, open_general(&t).into_rgb8());
         let as_thermal = read_thermal_reusing(&c, None).unwrap();
         assert!(matches!(as_thermal, ThermalImage::U8(_)));
+
+        // A header claiming a frame beyond the size limit is refused, as by the general path.
+        let huge = d.join("huge.png");
+        let mut big = Vec::new();
+        image::ImageEncoder::write_image(
+            image::codecs::png::PngEncoder::new(&mut big),
+            &[0u8; 3],
+            1,
+            1,
+            image::ExtendedColorType::Rgb8,
+        )
+        .unwrap();
+        // IHDR's width is bytes 16..20; its CRC is not checked by default.
+        big[16..20].copy_from_slice(&(MAX_FRAME_SIDE + 1).to_be_bytes());
+        std::fs::write(&huge, &big).unwrap();
+        let e = read_color_reusing(&huge, Some(RgbImage::new(37, 11))).unwrap_err();
+        assert!(format!("{e:#}").contains("huge.png"), "{e:#}");
 
         // A damaged PNG is still an error that names the file.
         let bad = d.join("bad.png");

@@ -604,14 +604,16 @@ pub fn run_stream(
     // Decode-ahead starts before the replayed frames are processed; a live reader starts
     // after them (the training frames are never dropped).
     let mut feed: Box<dyn FrameFeed> = if s.live {
-        for f in &replay {
-            one(f, &mut pipeline)?;
+        for f in replay {
+            one(&f, &mut pipeline)?;
         }
         Box::new(crate::stream::live(source, s.live_fps))
     } else {
-        let feed = crate::stream::prefetch(source);
-        for f in &replay {
-            one(f, &mut pipeline)?;
+        let mut feed = crate::stream::prefetch(source);
+        // Each replayed frame is freed once processed, or handed to the reader to decode into.
+        for f in replay {
+            one(&f, &mut pipeline)?;
+            feed.give_back(f);
         }
         Box::new(feed)
     };

@@ -592,6 +592,36 @@ fn update_slot0_floats(planes: [&mut [f32]; 8], lanes: [&[f32]; 5], cfg: &Codebo
     }
 }
 
+/// Eq. 9 against slot 0 of `hot` ([`matches`], lane by lane) for the pixels `start..` whose
+/// colours are `x`, into `hit`; with `n_bg`, only where the pixel has a background codeword
+/// at all. A straight-line loop over contiguous arrays, which the compiler vectorises.
+#[inline(always)]
+fn slot0_hits(
+    hot: &HotPlanes,
+    n_bg: Option<&[u8]>,
+    start: usize,
+    [r, g, b]: [&[f32]; 3],
+    eps2: f32,
+    hit: &mut [bool],
+) {
+    let len = hit.len();
+    let rng = start..start + len;
+    let [v0, v1, v2, vv, lo2, hi2] = hot.slot(0);
+    let (a0, a1, a2) = (&v0[rng.clone()], &v1[rng.clone()], &v2[rng.clone()]);
+    let (avv, alo, ahi) = (&vv[rng.clone()], &lo2[rng.clone()], &hi2[rng]);
+    let (r, g, b) = (&r[..len], &g[..len], &b[..len]);
+    let some = n_bg.map(|nb| &nb[..len]);
+    for k in 0..len {
+        let xx = r[k] * r[k] + g[k] * g[k] + b[k] * b[k];
+        let dot = a0[k] * r[k] + a1[k] * g[k] + a2[k] * b[k];
+        let has = some.is_none_or(|nb| nb[k] > 0);
+        hit[k] = has
+            & (xx >= alo[k])
+            & (xx <= ahi[k])
+            & ((xx <= eps2) | ((xx - eps2) * avv[k] < dot * dot));
+    }
+}
+
 /// Kim's update ([`Codeword::update`], the same arithmetic) of slot 0 of `planes` at the
 /// pixels `start..` whose `hit` is set, over a block: the counts, then the floats lane-wise
 /// (every lane computes the update, and a select keeps it only where hit). Shared by
@@ -824,23 +854,13 @@ impl CodebookTrainer {
         while start < n {
             let len = B.min(n - start);
             fill_lanes(frame, start, len, &mut r, &mut g, &mut b);
-            let mut missed = 0u64;
-            {
-                let rng = start..start + len;
-                let [v0, v1, v2, vv, lo2, hi2] = self.first_hot.slot(0);
-                let (a0, a1, a2) = (&v0[rng.clone()], &v1[rng.clone()], &v2[rng.clone()]);
-                let (avv, alo, ahi) = (&vv[rng.clone()], &lo2[rng.clone()], &hi2[rng]);
-                let (r, g, b, h) = (&r[..len], &g[..len], &b[..len], &mut hit[..len]);
-                for k in 0..len {
-                    // `matches`, lane by lane.
-                    let xx = r[k] * r[k] + g[k] * g[k] + b[k] * b[k];
-                    let dot = a0[k] * r[k] + a1[k] * g[k] + a2[k] * b[k];
-                    h[k] = (xx >= alo[k]) & (xx <= ahi[k]) & color_ok(xx, dot, avv[k], eps2);
-                }
-                for (k, &h) in h.iter().enumerate() {
-                    missed |= (!h as u64) << k;
-                }
-            }
+            // Every pixel has a first codeword from frame 1 on.
+            let lanes = [&r[..len], &g[..len], &b[..len]];
+            slot0_hits(&self.first_hot, None, start, lanes, eps2, &mut hit[..len]);
+            let mut missed = hit[..len]
+                .iter()
+                .enumerate()
+                .fold(0u64, |m, (k, &h)| m | (!h as u64) << k);
             update_slot0_block(
                 (&mut self.first_hot, &mut self.first_cold),
                 start,
@@ -1225,8 +1245,10 @@ impl CodebookModel {
         }
     }
 
-    /// [`Self::detect_learning`] compiled for AVX2: the same operations, eight lanes wide
-    /// where the compiler vectorises (no FMA: LLVM does not contract Rust's `a * b + c`).
+    /// [`Self::detect_learning`] where the CPU has AVX2: RGB frames through the hand-written
+    /// kernel (`fused.rs`), grey ones through the portable pass compiled for AVX2 (the same
+    /// operations, eight lanes wide where the compiler vectorises; no FMA: LLVM does not
+    /// contract Rust's `a * b + c`).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn detect_learning_avx2(&mut self, frame: ColorFrame<'_>, out: &mut [u8]) {
@@ -1286,23 +1308,18 @@ impl CodebookModel {
         let (mut r, mut g, mut b) = ([0f32; B], [0f32; B], [0f32; B]);
         let mut hit0 = [false; B];
         fill_lanes(frame, start, len, &mut r, &mut g, &mut b);
-        {
-            let rng = start..start + len;
-            let [v0, v1, v2, vv, lo2, hi2] = self.hot.slot(0);
-            let (a0, a1, a2) = (&v0[rng.clone()], &v1[rng.clone()], &v2[rng.clone()]);
-            let (avv, alo, ahi) = (&vv[rng.clone()], &lo2[rng.clone()], &hi2[rng.clone()]);
-            let anb = &self.n_bg[rng];
-            let (r, g, b, h) = (&r[..len], &g[..len], &b[..len], &mut hit0[..len]);
-            for k in 0..len {
-                let xx = r[k] * r[k] + g[k] * g[k] + b[k] * b[k];
-                let dot = a0[k] * r[k] + a1[k] * g[k] + a2[k] * b[k];
-                h[k] = (anb[k] > 0)
-                    & (xx >= alo[k])
-                    & (xx <= ahi[k])
-                    & ((xx <= eps2) | ((xx - eps2) * avv[k] < dot * dot));
-            }
-        }
-        self.update_slot0_lanes(start, &hit0[..len], [&r[..len], &g[..len], &b[..len]], t);
+        let lanes = [&r[..len], &g[..len], &b[..len]];
+        let nb = Some(&self.n_bg[start..start + len]);
+        slot0_hits(&self.hot, nb, start, lanes, eps2, &mut hit0[..len]);
+        let cfg = self.config;
+        update_slot0_block(
+            (&mut self.hot, &mut self.cold),
+            start,
+            &hit0[..len],
+            lanes,
+            t,
+            &cfg,
+        );
         let (nc, due) = (
             &self.n_cache[start..start + len],
             &self.cache_due[start..start + len],
@@ -1342,14 +1359,6 @@ impl CodebookModel {
                 self.maintain_cache(i, t);
             }
         }
-    }
-
-    /// Kim's update ([`Codeword::update`], the same arithmetic) of slot 0 at the pixels
-    /// `start..` whose `hit` is set (see [`update_slot0_block`]).
-    #[inline(always)]
-    fn update_slot0_lanes(&mut self, start: usize, hit: &[bool], x: [&[f32]; 3], t: u32) {
-        let cfg = self.config;
-        update_slot0_block((&mut self.hot, &mut self.cold), start, hit, x, t, &cfg);
     }
 
     /// Kim's update of background codeword `s` at pixel `i`.
@@ -1944,12 +1953,16 @@ mod tests {
             let got = CodebookModel::train(cfg, &refs).unwrap();
             assert!(got == train_by_lists(cfg, &frames[..n]), "{n} frames");
         }
-        // The random pixels did fill their books: replacement ran.
+        // The random pixels did fill their books, and replacement reached the first codeword
+        // (made at frame 1, so a later first access means it was replaced). Within a pixel
+        // no two codewords share a last access (one is matched or made each frame), so the
+        // rule for ties of "least recently matched" never decides.
         let mut tr = CodebookTrainer::new(cfg, w, h).unwrap();
         for f in &frames {
             tr.add(f.into()).unwrap();
         }
         assert!(tr.rest[2].len() + 1 == TRAIN_MAX_CODEWORDS);
+        assert!(tr.first_cold.p[2] > 1, "the first codeword was replaced");
     }
 
     #[cfg(target_arch = "x86_64")]

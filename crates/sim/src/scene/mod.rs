@@ -179,7 +179,9 @@ pub struct Scene {
 /// foreground for a colour-only model, and §6.2's relaxed range I′ lets part of it through
 /// the colour test of Algorithm 2, so it is the highlight that fusion must reject. It is
 /// seen in colour only: the patch is not modelled as warming the floor, and it lights the
-/// floor only (a person walking through it is not brightened, nor does their body block it).
+/// floor only (a person walking through it is not brightened, and neither people nor chairs
+/// block it). Empty-scene (training) frames are never lit, and a light without an ambient
+/// term (`ambient` 0) gives no patch.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LightPatch {
     /// The floor rectangle, metres: its x range and its z range.
@@ -188,7 +190,8 @@ pub struct LightPatch {
     /// Frames lit: from the first, up to but not including the second.
     pub frames: [usize; 2],
     /// Light added, as a multiple of the light's own colour times the floor's albedo (the
-    /// ambient term's colour at full strength): 0.5 brightens a lit floor by about a third.
+    /// ambient term's colour at full strength): on the stress scene's floor, 1.0 about
+    /// doubles its brightness (measured in the scene tests).
     pub strength: f32,
 }
 

@@ -246,7 +246,7 @@ impl<'a> Renderer<'a> {
             thermal_static: Vec::new(),
         };
         // The static scene is the same in every frame: trace and light it once.
-        let empty = r.world(0.0, false, [1.0; 3]);
+        let empty = r.world(0.0, None, [1.0; 3]);
         let cr = &r.color_rays;
         let (ct, cl): (Vec<f64>, Vec<Lit>) = cr
             .dirs
@@ -294,7 +294,10 @@ impl<'a> Renderer<'a> {
         ))
     }
 
-    fn world(&self, t: f64, with_people: bool, gain: [f32; 3]) -> World<'a> {
+    /// The world at time `t`; `frame` is the sequence frame shown (`None`: an empty-scene
+    /// frame, where the light patch is never lit).
+    fn world(&self, t: f64, frame: Option<usize>, gain: [f32; 3]) -> World<'a> {
+        let with_people = frame.is_some();
         let s = self.scene;
         let floor_y = s.room.max.y;
         let mut bodies = Vec::new();
@@ -316,11 +319,9 @@ impl<'a> Renderer<'a> {
                 }
             })
             .collect();
-        // Frame times are i / fps: the nearest index is the frame's own.
-        let frame = (t * s.fps).round().max(0.0) as usize;
         let patch = s
             .light_patch
-            .filter(|p| with_people && (p.frames[0]..p.frames[1]).contains(&frame));
+            .filter(|p| frame.is_some_and(|i| (p.frames[0]..p.frames[1]).contains(&i)));
         World {
             bodies,
             persons,
@@ -664,7 +665,7 @@ impl<'a> Renderer<'a> {
     pub fn render_frame(&self, i: usize) -> RenderedFrame {
         let s = self.scene;
         let t = s.time_of(i);
-        self.render(t, true, s.gain_of(Some(i)), i as u64, Scene::stem(i))
+        self.render(t, Some(i), s.gain_of(Some(i)), i as u64, Scene::stem(i))
     }
 
     /// Background (empty-scene) frame `i`: no people, chairs cold, first-frame illumination,
@@ -673,23 +674,25 @@ impl<'a> Renderer<'a> {
         let s = self.scene;
         self.render(
             0.0,
-            false,
+            None,
             s.gain_of(None),
             1_000_000 + i as u64,
             Scene::stem(i),
         )
     }
 
+    /// The frame at time `t`: sequence frame `frame`, or an empty-scene frame (`None`).
     fn render(
         &self,
         t: f64,
-        with_people: bool,
+        frame: Option<usize>,
         gain: [f32; 3],
         key: u64,
         stem: String,
     ) -> RenderedFrame {
         let s = self.scene;
-        let w = self.world(t, with_people, gain);
+        let with_people = frame.is_some();
+        let w = self.world(t, frame, gain);
         let nss = (self.ss * self.ss) as usize;
         let half = nss.div_ceil(2);
 
@@ -723,7 +726,8 @@ impl<'a> Renderer<'a> {
                         lit += smp.patch as usize;
                     }
                     let (gt, label) = mask_value(&labels[..nss], half, s.mask_dont_care);
-                    // Person pixels are never shadow or chair pixels (2 of 4 samples could be both).
+                    // Person pixels are never shadow, chair or highlight pixels (2 of 4 samples
+                    // could be both).
                     let bg = label == 0;
                     row.push((
                         acc.map(|v| v / nss as f32),

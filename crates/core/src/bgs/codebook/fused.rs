@@ -8,9 +8,10 @@
 //! instructions a pixel; this kernel spends about 15 on the pixels slot 0 matches. Measured:
 //! `thermovis bench` (320×240, interleaved runs) codebook stage about 1 600 → 2 050 frames/s.
 //! In the `segment` process, where PNG decoding runs on a second thread of the same core,
-//! the gain did not show within this machine's run-to-run noise (the stage there waits on
-//! memory more than on instructions). Every operation is the portable form's IEEE operation in the same
-//! order (no FMA), so the model and the masks are bit for bit the same (pinned by
+//! the gain did not show within this machine's run-to-run noise (probably because the stage
+//! there waits on memory more than on instructions; this VM has no counters to tell). Every
+//! operation is the portable form's IEEE operation in the same order (no FMA), so the model
+//! and the masks are bit for bit the same (pinned by
 //! `the_fused_kernel_is_the_portable_pass_bit_for_bit` and the fusion goldens).
 
 #![cfg(target_arch = "x86_64")]
@@ -70,7 +71,9 @@ impl CodebookModel {
         out: &mut [u8],
     ) -> Option<(u64, u64)> {
         let n = self.pixels();
-        debug_assert!(start + LANE_BLOCK <= n && 3 * (start + LANE_BLOCK) <= rgb.len());
+        debug_assert!(
+            start + LANE_BLOCK <= n.min(out.len()) && 3 * (start + LANE_BLOCK) <= rgb.len()
+        );
         let (alpha, beta) = (self.config.alpha, self.config.beta);
         let [v0, v1, v2, vv, lo2, hi2] = self.hot.slot_mut(0);
         let (v0, v1, v2) = (v0.as_mut_ptr(), v1.as_mut_ptr(), v2.as_mut_ptr());
@@ -130,7 +133,7 @@ impl CodebookModel {
             };
             // A bitwise select (not `blendv`, which LLVM folds into a microcoded masked store
             // when the old value is the plane's own load).
-            let self_ps = |h: __m256, new: __m256, old: __m256| {
+            let sel_ps = |h: __m256, new: __m256, old: __m256| {
                 _mm256_or_ps(_mm256_and_ps(h, new), _mm256_andnot_ps(h, old))
             };
             let sel_si = |h: __m256i, new: __m256i, old: __m256i| {
@@ -173,7 +176,7 @@ impl CodebookModel {
                         _mm256_cmp_ps::<_CMP_LE_OQ>(xx, ohi),
                     ),
                 );
-                let hi_ = _mm256_castps_si256(h);
+                let hit_i = _mm256_castps_si256(h);
 
                 // More to do: slot 0 missed, or a cache codeword is due (t >= due, unsigned).
                 // Every load of the group comes before its stores: the planes are separate
@@ -196,9 +199,9 @@ impl CodebookModel {
                 let f_old = _mm256_cvtepi32_ps(f);
                 let gap = _mm256_sub_epi32(tv, _mm256_min_epu32(tv, q));
                 let st = |p: *mut u32, v: __m256i| _mm256_storeu_si256(p.add(i) as *mut __m256i, v);
-                st(lam, sel_si(hi_, _mm256_max_epu32(l, gap), l));
-                st(qq, sel_si(hi_, tv, q));
-                st(fq, sel_si(hi_, _mm256_add_epi32(f, one_i), f));
+                st(lam, sel_si(hit_i, _mm256_max_epu32(l, gap), l));
+                st(qq, sel_si(hit_i, tv, q));
+                st(fq, sel_si(hit_i, _mm256_add_epi32(f, one_i), f));
 
                 // Floats (`update_slot0_avx`, the same operations in the same order).
                 let kf = _mm256_div_ps(one, _mm256_add_ps(f_old, one));
@@ -215,14 +218,14 @@ impl CodebookModel {
                     _mm256_mul_ps(n2, n2),
                 );
                 let stf = |p: *mut f32, v: __m256| _mm256_storeu_ps(p.add(i), v);
-                stf(v0, self_ps(h, n0, o0));
-                stf(v1, self_ps(h, n1, o1));
-                stf(v2, self_ps(h, n2, o2));
-                stf(vv, self_ps(h, nvv, ovv));
-                stf(lo2, self_ps(h, _mm256_mul_ps(blo, blo), olo));
-                stf(hi2, self_ps(h, _mm256_mul_ps(bhi, bhi), ohi));
-                stf(imin, self_ps(h, nmin, omin));
-                stf(imax, self_ps(h, nmax, omax));
+                stf(v0, sel_ps(h, n0, o0));
+                stf(v1, sel_ps(h, n1, o1));
+                stf(v2, sel_ps(h, n2, o2));
+                stf(vv, sel_ps(h, nvv, ovv));
+                stf(lo2, sel_ps(h, _mm256_mul_ps(blo, blo), olo));
+                stf(hi2, sel_ps(h, _mm256_mul_ps(bhi, bhi), ohi));
+                stf(imin, sel_ps(h, nmin, omin));
+                stf(imax, sel_ps(h, nmax, omax));
 
                 let hit_bits = _mm256_movemask_ps(h) as u64;
                 busy |= (_mm256_movemask_ps(more) as u64) << (8 * j);
