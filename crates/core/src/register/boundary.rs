@@ -138,7 +138,7 @@ impl<S: Space> BoundarySegments<S> {
             std::mem::swap(&mut above, &mut below);
         }
         // Vertical edges column by column, merged into runs down each column.
-        vertical.sort_unstable_by_key(|&(x, y, _)| (x, y));
+        let vertical = column_major(&vertical, x0, wu + 1);
         let mut run: Option<(i64, i64, i64, bool)> = None; // (x, start y, last y, side)
         for &(x, y, side) in &vertical {
             if let Some((rx, s, last, rs)) = run {
@@ -262,6 +262,28 @@ impl LineCrossings {
 
 /// The first `k ≥ from` with `a[k] != b[k]`, or the shorter length. Whole blocks are
 /// compared first (slice equality of `bool` is a `memcmp`).
+/// The vertical edges, found row by row, in column-major order: a counting sort on the
+/// column (`x0..x0 + columns`), which keeps each column's edges in the row order they were
+/// found in. Keys (x, y) are distinct, so this is the order a comparison sort on (x, y)
+/// gives, in linear time (the sort was a third of the boundary's cost).
+fn column_major(edges: &[(i64, i64, bool)], x0: i64, columns: usize) -> Vec<(i64, i64, bool)> {
+    let column = |x: i64| (x - x0) as usize;
+    let mut next = vec![0usize; columns + 1];
+    for &(x, ..) in edges {
+        next[column(x) + 1] += 1;
+    }
+    for c in 1..next.len() {
+        next[c] += next[c - 1];
+    }
+    let mut out = vec![(0, 0, false); edges.len()];
+    for &e in edges {
+        let slot = &mut next[column(e.0)];
+        out[*slot] = e;
+        *slot += 1;
+    }
+    out
+}
+
 fn next_mismatch(a: &[bool], b: &[bool], from: usize) -> usize {
     const BLOCK: usize = 32;
     let n = a.len().min(b.len());
