@@ -776,16 +776,128 @@ fn z_tests(
     z_tests_lanes(p, z_img, size, z_thresholds, fused);
 }
 
+/// [`z_tests_lanes`] four pixels at a time in AVX2 intrinsics, the tail by
+/// [`z_tests_lanes`]. Written by hand because the compiler left the bilinear read and the
+/// tests scalar (about 70 instructions a pixel, 8 % of the pipeline's); the same IEEE
+/// operations in the same order (no FMA), so bit for bit the portable form.
+///
+/// # Safety
+/// The CPU must have AVX2; `tw`, `th` > 0, `tw × th` < 2³¹ and `z_img.len() ≥ tw × th`.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn z_tests_avx2(
     p: ThermalPlanes<'_>,
     z_img: &[f32],
-    size: (u32, u32),
-    z_thresholds: (f32, f32),
+    (tw, th): (u32, u32),
+    (z_loose, z_joint): (f32, f32),
     fused: bool,
 ) {
-    z_tests_lanes(p, z_img, size, z_thresholds, fused);
+    use std::arch::x86_64::*;
+    let n = p
+        .at_x
+        .len()
+        .min(p.at_y.len())
+        .min(p.flags.len())
+        .min(p.z.len());
+    let body = n - n % 4;
+    let (wf, hf) = (tw as f64 - 0.5, th as f64 - 0.5);
+    let outside = if fused { OUTSIDE | ASK } else { 0 };
+    // SAFETY (the whole loop): every plane holds n ≥ k + 4 values at k; the taps' indices are
+    // clamped into 0..tw·th, inside z_img (the caller's contract), and fit an i32 there.
+    unsafe {
+        let (m_half, m_two) = (_mm256_set1_pd(-0.5), _mm256_set1_pd(-2.0));
+        let (wfv, hfv) = (_mm256_set1_pd(wf), _mm256_set1_pd(hf));
+        let (wcap, hcap) = (_mm256_set1_pd(wf + 2.0), _mm256_set1_pd(hf + 2.0));
+        let one = _mm256_set1_pd(1.0);
+        let (zero_i, one_i) = (_mm_setzero_si128(), _mm_set1_epi32(1));
+        let (wmax, hmax, w) = (
+            _mm_set1_epi32(tw as i32 - 1),
+            _mm_set1_epi32(th as i32 - 1),
+            _mm_set1_epi32(tw as i32),
+        );
+        let (zl, zj) = (_mm_set1_ps(z_loose), _mm_set1_ps(z_joint));
+        let abs_mask = _mm_castsi128_ps(_mm_set1_epi32(i32::MAX));
+        let (t_fg, t_loose, ask) = (
+            _mm_set1_epi32(T_FG as i32),
+            _mm_set1_epi32(T_LOOSE as i32),
+            _mm_set1_epi32(ASK as i32),
+        );
+        let out_v = _mm_set1_epi32(outside as i32);
+        // The four 64-bit lane masks as 32-bit ones (their low halves).
+        let low_halves = _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6);
+        let narrow = |m: __m256d| {
+            _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(_mm256_castpd_si256(m), low_halves))
+        };
+        // Byte 0 of each 32-bit lane.
+        let pack = _mm_setr_epi8(0, 4, 8, 12, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1);
+        let clamp = |v: __m128i, hi: __m128i| _mm_min_epi32(_mm_max_epi32(v, zero_i), hi);
+        let zp = z_img.as_ptr();
+        let tap = |i: __m128i| _mm256_cvtps_pd(_mm_i32gather_ps::<4>(zp, i));
+        let (ax, ay) = (p.at_x.as_ptr(), p.at_y.as_ptr());
+        let (fp, zo) = (p.flags.as_mut_ptr(), p.z.as_mut_ptr());
+        let mut k = 0;
+        while k < body {
+            let (x, y) = (_mm256_loadu_pd(ax.add(k)), _mm256_loadu_pd(ay.add(k)));
+            let inside = _mm256_and_pd(
+                _mm256_and_pd(
+                    _mm256_cmp_pd::<_CMP_GT_OQ>(x, m_half),
+                    _mm256_cmp_pd::<_CMP_LT_OQ>(x, wfv),
+                ),
+                _mm256_and_pd(
+                    _mm256_cmp_pd::<_CMP_GT_OQ>(y, m_half),
+                    _mm256_cmp_pd::<_CMP_LT_OQ>(y, hfv),
+                ),
+            );
+            let nan_x = _mm256_cmp_pd::<_CMP_UNORD_Q>(x, x);
+            // `floor`: max then min (max returns its second operand, −2, for NaN).
+            let xc = _mm256_min_pd(_mm256_max_pd(x, m_two), wcap);
+            let yc = _mm256_min_pd(_mm256_max_pd(y, m_two), hcap);
+            let (xf, yf) = (
+                _mm256_round_pd::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(xc),
+                _mm256_round_pd::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(yc),
+            );
+            let (fx, fy) = (_mm256_sub_pd(xc, xf), _mm256_sub_pd(yc, yf));
+            let (xi, yi) = (_mm256_cvttpd_epi32(xf), _mm256_cvttpd_epi32(yf));
+            let (x0, x1) = (clamp(xi, wmax), clamp(_mm_add_epi32(xi, one_i), wmax));
+            let y0 = _mm_mullo_epi32(clamp(yi, hmax), w);
+            let y1 = _mm_mullo_epi32(clamp(_mm_add_epi32(yi, one_i), hmax), w);
+            let (a, b) = (tap(_mm_add_epi32(y0, x0)), tap(_mm_add_epi32(y0, x1)));
+            let (c, d) = (tap(_mm_add_epi32(y1, x0)), tap(_mm_add_epi32(y1, x1)));
+            let gx = _mm256_sub_pd(one, fx);
+            let top = _mm256_add_pd(_mm256_mul_pd(a, gx), _mm256_mul_pd(b, fx));
+            let bottom = _mm256_add_pd(_mm256_mul_pd(c, gx), _mm256_mul_pd(d, fx));
+            let zz = _mm256_cvtpd_ps(_mm256_add_pd(
+                _mm256_mul_pd(top, _mm256_sub_pd(one, fy)),
+                _mm256_mul_pd(bottom, fy),
+            ));
+            let zz = _mm_and_ps(zz, abs_mask);
+            let t = _mm_or_si128(
+                _mm_and_si128(_mm_castps_si128(_mm_cmpgt_ps(zz, zj)), t_fg),
+                _mm_and_si128(_mm_castps_si128(_mm_cmpgt_ps(zz, zl)), t_loose),
+            );
+            let in_view = _mm_or_si128(
+                t,
+                _mm_andnot_si128(_mm_cmpeq_epi32(t, zero_i), ask),
+            );
+            let old_f = _mm_cvtepu8_epi32(_mm_cvtsi32_si128(
+                (fp.add(k) as *const i32).read_unaligned(),
+            ));
+            let (ins, nan) = (narrow(inside), narrow(nan_x));
+            let off_view = _mm_blendv_epi8(out_v, old_f, nan);
+            let fl = _mm_blendv_epi8(off_view, in_view, ins);
+            (fp.add(k) as *mut i32).write_unaligned(_mm_cvtsi128_si32(_mm_shuffle_epi8(fl, pack)));
+            let old_z = _mm_loadu_ps(zo.add(k));
+            _mm_storeu_ps(zo.add(k), _mm_blendv_ps(old_z, zz, _mm_castsi128_ps(ins)));
+            k += 4;
+        }
+    }
+    let rest = ThermalPlanes {
+        at_x: &p.at_x[body..n],
+        at_y: &p.at_y[body..n],
+        flags: &mut p.flags[body..n],
+        z: &mut p.z[body..n],
+    };
+    z_tests_lanes(rest, z_img, (tw, th), (z_loose, z_joint), fused);
 }
 
 #[inline(always)]
@@ -863,8 +975,8 @@ fn z_tests_lanes(
 #[cfg(test)]
 mod tests {
     use super::{
-        grow_into, hull_fill, push_picked, round_index, sole_box, z_tests, RoiScratch,
-        ThermalPlanes, ASK, C_FG, OUTSIDE, SHADOW, T_FG, T_LOOSE,
+        grow_into, hull_fill, push_picked, round_index, sole_box, z_tests, z_tests_lanes,
+        RoiScratch, ThermalPlanes, ASK, C_FG, OUTSIDE, SHADOW, T_FG, T_LOOSE,
     };
     use crate::bgs::{ThermalConfig, ThermalFrame, ThermalModel};
     use crate::fuse::sample::bilinear;
@@ -1064,7 +1176,8 @@ mod tests {
         let mut seen = [0usize; 4];
         for fused in [false, true] {
             let n = xs.len();
-            let (mut flags, mut z) = (vec![0u8; n], vec![0f32; n]);
+            // What a pixel holds before: kept where x is NaN, z kept off the view.
+            let (mut flags, mut z) = (vec![C_FG; n], vec![7f32; n]);
             let planes = ThermalPlanes {
                 at_x: &xs,
                 at_y: &ys,
@@ -1072,10 +1185,22 @@ mod tests {
                 z: &mut z,
             };
             z_tests(planes, &z_img, (tw, th), (z_loose, z_joint), fused);
+            // The portable form too (the call above takes the AVX2 kernel where there is one).
+            let (mut flags_p, mut z_p) = (vec![C_FG; n], vec![7f32; n]);
+            let planes = ThermalPlanes {
+                at_x: &xs,
+                at_y: &ys,
+                flags: &mut flags_p,
+                z: &mut z_p,
+            };
+            z_tests_lanes(planes, &z_img, (tw, th), (z_loose, z_joint), fused);
+            assert_eq!(flags, flags_p);
+            let bits = |v: &[f32]| v.iter().map(|z| z.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&z), bits(&z_p));
             for k in 0..n {
                 let (x, y) = (xs[k], ys[k]);
                 let want = if x.is_nan() {
-                    (0, 0.0f32)
+                    (C_FG, 7.0f32)
                 } else {
                     match (round_index(x, tw), round_index(y, th)) {
                         (Some(_), Some(_)) => {
@@ -1084,7 +1209,7 @@ mod tests {
                                 (T_FG * (zk > z_joint) as u8) | (T_LOOSE * (zk > z_loose) as u8);
                             (t | (ASK * (t != 0) as u8), zk)
                         }
-                        _ => (if fused { OUTSIDE | ASK } else { 0 }, 0.0),
+                        _ => (if fused { OUTSIDE | ASK } else { 0 }, 7.0),
                     }
                 };
                 assert_eq!(
