@@ -1715,6 +1715,63 @@ impl CodebookModel {
         }
     }
 
+    /// [`Self::background_colours_row`] in planes: for the pixels `x0..x0 + has.len()` of row
+    /// `y`, the colour of the most used background codeword (of equal counts the later one)
+    /// in `v[c][k]`, and whether there is one (`has[k]`; where not, `v` is unspecified).
+    /// Slot by slot, a select over contiguous planes, so that it vectorises where the
+    /// per-pixel search over a pixel's counts does not (the edge search reads every pixel of
+    /// an object's box). Each `v[c]` holds at least `has.len()` values.
+    pub(crate) fn background_planes_row(
+        &self,
+        x0: u32,
+        y: u32,
+        v: [&mut [f32]; 3],
+        has: &mut [bool],
+    ) {
+        has.fill(false);
+        let (w, n) = (self.width as usize, self.pixels());
+        if y >= self.height || x0 as usize >= w {
+            return;
+        }
+        let len = has.len().min(w - x0 as usize);
+        let i0 = y as usize * w + x0 as usize;
+        let nb = &self.n_bg[i0..i0 + len];
+        let [v0, v1, v2] = v;
+        let (v0, v1, v2) = (&mut v0[..len], &mut v1[..len], &mut v2[..len]);
+        let slots = nb.iter().copied().max().unwrap_or(0) as usize;
+        let mut most = [0u32; 64];
+        for start in (0..len).step_by(most.len()) {
+            let m = most.len().min(len - start);
+            let (a, b) = (i0 + start, i0 + start + m);
+            let most = &mut most[..m];
+            let nb = &nb[start..start + m];
+            let out = (
+                &mut v0[start..start + m],
+                &mut v1[start..start + m],
+                &mut v2[start..start + m],
+            );
+            let [p0, p1, p2, ..] = self.hot.slot(0);
+            out.0.copy_from_slice(&p0[a..b]);
+            out.1.copy_from_slice(&p1[a..b]);
+            out.2.copy_from_slice(&p2[a..b]);
+            most.copy_from_slice(&self.cold.f[a..b]);
+            for (h, &c) in has[start..start + m].iter_mut().zip(nb) {
+                *h = c != 0;
+            }
+            for s in 1..slots {
+                let [q0, q1, q2, ..] = self.hot.slot(s);
+                let f = &self.cold.f[s * n + a..s * n + b];
+                for k in 0..m {
+                    let take = (s < nb[k] as usize) & (f[k] >= most[k]);
+                    most[k] = if take { f[k] } else { most[k] };
+                    out.0[k] = if take { q0[a + k] } else { out.0[k] };
+                    out.1[k] = if take { q1[a + k] } else { out.1[k] };
+                    out.2[k] = if take { q2[a + k] } else { out.2[k] };
+                }
+            }
+        }
+    }
+
     /// Background image: per pixel the colour of the most used background codeword
     /// (black where a pixel has none).
     pub fn background_image(&self) -> RgbImage {
@@ -2557,12 +2614,15 @@ mod tests {
             (45, 0, 5),
         ] {
             m.background_colours_row(x0, y, &mut out[..len]);
+            let mut planes = [[7.0f32; 50]; 3];
+            let mut has = [true; 50];
+            let [p0, p1, p2] = &mut planes;
+            m.background_planes_row(x0, y, [p0, p1, p2], &mut has[..len]);
             for (k, got) in out[..len].iter().enumerate() {
-                assert_eq!(
-                    *got,
-                    m.background_colour(x0 + k as u32, y),
-                    "({x0} + {k}, {y})"
-                );
+                let want = m.background_colour(x0 + k as u32, y);
+                assert_eq!(*got, want, "({x0} + {k}, {y})");
+                let planar = has[k].then_some([planes[0][k], planes[1][k], planes[2][k]]);
+                assert_eq!(planar, want, "planes at ({x0} + {k}, {y})");
             }
         }
     }

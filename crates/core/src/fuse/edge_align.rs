@@ -41,8 +41,7 @@ pub(crate) struct EdgeScratch {
     ox: Vec<f64>,
     oy: Vec<f64>,
     z_row: Vec<f32>,
-    e_row: Vec<[f32; 3]>,
-    bg_row: Vec<Option<[f32; 3]>>,
+    rows: DiffRows,
     /// |∂x z| and ‖∂x E‖ over the region, row-major.
     gz: Vec<f32>,
     gl: Vec<f32>,
@@ -121,9 +120,7 @@ pub(crate) fn edge_disparity(
             continue;
         };
         search.map.apply_row_undistorted(und, &mut s.ox, &mut s.oy);
-        for ((z, &x), &y) in s.z_row.iter_mut().zip(&s.ox).zip(&s.oy) {
-            *z = z_in_box(inputs.z, tw, th, tb, x, y);
-        }
+        z_row_in_box(inputs.z, (tw, th), tb, (&s.ox, &s.oy), &mut s.z_row);
         let gz = &mut s.gz[r * rw + 1..(r + 1) * rw - 1];
         for (g, w) in gz.iter_mut().zip(s.z_row.windows(3)) {
             let d = (w[2] - w[0]).abs();
@@ -134,7 +131,7 @@ pub(crate) fn edge_disparity(
             search.background,
             y,
             x0,
-            (&mut s.e_row, &mut s.bg_row),
+            &mut s.rows,
             &mut s.gl[r * rw..(r + 1) * rw],
         );
     }
@@ -184,49 +181,62 @@ fn shift_per_disparity(search: &EdgeSearch<'_>, (cw, ch): (u32, u32)) -> Option<
     (q.is_finite() && q.abs() > 0.05 && q.abs() < 20.0).then_some(q)
 }
 
+/// One row's background colours and differences from them, in planes.
+#[derive(Debug, Default)]
+pub(crate) struct DiffRows {
+    bg: [Vec<f32>; 3],
+    has: Vec<bool>,
+    e: [Vec<f32>; 3],
+}
+
 /// ‖E(x + 1) − E(x − 1)‖₁ for x = x0.. along row y, into `out`, where E = I − B is a pixel's
-/// difference from its background colour: the image's gradient less the background's, so
-/// that the static edges of the scene cancel (the caller keeps 1 ≤ x0 and
-/// x0 + out.len() < width).
+/// difference from its background colour (0 where it has none): the image's gradient less
+/// the background's, so that the static edges of the scene cancel (the caller keeps
+/// 1 ≤ x0 and x0 + out.len() < width). In planes, so that each pass vectorises.
 fn difference_gradient(
     c: ColorFrame<'_>,
     background: &CodebookModel,
     y: usize,
     x0: usize,
-    (e_row, bg_row): (&mut Vec<[f32; 3]>, &mut Vec<Option<[f32; 3]>>),
+    rows: &mut DiffRows,
     out: &mut [f32],
 ) {
     let n = out.len() + 2;
-    bg_row.resize(n, None);
-    background.background_colours_row(x0 as u32 - 1, y as u32, bg_row);
-    e_row.clear();
-    let diff = |p: [f32; 3], bg: &Option<[f32; 3]>| {
-        let b = bg.unwrap_or(p);
-        [p[0] - b[0], p[1] - b[1], p[2] - b[2]]
-    };
+    for p in rows.bg.iter_mut().chain(rows.e.iter_mut()) {
+        p.resize(n, 0.0);
+    }
+    rows.has.resize(n, false);
+    let [b0, b1, b2] = &mut rows.bg;
+    background.background_planes_row(x0 as u32 - 1, y as u32, [b0, b1, b2], &mut rows.has[..n]);
+    let [e0, e1, e2] = &mut rows.e;
+    let (e0, e1, e2) = (&mut e0[..n], &mut e1[..n], &mut e2[..n]);
+    let (b0, b1, b2, has) = (&b0[..n], &b1[..n], &b2[..n], &rows.has[..n]);
     // The row's pixels x0 − 1 .. x0 + out.len() + 1 as one slice (inside the image, as the
     // caller keeps them).
     let start = y * c.dimensions().0 as usize + x0 - 1;
     match c {
         ColorFrame::Rgb(img) => {
-            let px = img.as_raw()[3 * start..3 * (start + n)].chunks_exact(3);
-            e_row.extend(
-                px.zip(bg_row.iter())
-                    .map(|(p, bg)| diff([p[0], p[1], p[2]].map(f32::from), bg)),
-            );
+            let px = &img.as_raw()[3 * start..3 * (start + n)];
+            for k in 0..n {
+                let p = [px[3 * k], px[3 * k + 1], px[3 * k + 2]].map(f32::from);
+                let h = has[k];
+                e0[k] = if h { p[0] - b0[k] } else { 0.0 };
+                e1[k] = if h { p[1] - b1[k] } else { 0.0 };
+                e2[k] = if h { p[2] - b2[k] } else { 0.0 };
+            }
         }
         ColorFrame::Gray(img) => {
             let px = &img.as_raw()[start..start + n];
-            e_row.extend(
-                px.iter()
-                    .zip(bg_row.iter())
-                    .map(|(&v, bg)| diff([f32::from(v); 3], bg)),
-            );
+            for k in 0..n {
+                let (p, h) = (f32::from(px[k]), has[k]);
+                e0[k] = if h { p - b0[k] } else { 0.0 };
+                e1[k] = if h { p - b1[k] } else { 0.0 };
+                e2[k] = if h { p - b2[k] } else { 0.0 };
+            }
         }
     }
     for (k, g) in out.iter_mut().enumerate() {
-        let (a, b) = (e_row[k], e_row[k + 2]);
-        *g = (b[0] - a[0]).abs() + (b[1] - a[1]).abs() + (b[2] - a[2]).abs();
+        *g = (e0[k + 2] - e0[k]).abs() + (e1[k + 2] - e1[k]).abs() + (e2[k + 2] - e2[k]).abs();
     }
 }
 
@@ -242,6 +252,88 @@ fn dot(a: &[f32], b: &[f32]) -> f32 {
     }
     let tail: f32 = ra.iter().zip(rb).map(|(x, y)| x * y).sum();
     lanes.iter().sum::<f32>() + tail
+}
+
+/// [`z_in_box`] at the points `(xs[k], ys[k])`, into `out[k]`: four at a time in AVX2 where
+/// the CPU has it (the compiler left the per-point form scalar, about 40 instructions a
+/// point), bit for bit the same. `tw`, `th` > 0 and `z` holds `tw × th` values (the caller
+/// checks both).
+fn z_row_in_box(
+    z: &[f32],
+    (tw, th): (u32, u32),
+    b: [u32; 4],
+    (xs, ys): (&[f64], &[f64]),
+    out: &mut [f32],
+) {
+    let n = out.len().min(xs.len()).min(ys.len());
+    let mut done = 0;
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2")
+        && (tw as u64) * (th as u64) < (1 << 31)
+        && z.len() >= tw as usize * th as usize
+    {
+        // SAFETY: AVX2 (checked), and the sizes just checked.
+        done = unsafe { z_row_in_box_avx2(z, (tw, th), b, (&xs[..n], &ys[..n]), &mut out[..n]) };
+    }
+    for k in done..n {
+        out[k] = z_in_box(z, tw, th, b, xs[k], ys[k]);
+    }
+}
+
+/// The whole groups of four of [`z_row_in_box`]; returns how many points it did.
+///
+/// # Safety
+/// AVX2; `tw`, `th` > 0, `tw × th` < 2³¹ and `z.len() ≥ tw × th`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn z_row_in_box_avx2(
+    z: &[f32],
+    (tw, th): (u32, u32),
+    b: [u32; 4],
+    (xs, ys): (&[f64], &[f64]),
+    out: &mut [f32],
+) -> usize {
+    use super::sample::bilinear4_avx2;
+    use std::arch::x86_64::*;
+    let n = out.len().min(xs.len()).min(ys.len());
+    let body = n - n % 4;
+    // z_in_box's box: its far sides within the image.
+    let (bx0, by0) = (b[0] as f64, b[1] as f64);
+    let (bx1, by1) = (b[2].min(tw - 1) as f64, b[3].min(th - 1) as f64);
+    // SAFETY: xs, ys and out hold n ≥ k + 4 values at k; the reads' points are clamped into
+    // the box, which lies inside the image (bilinear4_avx2's contract with the caller's).
+    unsafe {
+        let (lo_x, lo_y) = (_mm256_set1_pd(bx0), _mm256_set1_pd(by0));
+        let (hi_x, hi_y) = (_mm256_set1_pd(bx1), _mm256_set1_pd(by1));
+        let nan = _mm_set1_ps(f32::NAN);
+        let low_halves = _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6);
+        let mut k = 0;
+        while k < body {
+            let (x, y) = (_mm256_loadu_pd(xs.as_ptr().add(k)), _mm256_loadu_pd(ys.as_ptr().add(k)));
+            let inside = _mm256_and_pd(
+                _mm256_and_pd(
+                    _mm256_cmp_pd::<_CMP_GE_OQ>(x, lo_x),
+                    _mm256_cmp_pd::<_CMP_GE_OQ>(y, lo_y),
+                ),
+                _mm256_and_pd(
+                    _mm256_cmp_pd::<_CMP_LE_OQ>(x, hi_x),
+                    _mm256_cmp_pd::<_CMP_LE_OQ>(y, hi_y),
+                ),
+            );
+            // Points outside read the box's corner instead (max gives its second operand,
+            // the bound, for NaN); inside, the point itself.
+            let xc = _mm256_min_pd(_mm256_max_pd(x, lo_x), hi_x);
+            let yc = _mm256_min_pd(_mm256_max_pd(y, lo_y), hi_y);
+            let v = bilinear4_avx2(z.as_ptr(), (tw, th), xc, yc);
+            let ins = _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(
+                _mm256_castpd_si256(inside),
+                low_halves,
+            ));
+            _mm_storeu_ps(out.as_mut_ptr().add(k), _mm_blendv_ps(nan, v, _mm_castsi128_ps(ins)));
+            k += 4;
+        }
+    }
+    body
 }
 
 /// z at a thermal point, bilinearly (as Algorithm 2's thermal tests read it), inside the
@@ -341,6 +433,40 @@ mod tests {
                     (d - shift).abs() < 0.3,
                     "true {shift}, searched around {centre}, textured {textured}: {d}"
                 );
+            }
+        }
+    }
+
+    #[test]
+    fn the_row_read_is_the_per_point_read_bit_for_bit() {
+        let (tw, th) = (9u32, 6u32);
+        let mut rng = crate::rng::Rng::new(5);
+        let z: Vec<f32> = (0..tw * th).map(|_| rng.range(-8.0, 8.0) as f32).collect();
+        // On the box's sides and the image's last row and column, beside them, far off, NaN.
+        let mut pts = vec![
+            (2.0, 1.0),
+            (6.0, 4.0),
+            (1.999, 1.0),
+            (8.0, 5.0),
+            (8.0, 2.5),
+            (3.5, 5.0),
+            (f64::NAN, 2.0),
+            (3.0, f64::NAN),
+            (1e300, 2.0),
+            (f64::NEG_INFINITY, 2.0),
+        ];
+        pts.extend((0..500).map(|_| (rng.range(-2.0, 11.0), rng.range(-2.0, 8.0))));
+        let (xs, ys): (Vec<f64>, Vec<f64>) = pts.into_iter().unzip();
+        // A box inside, one reaching past the image, and an empty one.
+        for b in [[2, 1, 6, 4], [1, 0, 20, 9], [7, 5, 3, 2]] {
+            // Lengths with every tail beside the groups of four.
+            for n in [xs.len(), xs.len() - 1, xs.len() - 2, xs.len() - 3, 3] {
+                let mut out = vec![0.0f32; n];
+                z_row_in_box(&z, (tw, th), b, (&xs[..n], &ys[..n]), &mut out);
+                for k in 0..n {
+                    let want = z_in_box(&z, tw, th, b, xs[k], ys[k]);
+                    assert_eq!(out[k].to_bits(), want.to_bits(), "{b:?} ({}, {})", xs[k], ys[k]);
+                }
             }
         }
     }

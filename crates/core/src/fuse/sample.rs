@@ -40,3 +40,46 @@ pub(crate) fn bilinear<T: Copy + Into<f64>>(raw: &[T], w: u32, h: u32, x: f64, y
     let bottom = c * (1.0 - fx) + d * fx;
     (top * (1.0 - fy) + bottom * fy) as f32
 }
+
+/// Four bilinear reads of a grey f32 image in AVX2 at points already clamped to within two
+/// pixels of it (`xc`, `yc`), the taps clamped into it: the operations of [`bilinear`] in its
+/// order, so bit for bit its value wherever its four taps are inside the image or clamped
+/// the same way (as at the last row and column).
+///
+/// # Safety
+/// The CPU must have AVX2; `z` holds `w × h` values (w, h > 0, w × h < 2³¹); `xc`, `yc` are
+/// finite and within −2 … 2³¹ − 1.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(crate) unsafe fn bilinear4_avx2(
+    z: *const f32,
+    (w, h): (u32, u32),
+    xc: std::arch::x86_64::__m256d,
+    yc: std::arch::x86_64::__m256d,
+) -> std::arch::x86_64::__m128 {
+    use std::arch::x86_64::*;
+    const FLOOR: i32 = _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC;
+    let (xf, yf) = (_mm256_round_pd::<FLOOR>(xc), _mm256_round_pd::<FLOOR>(yc));
+    let (fx, fy) = (_mm256_sub_pd(xc, xf), _mm256_sub_pd(yc, yf));
+    let (xi, yi) = (_mm256_cvttpd_epi32(xf), _mm256_cvttpd_epi32(yf));
+    let (zero, one_i) = (_mm_setzero_si128(), _mm_set1_epi32(1));
+    let (wmax, hmax) = (_mm_set1_epi32(w as i32 - 1), _mm_set1_epi32(h as i32 - 1));
+    let clamp = |v: __m128i, hi: __m128i| _mm_min_epi32(_mm_max_epi32(v, zero), hi);
+    let (x0, x1) = (clamp(xi, wmax), clamp(_mm_add_epi32(xi, one_i), wmax));
+    let wv = _mm_set1_epi32(w as i32);
+    let y0 = _mm_mullo_epi32(clamp(yi, hmax), wv);
+    let y1 = _mm_mullo_epi32(clamp(_mm_add_epi32(yi, one_i), hmax), wv);
+    // SAFETY: every index is y·w + x with 0 ≤ x < w, 0 ≤ y < h: inside z (the contract).
+    let tap = |i: __m128i| unsafe { _mm256_cvtps_pd(_mm_i32gather_ps::<4>(z, i)) };
+    let (a, b) = (tap(_mm_add_epi32(y0, x0)), tap(_mm_add_epi32(y0, x1)));
+    let (c, d) = (tap(_mm_add_epi32(y1, x0)), tap(_mm_add_epi32(y1, x1)));
+    let one = _mm256_set1_pd(1.0);
+    let gx = _mm256_sub_pd(one, fx);
+    let top = _mm256_add_pd(_mm256_mul_pd(a, gx), _mm256_mul_pd(b, fx));
+    let bottom = _mm256_add_pd(_mm256_mul_pd(c, gx), _mm256_mul_pd(d, fx));
+    _mm256_cvtpd_ps(_mm256_add_pd(
+        _mm256_mul_pd(top, _mm256_sub_pd(one, fy)),
+        _mm256_mul_pd(bottom, fy),
+    ))
+}

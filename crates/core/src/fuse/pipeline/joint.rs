@@ -792,6 +792,7 @@ unsafe fn z_tests_avx2(
     (z_loose, z_joint): (f32, f32),
     fused: bool,
 ) {
+    use crate::fuse::sample::bilinear4_avx2;
     use std::arch::x86_64::*;
     let n = p
         .at_x
@@ -808,13 +809,7 @@ unsafe fn z_tests_avx2(
         let (m_half, m_two) = (_mm256_set1_pd(-0.5), _mm256_set1_pd(-2.0));
         let (wfv, hfv) = (_mm256_set1_pd(wf), _mm256_set1_pd(hf));
         let (wcap, hcap) = (_mm256_set1_pd(wf + 2.0), _mm256_set1_pd(hf + 2.0));
-        let one = _mm256_set1_pd(1.0);
-        let (zero_i, one_i) = (_mm_setzero_si128(), _mm_set1_epi32(1));
-        let (wmax, hmax, w) = (
-            _mm_set1_epi32(tw as i32 - 1),
-            _mm_set1_epi32(th as i32 - 1),
-            _mm_set1_epi32(tw as i32),
-        );
+        let zero_i = _mm_setzero_si128();
         let (zl, zj) = (_mm_set1_ps(z_loose), _mm_set1_ps(z_joint));
         let abs_mask = _mm_castsi128_ps(_mm_set1_epi32(i32::MAX));
         let (t_fg, t_loose, ask) = (
@@ -830,9 +825,7 @@ unsafe fn z_tests_avx2(
         };
         // Byte 0 of each 32-bit lane.
         let pack = _mm_setr_epi8(0, 4, 8, 12, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1);
-        let clamp = |v: __m128i, hi: __m128i| _mm_min_epi32(_mm_max_epi32(v, zero_i), hi);
         let zp = z_img.as_ptr();
-        let tap = |i: __m128i| _mm256_cvtps_pd(_mm_i32gather_ps::<4>(zp, i));
         let (ax, ay) = (p.at_x.as_ptr(), p.at_y.as_ptr());
         let (fp, zo) = (p.flags.as_mut_ptr(), p.z.as_mut_ptr());
         let mut k = 0;
@@ -849,27 +842,10 @@ unsafe fn z_tests_avx2(
                 ),
             );
             let nan_x = _mm256_cmp_pd::<_CMP_UNORD_Q>(x, x);
-            // `floor`: max then min (max returns its second operand, −2, for NaN).
+            // `floor`'s clamp: max then min (max returns its second operand, −2, for NaN).
             let xc = _mm256_min_pd(_mm256_max_pd(x, m_two), wcap);
             let yc = _mm256_min_pd(_mm256_max_pd(y, m_two), hcap);
-            let (xf, yf) = (
-                _mm256_round_pd::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(xc),
-                _mm256_round_pd::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(yc),
-            );
-            let (fx, fy) = (_mm256_sub_pd(xc, xf), _mm256_sub_pd(yc, yf));
-            let (xi, yi) = (_mm256_cvttpd_epi32(xf), _mm256_cvttpd_epi32(yf));
-            let (x0, x1) = (clamp(xi, wmax), clamp(_mm_add_epi32(xi, one_i), wmax));
-            let y0 = _mm_mullo_epi32(clamp(yi, hmax), w);
-            let y1 = _mm_mullo_epi32(clamp(_mm_add_epi32(yi, one_i), hmax), w);
-            let (a, b) = (tap(_mm_add_epi32(y0, x0)), tap(_mm_add_epi32(y0, x1)));
-            let (c, d) = (tap(_mm_add_epi32(y1, x0)), tap(_mm_add_epi32(y1, x1)));
-            let gx = _mm256_sub_pd(one, fx);
-            let top = _mm256_add_pd(_mm256_mul_pd(a, gx), _mm256_mul_pd(b, fx));
-            let bottom = _mm256_add_pd(_mm256_mul_pd(c, gx), _mm256_mul_pd(d, fx));
-            let zz = _mm256_cvtpd_ps(_mm256_add_pd(
-                _mm256_mul_pd(top, _mm256_sub_pd(one, fy)),
-                _mm256_mul_pd(bottom, fy),
-            ));
+            let zz = bilinear4_avx2(zp, (tw, th), xc, yc);
             let zz = _mm_and_ps(zz, abs_mask);
             let t = _mm_or_si128(
                 _mm_and_si128(_mm_castps_si128(_mm_cmpgt_ps(zz, zj)), t_fg),
