@@ -1541,20 +1541,8 @@ fn blob_boundary<S: crate::geom::Space>(
     map: impl Fn(Pt<S>) -> Option<Pt<RectPx>>,
 ) -> BoundarySegments<RectPx> {
     let bb = b.bbox;
-    BoundarySegments::<S>::from_rows(
-        bb.x0,
-        bb.y0,
-        bb.width(),
-        bb.height(),
-        |y, row| {
-            for s in b.spans_in_row(y) {
-                let (a, z) = (s.x0.max(bb.x0) - bb.x0, s.x1 + 1 - bb.x0);
-                let z = (z as usize).min(row.len());
-                row[a as usize..z].fill(true);
-            }
-        },
-        map,
-    )
+    let runs = b.spans.iter().map(|s| (s.y, s.x0, s.x1));
+    BoundarySegments::<S>::from_runs(bb.x0, bb.y0, bb.width(), bb.height(), runs, map)
 }
 
 fn x_range(b: &BoundarySegments<RectPx>) -> (f64, f64) {

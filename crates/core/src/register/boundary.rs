@@ -158,6 +158,136 @@ impl<S: Space> BoundarySegments<S> {
         BoundarySegments { segments }
     }
 
+    /// [`Self::from_rows`] of a region given as its runs `(y, x_first, x_last)` in raster
+    /// order (a blob's spans): the same segments in the same order, at a cost in the runs and
+    /// the boundary's length instead of the box's area (this runs on every blob of every
+    /// frame, and from whole rows it was a scan of every box pixel). Runs are clipped to the
+    /// box; runs of a row that touch or overlap are joined; runs out of order are sorted.
+    pub fn from_runs<T: Space>(
+        x0: u32,
+        y0: u32,
+        w: u32,
+        h: u32,
+        runs: impl IntoIterator<Item = (u32, u32, u32)>,
+        map: impl Fn(Pt<S>) -> Option<Pt<T>>,
+    ) -> BoundarySegments<T> {
+        let (w, h) = (w as i64, h as i64);
+        // Each row's runs as half-open column ranges relative to the box, `starts[r]..` in
+        // `ranges`.
+        let mut runs: Vec<(u32, u32, u32)> = runs.into_iter().collect();
+        if !runs.is_sorted() {
+            runs.sort_unstable();
+        }
+        let mut ranges: Vec<(i64, i64)> = Vec::with_capacity(runs.len());
+        let mut starts = vec![0usize; h as usize + 1];
+        let mut row = 0i64;
+        for (y, a, b) in runs {
+            let r = y as i64 - y0 as i64;
+            let (a, b) = ((a as i64 - x0 as i64).max(0), (b as i64 + 1 - x0 as i64).min(w));
+            if r < 0 || r >= h || a >= b {
+                continue;
+            }
+            while row < r {
+                row += 1;
+                starts[row as usize] = ranges.len();
+            }
+            let in_row = ranges.len() > starts[r as usize];
+            match ranges.last_mut() {
+                Some(last) if in_row && a <= last.1 => {
+                    last.1 = last.1.max(b);
+                }
+                _ => ranges.push((a, b)),
+            }
+        }
+        while row < h {
+            row += 1;
+            starts[row as usize] = ranges.len();
+        }
+        let row_ranges = |r: i64| -> &[(i64, i64)] {
+            if r < 0 || r >= h {
+                &[]
+            } else {
+                &ranges[starts[r as usize]..starts[r as usize + 1]]
+            }
+        };
+        let max_run = MAX_RUN_PX as i64;
+        let (x0, y0) = (x0 as i64, y0 as i64);
+        let mut segments = Vec::new();
+        let mut push = |a: Pt<S>, b: Pt<S>| {
+            if let (Some(a), Some(b)) = (map(a), map(b)) {
+                segments.push(Segment { a, b });
+            }
+        };
+        // Horizontal edges between rows r − 1 and r: where exactly one of them is foreground,
+        // in pieces of one side (foreground below or above), cut every `max_run` pixels.
+        let mut cuts: Vec<i64> = Vec::new();
+        for r in 0..=h {
+            let (above, below) = (row_ranges(r - 1), row_ranges(r));
+            cuts.clear();
+            cuts.extend(above.iter().chain(below).flat_map(|&(a, b)| [a, b]));
+            cuts.sort_unstable();
+            cuts.dedup();
+            let inside = |rs: &[(i64, i64)], x: i64| rs.iter().any(|&(a, b)| a <= x && x < b);
+            let yy = (y0 + r) as f64 - 0.5;
+            // The open run: (start, end, side).
+            let mut run: Option<(i64, i64, bool)> = None;
+            let mut flush = |run: Option<(i64, i64, bool)>| {
+                if let Some((mut s, e, _)) = run {
+                    while s < e {
+                        let t = (s + max_run).min(e);
+                        push(
+                            Pt::new((x0 + s) as f64 - 0.5, yy),
+                            Pt::new((x0 + t) as f64 - 0.5, yy),
+                        );
+                        s = t;
+                    }
+                }
+            };
+            for pair in cuts.windows(2) {
+                let (p, q) = (pair[0], pair[1]);
+                let (up, down) = (inside(above, p), inside(below, p));
+                if up == down {
+                    continue;
+                }
+                match run {
+                    Some((s, e, side)) if e == p && side == down => run = Some((s, q, side)),
+                    _ => {
+                        flush(run);
+                        run = Some((p, q, down));
+                    }
+                }
+            }
+            flush(run);
+        }
+        // Vertical unit edges (x of the edge's right pixel, row, foreground is right), then
+        // column by column, merged into runs down each column.
+        let mut vertical: Vec<(i64, i64, bool)> = Vec::with_capacity(2 * ranges.len());
+        for r in 0..h {
+            for &(a, b) in row_ranges(r) {
+                vertical.push((x0 + a, y0 + r, true));
+                vertical.push((x0 + b, y0 + r, false));
+            }
+        }
+        let vertical = column_major(&vertical, x0, w as usize + 1);
+        let mut run: Option<(i64, i64, i64, bool)> = None; // (x, start y, last y, side)
+        for &(x, y, side) in &vertical {
+            if let Some((rx, s, last, rs)) = run {
+                if rx == x && y == last + 1 && side == rs && y - s < max_run {
+                    run = Some((rx, s, y, rs));
+                    continue;
+                }
+                let xx = rx as f64 - 0.5;
+                push(Pt::new(xx, s as f64 - 0.5), Pt::new(xx, last as f64 + 0.5));
+            }
+            run = Some((x, y, y, side));
+        }
+        if let Some((rx, s, last, _)) = run {
+            let xx = rx as f64 - 0.5;
+            push(Pt::new(xx, s as f64 - 0.5), Pt::new(xx, last as f64 + 0.5));
+        }
+        BoundarySegments { segments }
+    }
+
     /// Maps every endpoint; segments with an endpoint that does not map are dropped.
     pub fn map<T: Space>(&self, f: impl Fn(Pt<S>) -> Option<Pt<T>>) -> BoundarySegments<T> {
         BoundarySegments {
@@ -210,7 +340,9 @@ impl<S: Space> BoundarySegments<S> {
                 }
             }
         }
-        hits.sort_by(|a, b| a.0.cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        // Grouped by line with a counting sort, then each line's few crossings sorted: the
+        // order of one sort on (line, x), where equal x are equal bits, without its cost (a
+        // sort of all the hits was half of this function's).
         let mut starts = vec![0usize; lines + 1];
         for &(k, _) in &hits {
             starts[k + 1] += 1;
@@ -218,10 +350,16 @@ impl<S: Space> BoundarySegments<S> {
         for k in 0..lines {
             starts[k + 1] += starts[k];
         }
-        LineCrossings {
-            starts,
-            xs: hits.into_iter().map(|h| h.1).collect(),
+        let mut next = starts.clone();
+        let mut xs = vec![0.0; hits.len()];
+        for &(k, x) in &hits {
+            xs[next[k]] = x;
+            next[k] += 1;
         }
+        for k in 0..lines {
+            xs[starts[k]..starts[k + 1]].sort_unstable_by(f64::total_cmp);
+        }
+        LineCrossings { starts, xs }
     }
 
     /// Sorted x positions where the horizontal line at `y` crosses the boundary. Half-open
@@ -418,6 +556,44 @@ mod tests {
             proptest::prop_assert_eq!(fast, slow);
         }
 
+        /// The runs of a region give its rows' boundary: each row's maximal runs; or each cut
+        /// in two overlapping halves given out of order, or in two touching halves (joined
+        /// again), some reaching past the box. Sparse to full rows, so that runs are cut.
+        #[test]
+        fn runs_give_the_rows_boundary(
+            w in 1u32..30, h in 1u32..12, bits in proptest::collection::vec(0u8..4, 360),
+            x0 in 0u32..5, y0 in 0u32..5, mode in 0u8..3, density in 1u8..5,
+        ) {
+            let inside = |x: u32, y: u32| {
+                let (i, j) = ((x - x0) as usize, (y - y0) as usize);
+                bits[(j * 30 + i) % 360] < density
+            };
+            let mut runs = Vec::new();
+            for y in y0..y0 + h {
+                let mut x = x0;
+                while x < x0 + w {
+                    if !inside(x, y) {
+                        x += 1;
+                        continue;
+                    }
+                    let a = x;
+                    while x < x0 + w && inside(x, y) {
+                        x += 1;
+                    }
+                    let (b, m) = (x - 1, (a + x - 1) / 2);
+                    match mode {
+                        1 if b > a => runs.extend([(y, m, b), (y, a, m)]),
+                        1 if a == x0 => runs.push((y, a.saturating_sub(3), b)),
+                        2 if b > a => runs.extend([(y, a, m), (y, m + 1, b)]),
+                        _ => runs.push((y, a, b)),
+                    }
+                }
+            }
+            let slow = BoundarySegments::<ColorPx>::from_region(x0, y0, w, h, inside);
+            let fast = BoundarySegments::<ColorPx>::from_runs(x0, y0, w, h, runs, Some);
+            proptest::prop_assert_eq!(fast, slow);
+        }
+
         /// Wide rows of a few boxes: long stretches without an edge (skipped a block at a time)
         /// and long runs (cut at `MAX_RUN_PX`).
         #[test]
@@ -439,8 +615,10 @@ mod tests {
         fn line_crossings_equal_one_line_at_a_time(
             w in 1u32..20, h in 1u32..20, bits in proptest::collection::vec(0u8..2, 400),
             y0 in -3.0f64..5.0, step in 0.1f64..2.5, lines in 0usize..60,
-            sx in 0.5f64..2.0, sy in 0.5f64..2.0, shear in -0.3f64..0.3,
+            sx in 0.5f64..2.0, sy in 0.5f64..2.0, shear in -0.3f64..0.3, mirror: bool,
         ) {
+            // A mirrored map reverses the segments' order along each line.
+            let sx = if mirror { -sx } else { sx };
             let b = BoundarySegments::<ColorPx>::from_region(0, 0, w, h, |x, y| {
                 bits[(y * 20 + x) as usize] == 1
             })
