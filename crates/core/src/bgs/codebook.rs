@@ -2628,6 +2628,30 @@ mod tests {
     }
 
     #[test]
+    fn the_background_planes_of_rows_wider_than_a_block_are_the_per_pixel_colours() {
+        // Rows of several 64-pixel blocks, from offsets that do not start a block, and a row
+        // that runs past the image.
+        let mut rng = Rng::new(31);
+        let frames = two_colour_frames(150, 2, 24, 3, &mut rng);
+        let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
+        let m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
+        assert!(m.n_bg.iter().any(|&c| c >= 2), "pixels with two codewords");
+        for (x0, y, len) in [(0u32, 0u32, 150usize), (5, 1, 140), (70, 0, 100)] {
+            let mut planes = vec![vec![7.0f32; len]; 3];
+            let mut has = vec![true; len];
+            let [p0, p1, p2] = &mut planes[..] else {
+                unreachable!()
+            };
+            m.background_planes_row(x0, y, [p0, p1, p2], &mut has);
+            for k in 0..len {
+                let want = m.background_colour(x0 + k as u32, y);
+                let got = has[k].then_some([planes[0][k], planes[1][k], planes[2][k]]);
+                assert_eq!(got, want, "({x0} + {k}, {y})");
+            }
+        }
+    }
+
+    #[test]
     fn compact_frozen_path_agrees_with_exact_test() {
         let mut rng = Rng::new(17);
         let frames = two_colour_frames(40, 30, 20, 4, &mut rng);

@@ -269,10 +269,12 @@ fn z_row_in_box(
     let mut done = 0;
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2")
+        && tw > 0
+        && th > 0
         && (tw as u64) * (th as u64) < (1 << 31)
         && z.len() >= tw as usize * th as usize
     {
-        // SAFETY: AVX2 (checked), and the sizes just checked.
+        // SAFETY: AVX2, nonzero sizes whose product fits, and z that large: all just checked.
         done = unsafe { z_row_in_box_avx2(z, (tw, th), b, (&xs[..n], &ys[..n]), &mut out[..n]) };
     }
     for k in done..n {
@@ -300,8 +302,9 @@ unsafe fn z_row_in_box_avx2(
     // z_in_box's box: its far sides within the image.
     let (bx0, by0) = (b[0] as f64, b[1] as f64);
     let (bx1, by1) = (b[2].min(tw - 1) as f64, b[3].min(th - 1) as f64);
-    // SAFETY: xs, ys and out hold n ≥ k + 4 values at k; the reads' points are clamped into
-    // the box, which lies inside the image (bilinear4_avx2's contract with the caller's).
+    // SAFETY: xs, ys and out hold n ≥ k + 4 values at k; the reads' points are clamped to the
+    // box's sides, which lie inside the image even where the box is empty (the upper bound is
+    // applied last): bilinear4_avx2's contract with the caller's.
     unsafe {
         let (lo_x, lo_y) = (_mm256_set1_pd(bx0), _mm256_set1_pd(by0));
         let (hi_x, hi_y) = (_mm256_set1_pd(bx1), _mm256_set1_pd(by1));
@@ -309,7 +312,10 @@ unsafe fn z_row_in_box_avx2(
         let low_halves = _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6);
         let mut k = 0;
         while k < body {
-            let (x, y) = (_mm256_loadu_pd(xs.as_ptr().add(k)), _mm256_loadu_pd(ys.as_ptr().add(k)));
+            let (x, y) = (
+                _mm256_loadu_pd(xs.as_ptr().add(k)),
+                _mm256_loadu_pd(ys.as_ptr().add(k)),
+            );
             let inside = _mm256_and_pd(
                 _mm256_and_pd(
                     _mm256_cmp_pd::<_CMP_GE_OQ>(x, lo_x),
@@ -320,16 +326,20 @@ unsafe fn z_row_in_box_avx2(
                     _mm256_cmp_pd::<_CMP_LE_OQ>(y, hi_y),
                 ),
             );
-            // Points outside read the box's corner instead (max gives its second operand,
-            // the bound, for NaN); inside, the point itself.
-            let xc = _mm256_min_pd(_mm256_max_pd(x, lo_x), hi_x);
-            let yc = _mm256_min_pd(_mm256_max_pd(y, lo_y), hi_y);
+            // Points outside read at the box's side instead (max gives its second operand, the
+            // bound, for NaN); inside, the point itself, unclamped (max of −0.0 and +0.0 would
+            // give +0.0, and the sign of a zero fraction reaches the value).
+            let xc = _mm256_blendv_pd(_mm256_min_pd(_mm256_max_pd(x, lo_x), hi_x), x, inside);
+            let yc = _mm256_blendv_pd(_mm256_min_pd(_mm256_max_pd(y, lo_y), hi_y), y, inside);
             let v = bilinear4_avx2(z.as_ptr(), (tw, th), xc, yc);
             let ins = _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(
                 _mm256_castpd_si256(inside),
                 low_halves,
             ));
-            _mm_storeu_ps(out.as_mut_ptr().add(k), _mm_blendv_ps(nan, v, _mm_castsi128_ps(ins)));
+            _mm_storeu_ps(
+                out.as_mut_ptr().add(k),
+                _mm_blendv_ps(nan, v, _mm_castsi128_ps(ins)),
+            );
             k += 4;
         }
     }
@@ -441,9 +451,18 @@ mod tests {
     fn the_row_read_is_the_per_point_read_bit_for_bit() {
         let (tw, th) = (9u32, 6u32);
         let mut rng = crate::rng::Rng::new(5);
-        let z: Vec<f32> = (0..tw * th).map(|_| rng.range(-8.0, 8.0) as f32).collect();
-        // On the box's sides and the image's last row and column, beside them, far off, NaN.
+        let mut z: Vec<f32> = (0..tw * th).map(|_| rng.range(-8.0, 8.0) as f32).collect();
+        // Signed zeros (the sign of a zero weight reaches the value there) and an infinity.
+        z[..4].copy_from_slice(&[-0.0, 1.0, 0.0, -0.0]);
+        z[9] = -1.0;
+        z[20] = f32::INFINITY;
+        // On the box's sides and the image's last row and column, beside them, far off, NaN,
+        // negative zero.
         let mut pts = vec![
+            (-0.0, 0.0),
+            (0.0, -0.0),
+            (-0.0, -0.0),
+            (-0.0, 0.5),
             (2.0, 1.0),
             (6.0, 4.0),
             (1.999, 1.0),
@@ -458,14 +477,20 @@ mod tests {
         pts.extend((0..500).map(|_| (rng.range(-2.0, 11.0), rng.range(-2.0, 8.0))));
         let (xs, ys): (Vec<f64>, Vec<f64>) = pts.into_iter().unzip();
         // A box inside, one reaching past the image, and an empty one.
-        for b in [[2, 1, 6, 4], [1, 0, 20, 9], [7, 5, 3, 2]] {
+        for b in [[2, 1, 6, 4], [1, 0, 20, 9], [0, 0, 3, 3], [7, 5, 3, 2]] {
             // Lengths with every tail beside the groups of four.
             for n in [xs.len(), xs.len() - 1, xs.len() - 2, xs.len() - 3, 3] {
                 let mut out = vec![0.0f32; n];
                 z_row_in_box(&z, (tw, th), b, (&xs[..n], &ys[..n]), &mut out);
                 for k in 0..n {
                     let want = z_in_box(&z, tw, th, b, xs[k], ys[k]);
-                    assert_eq!(out[k].to_bits(), want.to_bits(), "{b:?} ({}, {})", xs[k], ys[k]);
+                    assert_eq!(
+                        out[k].to_bits(),
+                        want.to_bits(),
+                        "{b:?} ({}, {})",
+                        xs[k],
+                        ys[k]
+                    );
                 }
             }
         }

@@ -43,12 +43,14 @@ pub(crate) fn bilinear<T: Copy + Into<f64>>(raw: &[T], w: u32, h: u32, x: f64, y
 
 /// Four bilinear reads of a grey f32 image in AVX2 at points already clamped to within two
 /// pixels of it (`xc`, `yc`), the taps clamped into it: the operations of [`bilinear`] in its
-/// order, so bit for bit its value wherever its four taps are inside the image or clamped
-/// the same way (as at the last row and column).
+/// order (the floor by rounding instead of truncating and correcting, the same integer), so
+/// bit for bit its value wherever its four taps are inside the image or clamped the same way
+/// (as at the last row and column).
 ///
 /// # Safety
 /// The CPU must have AVX2; `z` holds `w × h` values (w, h > 0, w × h < 2³¹); `xc`, `yc` are
-/// finite and within −2 … 2³¹ − 1.
+/// finite and within −2 … 2³¹ − 1 (a coordinate within a pixel of 2³¹ − 1 wraps its second
+/// tap to column or row 0: callers discard such lanes, which lie off the image).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
@@ -60,9 +62,16 @@ pub(crate) unsafe fn bilinear4_avx2(
 ) -> std::arch::x86_64::__m128 {
     use std::arch::x86_64::*;
     const FLOOR: i32 = _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC;
-    let (xf, yf) = (_mm256_round_pd::<FLOOR>(xc), _mm256_round_pd::<FLOOR>(yc));
-    let (fx, fy) = (_mm256_sub_pd(xc, xf), _mm256_sub_pd(yc, yf));
-    let (xi, yi) = (_mm256_cvttpd_epi32(xf), _mm256_cvttpd_epi32(yf));
+    let (xi, yi) = (
+        _mm256_cvttpd_epi32(_mm256_round_pd::<FLOOR>(xc)),
+        _mm256_cvttpd_epi32(_mm256_round_pd::<FLOOR>(yc)),
+    );
+    // The fraction against the integer's float, as `bilinear`'s is: at −0.0 it keeps the sign
+    // (−0.0 − 0.0), where against the rounded float (−0.0) it would not.
+    let (fx, fy) = (
+        _mm256_sub_pd(xc, _mm256_cvtepi32_pd(xi)),
+        _mm256_sub_pd(yc, _mm256_cvtepi32_pd(yi)),
+    );
     let (zero, one_i) = (_mm_setzero_si128(), _mm_set1_epi32(1));
     let (wmax, hmax) = (_mm_set1_epi32(w as i32 - 1), _mm_set1_epi32(h as i32 - 1));
     let clamp = |v: __m128i, hi: __m128i| _mm_min_epi32(_mm_max_epi32(v, zero), hi);

@@ -61,7 +61,7 @@ impl<S: Space> BoundarySegments<S> {
     ///
     /// Segments come in the order of the pixel-by-pixel definition: horizontal edges row by
     /// row, left to right, then vertical edges column by column, top to bottom. Cost is a few
-    /// byte compares per box pixel (this runs on every blob of every frame).
+    /// byte compares per box pixel (a blob's spans take [`Self::from_runs`] instead).
     pub fn from_rows<T: Space>(
         x0: u32,
         y0: u32,
@@ -158,11 +158,12 @@ impl<S: Space> BoundarySegments<S> {
         BoundarySegments { segments }
     }
 
-    /// [`Self::from_rows`] of a region given as its runs `(y, x_first, x_last)` in raster
-    /// order (a blob's spans): the same segments in the same order, at a cost in the runs and
-    /// the boundary's length instead of the box's area (this runs on every blob of every
-    /// frame, and from whole rows it was a scan of every box pixel). Runs are clipped to the
-    /// box; runs of a row that touch or overlap are joined; runs out of order are sorted.
+    /// [`Self::from_rows`] of a region given as its runs `(y, x_first, x_last)` (a blob's
+    /// spans): the same segments in the same order, at a cost in the runs and the boundary's
+    /// length instead of the box's area (this runs on every blob of every frame, and from
+    /// whole rows it was a scan of every box pixel). Runs may come in any order (raster order,
+    /// as spans come, is taken as it is); they are clipped to the box, and runs of a row that
+    /// touch or overlap are joined.
     pub fn from_runs<T: Space>(
         x0: u32,
         y0: u32,
@@ -183,7 +184,10 @@ impl<S: Space> BoundarySegments<S> {
         let mut row = 0i64;
         for (y, a, b) in runs {
             let r = y as i64 - y0 as i64;
-            let (a, b) = ((a as i64 - x0 as i64).max(0), (b as i64 + 1 - x0 as i64).min(w));
+            let (a, b) = (
+                (a as i64 - x0 as i64).max(0),
+                (b as i64 + 1 - x0 as i64).min(w),
+            );
             if r < 0 || r >= h || a >= b {
                 continue;
             }
@@ -227,7 +231,15 @@ impl<S: Space> BoundarySegments<S> {
             cuts.extend(above.iter().chain(below).flat_map(|&(a, b)| [a, b]));
             cuts.sort_unstable();
             cuts.dedup();
-            let inside = |rs: &[(i64, i64)], x: i64| rs.iter().any(|&(a, b)| a <= x && x < b);
+            // Whether each row covers a piece's start: the pieces come left to right, so one
+            // pointer per row walks its runs once (linear in the runs).
+            let (mut ia, mut ib) = (0, 0);
+            let covers = |rs: &[(i64, i64)], i: &mut usize, x: i64| {
+                while *i < rs.len() && rs[*i].1 <= x {
+                    *i += 1;
+                }
+                *i < rs.len() && rs[*i].0 <= x
+            };
             let yy = (y0 + r) as f64 - 0.5;
             // The open run: (start, end, side).
             let mut run: Option<(i64, i64, bool)> = None;
@@ -245,7 +257,7 @@ impl<S: Space> BoundarySegments<S> {
             };
             for pair in cuts.windows(2) {
                 let (p, q) = (pair[0], pair[1]);
-                let (up, down) = (inside(above, p), inside(below, p));
+                let (up, down) = (covers(above, &mut ia, p), covers(below, &mut ib, p));
                 if up == down {
                     continue;
                 }
@@ -398,8 +410,6 @@ impl LineCrossings {
     }
 }
 
-/// The first `k ≥ from` with `a[k] != b[k]`, or the shorter length. Whole blocks are
-/// compared first (slice equality of `bool` is a `memcmp`).
 /// The vertical edges, found row by row, in column-major order: a counting sort on the
 /// column (`x0..x0 + columns`), which keeps each column's edges in the row order they were
 /// found in. Keys (x, y) are distinct, so this is the order a comparison sort on (x, y)
@@ -422,6 +432,8 @@ fn column_major(edges: &[(i64, i64, bool)], x0: i64, columns: usize) -> Vec<(i64
     out
 }
 
+/// The first `k ≥ from` with `a[k] != b[k]`, or the shorter length. Whole blocks are
+/// compared first (slice equality of `bool` is a `memcmp`).
 fn next_mismatch(a: &[bool], b: &[bool], from: usize) -> usize {
     const BLOCK: usize = 32;
     let n = a.len().min(b.len());

@@ -757,8 +757,8 @@ struct ThermalPlanes<'a> {
 /// Pass 2's z-score tests (not the thermal-only baseline) over the whole region, with the same
 /// operations as the per-pixel loop: the view test is `round_index`'s, and the bilinear read
 /// clamps its four taps, which inside the image are the unclamped ones (bit for bit
-/// [`bilinear`]). Blocks of branch-free loops without `Option`, which the compiler vectorises
-/// (AVX2 where the CPU has it). `tw`, `th` > 0, `tw × th` < 2³¹, and `z_img` holds at least
+/// [`bilinear`]). Blocks of branch-free loops without `Option` ([`z_tests_lanes`]), and a
+/// hand-written AVX2 kernel where the CPU has it ([`z_tests_avx2`]). `tw`, `th` > 0, `tw × th` < 2³¹, and `z_img` holds at least
 /// `tw × th` values.
 fn z_tests(
     p: ThermalPlanes<'_>,
@@ -779,7 +779,8 @@ fn z_tests(
 /// [`z_tests_lanes`] four pixels at a time in AVX2 intrinsics, the tail by
 /// [`z_tests_lanes`]. Written by hand because the compiler left the bilinear read and the
 /// tests scalar (about 70 instructions a pixel, 8 % of the pipeline's); the same IEEE
-/// operations in the same order (no FMA), so bit for bit the portable form.
+/// operations in the same order (no FMA; the floor by rounding, the same integer), so bit for
+/// bit the portable form.
 ///
 /// # Safety
 /// The CPU must have AVX2; `tw`, `th` > 0, `tw × th` < 2³¹ and `z_img.len() ≥ tw × th`.
@@ -821,7 +822,10 @@ unsafe fn z_tests_avx2(
         // The four 64-bit lane masks as 32-bit ones (their low halves).
         let low_halves = _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6);
         let narrow = |m: __m256d| {
-            _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(_mm256_castpd_si256(m), low_halves))
+            _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(
+                _mm256_castpd_si256(m),
+                low_halves,
+            ))
         };
         // Byte 0 of each 32-bit lane.
         let pack = _mm_setr_epi8(0, 4, 8, 12, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1);
@@ -851,10 +855,7 @@ unsafe fn z_tests_avx2(
                 _mm_and_si128(_mm_castps_si128(_mm_cmpgt_ps(zz, zj)), t_fg),
                 _mm_and_si128(_mm_castps_si128(_mm_cmpgt_ps(zz, zl)), t_loose),
             );
-            let in_view = _mm_or_si128(
-                t,
-                _mm_andnot_si128(_mm_cmpeq_epi32(t, zero_i), ask),
-            );
+            let in_view = _mm_or_si128(t, _mm_andnot_si128(_mm_cmpeq_epi32(t, zero_i), ask));
             let old_f = _mm_cvtepu8_epi32(_mm_cvtsi32_si128(
                 (fp.add(k) as *const i32).read_unaligned(),
             ));
@@ -934,7 +935,7 @@ fn z_tests_lanes(
             let z = ((top * (1.0 - fy) + bottom * fy) as f32).abs();
             let t = (T_FG * (z > z_joint) as u8) | (T_LOOSE * (z > z_loose) as u8);
             let in_view = t | (ASK * (t != 0) as u8);
-            // NaN (nowhere) leaves the pixel as it was: no flags, z 0.
+            // A NaN x (nowhere) leaves the pixel's flags and z as they were.
             fl[k] = if inside {
                 in_view
             } else if x.is_nan() {
@@ -1128,10 +1129,18 @@ mod tests {
     fn the_vector_z_tests_are_the_per_pixel_ones_bit_for_bit() {
         let (tw, th) = (7u32, 5u32);
         let mut rng = Rng::new(11);
-        let z_img: Vec<f32> = (0..35).map(|_| rng.range(-6.0, 6.0) as f32).collect();
-        // Undefined, on and beside the view's edges, far off, and NaN in y alone.
+        let mut z_img: Vec<f32> = (0..35).map(|_| rng.range(-6.0, 6.0) as f32).collect();
+        // Signed zeros and infinities among the z-scores.
+        z_img[..4].copy_from_slice(&[-0.0, 0.0, f32::INFINITY, -0.0]);
+        z_img[8] = f32::NEG_INFINITY;
+        // Undefined, on and beside the view's edges, far off, NaN in y alone and in both,
+        // negative zeros.
         let mut xs = vec![
             f64::NAN,
+            f64::NAN,
+            -0.0,
+            -0.0,
+            0.5,
             -0.5,
             -0.49,
             6.49,
@@ -1141,7 +1150,22 @@ mod tests {
             f64::INFINITY,
             3.0,
         ];
-        let mut ys = vec![2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, f64::NAN];
+        let mut ys = vec![
+            2.0,
+            f64::NAN,
+            -0.0,
+            0.3,
+            -0.0,
+            2.0,
+            2.0,
+            2.0,
+            2.0,
+            2.0,
+            2.0,
+            2.0,
+            2.0,
+            f64::NAN,
+        ];
         xs.extend([0.0, 3.0, 3.0, 9e18]);
         ys.extend([4.49, -0.49, 4.5, 1.0]);
         for _ in 0..3000 {
@@ -1150,13 +1174,19 @@ mod tests {
         }
         let (z_loose, z_joint) = (2.5f32, 4.0f32);
         let mut seen = [0usize; 4];
-        for fused in [false, true] {
-            let n = xs.len();
+        // Every tail beside the groups of four, and regions shorter than a group.
+        let full = xs.len();
+        let lengths = [full, full - 1, full - 2, full - 3, 3, 2, 1];
+        for (fused, n) in [false, true]
+            .into_iter()
+            .flat_map(|f| lengths.map(|n| (f, n)))
+        {
+            let (xs, ys) = (&xs[..n], &ys[..n]);
             // What a pixel holds before: kept where x is NaN, z kept off the view.
             let (mut flags, mut z) = (vec![C_FG; n], vec![7f32; n]);
             let planes = ThermalPlanes {
-                at_x: &xs,
-                at_y: &ys,
+                at_x: xs,
+                at_y: ys,
                 flags: &mut flags,
                 z: &mut z,
             };
@@ -1164,8 +1194,8 @@ mod tests {
             // The portable form too (the call above takes the AVX2 kernel where there is one).
             let (mut flags_p, mut z_p) = (vec![C_FG; n], vec![7f32; n]);
             let planes = ThermalPlanes {
-                at_x: &xs,
-                at_y: &ys,
+                at_x: xs,
+                at_y: ys,
                 flags: &mut flags_p,
                 z: &mut z_p,
             };
