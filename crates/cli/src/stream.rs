@@ -3,11 +3,14 @@
 //! long the input (the paper's system ran on live cameras, §6; this is its file-based
 //! stand-in).
 //!
-//! Two ways to hand frames to the pipeline, both on a reader thread:
-//! - [`prefetch`]: decode-ahead; the next pair is decoded while the current one is processed
-//!   (a bounded channel of 2, so at most two pairs wait). Every frame is processed.
-//! - [`live`]: a camera does not wait. The reader keeps only the newest pair; a pair not
-//!   taken before the next one arrives is dropped and counted.
+//! Three ways to hand frames to the pipeline:
+//! - [`prefetch`]: decode-ahead on a reader thread; the next pair is decoded while the current
+//!   one is processed (a bounded channel of 2, so at most two pairs wait). Every frame is
+//!   processed.
+//! - [`Inline`]: every frame, decoded on the processing thread (with one CPU, a reader thread
+//!   overlaps nothing; `segment` chooses, see its `Reader`).
+//! - [`live`]: a camera does not wait. The reader thread keeps only the newest pair; a pair
+//!   not taken before the next one arrives is dropped and counted.
 
 use crate::sequence::{read_color_reusing, read_thermal_reusing, FramePaths, ThermalImage};
 use crate::video::VideoReader;
@@ -268,6 +271,21 @@ impl FrameFeed for Prefetch {
     }
 }
 
+/// Reading on the processing thread, a pair at a time.
+pub struct Inline<S>(pub S);
+
+impl<S: FrameSource> FrameFeed for Inline<S> {
+    fn next_frame(&mut self) -> Result<Option<Frame>> {
+        self.0.next_frame()
+    }
+    fn dropped(&self) -> u64 {
+        0
+    }
+    fn give_back(&mut self, frame: Frame) {
+        self.0.give_back(frame)
+    }
+}
+
 #[derive(Default)]
 struct Slot {
     newest: Option<Frame>,
@@ -482,6 +500,28 @@ mod tests {
         let f2 = src.next_frame().unwrap().unwrap();
         assert!(has_its_own_pixels(&f2));
         drop(hold);
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn inline_reading_hands_pairs_back_and_every_frame_keeps_its_pixels() {
+        let (d, pairs) = png_pairs("inline-reuse", 5);
+        let mut p = Inline(DirSource::new(pairs));
+        let mut stems = Vec::new();
+        let mut buffers = std::collections::HashSet::new();
+        while let Some(f) = p.next_frame().unwrap() {
+            assert!(has_its_own_pixels(&f), "frame {}", f.stem);
+            buffers.insert(f.color.as_raw().as_ptr() as usize);
+            stems.push(f.stem.clone());
+            p.give_back(f);
+        }
+        assert_eq!(stems, (0..5).map(|i| i.to_string()).collect::<Vec<_>>());
+        assert_eq!(
+            buffers.len(),
+            1,
+            "each pair decoded into the one given back"
+        );
+        assert_eq!(p.dropped(), 0);
         let _ = std::fs::remove_dir_all(&d);
     }
 

@@ -899,6 +899,28 @@ fn segment_batch_of_sequences_equals_one_run_each() {
         let refs: Vec<&str> = a.iter().map(|s| s.as_str()).collect();
         thermovis(&refs)
     };
+    // Frames read on the processing thread or on a reader thread: the same outputs.
+    for reader in ["inline", "thread"] {
+        let out = format!("a_{reader}");
+        let o = seg(&["a"], &out, &["--reader", reader]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    for sub in ["mask", "mask_color", "mask_thermal"] {
+        let names = std::fs::read_dir(d.join("a_inline").join(sub)).unwrap();
+        let mut n = 0;
+        for e in names {
+            let e = e.unwrap();
+            let other = d.join("a_thread").join(sub).join(e.file_name());
+            assert_eq!(
+                std::fs::read(e.path()).unwrap(),
+                std::fs::read(other).unwrap()
+            );
+            n += 1;
+        }
+        assert!(n >= 6, "{sub}: {n} masks");
+    }
+    let tracks = |r: &str| std::fs::read(d.join(format!("a_{r}/tracks.jsonl"))).unwrap();
+    assert_eq!(tracks("inline"), tracks("thread"));
     let o = seg(&["a", "b"], "both", &["--jobs", "2"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     for name in ["a", "b"] {

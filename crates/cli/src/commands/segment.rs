@@ -128,6 +128,10 @@ pub struct Args {
     /// Testing aid: sleep this long after each frame (processing slower than the input).
     #[arg(long, hide = true, default_value_t = 0)]
     pub process_delay_ms: u64,
+    /// How frames are read without --live: `auto` (on the processing thread when the process
+    /// may use one CPU only, else a decode-ahead thread), `thread` or `inline`.
+    #[arg(long, hide = true, value_enum, default_value_t = Reader::Auto)]
+    pub reader: Reader,
     /// Flat-memory check: segment N frames of a synthetic scene rendered in memory (the
     /// preset's frames cycled), with its true calibration; nothing is read from disk.
     #[arg(long, hide = true, conflicts_with_all = ["seq", "color_video"])]
@@ -376,6 +380,32 @@ pub struct RunOptions<'a> {
     pub quiet: bool,
 }
 
+/// Where frames are decoded when every frame is processed (not `--live`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum Reader {
+    /// `Inline` when the process may run on one CPU only, else `Thread`.
+    #[default]
+    Auto,
+    /// A decode-ahead thread: the next pair is decoded while this one is processed.
+    Thread,
+    /// On the processing thread, before each pair.
+    Inline,
+}
+
+impl Reader {
+    /// With one CPU a reader thread overlaps nothing, and its switches and the caches it
+    /// takes cost: 12 interleaved pairs of `segment` on 300 whiteboard frames under
+    /// `taskset -c 0` took 0.79–0.92 s read inline against 0.83–1.03 s with the thread
+    /// (median 0.86 against 0.92; inline faster in 11 of the 12).
+    fn inline(self) -> bool {
+        match self {
+            Reader::Inline => true,
+            Reader::Thread => false,
+            Reader::Auto => std::thread::available_parallelism().is_ok_and(|n| n.get() == 1),
+        }
+    }
+}
+
 /// How frames are delivered and what else is written.
 #[derive(Debug, Clone, Default)]
 pub struct StreamOptions {
@@ -386,6 +416,8 @@ pub struct StreamOptions {
     pub video_fps: Option<f64>,
     /// Sleep after each frame (tests: processing slower than the input).
     pub process_delay: std::time::Duration,
+    /// Where frames are decoded when not live.
+    pub reader: Reader,
     /// Keep every frame's objects in the result (the demo; memory grows with the run).
     pub keep_objects: bool,
     /// Print peak resident memory every this many frames.
@@ -608,6 +640,13 @@ pub fn run_stream(
             one(&f, &mut pipeline)?;
         }
         Box::new(crate::stream::live(source, s.live_fps))
+    } else if s.reader.inline() {
+        let mut feed = crate::stream::Inline(source);
+        for f in replay {
+            one(&f, &mut pipeline)?;
+            feed.give_back(f);
+        }
+        Box::new(feed)
     } else {
         let mut feed = crate::stream::prefetch(source);
         // Each replayed frame is freed once processed, or handed to the reader to decode into.
@@ -949,6 +988,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
             .video_out
             .then(|| args.fps.or(input.fps).unwrap_or(25.0)),
         process_delay: std::time::Duration::from_millis(args.process_delay_ms),
+        reader: args.reader,
         keep_objects: false,
         report_memory_every: args.report_memory_every,
     };
