@@ -640,21 +640,18 @@ pub fn run_stream(
             one(&f, &mut pipeline)?;
         }
         Box::new(crate::stream::live(source, s.live_fps))
-    } else if s.reader.inline() {
-        let mut feed = crate::stream::Inline(source);
-        for f in replay {
-            one(&f, &mut pipeline)?;
-            feed.give_back(f);
-        }
-        Box::new(feed)
     } else {
-        let mut feed = crate::stream::prefetch(source);
+        let mut feed: Box<dyn FrameFeed> = if s.reader.inline() {
+            Box::new(crate::stream::Inline(source))
+        } else {
+            Box::new(crate::stream::prefetch(source))
+        };
         // Each replayed frame is freed once processed, or handed to the reader to decode into.
         for f in replay {
             one(&f, &mut pipeline)?;
             feed.give_back(f);
         }
-        Box::new(feed)
+        feed
     };
     while let Some(f) = feed.next_frame()? {
         one(&f, &mut pipeline)?;
