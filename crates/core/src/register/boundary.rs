@@ -137,24 +137,7 @@ impl<S: Space> BoundarySegments<S> {
             }
             std::mem::swap(&mut above, &mut below);
         }
-        // Vertical edges column by column, merged into runs down each column.
-        let vertical = column_major(&vertical, x0, wu + 1);
-        let mut run: Option<(i64, i64, i64, bool)> = None; // (x, start y, last y, side)
-        for &(x, y, side) in &vertical {
-            if let Some((rx, s, last, rs)) = run {
-                if rx == x && y == last + 1 && side == rs && y - s < max_run {
-                    run = Some((rx, s, y, rs));
-                    continue;
-                }
-                let xx = rx as f64 - 0.5;
-                push(Pt::new(xx, s as f64 - 0.5), Pt::new(xx, last as f64 + 0.5));
-            }
-            run = Some((x, y, y, side));
-        }
-        if let Some((rx, s, last, _)) = run {
-            let xx = rx as f64 - 0.5;
-            push(Pt::new(xx, s as f64 - 0.5), Pt::new(xx, last as f64 + 0.5));
-        }
+        vertical_runs(&vertical, x0, wu + 1, &mut push);
         BoundarySegments { segments }
     }
 
@@ -271,8 +254,7 @@ impl<S: Space> BoundarySegments<S> {
             }
             flush(run);
         }
-        // Vertical unit edges (x of the edge's right pixel, row, foreground is right), then
-        // column by column, merged into runs down each column.
+        // Vertical unit edges (x of the edge's right pixel, row, foreground is right).
         let mut vertical: Vec<(i64, i64, bool)> = Vec::with_capacity(2 * ranges.len());
         for r in 0..h {
             for &(a, b) in row_ranges(r) {
@@ -280,23 +262,7 @@ impl<S: Space> BoundarySegments<S> {
                 vertical.push((x0 + b, y0 + r, false));
             }
         }
-        let vertical = column_major(&vertical, x0, w as usize + 1);
-        let mut run: Option<(i64, i64, i64, bool)> = None; // (x, start y, last y, side)
-        for &(x, y, side) in &vertical {
-            if let Some((rx, s, last, rs)) = run {
-                if rx == x && y == last + 1 && side == rs && y - s < max_run {
-                    run = Some((rx, s, y, rs));
-                    continue;
-                }
-                let xx = rx as f64 - 0.5;
-                push(Pt::new(xx, s as f64 - 0.5), Pt::new(xx, last as f64 + 0.5));
-            }
-            run = Some((x, y, y, side));
-        }
-        if let Some((rx, s, last, _)) = run {
-            let xx = rx as f64 - 0.5;
-            push(Pt::new(xx, s as f64 - 0.5), Pt::new(xx, last as f64 + 0.5));
-        }
+        vertical_runs(&vertical, x0, w as usize + 1, &mut push);
         BoundarySegments { segments }
     }
 
@@ -407,6 +373,39 @@ impl LineCrossings {
             (Some(&a), Some(&b)) => &self.xs[a..b],
             _ => &[],
         }
+    }
+}
+
+/// The vertical unit edges `(x, y, foreground is right)` of a box whose columns start at
+/// `x0`, found row by row, as segments column by column: runs down each column of one side,
+/// cut at [`MAX_RUN_PX`], each through `push`.
+fn vertical_runs<S: Space>(
+    edges: &[(i64, i64, bool)],
+    x0: i64,
+    columns: usize,
+    push: &mut impl FnMut(Pt<S>, Pt<S>),
+) {
+    let max_run = MAX_RUN_PX as i64;
+    let mut segment = |x: i64, top: i64, bottom: i64| {
+        let xx = x as f64 - 0.5;
+        push(
+            Pt::new(xx, top as f64 - 0.5),
+            Pt::new(xx, bottom as f64 + 0.5),
+        );
+    };
+    let mut run: Option<(i64, i64, i64, bool)> = None; // (x, start y, last y, side)
+    for &(x, y, side) in &column_major(edges, x0, columns) {
+        if let Some((rx, s, last, rs)) = run {
+            if rx == x && y == last + 1 && side == rs && y - s < max_run {
+                run = Some((rx, s, y, rs));
+                continue;
+            }
+            segment(rx, s, last);
+        }
+        run = Some((x, y, y, side));
+    }
+    if let Some((rx, s, last, _)) = run {
+        segment(rx, s, last);
     }
 }
 
