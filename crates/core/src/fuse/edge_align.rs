@@ -295,7 +295,7 @@ unsafe fn z_row_in_box_avx2(
     (xs, ys): (&[f64], &[f64]),
     out: &mut [f32],
 ) -> usize {
-    use super::sample::bilinear4_avx2;
+    use super::sample::{bilinear4_avx2, narrow_mask_avx2};
     use std::arch::x86_64::*;
     let n = out.len().min(xs.len()).min(ys.len());
     let body = n - n % 4;
@@ -309,7 +309,6 @@ unsafe fn z_row_in_box_avx2(
         let (lo_x, lo_y) = (_mm256_set1_pd(bx0), _mm256_set1_pd(by0));
         let (hi_x, hi_y) = (_mm256_set1_pd(bx1), _mm256_set1_pd(by1));
         let nan = _mm_set1_ps(f32::NAN);
-        let low_halves = _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6);
         let mut k = 0;
         while k < body {
             let (x, y) = (
@@ -332,10 +331,7 @@ unsafe fn z_row_in_box_avx2(
             let xc = _mm256_blendv_pd(_mm256_min_pd(_mm256_max_pd(x, lo_x), hi_x), x, inside);
             let yc = _mm256_blendv_pd(_mm256_min_pd(_mm256_max_pd(y, lo_y), hi_y), y, inside);
             let v = bilinear4_avx2(z.as_ptr(), (tw, th), xc, yc);
-            let ins = _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(
-                _mm256_castpd_si256(inside),
-                low_halves,
-            ));
+            let ins = narrow_mask_avx2(inside);
             _mm_storeu_ps(
                 out.as_mut_ptr().add(k),
                 _mm_blendv_ps(nan, v, _mm_castsi128_ps(ins)),

@@ -92,3 +92,20 @@ pub(crate) unsafe fn bilinear4_avx2(
         _mm256_mul_pd(bottom, fy),
     ))
 }
+
+/// Four 64-bit lane masks (a comparison of `f64`s) as four 32-bit ones, their low halves: the
+/// width of the `f32` and `i32` lanes the results go to.
+///
+/// # Safety
+/// The CPU must have AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(crate) unsafe fn narrow_mask_avx2(m: std::arch::x86_64::__m256d) -> std::arch::x86_64::__m128i {
+    use std::arch::x86_64::*;
+    let low_halves = _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6);
+    _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(
+        _mm256_castpd_si256(m),
+        low_halves,
+    ))
+}

@@ -793,7 +793,7 @@ unsafe fn z_tests_avx2(
     (z_loose, z_joint): (f32, f32),
     fused: bool,
 ) {
-    use crate::fuse::sample::bilinear4_avx2;
+    use crate::fuse::sample::{bilinear4_avx2, narrow_mask_avx2};
     use std::arch::x86_64::*;
     let n = p
         .at_x
@@ -819,14 +819,6 @@ unsafe fn z_tests_avx2(
             _mm_set1_epi32(ASK as i32),
         );
         let out_v = _mm_set1_epi32(outside as i32);
-        // The four 64-bit lane masks as 32-bit ones (their low halves).
-        let low_halves = _mm256_setr_epi32(0, 2, 4, 6, 0, 2, 4, 6);
-        let narrow = |m: __m256d| {
-            _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(
-                _mm256_castpd_si256(m),
-                low_halves,
-            ))
-        };
         // Byte 0 of each 32-bit lane.
         let pack = _mm_setr_epi8(0, 4, 8, 12, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1);
         let zp = z_img.as_ptr();
@@ -859,7 +851,7 @@ unsafe fn z_tests_avx2(
             let old_f = _mm_cvtepu8_epi32(_mm_cvtsi32_si128(
                 (fp.add(k) as *const i32).read_unaligned(),
             ));
-            let (ins, nan) = (narrow(inside), narrow(nan_x));
+            let (ins, nan) = (narrow_mask_avx2(inside), narrow_mask_avx2(nan_x));
             let off_view = _mm_blendv_epi8(out_v, old_f, nan);
             let fl = _mm_blendv_epi8(off_view, in_view, ins);
             (fp.add(k) as *mut i32).write_unaligned(_mm_cvtsi128_si32(_mm_shuffle_epi8(fl, pack)));
