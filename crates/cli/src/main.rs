@@ -26,7 +26,7 @@ use std::process::ExitCode;
     about = "Segment people by fusing a visible-light and a thermal camera (Zhao & Cheung 2012)"
 )]
 struct Cli {
-    /// Hide progress output on stderr.
+    /// Hide progress on stderr and the human-readable summaries (`--json` output stays).
     #[arg(long, global = true)]
     quiet: bool,
     #[command(subcommand)]

@@ -494,6 +494,89 @@ fn simulated_scenes_are_deterministic_per_seed() {
     assert!(stderr_line(&o).contains("not empty"));
 }
 
+#[test]
+fn simulate_lights_a_floor_patch_and_writes_its_truth() {
+    let d = tmpdir("light_patch");
+    let write = |name: &str, extra: &[&str]| {
+        let p = d.join(name);
+        let mut args = vec![
+            "simulate",
+            "scene",
+            "--out",
+            p.to_str().unwrap(),
+            "--preset",
+            "stress",
+            "--frames",
+            "4",
+            "--calib-frames",
+            "4",
+        ];
+        args.extend_from_slice(extra);
+        (thermovis(&args), p)
+    };
+    let (o, plain) = write("plain", &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!plain.join("sim/highlight").exists());
+    let (o, lit) = write(
+        "lit",
+        &["--light-patch", "0.6,2.4,5,6.5", "--light-from", "2"],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for i in 0..4 {
+        let name = format!("{i:06}.png");
+        let truth = image::open(lit.join("sim/highlight").join(&name))
+            .unwrap()
+            .to_luma8();
+        let n = truth.pixels().filter(|p| p.0[0] == 255).count();
+        let (a, b) = (
+            image::open(plain.join("color").join(&name))
+                .unwrap()
+                .to_rgb8(),
+            image::open(lit.join("color").join(&name))
+                .unwrap()
+                .to_rgb8(),
+        );
+        if i < 2 {
+            assert_eq!(n, 0, "frame {i} is not lit yet");
+            assert_eq!(a, b, "frame {i} is the plain scene's");
+            continue;
+        }
+        assert!(n > 1000, "frame {i}: {n} lit pixels");
+        let sum = |img: &image::RgbImage| -> f64 {
+            img.pixels()
+                .zip(truth.pixels())
+                .filter(|(_, t)| t.0[0] == 255)
+                .map(|(p, _)| p.0.iter().map(|&v| v as f64).sum::<f64>())
+                .sum()
+        };
+        assert!(sum(&b) > 1.5 * sum(&a), "frame {i}: the patch is brighter");
+    }
+    // Bad patches are refused, naming the value, before anything is written.
+    for (name, extra, says) in [
+        ("rev", vec!["--light-patch", "2,1,5,6"], "x range: 2 to 1"),
+        ("three", vec!["--light-patch", "1,2,3"], "four numbers"),
+        (
+            "nan",
+            vec!["--light-patch", "-1,2,3,NaN"],
+            "z range: 3 to NaN",
+        ),
+        (
+            "late",
+            vec!["--light-patch", "0,1,5,6", "--light-from", "4"],
+            "frames: 4 to 4",
+        ),
+    ] {
+        let (o, p) = write(name, &extra);
+        assert!(!o.status.success(), "{name}");
+        assert!(
+            stderr_line(&o).contains(says),
+            "{name}: {}",
+            stderr_line(&o)
+        );
+        assert!(!p.exists(), "{name}: nothing written");
+    }
+}
+
 /// A sequence directory whose color/ and thermal/ link to a dataset's folders (nothing copied).
 fn linked_sequence(name: &str, color: &Path, thermal: &Path) -> PathBuf {
     let d = tmpdir(name).join("seq");

@@ -30,6 +30,27 @@ pub enum SimulateCommand {
         /// Disc positions in the calibration video.
         #[arg(long, default_value_t = 40)]
         calib_frames: usize,
+        /// Sunlight on a floor rectangle X0,X1,Z0,Z1 (metres: x across the room, z away from
+        /// the cameras; the stress scene's test uses 0.6,2.4,5,6.5): a highlight that colour
+        /// sees and thermal does not. Its truth goes to sim/highlight/ (score a method on it
+        /// with `eval --gt SEQ/sim/highlight`: the recall is the share kept).
+        #[arg(
+            long,
+            value_name = "X0,X1,Z0,Z1",
+            value_delimiter = ',',
+            allow_hyphen_values = true
+        )]
+        light_patch: Option<Vec<f64>>,
+        /// First lit frame of --light-patch.
+        #[arg(long, default_value_t = 0, requires = "light_patch")]
+        light_from: usize,
+        /// Frame after the last lit one (default: lit to the end).
+        #[arg(long, requires = "light_patch")]
+        light_until: Option<usize>,
+        /// Light added by --light-patch, a multiple of the floor's ambient colour (1 about
+        /// doubles its brightness).
+        #[arg(long, default_value_t = 1.0, requires = "light_patch")]
+        light_strength: f32,
         /// Write into an existing non-empty folder.
         #[arg(long)]
         force: bool,
@@ -53,10 +74,28 @@ pub fn run(cmd: SimulateCommand, global: Global) -> Result<()> {
             seed,
             frames,
             calib_frames,
+            light_patch,
+            light_from,
+            light_until,
+            light_strength,
             force,
         } => {
+            let mut scene = thermovis_sim::scene::preset(&preset, seed, frames)?;
+            if let Some(r) = light_patch {
+                anyhow::ensure!(
+                    r.len() == 4,
+                    "--light-patch takes four numbers X0,X1,Z0,Z1; got {}",
+                    r.len()
+                );
+                let until = light_until.unwrap_or(scene.frames);
+                scene.light_patch = Some(thermovis_sim::scene::LightPatch::new(
+                    [r[0], r[1]],
+                    [r[2], r[3]],
+                    [light_from, until],
+                    light_strength,
+                )?);
+            }
             crate::commands::segment::prepare_out(&out, &[], force)?;
-            let scene = thermovis_sim::scene::preset(&preset, seed, frames)?;
             let bar = crate::progress::bar(
                 (scene.frames + scene.background_frames) as u64,
                 "render",

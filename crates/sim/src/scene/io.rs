@@ -11,6 +11,8 @@
 //! SEQ/sim/shadow/000000.png …       extras outside the contract (readers ignore them): colour-view
 //! SEQ/sim/warm_chair/000000.png …   cast-shadow and warm-chair masks, and the thermal-view
 //! SEQ/sim/warm_chair_thermal/…      warm-chair masks (0/255), for end-to-end tests
+//! SEQ/sim/highlight/000000.png …    the lit floor of the scene's light patch (0/255; only
+//!                                   when it has one)
 //! ```
 //! `truth.json`'s `rig` is [`crate::rig::RigJson`]; each person has `id`, `center_m` (torso
 //! centre, colour camera frame), `bbox_color` and the extras `bbox_thermal`,
@@ -166,6 +168,10 @@ pub fn write_sequence_with_progress(
         mkdir(d)?;
     }
     let [color, thermal, bg_color, bg_thermal, gt, gt_thermal, shadow, warm, warm_t] = &dirs;
+    let highlight = scene.light_patch.map(|_| dir.join("sim/highlight"));
+    if let Some(d) = &highlight {
+        mkdir(d)?;
+    }
     let r = scene.renderer();
     // Frames are independent: render and encode several at once (rows are parallel too), so
     // PNG encoding overlaps rendering. Output bytes do not depend on the scheduling.
@@ -194,6 +200,9 @@ pub fn write_sequence_with_progress(
             save(&f.shadow_color, shadow.join(&name))?;
             save(&f.warm_chair_color, warm.join(&name))?;
             save(&f.warm_chair_thermal, warm_t.join(&name))?;
+            if let Some(d) = &highlight {
+                save(&f.highlight_color, d.join(&name))?;
+            }
             tick();
             Ok((f.stem, f.people))
         })

@@ -72,6 +72,7 @@ pub use room::{Chair, Light, Poster, Prop, PropKind, Room, Wall};
 pub use truth::{true_disparity, PersonTruth, TruthFile, TruthFrame};
 
 use crate::rig::StereoRig;
+use thermovis::Result;
 
 /// Thermal output bit depth.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -193,6 +194,40 @@ pub struct LightPatch {
     /// ambient term's colour at full strength): on the stress scene's floor, 1.0 about
     /// doubles its brightness (measured in the scene tests).
     pub strength: f32,
+}
+
+impl LightPatch {
+    /// A patch over `x` × `z` (floor metres: x across the room, z away from the cameras),
+    /// lit over `frames`. Errors, naming the value, unless both ranges are finite and
+    /// increasing, the frames are a non-empty range and the strength is finite and positive.
+    pub fn new(x: [f64; 2], z: [f64; 2], frames: [usize; 2], strength: f32) -> Result<Self> {
+        for (what, r) in [("x", x), ("z", z)] {
+            if !(r[0].is_finite() && r[1].is_finite() && r[0] < r[1]) {
+                return Err(thermovis::Error::invalid(
+                    format!("light patch {what} range"),
+                    format!("{} to {}; must be finite metres, increasing", r[0], r[1]),
+                ));
+            }
+        }
+        if frames[0] >= frames[1] {
+            return Err(thermovis::Error::invalid(
+                "light patch frames",
+                format!("{} to {}; must be a non-empty range", frames[0], frames[1]),
+            ));
+        }
+        if !(strength.is_finite() && strength > 0.0) {
+            return Err(thermovis::Error::invalid(
+                "light patch strength",
+                format!("{strength}; must be finite and positive"),
+            ));
+        }
+        Ok(LightPatch {
+            x,
+            z,
+            frames,
+            strength,
+        })
+    }
 }
 
 impl person::Seats for Scene {
