@@ -37,9 +37,12 @@
 //!
 //! ## Layout
 //! Codewords live in fixed slots per pixel, slot-major (`slot * pixels + pixel`), split in
-//! a hot part read by detection (colour, ‖v‖², squared brightness bounds) and a cold part
-//! (Ǐ, Î, frequency, λ, first and last access). Detection reads slot 0 of consecutive
-//! pixels contiguously, and needs no square root or division. Frozen detection uses a
+//! a hot part (colour) and a cold part (Ǐ, Î, frequency, λ, first and last access), one
+//! plane per field. Detection reads slot 0 of consecutive pixels contiguously. What it
+//! derives (‖v‖² and the squared brightness bounds) is recomputed from v, Ǐ and Î where it
+//! is read rather than stored: the same operations give the same bits, and the learning pass
+//! over every pixel, which waits on memory in `segment`, moves a quarter fewer bytes (its
+//! share of `segment`'s samples under `perf` went from 22 % to 14 %). Frozen detection uses a
 //! fixed-point copy of slot 0 (10 bytes a pixel, rebuilt after any learning) in a
 //! vectorised pass, then the exact test on the other slots of the few pixels that failed.
 //! Detection while learning is also compiled for AVX2 and chosen at run time where the CPU has
@@ -240,7 +243,10 @@ impl CodebookConfig {
     }
 }
 
-/// The detection-side data of a codeword.
+/// The detection-side data of a codeword: its colour and what detection derives from it and
+/// from its brightness range. Only the colour is stored in the planes ([`HotPlanes`]); the
+/// rest is recomputed where it is read ([`Hot::of`]), which is bit for bit what was stored
+/// and moves a third fewer bytes through the per-pixel passes.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 struct Hot {
     v: [f32; 3],
@@ -252,8 +258,20 @@ struct Hot {
 }
 
 impl Hot {
-    /// Algorithm 2's relaxed upper brightness bound, I_hi + `above` (the stored bounds are
-    /// [`CodebookConfig::bounds2`] of the codeword's range: every write refreshes them).
+    /// The codeword of colour `v` and brightness range [`i_min`, `i_max`]: ‖v‖² and
+    /// [`CodebookConfig::bounds2`] of the range.
+    #[inline(always)]
+    fn of(v: [f32; 3], i_min: f32, i_max: f32, cfg: &CodebookConfig) -> Hot {
+        let (lo2, hi2) = cfg.bounds2(i_min, i_max);
+        Hot {
+            v,
+            vv: v[0] * v[0] + v[1] * v[1] + v[2] * v[2],
+            lo2,
+            hi2,
+        }
+    }
+
+    /// Algorithm 2's relaxed upper brightness bound, I_hi + `above`.
     #[inline]
     fn relaxed_hi(&self, above: f32) -> f32 {
         self.hi2.sqrt() + above
@@ -266,16 +284,16 @@ impl Hot {
     }
 }
 
-/// The hot parts of all background codewords, one plane per slot and field
-/// (`v₀, v₁, v₂, ‖v‖², I_lo², I_hi²`), so that detection of slot 0 over consecutive pixels
-/// is a branch-free vectorisable pass over contiguous arrays.
+/// The colours of all background codewords, one plane per slot and channel (`v₀, v₁, v₂`),
+/// so that detection of slot 0 over consecutive pixels is a branch-free vectorisable pass
+/// over contiguous arrays.
 #[derive(Debug, Clone, PartialEq)]
 struct HotPlanes {
     n: usize,
     data: Vec<f32>,
 }
 
-const HOT_FIELDS: usize = 6;
+const HOT_FIELDS: usize = 3;
 
 impl HotPlanes {
     fn new(n: usize, slots: usize) -> Self {
@@ -285,37 +303,28 @@ impl HotPlanes {
         }
     }
     #[inline(always)]
-    fn get(&self, s: usize, i: usize) -> Hot {
+    fn v(&self, s: usize, i: usize) -> [f32; 3] {
         let b = s * HOT_FIELDS * self.n + i;
-        let d = &self.data;
-        let n = self.n;
-        Hot {
-            v: [d[b], d[b + n], d[b + 2 * n]],
-            vv: d[b + 3 * n],
-            lo2: d[b + 4 * n],
-            hi2: d[b + 5 * n],
-        }
+        let (d, n) = (&self.data, self.n);
+        [d[b], d[b + n], d[b + 2 * n]]
     }
     #[inline(always)]
-    fn set(&mut self, s: usize, i: usize, h: Hot) {
+    fn set(&mut self, s: usize, i: usize, v: [f32; 3]) {
         let b = s * HOT_FIELDS * self.n + i;
         let n = self.n;
         let d = &mut self.data;
-        d[b] = h.v[0];
-        d[b + n] = h.v[1];
-        d[b + 2 * n] = h.v[2];
-        d[b + 3 * n] = h.vv;
-        d[b + 4 * n] = h.lo2;
-        d[b + 5 * n] = h.hi2;
+        d[b] = v[0];
+        d[b + n] = v[1];
+        d[b + 2 * n] = v[2];
     }
-    /// The six field planes of slot `s`, writable.
+    /// The three colour planes of slot `s`, writable.
     fn slot_mut(&mut self, s: usize) -> [&mut [f32]; HOT_FIELDS] {
         let n = self.n;
         let b = s * HOT_FIELDS * n;
         let mut planes = self.data[b..b + HOT_FIELDS * n].chunks_exact_mut(n.max(1));
         std::array::from_fn(|_| planes.next().unwrap_or_default())
     }
-    /// The six field planes of slot `s`.
+    /// The three colour planes of slot `s`.
     fn slot(&self, s: usize) -> [&[f32]; HOT_FIELDS] {
         let n = self.n;
         let b = s * HOT_FIELDS * n;
@@ -411,11 +420,7 @@ impl Codeword {
     }
 
     fn refresh(&mut self, cfg: &CodebookConfig) {
-        let v = self.hot.v;
-        self.hot.vv = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
-        let (lo2, hi2) = cfg.bounds2(self.cold.i_min, self.cold.i_max);
-        self.hot.lo2 = lo2;
-        self.hot.hi2 = hi2;
+        self.hot = Hot::of(self.hot.v, self.cold.i_min, self.cold.i_max, cfg);
     }
 
     /// Kim's update of a matched codeword at time t.
@@ -548,25 +553,20 @@ fn update_slot0_counts(
 /// in the same order (`minps`/`maxps` are the `min`/`max` of non-NaN values), so the result is
 /// bit for bit the scalar update's.
 #[inline(always)]
-fn update_slot0_floats(planes: [&mut [f32]; 8], lanes: [&[f32]; 5], cfg: &CodebookConfig) {
+fn update_slot0_floats(planes: [&mut [f32]; 5], lanes: [&[f32]; 5], cfg: &CodebookConfig) {
     let len = lanes[4].len();
-    let [v0, v1, v2, vv, lo2, hi2, imin, imax] = planes;
+    let [v0, v1, v2, imin, imax] = planes;
     #[cfg(target_arch = "x86_64")]
     let done = {
         let wide = if std::arch::is_x86_feature_detected!("avx") {
-            let planes = [
-                &mut *v0, &mut *v1, &mut *v2, &mut *vv, &mut *lo2, &mut *hi2, &mut *imin,
-                &mut *imax,
-            ];
+            let planes = [&mut *v0, &mut *v1, &mut *v2, &mut *imin, &mut *imax];
             // SAFETY: the CPU has AVX (checked just above).
-            unsafe { update_slot0_avx(planes, lanes, cfg.alpha, cfg.beta, 0) }
+            unsafe { update_slot0_avx(planes, lanes, 0) }
         } else {
             0
         };
-        let planes = [
-            &mut *v0, &mut *v1, &mut *v2, &mut *vv, &mut *lo2, &mut *hi2, &mut *imin, &mut *imax,
-        ];
-        update_slot0_sse2(planes, lanes, cfg.alpha, cfg.beta, wide)
+        let planes = [&mut *v0, &mut *v1, &mut *v2, &mut *imin, &mut *imax];
+        update_slot0_sse2(planes, lanes, wide)
     };
     #[cfg(not(target_arch = "x86_64"))]
     let done = 0;
@@ -575,9 +575,7 @@ fn update_slot0_floats(planes: [&mut [f32]; 8], lanes: [&[f32]; 5], cfg: &Codebo
         let mut c = Codeword {
             hot: Hot {
                 v: [v0[k], v1[k], v2[k]],
-                vv: vv[k],
-                lo2: lo2[k],
-                hi2: hi2[k],
+                ..Hot::default()
             },
             cold: Cold {
                 i_min: imin[k],
@@ -587,7 +585,6 @@ fn update_slot0_floats(planes: [&mut [f32]; 8], lanes: [&[f32]; 5], cfg: &Codebo
         };
         c.update_mean_and_range([r[k], g[k], b[k]], 1.0 / (f_old[k] + 1.0), cfg);
         [v0[k], v1[k], v2[k]] = c.hot.v;
-        (vv[k], lo2[k], hi2[k]) = (c.hot.vv, c.hot.lo2, c.hot.hi2);
         (imin[k], imax[k]) = (c.cold.i_min, c.cold.i_max);
     }
 }
@@ -597,28 +594,27 @@ fn update_slot0_floats(planes: [&mut [f32]; 8], lanes: [&[f32]; 5], cfg: &Codebo
 /// at all. A straight-line loop over contiguous arrays, which the compiler vectorises.
 #[inline(always)]
 fn slot0_hits(
-    hot: &HotPlanes,
+    (hot, cold): (&HotPlanes, &ColdPlanes),
     n_bg: Option<&[u8]>,
     start: usize,
     [r, g, b]: [&[f32]; 3],
-    eps2: f32,
+    (eps2, cfg): (f32, &CodebookConfig),
     hit: &mut [bool],
 ) {
     let len = hit.len();
     let rng = start..start + len;
-    let [v0, v1, v2, vv, lo2, hi2] = hot.slot(0);
+    let [v0, v1, v2] = hot.slot(0);
     let (a0, a1, a2) = (&v0[rng.clone()], &v1[rng.clone()], &v2[rng.clone()]);
-    let (avv, alo, ahi) = (&vv[rng.clone()], &lo2[rng.clone()], &hi2[rng]);
+    let (amin, amax) = (&cold.i_min[rng.clone()], &cold.i_max[rng]);
     let (r, g, b) = (&r[..len], &g[..len], &b[..len]);
     let some = n_bg.map(|nb| &nb[..len]);
     for k in 0..len {
+        let h = Hot::of([a0[k], a1[k], a2[k]], amin[k], amax[k], cfg);
         let xx = r[k] * r[k] + g[k] * g[k] + b[k] * b[k];
         let dot = a0[k] * r[k] + a1[k] * g[k] + a2[k] * b[k];
         let has = some.is_none_or(|nb| nb[k] > 0);
-        hit[k] = has
-            & (xx >= alo[k])
-            & (xx <= ahi[k])
-            & ((xx <= eps2) | ((xx - eps2) * avv[k] < dot * dot));
+        hit[k] =
+            has & (xx >= h.lo2) & (xx <= h.hi2) & ((xx <= eps2) | ((xx - eps2) * h.vv < dot * dot));
     }
 }
 
@@ -637,16 +633,11 @@ fn update_slot0_block(
 ) {
     let len = hit.len();
     let rng = start..start + len;
-    let [v0, v1, v2, vv, lo2, hi2] = hot.slot_mut(0);
+    let [v0, v1, v2] = hot.slot_mut(0);
     let (v0, v1, v2) = (
         &mut v0[rng.clone()],
         &mut v1[rng.clone()],
         &mut v2[rng.clone()],
-    );
-    let (vv, lo2, hi2) = (
-        &mut vv[rng.clone()],
-        &mut lo2[rng.clone()],
-        &mut hi2[rng.clone()],
     );
     let c = cold;
     let (imin, imax) = (&mut c.i_min[rng.clone()], &mut c.i_max[rng.clone()]);
@@ -662,7 +653,7 @@ fn update_slot0_block(
     let mut sel = [0f32; LANE_BLOCK];
     update_slot0_counts([f, lam, q], hit, t, &mut f_old[..len], &mut sel[..len]);
     update_slot0_floats(
-        [v0, v1, v2, vv, lo2, hi2, imin, imax],
+        [v0, v1, v2, imin, imax],
         [r, g, b, &f_old[..len], &sel[..len]],
         cfg,
     );
@@ -685,10 +676,8 @@ macro_rules! slot0_kernel {
         $(#[$meta])*
         #[cfg(target_arch = "x86_64")]
         $($qual)* fn $name(
-            [v0, v1, v2, vv, lo2, hi2, imin, imax]: [&mut [f32]; 8],
+            [v0, v1, v2, imin, imax]: [&mut [f32]; 5],
             [r, g, b, f_old, sel]: [&[f32]; 5],
-            alpha: f32,
-            beta: f32,
             from: usize,
         ) -> usize {
             use std::arch::x86_64::*;
@@ -696,7 +685,7 @@ macro_rules! slot0_kernel {
             let end = from + len.saturating_sub(from) / $w * $w;
             // Every plane holds at least `len` lanes: the pointer reads and writes below stay
             // inside.
-            let planes_ok = [&*v0, &*v1, &*v2, &*vv, &*lo2, &*hi2, &*imin, &*imax]
+            let planes_ok = [&*v0, &*v1, &*v2, &*imin, &*imax]
                 .iter()
                 .chain([&r, &g, &b, &f_old])
                 .all(|p| p.len() >= len);
@@ -707,7 +696,7 @@ macro_rules! slot0_kernel {
             // at `k..k + $w` with `k + $w <= end <= len`, inside each slice (checked above);
             // unaligned loads and stores.
             unsafe {
-                let (va, vb, one) = ($set1(alpha), $set1(beta), $set1(1.0));
+                let one = $set1(1.0);
                 let ld = |p: &[f32], k: usize| $ld(p.as_ptr().add(k));
                 for k in (from..end).step_by($w) {
                     let h = ld(sel, k);
@@ -723,17 +712,11 @@ macro_rules! slot0_kernel {
                     // min(a, b) = a < b ? a : b; max(a, b) = a > b ? a : b.
                     let nmin = $min(omin, i);
                     let nmax = $max(omax, i);
-                    let lo = $mul(va, nmax);
-                    let hi = $min($mul(vb, nmax), $div(nmin, va));
-                    let nvv = $add($add($mul(n0, n0), $mul(n1, n1)), $mul(n2, n2));
                     let sel = |new: $v, old: $v| ($select)(h, new, old);
                     let st = |p: &mut [f32], v: $v| $st(p.as_mut_ptr().add(k), v);
                     st(v0, sel(n0, o0));
                     st(v1, sel(n1, o1));
                     st(v2, sel(n2, o2));
-                    st(vv, sel(nvv, ld(vv, k)));
-                    st(lo2, sel($mul(lo, lo), ld(lo2, k)));
-                    st(hi2, sel($mul(hi, hi), ld(hi2, k)));
                     st(imin, sel(nmin, omin));
                     st(imax, sel(nmax, omax));
                 }
@@ -815,7 +798,7 @@ impl CodebookTrainer {
             // Every book is empty: each pixel's first codeword.
             for i in 0..self.rest.len() {
                 let c = Codeword::new(frame.pixel(i), t, &self.config);
-                self.first_hot.set(0, i, c.hot);
+                self.first_hot.set(0, i, c.hot.v);
                 self.first_cold.set(i, c.cold);
             }
             return Ok(());
@@ -856,7 +839,14 @@ impl CodebookTrainer {
             fill_lanes(frame, start, len, &mut r, &mut g, &mut b);
             // Every pixel has a first codeword from frame 1 on.
             let lanes = [&r[..len], &g[..len], &b[..len]];
-            slot0_hits(&self.first_hot, None, start, lanes, eps2, &mut hit[..len]);
+            slot0_hits(
+                (&self.first_hot, &self.first_cold),
+                None,
+                start,
+                lanes,
+                (eps2, &cfg),
+                &mut hit[..len],
+            );
             let mut missed = hit[..len]
                 .iter()
                 .enumerate()
@@ -894,7 +884,7 @@ impl CodebookTrainer {
                 Some(c) if c.cold.q < q0 => *c = Codeword::new(x, t, &cfg),
                 _ => {
                     let c = Codeword::new(x, t, &cfg);
-                    self.first_hot.set(0, i, c.hot);
+                    self.first_hot.set(0, i, c.hot.v);
                     self.first_cold.set(i, c.cold);
                 }
             }
@@ -925,9 +915,10 @@ impl CodebookTrainer {
         let mut book = Vec::new();
         for (i, rest) in self.rest.into_iter().enumerate() {
             book.clear();
+            let cold = self.first_cold.get(i);
             book.push(Codeword {
-                hot: self.first_hot.get(0, i),
-                cold: self.first_cold.get(i),
+                hot: Hot::of(self.first_hot.v(0, i), cold.i_min, cold.i_max, &cfg),
+                cold,
             });
             book.extend(rest);
             for c in book.iter_mut() {
@@ -940,7 +931,7 @@ impl CodebookTrainer {
             book.sort_by_key(|c| std::cmp::Reverse(c.cold.f));
             book.truncate(k);
             for (s, c) in book.iter().enumerate() {
-                m.hot.set(s, i, c.hot);
+                m.hot.set(s, i, c.hot.v);
                 m.cold.set(s * n + i, c.cold);
             }
             m.n_bg[i] = book.len() as u8;
@@ -1009,6 +1000,19 @@ const FAST_V: f32 = 64.0;
 const FAST_I: f32 = 128.0;
 
 impl CodebookModel {
+    /// Background codeword `s` of pixel `i` as detection reads it (its colour from the
+    /// planes, the rest derived: [`Hot::of`]).
+    #[inline(always)]
+    fn hot_at(&self, s: usize, i: usize) -> Hot {
+        let j = s * self.pixels() + i;
+        Hot::of(
+            self.hot.v(s, i),
+            self.cold.i_min[j],
+            self.cold.i_max[j],
+            &self.config,
+        )
+    }
+
     fn empty(config: CodebookConfig, width: u32, height: u32) -> Self {
         let n = width as usize * height as usize;
         let k = config.max_codewords as usize;
@@ -1129,7 +1133,9 @@ impl CodebookModel {
     fn detect_frozen(&self, frame: ColorFrame<'_>, out: &mut [u8]) {
         let eps2 = self.config.eps_detect * self.config.eps_detect;
         // Pass 1: slot 0 (the most frequent codeword) for every pixel, branch-free.
-        let [v0, v1, v2, vv, lo2, hi2] = self.hot.slot(0);
+        let [v0, v1, v2] = self.hot.slot(0);
+        let (imin, imax) = (&self.cold.i_min, &self.cold.i_max);
+        let cfg = &self.config;
         let nbs = &self.n_bg[..];
         let n = out.len().min(nbs.len());
         // Blocks of pixels: de-interleave the frame into f32 lanes, then one straight-line
@@ -1142,15 +1148,16 @@ impl CodebookModel {
             fill_lanes(frame, start, len, &mut r, &mut g, &mut b);
             let rng = start..start + len;
             let (a0, a1, a2) = (&v0[rng.clone()], &v1[rng.clone()], &v2[rng.clone()]);
-            let (avv, alo, ahi) = (&vv[rng.clone()], &lo2[rng.clone()], &hi2[rng.clone()]);
+            let (amin, amax) = (&imin[rng.clone()], &imax[rng.clone()]);
             let (anb, o) = (&nbs[rng.clone()], &mut out[rng]);
             let (r, g, b) = (&r[..len], &g[..len], &b[..len]);
             for k in 0..len {
+                let h = Hot::of([a0[k], a1[k], a2[k]], amin[k], amax[k], cfg);
                 let xx = r[k] * r[k] + g[k] * g[k] + b[k] * b[k];
                 let dot = a0[k] * r[k] + a1[k] * g[k] + a2[k] * b[k];
-                let ok = (xx >= alo[k])
-                    & (xx <= ahi[k])
-                    & ((xx <= eps2) | ((xx - eps2) * avv[k] < dot * dot));
+                let ok = (xx >= h.lo2)
+                    & (xx <= h.hi2)
+                    & ((xx <= eps2) | ((xx - eps2) * h.vv < dot * dot));
                 o[k] = (!ok as u8).wrapping_neg();
             }
             // Pixels without codewords (slot 0 unused) are foreground.
@@ -1172,18 +1179,20 @@ impl CodebookModel {
         }
         for i in 0..n {
             if self.n_bg[i] == 0 {
+                let f = &mut self.fast;
                 f.lo[i] = u16::MAX;
                 f.hi[i] = 0;
                 continue;
             }
-            let h = self.hot.get(0, i);
+            let h = self.hot_at(0, i);
+            let f = &mut self.fast;
             for c in 0..3 {
                 f.v[c][i] = (h.v[c] * FAST_V).round().clamp(0.0, u16::MAX as f32) as u16;
             }
             f.lo[i] = (h.lo2.sqrt() * FAST_I).floor().clamp(0.0, u16::MAX as f32) as u16;
             f.hi[i] = (h.hi2.sqrt() * FAST_I).ceil().clamp(0.0, u16::MAX as f32) as u16;
         }
-        f.stale = false;
+        self.fast.stale = false;
     }
 
     /// Frozen detection from the compact slot-0 copy, then the exact test on the other
@@ -1238,7 +1247,7 @@ impl CodebookModel {
                 }
                 let x = frame.pixel(i);
                 let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
-                if (1..nb).any(|s| matches(&self.hot.get(s, i), x, xx, eps2)) {
+                if (1..nb).any(|s| matches(&self.hot_at(s, i), x, xx, eps2)) {
                     *o = 0;
                 }
             }
@@ -1310,7 +1319,14 @@ impl CodebookModel {
         fill_lanes(frame, start, len, &mut r, &mut g, &mut b);
         let lanes = [&r[..len], &g[..len], &b[..len]];
         let nb = Some(&self.n_bg[start..start + len]);
-        slot0_hits(&self.hot, nb, start, lanes, eps2, &mut hit0[..len]);
+        slot0_hits(
+            (&self.hot, &self.cold),
+            nb,
+            start,
+            lanes,
+            (eps2, &self.config),
+            &mut hit0[..len],
+        );
         let cfg = self.config;
         update_slot0_block(
             (&mut self.hot, &mut self.cold),
@@ -1366,11 +1382,11 @@ impl CodebookModel {
     fn update_codeword(&mut self, s: usize, i: usize, x: [f32; 3], t: u32) {
         let n = self.pixels();
         let mut c = Codeword {
-            hot: self.hot.get(s, i),
+            hot: self.hot_at(s, i),
             cold: self.cold.get(s * n + i),
         };
         c.update(x, t, &self.config);
-        self.hot.set(s, i, c.hot);
+        self.hot.set(s, i, c.hot.v);
         self.cold.set(s * n + i, c.cold);
     }
 
@@ -1382,7 +1398,7 @@ impl CodebookModel {
         let kc = cfg.max_cache as usize;
         let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
         let nb = self.n_bg[i] as usize;
-        if let Some(s) = (1..nb).find(|&s| matches(&self.hot.get(s, i), x, xx, eps2)) {
+        if let Some(s) = (1..nb).find(|&s| matches(&self.hot_at(s, i), x, xx, eps2)) {
             self.update_codeword(s, i, x, t);
             return 0;
         }
@@ -1424,7 +1440,7 @@ impl CodebookModel {
                 } else {
                     (0..nb).min_by_key(|&k| self.cold.q[k * n + i]).unwrap_or(0)
                 };
-                self.hot.set(slot, i, h.hot);
+                self.hot.set(slot, i, h.hot.v);
                 self.cold.set(slot * n + i, h.cold);
             }
             if stale || promote {
@@ -1453,8 +1469,8 @@ impl CodebookModel {
             for s in 0..nb {
                 if t - self.cold.q[s * n + i] <= limit {
                     if w != s {
-                        let h = self.hot.get(s, i);
-                        self.hot.set(w, i, h);
+                        let v = self.hot.v(s, i);
+                        self.hot.set(w, i, v);
                         let c = self.cold.get(s * n + i);
                         self.cold.set(w * n + i, c);
                     }
@@ -1521,7 +1537,7 @@ impl CodebookModel {
         let r2 = min_ratio * min_ratio;
         let mut shadow = false;
         for s in 0..self.n_bg[i] as usize {
-            let h = &self.hot.get(s, i);
+            let h = &self.hot_at(s, i);
             let hi = h.relaxed_hi(cfg.relaxed_above);
             let dot = h.v[0] * x[0] + h.v[1] * x[1] + h.v[2] * x[2];
             if !(xx <= hi * hi && color_ok(xx, dot, h.vv, eps2)) {
@@ -1611,17 +1627,18 @@ impl CodebookModel {
             sh[..len].fill(false);
             let slots = nb.iter().copied().max().unwrap_or(0) as usize;
             for slot in 0..slots {
-                let [v0, v1, v2, vv, lo2, hi2] =
-                    self.hot.slot(slot).map(|p| &p[start..start + len]);
+                let [v0, v1, v2] = self.hot.slot(slot).map(|p| &p[start..start + len]);
+                let j = slot * self.pixels() + start;
+                let (imin, imax) = (&self.cold.i_min[j..j + len], &self.cold.i_max[j..j + len]);
                 for k in 0..len {
-                    let hi = hi2[k].sqrt() + above;
-                    let lo = (lo2[k].sqrt() - below).max(0.0);
+                    let h = Hot::of([v0[k], v1[k], v2[k]], imin[k], imax[k], cfg);
+                    let (hi, lo) = (h.relaxed_hi(above), h.relaxed_lo(below));
                     let dot = v0[k] * r[k] + v1[k] * g[k] + v2[k] * b[k];
                     let x2 = xx[k];
-                    let colour = (x2 <= eps2) | ((x2 - eps2) * vv[k] < dot * dot);
+                    let colour = (x2 <= eps2) | ((x2 - eps2) * h.vv < dot * dot);
                     let near = (slot < nb[k] as usize) & (x2 <= hi * hi) & colour;
                     full[k] |= near & (x2 >= lo * lo);
-                    sh[k] |= near & (x2 >= r2 * vv[k]);
+                    sh[k] |= near & (x2 >= r2 * h.vv);
                 }
             }
             for k in 0..len {
@@ -1644,7 +1661,7 @@ impl CodebookModel {
         let eps2 = self.config.eps_detect * self.config.eps_detect;
         let xx = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
         (0..self.n_bg[i] as usize).any(|s| {
-            let h = &self.hot.get(s, i);
+            let h = &self.hot_at(s, i);
             match relax {
                 None => matches(h, x, xx, eps2),
                 Some((below, above)) => {
@@ -1693,7 +1710,7 @@ impl CodebookModel {
                 best
             }
         };
-        Some(self.hot.get(best, i).v)
+        Some(self.hot_at(best, i).v)
     }
 
     /// [`Self::background_colour`] of the pixels `x0..x0 + out.len()` of row `y` (`None`
@@ -1825,7 +1842,7 @@ impl CodebookModel {
         for i in 0..n {
             w.u8(self.n_bg[i]);
             for s in 0..self.n_bg[i] as usize {
-                put(&mut w, &self.hot.get(s, i), &self.cold.get(s * n + i));
+                put(&mut w, &self.hot_at(s, i), &self.cold.get(s * n + i));
             }
             w.u8(self.n_cache[i]);
             for h in &self.cache[i * kc..i * kc + self.n_cache[i] as usize] {
@@ -1917,7 +1934,7 @@ impl CodebookModel {
             }
             for s in 0..nb as usize {
                 let c = get(&mut r)?;
-                m.hot.set(s, i, c.hot);
+                m.hot.set(s, i, c.hot.v);
                 m.cold.set(s * n + i, c.cold);
             }
             m.n_bg[i] = nb;
@@ -1973,7 +1990,7 @@ mod tests {
         tr.t = frames.len() as u32;
         for (i, mut book) in books.into_iter().enumerate() {
             let first = book.remove(0);
-            tr.first_hot.set(0, i, first.hot);
+            tr.first_hot.set(0, i, first.hot.v);
             tr.first_cold.set(i, first.cold);
             tr.rest[i] = book;
         }
@@ -2073,17 +2090,15 @@ mod tests {
         // A frequency of 2³¹ in the second block sends that block to the portable pass. (As
         // an i32 lane it would be negative: the update's weight 1 / (f + 1) would change sign,
         // which shows where slot 0's colour is 0 and the pixel near black.)
+        // Slot 0 black, its brightness range [6, 6]: the pixel's 3 3 3 (norm 5.2) lies within
+        // [α 6, min(β 6, 6 / α)], so it matches and is updated.
         fused.cold.f[70] = 1 << 31;
-        fused.hot.set(
-            0,
-            70,
-            Hot {
-                v: [0.0; 3],
-                vv: 0.0,
-                lo2: 0.0,
-                hi2: 1e6,
-            },
-        );
+        fused.hot.set(0, 70, [0.0; 3]);
+        (fused.cold.i_min[70], fused.cold.i_max[70]) = (6.0, 6.0);
+        // Wide brightness ranges in the third block, where Ǐ/α rather than βÎ bounds I_hi.
+        for i in 130..140 {
+            fused.cold.i_min[i] = 0.4 * fused.cold.i_max[i];
+        }
         let mut portable = fused.clone();
         let (mut a, mut b) = (Mask::new(w, h), Mask::new(w, h));
         for t in 1..80 {
@@ -2122,21 +2137,12 @@ mod tests {
             .map(|_| [0; 3].map(|_| rng.below(256) as f32))
             .collect();
         let hit: Vec<bool> = (0..N).map(|_| rng.below(4) != 0).collect();
-        // The eight float fields the lane-wise update reads and writes, in its plane order.
+        // The five float fields the lane-wise update reads and writes, in its plane order.
         let fields = |c: &Codeword| {
             let h = c.hot;
-            [
-                h.v[0],
-                h.v[1],
-                h.v[2],
-                h.vv,
-                h.lo2,
-                h.hi2,
-                c.cold.i_min,
-                c.cold.i_max,
-            ]
+            [h.v[0], h.v[1], h.v[2], c.cold.i_min, c.cold.i_max]
         };
-        let mut planes: Vec<Vec<f32>> = (0..8).map(|_| vec![0.0; N]).collect();
+        let mut planes: Vec<Vec<f32>> = (0..5).map(|_| vec![0.0; N]).collect();
         for (k, c) in words.iter().enumerate() {
             for (p, v) in planes.iter_mut().zip(fields(c)) {
                 p[k] = v;
@@ -2150,7 +2156,7 @@ mod tests {
             hit.iter().map(|&h| lane_mask(h)).collect(),
         ];
         let mut it = planes.iter_mut();
-        let refs: [&mut [f32]; 8] = std::array::from_fn(|_| it.next().unwrap().as_mut_slice());
+        let refs: [&mut [f32]; 5] = std::array::from_fn(|_| it.next().unwrap().as_mut_slice());
         let lane_refs: [&[f32]; 5] = std::array::from_fn(|i| lanes[i].as_slice());
         update_slot0_floats(refs, lane_refs, &cfg);
         for (k, c) in words.iter_mut().enumerate() {
@@ -2595,10 +2601,10 @@ mod tests {
             .nth(3)
             .expect("a pixel with two codewords");
         m.cold.f[n + tied] = m.cold.f[tied];
-        assert_ne!(m.hot.get(0, tied).v, m.hot.get(1, tied).v);
+        assert_ne!(m.hot.v(0, tied), m.hot.v(1, tied));
         let want = (0..m.n_bg[tied] as usize)
             .max_by_key(|&s| m.cold.f[s * n + tied])
-            .map(|s| m.hot.get(s, tied).v);
+            .map(|s| m.hot.v(s, tied));
         let (tx, ty) = ((tied % 40) as u32, (tied / 40) as u32);
         assert_eq!(m.background_colour(tx, ty), want, "max_by_key's pick");
         let counts: std::collections::BTreeSet<u8> = m.n_bg.iter().copied().collect();

@@ -75,9 +75,8 @@ impl CodebookModel {
             start + LANE_BLOCK <= n.min(out.len()) && 3 * (start + LANE_BLOCK) <= rgb.len()
         );
         let (alpha, beta) = (self.config.alpha, self.config.beta);
-        let [v0, v1, v2, vv, lo2, hi2] = self.hot.slot_mut(0);
+        let [v0, v1, v2] = self.hot.slot_mut(0);
         let (v0, v1, v2) = (v0.as_mut_ptr(), v1.as_mut_ptr(), v2.as_mut_ptr());
-        let (vv, lo2, hi2) = (vv.as_mut_ptr(), lo2.as_mut_ptr(), hi2.as_mut_ptr());
         let c = &mut self.cold;
         let (imin, imax) = (c.i_min.as_mut_ptr(), c.i_max.as_mut_ptr());
         let (fq, lam, qq) = (c.f.as_mut_ptr(), c.lambda.as_mut_ptr(), c.q.as_mut_ptr());
@@ -156,7 +155,17 @@ impl CodebookModel {
                     _mm256_mul_ps(x2, x2),
                 );
                 let (o0, o1, o2) = (ldf(v0, i), ldf(v1, i), ldf(v2, i));
-                let (ovv, olo, ohi) = (ldf(vv, i), ldf(lo2, i), ldf(hi2, i));
+                let (omin, omax) = (ldf(imin, i), ldf(imax, i));
+                // ‖v‖² and the brightness bounds, derived as `Hot::of` derives them.
+                let ovv = _mm256_add_ps(
+                    _mm256_add_ps(_mm256_mul_ps(o0, o0), _mm256_mul_ps(o1, o1)),
+                    _mm256_mul_ps(o2, o2),
+                );
+                let (olo, ohi) = {
+                    let lo = _mm256_mul_ps(va, omax);
+                    let hi = _mm256_min_ps(_mm256_mul_ps(vb, omax), _mm256_div_ps(omin, va));
+                    (_mm256_mul_ps(lo, lo), _mm256_mul_ps(hi, hi))
+                };
                 let dot = _mm256_add_ps(
                     _mm256_add_ps(_mm256_mul_ps(o0, x0), _mm256_mul_ps(o1, x1)),
                     _mm256_mul_ps(o2, x2),
@@ -192,7 +201,6 @@ impl CodebookModel {
                     _mm256_castsi256_ps(_mm256_and_si256(cached, is_due)),
                 );
                 let (f, l, q) = (ldi(fq, i), ldi(lam, i), ldi(qq, i));
-                let (omin, omax) = (ldf(imin, i), ldf(imax, i));
 
                 // Counts (`update_slot0_counts`): λ = max(λ, t − q) saturating, q = t,
                 // f + 1 (below 2³¹ here, so it cannot saturate), at the hit lanes.
@@ -211,19 +219,10 @@ impl CodebookModel {
                 let bright = _mm256_sqrt_ps(xx);
                 let nmin = _mm256_min_ps(omin, bright);
                 let nmax = _mm256_max_ps(omax, bright);
-                let blo = _mm256_mul_ps(va, nmax);
-                let bhi = _mm256_min_ps(_mm256_mul_ps(vb, nmax), _mm256_div_ps(nmin, va));
-                let nvv = _mm256_add_ps(
-                    _mm256_add_ps(_mm256_mul_ps(n0, n0), _mm256_mul_ps(n1, n1)),
-                    _mm256_mul_ps(n2, n2),
-                );
                 let stf = |p: *mut f32, v: __m256| _mm256_storeu_ps(p.add(i), v);
                 stf(v0, sel_ps(h, n0, o0));
                 stf(v1, sel_ps(h, n1, o1));
                 stf(v2, sel_ps(h, n2, o2));
-                stf(vv, sel_ps(h, nvv, ovv));
-                stf(lo2, sel_ps(h, _mm256_mul_ps(blo, blo), olo));
-                stf(hi2, sel_ps(h, _mm256_mul_ps(bhi, bhi), ohi));
                 stf(imin, sel_ps(h, nmin, omin));
                 stf(imax, sel_ps(h, nmax, omax));
 
