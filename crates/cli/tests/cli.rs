@@ -563,7 +563,36 @@ fn simulate_lights_a_floor_patch_and_writes_its_truth() {
         (
             "late",
             vec!["--light-patch", "0,1,5,6", "--light-from", "4"],
-            "frames: 4 to 4",
+            "--light-from 4: the scene has 4 frames",
+        ),
+        (
+            "later",
+            vec![
+                "--light-patch",
+                "0,1,5,6",
+                "--light-from",
+                "10",
+                "--light-until",
+                "20",
+            ],
+            "--light-from 10",
+        ),
+        (
+            "backwards",
+            vec![
+                "--light-patch",
+                "0,1,5,6",
+                "--light-from",
+                "2",
+                "--light-until",
+                "1",
+            ],
+            "frames: 2 to 1",
+        ),
+        (
+            "dark",
+            vec!["--light-patch", "0,1,5,6", "--light-strength", "-1"],
+            "strength: -1",
         ),
     ] {
         let (o, p) = write(name, &extra);

@@ -38,18 +38,24 @@ pub enum SimulateCommand {
             long,
             value_name = "X0,X1,Z0,Z1",
             value_delimiter = ',',
-            allow_hyphen_values = true
+            allow_hyphen_values = true,
+            action = clap::ArgAction::Set
         )]
         light_patch: Option<Vec<f64>>,
         /// First lit frame of --light-patch.
         #[arg(long, default_value_t = 0, requires = "light_patch")]
         light_from: usize,
-        /// Frame after the last lit one (default: lit to the end).
+        /// Frame after the last lit one (default, and at most: the end).
         #[arg(long, requires = "light_patch")]
         light_until: Option<usize>,
         /// Light added by --light-patch, a multiple of the floor's ambient colour (1 about
-        /// doubles its brightness).
-        #[arg(long, default_value_t = 1.0, requires = "light_patch")]
+        /// doubles the stress scene floor's brightness).
+        #[arg(
+            long,
+            default_value_t = 1.0,
+            requires = "light_patch",
+            allow_negative_numbers = true
+        )]
         light_strength: f32,
         /// Write into an existing non-empty folder.
         #[arg(long)]
@@ -87,7 +93,12 @@ pub fn run(cmd: SimulateCommand, global: Global) -> Result<()> {
                     "--light-patch takes four numbers X0,X1,Z0,Z1; got {}",
                     r.len()
                 );
-                let until = light_until.unwrap_or(scene.frames);
+                anyhow::ensure!(
+                    light_from < scene.frames,
+                    "--light-from {light_from}: the scene has {} frames, so no frame would be lit",
+                    scene.frames
+                );
+                let until = light_until.unwrap_or(scene.frames).min(scene.frames);
                 scene.light_patch = Some(thermovis_sim::scene::LightPatch::new(
                     [r[0], r[1]],
                     [r[2], r[3]],

@@ -246,7 +246,7 @@ impl CodebookConfig {
 /// The detection-side data of a codeword: its colour and what detection derives from it and
 /// from its brightness range. Only the colour is stored in the planes ([`HotPlanes`]); the
 /// rest is recomputed where it is read ([`Hot::of`]), which is bit for bit what was stored
-/// and moves a third fewer bytes through the per-pixel passes.
+/// and moves a quarter fewer bytes through the learning pass.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 struct Hot {
     v: [f32; 3],
@@ -589,7 +589,8 @@ fn update_slot0_floats(planes: [&mut [f32]; 5], lanes: [&[f32]; 5], cfg: &Codebo
     }
 }
 
-/// Eq. 9 against slot 0 of `hot` ([`matches`], lane by lane) for the pixels `start..` whose
+/// Eq. 9 against slot 0 of `hot` and `cold` ([`matches`] of [`Hot::of`], lane by lane) for
+/// the pixels `start..` whose
 /// colours are `x`, into `hit`; with `n_bg`, only where the pixel has a background codeword
 /// at all. A straight-line loop over contiguous arrays, which the compiler vectorises.
 #[inline(always)]
@@ -978,7 +979,7 @@ impl PartialEq for CodebookModel {
 }
 
 /// Fixed-point copy of every pixel's slot-0 codeword: colour × 64 and the brightness
-/// bounds (not squared) × 128 in u16 — 10 bytes a pixel instead of 24, so a 320×240
+/// bounds (not squared) × 128 in u16 — 10 bytes a pixel instead of 20, so a 320×240
 /// model fits in L2 and frozen detection is not memory-bound. Rounding: colour to 1/128
 /// grey level; I_lo rounded down and I_hi up by < 1/128, so the copy never rejects a
 /// pixel the exact test accepts (it may accept one within 1/128 of a bound).
@@ -1172,27 +1173,26 @@ impl CodebookModel {
 
     fn rebuild_fast(&mut self) {
         let n = self.pixels();
-        let f = &mut self.fast;
+        let mut f = std::mem::take(&mut self.fast);
         for p in f.v.iter_mut().chain([&mut f.lo, &mut f.hi]) {
             p.clear();
             p.resize(n, 0);
         }
         for i in 0..n {
             if self.n_bg[i] == 0 {
-                let f = &mut self.fast;
                 f.lo[i] = u16::MAX;
                 f.hi[i] = 0;
                 continue;
             }
             let h = self.hot_at(0, i);
-            let f = &mut self.fast;
             for c in 0..3 {
                 f.v[c][i] = (h.v[c] * FAST_V).round().clamp(0.0, u16::MAX as f32) as u16;
             }
             f.lo[i] = (h.lo2.sqrt() * FAST_I).floor().clamp(0.0, u16::MAX as f32) as u16;
             f.hi[i] = (h.hi2.sqrt() * FAST_I).ceil().clamp(0.0, u16::MAX as f32) as u16;
         }
-        self.fast.stale = false;
+        f.stale = false;
+        self.fast = f;
     }
 
     /// Frozen detection from the compact slot-0 copy, then the exact test on the other
@@ -1710,7 +1710,7 @@ impl CodebookModel {
                 best
             }
         };
-        Some(self.hot_at(best, i).v)
+        Some(self.hot.v(best, i))
     }
 
     /// [`Self::background_colour`] of the pixels `x0..x0 + out.len()` of row `y` (`None`
@@ -1767,7 +1767,7 @@ impl CodebookModel {
                 &mut v1[start..start + m],
                 &mut v2[start..start + m],
             );
-            let [p0, p1, p2, ..] = self.hot.slot(0);
+            let [p0, p1, p2] = self.hot.slot(0);
             out.0.copy_from_slice(&p0[a..b]);
             out.1.copy_from_slice(&p1[a..b]);
             out.2.copy_from_slice(&p2[a..b]);
@@ -1776,7 +1776,7 @@ impl CodebookModel {
                 *h = c != 0;
             }
             for s in 1..slots {
-                let [q0, q1, q2, ..] = self.hot.slot(s);
+                let [q0, q1, q2] = self.hot.slot(s);
                 let f = &self.cold.f[s * n + a..s * n + b];
                 for k in 0..m {
                     let take = (s < nb[k] as usize) & (f[k] >= most[k]);
@@ -1829,8 +1829,8 @@ impl CodebookModel {
         w.u32(self.t);
         let n = self.pixels();
         let kc = c.max_cache as usize;
-        let put = |w: &mut ByteWriter, h: &Hot, c: &Cold| {
-            for v in h.v {
+        let put = |w: &mut ByteWriter, v3: [f32; 3], c: &Cold| {
+            for v in v3 {
                 w.f32(v);
             }
             w.f32(c.i_min);
@@ -1842,11 +1842,11 @@ impl CodebookModel {
         for i in 0..n {
             w.u8(self.n_bg[i]);
             for s in 0..self.n_bg[i] as usize {
-                put(&mut w, &self.hot_at(s, i), &self.cold.get(s * n + i));
+                put(&mut w, self.hot.v(s, i), &self.cold.get(s * n + i));
             }
             w.u8(self.n_cache[i]);
             for h in &self.cache[i * kc..i * kc + self.n_cache[i] as usize] {
-                put(&mut w, &h.hot, &h.cold);
+                put(&mut w, h.hot.v, &h.cold);
             }
         }
         w.0

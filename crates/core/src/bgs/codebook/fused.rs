@@ -156,16 +156,7 @@ impl CodebookModel {
                 );
                 let (o0, o1, o2) = (ldf(v0, i), ldf(v1, i), ldf(v2, i));
                 let (omin, omax) = (ldf(imin, i), ldf(imax, i));
-                // ‖v‖² and the brightness bounds, derived as `Hot::of` derives them.
-                let ovv = _mm256_add_ps(
-                    _mm256_add_ps(_mm256_mul_ps(o0, o0), _mm256_mul_ps(o1, o1)),
-                    _mm256_mul_ps(o2, o2),
-                );
-                let (olo, ohi) = {
-                    let lo = _mm256_mul_ps(va, omax);
-                    let hi = _mm256_min_ps(_mm256_mul_ps(vb, omax), _mm256_div_ps(omin, va));
-                    (_mm256_mul_ps(lo, lo), _mm256_mul_ps(hi, hi))
-                };
+                let (ovv, olo, ohi) = derived8([o0, o1, o2], omin, omax, va, vb);
                 let dot = _mm256_add_ps(
                     _mm256_add_ps(_mm256_mul_ps(o0, x0), _mm256_mul_ps(o1, x1)),
                     _mm256_mul_ps(o2, x2),
@@ -233,5 +224,107 @@ impl CodebookModel {
             }
         }
         Some((busy, missed))
+    }
+}
+
+/// ‖v‖² and the squared brightness bounds (I_lo², I_hi²) of eight codewords of colours `v` and
+/// ranges [`i_min`, `i_max`], as `Hot::of` derives them: the same IEEE operations in the same
+/// order (`minps` is `f32::min` here: neither operand can be NaN, α and β being finite and
+/// the range a finite brightness). `va`, `vb`: α and β in every lane.
+///
+/// # Safety
+/// The CPU must have AVX (the caller's target features, into which this is inlined).
+#[inline(always)]
+unsafe fn derived8(
+    [v0, v1, v2]: [__m256; 3],
+    i_min: __m256,
+    i_max: __m256,
+    va: __m256,
+    vb: __m256,
+) -> (__m256, __m256, __m256) {
+    // SAFETY: AVX (this function's contract); register operations only.
+    unsafe {
+        let vv = _mm256_add_ps(
+            _mm256_add_ps(_mm256_mul_ps(v0, v0), _mm256_mul_ps(v1, v1)),
+            _mm256_mul_ps(v2, v2),
+        );
+        let lo = _mm256_mul_ps(va, i_max);
+        let hi = _mm256_min_ps(_mm256_mul_ps(vb, i_max), _mm256_div_ps(i_min, va));
+        (vv, _mm256_mul_ps(lo, lo), _mm256_mul_ps(hi, hi))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::derived8;
+    use crate::bgs::codebook::{CodebookConfig, Hot};
+    use crate::rng::Rng;
+    use std::arch::x86_64::*;
+
+    /// Eight lanes of [`derived8`], unpacked.
+    #[target_feature(enable = "avx")]
+    unsafe fn derived_lanes(
+        v: [[f32; 8]; 3],
+        lo: [f32; 8],
+        hi: [f32; 8],
+        a: f32,
+        b: f32,
+    ) -> [[f32; 8]; 3] {
+        // SAFETY: AVX (this function's contract); loads and stores of whole local arrays.
+        unsafe {
+            let ld = |x: &[f32; 8]| _mm256_loadu_ps(x.as_ptr());
+            let (vv, l2, h2) = derived8(
+                [ld(&v[0]), ld(&v[1]), ld(&v[2])],
+                ld(&lo),
+                ld(&hi),
+                _mm256_set1_ps(a),
+                _mm256_set1_ps(b),
+            );
+            let mut out = [[0f32; 8]; 3];
+            for (o, r) in out.iter_mut().zip([vv, l2, h2]) {
+                _mm256_storeu_ps(o.as_mut_ptr(), r);
+            }
+            out
+        }
+    }
+
+    #[test]
+    fn the_vector_derivation_is_hot_of_bit_for_bit() {
+        if !std::arch::is_x86_feature_detected!("avx") {
+            eprintln!("skipped: this CPU has no AVX");
+            return;
+        }
+        let cfg = CodebookConfig::default();
+        let mut rng = Rng::new(23);
+        for round in 0..200 {
+            let mut v = [[0f32; 8]; 3];
+            let (mut lo, mut hi) = ([0f32; 8], [0f32; 8]);
+            for k in 0..8 {
+                for c in v.iter_mut() {
+                    c[k] = rng.range(0.0, 255.0) as f32;
+                }
+                // Narrow ranges (βÎ bounds I_hi), wide ones (Ǐ/α does), zeros, equal ends.
+                hi[k] = rng.range(0.0, 442.0) as f32;
+                lo[k] = match (round + k) % 4 {
+                    0 => hi[k] * rng.range(0.8, 1.0) as f32,
+                    1 => hi[k] * rng.range(0.0, 0.5) as f32,
+                    2 => 0.0,
+                    _ => hi[k],
+                };
+            }
+            // SAFETY: the CPU has AVX (checked above).
+            let got = unsafe { derived_lanes(v, lo, hi, cfg.alpha, cfg.beta) };
+            for k in 0..8 {
+                let h = Hot::of([v[0][k], v[1][k], v[2][k]], lo[k], hi[k], &cfg);
+                for (g, want) in got.iter().zip([h.vv, h.lo2, h.hi2]) {
+                    assert_eq!(
+                        g[k].to_bits(),
+                        want.to_bits(),
+                        "lane {k}: {} vs {want}",
+                        g[k]
+                    );
+                }
+            }
+        }
     }
 }
