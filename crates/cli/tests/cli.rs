@@ -522,6 +522,13 @@ fn simulate_lights_a_floor_patch_and_writes_its_truth() {
         &["--light-patch", "0.6,2.4,5,6.5", "--light-from", "2"],
     );
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let info = |p: &Path| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p.join("truth.json")).unwrap()).unwrap()
+    };
+    assert!(info(&plain)["scene"].get("light_patch").is_none());
+    let patch = &info(&lit)["scene"]["light_patch"];
+    assert_eq!(patch["x_m"], serde_json::json!([0.6, 2.4]));
+    assert_eq!(patch["frames"], serde_json::json!([2, 4]));
     for i in 0..4 {
         let name = format!("{i:06}.png");
         let truth = image::open(lit.join("sim/highlight").join(&name))

@@ -17,7 +17,8 @@
 //! `truth.json`'s `rig` is [`crate::rig::RigJson`]; each person has `id`, `center_m` (torso
 //! centre, colour camera frame), `bbox_color` and the extras `bbox_thermal`,
 //! `visible_px_color`, `visible_px_thermal`. People are listed when present in the scene and
-//! visible in at least one view. `scene` is informative (name, seed, fps, thermal units).
+//! visible in at least one view. `scene` is informative (name, seed, fps, thermal units, and
+//! the light patch where there is one).
 //! The calibration video (`calib/`) is written by the disc-target renderer, not here.
 //! Same scene and seed → byte-identical files.
 
@@ -71,6 +72,18 @@ struct SceneInfo {
     background_frames: usize,
     /// "8-bit: counts = 9 (T - 12 C)" or "16-bit: centikelvin".
     thermal_units: String,
+    /// The sunlit floor patch, when the scene has one (its truth is in `sim/highlight/`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    light_patch: Option<LightPatchInfo>,
+}
+
+#[derive(Serialize)]
+struct LightPatchInfo {
+    x_m: [f64; 2],
+    z_m: [f64; 2],
+    /// Lit from the first frame up to, not including, the second.
+    frames: [usize; 2],
+    strength: f32,
 }
 
 #[derive(Serialize)]
@@ -108,6 +121,12 @@ pub fn truth_json(
                 ThermalBits::Eight => "8-bit: counts = 9 (T - 12 C)".into(),
                 ThermalBits::Sixteen => "16-bit: centikelvin, counts = 100 (T + 273.15)".into(),
             },
+            light_patch: scene.light_patch.map(|p| LightPatchInfo {
+                x_m: p.x,
+                z_m: p.z,
+                frames: p.frames,
+                strength: p.strength,
+            }),
         },
     };
     Ok(serde_json::to_string_pretty(&truth)?)
