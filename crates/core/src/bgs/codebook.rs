@@ -1133,37 +1133,26 @@ impl CodebookModel {
 
     fn detect_frozen(&self, frame: ColorFrame<'_>, out: &mut [u8]) {
         let eps2 = self.config.eps_detect * self.config.eps_detect;
-        // Pass 1: slot 0 (the most frequent codeword) for every pixel, branch-free.
-        let [v0, v1, v2] = self.hot.slot(0);
-        let (imin, imax) = (&self.cold.i_min, &self.cold.i_max);
-        let cfg = &self.config;
-        let nbs = &self.n_bg[..];
-        let n = out.len().min(nbs.len());
-        // Blocks of pixels: de-interleave the frame into f32 lanes, then one straight-line
-        // loop over contiguous arrays that the compiler vectorises.
-        const B: usize = 64;
+        // Pass 1: slot 0 (the most frequent codeword) for every pixel, branch-free, a block
+        // of lanes at a time (pixels without codewords are foreground).
+        let n = out.len().min(self.pixels());
+        const B: usize = LANE_BLOCK;
         let (mut r, mut g, mut b) = ([0f32; B], [0f32; B], [0f32; B]);
+        let mut hit = [false; B];
         let mut start = 0;
         while start < n {
             let len = B.min(n - start);
             fill_lanes(frame, start, len, &mut r, &mut g, &mut b);
-            let rng = start..start + len;
-            let (a0, a1, a2) = (&v0[rng.clone()], &v1[rng.clone()], &v2[rng.clone()]);
-            let (amin, amax) = (&imin[rng.clone()], &imax[rng.clone()]);
-            let (anb, o) = (&nbs[rng.clone()], &mut out[rng]);
-            let (r, g, b) = (&r[..len], &g[..len], &b[..len]);
-            for k in 0..len {
-                let h = Hot::of([a0[k], a1[k], a2[k]], amin[k], amax[k], cfg);
-                let xx = r[k] * r[k] + g[k] * g[k] + b[k] * b[k];
-                let dot = a0[k] * r[k] + a1[k] * g[k] + a2[k] * b[k];
-                let ok = (xx >= h.lo2)
-                    & (xx <= h.hi2)
-                    & ((xx <= eps2) | ((xx - eps2) * h.vv < dot * dot));
-                o[k] = (!ok as u8).wrapping_neg();
-            }
-            // Pixels without codewords (slot 0 unused) are foreground.
-            for (ok, &nb) in o.iter_mut().zip(anb) {
-                *ok |= ((nb == 0) as u8).wrapping_neg();
+            slot0_hits(
+                (&self.hot, &self.cold),
+                Some(&self.n_bg[start..start + len]),
+                start,
+                [&r[..len], &g[..len], &b[..len]],
+                (eps2, &self.config),
+                &mut hit[..len],
+            );
+            for (o, &h) in out[start..start + len].iter_mut().zip(&hit[..len]) {
+                *o = (!h as u8).wrapping_neg();
             }
             start += len;
         }
@@ -2190,6 +2179,13 @@ mod tests {
             .collect()
     }
 
+    /// A default model trained on [`two_colour_frames`].
+    fn two_colour_model(w: u32, h: u32, n: usize, every: usize, rng: &mut Rng) -> CodebookModel {
+        let frames = two_colour_frames(w, h, n, every, rng);
+        let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
+        CodebookModel::train(CodebookConfig::default(), &refs).unwrap()
+    }
+
     /// A model trained on 30 frames of one flat colour (σ = 2) at 4×4.
     fn trained_on_flat(bg: [f64; 3], cfg: CodebookConfig) -> CodebookModel {
         let mut rng = Rng::new(1);
@@ -2589,9 +2585,7 @@ mod tests {
         // Pixels with one and with two codewords (either most used), and spans that run off
         // the image's right edge or lie below it.
         let mut rng = Rng::new(29);
-        let frames = two_colour_frames(40, 3, 24, 3, &mut rng);
-        let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
-        let mut m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
+        let mut m = two_colour_model(40, 3, 24, 3, &mut rng);
         m.n_bg[5] = 1;
         m.n_bg[7] = 0;
         // Equal counts: the later codeword is the one `background_colour` picks.
@@ -2638,9 +2632,7 @@ mod tests {
         // Rows of several 64-pixel blocks, from offsets that do not start a block, and a row
         // that runs past the image.
         let mut rng = Rng::new(31);
-        let frames = two_colour_frames(150, 2, 24, 3, &mut rng);
-        let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
-        let m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
+        let m = two_colour_model(150, 2, 24, 3, &mut rng);
         assert!(m.n_bg.iter().any(|&c| c >= 2), "pixels with two codewords");
         for (x0, y, len) in [(0u32, 0u32, 150usize), (5, 1, 140), (70, 0, 100)] {
             let mut planes = vec![vec![7.0f32; len]; 3];
@@ -2660,9 +2652,7 @@ mod tests {
     #[test]
     fn compact_frozen_path_agrees_with_exact_test() {
         let mut rng = Rng::new(17);
-        let frames = two_colour_frames(40, 30, 20, 4, &mut rng);
-        let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
-        let mut m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
+        let mut m = two_colour_model(40, 30, 20, 4, &mut rng);
         m.set_learning(Learning::Frozen);
         let (mut a, mut b) = (vec![0u8; 1200], vec![0u8; 1200]);
         m.rebuild_fast();
