@@ -74,16 +74,7 @@ struct SceneInfo {
     thermal_units: String,
     /// The sunlit floor patch, when the scene has one (its truth is in `sim/highlight/`).
     #[serde(skip_serializing_if = "Option::is_none")]
-    light_patch: Option<LightPatchInfo>,
-}
-
-#[derive(Serialize)]
-struct LightPatchInfo {
-    x_m: [f64; 2],
-    z_m: [f64; 2],
-    /// Lit from the first frame up to, not including, the second.
-    frames: [usize; 2],
-    strength: f32,
+    light_patch: Option<super::LightPatch>,
 }
 
 #[derive(Serialize)]
@@ -121,12 +112,7 @@ pub fn truth_json(
                 ThermalBits::Eight => "8-bit: counts = 9 (T - 12 C)".into(),
                 ThermalBits::Sixteen => "16-bit: centikelvin, counts = 100 (T + 273.15)".into(),
             },
-            light_patch: scene.light_patch.map(|p| LightPatchInfo {
-                x_m: p.x,
-                z_m: p.z,
-                frames: p.frames,
-                strength: p.strength,
-            }),
+            light_patch: scene.light_patch,
         },
     };
     Ok(serde_json::to_string_pretty(&truth)?)

@@ -183,10 +183,13 @@ pub struct Scene {
 /// floor only (a person walking through it is not brightened, and neither people nor chairs
 /// block it). Empty-scene (training) frames are never lit, and a light without an ambient
 /// term (`ambient` 0) gives no patch.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct LightPatch {
-    /// The floor rectangle, metres: its x range and its z range.
+    /// The floor rectangle, metres: its x range and its z range (in `truth.json`, `x_m` and
+    /// `z_m`).
+    #[serde(rename = "x_m")]
     pub x: [f64; 2],
+    #[serde(rename = "z_m")]
     pub z: [f64; 2],
     /// Frames lit: from the first, up to but not including the second.
     pub frames: [usize; 2],
