@@ -398,6 +398,12 @@ struct Codeword {
     cold: Cold,
 }
 
+// SAFETY: every field is an `f32` or a `u32`, for which all-zero bytes are a valid value (0.0
+// and 0), and there is no padding. With it the cache is allocated zeroed: its pages are not
+// touched until a pixel caches a codeword (most never do), where `vec![blank; n]` wrote all
+// of them (11 MB at 320×240).
+unsafe impl bytemuck::Zeroable for Codeword {}
+
 impl Codeword {
     fn new(x: [f32; 3], t: u32, cfg: &CodebookConfig) -> Self {
         let i = norm(x);
@@ -1018,10 +1024,6 @@ impl CodebookModel {
         let n = width as usize * height as usize;
         let k = config.max_codewords as usize;
         let kc = config.max_cache as usize;
-        let blank = Codeword {
-            hot: Hot::default(),
-            cold: Cold::default(),
-        };
         CodebookModel {
             config,
             width,
@@ -1033,7 +1035,7 @@ impl CodebookModel {
             cold: ColdPlanes::new(n * k),
             n_cache: vec![0; n],
             cache_due: vec![0; n],
-            cache: vec![blank; n * kc],
+            cache: bytemuck::zeroed_vec(n * kc),
             fast: FastSlot0 {
                 stale: true,
                 ..FastSlot0::default()
