@@ -412,20 +412,22 @@ impl Pipeline {
         s.row_shadow.resize(rw, false);
         for (yy, row) in s.flags.chunks_mut(rw).enumerate() {
             let y = roi[1] + yy as u32;
-            if !row.iter().any(|fl| fl & ASK != 0) {
+            // The row kernel over the span of the asked pixels only.
+            let Some(first) = row.iter().position(|fl| fl & ASK != 0) else {
                 continue;
-            }
+            };
+            let end = rw - row.iter().rev().position(|fl| fl & ASK != 0).unwrap_or(0);
             let by_row = self.codebook.relaxed_and_shadowed_row(
                 color,
-                roi[0],
+                roi[0] + first as u32,
                 y,
-                &mut s.row_fg,
-                &mut s.row_shadow,
+                &mut s.row_fg[..end - first],
+                &mut s.row_shadow[..end - first],
             );
             for (xx, fl) in row.iter_mut().enumerate().filter(|(_, fl)| **fl & ASK != 0) {
                 let x = roi[0] + xx as u32;
                 let (c_fg, shadowed) = if by_row {
-                    (s.row_fg[xx], s.row_shadow[xx])
+                    (s.row_fg[xx - first], s.row_shadow[xx - first])
                 } else {
                     self.codebook
                         .relaxed_and_shadowed(x, y, color_rgb(color, x, y))
