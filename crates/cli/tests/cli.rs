@@ -525,6 +525,16 @@ fn simulate_lights_a_floor_patch_and_writes_its_truth() {
     let info = |p: &Path| -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(p.join("truth.json")).unwrap()).unwrap()
     };
+    // A patch the colour camera does not see (beyond the back wall) is refused, naming it,
+    // before anything is written.
+    let (o, unseen) = write("unseen", &["--light-patch", "0.5,1.5,40,41"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("0.5,1.5,40,41"),
+        "{err}"
+    );
+    assert!(err.contains("sees none of it"), "{err}");
+    assert!(!unseen.exists(), "nothing written");
     assert!(info(&plain)["scene"].get("light_patch").is_none());
     let patch = &info(&lit)["scene"]["light_patch"];
     assert_eq!(patch["x_m"], serde_json::json!([0.6, 2.4]));

@@ -105,6 +105,7 @@ pub fn run(cmd: SimulateCommand, global: Global) -> Result<()> {
                     [light_from, until],
                     light_strength,
                 )?);
+                ensure_patch_is_seen(&scene, light_from, until, &r)?;
             }
             crate::commands::segment::prepare_out(&out, &[], force)?;
             let bar = crate::progress::bar(
@@ -134,4 +135,42 @@ pub fn run(cmd: SimulateCommand, global: Global) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// Refuses a light patch the colour camera sees none of (off the floor, behind a wall or
+/// outside the view), which would write empty truth masks without a word: the first and
+/// the last lit frame are rendered (a person may hide the patch in one of them), before
+/// anything is written.
+fn ensure_patch_is_seen(
+    scene: &thermovis_sim::scene::Scene,
+    from: usize,
+    until: usize,
+    r: &[f64],
+) -> Result<()> {
+    let renderer = scene.renderer();
+    let lit = |i: usize| {
+        renderer
+            .render_frame(i)
+            .highlight_color
+            .pixels()
+            .any(|p| p.0[0] == 255)
+    };
+    let last = until.saturating_sub(1).max(from);
+    if !lit(from) && !lit(last) {
+        let (lo, hi) = (scene.room.min, scene.room.max);
+        anyhow::bail!(
+            "--light-patch {},{},{},{}: the colour camera sees none of it in frames {from} and {last} \
+             (the room's floor spans x {:.2} to {:.2} m and z {:.2} to {:.2} m, and the camera sees \
+             only part of that)",
+            r[0],
+            r[1],
+            r[2],
+            r[3],
+            lo.x,
+            hi.x,
+            lo.z,
+            hi.z
+        );
+    }
+    Ok(())
 }
