@@ -21,7 +21,8 @@
 //!   those older than T_add frames (first seen more than T_add frames ago, and kept alive)
 //!   move into the background; background codewords not matched for T_delete frames are
 //!   deleted (checked in a sweep every [`DELETE_SWEEP_PERIOD`] frames, so deletion happens
-//!   up to that many frames late). Capacity is bounded per pixel; a full cache replaces
+//!   up to that many frames late; sweeps that could delete nothing, before the first frame
+//!   on which any codeword can be stale, are skipped). Capacity is bounded per pixel; a full cache replaces
 //!   its least recently seen codeword, a full background its least recently matched one.
 //! - Algorithm 2's relaxed brightness range: the seed paper's experiments used OpenCV's
 //!   codebook with "I' = 10 and I' = 20"; OpenCV's bounds are additive margins below and
@@ -501,6 +502,12 @@ fn matches(h: &Hot, x: [f32; 3], xx: f32, eps2: f32) -> bool {
     xx >= h.lo2 && xx <= h.hi2 && color_ok(xx, dot, h.vv, eps2)
 }
 
+/// The first frame on which a background codeword last matched on frame `q` is stale (more
+/// than `limit` frames unmatched); `u32::MAX` for never.
+fn stale_from(q: u32, limit: u32) -> u32 {
+    q.saturating_add(limit).saturating_add(1)
+}
+
 /// The first frame at which a cache codeword first seen at `p` and last at `q` is stale
 /// (`t − q > T_H`) or, if not, promoted (`t − p > T_add`).
 fn cache_due(cfg: &CodebookConfig, p: u32, q: u32) -> u32 {
@@ -965,6 +972,11 @@ pub struct CodebookModel {
     /// read the cache before then.
     cache_due: Vec<u32>,
     cache: Vec<Codeword>,
+    /// A frame number before which no background codeword can be stale (a lower bound on
+    /// every codeword's q + T_delete + 1: matching raises q, and a promotion lowers the
+    /// bound to its codeword's), so the deletion sweep is skipped before then: a sweep that
+    /// could delete nothing changes nothing. 0: not known yet (the next sweep finds it).
+    sweep_due: u32,
     /// Compact copy of slot 0 for frozen detection; rebuilt after learning.
     fast: FastSlot0,
 }
@@ -1036,6 +1048,7 @@ impl CodebookModel {
             n_cache: vec![0; n],
             cache_due: vec![0; n],
             cache: bytemuck::zeroed_vec(n * kc),
+            sweep_due: 0,
             fast: FastSlot0 {
                 stale: true,
                 ..FastSlot0::default()
@@ -1283,9 +1296,10 @@ impl CodebookModel {
         self.t
     }
 
-    /// Kim's deletion of stale background codewords, every [`DELETE_SWEEP_PERIOD`] frames.
+    /// Kim's deletion of stale background codewords, every [`DELETE_SWEEP_PERIOD`] frames
+    /// from the first frame one can be stale on ([`Self::sweep_due`]).
     fn end_learning_frame(&mut self, t: u32) {
-        if t % DELETE_SWEEP_PERIOD == 0 {
+        if t % DELETE_SWEEP_PERIOD == 0 && t >= self.sweep_due {
             self.sweep_background(t);
         }
     }
@@ -1433,6 +1447,9 @@ impl CodebookModel {
                 };
                 self.hot.set(slot, i, h.hot.v);
                 self.cold.set(slot * n + i, h.cold);
+                self.sweep_due = self
+                    .sweep_due
+                    .min(stale_from(h.cold.q, cfg.background_delete));
             }
             if stale || promote {
                 let last = self.n_cache[i] as usize - 1;
@@ -1451,14 +1468,18 @@ impl CodebookModel {
     }
 
     /// Deletes background codewords not matched for T_delete frames.
+    /// Also sets [`Self::sweep_due`] from the codewords kept.
     fn sweep_background(&mut self, t: u32) {
         let n = self.pixels();
         let limit = self.config.background_delete;
+        let mut oldest = u32::MAX;
         for i in 0..n {
             let nb = self.n_bg[i] as usize;
             let mut w = 0;
             for s in 0..nb {
-                if t - self.cold.q[s * n + i] <= limit {
+                let q = self.cold.q[s * n + i];
+                if t - q <= limit {
+                    oldest = oldest.min(q);
                     if w != s {
                         let v = self.hot.v(s, i);
                         self.hot.set(w, i, v);
@@ -1470,6 +1491,7 @@ impl CodebookModel {
             }
             self.n_bg[i] = w as u8;
         }
+        self.sweep_due = stale_from(oldest, limit);
     }
 
     /// Whether `rgb` at (x, y) matches a background codeword (eq. 9); `false` outside.
@@ -2355,6 +2377,73 @@ mod tests {
         }
         assert_eq!(m.codewords_at(0, 0), 1);
         assert!(!m.matches_background(0, 0, [100, 100, 200]));
+    }
+
+    /// Skipping the deletion sweeps that could delete nothing ([`CodebookModel::sweep_due`])
+    /// changes nothing: against a model that sweeps every period, frame by frame, through
+    /// objects that come and go, are absorbed (promotion) and leave codewords to go stale.
+    #[test]
+    fn skipped_sweeps_are_the_sweeps_that_delete_nothing() {
+        let cfg = CodebookConfig {
+            cache_timeout: 4,
+            cache_add: 12,
+            background_delete: 30,
+            ..CodebookConfig::default()
+        };
+        let mut rng = Rng::new(5);
+        let colours = [
+            [100.0, 100.0, 200.0],
+            [200.0, 40.0, 30.0],
+            [40.0, 180.0, 60.0],
+        ];
+        let train: Vec<RgbImage> = (0..10)
+            .map(|_| noisy(5, 4, colours[0], 2.0, &mut rng))
+            .collect();
+        let refs: Vec<ColorFrame> = train.iter().map(|f| f.into()).collect();
+        let mut skipping = CodebookModel::train(cfg, &refs).unwrap();
+        let mut sweeping = skipping.clone();
+        let (mut m1, mut m2) = (Mask::new(5, 4), Mask::new(5, 4));
+        let mut deleted = 0;
+        for k in 0..400 {
+            // Each pixel shows one colour for a stretch of 5 to 60 frames.
+            let f = RgbImage::from_fn(5, 4, |x, y| {
+                let stretch = 5 + 11 * ((x + 2 * y) as usize % 6);
+                let c = colours[(k / stretch + x as usize) % 3];
+                Rgb(c.map(|v| (v + 2.0 * rng.normal()).round().clamp(0.0, 255.0) as u8))
+            });
+            let before: usize = (0..20).map(|i| sweeping.n_bg[i] as usize).sum();
+            sweeping.sweep_due = 0;
+            skipping.apply((&f).into(), &mut m1).unwrap();
+            sweeping.apply((&f).into(), &mut m2).unwrap();
+            let after: usize = (0..20).map(|i| sweeping.n_bg[i] as usize).sum();
+            deleted += before.saturating_sub(after);
+            assert_eq!(skipping, sweeping, "frame {k}");
+            assert_eq!(m1, m2, "frame {k}");
+        }
+        assert!(deleted > 0, "some codewords went stale and were deleted");
+    }
+
+    /// A codeword promoted just after a sweep, older than every codeword that sweep saw,
+    /// lowers the bound: it goes stale on the sweep frame 48, and is deleted there.
+    #[test]
+    fn a_promotion_lowers_the_sweep_bound() {
+        let cfg = CodebookConfig {
+            cache_timeout: 4,
+            cache_add: 5,
+            background_delete: 32,
+            ..CodebookConfig::default()
+        };
+        let (a, b) = (solid(1, 1, [100, 100, 200]), solid(1, 1, [200, 40, 30]));
+        let mut m = CodebookModel::train(cfg, &[ColorFrame::Rgb(&a); 10]).unwrap();
+        let mut mask = Mask::new(1, 1);
+        // Frames 11..=16: b, a, b, a, b, a (the sweep on 16 sees a, last matched on 16);
+        // on 17 b (cached since 11, last seen on 15) is promoted; then only a.
+        for t in 11..=48u32 {
+            let f = if t <= 16 && t % 2 == 1 { &b } else { &a };
+            m.apply(f.into(), &mut mask).unwrap();
+            let expected = if (17..48).contains(&t) { 2 } else { 1 };
+            assert_eq!(m.codewords_at(0, 0), expected, "after frame {t}");
+        }
     }
 
     #[test]
