@@ -533,8 +533,22 @@ fn simulate_lights_a_floor_patch_and_writes_its_truth() {
         !o.status.success() && err.contains("0.5,1.5,40,41"),
         "{err}"
     );
-    assert!(err.contains("sees none of it"), "{err}");
+    assert!(err.contains("sees none of it in frames 0 and 3"), "{err}");
+    assert!(err.contains("the room's floor spans x"), "{err}");
     assert!(!unseen.exists(), "nothing written");
+    let (o, _) = write(
+        "unseen_one",
+        &[
+            "--light-patch",
+            "0.5,1.5,40,41",
+            "--light-from",
+            "2",
+            "--light-until",
+            "3",
+        ],
+    );
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("sees none of it in frame 2 ("), "{err}");
     assert!(info(&plain)["scene"].get("light_patch").is_none());
     let patch = &info(&lit)["scene"]["light_patch"];
     assert_eq!(patch["x_m"], serde_json::json!([0.6, 2.4]));

@@ -105,6 +105,8 @@ pub fn run(cmd: SimulateCommand, global: Global) -> Result<()> {
                     [light_from, until],
                     light_strength,
                 )?);
+                // The cheap refusal first: the check below renders frames.
+                crate::commands::segment::check_out(&out, &[], force)?;
                 ensure_patch_is_seen(&scene, light_from, until, &r)?;
             }
             crate::commands::segment::prepare_out(&out, &[], force)?;
@@ -139,8 +141,8 @@ pub fn run(cmd: SimulateCommand, global: Global) -> Result<()> {
 
 /// Refuses a light patch the colour camera sees none of (off the floor, behind a wall or
 /// outside the view), which would write empty truth masks without a word: the first and
-/// the last lit frame are rendered (a person may hide the patch in one of them), before
-/// anything is written.
+/// the last lit frame are rendered (a person may hide the patch in one of them; one hiding
+/// all of it in both is refused too), before anything is written.
 fn ensure_patch_is_seen(
     scene: &thermovis_sim::scene::Scene,
     from: usize,
@@ -156,10 +158,15 @@ fn ensure_patch_is_seen(
             .any(|p| p.0[0] == 255)
     };
     let last = until.saturating_sub(1).max(from);
-    if !lit(from) && !lit(last) {
+    if !lit(from) && (last == from || !lit(last)) {
         let (lo, hi) = (scene.room.min, scene.room.max);
+        let frames = if last == from {
+            format!("frame {from}")
+        } else {
+            format!("frames {from} and {last}")
+        };
         anyhow::bail!(
-            "--light-patch {},{},{},{}: the colour camera sees none of it in frames {from} and {last} \
+            "--light-patch {},{},{},{}: the colour camera sees none of it in {frames} \
              (the room's floor spans x {:.2} to {:.2} m and z {:.2} to {:.2} m, and the camera sees \
              only part of that)",
             r[0],

@@ -22,8 +22,9 @@
 //!   move into the background; background codewords not matched for T_delete frames are
 //!   deleted (checked in a sweep every [`DELETE_SWEEP_PERIOD`] frames, so deletion happens
 //!   up to that many frames late; sweeps that could delete nothing, before the first frame
-//!   on which any codeword can be stale, are skipped). Capacity is bounded per pixel; a full cache replaces
-//!   its least recently seen codeword, a full background its least recently matched one.
+//!   on which any codeword can be stale, are skipped). Capacity is bounded per pixel; a
+//!   full cache replaces its least recently seen codeword, a full background its least
+//!   recently matched one.
 //! - Algorithm 2's relaxed brightness range: the seed paper's experiments used OpenCV's
 //!   codebook with "I' = 10 and I' = 20"; OpenCV's bounds are additive margins below and
 //!   above a learnt range, so we expand [I_lo, I_hi] to
@@ -503,7 +504,8 @@ fn matches(h: &Hot, x: [f32; 3], xx: f32, eps2: f32) -> bool {
 }
 
 /// The first frame on which a background codeword last matched on frame `q` is stale (more
-/// than `limit` frames unmatched); `u32::MAX` for never.
+/// than `limit` frames unmatched), saturating at `u32::MAX` (never later than the true
+/// frame, so a bound made of it never skips a sweep that would delete).
 fn stale_from(q: u32, limit: u32) -> u32 {
     q.saturating_add(limit).saturating_add(1)
 }
@@ -2379,6 +2381,19 @@ mod tests {
         assert!(!m.matches_background(0, 0, [100, 100, 200]));
     }
 
+    /// The cache's zeroed allocation holds the blank codeword (the `Zeroable` impl's claim).
+    #[test]
+    fn a_zeroed_codeword_is_the_blank_one() {
+        let blank = Codeword {
+            hot: Hot::default(),
+            cold: Cold::default(),
+        };
+        assert_eq!(<Codeword as bytemuck::Zeroable>::zeroed(), blank);
+        assert_eq!(bytemuck::zeroed_vec::<Codeword>(3), vec![blank; 3]);
+        // Every field is 4 bytes wide: no bool or enum could hide in the 48.
+        assert_eq!(std::mem::size_of::<Codeword>(), 12 * 4);
+    }
+
     /// Skipping the deletion sweeps that could delete nothing ([`CodebookModel::sweep_due`])
     /// changes nothing: against a model that sweeps every period, frame by frame, through
     /// objects that come and go, are absorbed (promotion) and leave codewords to go stale.
@@ -2403,7 +2418,7 @@ mod tests {
         let mut skipping = CodebookModel::train(cfg, &refs).unwrap();
         let mut sweeping = skipping.clone();
         let (mut m1, mut m2) = (Mask::new(5, 4), Mask::new(5, 4));
-        let mut deleted = 0;
+        let (mut deleted, mut skipped) = (0, 0);
         for k in 0..400 {
             // Each pixel shows one colour for a stretch of 5 to 60 frames.
             let f = RgbImage::from_fn(5, 4, |x, y| {
@@ -2412,6 +2427,8 @@ mod tests {
                 Rgb(c.map(|v| (v + 2.0 * rng.normal()).round().clamp(0.0, 255.0) as u8))
             });
             let before: usize = (0..20).map(|i| sweeping.n_bg[i] as usize).sum();
+            let t = skipping.t + 1;
+            skipped += (t % DELETE_SWEEP_PERIOD == 0 && t < skipping.sweep_due) as usize;
             sweeping.sweep_due = 0;
             skipping.apply((&f).into(), &mut m1).unwrap();
             sweeping.apply((&f).into(), &mut m2).unwrap();
@@ -2421,6 +2438,7 @@ mod tests {
             assert_eq!(m1, m2, "frame {k}");
         }
         assert!(deleted > 0, "some codewords went stale and were deleted");
+        assert!(skipped > 0, "some sweeps were skipped");
     }
 
     /// A codeword promoted just after a sweep, older than every codeword that sweep saw,

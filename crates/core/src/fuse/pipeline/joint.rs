@@ -4,8 +4,9 @@
 //!
 //! Written by hand for speed (no crate does this): the region's buffers live in a
 //! [`RoiScratch`] reused across objects and frames, and the work is split into short passes
-//! (map, thermal tests, colour where asked) that run whole rows or blocks through loops the
-//! compiler vectorises (AVX2 where the CPU has it): `ObjectMap::apply_row_undistorted`,
+//! (map, thermal tests, colour where asked) that run whole rows, blocks or the asked span of a
+//! row through loops the compiler vectorises (AVX2 where the CPU has it):
+//! `ObjectMap::apply_row_undistorted`,
 //! [`z_tests`] and `CodebookModel::relaxed_and_shadowed_row`. Later passes read plain slices
 //! instead of going through bounds-checked accessors, and the boundary rule reads a
 //! precomputed interior mask. The boundary rule, the thermal ring and the hull fill act only
@@ -405,8 +406,8 @@ impl Pipeline {
     }
 
     /// Pass 3: the colour tests where pass 2 asked for them, a row at a time where the row
-    /// has any (the row kernel answers every pixel of it faster than a per-pixel test answers
-    /// the asked ones).
+    /// has any: the row kernel answers every pixel from the row's first asked pixel to its
+    /// last, faster than a per-pixel test answers the asked ones.
     fn colour_tests(&self, color: ColorFrame<'_>, roi: [u32; 4], rw: usize, s: &mut RoiScratch) {
         s.row_fg.resize(rw, false);
         s.row_shadow.resize(rw, false);
@@ -416,7 +417,7 @@ impl Pipeline {
             let Some(first) = row.iter().position(|fl| fl & ASK != 0) else {
                 continue;
             };
-            let end = rw - row.iter().rev().position(|fl| fl & ASK != 0).unwrap_or(0);
+            let end = 1 + row.iter().rposition(|fl| fl & ASK != 0).unwrap_or(first);
             let by_row = self.codebook.relaxed_and_shadowed_row(
                 color,
                 roi[0] + first as u32,
