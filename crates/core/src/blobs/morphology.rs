@@ -141,14 +141,15 @@ impl Bits {
         }
     }
 
-    /// Packs a mask (its codes are 0 and 255 only).
-    fn pack(&mut self, m: &Mask, guard_rows: usize) {
-        let (w, h) = (m.width() as usize, m.height() as usize);
-        self.shape(w, h, guard_rows);
+    /// Packs rows `rows` of a mask (its codes are 0 and 255 only) as a mask of those rows.
+    fn pack(&mut self, m: &Mask, rows: std::ops::Range<usize>, guard_rows: usize) {
+        let w = m.width() as usize;
+        self.shape(w, rows.len(), guard_rows);
         if w == 0 {
             return;
         }
-        for (y, src) in m.as_raw().chunks_exact(w).enumerate() {
+        let raw = &m.as_raw()[rows.start * w..rows.end * w];
+        for (y, src) in raw.chunks_exact(w).enumerate() {
             let at = self.start(y);
             for (chunk, word) in src.chunks(64).zip(&mut self.data[at..at + self.words]) {
                 // Masks are mostly background: a whole word of it is one vector test.
@@ -171,13 +172,14 @@ impl Bits {
         }
     }
 
-    /// Writes the packed pixels into a mask of the same size (0 / 255).
-    fn unpack(&self, m: &mut Mask) {
+    /// Writes the packed pixels into rows `first..` of a mask of the same width (0 / 255).
+    fn unpack(&self, m: &mut Mask, first: usize) {
         let w = self.w;
         if w == 0 {
             return;
         }
-        for (y, dst) in m.as_raw_mut().chunks_exact_mut(w).enumerate() {
+        let raw = &mut m.as_raw_mut()[first * w..(first + self.h) * w];
+        for (y, dst) in raw.chunks_exact_mut(w).enumerate() {
             let at = self.start(y);
             for (chunk, &word) in dst.chunks_mut(64).zip(&self.data[at..at + self.words]) {
                 if word == 0 {
@@ -305,15 +307,48 @@ impl Morphology {
                 want_w: src.width(),
                 want_h: src.height(),
             })?;
+        // Only the rows that the result can differ from background in are packed and run.
+        let Some(rows) = self.reach(src, ops) else {
+            dst.fill(false);
+            return Ok(());
+        };
+        let w = src.width() as usize;
+        let raw = dst.as_raw_mut();
+        raw[..rows.start * w].fill(BG);
+        raw[rows.end * w..].fill(BG);
         let (mut a, mut b) = (std::mem::take(&mut self.a), std::mem::take(&mut self.b));
-        a.pack(src, self.se.radius() as usize);
+        a.pack(src, rows.clone(), self.se.radius() as usize);
         for &op in ops {
             self.step(&mut a, &mut b, op);
             std::mem::swap(&mut a, &mut b);
         }
-        a.unpack(dst);
+        a.unpack(dst, rows.start);
         (self.a, self.b) = (a, b);
         Ok(())
+    }
+
+    /// The rows of `src` that `ops` must run over for an exact result: those of its
+    /// foreground widened by the element's radius once per dilation and once more, clipped to
+    /// the image (`None`: no foreground, so the result is empty). Every other row is
+    /// background in the result. The support of the foreground grows by the radius at each
+    /// dilation and never at an erosion, so it stays clear of the cut's edges by more than
+    /// the radius: there a dilation reads background either way, and an erosion (which treats
+    /// the rows beyond the cut as foreground, where the whole mask has background) reaches
+    /// only pixels that are background already and stay so, since the element holds its
+    /// centre. At the image's own edges the cut is the image's.
+    fn reach(&self, src: &Mask, ops: &[Op]) -> Option<std::ops::Range<usize>> {
+        let w = src.width() as usize;
+        if w == 0 {
+            return None;
+        }
+        let raw = src.as_raw();
+        let busy = |row: &[u8]| row.iter().fold(0, |a, &b| a | b) != 0;
+        let first = raw.chunks_exact(w).position(busy)?;
+        let last = raw.chunks_exact(w).rposition(busy)?;
+        let dilations = ops.iter().filter(|&&op| op == Op::Dilate).count();
+        let margin = self.se.radius() as usize * (dilations + 1);
+        let h = src.height() as usize;
+        Some(first.saturating_sub(margin)..(last + 1 + margin).min(h))
     }
 
     /// One erosion or dilation of `src` into `out`: each distinct half-width's row filter
@@ -476,6 +511,42 @@ mod tests {
                 morph.close(&m, &mut out).unwrap();
                 morph.run(&m, &mut tmp, Op::Dilate).unwrap();
                 prop_assert_eq!(&out, &reference(&tmp, se, Op::Erode));
+            }
+        }
+
+        /// A few boxes (or thin bars) in a tall mask, so that only some rows are run: every
+        /// chain equals the definition applied op by op over the whole mask, with the
+        /// foreground near the cut's edges and the image's. The output starts dirty, so rows
+        /// left unwritten would show.
+        #[test]
+        fn chains_over_the_foreground_rows_equal_the_definition(
+            w in 1u32..24, h in 1u32..70, se in se_strategy(),
+            boxes in proptest::collection::vec((0u32..24, 0u32..70, 1u32..8, 1u32..4), 0..3),
+        ) {
+            let mut m = Mask::new(w, h);
+            for &(bx, by, bw, bh) in &boxes {
+                for y in by..(by + bh).min(h) {
+                    for x in bx..(bx + bw).min(w) {
+                        m.set(x, y, true);
+                    }
+                }
+            }
+            let mut morph = Morphology::new(se).unwrap();
+            let chains: [&[Op]; 4] = [
+                &[Op::Erode, Op::Dilate],
+                &[Op::Dilate, Op::Erode],
+                &[Op::Erode, Op::Dilate, Op::Dilate, Op::Erode],
+                &[Op::Dilate, Op::Dilate, Op::Erode, Op::Erode],
+            ];
+            for ops in chains {
+                let mut want = m.clone();
+                for &op in ops {
+                    want = reference(&want, se, op);
+                }
+                let mut out = Mask::new(w, h);
+                out.fill(true);
+                morph.chain(&m, &mut out, ops).unwrap();
+                prop_assert_eq!(&out, &want);
             }
         }
     }
