@@ -102,24 +102,8 @@ impl Labeler {
         }
         for (y, row) in mask.as_raw().chunks_exact(w).enumerate() {
             let mut x = 0;
-            while x < w {
-                // Skip background eight bytes at a time.
-                if x + 8 <= w {
-                    let mut b = [0u8; 8];
-                    b.copy_from_slice(&row[x..x + 8]);
-                    if u64::from_ne_bytes(b) == 0 {
-                        x += 8;
-                        continue;
-                    }
-                }
-                if row[x] == 0 {
-                    x += 1;
-                    continue;
-                }
-                let x0 = x;
-                while x < w && row[x] != 0 {
-                    x += 1;
-                }
+            while let Some(x0) = next_where(row, x, false) {
+                x = next_where(row, x0, true).unwrap_or(w);
                 self.runs.push(Span {
                     y: y as u32,
                     x0: x0 as u32,
@@ -165,6 +149,42 @@ impl Labeler {
     }
 }
 
+/// The first index from `from` on whose byte is zero (`zero`) or not, eight bytes at a time:
+/// a word's first non-zero byte is its lowest set bit's, and its first zero byte the lowest
+/// one flagged by the has-zero-byte test (whose flags above the first zero byte may be
+/// false, never below it).
+#[inline]
+fn next_where(row: &[u8], from: usize, zero: bool) -> Option<usize> {
+    const LO: u64 = 0x0101_0101_0101_0101;
+    const HI: u64 = 0x8080_8080_8080_8080;
+    let mut x = from;
+    if !zero {
+        // Masks are mostly background: skip it 32 bytes at a time first.
+        while let Some(c) = row.get(x..x + 32) {
+            if c.iter().fold(0, |a, &b| a | b) != 0 {
+                break;
+            }
+            x += 32;
+        }
+    }
+    while x + 8 <= row.len() {
+        let v = u64::from_le_bytes(row[x..x + 8].try_into().expect("8 bytes"));
+        let hits = if zero {
+            v.wrapping_sub(LO) & !v & HI
+        } else {
+            v
+        };
+        if hits != 0 {
+            return Some(x + hits.trailing_zeros() as usize / 8);
+        }
+        x += 8;
+    }
+    row[x..]
+        .iter()
+        .position(|&b| (b == 0) == zero)
+        .map(|k| x + k)
+}
+
 fn find(parent: &mut [u32], mut i: u32) -> u32 {
     while parent[i as usize] != i {
         let g = parent[parent[i as usize] as usize];
@@ -181,5 +201,42 @@ fn union(parent: &mut [u32], a: u32, b: u32) {
         parent[rb as usize] = ra;
     } else if rb < ra {
         parent[ra as usize] = rb;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The word-at-a-time run search finds the runs a byte-by-byte scan does, for any
+        /// non-zero code and any row width (whole words and the bytes past them).
+        #[test]
+        fn runs_are_the_byte_scans(
+            w in 1u32..40, h in 1u32..4,
+            bytes in proptest::collection::vec(prop_oneof![3 => Just(0u8), 1 => 1u8..=255], 160),
+        ) {
+            let mut m = Mask::new(w, h);
+            m.as_raw_mut().copy_from_slice(&bytes[..(w * h) as usize]);
+            let mut want = Vec::new();
+            for (y, row) in m.as_raw().chunks_exact(w as usize).enumerate() {
+                let mut x = 0;
+                while x < row.len() {
+                    if row[x] == 0 {
+                        x += 1;
+                        continue;
+                    }
+                    let x0 = x;
+                    while x < row.len() && row[x] != 0 {
+                        x += 1;
+                    }
+                    want.push(Span { y: y as u32, x0: x0 as u32, x1: x as u32 - 1 });
+                }
+            }
+            let mut l = Labeler::new();
+            l.find_runs(&m);
+            prop_assert_eq!(&l.runs, &want);
+        }
     }
 }
