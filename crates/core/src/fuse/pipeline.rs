@@ -1556,8 +1556,11 @@ fn x_range(b: &BoundarySegments<RectPx>) -> (f64, f64) {
 /// histogram when colour is given.
 fn observation(b: &Blob, width: u32, color: Option<ColorFrame<'_>>) -> Observation {
     let appearance = color.map(|frame| {
-        let mut hist = vec![0f32; 64];
-        let mut n = 0f32;
+        // Counted in four interleaved integer histograms: consecutive pixels of a blob mostly
+        // share a bin, and one histogram would chain every increment on the one before. The
+        // counts are exact in f32 (blobs are far below 2²⁴ pixels), so the histogram is the
+        // per-pixel float sum's.
+        let mut counts = [[0u32; 64]; 4];
         let bin = |[r, g, bl]: [u8; 3]| {
             ((r >> 6) as usize) << 4 | ((g >> 6) as usize) << 2 | (bl >> 6) as usize
         };
@@ -1575,25 +1578,40 @@ fn observation(b: &Blob, width: u32, color: Option<ColorFrame<'_>>) -> Observati
             };
             match (frame, row) {
                 (ColorFrame::Rgb(_), Some(row)) if s.x1 < w as u32 => {
-                    for p in row.chunks_exact(3) {
-                        hist[bin([p[0], p[1], p[2]])] += 1.0;
-                        n += 1.0;
+                    let quads = row.chunks_exact(12);
+                    let rest = quads.remainder();
+                    for q in quads {
+                        for (k, p) in q.chunks_exact(3).enumerate() {
+                            counts[k][bin([p[0], p[1], p[2]])] += 1;
+                        }
+                    }
+                    for p in rest.chunks_exact(3) {
+                        counts[0][bin([p[0], p[1], p[2]])] += 1;
                     }
                 }
                 (ColorFrame::Gray(_), Some(row)) if s.x1 < w as u32 => {
-                    for &v in row {
-                        hist[bin([v; 3])] += 1.0;
-                        n += 1.0;
+                    let quads = row.chunks_exact(4);
+                    let rest = quads.remainder();
+                    for q in quads {
+                        for (k, &v) in q.iter().enumerate() {
+                            counts[k][bin([v; 3])] += 1;
+                        }
+                    }
+                    for &v in rest {
+                        counts[0][bin([v; 3])] += 1;
                     }
                 }
                 _ => {
                     for x in s.x0..=s.x1 {
-                        hist[bin(color_rgb(frame, x, s.y))] += 1.0;
-                        n += 1.0;
+                        counts[0][bin(color_rgb(frame, x, s.y))] += 1;
                     }
                 }
             }
         }
+        let mut hist: Vec<f32> = (0..64)
+            .map(|i| counts.iter().map(|c| c[i]).sum::<u32>() as f32)
+            .collect();
+        let n = counts.iter().flatten().sum::<u32>() as f32;
         if n > 0.0 {
             hist.iter_mut().for_each(|v| *v /= n);
         }
@@ -1629,6 +1647,54 @@ mod tests {
     use crate::bgs::{CodebookConfig, ThermalConfig};
     use crate::eval::Counts;
     use crate::fuse::sample::floor_i64;
+
+    /// A blob's colour histogram, counted in four interleaved integer histograms, is the
+    /// per-pixel float sum's, bit for bit: spans of every length (whole groups of four and
+    /// the rest), RGB and grey frames.
+    #[test]
+    fn the_appearance_histogram_is_the_per_pixel_sums() {
+        let mut rng = crate::rng::Rng::new(12);
+        let (w, h) = (37u32, 11u32);
+        let rgb = RgbImage::from_fn(w, h, |_, _| {
+            Rgb([0, 1, 2].map(|_| (rng.uniform() * 256.0) as u8))
+        });
+        let grey = image::GrayImage::from_fn(w, h, |x, y| image::Luma([rgb.get_pixel(x, y)[1]]));
+        let mut mask = Mask::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                mask.set(x, y, rng.uniform() < 0.8);
+            }
+        }
+        let mut blobs = Vec::new();
+        BlobExtractor::new(BlobConfig {
+            min_area: 1,
+            connectivity: crate::blobs::Connectivity::Eight,
+            contours: false,
+        })
+        .extract(&mask, &mut blobs)
+        .unwrap();
+        assert!(!blobs.is_empty());
+        for frame in [ColorFrame::Rgb(&rgb), ColorFrame::Gray(&grey)] {
+            for b in &blobs {
+                let (mut want, mut n) = (vec![0f32; 64], 0f32);
+                for s in &b.spans {
+                    for x in s.x0..=s.x1 {
+                        let [r, g, bl] = color_rgb(frame, x, s.y);
+                        want[((r >> 6) as usize) << 4
+                            | ((g >> 6) as usize) << 2
+                            | (bl >> 6) as usize] += 1.0;
+                        n += 1.0;
+                    }
+                }
+                want.iter_mut().for_each(|v| *v /= n);
+                let got = observation(b, w, Some(frame))
+                    .appearance
+                    .expect("a colour frame");
+                let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&got.0), bits(&want));
+            }
+        }
+    }
 
     /// The row lookup as first written (a tree of rows, `f64::round`), for the dense table to
     /// equal.
