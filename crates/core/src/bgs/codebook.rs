@@ -929,18 +929,35 @@ impl CodebookTrainer {
         let mut m = CodebookModel::empty(cfg, self.width, self.height);
         m.t = n_frames;
         let mut book = Vec::new();
+        let wrap = |c: &mut Cold| {
+            // Wrap around: the run before the first and after the last access.
+            let wrap = (n_frames - c.q + c.p).saturating_sub(1);
+            c.lambda = c.lambda.max(wrap);
+        };
         for (i, rest) in self.rest.into_iter().enumerate() {
-            book.clear();
             let cold = self.first_cold.get(i);
+            if rest.is_empty() {
+                // One codeword (most pixels): the general path's filter, with nothing to sort.
+                // (Its wrap-around run is 0 as training goes, the codeword having matched at
+                // every frame; applied all the same, as the general path does.)
+                let mut cold = cold;
+                wrap(&mut cold);
+                let keep = cold.lambda <= t_m && k > 0;
+                if keep {
+                    m.hot.set(0, i, self.first_hot.v(0, i));
+                    m.cold.set(i, cold);
+                }
+                m.n_bg[i] = keep as u8;
+                continue;
+            }
+            book.clear();
             book.push(Codeword {
                 hot: Hot::of(self.first_hot.v(0, i), cold.i_min, cold.i_max, &cfg),
                 cold,
             });
             book.extend(rest);
             for c in book.iter_mut() {
-                // Wrap around: the run before the first and after the last access.
-                let wrap = (n_frames - c.cold.q + c.cold.p).saturating_sub(1);
-                c.cold.lambda = c.cold.lambda.max(wrap);
+                wrap(&mut c.cold);
             }
             book.retain(|c| c.cold.lambda <= t_m);
             // Most frequent first: detection usually stops at slot 0.
@@ -2000,16 +2017,27 @@ mod tests {
                 }
             }
         }
-        // The trainer's finish, from the lists.
-        let mut tr = CodebookTrainer::new(cfg, w, h).unwrap();
-        tr.t = frames.len() as u32;
+        // Kim's filter and order, from the lists: λ with the wrap-around run, λ ≤ N·fraction
+        // kept, most frequent first, at most `max_codewords`.
+        let n_frames = frames.len() as u32;
+        let t_m = (n_frames as f32 * cfg.mnrl_fraction).floor() as u32;
+        let mut m = CodebookModel::empty(cfg, w, h);
+        m.t = n_frames;
         for (i, mut book) in books.into_iter().enumerate() {
-            let first = book.remove(0);
-            tr.first_hot.set(0, i, first.hot.v);
-            tr.first_cold.set(i, first.cold);
-            tr.rest[i] = book;
+            for c in book.iter_mut() {
+                let wrap = (n_frames - c.cold.q + c.cold.p).saturating_sub(1);
+                c.cold.lambda = c.cold.lambda.max(wrap);
+            }
+            book.retain(|c| c.cold.lambda <= t_m);
+            book.sort_by_key(|c| std::cmp::Reverse(c.cold.f));
+            book.truncate(cfg.max_codewords as usize);
+            for (s, c) in book.iter().enumerate() {
+                m.hot.set(s, i, c.hot.v);
+                m.cold.set(s * n + i, c.cold);
+            }
+            m.n_bg[i] = book.len() as u8;
         }
-        tr.finish().unwrap()
+        m
     }
 
     #[test]
@@ -2036,17 +2064,27 @@ mod tests {
                 })
             })
             .collect();
-        let cfg = CodebookConfig::default();
-        for n in [1, 2, 3, 30, 120] {
-            let refs: Vec<ColorFrame> = frames[..n].iter().map(|f| f.into()).collect();
-            let got = CodebookModel::train(cfg, &refs).unwrap();
-            assert!(got == train_by_lists(cfg, &frames[..n]), "{n} frames");
+        // A small MNRL fraction drops even a pixel's only codeword (λ = 1 > N·fraction).
+        let strict = CodebookConfig {
+            mnrl_fraction: 0.05,
+            ..CodebookConfig::default()
+        };
+        for cfg in [CodebookConfig::default(), strict] {
+            for n in [1, 2, 3, 30, 120] {
+                let refs: Vec<ColorFrame> = frames[..n].iter().map(|f| f.into()).collect();
+                let got = CodebookModel::train(cfg, &refs).unwrap();
+                let want = train_by_lists(cfg, &frames[..n]);
+                assert!(got == want, "{n} frames, {cfg:?}");
+                if cfg == strict && n == 3 {
+                    assert!(want.n_bg.iter().step_by(3).all(|&b| b == 0), "dropped");
+                }
+            }
         }
         // The random pixels did fill their books, and replacement reached the first codeword
         // (made at frame 1, so a later first access means it was replaced). Within a pixel
         // no two codewords share a last access (one is matched or made each frame), so the
         // rule for ties of "least recently matched" never decides.
-        let mut tr = CodebookTrainer::new(cfg, w, h).unwrap();
+        let mut tr = CodebookTrainer::new(CodebookConfig::default(), w, h).unwrap();
         for f in &frames {
             tr.add(f.into()).unwrap();
         }
