@@ -214,11 +214,20 @@ mod tests {
         /// non-zero code and any row width (whole words and the bytes past them).
         #[test]
         fn runs_are_the_byte_scans(
-            w in 1u32..40, h in 1u32..4,
-            bytes in proptest::collection::vec(prop_oneof![3 => Just(0u8), 1 => 1u8..=255], 160),
+            w in 1u32..150, h in 1u32..4,
+            runs in proptest::collection::vec((0usize..100, 0usize..40, 1u8..=255), 1..12),
         ) {
+            // Alternating runs of background (0–99 bytes, past the 32-byte skip) and of one
+            // non-zero code (0–39 bytes, past whole words), laid along the rows.
+            let mut bytes = Vec::new();
+            for &(zeros, set, code) in &runs {
+                bytes.extend(std::iter::repeat_n(0u8, zeros));
+                bytes.extend(std::iter::repeat_n(code, set));
+            }
+            let n = (w * h) as usize;
+            bytes.resize(n.max(bytes.len()), 0);
             let mut m = Mask::new(w, h);
-            m.as_raw_mut().copy_from_slice(&bytes[..(w * h) as usize]);
+            m.as_raw_mut().copy_from_slice(&bytes[..n]);
             let mut want = Vec::new();
             for (y, row) in m.as_raw().chunks_exact(w as usize).enumerate() {
                 let mut x = 0;

@@ -331,8 +331,8 @@ impl Morphology {
     /// foreground widened by the element's radius once per dilation and once more, clipped to
     /// the image (`None`: no foreground, so the result is empty). Every other row is
     /// background in the result. The support of the foreground grows by the radius at each
-    /// dilation and never at an erosion, so it stays clear of the cut's edges by more than
-    /// the radius: there a dilation reads background either way, and an erosion (which treats
+    /// dilation and never at an erosion, so at every step it stays at least the radius clear
+    /// of the cut's edges: there a dilation reads background either way, and an erosion (which treats
     /// the rows beyond the cut as foreground, where the whole mask has background) reaches
     /// only pixels that are background already and stay so, since the element holds its
     /// centre. At the image's own edges the cut is the image's.
@@ -520,8 +520,13 @@ mod tests {
         /// left unwritten would show.
         #[test]
         fn chains_over_the_foreground_rows_equal_the_definition(
-            w in 1u32..24, h in 1u32..70, se in se_strategy(),
-            boxes in proptest::collection::vec((0u32..24, 0u32..70, 1u32..8, 1u32..4), 0..3),
+            w in 1u32..150, h in 1u32..70,
+            se in (0u32..7, 0u8..3).prop_map(|(r, k)| match k {
+                0 => StructuringElement::Square(r),
+                1 => StructuringElement::Cross(r),
+                _ => StructuringElement::Disc(r),
+            }),
+            boxes in proptest::collection::vec((0u32..150, 0u32..70, 1u32..40, 1u32..4), 0..3),
         ) {
             let mut m = Mask::new(w, h);
             for &(bx, by, bw, bh) in &boxes {

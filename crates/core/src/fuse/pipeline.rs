@@ -1557,9 +1557,9 @@ fn x_range(b: &BoundarySegments<RectPx>) -> (f64, f64) {
 fn observation(b: &Blob, width: u32, color: Option<ColorFrame<'_>>) -> Observation {
     let appearance = color.map(|frame| {
         // Counted in four interleaved integer histograms: consecutive pixels of a blob mostly
-        // share a bin, and one histogram would chain every increment on the one before. The
-        // counts are exact in f32 (blobs are far below 2²⁴ pixels), so the histogram is the
-        // per-pixel float sum's.
+        // share a bin, and one histogram would chain every increment on the one before. Below
+        // 2²⁴ pixels a blob's counts are exact in f32, so the histogram is bit for bit the
+        // per-pixel float sum's (which, beyond, stopped counting at 2²⁴; these stay exact).
         let mut counts = [[0u32; 64]; 4];
         let bin = |[r, g, bl]: [u8; 3]| {
             ((r >> 6) as usize) << 4 | ((g >> 6) as usize) << 2 | (bl >> 6) as usize
@@ -1659,6 +1659,8 @@ mod tests {
             Rgb([0, 1, 2].map(|_| (rng.uniform() * 256.0) as u8))
         });
         let grey = image::GrayImage::from_fn(w, h, |x, y| image::Luma([rgb.get_pixel(x, y)[1]]));
+        // A frame narrower than the mask: spans that end beyond it take the per-pixel reads.
+        let narrow = RgbImage::from_fn(w - 6, h, |x, y| *rgb.get_pixel(x, y));
         let mut mask = Mask::new(w, h);
         for y in 0..h {
             for x in 0..w {
@@ -1674,7 +1676,11 @@ mod tests {
         .extract(&mask, &mut blobs)
         .unwrap();
         assert!(!blobs.is_empty());
-        for frame in [ColorFrame::Rgb(&rgb), ColorFrame::Gray(&grey)] {
+        for frame in [
+            ColorFrame::Rgb(&rgb),
+            ColorFrame::Gray(&grey),
+            ColorFrame::Rgb(&narrow),
+        ] {
             for b in &blobs {
                 let (mut want, mut n) = (vec![0f32; 64], 0f32);
                 for s in &b.spans {
