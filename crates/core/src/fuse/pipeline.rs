@@ -1578,28 +1578,10 @@ fn observation(b: &Blob, width: u32, color: Option<ColorFrame<'_>>) -> Observati
             };
             match (frame, row) {
                 (ColorFrame::Rgb(_), Some(row)) if s.x1 < w as u32 => {
-                    let quads = row.chunks_exact(12);
-                    let rest = quads.remainder();
-                    for q in quads {
-                        for (k, p) in q.chunks_exact(3).enumerate() {
-                            counts[k][bin([p[0], p[1], p[2]])] += 1;
-                        }
-                    }
-                    for p in rest.chunks_exact(3) {
-                        counts[0][bin([p[0], p[1], p[2]])] += 1;
-                    }
+                    count_interleaved::<3>(&mut counts, row, |p| bin([p[0], p[1], p[2]]))
                 }
                 (ColorFrame::Gray(_), Some(row)) if s.x1 < w as u32 => {
-                    let quads = row.chunks_exact(4);
-                    let rest = quads.remainder();
-                    for q in quads {
-                        for (k, &v) in q.iter().enumerate() {
-                            counts[k][bin([v; 3])] += 1;
-                        }
-                    }
-                    for &v in rest {
-                        counts[0][bin([v; 3])] += 1;
-                    }
+                    count_interleaved::<1>(&mut counts, row, |p| bin([p[0]; 3]))
                 }
                 _ => {
                     for x in s.x0..=s.x1 {
@@ -1621,6 +1603,27 @@ fn observation(b: &Blob, width: u32, color: Option<ColorFrame<'_>>) -> Observati
         bbox: bbox_of(b),
         appearance,
         cut: [b.bbox.x0 == 0, b.bbox.x1 + 1 >= width],
+    }
+}
+
+/// Counts the bins of a row's pixels (`C` bytes each) into four histograms in turn, four
+/// pixels a step, so that consecutive increments of one bin land in different histograms and
+/// do not wait on each other; the pixels past the last whole four go to the first.
+#[inline(always)]
+fn count_interleaved<const C: usize>(
+    counts: &mut [[u32; 64]; 4],
+    row: &[u8],
+    bin: impl Fn(&[u8]) -> usize,
+) {
+    let quads = row.chunks_exact(4 * C);
+    let rest = quads.remainder();
+    for q in quads {
+        for (k, p) in q.chunks_exact(C).enumerate() {
+            counts[k][bin(p)] += 1;
+        }
+    }
+    for p in rest.chunks_exact(C) {
+        counts[0][bin(p)] += 1;
     }
 }
 
