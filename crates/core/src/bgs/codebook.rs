@@ -2223,9 +2223,12 @@ mod tests {
     }
 
     fn noisy(w: u32, h: u32, c: [f64; 3], sigma: f64, rng: &mut Rng) -> RgbImage {
-        RgbImage::from_fn(w, h, |_, _| {
-            Rgb(c.map(|v| (v + sigma * rng.normal()).round().clamp(0.0, 255.0) as u8))
-        })
+        RgbImage::from_fn(w, h, |_, _| noisy_pixel(c, sigma, rng))
+    }
+
+    /// Colour `c` plus Gaussian noise of `sigma`, rounded and clamped to bytes.
+    fn noisy_pixel(c: [f64; 3], sigma: f64, rng: &mut Rng) -> Rgb<u8> {
+        Rgb(c.map(|v| (v + sigma * rng.normal()).round().clamp(0.0, 255.0) as u8))
     }
 
     /// `n` noisy (σ = 4) frames of a flat tan background, every `every`-th one green instead:
@@ -2461,8 +2464,7 @@ mod tests {
             // Each pixel shows one colour for a stretch of 5 to 60 frames.
             let f = RgbImage::from_fn(5, 4, |x, y| {
                 let stretch = 5 + 11 * ((x + 2 * y) as usize % 6);
-                let c = colours[(k / stretch + x as usize) % 3];
-                Rgb(c.map(|v| (v + 2.0 * rng.normal()).round().clamp(0.0, 255.0) as u8))
+                noisy_pixel(colours[(k / stretch + x as usize) % 3], 2.0, &mut rng)
             });
             let before: usize = (0..20).map(|i| sweeping.n_bg[i] as usize).sum();
             let t = skipping.t + 1;
