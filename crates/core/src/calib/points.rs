@@ -10,7 +10,9 @@
 //! combination is chosen by 5-fold cross-validation on contiguous blocks of the inliers (files
 //! of board corners list a frame's corners together, so a block is roughly a set of unseen
 //! frames), keeping the simpler model unless the held-out median improves by
-//! [`AUTO_MIN_GAIN`]. k2 is available on request (`K1K2`) but never chosen automatically: on
+//! [`AUTO_MIN_GAIN`]; below [`CV_MIN_INLIERS`] inliers it fits none. With 30 points on a
+//! synthetic rig it finds the distortion in 5 of 5 draws (held-out median 0.12–0.13 px
+//! against 0.31–0.47 without), and on a pinhole rig it costs at most 5 %. k2 is available on request (`K1K2`) but never chosen automatically: on
 //! the real ZED/Lepton rig it over-fits.
 //!
 //! Measured (tests in `points_tests.rs`): real ZED/Lepton corners, calibrate on even frames /
@@ -36,8 +38,11 @@ use nalgebra::{Matrix3, Vector3};
 pub const AUTO_MIN_GAIN: f64 = 0.02;
 /// Folds of the model-choice cross-validation.
 const CV_FOLDS: usize = 5;
-/// Below this many inliers `Auto` does not cross-validate and fits no distortion.
-const CV_MIN_INLIERS: usize = 60;
+/// Below this many inliers `Auto` does not cross-validate and fits no distortion. At 24 each
+/// fold holds out at least 4 points and fits F and two k1 (9 parameters) to at least 19. It
+/// was 60, which left a short disc video (31 points, `thermovis demo --preset stress`) without
+/// the thermal distortion the rig has: fused FNR 2.91 % against 2.00 % with it.
+const CV_MIN_INLIERS: usize = 24;
 /// Gauss–Newton iterations for the distance to an epipolar curve.
 const CURVE_ITERATIONS: usize = 30;
 

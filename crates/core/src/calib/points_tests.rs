@@ -201,6 +201,11 @@ struct SynthRig {
 
 impl SynthRig {
     fn new() -> Self {
+        Self::with_k1(-0.06, 0.05)
+    }
+
+    /// The rig with normalised k̂1 `kc` (colour) and `kt` (thermal); 0 for a pinhole lens.
+    fn with_k1(kc_hat: f64, kt_hat: f64) -> Self {
         let kc = Matrix3::new(600.0, 0.0, 319.5, 0.0, 600.0, 239.5, 0.0, 0.0, 1.0);
         let kt = Matrix3::new(170.0, 0.0, 79.5, 0.0, 170.0, 59.5, 0.0, 0.0, 1.0);
         let r = Rotation3::from_euler_angles(0.01, -0.03, 0.02).into_inner();
@@ -215,8 +220,8 @@ impl SynthRig {
             kt,
             r,
             t,
-            dc: lc.to_distortion(&[-0.06]).unwrap(),
-            dt: lt.to_distortion(&[0.05]).unwrap(),
+            dc: lc.to_distortion(&[kc_hat]).unwrap(),
+            dt: lt.to_distortion(&[kt_hat]).unwrap(),
         }
     }
 
@@ -303,6 +308,49 @@ fn synthetic_distortion_is_recovered_to_noise_level() {
         "k1 thermal {kt} vs {}",
         rig.dt.k[0]
     );
+}
+
+/// A short calibration video gives about 30 points (the demo's stress disc video: 31). `Auto`
+/// must still fit the distortion a rig has, and must not pay for fitting one a rig lacks.
+#[test]
+fn auto_with_thirty_points_fits_the_distortion_a_rig_has() {
+    let held_out = |rig: &SynthRig, seed: u64, d: DistortionModel| {
+        let mut rng = Rng::new(seed);
+        let train = rig.sample(&mut rng, 30, 0.4, 0.1);
+        let test = rig.sample(&mut rng, 400, 0.4, 0.1);
+        let cfg = PointCalibrationConfig {
+            distortion: Pair::new(d, d),
+            ..Default::default()
+        };
+        let (calib, rep) = calibrate_points(&train, [640, 480], [160, 120], &cfg).unwrap();
+        let median = summarize(&epipolar_errors(&calib, &test).unwrap()).median;
+        (median, rep.distortion_terms)
+    };
+    let (distorted, pinhole) = (SynthRig::new(), SynthRig::with_k1(0.0, 0.0));
+    for seed in 1..=5 {
+        let (auto, terms) = held_out(&distorted, seed, DistortionModel::Auto);
+        let (plain, _) = held_out(&distorted, seed, DistortionModel::None);
+        eprintln!(
+            "30 points, distorted rig, seed {seed}: auto {auto:.3} ({terms:?}), none {plain:.3}"
+        );
+        assert!(
+            terms.color + terms.thermal > 0,
+            "seed {seed}: no distortion fitted"
+        );
+        assert!(
+            auto < 0.75 * plain,
+            "seed {seed}: auto {auto} vs none {plain}"
+        );
+        let (auto, terms) = held_out(&pinhole, seed, DistortionModel::Auto);
+        let (plain, _) = held_out(&pinhole, seed, DistortionModel::None);
+        eprintln!(
+            "30 points, pinhole rig, seed {seed}: auto {auto:.3} ({terms:?}), none {plain:.3}"
+        );
+        assert!(
+            auto < 1.1 * plain,
+            "seed {seed}: auto {auto} vs none {plain}"
+        );
+    }
 }
 
 #[test]
