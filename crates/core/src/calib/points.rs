@@ -10,10 +10,13 @@
 //! combination is chosen by 5-fold cross-validation on contiguous blocks of the inliers (files
 //! of board corners list a frame's corners together, so a block is roughly a set of unseen
 //! frames), keeping the simpler model unless the held-out median improves by
-//! [`AUTO_MIN_GAIN`]; below [`CV_MIN_INLIERS`] inliers it fits none. With 30 points on a
-//! synthetic rig it finds the distortion in 5 of 5 draws (held-out median 0.12–0.13 px
-//! against 0.31–0.47 without), and on a pinhole rig it costs at most 5 %. k2 is available on request (`K1K2`) but never chosen automatically: on
-//! the real ZED/Lepton rig it over-fits.
+//! [`AUTO_MIN_GAIN`]; below [`CV_MIN_INLIERS`] inliers it fits none. k2 is available on
+//! request (`K1K2`) but never chosen automatically: on the real ZED/Lepton rig it over-fits.
+//! With 30 points of a synthetic rig that distorts, `Auto` fits distortion in 20 of 20 draws,
+//! and the held-out error is at most 0.43 of the distortion-free model's. With 24 or 30
+//! points of a pinhole rig it sometimes fits a distortion the rig lacks: held-out error
+//! median 1.00 of the distortion-free model's, mean 1.03, worst 1.22 in 20 draws
+//! (`auto_with_few_points_fits_the_distortion_a_rig_has`).
 //!
 //! Measured (tests in `points_tests.rs`): real ZED/Lepton corners, calibrate on even frames /
 //! score odd: held-out median 0.517 px (odd -> even 0.410; random half splits 0.45–0.47), the
@@ -41,7 +44,8 @@ const CV_FOLDS: usize = 5;
 /// Below this many inliers `Auto` does not cross-validate and fits no distortion. At 24 each
 /// fold holds out at least 4 points and fits F and two k1 (9 parameters) to at least 19. It
 /// was 60, which left a short disc video (31 points, `thermovis demo --preset stress`) without
-/// the thermal distortion the rig has: fused FNR 2.91 % against 2.00 % with it.
+/// the thermal distortion the rig has: fused FNR 2.91 % against 2.00 % with it. The price is
+/// an occasional needless k1 on a pinhole rig (module docs).
 const CV_MIN_INLIERS: usize = 24;
 /// Gauss–Newton iterations for the distance to an epipolar curve.
 const CURVE_ITERATIONS: usize = 30;
@@ -280,7 +284,9 @@ pub fn calibrate_points(
         for &(a, b) in &combos {
             let cv = cross_validate(&f0, &inl, lens_of(a, b));
             selection.push((a, b, cv));
-            if cv < best.1 * (1.0 - AUTO_MIN_GAIN) || !best.1.is_finite() {
+            // A model whose folds cannot be fitted is never chosen (if none can, the simplest
+            // stays).
+            if cv.is_finite() && (cv < best.1 * (1.0 - AUTO_MIN_GAIN) || !best.1.is_finite()) {
                 best = ((a, b), cv);
             }
         }
