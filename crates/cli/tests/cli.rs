@@ -921,6 +921,70 @@ fn calibration_video_without_a_usable_target_is_an_error_naming_frames() {
     }
 }
 
+/// `calibrate` says which lens model it chose, in text and JSON, and that is what it wrote: the
+/// stress rig's thermal lens distorts, and its 40-frame disc video (31 points) is enough to fit it.
+#[test]
+fn calibrate_reports_the_lens_model_it_wrote() {
+    let d = tmpdir("lens_report");
+    let seq = d.join("seq");
+    let o = thermovis(&[
+        "simulate",
+        "scene",
+        "--out",
+        seq.to_str().unwrap(),
+        "--preset",
+        "stress",
+        "--frames",
+        "1",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let run = |out: &str, json: bool| {
+        let out = d.join(out);
+        let (c, t) = (seq.join("calib/color"), seq.join("calib/thermal"));
+        let mut a = vec![
+            "calibrate",
+            "--color",
+            c.to_str().unwrap(),
+            "--thermal",
+            t.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if json {
+            a.push("--json");
+        }
+        let o = thermovis(&a);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        (
+            String::from_utf8(o.stdout).unwrap(),
+            std::fs::read_to_string(out).unwrap(),
+        )
+    };
+    let (text, toml) = run("text.toml", false);
+    assert!(toml.contains("[distortion.thermal]"), "{toml}");
+    assert!(
+        text.contains("thermal lens: radial distortion, centre ("),
+        "{text}"
+    );
+    let (json, toml_j) = run("json.toml", true);
+    assert_eq!(toml, toml_j, "the same calibration either way");
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let file: toml::Value = toml::from_str(&toml).unwrap();
+    // The text, the JSON and the file agree on both cameras' models.
+    for (cam, name) in [("color", "colour"), ("thermal", "thermal")] {
+        let written = file.get("distortion").and_then(|d| d.get(cam));
+        let k_file = written.map(|w| w["k"].as_array().unwrap()[0].as_float().unwrap());
+        let k_json = v["distortion"][cam]["k"][0].as_f64();
+        assert_eq!(k_file, k_json, "{cam}: {v} against {toml}");
+        assert_eq!(
+            text.contains(&format!("{name} lens: no distortion fitted")),
+            written.is_none(),
+            "{text}"
+        );
+    }
+}
+
 #[test]
 fn segment_reads_a_config_file_and_names_unknown_keys() {
     let d = tmpdir("config");

@@ -404,6 +404,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
             "disparity_min": d.min,
             "disparity_max": d.max,
             "rectified_size": calib.rectified_size,
+            "distortion": lens_json(&calib),
         });
         println!("{v}");
     } else if !global.quiet {
@@ -415,17 +416,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
             "disparity range [{:.2}, {:.2}] rectified px; rectified frame {}x{}",
             d.min, d.max, calib.rectified_size[0], calib.rectified_size[1]
         );
-        for (name, dist) in [
-            ("colour", &calib.distortion.color),
-            ("thermal", &calib.distortion.thermal),
-        ] {
-            if let Some(dist) = dist {
-                println!(
-                    "{name} radial distortion: centre ({:.1}, {:.1}), k = {:?}",
-                    dist.center[0], dist.center[1], dist.k
-                );
-            }
-        }
+        print_lens(&calib);
         println!("wrote {}", args.out.display());
     }
     Ok(())
@@ -467,6 +458,7 @@ fn run_video(args: &Args, global: Global) -> Result<()> {
                 "out": args.out.display().to_string(), "frames_used": report.used, "frames_rejected": rejected,
                 "hue_deg": report.hue_deg, "points": calib.quality.points, "inliers": calib.quality.inliers,
                 "rms_epipolar_px": calib.quality.rms_epipolar_px, "disparity_min": d.min, "disparity_max": d.max,
+                "distortion": lens_json(&calib),
             })
         );
     } else if !global.quiet {
@@ -486,9 +478,39 @@ fn run_video(args: &Args, global: Global) -> Result<()> {
             "{} inliers of {} correspondences, epipolar error rms {:.3} thermal px; disparity range [{:.2}, {:.2}]",
             calib.quality.inliers, calib.quality.points, calib.quality.rms_epipolar_px, d.min, d.max
         );
+        print_lens(&calib);
         println!("wrote {}", args.out.display());
     }
     Ok(())
+}
+
+/// Each camera's fitted lens model (the model choice is automatic, so say what it chose).
+fn print_lens(calib: &Calibration) {
+    println!("colour lens: {}", lens_text(&calib.distortion.color));
+    println!("thermal lens: {}", lens_text(&calib.distortion.thermal));
+}
+
+/// One camera's lens model in words (the demo's report shows it too).
+pub(crate) fn lens_text(d: &Option<thermovis::geom::RadialDistortion>) -> String {
+    match d {
+        Some(d) => format!(
+            "radial distortion, centre ({:.1}, {:.1}), k = {:?}",
+            d.center[0], d.center[1], d.k
+        ),
+        None => "no distortion fitted".into(),
+    }
+}
+
+/// `{"color": {"center": [x, y], "k": [...]} or null, "thermal": ...}`.
+fn lens_json(calib: &Calibration) -> serde_json::Value {
+    let one = |d: &Option<thermovis::geom::RadialDistortion>| {
+        d.as_ref()
+            .map(|d| serde_json::json!({"center": d.center, "k": d.k}))
+    };
+    serde_json::json!({
+        "color": one(&calib.distortion.color),
+        "thermal": one(&calib.distortion.thermal),
+    })
 }
 
 #[cfg(test)]

@@ -353,6 +353,14 @@ pub fn run(args: Args, global: Global) -> Result<()> {
                 ),
             ),
             (
+                "colour lens".into(),
+                super::calibrate::lens_text(&calib.distortion.color),
+            ),
+            (
+                "thermal lens".into(),
+                super::calibrate::lens_text(&calib.distortion.thermal),
+            ),
+            (
                 "disparity range".into(),
                 format!(
                     "[{:.1}, {:.1}] rectified px",
