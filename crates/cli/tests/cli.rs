@@ -21,6 +21,13 @@ fn calibrate_points(csv: &Path, color: &str, thermal: &str, out: &Path) -> Outpu
     ])
 }
 
+/// Whether calibration file `calib` has a `[distortion.CAM]` section.
+fn has_distortion_section(calib: &Path, cam: &str) -> bool {
+    std::fs::read_to_string(calib)
+        .unwrap()
+        .contains(&format!("[distortion.{cam}]"))
+}
+
 fn stderr_line(o: &Output) -> String {
     let s = String::from_utf8_lossy(&o.stderr).into_owned();
     assert_eq!(
@@ -68,6 +75,17 @@ fn calibrate_then_check_calib_on_unseen_points() {
     let calib = d.join("calib.toml");
     let o = calibrate_points(&d.join("train.csv"), "640x480", "160x120", &calib);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // It says which lens model it chose, as the video path does.
+    let said = String::from_utf8_lossy(&o.stdout);
+    let has = |cam: &str| has_distortion_section(&calib, cam);
+    for (cam, name) in [("color", "colour"), ("thermal", "thermal")] {
+        let expect = if has(cam) {
+            format!("{name} lens: radial distortion, centre (")
+        } else {
+            format!("{name} lens: no distortion fitted")
+        };
+        assert!(said.contains(&expect), "{said}");
+    }
     let text = std::fs::read_to_string(&calib).unwrap();
     for key in [
         "version = 1",
@@ -974,14 +992,42 @@ fn calibrate_reports_the_lens_model_it_wrote() {
     // The text, the JSON and the file agree on both cameras' models.
     for (cam, name) in [("color", "colour"), ("thermal", "thermal")] {
         let written = file.get("distortion").and_then(|d| d.get(cam));
-        let k_file = written.map(|w| w["k"].as_array().unwrap()[0].as_float().unwrap());
-        let k_json = v["distortion"][cam]["k"][0].as_f64();
-        assert_eq!(k_file, k_json, "{cam}: {v} against {toml}");
-        assert_eq!(
-            text.contains(&format!("{name} lens: no distortion fitted")),
-            written.is_none(),
-            "{text}"
-        );
+        let reported = &v["distortion"][cam];
+        match written {
+            None => {
+                assert!(reported.is_null(), "{cam}: {v}");
+                assert!(
+                    text.contains(&format!("{name} lens: no distortion fitted")),
+                    "{text}"
+                );
+            }
+            Some(w) => {
+                let floats = |a: &toml::Value| -> Vec<f64> {
+                    a.as_array()
+                        .unwrap()
+                        .iter()
+                        .map(|x| x.as_float().unwrap())
+                        .collect()
+                };
+                let json_floats = |a: &serde_json::Value| -> Vec<f64> {
+                    a.as_array()
+                        .unwrap()
+                        .iter()
+                        .map(|x| x.as_f64().unwrap())
+                        .collect()
+                };
+                assert_eq!(floats(&w["k"]), json_floats(&reported["k"]), "{cam}: {v}");
+                assert_eq!(
+                    floats(&w["center"]),
+                    json_floats(&reported["center"]),
+                    "{cam}: {v}"
+                );
+                assert!(
+                    text.contains(&format!("{name} lens: radial distortion, centre (")),
+                    "{text}"
+                );
+            }
+        }
     }
 }
 

@@ -13,9 +13,9 @@
 //! [`AUTO_MIN_GAIN`]; below [`CV_MIN_INLIERS`] inliers it fits none. k2 is available on
 //! request (`K1K2`) but never chosen automatically: on the real ZED/Lepton rig it over-fits.
 //! With 30 points of a synthetic rig that distorts, `Auto` fits distortion in 20 of 20 draws,
-//! and the held-out error is at most 0.43 of the distortion-free model's. With 24 or 30
-//! points of a pinhole rig it sometimes fits a distortion the rig lacks: held-out error
-//! median 1.00 of the distortion-free model's, mean 1.03, worst 1.22 in 20 draws
+//! and the held-out error is at most 0.44 of the distortion-free model's. With 24 or 30
+//! points of a pinhole rig it fits a distortion the rig lacks in 7 or 9 of 20 draws: held-out
+//! error median 1.00 of the distortion-free model's, mean 1.03, worst 1.22
 //! (`auto_with_few_points_fits_the_distortion_a_rig_has`).
 //!
 //! Measured (tests in `points_tests.rs`): real ZED/Lepton corners, calibrate on even frames /

@@ -311,16 +311,21 @@ fn synthetic_distortion_is_recovered_to_noise_level() {
 }
 
 /// A short calibration video gives about 30 points (the demo's stress disc video: 31), and
-/// `Auto` cross-validates from 24 inliers. Over 20 draws of 30 points it must fit the
-/// distortion a rig has, every time; with 24 or 30 points of a pinhole rig it sometimes fits
-/// one the rig lacks (cross-validation on so few points is noisy), and that may cost little on
-/// average and at most 30 % in any draw. Measured: held-out error at most 0.43 of the
-/// distortion-free model's on the distorting rig; on the pinhole rig median 1.00, mean
-/// 1.03, 2 (24 points) and 5 (30 points) of 20 draws more than 5 % worse, worst 1.21–1.22.
+/// `Auto` cross-validates from 24 inliers. Over 20 draws of 30 points of a distorting rig it
+/// must fit distortion every time, with held-out error under half the distortion-free
+/// model's. With 24 or 30 points of a pinhole rig it often fits a distortion the rig lacks
+/// (cross-validation on so few points is noisy); that may cost little on average (median
+/// under 1 %, mean under 5 %) and at most 30 % in any draw. Measured: distorting rig, held-out
+/// error at most 0.44 of the distortion-free model's; pinhole rig, distortion fitted in 7 (24
+/// points) and 9 (30 points) of 20 draws, held-out ratio median 1.00, mean 1.03, 2 and 5 of
+/// 20 draws more than 5 % worse, worst 1.21–1.22.
 #[test]
 fn auto_with_few_points_fits_the_distortion_a_rig_has() {
-    // Held-out median of `Auto` over that of no distortion, and whether `Auto` fitted any.
-    let ratio = |rig: &SynthRig, n: usize, seed: u64| -> Option<(f64, bool)> {
+    // A draw's held-out median of `Auto` over that of no distortion, whether `Auto` fitted any
+    // distortion, and whether it cross-validated. `None` where the distortion-free calibration
+    // itself fails (a few draws of so few points converge too much for rectification); `Auto`
+    // must not fail where that one succeeds.
+    let ratio = |rig: &SynthRig, n: usize, seed: u64| -> Option<(f64, bool, bool)> {
         let mut rng = Rng::new(seed);
         let train = rig.sample(&mut rng, n, 0.4, 0.1);
         let test = rig.sample(&mut rng, 400, 0.4, 0.1);
@@ -329,19 +334,29 @@ fn auto_with_few_points_fits_the_distortion_a_rig_has() {
                 distortion: Pair::new(d, d),
                 ..Default::default()
             };
-            // A few draws of so few points converge too much for rectification: not scored.
-            let (calib, rep) = calibrate_points(&train, [640, 480], [160, 120], &cfg).ok()?;
-            let median = summarize(&epipolar_errors(&calib, &test).unwrap()).median;
-            Some((median, rep))
+            calibrate_points(&train, [640, 480], [160, 120], &cfg).map(|(calib, rep)| {
+                let median = summarize(&epipolar_errors(&calib, &test).unwrap()).median;
+                (median, rep)
+            })
         };
-        let (auto, rep) = fit(DistortionModel::Auto)?;
-        let (plain, _) = fit(DistortionModel::None)?;
+        let (plain, _) = fit(DistortionModel::None).ok()?;
+        let (auto, rep) = fit(DistortionModel::Auto).expect("Auto fails where None does not");
         let terms = rep.distortion_terms;
-        Some((auto / plain, terms.color + terms.thermal > 0))
+        Some((
+            auto / plain,
+            terms.color + terms.thermal > 0,
+            !rep.model_selection.is_empty(),
+        ))
     };
     let (distorted, pinhole) = (SynthRig::new(), SynthRig::with_k1(0.0, 0.0));
-    let draws = |rig: &SynthRig, n: usize| -> Vec<(f64, bool)> {
-        (1..=20).filter_map(|seed| ratio(rig, n, seed)).collect()
+    let draws = |rig: &SynthRig, n: usize| -> Vec<(f64, bool, bool)> {
+        let d: Vec<_> = (1..=20).filter_map(|seed| ratio(rig, n, seed)).collect();
+        assert!(
+            d.len() >= 15,
+            "{n} points: only {} of 20 draws calibrate",
+            d.len()
+        );
+        d
     };
     let d = draws(&distorted, 30);
     let worst = d.iter().map(|r| r.0).fold(0.0, f64::max);
@@ -351,20 +366,29 @@ fn auto_with_few_points_fits_the_distortion_a_rig_has() {
          ratio {worst:.3}",
         d.len()
     );
-    assert!(d.len() >= 15 && fitted == d.len() && worst < 0.5);
+    assert!(fitted == d.len() && worst < 0.5);
     for n in [CV_MIN_INLIERS, 30] {
-        let mut p: Vec<f64> = draws(&pinhole, n).iter().map(|r| r.0).collect();
+        let d = draws(&pinhole, n);
+        let validated = d.iter().filter(|r| r.2).count();
+        let fitted = d.iter().filter(|r| r.1).count();
+        let mut p: Vec<f64> = d.iter().map(|r| r.0).collect();
         p.sort_by(f64::total_cmp);
         let mean = p.iter().sum::<f64>() / p.len() as f64;
         let worse = p.iter().filter(|&&r| r > 1.05).count();
         let worst = p[p.len() - 1];
         eprintln!(
-            "{n} points, pinhole rig: held-out ratio median {:.3}, mean {mean:.3}, more than 5 % \
-             worse in {worse} of {} draws, worst {worst:.3}",
+            "{n} points, pinhole rig: cross-validated in {validated} and distortion fitted in \
+             {fitted} of {} draws; held-out ratio median {:.3}, mean {mean:.3}, more than 5 % \
+             worse in {worse}, worst {worst:.3}",
+            p.len(),
             p[p.len() / 2],
-            p.len()
         );
-        assert!(p.len() >= 15 && p[p.len() / 2] < 1.01 && mean < 1.05 && worst < 1.3);
+        // Without the choice running in most draws, the ratios would be 1 by construction.
+        assert!(
+            3 * validated >= 2 * p.len(),
+            "{n} points: the choice must run"
+        );
+        assert!(p[p.len() / 2] < 1.01 && mean < 1.05 && worst < 1.3);
     }
 }
 
