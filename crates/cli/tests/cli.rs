@@ -28,6 +28,25 @@ fn has_distortion_section(calib: &Path, cam: &str) -> bool {
         .contains(&format!("[distortion.{cam}]"))
 }
 
+/// `thermovis --quiet simulate scene --out OUT --preset PRESET --frames N EXTRA...`, which must
+/// succeed.
+fn simulate_scene(out: &Path, preset: &str, frames: &str, extra: &[&str]) {
+    let mut args = vec![
+        "simulate",
+        "scene",
+        "--out",
+        out.to_str().unwrap(),
+        "--preset",
+        preset,
+        "--frames",
+        frames,
+        "--quiet",
+    ];
+    args.extend_from_slice(extra);
+    let o = thermovis(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
 fn stderr_line(o: &Output) -> String {
     let s = String::from_utf8_lossy(&o.stderr).into_owned();
     assert_eq!(
@@ -945,18 +964,7 @@ fn calibration_video_without_a_usable_target_is_an_error_naming_frames() {
 fn calibrate_reports_the_lens_model_it_wrote() {
     let d = tmpdir("lens_report");
     let seq = d.join("seq");
-    let o = thermovis(&[
-        "simulate",
-        "scene",
-        "--out",
-        seq.to_str().unwrap(),
-        "--preset",
-        "stress",
-        "--frames",
-        "1",
-        "--quiet",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    simulate_scene(&seq, "stress", "1", &[]);
     let run = |out: &str, json: bool| {
         let out = d.join(out);
         let (c, t) = (seq.join("calib/color"), seq.join("calib/thermal"));
@@ -1035,20 +1043,7 @@ fn calibrate_reports_the_lens_model_it_wrote() {
 fn segment_reads_a_config_file_and_names_unknown_keys() {
     let d = tmpdir("config");
     let seq = d.join("seq");
-    let o = thermovis(&[
-        "simulate",
-        "scene",
-        "--out",
-        seq.to_str().unwrap(),
-        "--preset",
-        "hallway",
-        "--frames",
-        "4",
-        "--calib-frames",
-        "2",
-        "--quiet",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    simulate_scene(&seq, "hallway", "4", &["--calib-frames", "2"]);
     let defaults = thermovis(&["config", "--default"]);
     assert!(defaults.status.success());
     let text = String::from_utf8(defaults.stdout).unwrap();
@@ -1119,22 +1114,12 @@ fn segment_reads_a_config_file_and_names_unknown_keys() {
 fn segment_batch_of_sequences_equals_one_run_each() {
     let d = tmpdir("batch");
     for (name, seed) in [("a", "1"), ("b", "2")] {
-        let o = thermovis(&[
-            "simulate",
-            "scene",
-            "--out",
-            d.join(name).to_str().unwrap(),
-            "--preset",
+        simulate_scene(
+            &d.join(name),
             "hallway",
-            "--frames",
             "6",
-            "--calib-frames",
-            "2",
-            "--seed",
-            seed,
-            "--quiet",
-        ]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            &["--calib-frames", "2", "--seed", seed],
+        );
     }
     let seg = |seqs: &[&str], out: &str, extra: &[&str]| {
         let mut a: Vec<String> = vec!["segment".into()];
