@@ -413,11 +413,11 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0x4a019ed26b78e237),
+    ("stress", "fused", 0x859c93ed681bd672),
     ("stress", "color", 0x8f5d59c188549cbd),
     ("stress", "thermal", 0x524b6be8aba0cf9b),
     ("stress", "warp", 0x4b083daad6b88e50),
-    ("whiteboard", "fused", 0xa26f159ea4c51a1b),
+    ("whiteboard", "fused", 0xa215c2d43893d81c),
     ("whiteboard", "color", 0xa34fa86b9c6d5ed1),
     ("whiteboard", "thermal", 0x51dfefbb582898cc),
     ("whiteboard", "warp", 0xa8e1be1a0aef72de),
@@ -568,7 +568,8 @@ fn stress_scene_fused_against_every_baseline() {
             // views 1.77 % (the issue's target), shadows 16.4 %, F1 0.887; since a person who
             // enters merged is searched beside the others' boxes: FNR 1.93 % (the target), within
             // both views 1.23 %, F1 0.889; since an occluded track stays in its blob: 1.89 %,
-            // 1.19 %, F1 0.890.
+            // 1.19 %, F1 0.890; since the boundary rule also decides where the thermal camera
+            // does not look: 1.78 %, 1.18 %, F1 0.890.
             max_fnr: 0.02,
             max_fnr_in_view: 0.02,
             max_fpr_vs_color: 0.3,
@@ -631,9 +632,9 @@ fn stress_scene_with_a_sunlit_floor_patch() {
 
 /// `fusion.outside_shadow_min_ratio` (off by default): where the thermal camera does not
 /// look, deep cast shadows are caught below the codebook's shadow floor. Measured on stress
-/// seeds 1 / 2 / 3 at 0.15: shadow kept beyond 1 px 8.97 -> 4.32 %, 8.25 -> 4.37, 9.44 -> 4.51;
-/// FNR 1.89 -> 2.09 %, 2.69 -> 2.90, 2.27 -> 2.51 (dark clothes of people the thermal camera
-/// does not see); F1 0.890 -> 0.898, 0.893 -> 0.900, 0.887 -> 0.896.
+/// seeds 1 / 2 / 3 at 0.15: shadow kept beyond 1 px 9.01 -> 4.34 %, 8.29 -> 4.41, 9.50 -> 4.58;
+/// FNR 1.78 -> 1.96 %, 2.58 -> 2.78, 2.15 -> 2.38 (dark clothes of people the thermal camera
+/// does not see); F1 0.890 -> 0.899, 0.894 -> 0.900, 0.887 -> 0.896.
 fn outside_shadow_option(r: &Rendered, calib: &Calibration, default: &Outcome) {
     let cfg = FusionConfig {
         outside_shadow_min_ratio: 0.15,
@@ -680,7 +681,9 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
             // 2.96 % (1.23 % within both views: the issue's target) since the thermal ring
             // keeps the shaded silhouette edge (F1 0.957 -> 0.960); 2.92 % (1.16 % within both
             // views) since the disparity is refined on the image edges (F1 0.960 -> 0.962);
-            // 2.80 % (1.01 %) since an occluded track stays in its blob (F1 0.963).
+            // 2.80 % (1.01 %) since an occluded track stays in its blob (F1 0.963); 2.71 %
+            // (1.01 %) since the boundary rule also decides where the thermal camera does not
+            // look (F1 0.9634 -> 0.9638).
             // What is left is mostly outside the thermal view, where colour alone misses those
             // edges.
             max_fnr: 0.035,

@@ -2167,6 +2167,61 @@ mod tests {
         }
     }
 
+    /// Beyond the thermal camera's view the boundary rule decides too: a low-contrast arm's
+    /// edge column 70 % covered (a colour the codebook's threshold calls background) joins, one
+    /// 30 % covered does not; with the rule off (`edge_min_contrast = 0`) colour alone keeps
+    /// at most the noisy part of the 70 % column (none, here).
+    #[test]
+    fn beyond_the_thermal_view_boundary_pixels_go_to_the_nearer_colour() {
+        // Thermal x = colour x − 6: colour columns 0–5 are outside its view. The arm is 2..6,
+        // its edge column 1 (column 0 stays background, which the final closing fills against
+        // the image's edge); rows 32..40, one square of the background's checkerboard. The
+        // arm's colour is the background's moved by 16 across its line (colour distortion 16
+        // against ε = 12), the edge column's by 0.7 or 0.3 of that (11.2 and 4.8).
+        let offset = |k: usize| 16.0 * [2.0f32, -1.0, -1.0][k] / 6f32.sqrt();
+        let mut kept = Vec::new();
+        for (contrast, cover) in [(12.0, 0.7f32), (12.0, 0.3), (0.0, 0.7)] {
+            let cfg = FusionConfig {
+                edge_min_contrast: contrast,
+                ..FusionConfig::default()
+            };
+            let mut p = pipeline_with(Method::Fused, cfg);
+            let mut rng = Rng::new(6);
+            let (mut n, mut k) = (0u32, 0u32);
+            for f in 0..12 {
+                let (mut c, mut t) = background(&mut rng);
+                for y in 20..60 {
+                    for x in 6..20 {
+                        c.put_pixel(x, y, Rgb([200, 40, 40]));
+                        t.put_pixel(x - 6, y, Luma([120]));
+                    }
+                }
+                for y in 32..40 {
+                    for x in 1..6 {
+                        let share = if x == 1 { cover } else { 1.0 };
+                        let v = c.get_pixel(x, y).0;
+                        let moved = |j: usize| (v[j] as f32 + share * offset(j)).round() as u8;
+                        c.put_pixel(x, y, Rgb([moved(0), moved(1), moved(2)]));
+                    }
+                }
+                let out = p
+                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                    .unwrap();
+                if f >= 3 {
+                    for y in 34..38 {
+                        n += 1;
+                        k += out.mask.get(1, y) as u32;
+                    }
+                }
+            }
+            kept.push(k as f64 / n as f64);
+        }
+        eprintln!("edge column kept (70 %, 30 %, 70 % with the rule off): {kept:?}");
+        assert!(kept[0] >= 0.9, "70 % column: {kept:?}");
+        assert!(kept[1] <= 0.1, "30 % column: {kept:?}");
+        assert!(kept[2] <= 0.6, "colour alone: {kept:?}");
+    }
+
     /// A person the colour camera sees beyond the thermal camera's view has no thermal blob to
     /// be registered with: colour decides alone there too (a shadow-like blob excepted), while
     /// a colour-only blob inside the thermal view (a highlight, no heat) stays out.

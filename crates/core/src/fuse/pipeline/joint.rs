@@ -445,9 +445,12 @@ impl Pipeline {
     }
 
     /// The boundary rule of [`super::FusionConfig::edge_min_contrast`] over one region's mask:
-    /// one pass, decided on the mask as it was (no pixel's change feeds another's). Outside
-    /// pixels may join only where the first-tier thermal test fires and the colour is not
-    /// shadow-like.
+    /// one pass, decided on the mask as it was (no pixel's change feeds another's). Pixels
+    /// beside the mask may join where the colour is not shadow-like and either the first-tier
+    /// thermal test fires or the thermal camera does not see them: there colour is the only
+    /// witness, and its fixed threshold would otherwise keep out every low-contrast edge pixel
+    /// that the rule takes inside the view (the six estimated-calibration scenes of the
+    /// README: whole-frame FNR 0.09 to 0.13 points lower, F1 higher on each).
     fn refine_edges(&self, color: ColorFrame<'_>, roi: [u32; 4], s: &mut RoiScratch) {
         let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
         // The previous mask, padded by 3 pixels of background on every side so that the
@@ -478,7 +481,7 @@ impl Pipeline {
             {
                 *inner = m & u & d & l & r;
                 let edge = (u ^ m) | (d ^ m) | (l ^ m) | (r ^ m);
-                let may_join = fl & (T_LOOSE | SHADOW) == T_LOOSE;
+                let may_join = (fl & SHADOW == 0) & (fl & (T_LOOSE | OUTSIDE) != 0);
                 *o = (edge & (m | may_join)) as u8;
             }
             push_picked(&s.cand, yy * rw, &mut s.picked);
