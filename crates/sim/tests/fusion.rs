@@ -413,11 +413,11 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0x859c93ed681bd672),
+    ("stress", "fused", 0x8e93ae1b1426be4d),
     ("stress", "color", 0x8f5d59c188549cbd),
     ("stress", "thermal", 0x524b6be8aba0cf9b),
     ("stress", "warp", 0x4b083daad6b88e50),
-    ("whiteboard", "fused", 0xa215c2d43893d81c),
+    ("whiteboard", "fused", 0x6f59a5aebb0e367f),
     ("whiteboard", "color", 0xa34fa86b9c6d5ed1),
     ("whiteboard", "thermal", 0x51dfefbb582898cc),
     ("whiteboard", "warp", 0xa8e1be1a0aef72de),
@@ -569,7 +569,8 @@ fn stress_scene_fused_against_every_baseline() {
             // enters merged is searched beside the others' boxes: FNR 1.93 % (the target), within
             // both views 1.23 %, F1 0.889; since an occluded track stays in its blob: 1.89 %,
             // 1.19 %, F1 0.890; since the boundary rule also decides where the thermal camera
-            // does not look: 1.78 %, 1.18 %, F1 0.890.
+            // does not look: 1.78 %, 1.18 %, F1 0.890; since it compares edge pixels with the
+            // person's colour shaded (fusion.edge_min_shade): 1.48 %, 0.90 %, F1 0.889.
             max_fnr: 0.02,
             max_fnr_in_view: 0.02,
             max_fpr_vs_color: 0.3,
@@ -683,10 +684,11 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
             // views) since the disparity is refined on the image edges (F1 0.960 -> 0.962);
             // 2.80 % (1.01 %) since an occluded track stays in its blob (F1 0.963); 2.71 %
             // (1.01 %) since the boundary rule also decides where the thermal camera does not
-            // look (F1 0.9634 -> 0.9638).
-            // What is left is mostly outside the thermal view, where colour alone misses those
-            // edges.
-            max_fnr: 0.035,
+            // look (F1 0.9634 -> 0.9638); 1.87 % (0.74 %: the issue's target over the whole
+            // frame) since it compares edge pixels with the person's colour shaded
+            // (fusion.edge_min_shade; F1 0.9675). Seeds 2 and 3 give 2.80 and 2.94 %: most of
+            // what is left is outside the thermal view, where colour alone decides.
+            max_fnr: 0.02,
             max_fnr_in_view: 0.02,
             max_fpr_vs_color: 1.0,
             max_shadow: 0.12,

@@ -213,6 +213,17 @@ pub struct FusionConfig {
     /// person and background differ by less than this (RGB distance); 0 turns it off, and so
     /// does `edge_band_px = 0` (the paper's AND).
     pub edge_min_contrast: f32,
+    /// Beyond the paper: in that rule, a pixel beside the region compares its colour with the
+    /// person's colour just inside scaled by the best factor down to this (rather than with
+    /// that colour as it is): a rounded body darkens towards its silhouette, so the person's
+    /// part of an edge pixel's blend is a darker version of the interior's colour, and the
+    /// unscaled comparison hands majority-covered edge pixels to the background. Shadow-like
+    /// pixels never join, so a cast shadow is not taken for a shaded body; a background pixel
+    /// only a little darker than its codeword (above the codebook's shadow range) can be,
+    /// beside a person whose colour has the background's hue: one pixel, since the rule runs
+    /// once. 1 = unscaled. 0.5: whole-frame FNR 2.71 -> 1.87 % in `whiteboard`, 1.78 -> 1.48 %
+    /// in `stress` (README).
+    pub edge_min_shade: f64,
     /// Colour must confirm at least this fraction of an object's thermal pixels before the
     /// thermal region fills the holes of its colour silhouette.
     pub hull_min_support: f64,
@@ -303,7 +314,7 @@ impl FusionConfig {
         let t = &self.tracker;
         let d = &self.disparity;
         let s = &self.scanline;
-        let checks: [(&str, f64, Allowed); 30] = [
+        let checks: [(&str, f64, Allowed); 31] = [
             ("fusion.tracker.alpha", t.alpha, Fraction),
             (
                 "fusion.tracker.gate_diagonals",
@@ -354,6 +365,7 @@ impl FusionConfig {
                 self.edge_min_contrast as f64,
                 NonNegative,
             ),
+            ("fusion.edge_min_shade", self.edge_min_shade, Fraction),
             (
                 "fusion.hull_min_support",
                 self.hull_min_support,
@@ -446,6 +458,7 @@ impl Default for FusionConfig {
             roi_margin_px: 6,
             edge_band_px: 2,
             edge_min_contrast: 12.0,
+            edge_min_shade: 0.5,
             hull_min_support: 0.3,
             hull_max_gap_px: 30,
             camouflage_ratio: 0.5,
@@ -2220,6 +2233,67 @@ mod tests {
         assert!(kept[0] >= 0.9, "70 % column: {kept:?}");
         assert!(kept[1] <= 0.1, "30 % column: {kept:?}");
         assert!(kept[2] <= 0.6, "colour alone: {kept:?}");
+    }
+
+    /// A shaded silhouette: the arm's edge column is 70 % covered by the arm's colour darkened
+    /// to 0.6 (a rounded body's rim), which the codebook calls background. Compared with the
+    /// interior's colour shaded down to `edge_min_shade` = 0.5 it joins; compared with that
+    /// colour as it is (1) it is a little nearer the background (in all 36 samples here: the
+    /// codeword also drifts towards it while the pixel matches it).
+    #[test]
+    fn a_shaded_edge_pixel_goes_to_the_person_when_their_colour_is_shaded() {
+        // As in the test above: thermal x = colour x − 6, the arm 2..6 beyond the thermal
+        // view, its edge column 1, rows 32..40; the arm's colour is the background's moved
+        // by 26 across its line, the edge pixel 0.7 · 0.6 of the arm's plus 0.3 of the
+        // background's (colour distortion 0.42 · 26 = 10.9 against ε = 12).
+        let offset = |k: usize| 26.0 * [2.0f32, -1.0, -1.0][k] / 6f32.sqrt();
+        let mut kept = Vec::new();
+        for shade in [0.5, 1.0] {
+            let cfg = FusionConfig {
+                edge_min_shade: shade,
+                ..FusionConfig::default()
+            };
+            let mut p = pipeline_with(Method::Fused, cfg);
+            let mut rng = Rng::new(6);
+            let (mut n, mut k) = (0u32, 0u32);
+            for f in 0..12 {
+                let (mut c, mut t) = background(&mut rng);
+                for y in 20..60 {
+                    for x in 6..20 {
+                        c.put_pixel(x, y, Rgb([200, 40, 40]));
+                        t.put_pixel(x - 6, y, Luma([120]));
+                    }
+                }
+                for y in 32..40 {
+                    for x in 1..6 {
+                        let b = c.get_pixel(x, y).0;
+                        let arm = |j: usize| b[j] as f32 + offset(j);
+                        let px = |j: usize| {
+                            let v = if x == 1 {
+                                0.7 * 0.6 * arm(j) + 0.3 * b[j] as f32
+                            } else {
+                                arm(j)
+                            };
+                            v.round().clamp(0.0, 255.0) as u8
+                        };
+                        c.put_pixel(x, y, Rgb([px(0), px(1), px(2)]));
+                    }
+                }
+                let out = p
+                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                    .unwrap();
+                if f >= 3 {
+                    for y in 34..38 {
+                        n += 1;
+                        k += out.mask.get(1, y) as u32;
+                    }
+                }
+            }
+            kept.push(k as f64 / n as f64);
+        }
+        eprintln!("shaded edge column kept (edge_min_shade 0.5, 1): {kept:?}");
+        assert!(kept[0] >= 0.9, "shaded: {kept:?}");
+        assert!(kept[1] <= 0.25, "unshaded comparison: {kept:?}");
     }
 
     /// A person the colour camera sees beyond the thermal camera's view has no thermal blob to

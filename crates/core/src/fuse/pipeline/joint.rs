@@ -450,7 +450,10 @@ impl Pipeline {
     /// thermal test fires or the thermal camera does not see them: there colour is the only
     /// witness, and its fixed threshold would otherwise keep out every low-contrast edge pixel
     /// that the rule takes inside the view (the six estimated-calibration scenes of the
-    /// README: whole-frame FNR 0.09 to 0.13 points lower, F1 higher on each).
+    /// README: whole-frame FNR 0.09 to 0.13 points lower, F1 higher on each). A pixel beside
+    /// the mask is compared with the interior's colour shaded down to
+    /// [`super::FusionConfig::edge_min_shade`]; one inside it, with that colour as it is (the
+    /// `KEEP` margin below already allows for the shading).
     fn refine_edges(&self, color: ColorFrame<'_>, roi: [u32; 4], s: &mut RoiScratch) {
         let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
         // The previous mask, padded by 3 pixels of background on every side so that the
@@ -493,6 +496,7 @@ impl Pipeline {
         let d2 =
             |a: [f32; 3], b: [f32; 3]| (0..3).map(|k| (a[k] - b[k]) * (a[k] - b[k])).sum::<f32>();
         let min_c2 = self.cfg.edge_min_contrast * self.cfg.edge_min_contrast;
+        let min_shade = self.cfg.edge_min_shade as f32;
         // An inside pixel leaves only when its colour is within this fraction of the
         // person-to-it distance from the background (under ~20 % coverage): rounded bodies
         // darken towards their silhouette, so "nearer the background" alone cuts them.
@@ -526,11 +530,16 @@ impl Pipeline {
                 continue;
             }
             let c = rgb(xx, yy);
-            let (to_fg, to_bg) = (d2(c, fg), d2(c, bg));
+            let to_bg = d2(c, bg);
             s.f[i] = if inside {
-                to_bg > KEEP * KEEP * to_fg
+                to_bg > KEEP * KEEP * d2(c, fg)
             } else {
-                to_fg < to_bg
+                // The person's colour shaded towards the silhouette: the interior's, scaled
+                // by the factor in [min_shade, 1] nearest the pixel (its projection on fg).
+                let ff = fg[0] * fg[0] + fg[1] * fg[1] + fg[2] * fg[2];
+                let dot = c[0] * fg[0] + c[1] * fg[1] + c[2] * fg[2];
+                let k = (dot / ff.max(1.0)).clamp(min_shade, 1.0);
+                d2(c, fg.map(|v| v * k)) < to_bg
             };
         }
     }
