@@ -633,9 +633,9 @@ fn stress_scene_with_a_sunlit_floor_patch() {
 
 /// `fusion.outside_shadow_min_ratio` (off by default): where the thermal camera does not
 /// look, deep cast shadows are caught below the codebook's shadow floor. Measured on stress
-/// seeds 1 / 2 / 3 at 0.15: shadow kept beyond 1 px 9.01 -> 4.34 %, 8.29 -> 4.41, 9.50 -> 4.58;
-/// FNR 1.78 -> 1.96 %, 2.58 -> 2.78, 2.15 -> 2.38 (dark clothes of people the thermal camera
-/// does not see); F1 0.890 -> 0.899, 0.894 -> 0.900, 0.887 -> 0.896.
+/// seeds 1 / 2 / 3 at 0.15: shadow kept beyond 1 px 9.02 -> 4.34 %, 8.31 -> 4.40, 9.51 -> 4.53;
+/// FNR 1.48 -> 1.68 %, 2.25 -> 2.49, 1.88 -> 2.16 (dark clothes of people the thermal camera
+/// does not see); F1 0.889 -> 0.898, 0.894 -> 0.900, 0.887 -> 0.895.
 fn outside_shadow_option(r: &Rendered, calib: &Calibration, default: &Outcome) {
     let cfg = FusionConfig {
         outside_shadow_min_ratio: 0.15,
@@ -684,9 +684,9 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
             // views) since the disparity is refined on the image edges (F1 0.960 -> 0.962);
             // 2.80 % (1.01 %) since an occluded track stays in its blob (F1 0.963); 2.71 %
             // (1.01 %) since the boundary rule also decides where the thermal camera does not
-            // look (F1 0.9634 -> 0.9638); 1.87 % (0.74 %: the target over the whole
-            // frame) since it compares edge pixels with the person's colour shaded
-            // (fusion.edge_min_shade; F1 0.9675). Seeds 2 and 3 give 2.80 and 2.94 %: most of
+            // look (F1 0.9634 -> 0.9638); 1.87 %, the 2 % over the whole frame (0.74 %
+            // within both views), since it compares edge pixels with the person's colour
+            // shaded (fusion.edge_min_shade; F1 0.9675). Seeds 2 and 3 give 2.80 and 2.94 %: most of
             // what is left is outside the thermal view, where colour alone decides.
             max_fnr: 0.02,
             max_fnr_in_view: 0.02,

@@ -209,19 +209,22 @@ pub struct FusionConfig {
     /// nearer in colour, the person's colour just inside (the mean of the interior pixels
     /// within 2 px) or the background codeword. A boundary pixel is a blend of the two in
     /// proportion to coverage, so this is the majority-coverage rule that ground truth uses,
-    /// where the codebook's fixed threshold keeps low-contrast edge pixels out. Skipped where
-    /// person and background differ by less than this (RGB distance); 0 turns it off, and so
-    /// does `edge_band_px = 0` (the paper's AND).
+    /// where the codebook's fixed threshold keeps low-contrast edge pixels out. A pixel beside
+    /// the region may join only where its colour is not shadow-like and the first-tier thermal
+    /// test fires or the thermal camera does not see it, and is compared with the person's
+    /// colour shaded ([`FusionConfig::edge_min_shade`]). Skipped where person and background
+    /// differ by less than this (RGB distance); 0 turns it off, and so does
+    /// `edge_band_px = 0` (the paper's AND).
     pub edge_min_contrast: f32,
     /// Beyond the paper: in that rule, a pixel beside the region compares its colour with the
     /// person's colour just inside scaled by the best factor down to this (rather than with
     /// that colour as it is): a rounded body darkens towards its silhouette, so the person's
     /// part of an edge pixel's blend is a darker version of the interior's colour, and the
     /// unscaled comparison hands majority-covered edge pixels to the background. Shadow-like
-    /// pixels never join, so a cast shadow is not taken for a shaded body; a background pixel
-    /// only a little darker than its codeword (above the codebook's shadow range) can be,
-    /// beside a person whose colour has the background's hue: one pixel, since the rule runs
-    /// once. 1 = unscaled. 0.5: whole-frame FNR 2.71 -> 1.87 % in `whiteboard`, 1.78 -> 1.48 %
+    /// pixels (below the codebook's brightness range) never join; a background pixel within
+    /// that range but darker than its codeword (down to about α = 0.45 of it: a light cast
+    /// shadow) can be taken for a shaded body beside a person whose colour has the
+    /// background's hue: one pixel, since the rule runs once. 1 = unscaled. 0.5: whole-frame FNR 2.71 -> 1.87 % in `whiteboard`, 1.78 -> 1.48 %
     /// in `stress` (README).
     pub edge_min_shade: f64,
     /// Colour must confirm at least this fraction of an object's thermal pixels before the
@@ -1810,6 +1813,7 @@ mod tests {
                 "fusion.camouflage_min_warmth=inf",
                 "fusion.camouflage_min_warmth",
             ),
+            ("fusion.edge_min_shade=1.5", "fusion.edge_min_shade"),
         ];
         for (o, key) in overrides {
             let cfg = PipelineConfig::from_toml_with_overrides("", "f.toml", &[o.into()]).unwrap();
@@ -2183,15 +2187,16 @@ mod tests {
     /// Beyond the thermal camera's view the boundary rule decides too: a low-contrast arm's
     /// edge column 70 % covered (a colour the codebook's threshold calls background) joins, one
     /// 30 % covered does not; with the rule off (`edge_min_contrast = 0`) colour alone keeps
-    /// at most the noisy part of the 70 % column (none, here).
+    /// none of the 70 % column.
     #[test]
     fn beyond_the_thermal_view_boundary_pixels_go_to_the_nearer_colour() {
         // Thermal x = colour x − 6: colour columns 0–5 are outside its view. The arm is 2..6,
         // its edge column 1 (column 0 stays background, which the final closing fills against
         // the image's edge); rows 32..40, one square of the background's checkerboard. The
-        // arm's colour is the background's moved by 16 across its line (colour distortion 16
-        // against ε = 12), the edge column's by 0.7 or 0.3 of that (11.2 and 4.8).
-        let offset = |k: usize| 16.0 * [2.0f32, -1.0, -1.0][k] / 6f32.sqrt();
+        // arm's colour is the background's moved by 16 at right angles to it (colour
+        // distortion 16 against ε = 12), the edge column's by 0.7 or 0.3 of that (11.2 and
+        // 4.8).
+        let offset = |k: usize| 16.0 * [-1.0f32, 1.0, 0.0][k] / 2f32.sqrt();
         let mut kept = Vec::new();
         for (contrast, cover) in [(12.0, 0.7f32), (12.0, 0.3), (0.0, 0.7)] {
             let cfg = FusionConfig {
@@ -2220,7 +2225,10 @@ mod tests {
                 let out = p
                     .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
                     .unwrap();
-                if f >= 3 {
+                // Frames 3..=8: a static edge pixel that matches the background codeword is
+                // absorbed into it by Kim's update (the codeword moves towards it every frame;
+                // here the 70 % column flips after frame 8), which a moving person's is not.
+                if (3..=8).contains(&f) {
                     for y in 34..38 {
                         n += 1;
                         k += out.mask.get(1, y) as u32;
@@ -2232,21 +2240,21 @@ mod tests {
         eprintln!("edge column kept (70 %, 30 %, 70 % with the rule off): {kept:?}");
         assert!(kept[0] >= 0.9, "70 % column: {kept:?}");
         assert!(kept[1] <= 0.1, "30 % column: {kept:?}");
-        assert!(kept[2] <= 0.6, "colour alone: {kept:?}");
+        assert!(kept[2] <= 0.1, "colour alone: {kept:?}");
     }
 
     /// A shaded silhouette: the arm's edge column is 70 % covered by the arm's colour darkened
     /// to 0.6 (a rounded body's rim), which the codebook calls background. Compared with the
     /// interior's colour shaded down to `edge_min_shade` = 0.5 it joins; compared with that
-    /// colour as it is (1) it is a little nearer the background (in all 36 samples here: the
-    /// codeword also drifts towards it while the pixel matches it).
+    /// colour as it is (1) it is nearer the background (squared distances 108 apart, noise
+    /// aside).
     #[test]
     fn a_shaded_edge_pixel_goes_to_the_person_when_their_colour_is_shaded() {
         // As in the test above: thermal x = colour x − 6, the arm 2..6 beyond the thermal
         // view, its edge column 1, rows 32..40; the arm's colour is the background's moved
-        // by 26 across its line, the edge pixel 0.7 · 0.6 of the arm's plus 0.3 of the
+        // by 26 at right angles to it, the edge pixel 0.7 · 0.6 of the arm's plus 0.3 of the
         // background's (colour distortion 0.42 · 26 = 10.9 against ε = 12).
-        let offset = |k: usize| 26.0 * [2.0f32, -1.0, -1.0][k] / 6f32.sqrt();
+        let offset = |k: usize| 26.0 * [-1.0f32, 1.0, 0.0][k] / 2f32.sqrt();
         let mut kept = Vec::new();
         for shade in [0.5, 1.0] {
             let cfg = FusionConfig {

@@ -450,7 +450,8 @@ impl Pipeline {
     /// thermal test fires or the thermal camera does not see them: there colour is the only
     /// witness, and its fixed threshold would otherwise keep out every low-contrast edge pixel
     /// that the rule takes inside the view (the six estimated-calibration scenes of the
-    /// README: whole-frame FNR 0.09 to 0.13 points lower, F1 higher on each). A pixel beside
+    /// README: whole-frame FNR 0.09 to 0.13 points lower, F1 higher on each, measured before
+    /// the shading below). A pixel beside
     /// the mask is compared with the interior's colour shaded down to
     /// [`super::FusionConfig::edge_min_shade`]; one inside it, with that colour as it is (the
     /// `KEEP` margin below already allows for the shading).
@@ -484,7 +485,10 @@ impl Pipeline {
             {
                 *inner = m & u & d & l & r;
                 let edge = (u ^ m) | (d ^ m) | (l ^ m) | (r ^ m);
-                let may_join = (fl & SHADOW == 0) & (fl & (T_LOOSE | OUTSIDE) != 0);
+                // Beyond the view only pixels colour calls background: one it calls foreground
+                // but not alone (a deep shadow under `outside_shadow_min_ratio`) stays out.
+                let may_join =
+                    (fl & SHADOW == 0) & ((fl & T_LOOSE != 0) | (fl & (OUTSIDE | C_FG) == OUTSIDE));
                 *o = (edge & (m | may_join)) as u8;
             }
             push_picked(&s.cand, yy * rw, &mut s.picked);
