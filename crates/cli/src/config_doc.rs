@@ -35,6 +35,7 @@ const DOC: &[(&str, &str, &str)] = &[
     ("fusion", "edge_band_px", "beyond the paper: boundary band where colour alone decides, colour px (0 = the paper's AND)"),
     ("fusion", "edge_min_contrast", "beyond the paper: fused boundary pixels go to the nearer colour, the person's just inside or the background codeword's (majority coverage); skipped below this RGB contrast; 0 = off"),
     ("fusion", "edge_min_shade", "beyond the paper: in that rule a pixel beside the mask is compared with the person's colour just inside scaled by the best factor down to this, within [0, 1] (a rounded body darkens towards its outline; shadow-like pixels never join); 1 = unscaled"),
+    ("fusion", "edge_outside_passes", "beyond the paper: where the thermal camera does not look, that rule then runs this many more times, only to join (a shaded rim and its blend are about two pixels wide; colour is the only witness there); 0 = once"),
     ("fusion", "hull_min_support", "beyond the paper: least fraction of an object's thermal pixels colour must confirm before thermal fills its colour holes"),
     ("fusion", "hull_max_gap_px", "beyond the paper: widest colour hole (row or column, colour px) the thermal region fills"),
     ("fusion", "camouflage_ratio", "beyond the paper: a trusted track whose fused pixels fall below this fraction of its thermal pixels keeps its thermal pixels"),

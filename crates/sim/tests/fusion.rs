@@ -413,11 +413,11 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0x8e93ae1b1426be4d),
+    ("stress", "fused", 0x70a25707401d40cb),
     ("stress", "color", 0x8f5d59c188549cbd),
     ("stress", "thermal", 0x524b6be8aba0cf9b),
     ("stress", "warp", 0x4b083daad6b88e50),
-    ("whiteboard", "fused", 0x6f59a5aebb0e367f),
+    ("whiteboard", "fused", 0x042c0ab2b0b90829),
     ("whiteboard", "color", 0xa34fa86b9c6d5ed1),
     ("whiteboard", "thermal", 0x51dfefbb582898cc),
     ("whiteboard", "warp", 0xa8e1be1a0aef72de),
@@ -570,7 +570,9 @@ fn stress_scene_fused_against_every_baseline() {
             // both views 1.23 %, F1 0.889; since an occluded track stays in its blob: 1.89 %,
             // 1.19 %, F1 0.890; since the boundary rule also decides where the thermal camera
             // does not look: 1.78 %, 1.18 %, F1 0.890; since it compares edge pixels with the
-            // person's colour shaded (fusion.edge_min_shade): 1.48 %, 0.90 %, F1 0.889.
+            // person's colour shaded (fusion.edge_min_shade): 1.48 %, 0.90 %, F1 0.889; since
+            // it runs once more beyond the thermal view (fusion.edge_outside_passes): 1.41 %,
+            // 0.89 %, F1 0.890.
             max_fnr: 0.02,
             max_fnr_in_view: 0.02,
             max_fpr_vs_color: 0.3,
@@ -633,9 +635,9 @@ fn stress_scene_with_a_sunlit_floor_patch() {
 
 /// `fusion.outside_shadow_min_ratio` (off by default): where the thermal camera does not
 /// look, deep cast shadows are caught below the codebook's shadow floor. Measured on stress
-/// seeds 1 / 2 / 3 at 0.15: shadow kept beyond 1 px 9.02 -> 4.34 %, 8.31 -> 4.40, 9.51 -> 4.53;
-/// FNR 1.48 -> 1.68 %, 2.25 -> 2.49, 1.88 -> 2.16 (dark clothes of people the thermal camera
-/// does not see); F1 0.889 -> 0.898, 0.894 -> 0.900, 0.887 -> 0.895.
+/// seeds 1 / 2 / 3 at 0.15: shadow kept beyond 1 px 9.03 -> 4.34 %, 8.32 -> 4.40, 9.52 -> 4.53;
+/// FNR 1.41 -> 1.61 %, 2.18 -> 2.41, 1.77 -> 2.06 (dark clothes of people the thermal camera
+/// does not see); F1 0.890 -> 0.898, 0.894 -> 0.900, 0.887 -> 0.896.
 fn outside_shadow_option(r: &Rendered, calib: &Calibration, default: &Outcome) {
     let cfg = FusionConfig {
         outside_shadow_min_ratio: 0.15,
@@ -686,8 +688,9 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
             // (1.01 %) since the boundary rule also decides where the thermal camera does not
             // look (F1 0.9634 -> 0.9638); 1.87 %, the issue's 2 % over the whole frame (0.74 %
             // within both views), since it compares edge pixels with the person's colour
-            // shaded (fusion.edge_min_shade; F1 0.9675). Seeds 2 and 3 give 2.80 and 2.94 %: most of
-            // what is left is outside the thermal view, where colour alone decides.
+            // shaded (fusion.edge_min_shade; F1 0.9675); 1.39 % (0.74 %) since it runs once
+            // more beyond the thermal view (fusion.edge_outside_passes; F1 0.9698). Seeds 2
+            // and 3 give 2.34 and 2.42 %.
             max_fnr: 0.02,
             max_fnr_in_view: 0.02,
             max_fpr_vs_color: 1.0,

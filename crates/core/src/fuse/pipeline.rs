@@ -227,6 +227,12 @@ pub struct FusionConfig {
     /// background's hue: one pixel, since the rule runs once. 1 = unscaled. 0.5: whole-frame FNR 2.71 -> 1.87 % in `whiteboard`, 1.78 -> 1.48 %
     /// in `stress` (README).
     pub edge_min_shade: f64,
+    /// Beyond the paper: where the thermal camera does not look, the boundary rule then runs
+    /// this many more times, only to join (pixels beside the region, the thermal camera not
+    /// seeing them), as the thermal ring ([`FusionConfig::ring_px`]) grows the region inside
+    /// the view: a shaded rim and its blend are about two pixels wide, and there colour is the
+    /// only witness. 0: once, as inside the view.
+    pub edge_outside_passes: u32,
     /// Colour must confirm at least this fraction of an object's thermal pixels before the
     /// thermal region fills the holes of its colour silhouette.
     pub hull_min_support: f64,
@@ -462,6 +468,7 @@ impl Default for FusionConfig {
             edge_band_px: 2,
             edge_min_contrast: 12.0,
             edge_min_shade: 0.5,
+            edge_outside_passes: 1,
             hull_min_support: 0.3,
             hull_max_gap_px: 30,
             camouflage_ratio: 0.5,
@@ -2302,6 +2309,69 @@ mod tests {
         eprintln!("shaded edge column kept (edge_min_shade 0.5, 1): {kept:?}");
         assert!(kept[0] >= 0.9, "shaded: {kept:?}");
         assert!(kept[1] <= 0.25, "unshaded comparison: {kept:?}");
+    }
+
+    /// A two-pixel rim beyond the thermal view: the arm's column 2 is its colour shaded to 0.6,
+    /// column 1 that blended 70 % over the background, both of which the codebook calls
+    /// background. The boundary rule's first pass takes column 2; column 1 is beside the mask
+    /// only after it, so it joins only with `edge_outside_passes` ≥ 1.
+    #[test]
+    fn beyond_the_thermal_view_the_boundary_rule_takes_a_two_pixel_rim() {
+        // Thermal x = colour x − 6 (colour columns 0–5 beyond its view); the arm 3..6 is the
+        // background moved by 18 at right angles to it (colour distortion 18 against ε = 12),
+        // column 2 is 0.6 of the arm's colour (10.8), column 1 0.7 · 0.6 of it plus 0.3 of
+        // the background's (7.6).
+        let offset = |k: usize| 18.0 * [-1.0f32, 1.0, 0.0][k] / 2f32.sqrt();
+        let mut kept = Vec::new();
+        for passes in [1, 0] {
+            let cfg = FusionConfig {
+                edge_outside_passes: passes,
+                ..FusionConfig::default()
+            };
+            let mut p = pipeline_with(Method::Fused, cfg);
+            let mut rng = Rng::new(6);
+            let (mut n, mut k1, mut k2) = (0u32, 0u32, 0u32);
+            for f in 0..12 {
+                let (mut c, mut t) = background(&mut rng);
+                for y in 20..60 {
+                    for x in 6..20 {
+                        c.put_pixel(x, y, Rgb([200, 40, 40]));
+                        t.put_pixel(x - 6, y, Luma([120]));
+                    }
+                }
+                for y in 32..40 {
+                    for x in 1..6 {
+                        let b = c.get_pixel(x, y).0;
+                        let arm = |j: usize| b[j] as f32 + offset(j);
+                        let px = |j: usize| {
+                            let v = match x {
+                                1 => 0.7 * 0.6 * arm(j) + 0.3 * b[j] as f32,
+                                2 => 0.6 * arm(j),
+                                _ => arm(j),
+                            };
+                            v.round().clamp(0.0, 255.0) as u8
+                        };
+                        c.put_pixel(x, y, Rgb([px(0), px(1), px(2)]));
+                    }
+                }
+                let out = p
+                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                    .unwrap();
+                // Before the codeword absorbs the static rim (see the test above).
+                if (3..=8).contains(&f) {
+                    for y in 34..38 {
+                        n += 1;
+                        k1 += out.mask.get(1, y) as u32;
+                        k2 += out.mask.get(2, y) as u32;
+                    }
+                }
+            }
+            kept.push((k1 as f64 / n as f64, k2 as f64 / n as f64));
+        }
+        eprintln!("rim columns 1, 2 kept (one more pass, none): {kept:?}");
+        assert!(kept[0].0 >= 0.9 && kept[0].1 >= 0.9, "{kept:?}");
+        assert!(kept[1].1 >= 0.9, "the first pass takes column 2: {kept:?}");
+        assert!(kept[1].0 <= 0.1, "column 1 needs the second pass: {kept:?}");
     }
 
     /// A person the colour camera sees beyond the thermal camera's view has no thermal blob to

@@ -138,7 +138,10 @@ impl Pipeline {
             // Shadow-like pixels (the background's colour, darker) never join the band.
             grow_into(s, rw, rh, self.cfg.edge_band_px);
             if self.cfg.edge_min_contrast > 0.0 && self.cfg.edge_band_px > 0 {
-                self.refine_edges(color, roi, s);
+                self.refine_edges(color, roi, s, false);
+                for _ in 0..self.cfg.edge_outside_passes {
+                    self.refine_edges(color, roi, s, true);
+                }
             }
             if self.cfg.ring_px > 0 {
                 self.thermal_ring(color, roi, s);
@@ -455,7 +458,17 @@ impl Pipeline {
     /// the mask is compared with the interior's colour shaded down to
     /// [`super::FusionConfig::edge_min_shade`]; one inside it, with that colour as it is (the
     /// `KEEP` margin below already allows for the shading).
-    fn refine_edges(&self, color: ColorFrame<'_>, roi: [u32; 4], s: &mut RoiScratch) {
+    ///
+    /// With `outside_join`, a further pass beyond the thermal view
+    /// ([`super::FusionConfig::edge_outside_passes`]): only pixels beside the mask that the
+    /// thermal camera does not see are decided, and only to join.
+    fn refine_edges(
+        &self,
+        color: ColorFrame<'_>,
+        roi: [u32; 4],
+        s: &mut RoiScratch,
+        outside_join: bool,
+    ) {
         let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
         // The previous mask, padded by 3 pixels of background on every side so that the
         // 4-neighbour and 5×5-window reads below need no bounds tests.
@@ -489,7 +502,12 @@ impl Pipeline {
                 // but not alone (a deep shadow under `outside_shadow_min_ratio`) stays out.
                 let may_join =
                     (fl & SHADOW == 0) & ((fl & T_LOOSE != 0) | (fl & (OUTSIDE | C_FG) == OUTSIDE));
-                *o = (edge & (m | may_join)) as u8;
+                let decided = if outside_join {
+                    !m & may_join & (fl & OUTSIDE != 0)
+                } else {
+                    m | may_join
+                };
+                *o = (edge & decided) as u8;
             }
             push_picked(&s.cand, yy * rw, &mut s.picked);
         }
