@@ -211,8 +211,10 @@ pub struct FusionConfig {
     /// proportion to coverage, so this is the majority-coverage rule that ground truth uses,
     /// where the codebook's fixed threshold keeps low-contrast edge pixels out. A pixel beside
     /// the region may join only where its colour is not shadow-like and the first-tier thermal
-    /// test fires or the thermal camera does not see it, and is compared with the person's
-    /// colour shaded ([`FusionConfig::edge_min_shade`]). Skipped where person and background
+    /// test fires or, where the thermal camera does not see it, colour calls it background
+    /// (not a deep shadow); it is compared with the person's colour shaded
+    /// ([`FusionConfig::edge_min_shade`]), and beyond the thermal view the rule runs again
+    /// ([`FusionConfig::edge_outside_passes`]). Skipped where person and background
     /// differ by less than this (RGB distance); 0 turns it off, and so does
     /// `edge_band_px = 0` (the paper's AND).
     pub edge_min_contrast: f32,
@@ -224,14 +226,16 @@ pub struct FusionConfig {
     /// pixels (below the codebook's brightness range) never join; a background pixel within
     /// that range but darker than its codeword (down to about α = 0.45 of it: a light cast
     /// shadow) can be taken for a shaded body beside a person whose colour has the
-    /// background's hue: one pixel, since the rule runs once. 1 = unscaled. 0.5: whole-frame FNR 2.71 -> 1.87 % in `whiteboard`, 1.78 -> 1.48 %
+    /// background's hue: one pixel inside the thermal view, where the rule runs once (one per
+    /// pass beyond it). 1 = unscaled. 0.5: whole-frame FNR 2.71 -> 1.87 % in `whiteboard`, 1.78 -> 1.48 %
     /// in `stress` (README).
     pub edge_min_shade: f64,
     /// Beyond the paper: where the thermal camera does not look, the boundary rule then runs
     /// this many more times, only to join (pixels beside the region, the thermal camera not
     /// seeing them), as the thermal ring ([`FusionConfig::ring_px`]) grows the region inside
     /// the view: a shaded rim and its blend are about two pixels wide, and there colour is the
-    /// only witness. 0: once, as inside the view.
+    /// only witness. 0: once, as inside the view; at most 8. No effect where the rule is off
+    /// (`edge_min_contrast = 0` or `edge_band_px = 0`).
     pub edge_outside_passes: u32,
     /// Colour must confirm at least this fraction of an object's thermal pixels before the
     /// thermal region fills the holes of its colour silhouette.
@@ -295,6 +299,10 @@ pub struct FusionConfig {
     /// (see `fuse::edge_align`). 0: Algorithm 1's estimate as it is (the paper).
     pub edge_align_window_px: f64,
 }
+
+/// Most passes of [`FusionConfig::edge_outside_passes`]: each grows the region by at most a
+/// pixel, and a rim is about two wide.
+const MAX_OUTSIDE_PASSES: u32 = 8;
 
 /// Fewest runs of people alone in a frame for its median width excess to update the halo.
 const HALO_MIN_RUNS: usize = 10;
@@ -447,6 +455,15 @@ impl FusionConfig {
             return Err(Error::invalid(
                 "fusion.disparity.window",
                 format!("{}; must be within [1, {MAX_WINDOW}]", d.window),
+            ));
+        }
+        if self.edge_outside_passes > MAX_OUTSIDE_PASSES {
+            return Err(Error::invalid(
+                "fusion.edge_outside_passes",
+                format!(
+                    "{}; must be within [0, {MAX_OUTSIDE_PASSES}]",
+                    self.edge_outside_passes
+                ),
             ));
         }
         Ok(())
@@ -1821,6 +1838,10 @@ mod tests {
                 "fusion.camouflage_min_warmth",
             ),
             ("fusion.edge_min_shade=1.5", "fusion.edge_min_shade"),
+            (
+                "fusion.edge_outside_passes=4000000000",
+                "fusion.edge_outside_passes",
+            ),
         ];
         for (o, key) in overrides {
             let cfg = PipelineConfig::from_toml_with_overrides("", "f.toml", &[o.into()]).unwrap();

@@ -139,8 +139,13 @@ impl Pipeline {
             grow_into(s, rw, rh, self.cfg.edge_band_px);
             if self.cfg.edge_min_contrast > 0.0 && self.cfg.edge_band_px > 0 {
                 self.refine_edges(color, roi, s, false);
-                for _ in 0..self.cfg.edge_outside_passes {
-                    self.refine_edges(color, roi, s, true);
+                // Only regions that reach beyond the thermal view, and only while a pass joins.
+                if s.flags.iter().any(|&fl| fl & OUTSIDE != 0) {
+                    for _ in 0..self.cfg.edge_outside_passes {
+                        if !self.refine_edges(color, roi, s, true) {
+                            break;
+                        }
+                    }
                 }
             }
             if self.cfg.ring_px > 0 {
@@ -448,9 +453,10 @@ impl Pipeline {
     }
 
     /// The boundary rule of [`super::FusionConfig::edge_min_contrast`] over one region's mask:
-    /// one pass, decided on the mask as it was (no pixel's change feeds another's). Pixels
-    /// beside the mask may join where the colour is not shadow-like and either the first-tier
-    /// thermal test fires or the thermal camera does not see them: there colour is the only
+    /// each call one pass, decided on the mask as it was (no pixel's change feeds another's).
+    /// Pixels beside the mask may join where the colour is not shadow-like and either the
+    /// first-tier thermal test fires or the thermal camera does not see them (and colour calls
+    /// them background, not a deep shadow): there colour is the only
     /// witness, and its fixed threshold would otherwise keep out every low-contrast edge pixel
     /// that the rule takes inside the view (the six estimated-calibration scenes of the
     /// README: whole-frame FNR 0.09 to 0.13 points lower, F1 higher on each, measured before
@@ -461,14 +467,15 @@ impl Pipeline {
     ///
     /// With `outside_join`, a further pass beyond the thermal view
     /// ([`super::FusionConfig::edge_outside_passes`]): only pixels beside the mask that the
-    /// thermal camera does not see are decided, and only to join.
+    /// thermal camera does not see are decided, and only to join. Returns whether a pixel
+    /// joined.
     fn refine_edges(
         &self,
         color: ColorFrame<'_>,
         roi: [u32; 4],
         s: &mut RoiScratch,
         outside_join: bool,
-    ) {
+    ) -> bool {
         let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
         // The previous mask, padded by 3 pixels of background on every side so that the
         // 4-neighbour and 5×5-window reads below need no bounds tests.
@@ -523,6 +530,7 @@ impl Pipeline {
         // person-to-it distance from the background (under ~20 % coverage): rounded bodies
         // darken towards their silhouette, so "nearer the background" alone cuts them.
         const KEEP: f32 = 0.25;
+        let mut joined = false;
         for &i in &s.picked {
             let (xx, yy) = (i % rw, i / rw);
             let q = (yy + P) * pw + xx + P;
@@ -561,9 +569,12 @@ impl Pipeline {
                 let ff = fg[0] * fg[0] + fg[1] * fg[1] + fg[2] * fg[2];
                 let dot = c[0] * fg[0] + c[1] * fg[1] + c[2] * fg[2];
                 let k = (dot / ff.max(1.0)).clamp(min_shade, 1.0);
-                d2(c, fg.map(|v| v * k)) < to_bg
+                let join = d2(c, fg.map(|v| v * k)) < to_bg;
+                joined |= join;
+                join
             };
         }
+        joined
     }
 }
 
