@@ -2212,58 +2212,78 @@ mod tests {
         }
     }
 
+    /// The share of `cols` (over rows 34..38 of frames `scored`) that the fused mask keeps, for
+    /// a red person at colour columns 6..20 (thermal x = colour x − 6, so colour columns 0–5
+    /// are beyond its view) and an arm beyond the view at columns 1..6, rows 32..40 (one square
+    /// of the background's checkerboard), painted by `arm(x, background colour)`. Column 0
+    /// stays background (the final closing fills it against the image's edge). Scored from
+    /// frame 3 at the earliest; a static edge pixel that matches the background codeword is
+    /// absorbed into it by Kim's update after a few frames, which a moving person's is not.
+    fn kept_beside_an_arm_beyond_the_view(
+        cfg: FusionConfig,
+        scored: std::ops::RangeInclusive<u32>,
+        cols: &[u32],
+        arm: impl Fn(u32, [f32; 3]) -> [f32; 3],
+    ) -> Vec<f64> {
+        let mut p = pipeline_with(Method::Fused, cfg);
+        let mut rng = Rng::new(6);
+        let (mut n, mut k) = (0u32, vec![0u32; cols.len()]);
+        for f in 0..12 {
+            let (mut c, mut t) = background(&mut rng);
+            for y in 20..60 {
+                for x in 6..20 {
+                    c.put_pixel(x, y, Rgb([200, 40, 40]));
+                    t.put_pixel(x - 6, y, Luma([120]));
+                }
+            }
+            for y in 32..40 {
+                for x in 1..6 {
+                    let b = c.get_pixel(x, y).0.map(|v| v as f32);
+                    let v = arm(x, b).map(|v| v.round().clamp(0.0, 255.0) as u8);
+                    c.put_pixel(x, y, Rgb(v));
+                }
+            }
+            let out = p
+                .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                .unwrap();
+            if scored.contains(&f) {
+                for y in 34..38 {
+                    n += 1;
+                    for (kc, &x) in k.iter_mut().zip(cols) {
+                        *kc += out.mask.get(x, y) as u32;
+                    }
+                }
+            }
+        }
+        k.iter().map(|&kc| kc as f64 / n as f64).collect()
+    }
+
+    /// The background's colour `b` moved by `by` at right angles to it (the background's
+    /// colours are (v, v, v + 20)).
+    fn moved(b: [f32; 3], by: f32) -> [f32; 3] {
+        let dir = [-1.0f32, 1.0, 0.0];
+        std::array::from_fn(|j| b[j] + by * dir[j] / 2f32.sqrt())
+    }
+
     /// Beyond the thermal camera's view the boundary rule decides too: a low-contrast arm's
     /// edge column 70 % covered (a colour the codebook's threshold calls background) joins, one
     /// 30 % covered does not; with the rule off (`edge_min_contrast = 0`) colour alone keeps
     /// none of the 70 % column.
     #[test]
     fn beyond_the_thermal_view_boundary_pixels_go_to_the_nearer_colour() {
-        // Thermal x = colour x − 6: colour columns 0–5 are outside its view. The arm is 2..6,
-        // its edge column 1 (column 0 stays background, which the final closing fills against
-        // the image's edge); rows 32..40, one square of the background's checkerboard. The
-        // arm's colour is the background's moved by 16 at right angles to it (colour
-        // distortion 16 against ε = 12), the edge column's by 0.7 or 0.3 of that (11.2 and
-        // 4.8).
-        let offset = |k: usize| 16.0 * [-1.0f32, 1.0, 0.0][k] / 2f32.sqrt();
+        // The arm 2..6, its edge column 1. The arm's colour is the background's moved by 16 at
+        // right angles to it (colour distortion 16 against ε = 12), the edge column's by 0.7
+        // or 0.3 of that (11.2 and 4.8). Frames 3..=8: here the 70 % column is absorbed
+        // into the codeword after frame 8.
         let mut kept = Vec::new();
         for (contrast, cover) in [(12.0, 0.7f32), (12.0, 0.3), (0.0, 0.7)] {
             let cfg = FusionConfig {
                 edge_min_contrast: contrast,
                 ..FusionConfig::default()
             };
-            let mut p = pipeline_with(Method::Fused, cfg);
-            let mut rng = Rng::new(6);
-            let (mut n, mut k) = (0u32, 0u32);
-            for f in 0..12 {
-                let (mut c, mut t) = background(&mut rng);
-                for y in 20..60 {
-                    for x in 6..20 {
-                        c.put_pixel(x, y, Rgb([200, 40, 40]));
-                        t.put_pixel(x - 6, y, Luma([120]));
-                    }
-                }
-                for y in 32..40 {
-                    for x in 1..6 {
-                        let share = if x == 1 { cover } else { 1.0 };
-                        let v = c.get_pixel(x, y).0;
-                        let moved = |j: usize| (v[j] as f32 + share * offset(j)).round() as u8;
-                        c.put_pixel(x, y, Rgb([moved(0), moved(1), moved(2)]));
-                    }
-                }
-                let out = p
-                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
-                    .unwrap();
-                // Frames 3..=8: a static edge pixel that matches the background codeword is
-                // absorbed into it by Kim's update (the codeword moves towards it every frame;
-                // here the 70 % column flips after frame 8), which a moving person's is not.
-                if (3..=8).contains(&f) {
-                    for y in 34..38 {
-                        n += 1;
-                        k += out.mask.get(1, y) as u32;
-                    }
-                }
-            }
-            kept.push(k as f64 / n as f64);
+            let share = |x: u32| if x == 1 { cover } else { 1.0 };
+            let arm = |x: u32, b: [f32; 3]| moved(b, 16.0 * share(x));
+            kept.push(kept_beside_an_arm_beyond_the_view(cfg, 3..=8, &[1], arm)[0]);
         }
         eprintln!("edge column kept (70 %, 30 %, 70 % with the rule off): {kept:?}");
         assert!(kept[0] >= 0.9, "70 % column: {kept:?}");
@@ -2278,54 +2298,24 @@ mod tests {
     /// aside).
     #[test]
     fn a_shaded_edge_pixel_goes_to_the_person_when_their_colour_is_shaded() {
-        // As in the test above: thermal x = colour x − 6, the arm 2..6 beyond the thermal
-        // view, its edge column 1, rows 32..40; the arm's colour is the background's moved
-        // by 26 at right angles to it, the edge pixel 0.7 · 0.6 of the arm's plus 0.3 of the
+        // The arm 2..6, its edge column 1; the arm's colour is the background's moved by 26 at
+        // right angles to it, the edge pixel 0.7 · 0.6 of the arm's plus 0.3 of the
         // background's (colour distortion 0.42 · 26 = 10.9 against ε = 12).
-        let offset = |k: usize| 26.0 * [-1.0f32, 1.0, 0.0][k] / 2f32.sqrt();
+        let arm = |x: u32, b: [f32; 3]| {
+            let a = moved(b, 26.0);
+            if x == 1 {
+                std::array::from_fn(|j| 0.7 * 0.6 * a[j] + 0.3 * b[j])
+            } else {
+                a
+            }
+        };
         let mut kept = Vec::new();
         for shade in [0.5, 1.0] {
             let cfg = FusionConfig {
                 edge_min_shade: shade,
                 ..FusionConfig::default()
             };
-            let mut p = pipeline_with(Method::Fused, cfg);
-            let mut rng = Rng::new(6);
-            let (mut n, mut k) = (0u32, 0u32);
-            for f in 0..12 {
-                let (mut c, mut t) = background(&mut rng);
-                for y in 20..60 {
-                    for x in 6..20 {
-                        c.put_pixel(x, y, Rgb([200, 40, 40]));
-                        t.put_pixel(x - 6, y, Luma([120]));
-                    }
-                }
-                for y in 32..40 {
-                    for x in 1..6 {
-                        let b = c.get_pixel(x, y).0;
-                        let arm = |j: usize| b[j] as f32 + offset(j);
-                        let px = |j: usize| {
-                            let v = if x == 1 {
-                                0.7 * 0.6 * arm(j) + 0.3 * b[j] as f32
-                            } else {
-                                arm(j)
-                            };
-                            v.round().clamp(0.0, 255.0) as u8
-                        };
-                        c.put_pixel(x, y, Rgb([px(0), px(1), px(2)]));
-                    }
-                }
-                let out = p
-                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
-                    .unwrap();
-                if f >= 3 {
-                    for y in 34..38 {
-                        n += 1;
-                        k += out.mask.get(1, y) as u32;
-                    }
-                }
-            }
-            kept.push(k as f64 / n as f64);
+            kept.push(kept_beside_an_arm_beyond_the_view(cfg, 3..=11, &[1], arm)[0]);
         }
         eprintln!("shaded edge column kept (edge_min_shade 0.5, 1): {kept:?}");
         assert!(kept[0] >= 0.9, "shaded: {kept:?}");
@@ -2338,56 +2328,25 @@ mod tests {
     /// only after it, so it joins only with `edge_outside_passes` ≥ 1.
     #[test]
     fn beyond_the_thermal_view_the_boundary_rule_takes_a_two_pixel_rim() {
-        // Thermal x = colour x − 6 (colour columns 0–5 beyond its view); the arm 3..6 is the
-        // background moved by 18 at right angles to it (colour distortion 18 against ε = 12),
-        // column 2 is 0.6 of the arm's colour (10.8), column 1 0.7 · 0.6 of it plus 0.3 of
-        // the background's (7.6).
-        let offset = |k: usize| 18.0 * [-1.0f32, 1.0, 0.0][k] / 2f32.sqrt();
+        // The arm 3..6 is the background moved by 18 at right angles to it (colour distortion
+        // 18 against ε = 12), column 2 is 0.6 of the arm's colour (10.8), column 1 0.7 · 0.6
+        // of it plus 0.3 of the background's (7.6).
+        let arm = |x: u32, b: [f32; 3]| {
+            let a = moved(b, 18.0);
+            match x {
+                1 => std::array::from_fn(|j| 0.7 * 0.6 * a[j] + 0.3 * b[j]),
+                2 => a.map(|v| 0.6 * v),
+                _ => a,
+            }
+        };
         let mut kept = Vec::new();
         for passes in [1, 0] {
             let cfg = FusionConfig {
                 edge_outside_passes: passes,
                 ..FusionConfig::default()
             };
-            let mut p = pipeline_with(Method::Fused, cfg);
-            let mut rng = Rng::new(6);
-            let (mut n, mut k1, mut k2) = (0u32, 0u32, 0u32);
-            for f in 0..12 {
-                let (mut c, mut t) = background(&mut rng);
-                for y in 20..60 {
-                    for x in 6..20 {
-                        c.put_pixel(x, y, Rgb([200, 40, 40]));
-                        t.put_pixel(x - 6, y, Luma([120]));
-                    }
-                }
-                for y in 32..40 {
-                    for x in 1..6 {
-                        let b = c.get_pixel(x, y).0;
-                        let arm = |j: usize| b[j] as f32 + offset(j);
-                        let px = |j: usize| {
-                            let v = match x {
-                                1 => 0.7 * 0.6 * arm(j) + 0.3 * b[j] as f32,
-                                2 => 0.6 * arm(j),
-                                _ => arm(j),
-                            };
-                            v.round().clamp(0.0, 255.0) as u8
-                        };
-                        c.put_pixel(x, y, Rgb([px(0), px(1), px(2)]));
-                    }
-                }
-                let out = p
-                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
-                    .unwrap();
-                // Before the codeword absorbs the static rim (see the test above).
-                if (3..=8).contains(&f) {
-                    for y in 34..38 {
-                        n += 1;
-                        k1 += out.mask.get(1, y) as u32;
-                        k2 += out.mask.get(2, y) as u32;
-                    }
-                }
-            }
-            kept.push((k1 as f64 / n as f64, k2 as f64 / n as f64));
+            let k = kept_beside_an_arm_beyond_the_view(cfg, 3..=8, &[1, 2], arm);
+            kept.push((k[0], k[1]));
         }
         eprintln!("rim columns 1, 2 kept (one more pass, none): {kept:?}");
         assert!(kept[0].0 >= 0.9 && kept[0].1 >= 0.9, "{kept:?}");
