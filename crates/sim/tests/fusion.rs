@@ -413,11 +413,11 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0x70a25707401d40cb),
+    ("stress", "fused", 0x64bdac5c2dce15da),
     ("stress", "color", 0x8f5d59c188549cbd),
     ("stress", "thermal", 0x524b6be8aba0cf9b),
     ("stress", "warp", 0x4b083daad6b88e50),
-    ("whiteboard", "fused", 0x042c0ab2b0b90829),
+    ("whiteboard", "fused", 0xff6a6bdd62112ed9),
     ("whiteboard", "color", 0xa34fa86b9c6d5ed1),
     ("whiteboard", "thermal", 0x51dfefbb582898cc),
     ("whiteboard", "warp", 0xa8e1be1a0aef72de),
@@ -541,7 +541,7 @@ fn check(name: &str, outs: &[(Method, Outcome)], bars: &Bars) {
 #[test]
 fn stress_scene_fused_against_every_baseline() {
     let (r, calib, outs) = all_methods("stress", 1);
-    outside_shadow_option(&r, &calib, &outs[0].1);
+    outside_shadow_rules(&r, &calib, &outs[0].1);
     camouflage_check(&outs);
     let fused = &outs[0].1;
     println!(
@@ -572,11 +572,13 @@ fn stress_scene_fused_against_every_baseline() {
             // does not look: 1.78 %, 1.18 %, F1 0.890; since it compares edge pixels with the
             // person's colour shaded (fusion.edge_min_shade): 1.48 %, 0.90 %, F1 0.889; since
             // it runs once more beyond the thermal view (fusion.edge_outside_passes): 1.41 %,
-            // 0.89 %, F1 0.890.
+            // 0.89 %, F1 0.890; since a shadow beyond the view cut off from its person leaves
+            // (fusion.outside_link_shadow_ratio): 1.48 %, 0.92 %, F1 0.896, shadows 16.5 ->
+            // 13.3 %.
             max_fnr: 0.02,
             max_fnr_in_view: 0.02,
             max_fpr_vs_color: 0.3,
-            max_shadow: 0.18,
+            max_shadow: 0.15,
             max_chair: 0.08,
         },
     );
@@ -633,36 +635,56 @@ fn stress_scene_with_a_sunlit_floor_patch() {
     assert!(fused.counts.scores().f1 > color.counts.scores().f1 + 0.3);
 }
 
-/// `fusion.outside_shadow_min_ratio` (off by default): where the thermal camera does not
-/// look, deep cast shadows are caught below the codebook's shadow floor. Measured on stress
-/// seeds 1 / 2 / 3 at 0.15: shadow kept beyond 1 px 9.03 -> 4.34 %, 8.32 -> 4.40, 9.52 -> 4.53;
-/// FNR 1.41 -> 1.61 %, 2.18 -> 2.41, 1.77 -> 2.06 (dark clothes of people the thermal camera
-/// does not see); F1 0.890 -> 0.898, 0.894 -> 0.900, 0.887 -> 0.896.
-fn outside_shadow_option(r: &Rendered, calib: &Calibration, default: &Outcome) {
-    let cfg = FusionConfig {
-        outside_shadow_min_ratio: 0.15,
-        ..FusionConfig::default()
-    };
-    let on = run(r, calib, Method::Fused, cfg);
+/// The two shadow rules where the thermal camera does not look, on stress seed 1.
+/// `fusion.outside_link_shadow_ratio` (on by default): a deep cast shadow there that the AND
+/// inside the view has cut off from its person leaves the region. Measured on seeds 1 / 2 / 3,
+/// without it -> with it: shadow kept beyond 1 px 9.03 -> 5.49 %, 8.32 -> 5.39, 9.52 -> 5.43;
+/// FNR 1.41 -> 1.48 %, 2.18 -> 2.24, 1.77 -> 1.88; F1 0.8895 -> 0.8963, 0.8937 -> 0.8991,
+/// 0.8871 -> 0.8946. `fusion.outside_shadow_min_ratio` (off by default) then lowers the
+/// shadow floor for every pixel there, linked or not: 5.49 -> 4.07 % on seed 1, for FNR
+/// 1.48 -> 1.66 % (dark clothes of people the thermal camera does not see).
+fn outside_shadow_rules(r: &Rendered, calib: &Calibration, default: &Outcome) {
     let far = |o: &Outcome| o.shadow_far_fg as f64 / o.shadow_far_px.max(1) as f64;
-    let (s0, s1) = (default.counts.scores(), on.counts.scores());
-    println!(
-        "stress: outside_shadow_min_ratio 0.15: shadow beyond 1 px {:.2} -> {:.2} %, FNR {:.2} -> {:.2} %, F1 {:.4} -> {:.4}",
-        100.0 * far(default),
-        100.0 * far(&on),
-        100.0 * s0.fnr,
-        100.0 * s1.fnr,
-        s0.f1,
-        s1.f1
-    );
-    assert!(
-        far(&on) < 0.6 * far(default),
-        "deep shadows outside the view are caught"
-    );
-    assert!(
-        s1.fnr < s0.fnr + 0.005 && s1.f1 > s0.f1,
-        "at a small cost in FNR"
-    );
+    let s0 = default.counts.scores();
+    for (name, cfg) in [
+        (
+            "outside_link_shadow_ratio 1 (off)",
+            FusionConfig {
+                outside_link_shadow_ratio: 1.0,
+                ..FusionConfig::default()
+            },
+        ),
+        (
+            "outside_shadow_min_ratio 0.15",
+            FusionConfig {
+                outside_shadow_min_ratio: 0.15,
+                ..FusionConfig::default()
+            },
+        ),
+    ] {
+        let link_off = cfg.outside_link_shadow_ratio >= 1.0;
+        let other = run(r, calib, Method::Fused, cfg);
+        let s1 = other.counts.scores();
+        println!(
+            "stress: default -> {name}: shadow beyond 1 px {:.2} -> {:.2} %, FNR {:.2} -> {:.2} %, F1 {:.4} -> {:.4}",
+            100.0 * far(default),
+            100.0 * far(&other),
+            100.0 * s0.fnr,
+            100.0 * s1.fnr,
+            s0.f1,
+            s1.f1
+        );
+        if link_off {
+            assert!(
+                far(default) < 0.75 * far(&other) && s0.f1 > s1.f1,
+                "cut-off shadows beyond the view are dropped"
+            );
+            assert!(s0.fnr < s1.fnr + 0.002, "at a small cost in FNR");
+        } else {
+            assert!(far(&other) < far(default), "the lower floor catches more");
+            assert!(s1.fnr < s0.fnr + 0.005, "at a cost in FNR");
+        }
+    }
 }
 
 #[test]

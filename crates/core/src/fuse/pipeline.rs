@@ -264,9 +264,19 @@ pub struct FusionConfig {
     /// there a pixel of the background's colour, darker, down to this fraction of its
     /// brightness is a shadow too (below the codebook's own `shadow_min_ratio`: a deep cast
     /// shadow reaches below that floor, but so do dark clothes). At or above the codebook's
-    /// floor (the default): off. 0.15 halves the shadow that survives in `stress` for
-    /// +0.2 points of FNR (README).
+    /// floor (the default): off. 0.15 takes the shadow that survives in `stress` from 5.5 to
+    /// 4.1 % for +0.2 points of FNR (README).
     pub outside_shadow_min_ratio: f64,
+    /// Beyond the paper: where the thermal camera does not look, a fused pixel that no chain
+    /// of such pixels (8-connected) links to the region's fused pixels inside the view, and
+    /// that is the background's colour, darker, down to this fraction of its brightness, is a
+    /// shadow and leaves the region. Inside the view the AND removes a cast shadow, which cuts
+    /// off its part beyond the view from the person, while a person crossing the view's edge
+    /// is one body across it (so their dark clothes, linked, keep colour's answer). Parts of a
+    /// region the thermal camera does not see at all keep it too. At or above the codebook's
+    /// `shadow_min_ratio`: off. 0.05: the shadow kept beyond 1 px of every person in `stress`
+    /// 9.03 -> 5.5 % for FNR 1.41 -> 1.48 % (README).
+    pub outside_link_shadow_ratio: f64,
     /// Beyond the paper: after the boundary rule, the region grows by up to this many pixels
     /// (4-connected) into pixels that thermal alone vouches for: inside the thermal view, the
     /// first-tier test fires, the z-score is at least [`FusionConfig::ring_min_warmth`] of the
@@ -331,7 +341,7 @@ impl FusionConfig {
         let t = &self.tracker;
         let d = &self.disparity;
         let s = &self.scanline;
-        let checks: [(&str, f64, Allowed); 31] = [
+        let checks: [(&str, f64, Allowed); 32] = [
             ("fusion.tracker.alpha", t.alpha, Fraction),
             (
                 "fusion.tracker.gate_diagonals",
@@ -418,6 +428,11 @@ impl FusionConfig {
                 self.outside_shadow_min_ratio,
                 NonNegative,
             ),
+            (
+                "fusion.outside_link_shadow_ratio",
+                self.outside_link_shadow_ratio,
+                NonNegative,
+            ),
             ("fusion.ring_min_warmth", self.ring_min_warmth, NonNegative),
             (
                 "fusion.ring_min_brightness_change",
@@ -495,6 +510,7 @@ impl Default for FusionConfig {
             shadow_min_warmth: 0.2,
             // The codebook's default floor: off.
             outside_shadow_min_ratio: 0.2,
+            outside_link_shadow_ratio: 0.05,
             ring_px: 2,
             ring_min_warmth: 0.3,
             ring_min_brightness_change: 0.1,
@@ -1839,6 +1855,10 @@ mod tests {
             ),
             ("fusion.edge_min_shade=1.5", "fusion.edge_min_shade"),
             (
+                "fusion.outside_link_shadow_ratio=nan",
+                "fusion.outside_link_shadow_ratio",
+            ),
+            (
                 "fusion.edge_outside_passes=4000000000",
                 "fusion.edge_outside_passes",
             ),
@@ -2225,9 +2245,25 @@ mod tests {
         cols: &[u32],
         arm: impl Fn(u32, [f32; 3]) -> [f32; 3],
     ) -> Vec<f64> {
+        let at: Vec<Vec<(u32, u32)>> = (cols.iter())
+            .map(|&x| (34..38).map(|y| (x, y)).collect())
+            .collect();
+        let paint = |x, y, b| ((1..6).contains(&x) && (32..40).contains(&y)).then(|| arm(x, b));
+        kept_beside_a_person_at_the_view_edge(cfg, scored, &at, paint)
+    }
+
+    /// The red person of [`kept_beside_an_arm_beyond_the_view`] with `paint` (pixel, background
+    /// colour → colour, or `None` to leave it) applied beside them: the share of each group of
+    /// pixels `at` the fused mask keeps over the scored frames.
+    fn kept_beside_a_person_at_the_view_edge(
+        cfg: FusionConfig,
+        scored: std::ops::RangeInclusive<u32>,
+        at: &[Vec<(u32, u32)>],
+        paint: impl Fn(u32, u32, [f32; 3]) -> Option<[f32; 3]>,
+    ) -> Vec<f64> {
         let mut p = pipeline_with(Method::Fused, cfg);
         let mut rng = Rng::new(6);
-        let (mut n, mut k) = (0u32, vec![0u32; cols.len()]);
+        let (mut n, mut k) = (0u32, vec![0u32; at.len()]);
         for f in 0..12 {
             let (mut c, mut t) = background(&mut rng);
             for y in 20..60 {
@@ -2236,26 +2272,30 @@ mod tests {
                     t.put_pixel(x - 6, y, Luma([120]));
                 }
             }
-            for y in 32..40 {
-                for x in 1..6 {
+            for y in 0..H {
+                for x in (0..W).filter(|x| !(6..20).contains(x) || !(20..60).contains(&y)) {
                     let b = c.get_pixel(x, y).0.map(|v| v as f32);
-                    let v = arm(x, b).map(|v| v.round().clamp(0.0, 255.0) as u8);
-                    c.put_pixel(x, y, Rgb(v));
+                    if let Some(v) = paint(x, y, b) {
+                        c.put_pixel(x, y, Rgb(v.map(|v| v.round().clamp(0.0, 255.0) as u8)));
+                    }
                 }
             }
             let out = p
                 .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
                 .unwrap();
             if scored.contains(&f) {
-                for y in 34..38 {
-                    n += 1;
-                    for (kc, &x) in k.iter_mut().zip(cols) {
-                        *kc += out.mask.get(x, y) as u32;
-                    }
+                n += 1;
+                for (kc, group) in k.iter_mut().zip(at) {
+                    *kc += group
+                        .iter()
+                        .map(|&(x, y)| out.mask.get(x, y) as u32)
+                        .sum::<u32>();
                 }
             }
         }
-        k.iter().map(|&kc| kc as f64 / n as f64).collect()
+        (k.iter().zip(at))
+            .map(|(&kc, group)| kc as f64 / (n as usize * group.len()) as f64)
+            .collect()
     }
 
     /// The background's colour `b` moved by `by` at right angles to it (the background's
@@ -2352,6 +2392,45 @@ mod tests {
         assert!(kept[0].0 >= 0.9 && kept[0].1 >= 0.9, "{kept:?}");
         assert!(kept[1].1 >= 0.9, "the first pass takes column 2: {kept:?}");
         assert!(kept[1].0 <= 0.1, "column 1 needs the second pass: {kept:?}");
+    }
+
+    /// The link rule beyond the thermal view (`outside_link_shadow_ratio`): a deep cast shadow
+    /// (0.1 of the background's brightness, below the codebook's shadow floor of 0.2, so colour
+    /// calls it foreground) runs from under the person, inside the view, to beyond it, where
+    /// colour alone decides; inside the view the AND removes it, which cuts its far part off
+    /// from the person. That part leaves the mask; a dark arm beyond the view as dark as the
+    /// shadow but joined to the body stays, its hand too, which is farther from the body than
+    /// the region's growth steps reach. With the rule off (1) colour keeps both.
+    #[test]
+    fn beyond_the_thermal_view_a_shadow_cut_off_from_its_person_is_dropped() {
+        // The shadow: rows 60..68 under the person (columns 6..14, inside the view), and
+        // columns 0..6 (beyond it) from row 62, so that no pixel of it there touches the body.
+        // The arm leaves the body (column 6) at rows 32..36 and hangs down columns 1..4 to row
+        // 58, three rows above the shadow.
+        let shadow = |x: u32, y: u32| (60..68).contains(&y) && (x < 14) && (x >= 6 || y >= 62);
+        let arm = |x: u32, y: u32| {
+            (1..6).contains(&x) && (32..36).contains(&y)
+                || (1..4).contains(&x) && (36..58).contains(&y)
+        };
+        let paint = |x, y, b: [f32; 3]| (shadow(x, y) || arm(x, y)).then(|| b.map(|v| 0.1 * v));
+        let at = [
+            (0..6).flat_map(|x| (63..67).map(move |y| (x, y))).collect(),
+            (1..4).flat_map(|x| (48..56).map(move |y| (x, y))).collect(),
+        ];
+        let mut kept = Vec::new();
+        for ratio in [0.05, 1.0] {
+            let cfg = FusionConfig {
+                outside_link_shadow_ratio: ratio,
+                ..FusionConfig::default()
+            };
+            let k = kept_beside_a_person_at_the_view_edge(cfg, 3..=11, &at, paint);
+            kept.push((k[0], k[1]));
+        }
+        eprintln!("shadow, dark arm beyond the view kept (rule on, off): {kept:?}");
+        assert!(kept[0].0 <= 0.05, "the cut-off shadow leaves: {kept:?}");
+        assert!(kept[0].1 >= 0.9, "the dark arm stays: {kept:?}");
+        assert!(kept[1].0 >= 0.9, "colour alone keeps the shadow: {kept:?}");
+        assert!(kept[1].1 >= 0.9, "and the arm: {kept:?}");
     }
 
     /// A person the colour camera sees beyond the thermal camera's view has no thermal blob to

@@ -1,6 +1,6 @@
 //! Algorithm 2 (§6.2) over one object's region, and the beyond-the-paper refinements that
-//! follow it there: hull fill, the colour edge band, the boundary rule, the thermal ring and
-//! the camouflage rule.
+//! follow it there: the link rule beyond the thermal view, hull fill, the colour edge band, the
+//! boundary rule, the thermal ring and the camouflage rule.
 //!
 //! Written by hand for speed (no crate does this): the region's buffers live in a
 //! [`RoiScratch`] reused across objects and frames, and the work is split into short passes
@@ -52,6 +52,8 @@ pub(super) struct RoiScratch {
     /// only the few picked (the region's edge) take the per-pixel path.
     cand: Vec<u8>,
     picked: Vec<usize>,
+    /// The link rule's window of the region, padded by one (beyond the thermal view).
+    link: Vec<u8>,
 }
 
 /// The frame pair and the thermal camera's local mask, as Algorithm 2 reads them.
@@ -129,6 +131,11 @@ impl Pipeline {
                     // Colour misses most of a moving, person-shaped warm track: camouflage.
                     self.camouflage_fill(reg, s, warmth.or(reg.warmth));
                 }
+            }
+            if (self.cfg.outside_link_shadow_ratio as f32) < self.codebook.config().shadow_min_ratio
+            {
+                let dark = self.cfg.outside_link_shadow_ratio as f32;
+                drop_unlinked_outside(s, (color, roi, &self.codebook), dark);
             }
             if n_t > 0 && n_f as f64 >= self.cfg.hull_min_support * n_t as f64 {
                 hull_fill(s, rw, rh, self.cfg.hull_max_gap_px);
@@ -681,6 +688,114 @@ fn hull_fill(s: &mut RoiScratch, w: usize, h: usize, max_gap: usize) {
         }
         for (l, &set) in s.last_row.iter_mut().zip(row) {
             *l = if set { yu } else { *l };
+        }
+    }
+}
+
+/// The link rule of [`super::FusionConfig::outside_link_shadow_ratio`]. Beyond the thermal
+/// view colour decides alone, and a cast shadow there, darker than the codebook's shadow floor,
+/// is colour foreground as much as the person is. Inside the view the AND removes the shadow,
+/// so a shadow reaching beyond the view is cut off from the person's fused pixels, while a
+/// person crossing the view's edge is one body across it. A fused pixel beyond the view is
+/// linked where a chain of such pixels (8-connected) reaches a fused pixel inside the view
+/// (reaching a first-tier warm one too changed the scenes' figures by at most 0.01 points, and
+/// thermal noise fires that test on cold pixels); an unlinked one that is the background's
+/// colour, darker, down to `dark` of its brightness leaves the region. Dark clothes are as
+/// dark, which is why linked pixels keep colour's answer. Parts of a region with no fused
+/// pixel inside the view (a person the thermal camera does not see at all) keep it too.
+fn drop_unlinked_outside(
+    s: &mut RoiScratch,
+    (color, roi, codebook): (ColorFrame<'_>, [u32; 4], &crate::bgs::CodebookModel),
+    dark: f32,
+) {
+    let (w, h) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
+    if w == 0 || h == 0 {
+        return;
+    }
+    // The box of the region's pixels beyond the view (a strip along the view's edge; most
+    // regions have none), grown by one for their neighbours: the window the rule reads.
+    let (mut x0, mut x1, mut y0, mut y1) = (w, 0, h, 0);
+    for (y, fl) in s.flags.chunks(w).enumerate() {
+        if let Some(a) = fl.iter().position(|&v| v & OUTSIDE != 0) {
+            let b = fl.iter().rposition(|&v| v & OUTSIDE != 0).unwrap_or(a);
+            (x0, x1, y0, y1) = (x0.min(a), x1.max(b), y0.min(y), y);
+        }
+    }
+    if y0 > y1 {
+        return;
+    }
+    let (x0, x1) = (x0.saturating_sub(1), (x1 + 1).min(w - 1));
+    let (y0, y1) = (y0.saturating_sub(1), (y1 + 1).min(h - 1));
+    // The window's fused pixels, padded by one so that a neighbour is a fixed offset.
+    const ANCHOR: u8 = 1;
+    const BEYOND: u8 = 2;
+    const LINKED: u8 = 3;
+    let (ww, wh) = (x1 - x0 + 1, y1 - y0 + 1);
+    let pw = ww + 2;
+    let (link, stack) = (&mut s.link, &mut s.picked);
+    link.clear();
+    link.resize(pw * (wh + 2), 0);
+    let mut n_beyond = 0u32;
+    for y in y0..=y1 {
+        let (f, fl) = (
+            &s.f[y * w + x0..=y * w + x1],
+            &s.flags[y * w + x0..=y * w + x1],
+        );
+        let row = &mut link[(y - y0 + 1) * pw + 1..][..ww];
+        for ((l, &f), &fl) in row.iter_mut().zip(f).zip(fl) {
+            let v = f as u8 * (ANCHOR + (fl & OUTSIDE != 0) as u8);
+            *l = v;
+            n_beyond += (v == BEYOND) as u32;
+        }
+    }
+    if n_beyond == 0 {
+        return;
+    }
+    let offsets = [pw + 1, pw, pw - 1, 1].map(|o| [o as isize, -(o as isize)]);
+    let near = |p: usize| {
+        offsets
+            .iter()
+            .flatten()
+            .map(move |&o| p.wrapping_add_signed(o))
+    };
+    stack.clear();
+    for p in pw..pw * (wh + 1) {
+        if link[p] == BEYOND && near(p).any(|q| link[q] == ANCHOR) {
+            link[p] = LINKED;
+            stack.push(p);
+        }
+    }
+    let mut n_linked = 0u32;
+    while let Some(p) = stack.pop() {
+        n_linked += 1;
+        for q in near(p) {
+            if link[q] == BEYOND {
+                link[q] = LINKED;
+                stack.push(q);
+            }
+        }
+    }
+    if n_linked == n_beyond {
+        return;
+    }
+    // Parts (by index, up to 64; later ones are left alone) with a fused pixel in the view.
+    let mut seen_parts = 0u64;
+    for ((&f, &fl), &k) in s.f.iter().zip(&s.flags).zip(&s.part_of) {
+        if f && fl & OUTSIDE == 0 {
+            seen_parts |= 1u64.checked_shl(k as u32).unwrap_or(0);
+        }
+    }
+    let seen = |k: u8| k < 64 && seen_parts >> k & 1 != 0;
+    for y in y0..=y1 {
+        let row = &link[(y - y0 + 1) * pw + 1..][..ww];
+        for (x, _) in row.iter().enumerate().filter(|(_, &l)| l == BEYOND) {
+            let i = y * w + x0 + x;
+            let (cx, cy) = (roi[0] + (x0 + x) as u32, roi[1] + y as u32);
+            if seen(s.part_of[i])
+                && codebook.shadowed_down_to(cx, cy, color_rgb(color, cx, cy), dark)
+            {
+                s.f[i] = false;
+            }
         }
     }
 }
