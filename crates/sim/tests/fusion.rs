@@ -635,7 +635,8 @@ fn stress_scene_with_a_sunlit_floor_patch() {
     assert!(fused.counts.scores().f1 > color.counts.scores().f1 + 0.3);
 }
 
-/// The two shadow rules where the thermal camera does not look, on stress seed 1.
+/// The two shadow rules where the thermal camera does not look, on the stress scene of the
+/// run's seed (`FUSION_SEED`, 1 in CI).
 /// `fusion.outside_link_shadow_ratio` (on by default): a deep cast shadow there that the AND
 /// inside the view has cut off from its person leaves the region. Measured on seeds 1 / 2 / 3,
 /// without it -> with it: shadow kept beyond 1 px 9.03 -> 5.49 %, 8.32 -> 5.39, 9.52 -> 5.43;
@@ -646,9 +647,10 @@ fn stress_scene_with_a_sunlit_floor_patch() {
 fn outside_shadow_rules(r: &Rendered, calib: &Calibration, default: &Outcome) {
     let far = |o: &Outcome| o.shadow_far_fg as f64 / o.shadow_far_px.max(1) as f64;
     let s0 = default.counts.scores();
-    for (name, cfg) in [
+    for (name, link_off, cfg) in [
         (
             "outside_link_shadow_ratio 1 (off)",
+            true,
             FusionConfig {
                 outside_link_shadow_ratio: 1.0,
                 ..FusionConfig::default()
@@ -656,13 +658,13 @@ fn outside_shadow_rules(r: &Rendered, calib: &Calibration, default: &Outcome) {
         ),
         (
             "outside_shadow_min_ratio 0.15",
+            false,
             FusionConfig {
                 outside_shadow_min_ratio: 0.15,
                 ..FusionConfig::default()
             },
         ),
     ] {
-        let link_off = cfg.outside_link_shadow_ratio >= 1.0;
         let other = run(r, calib, Method::Fused, cfg);
         let s1 = other.counts.scores();
         println!(
@@ -681,8 +683,14 @@ fn outside_shadow_rules(r: &Rendered, calib: &Calibration, default: &Outcome) {
             );
             assert!(s0.fnr < s1.fnr + 0.002, "at a small cost in FNR");
         } else {
-            assert!(far(&other) < far(default), "the lower floor catches more");
-            assert!(s1.fnr < s0.fnr + 0.005, "at a cost in FNR");
+            assert!(
+                far(&other) < 0.85 * far(default) && s1.f1 > s0.f1,
+                "the lower floor catches more"
+            );
+            assert!(
+                s1.fnr < s0.fnr + 0.005,
+                "and loses at most 0.5 points of FNR"
+            );
         }
     }
 }
@@ -711,8 +719,9 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
             // look (F1 0.9634 -> 0.9638); 1.87 %, the 2 % over the whole frame (0.74 %
             // within both views), since it compares edge pixels with the person's colour
             // shaded (fusion.edge_min_shade; F1 0.9675); 1.39 % (0.74 %) since it runs once
-            // more beyond the thermal view (fusion.edge_outside_passes; F1 0.9698). Seeds 2
-            // and 3 give 2.34 and 2.42 %.
+            // more beyond the thermal view (fusion.edge_outside_passes; F1 0.9698); 1.40 %
+            // since a shadow beyond the view cut off from its person leaves
+            // (fusion.outside_link_shadow_ratio). Seeds 2 and 3 give 2.34 and 2.43 %.
             max_fnr: 0.02,
             max_fnr_in_view: 0.02,
             max_fpr_vs_color: 1.0,

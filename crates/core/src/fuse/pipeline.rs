@@ -273,7 +273,8 @@ pub struct FusionConfig {
     /// shadow and leaves the region. Inside the view the AND removes a cast shadow, which cuts
     /// off its part beyond the view from the person, while a person crossing the view's edge
     /// is one body across it (so their dark clothes, linked, keep colour's answer). Parts of a
-    /// region the thermal camera does not see at all keep it too. At or above the codebook's
+    /// region with no fused pixel inside the view keep it too. The hull fill and the edge rules
+    /// after it may take a removed pixel back, as any other. At or above the codebook's
     /// `shadow_min_ratio`: off. 0.05: the shadow kept beyond 1 px of every person in `stress`
     /// 9.03 -> 5.5 % for FNR 1.41 -> 1.48 % (README).
     pub outside_link_shadow_ratio: f64,
@@ -2405,17 +2406,19 @@ mod tests {
     fn beyond_the_thermal_view_a_shadow_cut_off_from_its_person_is_dropped() {
         // The shadow: rows 60..68 under the person (columns 6..14, inside the view), and
         // columns 0..6 (beyond it) from row 62, so that no pixel of it there touches the body.
-        // The arm leaves the body (column 6) at rows 32..36 and hangs down columns 1..4 to row
-        // 58, three rows above the shadow.
+        // The arm leaves the body (column 6) at rows 32..36 and hangs down columns 1..3 to row
+        // 43, then, stepping one pixel right through a corner only (8-connected, not
+        // 4-connected), columns 3..5 to row 57, four rows above the shadow beyond the view.
         let shadow = |x: u32, y: u32| (60..68).contains(&y) && (x < 14) && (x >= 6 || y >= 62);
         let arm = |x: u32, y: u32| {
             (1..6).contains(&x) && (32..36).contains(&y)
-                || (1..4).contains(&x) && (36..58).contains(&y)
+                || (1..3).contains(&x) && (36..44).contains(&y)
+                || (3..5).contains(&x) && (44..58).contains(&y)
         };
         let paint = |x, y, b: [f32; 3]| (shadow(x, y) || arm(x, y)).then(|| b.map(|v| 0.1 * v));
         let at = [
             (0..6).flat_map(|x| (63..67).map(move |y| (x, y))).collect(),
-            (1..4).flat_map(|x| (48..56).map(move |y| (x, y))).collect(),
+            (3..5).flat_map(|x| (48..56).map(move |y| (x, y))).collect(),
         ];
         let mut kept = Vec::new();
         for ratio in [0.05, 1.0] {

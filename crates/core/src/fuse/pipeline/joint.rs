@@ -1,6 +1,7 @@
 //! Algorithm 2 (§6.2) over one object's region, and the beyond-the-paper refinements that
-//! follow it there: the link rule beyond the thermal view, hull fill, the colour edge band, the
-//! boundary rule, the thermal ring and the camouflage rule.
+//! follow it there, in their order: the camouflage rule, the link rule beyond the thermal view,
+//! hull fill, the colour edge band, the boundary rule, the thermal ring and the cool-shadow
+//! rule.
 //!
 //! Written by hand for speed (no crate does this): the region's buffers live in a
 //! [`RoiScratch`] reused across objects and frames, and the work is split into short passes
@@ -82,7 +83,8 @@ const ASK: u8 = 32;
 
 impl Pipeline {
     /// Algorithm 2 (or the thermal-only baseline) over one object's region, then the
-    /// beyond-the-paper refinements: the edge band decided by colour, and the camouflage rule.
+    /// beyond-the-paper refinements of the module doc (the camouflage rule, the link rule
+    /// beyond the thermal view, the hull fill and the edge rules).
     /// Returns, per part, the box of the pixels it set, and, where a part is trusted and both
     /// modalities confirm some pixels, their median thermal z-score (the person's warmth, for
     /// the trusted parts' tracks to remember).
@@ -702,7 +704,14 @@ fn hull_fill(s: &mut RoiScratch, w: usize, h: usize, max_gap: usize) {
 /// thermal noise fires that test on cold pixels); an unlinked one that is the background's
 /// colour, darker, down to `dark` of its brightness leaves the region. Dark clothes are as
 /// dark, which is why linked pixels keep colour's answer. Parts of a region with no fused
-/// pixel inside the view (a person the thermal camera does not see at all) keep it too.
+/// pixel inside the view (as a person the thermal camera does not see at all) keep it too.
+///
+/// A removed pixel keeps its flags, so the hull fill (a gap between fused pixels) and the
+/// edge rules (a pixel beside the region) may take it back, as they may any pixel colour
+/// calls foreground. That is what keeps the fragments of a camouflaged person beyond the view
+/// next to their linked body: clearing the flags too (removal for good) took 0.6 points more
+/// shadow out in `stress` but cost 0.07–0.26 points more FNR (estimated calibration,
+/// seeds 1–3: 1.66 / 2.48 / 2.24 % against 1.59 / 2.31 / 1.98 %).
 fn drop_unlinked_outside(
     s: &mut RoiScratch,
     (color, roi, codebook): (ColorFrame<'_>, [u32; 4], &crate::bgs::CodebookModel),
@@ -794,6 +803,8 @@ fn drop_unlinked_outside(
             if seen(s.part_of[i])
                 && codebook.shadowed_down_to(cx, cy, color_rgb(color, cx, cy), dark)
             {
+                // Its flags stay: the hull fill and the edge rules after this decide it again
+                // like any pixel beside the region (see the function's doc).
                 s.f[i] = false;
             }
         }
