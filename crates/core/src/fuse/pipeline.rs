@@ -2177,6 +2177,19 @@ mod tests {
         }
     }
 
+    /// A red, warm person at colour columns 6..20, rows 20..60, and at thermal x = colour x − 6,
+    /// so that colour columns 0..6 lie beyond the thermal view.
+    fn person_at_the_view_edge(rng: &mut Rng) -> (RgbImage, GrayImage) {
+        let (mut c, mut t) = background(rng);
+        for y in 20..60 {
+            for x in 6..20 {
+                c.put_pixel(x, y, Rgb([200, 40, 40]));
+                t.put_pixel(x - 6, y, Luma([120]));
+            }
+        }
+        (c, t)
+    }
+
     /// Outside the thermal camera's view colour decides alone: a person's arm there is kept,
     /// their cast shadow there (the background's colour, darker) is not.
     #[test]
@@ -2188,13 +2201,7 @@ mod tests {
             let mut rng = Rng::new(3);
             let (mut n, mut kept, mut d) = (0, 0, None);
             for f in 0..12 {
-                let (mut c, mut t) = background(&mut rng);
-                for y in 20..60 {
-                    for x in 6..20 {
-                        c.put_pixel(x, y, Rgb([200, 40, 40]));
-                        t.put_pixel(x - 6, y, Luma([120]));
-                    }
-                }
+                let (mut c, t) = person_at_the_view_edge(&mut rng);
                 let rows = if with_shadow { 30..60 } else { 40..50 };
                 for y in rows.clone() {
                     for x in OUT {
@@ -2266,13 +2273,7 @@ mod tests {
         let mut rng = Rng::new(6);
         let (mut n, mut k) = (0u32, vec![0u32; at.len()]);
         for f in 0..12 {
-            let (mut c, mut t) = background(&mut rng);
-            for y in 20..60 {
-                for x in 6..20 {
-                    c.put_pixel(x, y, Rgb([200, 40, 40]));
-                    t.put_pixel(x - 6, y, Luma([120]));
-                }
-            }
+            let (mut c, t) = person_at_the_view_edge(&mut rng);
             for y in 0..H {
                 for x in (0..W).filter(|x| !(6..20).contains(x) || !(20..60).contains(&y)) {
                     let b = c.get_pixel(x, y).0.map(|v| v as f32);
