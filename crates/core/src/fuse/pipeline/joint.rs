@@ -134,9 +134,10 @@ impl Pipeline {
                     self.camouflage_fill(reg, s, warmth.or(reg.warmth));
                 }
             }
-            if (self.cfg.outside_link_shadow_ratio as f32) < self.codebook.config().shadow_min_ratio
-            {
-                let dark = self.cfg.outside_link_shadow_ratio as f32;
+            // Whether the region reaches beyond the thermal view (no later pass changes that).
+            let beyond_view = s.flags.iter().any(|&fl| fl & OUTSIDE != 0);
+            let dark = self.cfg.outside_link_shadow_ratio as f32;
+            if beyond_view && dark < self.codebook.config().shadow_min_ratio {
                 drop_unlinked_outside(s, (color, roi, &self.codebook), dark);
             }
             if n_t > 0 && n_f as f64 >= self.cfg.hull_min_support * n_t as f64 {
@@ -149,7 +150,7 @@ impl Pipeline {
             if self.cfg.edge_min_contrast > 0.0 && self.cfg.edge_band_px > 0 {
                 self.refine_edges(color, roi, s, false);
                 // Only regions that reach beyond the thermal view, and only while a pass joins.
-                if s.flags.iter().any(|&fl| fl & OUTSIDE != 0) {
+                if beyond_view {
                     for _ in 0..self.cfg.edge_outside_passes {
                         if !self.refine_edges(color, roi, s, true) {
                             break;
@@ -721,8 +722,8 @@ fn drop_unlinked_outside(
     if w == 0 || h == 0 {
         return;
     }
-    // The box of the region's pixels beyond the view (a strip along the view's edge; most
-    // regions have none), grown by one for their neighbours: the window the rule reads.
+    // The box of the region's pixels beyond the view (a strip along the view's edge), grown
+    // by one for their neighbours: the window the rule reads.
     let (mut x0, mut x1, mut y0, mut y1) = (w, 0, h, 0);
     for (y, fl) in s.flags.chunks(w).enumerate() {
         if let Some(a) = fl.iter().position(|&v| v & OUTSIDE != 0) {
