@@ -413,11 +413,11 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0x64bdac5c2dce15da),
+    ("stress", "fused", 0xb33065a7a262af21),
     ("stress", "color", 0x8f5d59c188549cbd),
     ("stress", "thermal", 0x524b6be8aba0cf9b),
     ("stress", "warp", 0x4b083daad6b88e50),
-    ("whiteboard", "fused", 0xff6a6bdd62112ed9),
+    ("whiteboard", "fused", 0x15816afae75a544f),
     ("whiteboard", "color", 0xa34fa86b9c6d5ed1),
     ("whiteboard", "thermal", 0x51dfefbb582898cc),
     ("whiteboard", "warp", 0xa8e1be1a0aef72de),
@@ -642,8 +642,9 @@ fn stress_scene_with_a_sunlit_floor_patch() {
 /// without it -> with it: shadow kept beyond 1 px 9.03 -> 5.49 %, 8.32 -> 5.39, 9.52 -> 5.43;
 /// FNR 1.41 -> 1.48 %, 2.18 -> 2.24, 1.77 -> 1.88; F1 0.8895 -> 0.8963, 0.8937 -> 0.8991,
 /// 0.8871 -> 0.8946. `fusion.outside_shadow_min_ratio` (off by default) then lowers the
-/// shadow floor for every pixel there, linked or not: 5.49 -> 4.07 % on seed 1, for FNR
-/// 1.48 -> 1.66 % (dark clothes of people the thermal camera does not see).
+/// shadow floor for every pixel there, linked or not: 5.58 -> 4.14 % on seed 1, for FNR
+/// 1.42 -> 1.60 % (dark clothes of people the thermal camera does not see; measured with
+/// the boundary rule's bias beyond the view, `fusion.edge_outside_join_ratio`).
 fn outside_shadow_rules(r: &Rendered, calib: &Calibration, default: &Outcome) {
     let far = |o: &Outcome| o.shadow_far_fg as f64 / o.shadow_far_px.max(1) as f64;
     let s0 = default.counts.scores();
@@ -697,7 +698,7 @@ fn outside_shadow_rules(r: &Rendered, calib: &Calibration, default: &Outcome) {
 
 #[test]
 fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
-    let (_, _, outs) = all_methods("whiteboard", 1);
+    let (r, calib, outs) = all_methods("whiteboard", 1);
     let fused = &outs[0].1;
     println!(
         "whiteboard: occlusion frames {}, split correctly {}",
@@ -721,7 +722,10 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
             // shaded (fusion.edge_min_shade; F1 0.9675); 1.39 % (0.74 %) since it runs once
             // more beyond the thermal view (fusion.edge_outside_passes; F1 0.9698); 1.40 %
             // since a shadow beyond the view cut off from its person leaves
-            // (fusion.outside_link_shadow_ratio). Seeds 2 and 3 give 2.34 and 2.43 %.
+            // (fusion.outside_link_shadow_ratio; seeds 2 and 3: 2.34 and 2.43 %); 1.11 % since
+            // beyond the view a boundary pixel joins from a third's share of person and the
+            // rule runs twice more there (fusion.edge_outside_join_ratio; F1 0.9709; seeds 2
+            // and 3: 1.83 and 1.89 %).
             max_fnr: 0.02,
             max_fnr_in_view: 0.02,
             max_fpr_vs_color: 1.0,
@@ -733,6 +737,7 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
         fused.overlap_frames >= 3,
         "the scene must contain occlusions"
     );
+    outside_join_rule(&r, &calib, fused);
     // 16 of 17 frames, 17 of 17 since an occluded track stays in its blob while the blob covers
     // a quarter of its box (issue: most).
     assert!(
@@ -741,6 +746,39 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
         fused.overlap_split,
         fused.overlap_frames
     );
+}
+
+/// The boundary rule beyond the thermal view, on the whiteboard scene of the run's seed (1 in
+/// CI), whose sitting person is partly beyond it: with `fusion.edge_outside_join_ratio` 2 and
+/// `fusion.edge_outside_passes` 2 (the defaults) against the unbiased rule run once more (1,
+/// 1: the code before them). Measured on seeds 1 / 2 / 3: FNR 1.40 -> 1.11 %, 2.34 -> 1.83,
+/// 2.43 -> 1.89; F1 0.9698 -> 0.9709, 0.9623 -> 0.9645, 0.9639 -> 0.9663.
+fn outside_join_rule(r: &Rendered, calib: &Calibration, default: &Outcome) {
+    let unbiased = run(
+        r,
+        calib,
+        Method::Fused,
+        FusionConfig {
+            edge_outside_join_ratio: 1.0,
+            edge_outside_passes: 1,
+            ..FusionConfig::default()
+        },
+    );
+    let (s0, s1) = (default.counts.scores(), unbiased.counts.scores());
+    println!(
+        "whiteboard: default -> edge_outside_join_ratio 1, edge_outside_passes 1: FNR {:.2} -> {:.2} %, FPR {:.2} -> {:.2} %, F1 {:.4} -> {:.4}",
+        100.0 * s0.fnr,
+        100.0 * s1.fnr,
+        100.0 * s0.fpr,
+        100.0 * s1.fpr,
+        s0.f1,
+        s1.f1
+    );
+    assert!(
+        s0.fnr + 0.002 < s1.fnr,
+        "the biased rule beyond the view misses at least 0.2 points fewer"
+    );
+    assert!(s0.f1 > s1.f1, "and raises F1");
 }
 
 fn camouflage_check(outs: &[(Method, Outcome)]) {

@@ -209,7 +209,8 @@ pub struct FusionConfig {
     /// nearer in colour, the person's colour just inside (the mean of the interior pixels
     /// within 2 px) or the background codeword. A boundary pixel is a blend of the two in
     /// proportion to coverage, so this is the majority-coverage rule that ground truth uses,
-    /// where the codebook's fixed threshold keeps low-contrast edge pixels out. A pixel beside
+    /// where the codebook's fixed threshold keeps low-contrast edge pixels out (beyond the
+    /// thermal view biased towards the person: [`FusionConfig::edge_outside_join_ratio`]). A pixel beside
     /// the region may join only where its colour is not shadow-like and the first-tier thermal
     /// test fires or, where the thermal camera does not see it, colour calls it background
     /// (not a deep shadow); it is compared with the person's colour shaded
@@ -235,8 +236,20 @@ pub struct FusionConfig {
     /// seeing them), as the thermal ring ([`FusionConfig::ring_px`]) grows the region inside
     /// the view: a shaded rim and its blend are about two pixels wide, and there colour is the
     /// only witness. 0: once, as inside the view; at most 8. No effect where the rule is off
-    /// (`edge_min_contrast = 0` or `edge_band_px = 0`).
+    /// (`edge_min_contrast = 0` or `edge_band_px = 0`). 2, with the bias below (without it a
+    /// second pass left `whiteboard` seeds 2 and 3 at 2.03 and 2.02 % FNR, estimated
+    /// calibration).
     pub edge_outside_passes: u32,
+    /// Beyond the paper: where the thermal camera does not look, a pixel beside the region
+    /// joins in that rule when its colour distance to the person's (shaded) colour is below
+    /// this many times its distance to the background codeword, rather than below it (1, the
+    /// majority-coverage rule, as inside the view): a blend joins from a person's share of
+    /// `1 / (1 + ratio)` on. Colour is the only witness there, a pixel a pass leaves out also
+    /// keeps the next pass from the one beyond it, and a missed body pixel is what privacy
+    /// renderings leak; inside the view thermal backs colour up and the rule stays unbiased.
+    /// 2 (a third), with two passes: whole-frame FNR in `whiteboard` 1.40 -> 1.11 % (seeds 2
+    /// and 3: 2.34 -> 1.83, 2.43 -> 1.89 %; README).
+    pub edge_outside_join_ratio: f64,
     /// Colour must confirm at least this fraction of an object's thermal pixels before the
     /// thermal region fills the holes of its colour silhouette.
     pub hull_min_support: f64,
@@ -342,7 +355,7 @@ impl FusionConfig {
         let t = &self.tracker;
         let d = &self.disparity;
         let s = &self.scanline;
-        let checks: [(&str, f64, Allowed); 32] = [
+        let checks: [(&str, f64, Allowed); 33] = [
             ("fusion.tracker.alpha", t.alpha, Fraction),
             (
                 "fusion.tracker.gate_diagonals",
@@ -394,6 +407,11 @@ impl FusionConfig {
                 NonNegative,
             ),
             ("fusion.edge_min_shade", self.edge_min_shade, Fraction),
+            (
+                "fusion.edge_outside_join_ratio",
+                self.edge_outside_join_ratio,
+                Positive,
+            ),
             (
                 "fusion.hull_min_support",
                 self.hull_min_support,
@@ -501,7 +519,8 @@ impl Default for FusionConfig {
             edge_band_px: 2,
             edge_min_contrast: 12.0,
             edge_min_shade: 0.5,
-            edge_outside_passes: 1,
+            edge_outside_passes: 2,
+            edge_outside_join_ratio: 2.0,
             hull_min_support: 0.3,
             hull_max_gap_px: 30,
             camouflage_ratio: 0.5,
@@ -1863,6 +1882,14 @@ mod tests {
                 "fusion.edge_outside_passes=4000000000",
                 "fusion.edge_outside_passes",
             ),
+            (
+                "fusion.edge_outside_join_ratio=0",
+                "fusion.edge_outside_join_ratio",
+            ),
+            (
+                "fusion.edge_outside_join_ratio=nan",
+                "fusion.edge_outside_join_ratio",
+            ),
         ];
         for (o, key) in overrides {
             let cfg = PipelineConfig::from_toml_with_overrides("", "f.toml", &[o.into()]).unwrap();
@@ -2307,10 +2334,10 @@ mod tests {
         std::array::from_fn(|j| b[j] + by * dir[j] / 2f32.sqrt())
     }
 
-    /// Beyond the thermal camera's view the boundary rule decides too: a low-contrast arm's
-    /// edge column 70 % covered (a colour the codebook's threshold calls background) joins, one
-    /// 30 % covered does not; with the rule off (`edge_min_contrast = 0`) colour alone keeps
-    /// none of the 70 % column.
+    /// Beyond the thermal camera's view the boundary rule decides too: unbiased
+    /// (`edge_outside_join_ratio = 1`), a low-contrast arm's edge column 70 % covered (a colour
+    /// the codebook's threshold calls background) joins, one 30 % covered does not; with the
+    /// rule off (`edge_min_contrast = 0`) colour alone keeps none of the 70 % column.
     #[test]
     fn beyond_the_thermal_view_boundary_pixels_go_to_the_nearer_colour() {
         // The arm 2..6, its edge column 1. The arm's colour is the background's moved by 16 at
@@ -2321,6 +2348,7 @@ mod tests {
         for (contrast, cover) in [(12.0, 0.7f32), (12.0, 0.3), (0.0, 0.7)] {
             let cfg = FusionConfig {
                 edge_min_contrast: contrast,
+                edge_outside_join_ratio: 1.0,
                 ..FusionConfig::default()
             };
             let share = |x: u32| if x == 1 { cover } else { 1.0 };
@@ -2331,6 +2359,31 @@ mod tests {
         assert!(kept[0] >= 0.9, "70 % column: {kept:?}");
         assert!(kept[1] <= 0.1, "30 % column: {kept:?}");
         assert!(kept[2] <= 0.1, "colour alone: {kept:?}");
+    }
+
+    /// Beyond the thermal view a boundary pixel joins from a third's share of person
+    /// (`edge_outside_join_ratio = 2`, the default): the arm's edge column 40 % covered, nearer
+    /// the background than the person, joins with the bias and stays out without it (1); one
+    /// 20 % covered stays out with it.
+    #[test]
+    fn beyond_the_thermal_view_a_boundary_pixel_joins_from_a_third_share_of_person() {
+        // As the nearer-colour test, with the arm moved by 24: the edge column by 0.4 of that
+        // (colour distortion 9.6 against ε = 12; 14.4 from the arm: 4.8 from where each ratio
+        // decides) or 0.2.
+        let mut kept = Vec::new();
+        for (ratio, cover) in [(2.0, 0.4f32), (1.0, 0.4), (2.0, 0.2)] {
+            let cfg = FusionConfig {
+                edge_outside_join_ratio: ratio,
+                ..FusionConfig::default()
+            };
+            let share = |x: u32| if x == 1 { cover } else { 1.0 };
+            let arm = |x: u32, b: [f32; 3]| moved(b, 24.0 * share(x));
+            kept.push(kept_beside_an_arm_beyond_the_view(cfg, 3..=8, &[1], arm)[0]);
+        }
+        eprintln!("edge column kept (40 % biased, 40 % unbiased, 20 % biased): {kept:?}");
+        assert!(kept[0] >= 0.9, "40 % column, biased: {kept:?}");
+        assert!(kept[1] <= 0.1, "40 % column, unbiased: {kept:?}");
+        assert!(kept[2] <= 0.1, "20 % column, biased: {kept:?}");
     }
 
     /// A shaded silhouette: the arm's edge column is 70 % covered by the arm's colour darkened
@@ -2355,6 +2408,8 @@ mod tests {
         for shade in [0.5, 1.0] {
             let cfg = FusionConfig {
                 edge_min_shade: shade,
+                // Unbiased, as inside the view: the bias beyond it takes the pixel unshaded too.
+                edge_outside_join_ratio: 1.0,
                 ..FusionConfig::default()
             };
             kept.push(kept_beside_an_arm_beyond_the_view(cfg, 3..=11, &[1], arm)[0]);

@@ -473,7 +473,9 @@ impl Pipeline {
     /// the shading below). A pixel beside
     /// the mask is compared with the interior's colour shaded down to
     /// [`super::FusionConfig::edge_min_shade`]; one inside it, with that colour as it is (the
-    /// `KEEP` margin below already allows for the shading).
+    /// `KEEP` margin below already allows for the shading). Beyond the thermal view a pixel
+    /// beside the mask joins when nearer the person than
+    /// [`super::FusionConfig::edge_outside_join_ratio`] times its distance to the background.
     ///
     /// With `outside_join`, a further pass beyond the thermal view
     /// ([`super::FusionConfig::edge_outside_passes`]): only pixels beside the mask that the
@@ -536,6 +538,8 @@ impl Pipeline {
             |a: [f32; 3], b: [f32; 3]| (0..3).map(|k| (a[k] - b[k]) * (a[k] - b[k])).sum::<f32>();
         let min_c2 = self.cfg.edge_min_contrast * self.cfg.edge_min_contrast;
         let min_shade = self.cfg.edge_min_shade as f32;
+        let outside_bias =
+            (self.cfg.edge_outside_join_ratio * self.cfg.edge_outside_join_ratio) as f32;
         // An inside pixel leaves only when its colour is within this fraction of the
         // person-to-it distance from the background (under ~20 % coverage): rounded bodies
         // darken towards their silhouette, so "nearer the background" alone cuts them.
@@ -579,7 +583,12 @@ impl Pipeline {
                 let ff = fg[0] * fg[0] + fg[1] * fg[1] + fg[2] * fg[2];
                 let dot = c[0] * fg[0] + c[1] * fg[1] + c[2] * fg[2];
                 let k = (dot / ff.max(1.0)).clamp(min_shade, 1.0);
-                let join = d2(c, fg.map(|v| v * k)) < to_bg;
+                let bias = if s.flags[i] & OUTSIDE != 0 {
+                    outside_bias
+                } else {
+                    1.0
+                };
+                let join = d2(c, fg.map(|v| v * k)) < bias * to_bg;
                 joined |= join;
                 join
             };
