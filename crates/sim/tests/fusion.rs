@@ -413,11 +413,11 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0xb33065a7a262af21),
+    ("stress", "fused", 0x9edfc81ac345fa53),
     ("stress", "color", 0x8f5d59c188549cbd),
     ("stress", "thermal", 0x524b6be8aba0cf9b),
     ("stress", "warp", 0x4b083daad6b88e50),
-    ("whiteboard", "fused", 0x15816afae75a544f),
+    ("whiteboard", "fused", 0xa51f3b4b59a8c72d),
     ("whiteboard", "color", 0xa34fa86b9c6d5ed1),
     ("whiteboard", "thermal", 0x51dfefbb582898cc),
     ("whiteboard", "warp", 0xa8e1be1a0aef72de),
@@ -642,9 +642,9 @@ fn stress_scene_with_a_sunlit_floor_patch() {
 /// without it -> with it: shadow kept beyond 1 px 9.03 -> 5.49 %, 8.32 -> 5.39, 9.52 -> 5.43;
 /// FNR 1.41 -> 1.48 %, 2.18 -> 2.24, 1.77 -> 1.88; F1 0.8895 -> 0.8963, 0.8937 -> 0.8991,
 /// 0.8871 -> 0.8946. `fusion.outside_shadow_min_ratio` (off by default) then lowers the
-/// shadow floor for every pixel there, linked or not: 5.58 -> 4.14 % on seed 1, for FNR
-/// 1.42 -> 1.60 % (dark clothes of people the thermal camera does not see; measured with
-/// the boundary rule's bias beyond the view, `fusion.edge_outside_join_ratio`).
+/// shadow floor for every pixel there, linked or not: 5.53 -> 4.09 % on seed 1, for FNR
+/// 1.46 -> 1.64 % (dark clothes of people the thermal camera does not see; measured with
+/// the boundary rule's bias beyond the view and `fusion.shadow_min_warmth = 0.3`).
 fn outside_shadow_rules(r: &Rendered, calib: &Calibration, default: &Outcome) {
     let far = |o: &Outcome| o.shadow_far_fg as f64 / o.shadow_far_px.max(1) as f64;
     let s0 = default.counts.scores();
@@ -725,12 +725,14 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
             // (fusion.outside_link_shadow_ratio; seeds 2 and 3: 2.34 and 2.43 %); 1.11 % since
             // beyond the view a boundary pixel joins from a third's share of person and the
             // rule runs twice more there (fusion.edge_outside_join_ratio; F1 0.9709; seeds 2
-            // and 3: 1.83 and 1.89 %).
+            // and 3: 1.83 and 1.89 %); 1.15 % since shadow-like pixels need three tenths of
+            // the body's warmth, not a fifth (fusion.shadow_min_warmth; F1 0.9724, shadows 10.4
+            // -> 8.6 %, chair 4.0 -> 2.9 %; seeds 2 and 3: 1.87 and 1.92 %).
             max_fnr: 0.02,
             max_fnr_in_view: 0.02,
             max_fpr_vs_color: 1.0,
-            max_shadow: 0.12,
-            max_chair: 0.06,
+            max_shadow: 0.10,
+            max_chair: 0.04,
         },
     );
     assert!(
@@ -751,8 +753,8 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
 /// The boundary rule beyond the thermal view, on the whiteboard scene of the run's seed (1 in
 /// CI), whose sitting person is partly beyond it: with `fusion.edge_outside_join_ratio` 2 and
 /// `fusion.edge_outside_passes` 2 (the defaults) against the unbiased rule run once more (1,
-/// 1: the code before them). Measured on seeds 1 / 2 / 3: FNR 1.40 -> 1.11 %, 2.34 -> 1.83,
-/// 2.43 -> 1.89; F1 0.9698 -> 0.9709, 0.9623 -> 0.9645, 0.9639 -> 0.9663.
+/// 1: the code before them). Measured on seeds 1 / 2 / 3: FNR 1.43 -> 1.15 %, 2.37 -> 1.87,
+/// 2.46 -> 1.92; F1 0.9713 -> 0.9724, 0.9635 -> 0.9657, 0.9655 -> 0.9678.
 fn outside_join_rule(r: &Rendered, calib: &Calibration, default: &Outcome) {
     let unbiased = run(
         r,

@@ -271,7 +271,8 @@ pub struct FusionConfig {
     /// fused region only where thermal reads at least this fraction of the median z-score of
     /// the region's confirmed, not shadow-like pixels. A cast shadow touching a body is warm
     /// only through the blur of the body's thermal edge; dark clothing is as warm as the
-    /// person. 0 keeps them all (the paper's AND).
+    /// person. 0 keeps them all (the paper's AND). 0.3 (was 0.2): `whiteboard` shadow kept
+    /// beyond 1 px 2.99 -> 2.18 %, warm chair 1.78 -> 1.06 %, for FNR 1.11 -> 1.15 % (README).
     pub shadow_min_warmth: f64,
     /// Beyond the paper: where the thermal camera does not look, colour decides alone, and
     /// there a pixel of the background's colour, darker, down to this fraction of its
@@ -527,7 +528,7 @@ impl Default for FusionConfig {
             camouflage_min_travel: 1.0,
             camouflage_min_aspect: 1.3,
             camouflage_min_warmth: 0.7,
-            shadow_min_warmth: 0.2,
+            shadow_min_warmth: 0.3,
             // The codebook's default floor: off.
             outside_shadow_min_ratio: 0.2,
             outside_link_shadow_ratio: 0.05,
