@@ -574,7 +574,10 @@ fn stress_scene_fused_against_every_baseline() {
             // it runs once more beyond the thermal view (fusion.edge_outside_passes): 1.41 %,
             // 0.89 %, F1 0.890; since a shadow beyond the view cut off from its person leaves
             // (fusion.outside_link_shadow_ratio): 1.48 %, 0.92 %, F1 0.896, shadows 16.5 ->
-            // 13.3 %.
+            // 13.3 %; since a boundary pixel beyond the view joins from a third's share of
+            // person (fusion.edge_outside_join_ratio): 1.42 %, 0.92 %, F1 0.896; since shadow-like
+            // pixels need three tenths of the body's warmth (fusion.shadow_min_warmth): 1.46 %,
+            // 0.96 %, F1 0.896.
             max_fnr: 0.02,
             max_fnr_in_view: 0.02,
             max_fpr_vs_color: 0.3,
@@ -753,8 +756,9 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
 /// The boundary rule beyond the thermal view, on the whiteboard scene of the run's seed (1 in
 /// CI), whose sitting person is partly beyond it: with `fusion.edge_outside_join_ratio` 2 and
 /// `fusion.edge_outside_passes` 2 (the defaults) against the unbiased rule run once more (1,
-/// 1: the code before them). Measured on seeds 1 / 2 / 3: FNR 1.43 -> 1.15 %, 2.37 -> 1.87,
-/// 2.46 -> 1.92; F1 0.9713 -> 0.9724, 0.9635 -> 0.9657, 0.9655 -> 0.9678.
+/// 1: the code before them). Measured on seeds 1 / 2 / 3, default against unbiased: FNR 1.15
+/// against 1.43 %, 1.87 against 2.37, 1.92 against 2.46; F1 0.9724 against 0.9713, 0.9657
+/// against 0.9635, 0.9678 against 0.9655. The bars are for seed 1 (CI).
 fn outside_join_rule(r: &Rendered, calib: &Calibration, default: &Outcome) {
     let unbiased = run(
         r,

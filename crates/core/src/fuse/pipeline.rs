@@ -244,7 +244,7 @@ pub struct FusionConfig {
     /// joins in that rule when its colour distance to the person's (shaded) colour is below
     /// this many times its distance to the background codeword, rather than below it (1, the
     /// majority-coverage rule, as inside the view): a blend joins from a person's share of
-    /// `1 / (1 + ratio)` on. Colour is the only witness there, a pixel a pass leaves out also
+    /// `1 / (1 + ratio)` on (below 1 the bias is against joining; at most 100). Colour is the only witness there, a pixel a pass leaves out also
     /// keeps the next pass from the one beyond it, and a missed body pixel is what privacy
     /// renderings leak; inside the view thermal backs colour up and the rule stays unbiased.
     /// 2 (a third), with two passes: whole-frame FNR in `whiteboard` 1.40 -> 1.11 % (seeds 2
@@ -328,6 +328,11 @@ pub struct FusionConfig {
 /// Most passes of [`FusionConfig::edge_outside_passes`]: each grows the region by at most a
 /// pixel, and a rim is about two wide.
 const MAX_OUTSIDE_PASSES: u32 = 8;
+
+/// Largest [`FusionConfig::edge_outside_join_ratio`]: at 100 a pixel joins from a hundredth's
+/// share of person, which is already every pixel beside the region; beyond it the squared
+/// ratio would run out of `f32` range.
+const MAX_OUTSIDE_JOIN_RATIO: f64 = 100.0;
 
 /// Fewest runs of people alone in a frame for its median width excess to update the halo.
 const HALO_MIN_RUNS: usize = 10;
@@ -498,6 +503,15 @@ impl FusionConfig {
                 format!(
                     "{}; must be within [0, {MAX_OUTSIDE_PASSES}]",
                     self.edge_outside_passes
+                ),
+            ));
+        }
+        if self.edge_outside_join_ratio > MAX_OUTSIDE_JOIN_RATIO {
+            return Err(Error::invalid(
+                "fusion.edge_outside_join_ratio",
+                format!(
+                    "{}; must be within (0, {MAX_OUTSIDE_JOIN_RATIO}]",
+                    self.edge_outside_join_ratio
                 ),
             ));
         }
@@ -1891,6 +1905,10 @@ mod tests {
                 "fusion.edge_outside_join_ratio=nan",
                 "fusion.edge_outside_join_ratio",
             ),
+            (
+                "fusion.edge_outside_join_ratio=1e30",
+                "fusion.edge_outside_join_ratio",
+            ),
         ];
         for (o, key) in overrides {
             let cfg = PipelineConfig::from_toml_with_overrides("", "f.toml", &[o.into()]).unwrap();
@@ -2360,6 +2378,54 @@ mod tests {
         assert!(kept[0] >= 0.9, "70 % column: {kept:?}");
         assert!(kept[1] <= 0.1, "30 % column: {kept:?}");
         assert!(kept[2] <= 0.1, "colour alone: {kept:?}");
+    }
+
+    /// Inside the thermal view the boundary rule stays unbiased whatever
+    /// `edge_outside_join_ratio` says: a warm, low-contrast person's edge column 40 % covered
+    /// (nearer the background than the person, and warm, so the rule decides it) stays out with
+    /// the default ratio and with a large one.
+    #[test]
+    fn inside_the_thermal_view_the_boundary_rule_stays_unbiased() {
+        // The body is the background moved by 20 at right angles to it (colour distortion 20
+        // against ε = 12), the edge column by 0.4 of that (8.0: colour calls it background;
+        // 12.0 from the body, so the biased rule would take it with 4 to spare).
+        for ratio in [2.0, 8.0] {
+            let cfg = FusionConfig {
+                edge_outside_join_ratio: ratio,
+                ..FusionConfig::default()
+            };
+            let mut p = pipeline_with(Method::Fused, cfg);
+            let mut rng = Rng::new(8);
+            let (mut kept, mut body, mut rows) = (0u32, 0u32, 0u32);
+            for f in 0..12u32 {
+                let (mut c, mut t) = background(&mut rng);
+                let x0 = 30 + 2 * f;
+                for y in 12..60 {
+                    for x in x0 - 1..x0 + 12 {
+                        let b = c.get_pixel(x, y).0.map(|v| v as f32);
+                        let by = if x < x0 { 0.4 * 20.0 } else { 20.0 };
+                        let m = moved(b, by);
+                        c.put_pixel(x, y, Rgb(m.map(|v| v.round().clamp(0.0, 255.0) as u8)));
+                        t.put_pixel(x, y, Luma([120]));
+                    }
+                }
+                let out = p
+                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                    .unwrap();
+                if f >= 5 {
+                    for y in 16..56 {
+                        rows += 1;
+                        kept += out.mask.get(x0 - 1, y) as u32;
+                        body += out.mask.get(x0 + 6, y) as u32;
+                    }
+                }
+            }
+            let (k, b) = (kept as f64 / rows as f64, body as f64 / rows as f64);
+            eprintln!("inside the view, ratio {ratio}: 40 % column kept {k:.3}, body {b:.3}");
+            assert!(b >= 0.9, "the body is found: {b}");
+            // About a tenth stays, where noise takes the column over ε; biased, 0.86 and 1.0.
+            assert!(k <= 0.3, "ratio {ratio}: the 40 % column stays out: {k}");
+        }
     }
 
     /// Beyond the thermal view a boundary pixel joins from a third's share of person
