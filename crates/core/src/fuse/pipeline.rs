@@ -210,14 +210,14 @@ pub struct FusionConfig {
     /// within 2 px) or the background codeword. A boundary pixel is a blend of the two in
     /// proportion to coverage, so this is the majority-coverage rule that ground truth uses,
     /// where the codebook's fixed threshold keeps low-contrast edge pixels out (beyond the
-    /// thermal view biased towards the person: [`FusionConfig::edge_outside_join_ratio`]). A pixel beside
-    /// the region may join only where its colour is not shadow-like and the first-tier thermal
-    /// test fires or, where the thermal camera does not see it, colour calls it background
-    /// (not a deep shadow); it is compared with the person's colour shaded
-    /// ([`FusionConfig::edge_min_shade`]), and beyond the thermal view the rule runs again
-    /// ([`FusionConfig::edge_outside_passes`]). Skipped where person and background
-    /// differ by less than this (RGB distance); 0 turns it off, and so does
-    /// `edge_band_px = 0` (the paper's AND).
+    /// thermal view biased towards the person: [`FusionConfig::edge_outside_join_ratio`]). A
+    /// pixel beside the region may join only where its colour is not shadow-like and the
+    /// first-tier thermal test fires or, where the thermal camera does not see it, colour
+    /// calls it background (not a deep shadow); it is compared with the person's colour
+    /// shaded ([`FusionConfig::edge_min_shade`]), and beyond the thermal view the rule runs
+    /// again ([`FusionConfig::edge_outside_passes`]). Skipped where person and background
+    /// differ by less than this (RGB distance); 0 turns it off, and so does `edge_band_px = 0`
+    /// (the paper's AND).
     pub edge_min_contrast: f32,
     /// Beyond the paper: in that rule, a pixel beside the region compares its colour with the
     /// person's colour just inside scaled by the best factor down to this (rather than with
@@ -228,8 +228,8 @@ pub struct FusionConfig {
     /// that range but darker than its codeword (down to about α = 0.45 of it: a light cast
     /// shadow) can be taken for a shaded body beside a person whose colour has the
     /// background's hue: one pixel inside the thermal view, where the rule runs once (one per
-    /// pass beyond it). 1 = unscaled. 0.5: whole-frame FNR 2.71 -> 1.87 % in `whiteboard`, 1.78 -> 1.48 %
-    /// in `stress` (README).
+    /// pass beyond it). 1 = unscaled. 0.5: whole-frame FNR 2.71 -> 1.87 % in `whiteboard`,
+    /// 1.78 -> 1.48 % in `stress` (README).
     pub edge_min_shade: f64,
     /// Beyond the paper: where the thermal camera does not look, the boundary rule then runs
     /// this many more times, only to join (pixels beside the region, the thermal camera not
@@ -244,9 +244,10 @@ pub struct FusionConfig {
     /// joins in that rule when its colour distance to the person's (shaded) colour is below
     /// this many times its distance to the background codeword, rather than below it (1, the
     /// majority-coverage rule, as inside the view): a blend joins from a person's share of
-    /// `1 / (1 + ratio)` on (below 1 the bias is against joining; at most 100). Colour is the only witness there, a pixel a pass leaves out also
-    /// keeps the next pass from the one beyond it, and a missed body pixel is what privacy
-    /// renderings leak; inside the view thermal backs colour up and the rule stays unbiased.
+    /// `1 / (1 + ratio)` on (below 1 the bias is against joining; at most 100). Colour is the
+    /// only witness there, a pixel a pass leaves out also keeps the next pass from the one
+    /// beyond it, and a missed body pixel is what privacy renderings leak; inside the view
+    /// thermal backs colour up and the rule stays unbiased.
     /// 2 (a third), with two passes: whole-frame FNR in `whiteboard` 1.40 -> 1.11 % (seeds 2
     /// and 3: 2.34 -> 1.83, 2.43 -> 1.89 %; README).
     pub edge_outside_join_ratio: f64,
