@@ -787,6 +787,31 @@ fn outside_join_rule(r: &Rendered, calib: &Calibration, default: &Outcome) {
     assert!(s0.f1 > s1.f1, "and raises F1");
 }
 
+/// Other seeds, fused only: the issue's FNR target (2 % over the whole frame) holds on the
+/// whiteboard scene's seeds 2 and 3 and the stress scene's seed 3 too, not on seed 1 alone
+/// (measured 1.87, 1.92 and 1.84 %, true calibration; `FUSION_SEED=N` runs every method and
+/// bar on a seed). Stress seed 2 (2.22 %) does not meet it: see the README.
+#[test]
+fn fnr_target_holds_on_other_seeds() {
+    for (name, seed) in [("whiteboard", 2), ("whiteboard", 3), ("stress", 3)] {
+        let r = render(name, seed);
+        let calib = true_calibration(&r.scene.rig, (1.0, 14.0), 3.0, seed).unwrap();
+        let sc = run(&r, &calib, Method::Fused, FusionConfig::default())
+            .counts
+            .scores();
+        println!(
+            "{name} seed {seed}: fused FNR {:.2} %, F1 {:.4}",
+            100.0 * sc.fnr,
+            sc.f1
+        );
+        assert!(
+            sc.fnr <= 0.02,
+            "{name} seed {seed}: fused FNR {:.4} > 0.02 (issue target)",
+            sc.fnr
+        );
+    }
+}
+
 fn camouflage_check(outs: &[(Method, Outcome)]) {
     for (m, o) in outs {
         for (k, (n, kept)) in o.person_px.iter().enumerate() {
