@@ -2395,12 +2395,7 @@ mod tests {
                 edge_outside_join_ratio: ratio,
                 ..FusionConfig::default()
             };
-            let mut p = pipeline_with(Method::Fused, cfg);
-            let mut rng = Rng::new(8);
-            let (mut kept, mut body, mut rows) = (0u32, 0u32, 0u32);
-            for f in 0..12u32 {
-                let (mut c, mut t) = background(&mut rng);
-                let x0 = 30 + 2 * f;
+            let paint = |c: &mut RgbImage, t: &mut GrayImage, x0: u32| {
                 for y in 12..60 {
                     for x in x0 - 1..x0 + 12 {
                         let b = c.get_pixel(x, y).0.map(|v| v as f32);
@@ -2410,23 +2405,46 @@ mod tests {
                         t.put_pixel(x, y, Luma([120]));
                     }
                 }
-                let out = p
-                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
-                    .unwrap();
-                if f >= 5 {
-                    for y in 16..56 {
-                        rows += 1;
-                        kept += out.mask.get(x0 - 1, y) as u32;
-                        body += out.mask.get(x0 + 6, y) as u32;
-                    }
-                }
-            }
-            let (k, b) = (kept as f64 / rows as f64, body as f64 / rows as f64);
+            };
+            let kept = kept_beside_a_walking_person(cfg, 30, paint, &[-1, 6]);
+            let (k, b) = (kept[0], kept[1]);
             eprintln!("inside the view, ratio {ratio}: 40 % column kept {k:.3}, body {b:.3}");
             assert!(b >= 0.9, "the body is found: {b}");
             // About a tenth stays, where noise takes the column over ε; biased, 0.86 and 1.0.
             assert!(k <= 0.3, "ratio {ratio}: the 40 % column stays out: {k}");
         }
+    }
+
+    /// A person walking right 2 px a frame from colour column `start` over 12 frames, painted
+    /// into each frame pair by `paint(colour, thermal, x0)` at their left column `x0` (the
+    /// thermal view coincides): the share of rows 16..56 of frames 5..12 that the fused mask
+    /// keeps at each column `x0 + dx` of `at`.
+    fn kept_beside_a_walking_person(
+        cfg: FusionConfig,
+        start: u32,
+        paint: impl Fn(&mut RgbImage, &mut GrayImage, u32),
+        at: &[i32],
+    ) -> Vec<f64> {
+        let mut p = pipeline_with(Method::Fused, cfg);
+        let mut rng = Rng::new(8);
+        let (mut kept, mut rows) = (vec![0u32; at.len()], 0u32);
+        for f in 0..12u32 {
+            let (mut c, mut t) = background(&mut rng);
+            let x0 = start + 2 * f;
+            paint(&mut c, &mut t, x0);
+            let out = p
+                .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                .unwrap();
+            if f >= 5 {
+                for y in 16..56 {
+                    rows += 1;
+                    for (k, &dx) in kept.iter_mut().zip(at) {
+                        *k += out.mask.get((x0 as i32 + dx) as u32, y) as u32;
+                    }
+                }
+            }
+        }
+        kept.iter().map(|&k| k as f64 / rows as f64).collect()
     }
 
     /// Beyond the thermal view a boundary pixel joins from a third's share of person
@@ -2912,23 +2930,9 @@ mod tests {
                 edge_min_contrast: contrast,
                 ..FusionConfig::default()
             };
-            let mut p = pipeline_with(Method::Fused, cfg);
-            let mut rng = Rng::new(8);
-            let (mut kept_60, mut kept_15, mut rows) = (0, 0, 0);
-            for f in 0..12u32 {
-                let (mut c, mut t) = background(&mut rng);
+            let paint = |c: &mut RgbImage, t: &mut GrayImage, x0: u32| {
                 let mut gt = GrayImage::new(W, H);
-                let x0 = 16 + 2 * f;
-                person(
-                    &mut c,
-                    &mut t,
-                    &mut gt,
-                    x0 as i32,
-                    0,
-                    12..60,
-                    [200, 40, 40],
-                    false,
-                );
+                person(c, t, &mut gt, x0 as i32, 0, 12..60, [200, 40, 40], false);
                 for y in 12..60 {
                     for (x, cover) in [(x0 - 1, 0.6f32), (x0 + 12, 0.15)] {
                         let b = c.get_pixel(x, y).0;
@@ -2939,18 +2943,9 @@ mod tests {
                         t.put_pixel(x, y, Luma([120]));
                     }
                 }
-                let out = p
-                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
-                    .unwrap();
-                if f >= 5 {
-                    for y in 16..56 {
-                        rows += 1;
-                        kept_60 += out.mask.get(x0 - 1, y) as u32;
-                        kept_15 += out.mask.get(x0 + 12, y) as u32;
-                    }
-                }
-            }
-            let (a, b) = (kept_60 as f64 / rows as f64, kept_15 as f64 / rows as f64);
+            };
+            let kept = kept_beside_a_walking_person(cfg, 16, paint, &[-1, 12]);
+            let (a, b) = (kept[0], kept[1]);
             eprintln!(
                 "edge_min_contrast {contrast}: 60 % column kept {a:.2}, 15 % column kept {b:.2}"
             );
