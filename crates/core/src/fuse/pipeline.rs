@@ -293,6 +293,17 @@ pub struct FusionConfig {
     /// `shadow_min_ratio`: off. 0.05: the shadow kept beyond 1 px of every person in `stress`
     /// 9.03 -> 5.5 % for FNR 1.41 -> 1.48 % (README).
     pub outside_link_shadow_ratio: f64,
+    /// Beyond the paper: where the thermal camera does not look, a pixel that colour calls
+    /// foreground counts only within this many pixels (a square window) of the colour
+    /// camera's own cleaned mask (the local mask after morphology). There no second witness
+    /// vetoes sensor noise, and a region's box that reaches beyond the view (a person near
+    /// the frame's bottom edge) would otherwise keep the speckle of a whole band of it,
+    /// linked to the person. Not the cleaned mask itself: its opening erases the slivers and
+    /// porous limbs of people crossing the frame's edge, which the per-pixel test keeps. The
+    /// cost: a limb beyond the view narrower than that opening and farther than this from the
+    /// rest of the mask is lost too. 0 turns it off. 3: `stress` F1 0.8960 -> 0.9070 for FNR
+    /// 1.46 -> 1.47 % (true calibration, README).
+    pub outside_support_px: u32,
     /// Beyond the paper: after the boundary rule, the region grows by up to this many pixels
     /// (4-connected) into pixels that thermal alone vouches for: inside the thermal view, the
     /// first-tier test fires, the z-score is at least [`FusionConfig::ring_min_warmth`] of the
@@ -507,6 +518,16 @@ impl FusionConfig {
                 ),
             ));
         }
+        if self.outside_support_px > crate::blobs::morphology::MAX_RADIUS {
+            return Err(Error::invalid(
+                "fusion.outside_support_px",
+                format!(
+                    "{}; must be within [0, {}]",
+                    self.outside_support_px,
+                    crate::blobs::morphology::MAX_RADIUS
+                ),
+            ));
+        }
         if self.edge_outside_join_ratio > MAX_OUTSIDE_JOIN_RATIO {
             return Err(Error::invalid(
                 "fusion.edge_outside_join_ratio",
@@ -547,6 +568,7 @@ impl Default for FusionConfig {
             // The codebook's default floor: off.
             outside_shadow_min_ratio: 0.2,
             outside_link_shadow_ratio: 0.05,
+            outside_support_px: 3,
             ring_px: 2,
             ring_min_warmth: 0.3,
             ring_min_brightness_change: 0.1,
@@ -900,6 +922,7 @@ impl Pipeline {
                     color,
                     thermal,
                     local_t: &local_t,
+                    local_c: &local_c,
                     z: &z_img,
                 };
                 let (part_boxes, warmth) =
@@ -1898,6 +1921,7 @@ mod tests {
                 "fusion.edge_outside_passes=4000000000",
                 "fusion.edge_outside_passes",
             ),
+            ("fusion.outside_support_px=65", "fusion.outside_support_px"),
             (
                 "fusion.edge_outside_join_ratio=0",
                 "fusion.edge_outside_join_ratio",
@@ -2347,6 +2371,51 @@ mod tests {
             .collect()
     }
 
+    /// Beyond the thermal view colour decides alone, but not far from its own cleaned mask
+    /// (`outside_support_px`): single noisy pixels there (columns 0..3, 4 or more from the
+    /// person's first column 6; opening erases them from the local mask) stay out by
+    /// default and are kept with the rule off (0), while the person is kept either way.
+    #[test]
+    fn beyond_the_thermal_view_noise_far_from_the_colour_mask_stays_out() {
+        let speckle = |x: u32, y: u32| x < 3 && (22..58).contains(&y) && (x + y) % 3 == 0;
+        let noise: Vec<(u32, u32)> = (0..3)
+            .flat_map(|x| (22..58).map(move |y| (x, y)))
+            .filter(|&(x, y)| speckle(x, y))
+            .collect();
+        let body: Vec<(u32, u32)> = (8..18)
+            .flat_map(|x| (24..56).map(move |y| (x, y)))
+            .collect();
+        let mut kept = Vec::new();
+        for support in [FusionConfig::default().outside_support_px, 0] {
+            let cfg = FusionConfig {
+                outside_support_px: support,
+                ..FusionConfig::default()
+            };
+            let paint = |x, y, _| speckle(x, y).then_some([200.0, 40.0, 40.0]);
+            let k = kept_beside_a_person_at_the_view_edge(
+                cfg,
+                3..=11,
+                &[noise.clone(), body.clone()],
+                paint,
+            );
+            eprintln!(
+                "outside_support_px {support}: noise kept {:.3}, body {:.3}",
+                k[0], k[1]
+            );
+            kept.push(k);
+        }
+        assert_eq!(FusionConfig::default().outside_support_px, 3);
+        assert!(kept[0][0] <= 0.05, "default: noise stays out: {kept:?}");
+        assert!(
+            kept[1][0] >= 0.5,
+            "rule off: colour keeps the noise: {kept:?}"
+        );
+        assert!(
+            kept.iter().all(|k| k[1] >= 0.95),
+            "the body is kept: {kept:?}"
+        );
+    }
+
     /// The background's colour `b` moved by `by` at right angles to it (the background's
     /// colours are (v, v, v + 20)).
     fn moved(b: [f32; 3], by: f32) -> [f32; 3] {
@@ -2566,6 +2635,11 @@ mod tests {
         for ratio in [0.05, 1.0] {
             let cfg = FusionConfig {
                 outside_link_shadow_ratio: ratio,
+                // The arm's chain is 2 px wide, narrower than the colour mask's opening, and up
+                // to 5 px from what that mask keeps: the support rule would cut the chain
+                // (`beyond_the_thermal_view_noise_far_from_the_colour_mask_stays_out` tests
+                // that rule). This one tests the link rule alone.
+                outside_support_px: 0,
                 ..FusionConfig::default()
             };
             let k = kept_beside_a_person_at_the_view_edge(cfg, 3..=11, &at, paint);

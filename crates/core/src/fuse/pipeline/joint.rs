@@ -1,7 +1,8 @@
 //! Algorithm 2 (§6.2) over one object's region, and the beyond-the-paper refinements that
 //! follow it there, in their order: the camouflage rule, the link rule beyond the thermal view,
 //! hull fill, the colour edge band, the boundary rule, the thermal ring and the cool-shadow
-//! rule.
+//! rule. Beyond the thermal view, where colour decides alone, its answer counts only near the
+//! colour camera's cleaned mask ([`near_mask`]).
 //!
 //! Written by hand for speed (no crate does this): the region's buffers live in a
 //! [`RoiScratch`] reused across objects and frames, and the work is split into short passes
@@ -63,6 +64,9 @@ pub(super) struct FrameRefs<'a> {
     pub color: ColorFrame<'a>,
     pub thermal: ThermalFrame<'a>,
     pub local_t: &'a Mask,
+    /// The colour camera's local mask (after morphology): beyond the thermal view colour's
+    /// answer counts only near it.
+    pub local_c: &'a Mask,
     /// The thermal frame's z image (each pixel against its own Gaussian), which pass 2
     /// samples.
     pub z: &'a [f32],
@@ -100,6 +104,7 @@ impl Pipeline {
             color,
             thermal,
             local_t,
+            local_c,
             z,
         } = frame;
         let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
@@ -114,7 +119,7 @@ impl Pipeline {
         s.z.resize(n, 0.0);
         self.map_region(roi, reg, s);
         self.thermal_tests(z, thermal.dimensions(), local_t, s);
-        self.colour_tests(color, roi, rw, s);
+        self.colour_tests(color, local_c, roi, rw, s);
 
         let fused = self.method == Method::Fused;
         let mut warmth = None;
@@ -426,9 +431,17 @@ impl Pipeline {
     /// Pass 3: the colour tests where pass 2 asked for them, a row at a time where the row
     /// has any: the row kernel answers every pixel from the row's first asked pixel to its
     /// last, faster than a per-pixel test answers the asked ones.
-    fn colour_tests(&self, color: ColorFrame<'_>, roi: [u32; 4], rw: usize, s: &mut RoiScratch) {
+    fn colour_tests(
+        &self,
+        color: ColorFrame<'_>,
+        local_c: &Mask,
+        roi: [u32; 4],
+        rw: usize,
+        s: &mut RoiScratch,
+    ) {
         s.row_fg.resize(rw, false);
         s.row_shadow.resize(rw, false);
+        let radius = self.cfg.outside_support_px;
         for (yy, row) in s.flags.chunks_mut(rw).enumerate() {
             let y = roi[1] + yy as u32;
             // The row kernel over the span of the asked pixels only.
@@ -453,9 +466,12 @@ impl Pipeline {
                 };
                 *fl |= (C_FG * c_fg as u8) | (SHADOW * shadowed as u8);
                 if *fl & OUTSIDE != 0 {
-                    // Colour alone, without thermal to veto a shadow: shadow-like is background.
-                    let alone =
-                        c_fg && !shadowed && !self.deep_shadow_alone(x, y, color_rgb(color, x, y));
+                    // Colour alone, without thermal to veto a shadow: shadow-like is background;
+                    // nor to veto noise: far from the colour camera's cleaned mask, too.
+                    let alone = c_fg
+                        && !shadowed
+                        && !self.deep_shadow_alone(x, y, color_rgb(color, x, y))
+                        && near_mask(local_c, x, y, radius);
                     *fl |= (T_FG | T_LOOSE) * alone as u8;
                 }
             }
@@ -1125,11 +1141,36 @@ fn z_tests_lanes(
     }
 }
 
+/// Whether some foreground pixel of `mask` lies within `r` of (x, y) (a square window,
+/// clipped to the image), or `r` is 0 (the rule off). Asked only of pixels beyond the thermal
+/// view that colour calls foreground, most of them on the mask itself: the pixel is read first,
+/// then the window's row segments.
+fn near_mask(mask: &Mask, x: u32, y: u32, r: u32) -> bool {
+    if r == 0 || mask.get(x, y) {
+        return true;
+    }
+    let (w, h) = mask.dimensions();
+    if x >= w || y >= h {
+        return false;
+    }
+    let (x0, x1) = (
+        x.saturating_sub(r) as usize,
+        x.saturating_add(r).min(w - 1) as usize,
+    );
+    let raw = mask.as_raw();
+    (y.saturating_sub(r)..=y.saturating_add(r).min(h - 1)).any(|yy| {
+        let row = yy as usize * w as usize;
+        raw[row + x0..=row + x1]
+            .iter()
+            .any(|&v| v != crate::mask::BG)
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::{
-        grow_into, hull_fill, push_picked, round_index, sole_box, z_tests, z_tests_lanes,
-        RoiScratch, ThermalPlanes, ASK, C_FG, OUTSIDE, SHADOW, T_FG, T_LOOSE,
+        grow_into, hull_fill, near_mask, push_picked, round_index, sole_box, z_tests,
+        z_tests_lanes, Mask, RoiScratch, ThermalPlanes, ASK, C_FG, OUTSIDE, SHADOW, T_FG, T_LOOSE,
     };
     use crate::bgs::{ThermalConfig, ThermalFrame, ThermalModel};
     use crate::fuse::sample::bilinear;
@@ -1404,5 +1445,37 @@ mod tests {
         }
         // Background, the loose test alone, both tests (the raised one implies the loose one).
         assert!([0, 2, 3].iter().all(|&i| seen[i] > 100), "{seen:?}");
+    }
+
+    /// `near_mask` against the definition: some foreground pixel in the square window
+    /// clipped to the image, for random masks, every pixel and radii 0 to 4.
+    #[test]
+    fn near_mask_is_a_square_window_test() {
+        let mut rng = crate::rng::Rng::new(11);
+        for _ in 0..20 {
+            let mut m = Mask::new(13, 9);
+            for y in 0..9 {
+                for x in 0..13 {
+                    m.set(x, y, rng.uniform() < 0.04);
+                }
+            }
+            for r in 0..5u32 {
+                for y in 0..9i64 {
+                    for x in 0..13i64 {
+                        let r2 = r as i64;
+                        let want = r == 0
+                            || (y - r2..=y + r2).any(|v| {
+                                (x - r2..=x + r2)
+                                    .any(|u| u >= 0 && v >= 0 && m.get(u as u32, v as u32))
+                            });
+                        assert_eq!(
+                            near_mask(&m, x as u32, y as u32, r),
+                            want,
+                            "({x}, {y}), r {r}"
+                        );
+                    }
+                }
+            }
+        }
     }
 }
