@@ -2374,14 +2374,19 @@ mod tests {
     /// Beyond the thermal view colour decides alone, but not far from its own cleaned mask
     /// (`outside_support_px`): single noisy pixels there (columns 0..3, 4 or more from the
     /// person's first column 6; opening erases them from the local mask) stay out by
-    /// default and are kept with the rule off (0), while the person is kept either way.
+    /// default and are kept with the rule off (0), while those within the window (column 4,
+    /// 2 from the person) are kept either way, and so is the person.
     #[test]
     fn beyond_the_thermal_view_noise_far_from_the_colour_mask_stays_out() {
-        let speckle = |x: u32, y: u32| x < 3 && (22..58).contains(&y) && (x + y) % 3 == 0;
-        let noise: Vec<(u32, u32)> = (0..3)
-            .flat_map(|x| (22..58).map(move |y| (x, y)))
-            .filter(|&(x, y)| speckle(x, y))
-            .collect();
+        assert_eq!(FusionConfig::default().outside_support_px, 3);
+        let speckle =
+            |x: u32, y: u32| (x < 3 || x == 4) && (22..58).contains(&y) && (x + y) % 3 == 0;
+        let group = |xs: std::ops::Range<u32>| -> Vec<(u32, u32)> {
+            xs.flat_map(|x| (22..58).map(move |y| (x, y)))
+                .filter(|&(x, y)| speckle(x, y))
+                .collect()
+        };
+        let (noise, near) = (group(0..3), group(4..5));
         let body: Vec<(u32, u32)> = (8..18)
             .flat_map(|x| (24..56).map(move |y| (x, y)))
             .collect();
@@ -2392,19 +2397,14 @@ mod tests {
                 ..FusionConfig::default()
             };
             let paint = |x, y, _| speckle(x, y).then_some([200.0, 40.0, 40.0]);
-            let k = kept_beside_a_person_at_the_view_edge(
-                cfg,
-                3..=11,
-                &[noise.clone(), body.clone()],
-                paint,
-            );
+            let groups = [noise.clone(), body.clone(), near.clone()];
+            let k = kept_beside_a_person_at_the_view_edge(cfg, 3..=11, &groups, paint);
             eprintln!(
-                "outside_support_px {support}: noise kept {:.3}, body {:.3}",
-                k[0], k[1]
+                "outside_support_px {support}: noise kept {:.3}, body {:.3}, near noise {:.3}",
+                k[0], k[1], k[2]
             );
             kept.push(k);
         }
-        assert_eq!(FusionConfig::default().outside_support_px, 3);
         assert!(kept[0][0] <= 0.05, "default: noise stays out: {kept:?}");
         assert!(
             kept[1][0] >= 0.5,
@@ -2413,6 +2413,11 @@ mod tests {
         assert!(
             kept.iter().all(|k| k[1] >= 0.95),
             "the body is kept: {kept:?}"
+        );
+        // Within the window colour's answer stands.
+        assert!(
+            kept.iter().all(|k| k[2] >= 0.5),
+            "noise near the body: {kept:?}"
         );
     }
 
