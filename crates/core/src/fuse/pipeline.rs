@@ -256,6 +256,14 @@ pub struct FusionConfig {
     pub hull_min_support: f64,
     /// Widest colour hole (colour px, along a row or a column) that the thermal region fills.
     pub hull_max_gap_px: usize,
+    /// Beyond the paper: where the thermal camera does not look there is no thermal region
+    /// to fill a colour hole, so the colour camera's cleaned mask (after morphology, which
+    /// closes such holes) stands in, but only inside the region: a pixel in both a row's gap
+    /// and a column's (a cast shadow beside the feet lies between them along the row only).
+    /// Dark clothes there are the background's colour, darker, which the per-pixel test calls
+    /// shadow. false: the thermal region alone (the previous masks, bit for bit). true: `stress`
+    /// FNR 1.47 -> 1.35 %, 2.24 -> 2.13, 1.90 -> 1.68 % on seeds 1 / 2 / 3 (README).
+    pub hull_outside_holes: bool,
     /// Camouflage rule: a trusted track whose fused pixels are fewer than this fraction of its
     /// thermal pixels keeps its thermal pixels.
     pub camouflage_ratio: f64,
@@ -560,6 +568,7 @@ impl Default for FusionConfig {
             edge_outside_join_ratio: 2.0,
             hull_min_support: 0.3,
             hull_max_gap_px: 30,
+            hull_outside_holes: true,
             camouflage_ratio: 0.5,
             camouflage_min_travel: 1.0,
             camouflage_min_aspect: 1.3,
@@ -2418,6 +2427,58 @@ mod tests {
         assert!(
             kept.iter().all(|k| k[2] >= 0.5),
             "noise near the body: {kept:?}"
+        );
+    }
+
+    /// Beyond the thermal view the hull fill takes the colour camera's cleaned mask for a hole
+    /// (`hull_outside_holes`): dark clothing there (0.35 of the background's brightness, which
+    /// the per-pixel test calls shadow) enclosed by the person along both its rows and its
+    /// columns joins; the same colour enclosed along its rows only (a bay, as a shadow beside
+    /// the feet) stays out, and with the rule off neither joins.
+    #[test]
+    fn beyond_the_thermal_view_a_hole_in_the_person_is_filled_from_the_colour_mask() {
+        // Columns 2..6, beside the person's column 6: the hole, rows 24..34, framed by red at
+        // rows 22..24 and 34..36 and column 1; the bay, rows 44..54, with red at column 1 only.
+        let red = |x: u32, y: u32| {
+            ((1..6).contains(&x) && ((22..24).contains(&y) || (34..36).contains(&y)))
+                || (x == 1 && ((24..34).contains(&y) || (44..54).contains(&y)))
+        };
+        let dark = |x: u32, y: u32| {
+            (2..6).contains(&x) && ((24..34).contains(&y) || (44..54).contains(&y))
+        };
+        let paint = |x, y, b: [f32; 3]| {
+            if red(x, y) {
+                Some([200.0, 40.0, 40.0])
+            } else {
+                dark(x, y).then(|| b.map(|v| 0.35 * v))
+            }
+        };
+        let hole: Vec<(u32, u32)> = (2..6).flat_map(|x| (25..33).map(move |y| (x, y))).collect();
+        let bay: Vec<(u32, u32)> = (2..6).flat_map(|x| (45..53).map(move |y| (x, y))).collect();
+        let mut kept = Vec::new();
+        for holes in [true, false] {
+            let cfg = FusionConfig {
+                hull_outside_holes: holes,
+                ..FusionConfig::default()
+            };
+            let k = kept_beside_a_person_at_the_view_edge(
+                cfg,
+                3..=11,
+                &[hole.clone(), bay.clone()],
+                paint,
+            );
+            eprintln!(
+                "hull_outside_holes {holes}: hole kept {:.3}, bay {:.3}",
+                k[0], k[1]
+            );
+            kept.push(k);
+        }
+        assert!(FusionConfig::default().hull_outside_holes);
+        assert!(kept[0][0] >= 0.9, "the hole joins: {kept:?}");
+        assert!(kept[0][1] <= 0.1, "the bay stays out: {kept:?}");
+        assert!(
+            kept[1].iter().all(|&k| k <= 0.1),
+            "rule off: neither joins: {kept:?}"
         );
     }
 

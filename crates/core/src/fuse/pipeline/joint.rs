@@ -56,6 +56,8 @@ pub(super) struct RoiScratch {
     picked: Vec<usize>,
     /// The link rule's window of the region, padded by one (beyond the thermal view).
     link: Vec<u8>,
+    /// The hull fill's pixels beyond the thermal view that lie in a row's gap.
+    row_gap: Vec<bool>,
 }
 
 /// The frame pair and the thermal camera's local mask, as Algorithm 2 reads them.
@@ -84,6 +86,8 @@ const SHADOW: u8 = 8;
 const OUTSIDE: u8 = 16;
 /// The colour tests are needed here.
 const ASK: u8 = 32;
+/// Beyond the thermal view, the colour camera's cleaned mask says foreground.
+const LOCAL: u8 = 64;
 
 impl Pipeline {
     /// Algorithm 2 (or the thermal-only baseline) over one object's region, then the
@@ -146,7 +150,9 @@ impl Pipeline {
                 drop_unlinked_outside(s, (color, roi, &self.codebook), dark);
             }
             if n_t > 0 && n_f as f64 >= self.cfg.hull_min_support * n_t as f64 {
-                hull_fill(s, rw, rh, self.cfg.hull_max_gap_px);
+                // Holes beyond the view only where the region reaches there.
+                let holes = self.cfg.hull_outside_holes && beyond_view;
+                hull_fill(s, rw, rh, self.cfg.hull_max_gap_px, holes);
             }
             // Edges: grow the region into pixels both colour and the first-tier thermal
             // test call foreground (ε₂' is for rejecting warm objects, not for edges).
@@ -466,6 +472,7 @@ impl Pipeline {
                 };
                 *fl |= (C_FG * c_fg as u8) | (SHADOW * shadowed as u8);
                 if *fl & OUTSIDE != 0 {
+                    *fl |= LOCAL * local_c.get(x, y) as u8;
                     // Colour alone, without thermal to veto a shadow: shadow-like is background;
                     // nor to veto noise: far from the colour camera's cleaned mask, too.
                     let alone = c_fg
@@ -670,12 +677,25 @@ pub(super) fn color_rgb(frame: ColorFrame<'_>, x: u32, y: u32) -> [u8; 3] {
 /// Region from the fused evidence: a gap of at most `max_gap` pixels between two fused pixels
 /// of a row or a column is filled with the thermal pixels in it (colour holes where clothing
 /// matches the background), while warm pixels beyond the fused extent, or across a wider gap (a
-/// chair or a radiator beside the person), stay out.
-fn hull_fill(s: &mut RoiScratch, w: usize, h: usize, max_gap: usize) {
+/// chair or a radiator beside the person), stay out. With `outside_holes`
+/// ([`super::FusionConfig::hull_outside_holes`]), beyond the thermal view, where there is no
+/// thermal pixel, the colour camera's cleaned mask stands in, but only in a hole: a pixel in both
+/// a row's gap and a column's.
+fn hull_fill(s: &mut RoiScratch, w: usize, h: usize, max_gap: usize, outside_holes: bool) {
     s.prev.clear();
     s.prev.extend_from_slice(&s.f);
-    let (src, f, flags) = (&s.prev, &mut s.f, &s.flags);
-    let mut fill = |i: usize| f[i] |= flags[i] & T_FG != 0;
+    if outside_holes {
+        s.row_gap.clear();
+        s.row_gap.resize(s.f.len(), false);
+    }
+    let (src, f, flags, row_gap) = (&s.prev, &mut s.f, &s.flags, &mut s.row_gap);
+    let local = |i: usize| outside_holes & (flags[i] & (OUTSIDE | LOCAL) == OUTSIDE | LOCAL);
+    let mut fill = |i: usize| {
+        f[i] |= flags[i] & T_FG != 0;
+        if local(i) {
+            row_gap[i] = true;
+        }
+    };
     // Rows: each run's first and last pixel are marked in a branch-free pass; a gap lies
     // between one run's last pixel and the next run's first.
     s.cand.resize(w, 0);
@@ -712,7 +732,9 @@ fn hull_fill(s: &mut RoiScratch, w: usize, h: usize, max_gap: usize) {
         push_picked(&s.cand, 0, &mut s.picked);
         for &x in &s.picked {
             let l = s.last_row[x] as usize;
-            (l + 1..y).for_each(|m| fill(m * w + x));
+            for i in (l + 1..y).map(|m| m * w + x) {
+                s.f[i] |= (s.flags[i] & T_FG != 0) | (local(i) && s.row_gap[i]);
+            }
         }
         for (l, &set) in s.last_row.iter_mut().zip(row) {
             *l = if set { yu } else { *l };
@@ -1170,7 +1192,8 @@ fn near_mask(mask: &Mask, x: u32, y: u32, r: u32) -> bool {
 mod tests {
     use super::{
         grow_into, hull_fill, near_mask, push_picked, round_index, sole_box, z_tests,
-        z_tests_lanes, Mask, RoiScratch, ThermalPlanes, ASK, C_FG, OUTSIDE, SHADOW, T_FG, T_LOOSE,
+        z_tests_lanes, Mask, RoiScratch, ThermalPlanes, ASK, C_FG, LOCAL, OUTSIDE, SHADOW, T_FG,
+        T_LOOSE,
     };
     use crate::bgs::{ThermalConfig, ThermalFrame, ThermalModel};
     use crate::fuse::sample::bilinear;
@@ -1262,27 +1285,38 @@ mod tests {
         assert!(at_edge > ThermalConfig::default().z_threshold, "{at_edge}");
     }
 
-    /// The hull fill as first written: each row, then each column walked down its stride.
-    fn hull_fill_by_lines(f: &mut [bool], flags: &[u8], w: usize, h: usize, max_gap: usize) {
+    /// The hull fill as first written: each row, then each column walked down its stride,
+    /// marking the gaps; then the thermal pixels in a gap of either, and with `outside_holes`
+    /// the colour mask's pixels beyond the view in a gap of both.
+    fn hull_fill_by_lines(
+        f: &mut [bool],
+        flags: &[u8],
+        (w, h): (usize, usize),
+        max_gap: usize,
+        outside_holes: bool,
+    ) {
         let src = f.to_vec();
-        let mut fill_line = |first: usize, stride: usize, len: usize| {
+        let gaps = |first: usize, stride: usize, len: usize, gap: &mut [bool]| {
             let mut last: Option<usize> = None;
             for k in 0..len {
                 if src[first + k * stride] {
                     if let Some(l) = last {
                         if k - l > 1 && k - l - 1 <= max_gap {
-                            for m in l + 1..k {
-                                let i = first + m * stride;
-                                f[i] |= flags[i] & T_FG != 0;
-                            }
+                            (l + 1..k).for_each(|m| gap[first + m * stride] = true);
                         }
                     }
                     last = Some(k);
                 }
             }
         };
-        (0..h).for_each(|y| fill_line(y * w, 1, w));
-        (0..w).for_each(|x| fill_line(x, w, h));
+        let (mut rows, mut cols) = (vec![false; f.len()], vec![false; f.len()]);
+        (0..h).for_each(|y| gaps(y * w, 1, w, &mut rows));
+        (0..w).for_each(|x| gaps(x, w, h, &mut cols));
+        for i in 0..f.len() {
+            let local = flags[i] & (OUTSIDE | LOCAL) == OUTSIDE | LOCAL;
+            f[i] |= (flags[i] & T_FG != 0) & (rows[i] | cols[i])
+                | outside_holes & local & rows[i] & cols[i];
+        }
     }
 
     /// Region growing as first written: per pixel, with bounds tests.
@@ -1322,7 +1356,8 @@ mod tests {
         #[test]
         fn hull_fill_and_growing_equal_their_per_line_and_per_pixel_forms(
             w in 1usize..40, h in 1usize..40, gap in 0usize..12, steps in 0u32..4,
-            cells in proptest::collection::vec((proptest::bool::weighted(0.3), 0u8..32), 1600),
+            holes in proptest::bool::ANY,
+            cells in proptest::collection::vec((proptest::bool::weighted(0.3), 0u8..128), 1600),
         ) {
             let n = w * h;
             let f: Vec<bool> = cells[..n].iter().map(|c| c.0).collect();
@@ -1333,8 +1368,8 @@ mod tests {
                 ..RoiScratch::default()
             };
             let mut want = f;
-            hull_fill(&mut s, w, h, gap);
-            hull_fill_by_lines(&mut want, &flags, w, h, gap);
+            hull_fill(&mut s, w, h, gap, holes);
+            hull_fill_by_lines(&mut want, &flags, (w, h), gap, holes);
             proptest::prop_assert_eq!(&s.f, &want);
             grow_into(&mut s, w, h, steps);
             grow_by_pixels(&mut want, &flags, w, h, steps);
