@@ -734,7 +734,10 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
             // rule runs twice more there (fusion.edge_outside_join_ratio; F1 0.9709; seeds 2
             // and 3: 1.83 and 1.89 %); 1.15 % since shadow-like pixels need three tenths of
             // the body's warmth, not a fifth (fusion.shadow_min_warmth; F1 0.9724, shadows 10.4
-            // -> 8.6 %, chair 4.0 -> 2.9 %; seeds 2 and 3: 1.87 and 1.92 %).
+            // -> 8.6 %, chair 4.0 -> 2.9 %; seeds 2 and 3: 1.87 and 1.92 %); 1.15 % since
+            // colour beyond the view counts only near its cleaned mask
+            // (fusion.outside_support_px); 1.14 % since the hull fill takes that mask for holes
+            // beyond the view (fusion.hull_outside_holes; seeds 2 and 3: 1.85 and 1.91 %).
             max_fnr: 0.02,
             max_fnr_in_view: 0.02,
             max_fpr_vs_color: 1.0,
@@ -760,9 +763,9 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
 /// The boundary rule beyond the thermal view, on the whiteboard scene of the run's seed (1 in
 /// CI), whose sitting person is partly beyond it: with `fusion.edge_outside_join_ratio` 2 and
 /// `fusion.edge_outside_passes` 2 (the defaults) against the unbiased rule run once more (1,
-/// 1: the code before them). Measured on seeds 1 / 2 / 3, default against unbiased: FNR 1.15
-/// against 1.43 %, 1.87 against 2.37, 1.92 against 2.46; F1 0.9724 against 0.9713, 0.9657
-/// against 0.9635, 0.9678 against 0.9655. The bars are for seed 1 (CI).
+/// 1: the code before them). Measured on seeds 1 / 2 / 3, default against unbiased: FNR 1.14
+/// against 1.41 %, 1.85 against 2.35, 1.91 against 2.44; F1 0.9724 against 0.9714, 0.9657
+/// against 0.9636, 0.9678 against 0.9654. The bars are for seed 1 (CI).
 fn outside_join_rule(r: &Rendered, calib: &Calibration, default: &Outcome) {
     let unbiased = run(
         r,

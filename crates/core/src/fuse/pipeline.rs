@@ -257,11 +257,11 @@ pub struct FusionConfig {
     /// Widest colour hole (colour px, along a row or a column) that the thermal region fills.
     pub hull_max_gap_px: usize,
     /// Beyond the paper: where the thermal camera does not look there is no thermal region
-    /// to fill a colour hole, so the colour camera's cleaned mask (after morphology, which
-    /// closes such holes) stands in, but only inside the region: a pixel in both a row's gap
-    /// and a column's (a cast shadow beside the feet lies between them along the row only).
-    /// Dark clothes there are the background's colour, darker, which the per-pixel test calls
-    /// shadow. false: the thermal region alone (the previous masks, bit for bit). true: `stress`
+    /// to fill a colour hole, so the colour camera's cleaned mask stands in, but only inside
+    /// the region: a pixel in both a row's gap and a column's (a cast shadow beside the feet
+    /// lies between them along the row only). Dark clothes there are the background's colour,
+    /// darker, which the per-pixel test calls shadow, while the codebook's own test (behind
+    /// the local mask) calls what is darker than α of the background's brightness foreground. false: the thermal region alone (the previous masks, bit for bit). true: `stress`
     /// FNR 1.47 -> 1.35 %, 2.24 -> 2.13, 1.90 -> 1.68 % on seeds 1 / 2 / 3 (README).
     pub hull_outside_holes: bool,
     /// Camouflage rule: a trusted track whose fused pixels are fewer than this fraction of its
