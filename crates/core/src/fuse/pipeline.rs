@@ -517,24 +517,25 @@ impl FusionConfig {
                 format!("{}; must be within [1, {MAX_WINDOW}]", d.window),
             ));
         }
-        if self.edge_outside_passes > MAX_OUTSIDE_PASSES {
-            return Err(Error::invalid(
+        let counts = [
+            (
                 "fusion.edge_outside_passes",
-                format!(
-                    "{}; must be within [0, {MAX_OUTSIDE_PASSES}]",
-                    self.edge_outside_passes
-                ),
-            ));
-        }
-        if self.outside_support_px > crate::blobs::morphology::MAX_RADIUS {
-            return Err(Error::invalid(
+                self.edge_outside_passes,
+                MAX_OUTSIDE_PASSES,
+            ),
+            (
                 "fusion.outside_support_px",
-                format!(
-                    "{}; must be within [0, {}]",
-                    self.outside_support_px,
-                    crate::blobs::morphology::MAX_RADIUS
-                ),
-            ));
+                self.outside_support_px,
+                crate::blobs::morphology::MAX_RADIUS,
+            ),
+        ];
+        for (key, v, max) in counts {
+            if v > max {
+                return Err(Error::invalid(
+                    key,
+                    format!("{v}; must be within [0, {max}]"),
+                ));
+            }
         }
         if self.edge_outside_join_ratio > MAX_OUTSIDE_JOIN_RATIO {
             return Err(Error::invalid(

@@ -472,13 +472,14 @@ impl Pipeline {
                 };
                 *fl |= (C_FG * c_fg as u8) | (SHADOW * shadowed as u8);
                 if *fl & OUTSIDE != 0 {
-                    *fl |= LOCAL * local_c.get(x, y) as u8;
+                    let on_mask = local_c.get(x, y);
+                    *fl |= LOCAL * on_mask as u8;
                     // Colour alone, without thermal to veto a shadow: shadow-like is background;
                     // nor to veto noise: far from the colour camera's cleaned mask, too.
                     let alone = c_fg
                         && !shadowed
                         && !self.deep_shadow_alone(x, y, color_rgb(color, x, y))
-                        && near_mask(local_c, x, y, radius);
+                        && (on_mask || near_mask(local_c, x, y, radius));
                     *fl |= (T_FG | T_LOOSE) * alone as u8;
                 }
             }
