@@ -39,7 +39,7 @@ const DOC: &[(&str, &str, &str)] = &[
     ("fusion", "edge_outside_join_ratio", "beyond the paper: where the thermal camera does not look, a pixel beside the mask joins in that rule when its colour is nearer the person's than this many times its distance to the background (a blend from a 1/(1+ratio) share of person; colour is the only witness there); 1 = nearer wins, as inside the view; below 1 against joining; at most 100"),
     ("fusion", "hull_min_support", "beyond the paper: least fraction of an object's thermal pixels colour must confirm before thermal fills its colour holes"),
     ("fusion", "hull_max_gap_px", "beyond the paper: widest colour hole (row or column, colour px) the thermal region fills"),
-    ("fusion", "hull_outside_holes", "beyond the paper: where the thermal camera does not look, the hull fill takes the colour camera's cleaned mask instead of the thermal region, in holes only (a pixel in both a row's and a column's gap); false = thermal only"),
+    ("fusion", "hull_outside_holes", "beyond the paper: where the thermal camera does not look, the hull fill takes the colour camera's cleaned mask instead of the thermal region, in holes only (a pixel in both a row's and a column's gap), in an object's region and over a colour blob no thermal blob matched; false = thermal only"),
     ("fusion", "camouflage_ratio", "beyond the paper: a trusted track whose fused pixels fall below this fraction of its thermal pixels keeps its thermal pixels"),
     ("fusion", "camouflage_min_travel", "... trusted once it has moved this many of its own widths"),
     ("fusion", "camouflage_min_aspect", "... and is at least this many times taller than wide"),

@@ -413,7 +413,7 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0x6a7dbebc0c9119f7),
+    ("stress", "fused", 0xe487a8cd90680b00),
     ("stress", "color", 0x8f5d59c188549cbd),
     ("stress", "thermal", 0x524b6be8aba0cf9b),
     ("stress", "warp", 0x4b083daad6b88e50),
@@ -580,7 +580,8 @@ fn stress_scene_fused_against_every_baseline() {
             // 0.96 %, F1 0.896; since colour beyond the view counts only near its cleaned mask
             // (fusion.outside_support_px): 1.47 %, 0.97 %, F1 0.907; since the hull fill takes
             // that mask for holes beyond the view (fusion.hull_outside_holes): 1.35 %, 0.97 %,
-            // F1 0.907.
+            // F1 0.907; since it does so over colour-only blobs too: 1.35 %, 0.97 %, F1 0.907
+            // (seeds 2 / 3: FNR 2.13 -> 2.06 %, 1.68 -> 1.65).
             max_fnr: 0.02,
             max_fnr_in_view: 0.02,
             max_fpr_vs_color: 0.3,
@@ -648,8 +649,8 @@ fn stress_scene_with_a_sunlit_floor_patch() {
 /// without it -> with it: shadow kept beyond 1 px 9.03 -> 5.49 %, 8.32 -> 5.39, 9.52 -> 5.43;
 /// FNR 1.41 -> 1.48 %, 2.18 -> 2.24, 1.77 -> 1.88; F1 0.8895 -> 0.8963, 0.8937 -> 0.8991,
 /// 0.8871 -> 0.8946. `fusion.outside_shadow_min_ratio` (off by default) then lowers the
-/// shadow floor for every pixel there, linked or not: 5.45 -> 4.09 % on seed 1, for FNR
-/// 1.35 -> 1.51 % (dark clothes of people the thermal camera does not see; measured with
+/// shadow floor for every pixel there, linked or not: 5.51 -> 4.09 % on seed 1, for FNR
+/// 1.35 -> 1.49 % (dark clothes of people the thermal camera does not see; measured with
 /// the boundary rule's bias beyond the view, `fusion.shadow_min_warmth = 0.3`,
 /// `fusion.outside_support_px = 3` and `fusion.hull_outside_holes`).
 fn outside_shadow_rules(r: &Rendered, calib: &Calibration, default: &Outcome) {
@@ -796,8 +797,8 @@ fn outside_join_rule(r: &Rendered, calib: &Calibration, default: &Outcome) {
 
 /// Other seeds, fused only: the issue's FNR target (2 % over the whole frame) holds on the
 /// whiteboard scene's seeds 2 and 3 and the stress scene's seed 3 too, not on seed 1 alone
-/// (measured 1.85, 1.91 and 1.68 %, true calibration; `FUSION_SEED=N` runs every method and
-/// bar on a seed). Stress seed 2 (2.13 %) does not meet it: see the README.
+/// (measured 1.85, 1.91 and 1.65 %, true calibration; `FUSION_SEED=N` runs every method and
+/// bar on a seed). Stress seed 2 (2.06 %) does not meet it: see the README.
 #[test]
 fn fnr_target_holds_on_other_seeds() {
     for (name, seed) in [("whiteboard", 2), ("whiteboard", 3), ("stress", 3)] {

@@ -261,8 +261,12 @@ pub struct FusionConfig {
     /// the region: a pixel in both a row's gap and a column's (a cast shadow beside the feet
     /// lies between them along the row only). Dark clothes there are the background's colour,
     /// darker, which the per-pixel test calls shadow, while the codebook's own test (behind
-    /// the local mask) calls what is darker than α of the background's brightness foreground. false: the thermal region alone (the previous masks, bit for bit). true: `stress`
-    /// FNR 1.47 -> 1.35 %, 2.24 -> 2.13, 1.90 -> 1.68 % on seeds 1 / 2 / 3 (README).
+    /// the local mask) calls what is darker than α of the background's brightness foreground.
+    /// The same holds over a colour blob that no thermal blob matched (a person the thermal
+    /// camera does not see): its own pixels that colour rejects fill where they lie in both
+    /// gaps of the pixels colour keeps. false: the thermal region alone (the previous masks,
+    /// bit for bit). true: `stress` FNR 1.47 -> 1.35 %, 2.24 -> 2.06, 1.90 -> 1.65 % on seeds
+    /// 1 / 2 / 3 (README).
     pub hull_outside_holes: bool,
     /// Camouflage rule: a trusted track whose fused pixels are fewer than this fraction of its
     /// thermal pixels keeps its thermal pixels.
@@ -955,10 +959,11 @@ impl Pipeline {
                     }
                 }
             }
-            self.scratch = scratch;
             if self.method == Method::Fused {
-                self.colour_beyond_thermal(color, &blobs_c, &registered, (tw, th), &mut out);
+                let frame = (color, (tw, th));
+                self.colour_beyond_thermal(frame, &blobs_c, &registered, &mut scratch, &mut out);
             }
+            self.scratch = scratch;
         }
         self.z_img = z_img;
         let mut fused = Mask::new(cw, ch);
@@ -1329,13 +1334,15 @@ impl Pipeline {
 
     /// Colour blobs that no thermal blob matched: their pixels beyond the thermal camera's view
     /// (at the median tracked disparity) that colour calls foreground and not shadow-like join
-    /// the fused mask (see the module doc).
+    /// the fused mask (see the module doc), and, with [`FusionConfig::hull_outside_holes`],
+    /// the blob's pixels beyond the view that lie in both a row's gap and a column's of those
+    /// (dark clothes, which the per-pixel test calls shadow, as inside an object's region).
     fn colour_beyond_thermal(
         &self,
-        color: ColorFrame<'_>,
+        (color, (tw, th)): (ColorFrame<'_>, (u32, u32)),
         blobs_c: &[Blob],
         registered: &[Registered],
-        (tw, th): (u32, u32),
+        s: &mut RoiScratch,
         out: &mut Mask,
     ) {
         let unmatched: Vec<&Blob> = blobs_c
@@ -1357,7 +1364,13 @@ impl Pipeline {
             .geometry
             .object_map(d)
             .with_distort_table(self.tables.thermal_distort.as_ref());
+        let holes = self.cfg.hull_outside_holes;
         for b in unmatched {
+            let (bw, bh) = (b.bbox.width() as usize, b.bbox.height() as usize);
+            let mut any_hole = false;
+            if holes {
+                s.begin_colour_only(bw, bh);
+            }
             for sp in &b.spans {
                 for x in sp.x0..=sp.x1 {
                     let y = sp.y;
@@ -1376,9 +1389,28 @@ impl Pipeline {
                     }
                     let rgb = color_rgb(color, x, y);
                     let (fg, shadow) = self.codebook.relaxed_and_shadowed(x, y, rgb);
-                    if fg && !shadow && !self.deep_shadow_alone(x, y, rgb) {
+                    let kept = fg && !shadow && !self.deep_shadow_alone(x, y, rgb);
+                    if holes {
+                        let i = (y - b.bbox.y0) as usize * bw + (x - b.bbox.x0) as usize;
+                        s.mark_colour_only(i, kept);
+                        any_hole |= !kept;
+                    } else if kept {
                         out.set(x, y, true);
                     }
+                }
+            }
+            if !holes {
+                continue;
+            }
+            let region = if any_hole {
+                s.fill_colour_only(bw, bh, self.cfg.hull_max_gap_px)
+            } else {
+                s.kept_colour_only()
+            };
+            for (yy, row) in region.chunks(bw).enumerate() {
+                let y = b.bbox.y0 + yy as u32;
+                for (xx, _) in row.iter().enumerate().filter(|(_, k)| **k) {
+                    out.set(b.bbox.x0 + xx as u32, y, true);
                 }
             }
         }
@@ -2479,6 +2511,52 @@ mod tests {
         assert!(kept[0][1] <= 0.1, "the bay stays out: {kept:?}");
         assert!(
             kept[1].iter().all(|&k| k <= 0.1),
+            "rule off: neither joins: {kept:?}"
+        );
+    }
+
+    /// The same rule over a colour blob that no thermal blob matches (all of it beyond the
+    /// view, apart from the person's): a red frame at columns 0..6, rows 2..16, around dark
+    /// clothing (0.35 of the background's brightness) at columns 1..5, rows 4..14, fills; the
+    /// same clothing between red columns 0 and 5 only, rows 62..70 (a bay), does not, and with
+    /// the rule off neither does.
+    #[test]
+    fn beyond_the_thermal_view_a_hole_in_a_colour_only_blob_is_filled() {
+        let red = |x: u32, y: u32| {
+            (x < 6 && ((2..4).contains(&y) || (14..16).contains(&y)))
+                || ((x == 0 || x == 5) && ((4..14).contains(&y) || (62..70).contains(&y)))
+        };
+        let dark =
+            |x: u32, y: u32| (1..5).contains(&x) && ((4..14).contains(&y) || (62..70).contains(&y));
+        let paint = |x, y, b: [f32; 3]| {
+            if red(x, y) {
+                Some([200.0, 40.0, 40.0])
+            } else {
+                dark(x, y).then(|| b.map(|v| 0.35 * v))
+            }
+        };
+        let hole: Vec<(u32, u32)> = (1..5).flat_map(|x| (5..13).map(move |y| (x, y))).collect();
+        let bay: Vec<(u32, u32)> = (1..5).flat_map(|x| (63..69).map(move |y| (x, y))).collect();
+        let frame: Vec<(u32, u32)> = (0..6).flat_map(|x| (2..4).map(move |y| (x, y))).collect();
+        let mut kept = Vec::new();
+        for holes in [true, false] {
+            let cfg = FusionConfig {
+                hull_outside_holes: holes,
+                ..FusionConfig::default()
+            };
+            let groups = [hole.clone(), bay.clone(), frame.clone()];
+            let k = kept_beside_a_person_at_the_view_edge(cfg, 3..=11, &groups, paint);
+            eprintln!(
+                "hull_outside_holes {holes}: hole kept {:.3}, bay {:.3}, red frame {:.3}",
+                k[0], k[1], k[2]
+            );
+            kept.push(k);
+        }
+        assert!(kept.iter().all(|k| k[2] >= 0.9), "the red frame: {kept:?}");
+        assert!(kept[0][0] >= 0.9, "the hole joins: {kept:?}");
+        assert!(kept[0][1] <= 0.1, "the bay stays out: {kept:?}");
+        assert!(
+            kept[1][..2].iter().all(|&k| k <= 0.1),
             "rule off: neither joins: {kept:?}"
         );
     }

@@ -60,6 +60,37 @@ pub(super) struct RoiScratch {
     row_gap: Vec<bool>,
 }
 
+impl RoiScratch {
+    /// Starts a colour-only region of `w`×`h` pixels (a colour blob no thermal blob matched,
+    /// beyond the thermal view): nothing kept and nothing to fill yet.
+    pub(super) fn begin_colour_only(&mut self, w: usize, h: usize) {
+        self.f.clear();
+        self.f.resize(w * h, false);
+        self.flags.clear();
+        self.flags.resize(w * h, 0);
+    }
+
+    /// Pixel `i` of the colour-only region lies on the blob beyond the thermal view: `kept`
+    /// where colour's own answer keeps it, else a hole the fill may take.
+    pub(super) fn mark_colour_only(&mut self, i: usize, kept: bool) {
+        self.f[i] = kept;
+        self.flags[i] = (OUTSIDE | LOCAL) * !kept as u8;
+    }
+
+    /// The hull fill's rule beyond the view over the colour-only region (no pixel has a
+    /// thermal answer, so only the blob's holes in both a row's and a column's gap fill), and
+    /// the region's pixels after it, row by row.
+    pub(super) fn fill_colour_only(&mut self, w: usize, h: usize, max_gap: usize) -> &[bool] {
+        hull_fill(self, w, h, max_gap, true);
+        &self.f
+    }
+
+    /// The colour-only region's kept pixels, row by row (no hole to fill).
+    pub(super) fn kept_colour_only(&self) -> &[bool] {
+        &self.f
+    }
+}
+
 /// The frame pair and the thermal camera's local mask, as Algorithm 2 reads them.
 #[derive(Clone, Copy)]
 pub(super) struct FrameRefs<'a> {
