@@ -37,6 +37,16 @@ impl BBox {
     pub fn height(&self) -> u32 {
         self.y1 - self.y0 + 1
     }
+    /// Pixel (x, y) of the box (inside it) as an index into a grid over the box, row by row
+    /// from its top-left.
+    pub(crate) fn index_of(&self, x: u32, y: u32) -> usize {
+        (y - self.y0) as usize * self.width() as usize + (x - self.x0) as usize
+    }
+    /// The pixel at grid index `i` ([`Self::index_of`]'s inverse).
+    pub(crate) fn pixel_at(&self, i: usize) -> (u32, u32) {
+        let w = self.width() as usize;
+        (self.x0 + (i % w) as u32, self.y0 + (i / w) as u32)
+    }
 }
 
 /// Where one image row enters and leaves a blob.
@@ -216,6 +226,29 @@ pub fn blobs(mask: &Mask, config: BlobConfig) -> Result<Vec<Blob>> {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    #[test]
+    fn a_box_grid_index_is_row_by_row_from_the_top_left_and_back() {
+        let b = BBox {
+            x0: 3,
+            y0: 7,
+            x1: 6,
+            y1: 9,
+        };
+        assert_eq!(b.index_of(3, 7), 0);
+        assert_eq!(b.index_of(4, 7), 1);
+        assert_eq!(b.index_of(3, 8), 4);
+        assert_eq!(b.index_of(6, 9), 11);
+        let mut seen = Vec::new();
+        for y in 7..=9 {
+            for x in 3..=6 {
+                let i = b.index_of(x, y);
+                assert_eq!(b.pixel_at(i), (x, y));
+                seen.push(i);
+            }
+        }
+        assert_eq!(seen, (0..12).collect::<Vec<_>>());
+    }
 
     fn mask_from(rows: &[&str]) -> Mask {
         let mut m = Mask::new(rows[0].len() as u32, rows.len() as u32);

@@ -25,6 +25,9 @@
 //!   view at the median tracked disparity (the range's middle before any). A person walking out
 //!   of the thermal camera's narrower view is kept while colour still sees them; a colour blob
 //!   inside the thermal view with no thermal partner (a highlight) stays out, as in the paper.
+//!   With [`FusionConfig::hull_outside_holes`] (on), a pixel there that colour rejects still
+//!   joins where it lies in a gap (at most [`FusionConfig::hull_max_gap_px`]) of both its row
+//!   and its column of the pixels colour keeps (dark clothes), in either case.
 //! - Beyond the paper: the observation of a person alone is refined on the image edges before
 //!   eq. 7 (see `super::edge_align`), and a histogram mode that no track claims gets its own
 //!   part of the region only in a blob that two or more tracks share (in a blob of one track
@@ -292,7 +295,7 @@ pub struct FusionConfig {
     /// brightness is a shadow too (below the codebook's own `shadow_min_ratio`: a deep cast
     /// shadow reaches below that floor, but so do dark clothes). At or above the codebook's
     /// floor (the default): off. 0.15 takes the shadow that survives in `stress` from 5.5 to
-    /// 4.1 % for +0.2 points of FNR (README).
+    /// 4.1 % for about +0.15 points of FNR (README).
     pub outside_shadow_min_ratio: f64,
     /// Beyond the paper: where the thermal camera does not look, a fused pixel that no chain
     /// of such pixels (8-connected) links to the region's fused pixels inside the view, and
@@ -1391,8 +1394,7 @@ impl Pipeline {
                     let (fg, shadow) = self.codebook.relaxed_and_shadowed(x, y, rgb);
                     let kept = fg && !shadow && !self.deep_shadow_alone(x, y, rgb);
                     if holes {
-                        let i = (y - b.bbox.y0) as usize * bw + (x - b.bbox.x0) as usize;
-                        s.mark_colour_only(i, kept);
+                        s.mark_colour_only(b.bbox.index_of(x, y), kept);
                         any_hole |= !kept;
                     } else if kept {
                         out.set(x, y, true);
@@ -1407,11 +1409,9 @@ impl Pipeline {
             } else {
                 s.kept_colour_only()
             };
-            for (yy, row) in region.chunks(bw).enumerate() {
-                let y = b.bbox.y0 + yy as u32;
-                for (xx, _) in row.iter().enumerate().filter(|(_, k)| **k) {
-                    out.set(b.bbox.x0 + xx as u32, y, true);
-                }
+            for (i, _) in region.iter().enumerate().filter(|(_, k)| **k) {
+                let (x, y) = b.bbox.pixel_at(i);
+                out.set(x, y, true);
             }
         }
     }
@@ -2516,18 +2516,20 @@ mod tests {
     }
 
     /// The same rule over a colour blob that no thermal blob matches (all of it beyond the
-    /// view, apart from the person's): a red frame at columns 0..6, rows 2..16, around dark
-    /// clothing (0.35 of the background's brightness) at columns 1..5, rows 4..14, fills; the
-    /// same clothing between red columns 0 and 5 only, rows 62..70 (a bay), does not, and with
-    /// the rule off neither does.
+    /// view, apart from the person's): a red frame at columns 1..6, rows 2..16, around dark
+    /// clothing (0.35 of the background's brightness) at columns 2..5, rows 4..14, fills; the
+    /// same clothing between red columns 1 and 5 only, rows 62..70 (a bay), does not, and with
+    /// the rule off neither does, and nothing beside the blob joins. (The local mask's closing
+    /// takes column 0 into the blob against the image's edge, so its box starts at 0 here;
+    /// the box's grid offsets are tested on their own in `blobs`.)
     #[test]
     fn beyond_the_thermal_view_a_hole_in_a_colour_only_blob_is_filled() {
         let red = |x: u32, y: u32| {
-            (x < 6 && ((2..4).contains(&y) || (14..16).contains(&y)))
-                || ((x == 0 || x == 5) && ((4..14).contains(&y) || (62..70).contains(&y)))
+            ((1..6).contains(&x) && ((2..4).contains(&y) || (14..16).contains(&y)))
+                || ((x == 1 || x == 5) && ((4..14).contains(&y) || (62..70).contains(&y)))
         };
         let dark =
-            |x: u32, y: u32| (1..5).contains(&x) && ((4..14).contains(&y) || (62..70).contains(&y));
+            |x: u32, y: u32| (2..5).contains(&x) && ((4..14).contains(&y) || (62..70).contains(&y));
         let paint = |x, y, b: [f32; 3]| {
             if red(x, y) {
                 Some([200.0, 40.0, 40.0])
@@ -2535,24 +2537,32 @@ mod tests {
                 dark(x, y).then(|| b.map(|v| 0.35 * v))
             }
         };
-        let hole: Vec<(u32, u32)> = (1..5).flat_map(|x| (5..13).map(move |y| (x, y))).collect();
-        let bay: Vec<(u32, u32)> = (1..5).flat_map(|x| (63..69).map(move |y| (x, y))).collect();
-        let frame: Vec<(u32, u32)> = (0..6).flat_map(|x| (2..4).map(move |y| (x, y))).collect();
+        let hole: Vec<(u32, u32)> = (2..5).flat_map(|x| (5..13).map(move |y| (x, y))).collect();
+        let bay: Vec<(u32, u32)> = (2..5).flat_map(|x| (63..69).map(move |y| (x, y))).collect();
+        // The frame's top rows and right column, and the background just right of it.
+        let frame: Vec<(u32, u32)> = ((1..6).flat_map(|x| (2..4).map(move |y| (x, y))))
+            .chain((4..14).map(|y| (5, y)))
+            .collect();
+        let beside: Vec<(u32, u32)> = (6..9).flat_map(|x| (2..16).map(move |y| (x, y))).collect();
         let mut kept = Vec::new();
         for holes in [true, false] {
             let cfg = FusionConfig {
                 hull_outside_holes: holes,
                 ..FusionConfig::default()
             };
-            let groups = [hole.clone(), bay.clone(), frame.clone()];
+            let groups = [hole.clone(), bay.clone(), frame.clone(), beside.clone()];
             let k = kept_beside_a_person_at_the_view_edge(cfg, 3..=11, &groups, paint);
             eprintln!(
-                "hull_outside_holes {holes}: hole kept {:.3}, bay {:.3}, red frame {:.3}",
-                k[0], k[1], k[2]
+                "hull_outside_holes {holes}: hole kept {:.3}, bay {:.3}, red frame {:.3}, \
+                 beside it {:.3}",
+                k[0], k[1], k[2], k[3]
             );
             kept.push(k);
         }
-        assert!(kept.iter().all(|k| k[2] >= 0.9), "the red frame: {kept:?}");
+        assert!(
+            kept.iter().all(|k| k[2] >= 0.9 && k[3] <= 0.05),
+            "the red frame, and nothing beside it: {kept:?}"
+        );
         assert!(kept[0][0] >= 0.9, "the hole joins: {kept:?}");
         assert!(kept[0][1] <= 0.1, "the bay stays out: {kept:?}");
         assert!(
