@@ -1367,13 +1367,13 @@ impl Pipeline {
             .geometry
             .object_map(d)
             .with_distort_table(self.tables.thermal_distort.as_ref());
-        let holes = self.cfg.hull_outside_holes;
+        let max_gap = self
+            .cfg
+            .hull_outside_holes
+            .then_some(self.cfg.hull_max_gap_px);
         for b in unmatched {
             let (bw, bh) = (b.bbox.width() as usize, b.bbox.height() as usize);
-            let mut any_hole = false;
-            if holes {
-                s.begin_colour_only(bw, bh);
-            }
+            s.begin_colour_only(bw, bh);
             for sp in &b.spans {
                 for x in sp.x0..=sp.x1 {
                     let y = sp.y;
@@ -1393,22 +1393,10 @@ impl Pipeline {
                     let rgb = color_rgb(color, x, y);
                     let (fg, shadow) = self.codebook.relaxed_and_shadowed(x, y, rgb);
                     let kept = fg && !shadow && !self.deep_shadow_alone(x, y, rgb);
-                    if holes {
-                        s.mark_colour_only(b.bbox.index_of(x, y), kept);
-                        any_hole |= !kept;
-                    } else if kept {
-                        out.set(x, y, true);
-                    }
+                    s.mark_colour_only(b.bbox.index_of(x, y), kept);
                 }
             }
-            if !holes {
-                continue;
-            }
-            let region = if any_hole {
-                s.fill_colour_only(bw, bh, self.cfg.hull_max_gap_px)
-            } else {
-                s.kept_colour_only()
-            };
+            let region = s.fill_colour_only(bw, bh, max_gap);
             for (i, _) in region.iter().enumerate().filter(|(_, k)| **k) {
                 let (x, y) = b.bbox.pixel_at(i);
                 out.set(x, y, true);
@@ -2463,6 +2451,22 @@ mod tests {
         );
     }
 
+    /// A `paint` for [`kept_beside_a_person_at_the_view_edge`]: the person's red where `red`,
+    /// else dark clothing (0.35 of the background's brightness, which the per-pixel test calls
+    /// shadow) where `dark`.
+    fn red_or_dark(
+        red: impl Fn(u32, u32) -> bool + Copy,
+        dark: impl Fn(u32, u32) -> bool + Copy,
+    ) -> impl Fn(u32, u32, [f32; 3]) -> Option<[f32; 3]> + Copy {
+        move |x, y, b| {
+            if red(x, y) {
+                Some([200.0, 40.0, 40.0])
+            } else {
+                dark(x, y).then(|| b.map(|v| 0.35 * v))
+            }
+        }
+    }
+
     /// Beyond the thermal view the hull fill takes the colour camera's cleaned mask for a hole
     /// (`hull_outside_holes`): dark clothing there (0.35 of the background's brightness, which
     /// the per-pixel test calls shadow) enclosed by the person along both its rows and its
@@ -2479,13 +2483,7 @@ mod tests {
         let dark = |x: u32, y: u32| {
             (2..6).contains(&x) && ((24..34).contains(&y) || (44..54).contains(&y))
         };
-        let paint = |x, y, b: [f32; 3]| {
-            if red(x, y) {
-                Some([200.0, 40.0, 40.0])
-            } else {
-                dark(x, y).then(|| b.map(|v| 0.35 * v))
-            }
-        };
+        let paint = red_or_dark(red, dark);
         let hole: Vec<(u32, u32)> = (2..6).flat_map(|x| (25..33).map(move |y| (x, y))).collect();
         let bay: Vec<(u32, u32)> = (2..6).flat_map(|x| (45..53).map(move |y| (x, y))).collect();
         let mut kept = Vec::new();
@@ -2530,13 +2528,7 @@ mod tests {
         };
         let dark =
             |x: u32, y: u32| (2..5).contains(&x) && ((4..14).contains(&y) || (62..70).contains(&y));
-        let paint = |x, y, b: [f32; 3]| {
-            if red(x, y) {
-                Some([200.0, 40.0, 40.0])
-            } else {
-                dark(x, y).then(|| b.map(|v| 0.35 * v))
-            }
-        };
+        let paint = red_or_dark(red, dark);
         let hole: Vec<(u32, u32)> = (2..5).flat_map(|x| (5..13).map(move |y| (x, y))).collect();
         let bay: Vec<(u32, u32)> = (2..5).flat_map(|x| (63..69).map(move |y| (x, y))).collect();
         // The frame's top rows and right column, and the background just right of it.

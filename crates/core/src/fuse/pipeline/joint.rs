@@ -77,16 +77,20 @@ impl RoiScratch {
         self.flags[i] = (OUTSIDE | LOCAL) * !kept as u8;
     }
 
-    /// The hull fill's rule beyond the view over the colour-only region (no pixel has a
-    /// thermal answer, so only the blob's holes in both a row's and a column's gap fill), and
-    /// the region's pixels after it, row by row.
-    pub(super) fn fill_colour_only(&mut self, w: usize, h: usize, max_gap: usize) -> &[bool] {
-        hull_fill(self, w, h, max_gap, true);
-        &self.f
-    }
-
-    /// The colour-only region's kept pixels, row by row (no hole to fill).
-    pub(super) fn kept_colour_only(&self) -> &[bool] {
+    /// With `max_gap`, the hull fill's rule beyond the view over the colour-only region (no
+    /// pixel has a thermal answer, so only the blob's holes in both a row's and a column's gap
+    /// fill; skipped where colour rejected none); then the region's pixels, row by row.
+    pub(super) fn fill_colour_only(
+        &mut self,
+        w: usize,
+        h: usize,
+        max_gap: Option<usize>,
+    ) -> &[bool] {
+        if let Some(gap) = max_gap {
+            if self.flags.iter().any(|&fl| fl != 0) {
+                hull_fill(self, w, h, gap, true);
+            }
+        }
         &self.f
     }
 }
