@@ -125,6 +125,7 @@ impl Bits {
     }
 
     /// Everything outside the image (guards, guard rows, bits past the width) to `fill`.
+    #[inline(always)]
     fn set_outside(&mut self, fill: u64) {
         let (s, g, words, h) = (self.stride, self.guard_rows, self.words, self.h);
         let tail = self.w % 64;
@@ -142,6 +143,7 @@ impl Bits {
     }
 
     /// Packs rows `rows` of a mask (its codes are 0 and 255 only) as a mask of those rows.
+    #[inline(always)]
     fn pack(&mut self, m: &Mask, rows: std::ops::Range<usize>, guard_rows: usize) {
         let w = m.width() as usize;
         self.shape(w, rows.len(), guard_rows);
@@ -173,6 +175,7 @@ impl Bits {
     }
 
     /// Writes the packed pixels into rows `first..` of a mask of the same width (0 / 255).
+    #[inline(always)]
     fn unpack(&self, m: &mut Mask, first: usize) {
         let w = self.w;
         if w == 0 {
@@ -307,10 +310,31 @@ impl Morphology {
                 want_w: src.width(),
                 want_h: src.height(),
             })?;
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            unsafe { self.chain_avx2(src, dst, ops) };
+            return Ok(());
+        }
+        self.chain_packed(src, dst, ops);
+        Ok(())
+    }
+
+    /// [`Self::chain_packed`] compiled for AVX2 (the same word operations, wider; the packing
+    /// loops gain most).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn chain_avx2(&mut self, src: &Mask, dst: &mut Mask, ops: &[Op]) {
+        self.chain_packed(src, dst, ops)
+    }
+
+    /// The body of [`Self::chain`], on masks of one size.
+    #[inline(always)]
+    fn chain_packed(&mut self, src: &Mask, dst: &mut Mask, ops: &[Op]) {
         // Only the rows that the result can differ from background in are packed and run.
         let Some(rows) = self.reach(src, ops) else {
             dst.fill(false);
-            return Ok(());
+            return;
         };
         let w = src.width() as usize;
         let raw = dst.as_raw_mut();
@@ -324,7 +348,6 @@ impl Morphology {
         }
         a.unpack(dst, rows.start);
         (self.a, self.b) = (a, b);
-        Ok(())
     }
 
     /// The rows of `src` that `ops` must run over for an exact result: those of its
@@ -336,6 +359,7 @@ impl Morphology {
     /// the rows beyond the cut as foreground, where the whole mask has background) reaches
     /// only pixels that are background already and stay so, since the element holds its
     /// centre. At the image's own edges the cut is the image's.
+    #[inline(always)]
     fn reach(&self, src: &Mask, ops: &[Op]) -> Option<std::ops::Range<usize>> {
         let w = src.width() as usize;
         if w == 0 {
@@ -354,6 +378,7 @@ impl Morphology {
     /// One erosion or dilation of `src` into `out`: each distinct half-width's row filter
     /// over the whole buffer, then the AND (OR) of the filtered planes at the element's row
     /// offsets.
+    #[inline(always)]
     fn step(&mut self, src: &mut Bits, out: &mut Bits, op: Op) {
         let fill = if op == Op::Erode { !0u64 } else { 0 };
         src.set_outside(fill);
@@ -384,6 +409,7 @@ impl Morphology {
 /// Word `i` of `out` = AND (erode) or OR (dilate), per pixel, of the packed words' pixels
 /// `x − hw ..= x + hw`, along the buffer (the guard words end each row; the first and last
 /// [`GUARD`] words, guards themselves, are copied).
+#[inline(always)]
 fn row_filter(inp: &[u64], out: &mut [u64], hw: usize, op: Op) {
     let n = inp.len().min(out.len());
     out[..n].copy_from_slice(&inp[..n]);

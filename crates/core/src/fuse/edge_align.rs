@@ -77,6 +77,7 @@ pub(crate) struct EdgeSearch<'a> {
 }
 
 /// The disparity within the window whose mapped thermal edges best meet the colour edges.
+#[inline(always)]
 pub(crate) fn edge_disparity(
     inputs: &EdgeInputs<'_>,
     search: &EdgeSearch<'_>,

@@ -1023,6 +1023,36 @@ impl Pipeline {
         ids_t: &[Vec<u32>],
         edges: Option<&EdgeInputs<'_>>,
     ) -> Vec<Registered> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.register_avx2(blobs_c, blobs_t, ids_t, edges) };
+        }
+        self.register_body(blobs_c, blobs_t, ids_t, edges)
+    }
+
+    /// [`Self::register`] compiled for AVX2, the edge search inlined into it (the same IEEE
+    /// operations, wider where the compiler vectorises; the fusion goldens pin the results).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn register_avx2(
+        &mut self,
+        blobs_c: &[Blob],
+        blobs_t: &[Blob],
+        ids_t: &[Vec<u32>],
+        edges: Option<&EdgeInputs<'_>>,
+    ) -> Vec<Registered> {
+        self.register_body(blobs_c, blobs_t, ids_t, edges)
+    }
+
+    #[inline(always)]
+    fn register_body(
+        &mut self,
+        blobs_c: &[Blob],
+        blobs_t: &[Blob],
+        ids_t: &[Vec<u32>],
+        edges: Option<&EdgeInputs<'_>>,
+    ) -> Vec<Registered> {
         let mut edge_scratch = std::mem::take(&mut self.edge_scratch);
         let rect_c: Vec<BoundarySegments<RectPx>> = blobs_c
             .iter()

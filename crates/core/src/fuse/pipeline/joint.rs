@@ -139,6 +139,40 @@ impl Pipeline {
         s: &mut RoiScratch,
         out: &mut Mask,
     ) -> (Vec<Option<[u32; 4]>>, Option<f32>) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked just above).
+            return unsafe { self.fuse_object_avx2(frame, roi, reg, s, out) };
+        }
+        self.fuse_object_body(frame, roi, reg, s, out)
+    }
+
+    /// [`Self::fuse_object`] compiled for AVX2, with the passes it makes over the region
+    /// inlined into it: the same IEEE operations, wider where the compiler vectorises (no FMA:
+    /// LLVM does not contract Rust's `a * b + c`), so the masks are bit for bit the baseline
+    /// build's (the fusion goldens pin them).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn fuse_object_avx2(
+        &self,
+        frame: FrameRefs<'_>,
+        roi: [u32; 4],
+        reg: &Registered,
+        s: &mut RoiScratch,
+        out: &mut Mask,
+    ) -> (Vec<Option<[u32; 4]>>, Option<f32>) {
+        self.fuse_object_body(frame, roi, reg, s, out)
+    }
+
+    #[inline(always)]
+    fn fuse_object_body(
+        &self,
+        frame: FrameRefs<'_>,
+        roi: [u32; 4],
+        reg: &Registered,
+        s: &mut RoiScratch,
+        out: &mut Mask,
+    ) -> (Vec<Option<[u32; 4]>>, Option<f32>) {
         let FrameRefs {
             color,
             thermal,
@@ -263,6 +297,7 @@ impl Pipeline {
     /// track last had: otherwise a trusted track that the thermal tracker has handed to the
     /// chair its person just left (they walk off, the chair's blob is the nearer) would keep the
     /// whole chair. With neither, any first-tier pixel joins.
+    #[inline(always)]
     fn camouflage_fill(&self, reg: &Registered, s: &mut RoiScratch, warmth: Option<f32>) {
         let z_min = warmth.map_or(0.0, |w| w * self.cfg.camouflage_min_warmth as f32);
         for (((f, &fl), &k), &z) in s.f.iter_mut().zip(&s.flags).zip(&s.part_of).zip(&s.z) {
@@ -278,6 +313,7 @@ impl Pipeline {
     /// pixels where the raised test fires, and the colour is brighter or darker than the
     /// background codeword by the configured fraction (a pixel without a background codeword
     /// is not vetoed by colour).
+    #[inline(always)]
     fn thermal_ring(&self, color: ColorFrame<'_>, roi: [u32; 4], s: &mut RoiScratch) {
         let Some(median) = median_z_where(s, |f, fl| f & (fl & T_FG != 0)) else {
             return;
@@ -333,6 +369,7 @@ impl Pipeline {
     /// The shadow rule of [`super::FusionConfig::shadow_min_warmth`]: shadow-like pixels of
     /// the region (inside the thermal view) leave it where thermal is cooler than that
     /// fraction of the median z of its confirmed, not shadow-like pixels.
+    #[inline(always)]
     fn drop_cool_shadow(&self, s: &mut RoiScratch) {
         let Some(median) = median_z_where(s, |f, fl| f & (fl & (T_FG | SHADOW) == T_FG)) else {
             return;
@@ -345,6 +382,7 @@ impl Pipeline {
 
     /// Pass 1: where each colour pixel of the region lands in the thermal image, through the
     /// blob homography of its part.
+    #[inline(always)]
     fn map_region(&self, roi: [u32; 4], reg: &Registered, s: &mut RoiScratch) {
         let maps: Vec<_> = reg
             .parts
@@ -421,6 +459,7 @@ impl Pipeline {
     /// comparing them with the nearest pixel's Gaussian, as a first reading of eq. 8 would,
     /// fires along every static thermal edge: half a pixel off a radiator's edge is tens of σ
     /// from the nearest pixel's mean.) Over a uniform background the two readings agree.
+    #[inline(always)]
     fn thermal_tests(
         &self,
         z_img: &[f32],
@@ -472,6 +511,7 @@ impl Pipeline {
     /// Pass 3: the colour tests where pass 2 asked for them, a row at a time where the row
     /// has any: the row kernel answers every pixel from the row's first asked pixel to its
     /// last, faster than a per-pixel test answers the asked ones.
+    #[inline(always)]
     fn colour_tests(
         &self,
         color: ColorFrame<'_>,
@@ -540,6 +580,7 @@ impl Pipeline {
     /// ([`super::FusionConfig::edge_outside_passes`]): only pixels beside the mask that the
     /// thermal camera does not see are decided, and only to join. Returns whether a pixel
     /// joined.
+    #[inline(always)]
     fn refine_edges(
         &self,
         color: ColorFrame<'_>,
@@ -658,6 +699,7 @@ impl Pipeline {
 
 /// The median thermal z-score of the region's pixels that `keep(fused, flags)` selects (the
 /// upper one of an even count; `None`: there are none), gathered in the scratch's buffer.
+#[inline(always)]
 fn median_z_where(s: &mut RoiScratch, keep: impl Fn(bool, u8) -> bool) -> Option<f32> {
     // Every z is written and only the kept ones are counted: no branch on the pixels (the
     // median does not depend on the order gathered). The buffer only grows: every slot the
@@ -717,6 +759,7 @@ pub(super) fn color_rgb(frame: ColorFrame<'_>, x: u32, y: u32) -> [u8; 3] {
 /// ([`super::FusionConfig::hull_outside_holes`]), beyond the thermal view, where there is no
 /// thermal pixel, the colour camera's cleaned mask stands in, but only in a hole: a pixel in both
 /// a row's gap and a column's.
+#[inline(always)]
 fn hull_fill(s: &mut RoiScratch, w: usize, h: usize, max_gap: usize, outside_holes: bool) {
     s.prev.clear();
     s.prev.extend_from_slice(&s.f);
@@ -796,6 +839,7 @@ fn hull_fill(s: &mut RoiScratch, w: usize, h: usize, max_gap: usize, outside_hol
 /// next to their linked body: clearing the flags too (removal for good) took 0.6 points more
 /// shadow out in `stress` but cost 0.07–0.26 points more FNR (estimated calibration,
 /// seeds 1–3: 1.66 / 2.48 / 2.24 % against 1.59 / 2.31 / 1.98 %).
+#[inline(always)]
 fn drop_unlinked_outside(
     s: &mut RoiScratch,
     (color, roi, codebook): (ColorFrame<'_>, [u32; 4], &crate::bgs::CodebookModel),
@@ -926,6 +970,7 @@ fn run_ends(row: &[bool], out: &mut [u8]) {
 
 /// Grows the region by up to `steps` 4-connected pixels into the colour band: pixels both
 /// colour and the first-tier thermal test call foreground, and not shadow-like.
+#[inline(always)]
 fn grow_into(s: &mut RoiScratch, w: usize, h: usize, steps: u32) {
     // The previous state padded by one pixel of background, so that every pixel reads its
     // four neighbours without bounds tests (and the loop vectorises).
@@ -947,6 +992,7 @@ fn grow_into(s: &mut RoiScratch, w: usize, h: usize, steps: u32) {
 }
 
 /// Appends `base + k` for each nonzero `cand[k]`, eight bytes at a time (most are zero).
+#[inline(always)]
 fn push_picked(cand: &[u8], base: usize, out: &mut Vec<usize>) {
     let mut chunks = cand.chunks_exact(8);
     for (c, chunk) in (&mut chunks).enumerate() {
@@ -971,6 +1017,7 @@ type Neighbours<'a> = (((&'a bool, &'a bool), &'a bool), &'a bool);
 /// The `n` pixels of a padded plane from index `c` (its row stride `pw`), and alongside them
 /// their four neighbours as `(((up, down), left), right)`: the padding spares the bounds
 /// tests, so the loops over them vectorise.
+#[inline(always)]
 fn with_neighbours(
     p: &[bool],
     c: usize,
@@ -983,6 +1030,7 @@ fn with_neighbours(
 }
 
 /// `f` (`w` × `h`) with a border of one background pixel, into `out`.
+#[inline(always)]
 fn pad_into(f: &[bool], w: usize, h: usize, out: &mut Vec<bool>) {
     let pw = w + 2;
     out.clear();
