@@ -737,6 +737,37 @@ mod tests {
         })
     }
 
+    /// The z image where the CPU has AVX2 is the portable pass's, bit for bit, over random
+    /// means and variances (zero and tiny ones, below the floor, included) and a length that
+    /// is not a multiple of the vector width.
+    #[test]
+    fn the_z_image_is_the_portable_pass_bit_for_bit() {
+        let mut rng = Rng::new(5);
+        let n = 1003;
+        let raw: Vec<u16> = (0..n).map(|_| rng.below(65536) as u16).collect();
+        let mean: Vec<f32> = (0..n).map(|_| rng.range(0.0, 65535.0) as f32).collect();
+        let var: Vec<f32> = (0..n)
+            .map(|i| match i % 3 {
+                0 => 0.0,
+                1 => rng.range(0.0, 1e-3) as f32,
+                _ => rng.range(0.0, 1e6) as f32,
+            })
+            .collect();
+        let mut portable = Vec::new();
+        z_lanes(&raw, (&mean, &var), 0.7, &mut portable);
+        assert_eq!(portable.len(), n);
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            let mut wide = Vec::new();
+            // SAFETY: the CPU has AVX2 (checked just above).
+            unsafe { z_lanes_avx2(&raw, (&mean, &var), 0.7, &mut wide) };
+            let bits = |v: &[f32]| v.iter().map(|z| z.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&wide), bits(&portable));
+            return;
+        }
+        println!("no AVX2 on this CPU: only the portable pass ran");
+    }
+
     #[test]
     fn mean_sigma_and_eq8() {
         // Two frames 10 and 20 at every pixel: μ = 15, σ = 5.

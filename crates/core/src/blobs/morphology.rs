@@ -511,6 +511,29 @@ mod tests {
             prop_assert!(out.as_raw().iter().zip(m.as_raw()).all(|(&o, &i)| o >= i));
         }
 
+        /// The portable body and the build `chain` dispatches to (AVX2 where the CPU has it)
+        /// give the same mask, on random masks wide enough for whole and partial words.
+        #[test]
+        fn the_portable_chain_is_the_dispatched_one(
+            w in 1u32..150, h in 1u32..12, seed in any::<u64>(), se in se_strategy(),
+            opening_first in any::<bool>(),
+        ) {
+            let mut rng = crate::rng::Rng::new(seed);
+            let mut m = Mask::new(w, h);
+            for y in 0..h { for x in 0..w { m.set(x, y, rng.uniform() < 0.4); } }
+            let ops: &[Op] = if opening_first {
+                &[Op::Erode, Op::Dilate, Op::Dilate, Op::Erode]
+            } else {
+                &[Op::Dilate, Op::Erode]
+            };
+            let mut morph = Morphology::new(se).unwrap();
+            let (mut a, mut b) = (Mask::new(w, h), Mask::new(w, h));
+            morph.chain(&m, &mut a, ops).unwrap();
+            b.fill(true);
+            morph.chain_packed(&m, &mut b, ops);
+            prop_assert_eq!(a, b);
+        }
+
         /// Mostly empty masks (a few boxes), where whole rows are skipped; the same element
         /// reused across masks of two sizes.
         #[test]
