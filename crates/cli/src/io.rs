@@ -160,15 +160,14 @@ where
     write_staged(path, &encode_png(path, img)?)
 }
 
-/// [`write_png_staged`] for a 0/255 mask. Every row is filtered by `Up` (the row above
-/// subtracted): a mask's rows mostly repeat the one above, so the files are as small as the
-/// adaptive filter's (which tries all five filters on every row) at about two thirds of its
-/// encode time (1 330 against 1 329 bytes and 40 against 62 µs for a 320×240 fused mask).
+/// [`write_png_staged`] for a 0/255 mask, through the run-length encoder of
+/// [`crate::mask_png`] (`image`'s encoder for an image without pixels, whose error it gives).
 pub fn write_mask_staged(path: &Path, mask: &image::GrayImage) -> Result<()> {
-    write_staged(
-        path,
-        &encode_png_filtered(path, mask, image::codecs::png::FilterType::Up)?,
-    )
+    let bytes = match crate::mask_png::encode_gray_png(mask) {
+        Some(bytes) => bytes,
+        None => encode_png(path, mask)?,
+    };
+    write_staged(path, &bytes)
 }
 
 fn write_staged(path: &Path, bytes: &[u8]) -> Result<()> {

@@ -10,6 +10,7 @@ mod config_doc;
 #[cfg(test)]
 mod fuzz;
 mod io;
+mod mask_png;
 mod progress;
 mod report;
 mod sequence;
