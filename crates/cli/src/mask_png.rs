@@ -38,13 +38,16 @@ pub fn encode_gray_png(img: &GrayImage) -> Option<Vec<u8>> {
     // Bit depth 8, colour type 0 (grey), deflate, adaptive filtering, no interlace.
     ihdr[8..].copy_from_slice(&[8, 0, 0, 0, 0]);
     chunk(&mut out, b"IHDR", &ihdr);
-    let z = zlib_up_filtered(img.as_raw(), w as usize);
+    // Only the image's own bytes: a buffer may be longer than its rows.
+    let z = zlib_up_filtered(&img.as_raw()[..w as usize * h as usize], w as usize);
     chunk(&mut out, b"IDAT", &z);
     chunk(&mut out, b"IEND", &[]);
     Some(out)
 }
 
 fn chunk(out: &mut Vec<u8>, kind: &[u8; 4], data: &[u8]) {
+    // PNG's limit, 2³¹ − 1 bytes: a mask's stream is a few bytes a row.
+    debug_assert!(data.len() < 1 << 31);
     out.extend_from_slice(&(data.len() as u32).to_be_bytes());
     let start = out.len();
     out.extend_from_slice(kind);
@@ -319,7 +322,10 @@ const CL_ORDER: [u32; 19] = [
 ];
 
 fn put_cl_symbol(bits: &mut Bits, sym: u32) {
-    let k = CL_SYMBOLS.iter().position(|&c| c == sym).unwrap_or(0) as u32;
+    let k = CL_SYMBOLS
+        .iter()
+        .position(|&c| c == sym)
+        .expect("every code length is a code-length symbol (tested)") as u32;
     bits.put(reversed(k, 3), 3);
 }
 
@@ -422,10 +428,20 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
+    /// Decoded with every checksum verified (the chunks' CRCs and the zlib Adler-32, which
+    /// the `png` crate skips by default and `image` leaves skipped).
     fn decode(bytes: &[u8]) -> GrayImage {
-        image::load_from_memory_with_format(bytes, image::ImageFormat::Png)
-            .expect("a valid PNG")
-            .to_luma8()
+        let mut d = png::Decoder::new(std::io::Cursor::new(bytes));
+        d.ignore_checksums(false);
+        let mut r = d.read_info().expect("a valid PNG header");
+        let mut buf = vec![0; r.output_buffer_size().expect("a size")];
+        let info = r.next_frame(&mut buf).expect("a valid PNG stream");
+        assert_eq!(
+            (info.color_type, info.bit_depth),
+            (png::ColorType::Grayscale, png::BitDepth::Eight)
+        );
+        buf.truncate(info.buffer_size());
+        GrayImage::from_raw(info.width, info.height, buf).expect("the frame's size")
     }
 
     /// Adler-32 byte by byte, as zlib defines it.
@@ -453,6 +469,60 @@ mod tests {
             let data = vec![v; n as usize];
             assert_eq!(((b << 16) | a) as u32, adler_bytes(&data), "v {v} n {n}");
         }
+    }
+
+    #[test]
+    fn runs_in_turn_keep_the_byte_by_byte_adler() {
+        let runs = [
+            (0u8, 321u64),
+            (2, 1),
+            (255, 70_000),
+            (0, 5),
+            (1, 3),
+            (0, 65_521),
+        ];
+        let (mut state, mut data) = ((1, 0), Vec::new());
+        for (v, n) in runs {
+            state = adler_run(state, v, n);
+            data.extend(std::iter::repeat_n(v, n as usize));
+            assert_eq!(((state.1 << 16) | state.0) as u32, adler_bytes(&data));
+        }
+    }
+
+    #[test]
+    fn a_wrong_adler_is_caught_by_the_test_decoder() {
+        // The test decoder verifies the Adler-32, so the round trips above check it too.
+        let mask = GrayImage::from_fn(40, 30, |x, y| image::Luma([if x > y { 255 } else { 0 }]));
+        let mut png = encode_gray_png(&mask).unwrap();
+        assert_eq!(decode(&png), mask);
+        // IDAT follows the signature and IHDR (8 + 25 bytes): flip its Adler-32's last bit and
+        // mend its CRC, so that only the Adler-32 is wrong.
+        let len = u32::from_be_bytes(png[33..37].try_into().unwrap()) as usize;
+        let end = 41 + len;
+        png[end - 1] ^= 1;
+        let crc = crc32fast::hash(&png[37..end]);
+        png[end..end + 4].copy_from_slice(&crc.to_be_bytes());
+        let mut d = png::Decoder::new(std::io::Cursor::new(&png[..]));
+        d.ignore_checksums(false);
+        let decoded = d.read_info().and_then(|mut r| {
+            let mut buf = vec![0; r.output_buffer_size().unwrap()];
+            r.next_frame(&mut buf).map(|_| buf)
+        });
+        assert!(decoded.is_err(), "a corrupt stream decoded");
+    }
+
+    #[test]
+    fn every_code_length_is_a_code_length_symbol() {
+        assert!(LENGTHS.iter().chain(&[1]).all(|l| CL_SYMBOLS.contains(l)));
+    }
+
+    #[test]
+    fn an_oversized_buffer_writes_only_the_image_s_rows() {
+        let mut raw = vec![255u8; 6 * 4];
+        raw.extend([0u8; 12]);
+        let img = GrayImage::from_raw(6, 4, raw).unwrap();
+        let png = encode_gray_png(&img).unwrap();
+        assert_eq!(decode(&png).as_raw(), &vec![255u8; 24]);
     }
 
     #[test]

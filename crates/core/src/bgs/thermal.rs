@@ -753,19 +753,22 @@ mod tests {
                 _ => rng.range(0.0, 1e6) as f32,
             })
             .collect();
-        let mut portable = Vec::new();
-        z_lanes(&raw, (&mean, &var), 0.7, &mut portable);
-        assert_eq!(portable.len(), n);
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            let mut wide = Vec::new();
-            // SAFETY: the CPU has AVX2 (checked just above).
-            unsafe { z_lanes_avx2(&raw, (&mean, &var), 0.7, &mut wide) };
-            let bits = |v: &[f32]| v.iter().map(|z| z.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&wide), bits(&portable));
-            return;
+        // A zero floor too, where a zero variance divides by zero (±inf, or NaN at T = μ).
+        for floor in [0.7, 0.0] {
+            let mut portable = Vec::new();
+            z_lanes(&raw, (&mean, &var), floor, &mut portable);
+            assert_eq!(portable.len(), n);
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                let mut wide = Vec::new();
+                // SAFETY: the CPU has AVX2 (checked just above).
+                unsafe { z_lanes_avx2(&raw, (&mean, &var), floor, &mut wide) };
+                let bits = |v: &[f32]| v.iter().map(|z| z.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&wide), bits(&portable), "floor {floor}");
+                continue;
+            }
+            println!("no AVX2 on this CPU: only the portable pass ran");
         }
-        println!("no AVX2 on this CPU: only the portable pass ran");
     }
 
     #[test]

@@ -526,6 +526,10 @@ mod tests {
             } else {
                 &[Op::Dilate, Op::Erode]
             };
+            #[cfg(target_arch = "x86_64")]
+            if !std::arch::is_x86_feature_detected!("avx2") {
+                println!("no AVX2 on this CPU: the portable chain is compared with itself");
+            }
             let mut morph = Morphology::new(se).unwrap();
             let (mut a, mut b) = (Mask::new(w, h), Mask::new(w, h));
             morph.chain(&m, &mut a, ops).unwrap();

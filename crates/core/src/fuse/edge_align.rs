@@ -168,6 +168,7 @@ pub(crate) fn edge_disparity(
 
 /// Colour pixels the mapped silhouette moves right per rectified pixel of disparity, at the
 /// region's centre.
+#[inline(always)]
 fn shift_per_disparity(search: &EdgeSearch<'_>, (cw, ch): (u32, u32)) -> Option<f64> {
     let [bx, by, bw, bh] = search.silhouette;
     let cx = (bx + 0.5 * bw).clamp(0.0, cw.saturating_sub(2) as f64) as usize;
@@ -194,6 +195,7 @@ pub(crate) struct DiffRows {
 /// difference from its background colour (0 where it has none): the image's gradient less
 /// the background's, so that the static edges of the scene cancel (the caller keeps
 /// 1 ≤ x0 and x0 + out.len() < width). In planes, so that each pass vectorises.
+#[inline(always)]
 fn difference_gradient(
     c: ColorFrame<'_>,
     background: &CodebookModel,
@@ -242,6 +244,7 @@ fn difference_gradient(
 }
 
 /// A dot product in eight independent lanes (so that it vectorises).
+#[inline(always)]
 fn dot(a: &[f32], b: &[f32]) -> f32 {
     let mut lanes = [0.0f32; 8];
     let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));

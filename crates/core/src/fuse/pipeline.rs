@@ -1519,6 +1519,7 @@ impl Pipeline {
 
     /// An object alone: the disparity near `centre` that lays its thermal edges on the colour
     /// edges (see `edge_align`).
+    #[inline(always)]
     fn edge_observation(
         &self,
         inputs: &EdgeInputs<'_>,
@@ -1538,6 +1539,7 @@ impl Pipeline {
 
     /// The edge search over the thermal box `b` (z read within `read`, inclusive) around
     /// `centre`, within `window` rectified px.
+    #[inline(always)]
     fn edge_observation_in(
         &self,
         inputs: &EdgeInputs<'_>,
