@@ -1235,6 +1235,22 @@ fn bench_json_has_the_contract_fields_and_one_thread_is_not_a_nan() {
     assert!(!text.contains("NaN"), "{text}");
     assert!(text.contains("not measured (--one-thread)"), "{text}");
 
+    // Repeated runs: each stage's best, and a median no higher; zero runs is refused.
+    let o = bench(&["--json", "--repeat", "3"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("one JSON object");
+    assert_eq!(v["repeat"].as_u64(), Some(3), "{v}");
+    for stage in ["codebook", "joint", "pipeline"] {
+        let (best, median) = (v["fps"][stage].as_f64(), v["fps_median"][stage].as_f64());
+        assert!(
+            matches!((best, median), (Some(b), Some(m)) if m.is_finite() && m > 0.0 && m <= b),
+            "{stage}: {v}"
+        );
+    }
+    assert!(v["rss_mib"]["at_end"].as_f64().is_some(), "{v}");
+    let o = bench(&["--repeat", "0"]);
+    assert!(!o.status.success());
+
     // A rule turned off from the command line, as segment's --set does; a bad key is named.
     let o = bench(&["--json", "--set", "fusion.ring_px=0"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

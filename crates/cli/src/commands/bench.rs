@@ -29,6 +29,11 @@ pub struct Args {
     /// Skip the all-threads measurement.
     #[arg(long)]
     one_thread: bool,
+    /// Measure the one-thread run this many times (a fresh pipeline each time) and report
+    /// each stage's best and median: on a shared or throttled machine, where one run's
+    /// figures can move by a third, the best run is the least disturbed.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..))]
+    repeat: u32,
     /// Pipeline parameters, as `segment --config` reads them (the models are trained with
     /// its [thermal] and [codebook] sections).
     #[arg(long)]
@@ -120,6 +125,29 @@ fn one_thread(
     Ok(m)
 }
 
+/// Per stage, the best and the median frames per second over the runs (for an even count, the
+/// lower of the two middle runs: a figure that was measured).
+fn best_and_median(
+    runs: &[serde_json::Map<String, serde_json::Value>],
+) -> (
+    serde_json::Map<String, serde_json::Value>,
+    serde_json::Map<String, serde_json::Value>,
+) {
+    let (mut best, mut median) = (serde_json::Map::new(), serde_json::Map::new());
+    let Some(first) = runs.first() else {
+        return (best, median);
+    };
+    for k in first.keys() {
+        let mut v: Vec<f64> = runs.iter().filter_map(|r| r.get(k)?.as_f64()).collect();
+        v.sort_by(f64::total_cmp);
+        if let (Some(&b), Some(&m)) = (v.last(), v.get((v.len().max(1) - 1) / 2)) {
+            best.insert(k.clone(), serde_json::json!(b));
+            median.insert(k.clone(), serde_json::json!(m));
+        }
+    }
+    (best, median)
+}
+
 /// Aggregate frames per second with one pipeline per core, each over its own copy of the run.
 fn all_threads(s: &Scene, cfg: &PipelineConfig, n: usize) -> Result<(usize, f64)> {
     let threads = std::thread::available_parallelism()
@@ -173,8 +201,16 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         }
         let s = render(&args.preset, scale)
             .with_context(|| format!("cannot render '{}'", args.preset))?;
-        let mut fps = one_thread(&s, &cfg, args.frames)?;
-        let rss = fps.remove("rss_mib");
+        let mut runs = Vec::new();
+        for _ in 0..args.repeat {
+            runs.push(one_thread(&s, &cfg, args.frames)?);
+        }
+        // Resident memory as the last run saw it.
+        let mut rss = None;
+        for r in &mut runs {
+            rss = r.remove("rss_mib");
+        }
+        let (fps, median) = best_and_median(&runs);
         // `None` (JSON null) when skipped, not a NaN that reads as a failed measurement.
         let (threads, all) = if args.one_thread {
             (1, None)
@@ -182,10 +218,15 @@ pub fn run(args: Args, global: Global) -> Result<()> {
             let (t, fps) = all_threads(&s, &cfg, args.frames)?;
             (t, Some(fps))
         };
-        sizes.push(serde_json::json!({
+        let mut size = serde_json::json!({
             "width": s.size[0], "height": s.size[1], "fps": fps, "rss_mib": rss,
             "all_threads": {"threads": threads, "pipeline_fps": all},
-        }));
+        });
+        if args.repeat > 1 {
+            size["fps_median"] = serde_json::Value::Object(median);
+            size["repeat"] = serde_json::json!(args.repeat);
+        }
+        sizes.push(size);
     }
     let rss = peak_rss_mib();
     if args.json {
@@ -194,8 +235,13 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         top.insert("peak_rss_mib".into(), serde_json::json!(rss));
         println!("{}", serde_json::Value::Object(top));
     } else {
+        let of_runs = if args.repeat > 1 {
+            format!(", best (median) of {} runs", args.repeat)
+        } else {
+            String::new()
+        };
         println!(
-            "frames/s, one thread (decode excluded); preset '{}'",
+            "frames/s, one thread (decode excluded){of_runs}; preset '{}'",
             args.preset
         );
         for s in &sizes {
@@ -210,7 +256,11 @@ pub fn run(args: Args, global: Global) -> Result<()> {
                 "privacy",
                 "pipeline",
             ] {
-                println!("  {k:<13} {:>10.0}", fps[k].as_f64().unwrap_or(f64::NAN));
+                let best = fps[k].as_f64().unwrap_or(f64::NAN);
+                match s["fps_median"][k].as_f64() {
+                    Some(m) => println!("  {k:<13} {best:>10.0} ({m:.0})"),
+                    None => println!("  {k:<13} {best:>10.0}"),
+                }
             }
             let rss = &s["rss_mib"];
             println!(
