@@ -126,24 +126,11 @@ where
     P: image::PixelWithColorType,
     [P::Subpixel]: image::EncodableLayout,
 {
-    encode_png_filtered(path, img, image::codecs::png::FilterType::Adaptive)
-}
-
-/// [`encode_png`] with one PNG filter for every row.
-fn encode_png_filtered<P>(
-    path: &Path,
-    img: &image::ImageBuffer<P, Vec<P::Subpixel>>,
-    filter: image::codecs::png::FilterType,
-) -> Result<Vec<u8>>
-where
-    P: image::PixelWithColorType,
-    [P::Subpixel]: image::EncodableLayout,
-{
-    use image::codecs::png::{CompressionType, PngEncoder};
+    use image::codecs::png::{CompressionType, FilterType, PngEncoder};
     let mut bytes = Vec::new();
-    // Fast deflate: masks and frames are written every frame, and the default level costs
+    // Fast deflate: rendered frames are written every frame, and the default level costs
     // several times the encode time for a few per cent of size.
-    let enc = PngEncoder::new_with_quality(&mut bytes, CompressionType::Fast, filter);
+    let enc = PngEncoder::new_with_quality(&mut bytes, CompressionType::Fast, FilterType::Adaptive);
     img.write_with_encoder(enc)
         .with_context(|| format!("cannot encode {}", path.display()))?;
     Ok(bytes)

@@ -159,7 +159,7 @@ impl Runs {
             return;
         }
         self.adler = adler_run(self.adler, v, n as u64);
-        let lit = LITERALS[v as usize];
+        let lit = CODES[v as usize];
         self.bits.put(lit.0, lit.1);
         let mut left = n - 1;
         while left >= 3 {
@@ -298,16 +298,6 @@ static CODES: [(u32, u32); 286] = {
         t[s] = (reversed(next[len as usize], len), len);
         next[len as usize] += 1;
         s += 1;
-    }
-    t
-};
-
-static LITERALS: [(u32, u32); 256] = {
-    let mut t = [(0, 0); 256];
-    let mut v = 0;
-    while v < 256 {
-        t[v] = CODES[v];
-        v += 1;
     }
     t
 };
