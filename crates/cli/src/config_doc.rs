@@ -40,6 +40,8 @@ const DOC: &[(&str, &str, &str)] = &[
     ("fusion", "hull_min_support", "beyond the paper: least fraction of an object's thermal pixels colour must confirm before thermal fills its colour holes"),
     ("fusion", "hull_max_gap_px", "beyond the paper: widest colour hole (row or column, colour px) the thermal region fills"),
     ("fusion", "hull_outside_holes", "beyond the paper: where the thermal camera does not look, the hull fill takes the colour camera's cleaned mask instead of the thermal region, in holes only (a pixel in both a row's and a column's gap), in an object's region and over a colour blob no thermal blob matched; false = no colour fill beyond the view (the thermal region only)"),
+    ("fusion", "hull_static_frames", "beyond the paper: the hull fill leaves out a warm pixel that has been in the local thermal mask for at least this many frames in a row and at least hull_static_ratio times as long as the region's confirmed pixels' median (a static warm object a walker passes, as a chair just left); 0 = off"),
+    ("fusion", "hull_static_ratio", "... how many times as long as that median"),
     ("fusion", "camouflage_ratio", "beyond the paper: a trusted track whose fused pixels fall below this fraction of its thermal pixels keeps its thermal pixels"),
     ("fusion", "camouflage_min_travel", "... trusted once it has moved this many of its own widths"),
     ("fusion", "camouflage_min_aspect", "... and is at least this many times taller than wide"),

@@ -44,6 +44,9 @@ struct Outcome {
     boundary: BoundaryCounts,
     shadow_px: u64,
     shadow_fg: u64,
+    /// Shadow and chair pixels kept beyond 1 px, by chessboard distance to the nearest
+    /// person pixel: 2, 3, 4–5, 6–10, more.
+    far_hist: [[u64; 5]; 2],
     chair_px: u64,
     chair_fg: u64,
     /// The same two, over the pixels more than one pixel from every true person pixel.
@@ -167,6 +170,9 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
                 let d = std::path::Path::new(&dir);
                 let _ = std::fs::create_dir_all(d);
                 let tag = format!("{}_{}_{i:03}", r.scene.name, method.name());
+                if d.join(format!("{tag}_overlay.png")).exists() {
+                    continue;
+                }
                 let _ = thermovis::eval::truth_overlay(&f.color, m, &f.gt_color)
                     .unwrap()
                     .save(d.join(format!("{tag}_overlay.png")));
@@ -191,6 +197,24 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
         o.chair_px += n;
         o.chair_fg += k;
         let near = within_one_px(&f.gt_color);
+        let dist = chessboard_distance(&f.gt_color, 11);
+        for (k, region) in [&f.shadow_color, &f.warm_chair_color]
+            .into_iter()
+            .enumerate()
+        {
+            for (j, (&px, &r)) in m.as_raw().iter().zip(region.as_raw()).enumerate() {
+                if px != 0 && r != 0 && dist[j] >= 2 {
+                    let b = match dist[j] {
+                        2 => 0,
+                        3 => 1,
+                        4..=5 => 2,
+                        6..=10 => 3,
+                        _ => 4,
+                    };
+                    o.far_hist[k][b] += 1;
+                }
+            }
+        }
         let (n, k) = count_and_where(m, &f.shadow_color, |i| !near[i]);
         o.shadow_far_px += n;
         o.shadow_far_fg += k;
@@ -355,6 +379,20 @@ fn table(name: &str, rows: &[(Method, &Outcome)]) {
                 / (o.in_view_px + o.out_of_view_px + o.unmapped_px).max(1) as f64
         );
     }
+    for (m, o) in rows.iter().filter(|(m, _)| *m == Method::Fused) {
+        for (k, what) in ["shadow", "warm chair"].into_iter().enumerate() {
+            let h = o.far_hist[k];
+            println!(
+                "{name}: {:<8} {what} kept beyond 1 px, by distance to the nearest person: 2 px {}, 3 px {}, 4-5 px {}, 6-10 px {}, more {}",
+                m.name(),
+                h[0],
+                h[1],
+                h[2],
+                h[3],
+                h[4]
+            );
+        }
+    }
     for (m, o) in rows {
         println!(
             "{name}: {:<8} kept beyond 1 px of every person: shadow {} of {} ({:.2} %), warm chair {} of {} ({:.2} %)",
@@ -374,6 +412,46 @@ fn table(name: &str, rows: &[(Method, &Outcome)]) {
 
 /// True person pixels and their 8 neighbours: where a shadow or chair pixel shares the
 /// person's blurred, partly covered edge.
+/// Chessboard distance of each pixel to the nearest set pixel of `gt`, capped at `cap`
+/// (two passes).
+fn chessboard_distance(gt: &GrayImage, cap: u8) -> Vec<u8> {
+    let (w, h) = (gt.width() as usize, gt.height() as usize);
+    let mut d: Vec<u8> = gt
+        .as_raw()
+        .iter()
+        .map(|&g| if g != 0 { 0 } else { cap })
+        .collect();
+    for y in 0..h {
+        for x in 0..w {
+            let mut v = d[y * w + x];
+            if x > 0 {
+                v = v.min(d[y * w + x - 1].saturating_add(1));
+            }
+            if y > 0 {
+                for u in x.saturating_sub(1)..(x + 2).min(w) {
+                    v = v.min(d[(y - 1) * w + u].saturating_add(1));
+                }
+            }
+            d[y * w + x] = v;
+        }
+    }
+    for y in (0..h).rev() {
+        for x in (0..w).rev() {
+            let mut v = d[y * w + x];
+            if x + 1 < w {
+                v = v.min(d[y * w + x + 1].saturating_add(1));
+            }
+            if y + 1 < h {
+                for u in x.saturating_sub(1)..(x + 2).min(w) {
+                    v = v.min(d[(y + 1) * w + u].saturating_add(1));
+                }
+            }
+            d[y * w + x] = v;
+        }
+    }
+    d
+}
+
 fn within_one_px(gt: &GrayImage) -> Vec<bool> {
     let (w, h) = (gt.width() as i64, gt.height() as i64);
     let g = gt.as_raw();
@@ -413,11 +491,11 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0xe487a8cd90680b00),
+    ("stress", "fused", 0x1a10ecd900552d8f),
     ("stress", "color", 0x8f5d59c188549cbd),
     ("stress", "thermal", 0x524b6be8aba0cf9b),
     ("stress", "warp", 0x4b083daad6b88e50),
-    ("whiteboard", "fused", 0x8111e753f1439987),
+    ("whiteboard", "fused", 0x95fe851e9ad09b0d),
     ("whiteboard", "color", 0xa34fa86b9c6d5ed1),
     ("whiteboard", "thermal", 0x51dfefbb582898cc),
     ("whiteboard", "warp", 0xa8e1be1a0aef72de),
@@ -542,6 +620,7 @@ fn check(name: &str, outs: &[(Method, Outcome)], bars: &Bars) {
 fn stress_scene_fused_against_every_baseline() {
     let (r, calib, outs) = all_methods("stress", 1);
     outside_shadow_rules(&r, &calib, &outs[0].1);
+    static_warmth_rule(&r, &calib, &outs[0].1);
     camouflage_check(&outs);
     let fused = &outs[0].1;
     println!(
@@ -640,6 +719,41 @@ fn stress_scene_with_a_sunlit_floor_patch() {
         "fusion rejects the highlight"
     );
     assert!(fused.counts.scores().f1 > color.counts.scores().f1 + 0.3);
+}
+
+/// `fusion.hull_static_frames` (20, on by default) on the stress scene of the run's seed: the
+/// hull fill leaves out pixels warm far longer than the region's confirmed ones, the warm
+/// chair a walker passes (frames 30-36 of seed 1, between the suited walker's legs). Measured
+/// on seeds 1 / 2 / 3, off -> on: chair kept beyond 1 px 5.12 -> 1.64 %, 4.15 -> 1.98, 6.33 ->
+/// 2.58; FNR 1.35 -> 1.35 %, 2.06 -> 2.07, 1.65 -> 1.65; F1 0.9073 -> 0.9118, 0.9065 ->
+/// 0.9093, 0.9068 -> 0.9111 (whiteboard seeds 1 / 2 / 3: FNR 1.14 -> 1.15 %, 1.85 -> 1.85,
+/// 1.91 -> 1.91; its seated person's holes are as old as the rest of them).
+fn static_warmth_rule(r: &Rendered, calib: &Calibration, default: &Outcome) {
+    let off = run(
+        r,
+        calib,
+        Method::Fused,
+        FusionConfig {
+            hull_static_frames: 0,
+            ..FusionConfig::default()
+        },
+    );
+    let chair = |o: &Outcome| o.chair_far_fg as f64 / o.chair_far_px.max(1) as f64;
+    let (s0, s1) = (default.counts.scores(), off.counts.scores());
+    println!(
+        "stress: default -> hull_static_frames 0 (off): warm chair beyond 1 px {:.2} -> {:.2} %, FNR {:.2} -> {:.2} %, F1 {:.4} -> {:.4}",
+        100.0 * chair(default),
+        100.0 * chair(&off),
+        100.0 * s0.fnr,
+        100.0 * s1.fnr,
+        s0.f1,
+        s1.f1
+    );
+    assert!(
+        chair(default) < 0.6 * chair(&off) && s0.f1 > s1.f1,
+        "the hull fill leaves the static warm chair out"
+    );
+    assert!(s0.fnr < s1.fnr + 0.001, "at no more than 0.1 points of FNR");
 }
 
 /// The two shadow rules where the thermal camera does not look, on the stress scene of the

@@ -28,6 +28,10 @@
 //!   With [`FusionConfig::hull_outside_holes`] (on), a pixel there that colour rejects still
 //!   joins where it lies in a gap (at most [`FusionConfig::hull_max_gap_px`]) of both its row
 //!   and its column of the pixels colour keeps (dark clothes), in either case.
+//! - Beyond the paper: the hull fill (thermal pixels in the gaps of the region's fused rows and
+//!   columns) leaves out a pixel that has been warm for [`FusionConfig::hull_static_frames`]
+//!   frames and twice as long as the region's confirmed pixels: a chair just left, seen
+//!   between the legs of the person walking past it, not the holes of a seated person.
 //! - Beyond the paper: the observation of a person alone is refined on the image edges before
 //!   eq. 7 (see `super::edge_align`), and a histogram mode that no track claims gets its own
 //!   part of the region only in a blob that two or more tracks share (in a blob of one track
@@ -271,6 +275,16 @@ pub struct FusionConfig {
     /// bit for bit). true: `stress` FNR 1.47 -> 1.35 %, 2.24 -> 2.06, 1.90 -> 1.65 % on seeds
     /// 1 / 2 / 3 (README).
     pub hull_outside_holes: bool,
+    /// Beyond the paper: the hull fill leaves out a warm pixel whose thermal pixel has been in
+    /// the local thermal mask for at least this many frames in a row and at least
+    /// [`FusionConfig::hull_static_ratio`] times as long as the median of the region's
+    /// confirmed pixels: a static warm object (the chair a walker passes, between their legs),
+    /// not the person's own holes, which have been warm as long as the rest of them. 0 turns
+    /// it off. 20: `stress` warm chair kept beyond 1 px 5.12 -> 1.64 % (seed 1), F1 0.9073 ->
+    /// 0.9118, FNR unchanged (README).
+    pub hull_static_frames: u32,
+    /// See [`FusionConfig::hull_static_frames`].
+    pub hull_static_ratio: f64,
     /// Camouflage rule: a trusted track whose fused pixels are fewer than this fraction of its
     /// thermal pixels keeps its thermal pixels.
     pub camouflage_ratio: f64,
@@ -388,7 +402,7 @@ impl FusionConfig {
         let t = &self.tracker;
         let d = &self.disparity;
         let s = &self.scanline;
-        let checks: [(&str, f64, Allowed); 33] = [
+        let checks: [(&str, f64, Allowed); 34] = [
             ("fusion.tracker.alpha", t.alpha, Fraction),
             (
                 "fusion.tracker.gate_diagonals",
@@ -448,6 +462,11 @@ impl FusionConfig {
             (
                 "fusion.hull_min_support",
                 self.hull_min_support,
+                NonNegative,
+            ),
+            (
+                "fusion.hull_static_ratio",
+                self.hull_static_ratio,
                 NonNegative,
             ),
             (
@@ -577,6 +596,8 @@ impl Default for FusionConfig {
             hull_min_support: 0.3,
             hull_max_gap_px: 30,
             hull_outside_holes: true,
+            hull_static_frames: 20,
+            hull_static_ratio: 2.0,
             camouflage_ratio: 0.5,
             camouflage_min_travel: 1.0,
             camouflage_min_aspect: 1.3,
@@ -762,6 +783,8 @@ pub struct Pipeline {
     /// This frame's thermal z image (Algorithm 2 samples it).
     z_img: Vec<f32>,
     edge_scratch: EdgeScratch,
+    /// Per thermal pixel, the frames in a row it has been in the local thermal mask.
+    warm_streak: Vec<u16>,
 }
 
 /// Wall time spent in each stage, summed over the frames processed (for `thermovis bench`).
@@ -829,6 +852,7 @@ impl Pipeline {
             scratch: RoiScratch::default(),
             z_img: Vec::new(),
             edge_scratch: EdgeScratch::default(),
+            warm_streak: vec![0; tw as usize * th as usize],
         })
     }
 
@@ -871,6 +895,11 @@ impl Pipeline {
         let mut local_t = Mask::new(tw, th);
         self.clean(true, &mut local_c)?;
         self.clean(false, &mut local_t)?;
+        if self.method == Method::Fused && self.cfg.hull_static_frames > 0 {
+            for (n, &v) in self.warm_streak.iter_mut().zip(local_t.as_raw()) {
+                *n = if v != 0 { n.saturating_add(1) } else { 0 };
+            }
+        }
         let mut blobs_c = Vec::new();
         let mut blobs_t = Vec::new();
         self.extractor.extract(&local_c, &mut blobs_c)?;
@@ -941,6 +970,7 @@ impl Pipeline {
                     local_t: &local_t,
                     local_c: &local_c,
                     z: &z_img,
+                    warm_streak: &self.warm_streak,
                 };
                 let (part_boxes, warmth) =
                     self.fuse_object(frame, roi, reg, &mut scratch, &mut out);

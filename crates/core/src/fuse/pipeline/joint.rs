@@ -58,6 +58,8 @@ pub(super) struct RoiScratch {
     link: Vec<u8>,
     /// The hull fill's pixels beyond the thermal view that lie in a row's gap.
     row_gap: Vec<bool>,
+    /// The warm streaks of the region's confirmed pixels, for their median.
+    streaks: Vec<u16>,
 }
 
 impl RoiScratch {
@@ -88,7 +90,7 @@ impl RoiScratch {
     ) -> &[bool] {
         if let Some(gap) = max_gap {
             if self.flags.iter().any(|&fl| fl != 0) {
-                hull_fill(self, w, h, gap, true);
+                hull_fill(self, w, h, gap, true, |_| false);
             }
         }
         &self.f
@@ -107,6 +109,8 @@ pub(super) struct FrameRefs<'a> {
     /// The thermal frame's z image (each pixel against its own Gaussian), which pass 2
     /// samples.
     pub z: &'a [f32],
+    /// Per thermal pixel, the frames in a row its local mask has been foreground.
+    pub warm_streak: &'a [u16],
 }
 
 /// Thermal (raised threshold ε₂') says foreground.
@@ -179,6 +183,7 @@ impl Pipeline {
             local_t,
             local_c,
             z,
+            warm_streak,
         } = frame;
         let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
         let n = rw * rh;
@@ -221,7 +226,14 @@ impl Pipeline {
             if n_t > 0 && n_f as f64 >= self.cfg.hull_min_support * n_t as f64 {
                 // Holes beyond the view only where the region reaches there.
                 let holes = self.cfg.hull_outside_holes && beyond_view;
-                hull_fill(s, rw, rh, self.cfg.hull_max_gap_px, holes);
+                let gap = self.cfg.hull_max_gap_px;
+                let (frames, ratio) = (self.cfg.hull_static_frames, self.cfg.hull_static_ratio);
+                if frames > 0 {
+                    let streak = (warm_streak, thermal.dimensions());
+                    hull_fill_leaving_static(s, (rw, rh), (gap, holes), streak, (frames, ratio));
+                } else {
+                    hull_fill(s, rw, rh, gap, holes, |_| false);
+                }
             }
             // Edges: grow the region into pixels both colour and the first-tier thermal
             // test call foreground (ε₂' is for rejecting warm objects, not for edges).
@@ -752,6 +764,70 @@ pub(super) fn color_rgb(frame: ColorFrame<'_>, x: u32, y: u32) -> [u8; 3] {
     }
 }
 
+/// The hull fill, leaving out the pixels whose thermal pixel has been in the local thermal mask
+/// for at least `frames` frames in a row and at least `ratio` times as long as the median of
+/// the region's confirmed pixels (both modalities): the warm chair a walker passes, whose heat
+/// the fill would otherwise take in the gaps between their legs. A person's own holes
+/// (clothing the background's colour) have been warm as long as the rest of them, a seated
+/// person's too; a walker's body is warm only for the frames it takes to pass, the chair since
+/// it was left.
+///
+/// Only the pixels the fill would take are looked up, and the median is taken over the
+/// confirmed pixels on a grid of about [`STATIC_GRID`] of the region's pixels (over all of
+/// them where that finds fewer than [`STATIC_MIN_SAMPLES`]): two passes over every pixel of
+/// the region cost 3 % of `Pipeline::process`.
+#[inline(always)]
+fn hull_fill_leaving_static(
+    s: &mut RoiScratch,
+    (w, h): (usize, usize),
+    (max_gap, outside_holes): (usize, bool),
+    (streak, (tw, th)): (&[u16], (u32, u32)),
+    (frames, ratio): (u32, f64),
+) {
+    if streak.len() < tw as usize * th as usize {
+        hull_fill(s, w, h, max_gap, outside_holes, |_| false);
+        return;
+    }
+    // Out of the scratch while the fill borrows it; put back after.
+    let (at_x, at_y) = (std::mem::take(&mut s.at_x), std::mem::take(&mut s.at_y));
+    let at = |i: usize| -> Option<u16> {
+        let ix = round_index(*at_x.get(i)?, tw)?;
+        let iy = round_index(*at_y.get(i)?, th)?;
+        streak.get(iy as usize * tw as usize + ix as usize).copied()
+    };
+    // The confirmed pixels on a grid of about STATIC_GRID of the region's pixels; all of
+    // them where the grid finds too few.
+    let confirmed = |fl: u8| fl & (T_FG | C_FG | OUTSIDE) == T_FG | C_FG;
+    let n = s.flags.len();
+    let mut step = (n / STATIC_GRID).max(1);
+    loop {
+        s.streaks.clear();
+        for i in (0..n).step_by(step) {
+            if confirmed(s.flags[i]) {
+                s.streaks.extend(at(i));
+            }
+        }
+        if step == 1 || s.streaks.len() >= STATIC_MIN_SAMPLES {
+            break;
+        }
+        step = 1;
+    }
+    let mut floor = frames as f64;
+    if !s.streaks.is_empty() {
+        let m = s.streaks.len() / 2;
+        floor = floor.max(ratio * *s.streaks.select_nth_unstable(m).1 as f64);
+    }
+    hull_fill(s, w, h, max_gap, outside_holes, |i| {
+        at(i).is_some_and(|v| v as f64 >= floor)
+    });
+    (s.at_x, s.at_y) = (at_x, at_y);
+}
+
+/// The region's pixels sampled for the median warm streak of its confirmed ones ...
+const STATIC_GRID: usize = 1024;
+/// ... and the fewest confirmed ones that median is taken over.
+const STATIC_MIN_SAMPLES: usize = 32;
+
 /// Region from the fused evidence: a gap of at most `max_gap` pixels between two fused pixels
 /// of a row or a column is filled with the thermal pixels in it (colour holes where clothing
 /// matches the background), while warm pixels beyond the fused extent, or across a wider gap (a
@@ -760,7 +836,17 @@ pub(super) fn color_rgb(frame: ColorFrame<'_>, x: u32, y: u32) -> [u8; 3] {
 /// thermal pixel, the colour camera's cleaned mask stands in, but only in a hole: a pixel in both
 /// a row's gap and a column's.
 #[inline(always)]
-fn hull_fill(s: &mut RoiScratch, w: usize, h: usize, max_gap: usize, outside_holes: bool) {
+///
+/// `keep_out(i)` vetoes a thermal pixel ([`hull_fill_leaving_static`]); it is asked only about
+/// the thermal pixels in a gap.
+fn hull_fill(
+    s: &mut RoiScratch,
+    w: usize,
+    h: usize,
+    max_gap: usize,
+    outside_holes: bool,
+    keep_out: impl Fn(usize) -> bool,
+) {
     s.prev.clear();
     s.prev.extend_from_slice(&s.f);
     if outside_holes {
@@ -770,7 +856,7 @@ fn hull_fill(s: &mut RoiScratch, w: usize, h: usize, max_gap: usize, outside_hol
     let (src, f, flags, row_gap) = (&s.prev, &mut s.f, &s.flags, &mut s.row_gap);
     let local = |i: usize| outside_holes & (flags[i] & (OUTSIDE | LOCAL) == OUTSIDE | LOCAL);
     let mut fill = |i: usize| {
-        f[i] |= flags[i] & T_FG != 0;
+        f[i] |= flags[i] & T_FG != 0 && !keep_out(i);
         if local(i) {
             row_gap[i] = true;
         }
@@ -812,7 +898,7 @@ fn hull_fill(s: &mut RoiScratch, w: usize, h: usize, max_gap: usize, outside_hol
         for &x in &s.picked {
             let l = s.last_row[x] as usize;
             for i in (l + 1..y).map(|m| m * w + x) {
-                s.f[i] |= (s.flags[i] & T_FG != 0) | (local(i) && s.row_gap[i]);
+                s.f[i] |= (s.flags[i] & T_FG != 0 && !keep_out(i)) | (local(i) && s.row_gap[i]);
             }
         }
         for (l, &set) in s.last_row.iter_mut().zip(row) {
@@ -1275,9 +1361,9 @@ fn near_mask(mask: &Mask, x: u32, y: u32, r: u32) -> bool {
 #[cfg(test)]
 mod tests {
     use super::{
-        grow_into, hull_fill, near_mask, push_picked, round_index, sole_box, z_tests,
-        z_tests_lanes, Mask, RoiScratch, ThermalPlanes, ASK, C_FG, LOCAL, OUTSIDE, SHADOW, T_FG,
-        T_LOOSE,
+        grow_into, hull_fill, hull_fill_leaving_static, near_mask, push_picked, round_index,
+        sole_box, z_tests, z_tests_lanes, Mask, RoiScratch, ThermalPlanes, ASK, C_FG, LOCAL,
+        OUTSIDE, SHADOW, T_FG, T_LOOSE,
     };
     use crate::bgs::{ThermalConfig, ThermalFrame, ThermalModel};
     use crate::fuse::sample::bilinear;
@@ -1370,11 +1456,12 @@ mod tests {
     }
 
     /// The hull fill as first written: each row, then each column walked down its stride,
-    /// marking the gaps; then the thermal pixels in a gap of either, and with `outside_holes`
-    /// the colour mask's pixels beyond the view in a gap of both.
+    /// marking the gaps; then the thermal pixels in a gap of either (but those `keep_out`
+    /// has), and with `outside_holes` the colour mask's pixels beyond the view in a gap of both.
     fn hull_fill_by_lines(
         f: &mut [bool],
         flags: &[u8],
+        keep_out: &[bool],
         (w, h): (usize, usize),
         max_gap: usize,
         outside_holes: bool,
@@ -1398,7 +1485,7 @@ mod tests {
         (0..w).for_each(|x| gaps(x, w, h, &mut cols));
         for i in 0..f.len() {
             let local = flags[i] & (OUTSIDE | LOCAL) == OUTSIDE | LOCAL;
-            f[i] |= (flags[i] & T_FG != 0) & (rows[i] | cols[i])
+            f[i] |= (flags[i] & T_FG != 0 && !keep_out[i]) & (rows[i] | cols[i])
                 | outside_holes & local & rows[i] & cols[i];
         }
     }
@@ -1441,24 +1528,77 @@ mod tests {
         fn hull_fill_and_growing_equal_their_per_line_and_per_pixel_forms(
             w in 1usize..40, h in 1usize..40, gap in 0usize..12, steps in 0u32..4,
             holes in proptest::bool::ANY,
-            cells in proptest::collection::vec((proptest::bool::weighted(0.3), 0u8..128), 1600),
+            cells in proptest::collection::vec(
+                (proptest::bool::weighted(0.3), 0u8..128, proptest::bool::weighted(0.3)),
+                1600,
+            ),
         ) {
             let n = w * h;
             let f: Vec<bool> = cells[..n].iter().map(|c| c.0).collect();
             let flags: Vec<u8> = cells[..n].iter().map(|c| c.1).collect();
+            let keep_out: Vec<bool> = cells[..n].iter().map(|c| c.2).collect();
             let mut s = RoiScratch {
                 f: f.clone(),
                 flags: flags.clone(),
                 ..RoiScratch::default()
             };
             let mut want = f;
-            hull_fill(&mut s, w, h, gap, holes);
-            hull_fill_by_lines(&mut want, &flags, (w, h), gap, holes);
+            hull_fill(&mut s, w, h, gap, holes, |i| keep_out[i]);
+            hull_fill_by_lines(&mut want, &flags, &keep_out, (w, h), gap, holes);
             proptest::prop_assert_eq!(&s.f, &want);
             grow_into(&mut s, w, h, steps);
             grow_by_pixels(&mut want, &flags, w, h, steps);
             proptest::prop_assert_eq!(&s.f, &want);
         }
+    }
+
+    /// Two legs (confirmed: both modalities) with a warm gap between them, as a walker
+    /// passing a chair: the gap is left out when it has been warm for the floor's frames and
+    /// twice as long as the legs, and filled when the legs are as old (a seated person's
+    /// hole) or the gap is younger than the floor.
+    #[test]
+    fn the_hull_fill_leaves_out_what_was_warm_long_before_the_region() {
+        let (w, h) = (9usize, 4usize);
+        let fill = |legs: u16, gap: u16| -> usize {
+            let mut s = RoiScratch::default();
+            let mut streak = Vec::new();
+            for i in 0..w * h {
+                let x = i % w;
+                s.at_x.push(x as f64);
+                s.at_y.push((i / w) as f64);
+                let leg = x <= 1 || x >= 7;
+                s.flags.push(if leg { T_FG | C_FG } else { T_FG });
+                s.f.push(leg);
+                streak.push(if leg { legs } else { gap });
+            }
+            // A pixel beyond the thermal view is never left out (it has no streak).
+            s.at_x[4] = -3.0;
+            s.flags[4] = OUTSIDE | T_FG;
+            let dims = (w as u32, h as u32);
+            hull_fill_leaving_static(&mut s, (w, h), (30, false), (&streak, dims), (20, 2.0));
+            assert_eq!(s.at_x.len(), w * h, "the scratch gets its mapping back");
+            (0..w * h)
+                .filter(|&i| s.f[i] && i % w > 1 && i % w < 7)
+                .count()
+        };
+        let gap = 5 * h;
+        assert_eq!(
+            fill(3, 40),
+            1,
+            "the chair stays out (but the pixel beyond the view)"
+        );
+        assert_eq!(fill(40, 40), gap, "a seated person's hole is filled");
+        assert_eq!(
+            fill(3, 15),
+            gap,
+            "a gap warm for fewer frames than the floor is filled"
+        );
+        assert_eq!(
+            fill(12, 23),
+            gap,
+            "and one warm for less than twice the region's median"
+        );
+        assert_eq!(fill(12, 24), 1);
     }
 
     #[test]
