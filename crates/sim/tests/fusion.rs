@@ -170,9 +170,6 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
                 let d = std::path::Path::new(&dir);
                 let _ = std::fs::create_dir_all(d);
                 let tag = format!("{}_{}_{i:03}", r.scene.name, method.name());
-                if d.join(format!("{tag}_overlay.png")).exists() {
-                    continue;
-                }
                 let _ = thermovis::eval::truth_overlay(&f.color, m, &f.gt_color)
                     .unwrap()
                     .save(d.join(format!("{tag}_overlay.png")));
@@ -202,8 +199,8 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
             .into_iter()
             .enumerate()
         {
-            for (j, (&px, &r)) in m.as_raw().iter().zip(region.as_raw()).enumerate() {
-                if px != 0 && r != 0 && dist[j] >= 2 {
+            for (j, (&px, &inside)) in m.as_raw().iter().zip(region.as_raw()).enumerate() {
+                if px != 0 && inside != 0 && dist[j] >= 2 {
                     let b = match dist[j] {
                         2 => 0,
                         3 => 1,
@@ -410,8 +407,6 @@ fn table(name: &str, rows: &[(Method, &Outcome)]) {
     }
 }
 
-/// True person pixels and their 8 neighbours: where a shadow or chair pixel shares the
-/// person's blurred, partly covered edge.
 /// Chessboard distance of each pixel to the nearest set pixel of `gt`, capped at `cap`
 /// (two passes).
 fn chessboard_distance(gt: &GrayImage, cap: u8) -> Vec<u8> {
@@ -452,6 +447,8 @@ fn chessboard_distance(gt: &GrayImage, cap: u8) -> Vec<u8> {
     d
 }
 
+/// True person pixels and their 8 neighbours: where a shadow or chair pixel shares the
+/// person's blurred, partly covered edge.
 fn within_one_px(gt: &GrayImage) -> Vec<bool> {
     let (w, h) = (gt.width() as i64, gt.height() as i64);
     let g = gt.as_raw();
@@ -491,11 +488,11 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0x1a10ecd900552d8f),
+    ("stress", "fused", 0x1235f7b8f80f56c6),
     ("stress", "color", 0x8f5d59c188549cbd),
     ("stress", "thermal", 0x524b6be8aba0cf9b),
     ("stress", "warp", 0x4b083daad6b88e50),
-    ("whiteboard", "fused", 0x95fe851e9ad09b0d),
+    ("whiteboard", "fused", 0xab7f726c25374e06),
     ("whiteboard", "color", 0xa34fa86b9c6d5ed1),
     ("whiteboard", "thermal", 0x51dfefbb582898cc),
     ("whiteboard", "warp", 0xa8e1be1a0aef72de),
@@ -754,6 +751,14 @@ fn static_warmth_rule(r: &Rendered, calib: &Calibration, default: &Outcome) {
         "the hull fill leaves the static warm chair out"
     );
     assert!(s0.fnr < s1.fnr + 0.001, "at no more than 0.1 points of FNR");
+    // Off, the masks are the ones recorded before the rule (seed 1).
+    let seed = std::env::var("FUSION_SEED").unwrap_or_else(|_| "1".into());
+    if seed == "1" && std::env::var("FUSION_NO_GOLDEN").is_err() {
+        assert_eq!(
+            off.digest, 0xe487a8cd90680b00,
+            "the rule off is the code before it"
+        );
+    }
 }
 
 /// The two shadow rules where the thermal camera does not look, on the stress scene of the

@@ -29,9 +29,11 @@
 //!   joins where it lies in a gap (at most [`FusionConfig::hull_max_gap_px`]) of both its row
 //!   and its column of the pixels colour keeps (dark clothes), in either case.
 //! - Beyond the paper: the hull fill (thermal pixels in the gaps of the region's fused rows and
-//!   columns) leaves out a pixel that has been warm for [`FusionConfig::hull_static_frames`]
-//!   frames and twice as long as the region's confirmed pixels: a chair just left, seen
-//!   between the legs of the person walking past it, not the holes of a seated person.
+//!   columns) leaves out a pixel that has been warm for at least
+//!   [`FusionConfig::hull_static_frames`] frames and at least
+//!   [`FusionConfig::hull_static_ratio`] times as long as the median of the region's confirmed
+//!   pixels: a chair just left, seen between the legs of the person walking past it, not the
+//!   holes of a seated person.
 //! - Beyond the paper: the observation of a person alone is refined on the image edges before
 //!   eq. 7 (see `super::edge_align`), and a histogram mode that no track claims gets its own
 //!   part of the region only in a blob that two or more tracks share (in a blob of one track
@@ -280,10 +282,13 @@ pub struct FusionConfig {
     /// [`FusionConfig::hull_static_ratio`] times as long as the median of the region's
     /// confirmed pixels: a static warm object (the chair a walker passes, between their legs),
     /// not the person's own holes, which have been warm as long as the rest of them. 0 turns
-    /// it off. 20: `stress` warm chair kept beyond 1 px 5.12 -> 1.64 % (seed 1), F1 0.9073 ->
-    /// 0.9118, FNR unchanged (README).
+    /// it off; at most 65 535 (the count saturates there: at 30 frames/s, after 36 minutes a
+    /// seated person and the warm object beside them are as old). 20: `stress` warm chair kept
+    /// beyond 1 px 5.12 -> 1.64 % (seed 1), F1 0.9073 -> 0.9118, FNR within 0.01 points
+    /// (README). The median is the whole region's: in a merged region a seated person's long
+    /// count raises the floor for the gaps of a walker beside them.
     pub hull_static_frames: u32,
-    /// See [`FusionConfig::hull_static_frames`].
+    /// See [`FusionConfig::hull_static_frames`]; at least 1.
     pub hull_static_ratio: f64,
     /// Camouflage rule: a trusted track whose fused pixels are fewer than this fraction of its
     /// thermal pixels keeps its thermal pixels.
@@ -562,6 +567,26 @@ impl FusionConfig {
                     format!("{v}; must be within [0, {max}]"),
                 ));
             }
+        }
+        if self.hull_static_ratio.is_nan() || self.hull_static_ratio < 1.0 {
+            return Err(Error::invalid(
+                "fusion.hull_static_ratio",
+                format!(
+                    "{}; must be at least 1 (below it a region's own pixels, as long warm as its \
+                     median, would be left out)",
+                    self.hull_static_ratio
+                ),
+            ));
+        }
+        if self.hull_static_frames > u16::MAX as u32 {
+            return Err(Error::invalid(
+                "fusion.hull_static_frames",
+                format!(
+                    "{}; must be at most {} (the count of frames saturates there)",
+                    self.hull_static_frames,
+                    u16::MAX
+                ),
+            ));
         }
         if self.edge_outside_join_ratio > MAX_OUTSIDE_JOIN_RATIO {
             return Err(Error::invalid(
@@ -2025,6 +2050,12 @@ mod tests {
             (
                 "fusion.edge_outside_join_ratio=1e30",
                 "fusion.edge_outside_join_ratio",
+            ),
+            ("fusion.hull_static_ratio=0.5", "fusion.hull_static_ratio"),
+            ("fusion.hull_static_ratio=nan", "fusion.hull_static_ratio"),
+            (
+                "fusion.hull_static_frames=70000",
+                "fusion.hull_static_frames",
             ),
         ];
         for (o, key) in overrides {

@@ -773,9 +773,10 @@ pub(super) fn color_rgb(frame: ColorFrame<'_>, x: u32, y: u32) -> [u8; 3] {
 /// it was left.
 ///
 /// Only the pixels the fill would take are looked up, and the median is taken over the
-/// confirmed pixels on a grid of about [`STATIC_GRID`] of the region's pixels (over all of
-/// them where that finds fewer than [`STATIC_MIN_SAMPLES`]): two passes over every pixel of
-/// the region cost 3 % of `Pipeline::process`.
+/// confirmed pixels on a grid of at most [`STATIC_GRID`] of the region's pixels (over all of
+/// them where that finds fewer than [`STATIC_MIN_SAMPLES`]). A look-up for every pixel and
+/// the median over all confirmed ones cost +3.4 % of `Pipeline::process`'s instructions,
+/// this form +1.7 % (README).
 #[inline(always)]
 fn hull_fill_leaving_static(
     s: &mut RoiScratch,
@@ -784,10 +785,8 @@ fn hull_fill_leaving_static(
     (streak, (tw, th)): (&[u16], (u32, u32)),
     (frames, ratio): (u32, f64),
 ) {
-    if streak.len() < tw as usize * th as usize {
-        hull_fill(s, w, h, max_gap, outside_holes, |_| false);
-        return;
-    }
+    // The pipeline sizes the count by the thermal frame, which it checks against the rig.
+    debug_assert_eq!(streak.len(), tw as usize * th as usize);
     // Out of the scratch while the fill borrows it; put back after.
     let (at_x, at_y) = (std::mem::take(&mut s.at_x), std::mem::take(&mut s.at_y));
     let at = |i: usize| -> Option<u16> {
@@ -795,32 +794,44 @@ fn hull_fill_leaving_static(
         let iy = round_index(*at_y.get(i)?, th)?;
         streak.get(iy as usize * tw as usize + ix as usize).copied()
     };
-    // The confirmed pixels on a grid of about STATIC_GRID of the region's pixels; all of
-    // them where the grid finds too few.
+    let floor = static_floor(&s.flags, at, (frames, ratio), &mut s.streaks);
+    hull_fill(s, w, h, max_gap, outside_holes, |i| {
+        at(i).is_some_and(|v| v as f64 >= floor)
+    });
+    (s.at_x, s.at_y) = (at_x, at_y);
+}
+
+/// `max(frames, ratio × median)` of the warm counts (`at`) of the region's confirmed pixels
+/// (both modalities, inside the thermal view) on a grid of at most [`STATIC_GRID`] of its
+/// pixels; of all of them where the grid finds fewer than [`STATIC_MIN_SAMPLES`].
+#[inline(always)]
+fn static_floor(
+    flags: &[u8],
+    at: impl Fn(usize) -> Option<u16>,
+    (frames, ratio): (u32, f64),
+    streaks: &mut Vec<u16>,
+) -> f64 {
     let confirmed = |fl: u8| fl & (T_FG | C_FG | OUTSIDE) == T_FG | C_FG;
-    let n = s.flags.len();
-    let mut step = (n / STATIC_GRID).max(1);
+    let n = flags.len();
+    let mut step = n.div_ceil(STATIC_GRID).max(1);
     loop {
-        s.streaks.clear();
+        streaks.clear();
         for i in (0..n).step_by(step) {
-            if confirmed(s.flags[i]) {
-                s.streaks.extend(at(i));
+            if confirmed(flags[i]) {
+                streaks.extend(at(i));
             }
         }
-        if step == 1 || s.streaks.len() >= STATIC_MIN_SAMPLES {
+        if step == 1 || streaks.len() >= STATIC_MIN_SAMPLES {
             break;
         }
         step = 1;
     }
     let mut floor = frames as f64;
-    if !s.streaks.is_empty() {
-        let m = s.streaks.len() / 2;
-        floor = floor.max(ratio * *s.streaks.select_nth_unstable(m).1 as f64);
+    if !streaks.is_empty() {
+        let m = streaks.len() / 2;
+        floor = floor.max(ratio * *streaks.select_nth_unstable(m).1 as f64);
     }
-    hull_fill(s, w, h, max_gap, outside_holes, |i| {
-        at(i).is_some_and(|v| v as f64 >= floor)
-    });
-    (s.at_x, s.at_y) = (at_x, at_y);
+    floor
 }
 
 /// The region's pixels sampled for the median warm streak of its confirmed ones ...
@@ -835,10 +846,10 @@ const STATIC_MIN_SAMPLES: usize = 32;
 /// ([`super::FusionConfig::hull_outside_holes`]), beyond the thermal view, where there is no
 /// thermal pixel, the colour camera's cleaned mask stands in, but only in a hole: a pixel in both
 /// a row's gap and a column's.
-#[inline(always)]
 ///
 /// `keep_out(i)` vetoes a thermal pixel ([`hull_fill_leaving_static`]); it is asked only about
 /// the thermal pixels in a gap.
+#[inline(always)]
 fn hull_fill(
     s: &mut RoiScratch,
     w: usize,
@@ -1362,8 +1373,8 @@ fn near_mask(mask: &Mask, x: u32, y: u32, r: u32) -> bool {
 mod tests {
     use super::{
         grow_into, hull_fill, hull_fill_leaving_static, near_mask, push_picked, round_index,
-        sole_box, z_tests, z_tests_lanes, Mask, RoiScratch, ThermalPlanes, ASK, C_FG, LOCAL,
-        OUTSIDE, SHADOW, T_FG, T_LOOSE,
+        sole_box, static_floor, z_tests, z_tests_lanes, Mask, RoiScratch, ThermalPlanes, ASK, C_FG,
+        LOCAL, OUTSIDE, SHADOW, STATIC_MIN_SAMPLES, T_FG, T_LOOSE,
     };
     use crate::bgs::{ThermalConfig, ThermalFrame, ThermalModel};
     use crate::fuse::sample::bilinear;
@@ -1555,26 +1566,28 @@ mod tests {
     /// Two legs (confirmed: both modalities) with a warm gap between them, as a walker
     /// passing a chair: the gap is left out when it has been warm for the floor's frames and
     /// twice as long as the legs, and filled when the legs are as old (a seated person's
-    /// hole) or the gap is younger than the floor.
+    /// hole) or the gap is younger than the floor. The region maps into a larger thermal image
+    /// three columns and a row off, so its counts are read through the mapping.
     #[test]
     fn the_hull_fill_leaves_out_what_was_warm_long_before_the_region() {
         let (w, h) = (9usize, 4usize);
+        let (tw, th) = (w + 5, h + 2);
         let fill = |legs: u16, gap: u16| -> usize {
             let mut s = RoiScratch::default();
-            let mut streak = Vec::new();
+            let mut streak = vec![0u16; tw * th];
             for i in 0..w * h {
-                let x = i % w;
-                s.at_x.push(x as f64);
-                s.at_y.push((i / w) as f64);
+                let (x, y) = (i % w, i / w);
+                s.at_x.push(x as f64 + 3.2);
+                s.at_y.push(y as f64 + 0.9);
                 let leg = x <= 1 || x >= 7;
                 s.flags.push(if leg { T_FG | C_FG } else { T_FG });
                 s.f.push(leg);
-                streak.push(if leg { legs } else { gap });
+                streak[(y + 1) * tw + x + 3] = if leg { legs } else { gap };
             }
-            // A pixel beyond the thermal view is never left out (it has no streak).
+            // A pixel beyond the thermal view is never left out (it has no count).
             s.at_x[4] = -3.0;
             s.flags[4] = OUTSIDE | T_FG;
-            let dims = (w as u32, h as u32);
+            let dims = (tw as u32, th as u32);
             hull_fill_leaving_static(&mut s, (w, h), (30, false), (&streak, dims), (20, 2.0));
             assert_eq!(s.at_x.len(), w * h, "the scratch gets its mapping back");
             (0..w * h)
@@ -1599,6 +1612,34 @@ mod tests {
             "and one warm for less than twice the region's median"
         );
         assert_eq!(fill(12, 24), 1);
+    }
+
+    /// The floor's median over a large region: from the grid where it finds enough confirmed
+    /// pixels, from every pixel where it does not (here none lies on the grid's columns).
+    #[test]
+    fn the_static_floor_samples_a_grid_and_falls_back_to_every_pixel() {
+        let n = 3000; // a grid of every third pixel
+        let count = |i: usize| Some((i % 100) as u16);
+        // Confirmed everywhere: the grid's median of 0..100 (about 50), twice.
+        let all = vec![T_FG | C_FG; n];
+        let floor = static_floor(&all, count, (20, 2.0), &mut Vec::new());
+        assert!((96.0..=102.0).contains(&floor), "{floor}");
+        // Confirmed only off the grid, and only 40 of them: the median over every pixel.
+        let mut sparse = vec![T_FG; n];
+        for k in 0..40 {
+            sparse[3 * k + 1] = T_FG | C_FG;
+        }
+        const { assert!(40 > STATIC_MIN_SAMPLES) };
+        let floor = static_floor(&sparse, |_| Some(30), (20, 2.0), &mut Vec::new());
+        assert_eq!(floor, 60.0, "the median of all 40 confirmed pixels");
+        // None at all, or none inside the view: the floor alone.
+        let none = static_floor(&vec![T_FG; n], count, (20, 2.0), &mut Vec::new());
+        assert_eq!(none, 20.0);
+        let outside = vec![T_FG | C_FG | OUTSIDE; n];
+        assert_eq!(
+            static_floor(&outside, count, (20, 2.0), &mut Vec::new()),
+            20.0
+        );
     }
 
     #[test]
