@@ -13,7 +13,7 @@ pub const FG: u8 = 255;
 pub const BG: u8 = 0;
 
 /// A binary mask: each pixel is [`BG`] (0) or [`FG`] (255).
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct Mask(GrayImage);
 
 impl Mask {

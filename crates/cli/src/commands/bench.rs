@@ -7,7 +7,7 @@ use crate::Global;
 use anyhow::{Context, Result};
 use std::time::Instant;
 use thermovis::bgs::ColorFrame;
-use thermovis::fuse::{Method, Pipeline, PipelineConfig, RigGeometry};
+use thermovis::fuse::{FrameOutput, Method, Pipeline, PipelineConfig, RigGeometry};
 use thermovis::privacy::{apply_privacy, PrivacyMode};
 use thermovis_sim::scene::{preset, train_models, RenderedFrame};
 use thermovis_sim::true_calib::true_calibration;
@@ -91,13 +91,15 @@ fn one_thread(
     // Resident memory after a tenth of the run and at its end: a streaming pipeline stays
     // flat however many frames it has seen.
     let mut rss_early = None;
+    // As `segment` streams: one output, its buffers reused frame after frame.
+    let mut out = FrameOutput::default();
     let started = Instant::now();
     for i in 0..n {
         if i == n / 10 {
             rss_early = rss_mib("VmRSS:");
         }
         let f = &s.frames[i % s.frames.len()];
-        let out = p.process(ColorFrame::Rgb(&f.color), f.thermal.as_frame())?;
+        p.process_into(ColorFrame::Rgb(&f.color), f.thermal.as_frame(), &mut out)?;
         let t = Instant::now();
         let mut frame = f.color.clone();
         apply_privacy(&mut frame, out.mask.as_gray(), PrivacyMode::default(), None)?;
@@ -159,9 +161,10 @@ fn all_threads(s: &Scene, cfg: &PipelineConfig, n: usize) -> Result<(usize, f64)
             .map(|_| {
                 scope.spawn(|| -> Result<()> {
                     let mut p = pipeline(s, cfg)?;
+                    let mut out = FrameOutput::default();
                     for i in 0..n {
                         let f = &s.frames[i % s.frames.len()];
-                        p.process(ColorFrame::Rgb(&f.color), f.thermal.as_frame())?;
+                        p.process_into(ColorFrame::Rgb(&f.color), f.thermal.as_frame(), &mut out)?;
                     }
                     Ok(())
                 })

@@ -610,13 +610,19 @@ pub fn run_stream(
     let mut objects = Vec::new();
     let mut frames = 0usize;
     let started = Instant::now();
+    // One output for the whole stream: each frame's masks reuse the last one's buffers.
+    let mut out = FrameOutput::default();
     let mut one = |f: &Frame, pipeline: &mut Pipeline| -> Result<()> {
-        let out: FrameOutput = pipeline
-            .process(ColorFrame::Rgb(&f.color), thermal_frame(&f.thermal))
+        pipeline
+            .process_into(
+                ColorFrame::Rgb(&f.color),
+                thermal_frame(&f.thermal),
+                &mut out,
+            )
             .with_context(|| format!("frame {}", f.stem))?;
         writer.frame(f, &out, pipeline)?;
         if s.keep_objects {
-            objects.push((f.stem.clone(), out.objects));
+            objects.push((f.stem.clone(), std::mem::take(&mut out.objects)));
         }
         frames += 1;
         if let Some(every) = s.report_memory_every.filter(|&e| e > 0) {

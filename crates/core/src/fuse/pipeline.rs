@@ -653,7 +653,7 @@ pub struct ObjectReport {
 }
 
 /// What one frame produces.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct FrameOutput {
     /// The method's mask in the colour view.
     pub mask: Mask,
@@ -810,6 +810,8 @@ pub struct Pipeline {
     edge_scratch: EdgeScratch,
     /// Per thermal pixel, the frames in a row it has been in the local thermal mask.
     warm_streak: Vec<u16>,
+    /// Algorithm 2's mask before the closing.
+    joint: Mask,
 }
 
 /// Wall time spent in each stage, summed over the frames processed (for `thermovis bench`).
@@ -878,6 +880,7 @@ impl Pipeline {
             z_img: Vec::new(),
             edge_scratch: EdgeScratch::default(),
             warm_streak: vec![0; tw as usize * th as usize],
+            joint: Mask::new(cw, ch),
         })
     }
 
@@ -905,10 +908,38 @@ impl Pipeline {
         color: ColorFrame<'_>,
         thermal: ThermalFrame<'_>,
     ) -> Result<FrameOutput> {
+        let mut out = FrameOutput::default();
+        self.process_into(color, thermal, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`Self::process`] into `out`, reusing its masks' buffers from the previous call (a
+    /// stream's frames allocate none). On an error `out` holds no meaningful frame.
+    pub fn process_into(
+        &mut self,
+        color: ColorFrame<'_>,
+        thermal: ThermalFrame<'_>,
+        out: &mut FrameOutput,
+    ) -> Result<()> {
         self.geometry
             .check_sizes(color.dimensions(), thermal.dimensions())?;
         let (cw, ch) = color.dimensions();
         let (tw, th) = thermal.dimensions();
+        // Morphology writes every pixel of these, so they are reused as they are.
+        let FrameOutput {
+            mask: fused,
+            color: local_c,
+            thermal: local_t,
+            objects,
+        } = out;
+        for (m, (w, h)) in [(&mut *fused, (cw, ch)), (&mut *local_c, (cw, ch))]
+            .into_iter()
+            .chain([(&mut *local_t, (tw, th))])
+        {
+            if m.dimensions() != (w, h) {
+                *m = Mask::new(w, h);
+            }
+        }
 
         // 1–2. Local background subtraction, morphology, blobs.
         let mut clock = Instant::now();
@@ -916,10 +947,8 @@ impl Pipeline {
         self.times.codebook += lap(&mut clock);
         self.thermal.apply(thermal, &mut self.raw.thermal)?;
         self.times.thermal += lap(&mut clock);
-        let mut local_c = Mask::new(cw, ch);
-        let mut local_t = Mask::new(tw, th);
-        self.clean(true, &mut local_c)?;
-        self.clean(false, &mut local_t)?;
+        self.clean(true, local_c)?;
+        self.clean(false, local_t)?;
         if self.method == Method::Fused && self.cfg.hull_static_frames > 0 {
             for (n, &v) in self.warm_streak.iter_mut().zip(local_t.as_raw()) {
                 *n = if v != 0 { n.saturating_add(1) } else { 0 };
@@ -927,8 +956,8 @@ impl Pipeline {
         }
         let mut blobs_c = Vec::new();
         let mut blobs_t = Vec::new();
-        self.extractor.extract(&local_c, &mut blobs_c)?;
-        self.extractor.extract(&local_t, &mut blobs_t)?;
+        self.extractor.extract(local_c, &mut blobs_c)?;
+        self.extractor.extract(local_t, &mut blobs_t)?;
         let obs_c: Vec<Observation> = blobs_c
             .iter()
             .map(|b| observation(b, cw, Some(color)))
@@ -938,13 +967,9 @@ impl Pipeline {
 
         if self.method == Method::Color {
             let ids = self.trackers.color.update(&obs_c);
-            let objects = color_reports(&self.trackers.color, &ids);
-            return Ok(FrameOutput {
-                mask: local_c.clone(),
-                color: local_c,
-                thermal: local_t,
-                objects,
-            });
+            *objects = color_reports(&self.trackers.color, &ids);
+            fused.clone_from(local_c);
+            return Ok(());
         }
 
         // 3. Tier 1: trackers on the local blobs (restored afterwards).
@@ -967,11 +992,17 @@ impl Pipeline {
         self.trackers = saved;
         self.times.registration += lap(&mut clock);
 
-        // 4. Algorithm 2 (or a baseline) per registered object.
-        let mut out = Mask::new(cw, ch);
+        // 4. Algorithm 2 (or a baseline) per registered object, into the frame's mask before
+        // the closing (kept across frames for its buffer).
+        let mut out = std::mem::take(&mut self.joint);
+        if out.dimensions() == (cw, ch) {
+            out.fill(false);
+        } else {
+            out = Mask::new(cw, ch);
+        }
         let mut boxes: Vec<(u32, [u32; 4], f64)> = Vec::new();
         if self.method == Method::Warp {
-            self.warp_fuse(color, &local_t, &mut out)?;
+            self.warp_fuse(color, local_t, &mut out)?;
         } else {
             let mut scratch = std::mem::take(&mut self.scratch);
             for reg in &registered {
@@ -992,8 +1023,8 @@ impl Pipeline {
                 let frame = FrameRefs {
                     color,
                     thermal,
-                    local_t: &local_t,
-                    local_c: &local_c,
+                    local_t,
+                    local_c,
                     z: &z_img,
                     warm_streak: &self.warm_streak,
                 };
@@ -1024,21 +1055,22 @@ impl Pipeline {
             self.scratch = scratch;
         }
         self.z_img = z_img;
-        let mut fused = Mask::new(cw, ch);
-        self.morph.close(&out, &mut fused)?;
+        let closed = self.morph.close(&out, fused);
+        self.joint = out;
+        closed?;
 
         self.times.joint += lap(&mut clock);
 
         // 5. Tier 2: trackers updated with the improved blobs.
         let mut blobs_f = Vec::new();
-        self.extractor.extract(&fused, &mut blobs_f)?;
+        self.extractor.extract(fused, &mut blobs_f)?;
         let obs_f: Vec<Observation> = blobs_f
             .iter()
             .map(|b| observation(b, cw, Some(color)))
             .collect();
         self.trackers.thermal.update(&obs_t);
         let ids_f = self.trackers.color.update(&obs_f);
-        let objects = if self.method == Method::Warp {
+        *objects = if self.method == Method::Warp {
             color_reports(&self.trackers.color, &ids_f)
         } else {
             boxes
@@ -1061,12 +1093,7 @@ impl Pipeline {
         };
         self.times.tier2 += lap(&mut clock);
         self.times.frames += 1;
-        Ok(FrameOutput {
-            mask: fused,
-            color: local_c,
-            thermal: local_t,
-            objects,
-        })
+        Ok(())
     }
 
     /// Tier-1 registration: per thermal blob, the colour blobs it matches, Algorithm 1, and
@@ -2307,6 +2334,61 @@ mod tests {
         assert_eq!(shadow_fg, 0);
         let d = last_d.expect("the person has a disparity");
         assert!((d + 3.0).abs() < 0.5, "disparity {d}");
+    }
+
+    /// A stream through one reused output gives what fresh outputs give, for every method
+    /// (warp needs a global homography: the identity, as the rig is registered). The reused
+    /// output starts stale: masks of another size and objects from elsewhere.
+    #[test]
+    fn process_into_a_reused_output_is_process() {
+        for method in [Method::Fused, Method::Color, Method::Thermal, Method::Warp] {
+            let make = || {
+                let mut p = pipeline(if method == Method::Warp {
+                    Method::Fused
+                } else {
+                    method
+                });
+                if method == Method::Warp {
+                    p.method = Method::Warp;
+                    p.warp = Some(Homography::identity());
+                }
+                p
+            };
+            let (mut fresh, mut reused) = (make(), make());
+            let mut rng = Rng::new(9);
+            let mut out = FrameOutput {
+                mask: Mask::new(3, 2),
+                color: Mask::new(W, H),
+                thermal: Mask::new(1, 1),
+                objects: vec![ObjectReport {
+                    id: 99,
+                    bbox: [0.0; 4],
+                    disparity_px: None,
+                    state: TrackState::Confirmed,
+                }],
+            };
+            out.color.fill(true);
+            for f in 0..10 {
+                let (c, t, _, _) = frame(&mut rng, 20 + 2 * f, -3);
+                let want = fresh
+                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                    .unwrap();
+                reused
+                    .process_into(ColorFrame::Rgb(&c), ThermalFrame::U8(&t), &mut out)
+                    .unwrap();
+                let m = method.name();
+                assert_eq!(out.mask, want.mask, "{m} frame {f}");
+                assert_eq!(out.color, want.color, "{m} frame {f}");
+                assert_eq!(out.thermal, want.thermal, "{m} frame {f}");
+                assert_eq!(out.objects, want.objects, "{m} frame {f}");
+                if f == 9 {
+                    assert!(
+                        out.mask.count_foreground() > 100,
+                        "{m}: the person is found"
+                    );
+                }
+            }
+        }
     }
 
     #[test]
