@@ -13,8 +13,15 @@ pub const FG: u8 = 255;
 pub const BG: u8 = 0;
 
 /// A binary mask: each pixel is [`BG`] (0) or [`FG`] (255).
-#[derive(Debug, Clone, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Mask(GrayImage);
+
+/// An empty (0×0) mask, as `Mask::new(0, 0)` makes it.
+impl Default for Mask {
+    fn default() -> Self {
+        Mask::new(0, 0)
+    }
+}
 
 impl Mask {
     /// An all-background mask.

@@ -810,7 +810,8 @@ pub struct Pipeline {
     edge_scratch: EdgeScratch,
     /// Per thermal pixel, the frames in a row it has been in the local thermal mask.
     warm_streak: Vec<u16>,
-    /// Algorithm 2's mask before the closing.
+    /// The buffer of Algorithm 2's mask before the closing (cleared each frame; kept only for
+    /// its allocation).
     joint: Mask,
 }
 
@@ -913,8 +914,11 @@ impl Pipeline {
         Ok(out)
     }
 
-    /// [`Self::process`] into `out`, reusing its masks' buffers from the previous call (a
-    /// stream's frames allocate none). On an error `out` holds no meaningful frame.
+    /// [`Self::process`] into `out`: its three masks are overwritten in place where they
+    /// already have this frame's sizes (re-created otherwise) and `out.objects` is replaced,
+    /// so nothing of an earlier frame remains. After a stream's first frame no mask is
+    /// allocated; the per-frame blob, observation and report vectors still are. On an error
+    /// `out` holds no meaningful frame.
     pub fn process_into(
         &mut self,
         color: ColorFrame<'_>,
@@ -925,17 +929,18 @@ impl Pipeline {
             .check_sizes(color.dimensions(), thermal.dimensions())?;
         let (cw, ch) = color.dimensions();
         let (tw, th) = thermal.dimensions();
-        // Morphology writes every pixel of these, so they are reused as they are.
+        // Every pixel of these is written below (morphology, or the copy for `Method::Color`).
         let FrameOutput {
             mask: fused,
             color: local_c,
             thermal: local_t,
             objects,
         } = out;
-        for (m, (w, h)) in [(&mut *fused, (cw, ch)), (&mut *local_c, (cw, ch))]
-            .into_iter()
-            .chain([(&mut *local_t, (tw, th))])
-        {
+        for (m, (w, h)) in [
+            (&mut *fused, (cw, ch)),
+            (&mut *local_c, (cw, ch)),
+            (&mut *local_t, (tw, th)),
+        ] {
             if m.dimensions() != (w, h) {
                 *m = Mask::new(w, h);
             }
@@ -968,7 +973,8 @@ impl Pipeline {
         if self.method == Method::Color {
             let ids = self.trackers.color.update(&obs_c);
             *objects = color_reports(&self.trackers.color, &ids);
-            fused.clone_from(local_c);
+            // Not `clone_from`: derived, it allocates a new mask.
+            fused.as_raw_mut().copy_from_slice(local_c.as_raw());
             return Ok(());
         }
 
@@ -993,16 +999,16 @@ impl Pipeline {
         self.times.registration += lap(&mut clock);
 
         // 4. Algorithm 2 (or a baseline) per registered object, into the frame's mask before
-        // the closing (kept across frames for its buffer).
-        let mut out = std::mem::take(&mut self.joint);
-        if out.dimensions() == (cw, ch) {
-            out.fill(false);
+        // the closing (its buffer reused across frames, cleared here).
+        let mut joint = std::mem::take(&mut self.joint);
+        if joint.dimensions() == (cw, ch) {
+            joint.fill(false);
         } else {
-            out = Mask::new(cw, ch);
+            joint = Mask::new(cw, ch);
         }
         let mut boxes: Vec<(u32, [u32; 4], f64)> = Vec::new();
         if self.method == Method::Warp {
-            self.warp_fuse(color, local_t, &mut out)?;
+            self.warp_fuse(color, local_t, &mut joint)?;
         } else {
             let mut scratch = std::mem::take(&mut self.scratch);
             for reg in &registered {
@@ -1029,7 +1035,7 @@ impl Pipeline {
                     warm_streak: &self.warm_streak,
                 };
                 let (part_boxes, warmth) =
-                    self.fuse_object(frame, roi, reg, &mut scratch, &mut out);
+                    self.fuse_object(frame, roi, reg, &mut scratch, &mut joint);
                 if let Some(w) = warmth {
                     for part in reg.parts.iter().filter(|p| p.trusted) {
                         if let Some(o) = self
@@ -1050,13 +1056,13 @@ impl Pipeline {
             }
             if self.method == Method::Fused {
                 let frame = (color, (tw, th));
-                self.colour_beyond_thermal(frame, &blobs_c, &registered, &mut scratch, &mut out);
+                self.colour_beyond_thermal(frame, &blobs_c, &registered, &mut scratch, &mut joint);
             }
             self.scratch = scratch;
         }
         self.z_img = z_img;
-        let closed = self.morph.close(&out, fused);
-        self.joint = out;
+        let closed = self.morph.close(&joint, fused);
+        self.joint = joint;
         closed?;
 
         self.times.joint += lap(&mut clock);
@@ -2368,6 +2374,7 @@ mod tests {
                 }],
             };
             out.color.fill(true);
+            let mut last: Option<[*const u8; 3]> = None;
             for f in 0..10 {
                 let (c, t, _, _) = frame(&mut rng, 20 + 2 * f, -3);
                 let want = fresh
@@ -2377,6 +2384,13 @@ mod tests {
                     .process_into(ColorFrame::Rgb(&c), ThermalFrame::U8(&t), &mut out)
                     .unwrap();
                 let m = method.name();
+                // After the first frame the buffers stay where they are (compared with the
+                // frame before: a freed block may come back later).
+                let at = [&out.mask, &out.color, &out.thermal].map(|k| k.as_raw().as_ptr());
+                if let Some(prev) = last {
+                    assert_eq!(at, prev, "{m} frame {f}: a mask was allocated anew");
+                }
+                last = Some(at);
                 assert_eq!(out.mask, want.mask, "{m} frame {f}");
                 assert_eq!(out.color, want.color, "{m} frame {f}");
                 assert_eq!(out.thermal, want.thermal, "{m} frame {f}");
