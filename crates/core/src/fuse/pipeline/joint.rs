@@ -774,9 +774,10 @@ pub(super) fn color_rgb(frame: ColorFrame<'_>, x: u32, y: u32) -> [u8; 3] {
 ///
 /// Only the pixels the fill would take are looked up, and the median is taken over the
 /// confirmed pixels on a grid of at most [`STATIC_GRID`] of the region's pixels (over all of
-/// them where that finds fewer than [`STATIC_MIN_SAMPLES`]). A look-up for every pixel and
-/// the median over all confirmed ones cost +3.4 % of `Pipeline::process`'s instructions,
-/// this form +1.7 % (README).
+/// them where that finds fewer than [`STATIC_MIN_SAMPLES`]). Against the rule off, this form
+/// costs `Pipeline::process` +1.7 % instructions; a count of the confirmed pixels and a sample
+/// by a filtered `step_by` cost +3.4 % (README). The first form, a look-up for every warm pixel
+/// of the region, had cost +8 % against the build before the rule.
 #[inline(always)]
 fn hull_fill_leaving_static(
     s: &mut RoiScratch,
