@@ -193,8 +193,10 @@ fn run(r: &Rendered, calib: &Calibration, method: Method, cfg: FusionConfig) -> 
         let (n, k) = count_and(m, &f.warm_chair_color);
         o.chair_px += n;
         o.chair_fg += k;
-        let near = within_one_px(&f.gt_color);
+        // Chessboard distance at most 1: true person pixels and their 8 neighbours, where a
+        // shadow or chair pixel shares the person's blurred, partly covered edge.
         let dist = chessboard_distance(&f.gt_color, 11);
+        let near: Vec<bool> = dist.iter().map(|&d| d <= 1).collect();
         for (k, region) in [&f.shadow_color, &f.warm_chair_color]
             .into_iter()
             .enumerate()
@@ -445,27 +447,6 @@ fn chessboard_distance(gt: &GrayImage, cap: u8) -> Vec<u8> {
         }
     }
     d
-}
-
-/// True person pixels and their 8 neighbours: where a shadow or chair pixel shares the
-/// person's blurred, partly covered edge.
-fn within_one_px(gt: &GrayImage) -> Vec<bool> {
-    let (w, h) = (gt.width() as i64, gt.height() as i64);
-    let g = gt.as_raw();
-    let mut near = vec![false; g.len()];
-    for y in 0..h {
-        for x in 0..w {
-            if g[(y * w + x) as usize] == 0 {
-                continue;
-            }
-            for (u, v) in (-1..=1).flat_map(|dy| (-1..=1).map(move |dx| (x + dx, y + dy))) {
-                if u >= 0 && v >= 0 && u < w && v < h {
-                    near[(v * w + u) as usize] = true;
-                }
-            }
-        }
-    }
-    near
 }
 
 /// Whether a true pixel has a true background pixel among its 8 neighbours (the image's edge

@@ -407,7 +407,7 @@ impl FusionConfig {
         let t = &self.tracker;
         let d = &self.disparity;
         let s = &self.scanline;
-        let checks: [(&str, f64, Allowed); 34] = [
+        let checks: [(&str, f64, Allowed); 33] = [
             ("fusion.tracker.alpha", t.alpha, Fraction),
             (
                 "fusion.tracker.gate_diagonals",
@@ -467,11 +467,6 @@ impl FusionConfig {
             (
                 "fusion.hull_min_support",
                 self.hull_min_support,
-                NonNegative,
-            ),
-            (
-                "fusion.hull_static_ratio",
-                self.hull_static_ratio,
                 NonNegative,
             ),
             (
