@@ -945,3 +945,161 @@ fn camouflage_check(outs: &[(Method, Outcome)]) {
         "colour alone should lose the camouflaged person"
     );
 }
+
+impl Outcome {
+    /// Adds another run's counts to these (pooling over seeds): sums, concatenated disparity
+    /// errors, per-person sums by index (the presets give every seed the same cast).
+    fn absorb(&mut self, o: Outcome) {
+        self.counts += o.counts;
+        self.boundary += o.boundary;
+        for (a, b) in self.far_hist.iter_mut().zip(o.far_hist) {
+            for (x, y) in a.iter_mut().zip(b) {
+                *x += y;
+            }
+        }
+        for (a, b) in [
+            (&mut self.shadow_px, o.shadow_px),
+            (&mut self.shadow_fg, o.shadow_fg),
+            (&mut self.chair_px, o.chair_px),
+            (&mut self.chair_fg, o.chair_fg),
+            (&mut self.shadow_far_px, o.shadow_far_px),
+            (&mut self.shadow_far_fg, o.shadow_far_fg),
+            (&mut self.chair_far_px, o.chair_far_px),
+            (&mut self.chair_far_fg, o.chair_far_fg),
+            (&mut self.highlight_px, o.highlight_px),
+            (&mut self.highlight_fg, o.highlight_fg),
+            (&mut self.highlight_far_px, o.highlight_far_px),
+            (&mut self.highlight_far_fg, o.highlight_far_fg),
+            (&mut self.in_view_px, o.in_view_px),
+            (&mut self.in_view_missed, o.in_view_missed),
+            (&mut self.in_view_missed_ring, o.in_view_missed_ring),
+            (&mut self.out_of_view_px, o.out_of_view_px),
+            (&mut self.out_of_view_missed, o.out_of_view_missed),
+            (&mut self.out_of_view_missed_ring, o.out_of_view_missed_ring),
+            (&mut self.unmapped_px, o.unmapped_px),
+            (&mut self.unmapped_missed, o.unmapped_missed),
+        ] {
+            *a += b;
+        }
+        if self.person_px.len() < o.person_px.len() {
+            self.person_px.resize(o.person_px.len(), (0, 0));
+        }
+        for (a, b) in self.person_px.iter_mut().zip(o.person_px) {
+            (a.0, a.1) = (a.0 + b.0, a.1 + b.1);
+        }
+        self.disparity_errors.extend(o.disparity_errors);
+        self.disparity_signed.extend(o.disparity_signed);
+        self.overlap_frames += o.overlap_frames;
+        self.overlap_split += o.overlap_split;
+    }
+}
+
+/// Seeds from `FUSION_SEEDS`: a range `A-B` or a list `A,B,C` (default 1-10).
+fn seeds_from_env() -> Vec<u64> {
+    let spec = std::env::var("FUSION_SEEDS").unwrap_or_else(|_| "1-10".into());
+    let parsed: Option<Vec<u64>> = match spec.split_once('-') {
+        Some((a, b)) => (|| Some((a.trim().parse().ok()?..=b.trim().parse().ok()?).collect()))(),
+        None => spec.split(',').map(|s| s.trim().parse().ok()).collect(),
+    };
+    match parsed {
+        Some(v) if !v.is_empty() => v,
+        _ => panic!("FUSION_SEEDS '{spec}': expected A-B or A,B,C"),
+    }
+}
+
+/// One line of the many-seeds table.
+fn seed_row(name: &str, seed: &str, m: Method, o: &Outcome) {
+    let s = o.counts.scores();
+    let pct = |k: u64, n: u64| 100.0 * k as f64 / n.max(1) as f64;
+    let camouflaged = if name == "stress" {
+        let (n, k) = o.person_px.first().copied().unwrap_or((0, 0));
+        format!("{:6.1}", pct(k, n))
+    } else {
+        "     -".into()
+    };
+    println!(
+        "{name:<10} {seed:<6} {:<8} {:.4}  {:5.2}  {:5.2}  {:5.2}  {:6.2}  {:6.2}  {camouflaged}  {:>3}/{:<3}  {:.3}",
+        m.name(),
+        s.f1,
+        100.0 * s.fnr,
+        pct(o.in_view_missed, o.in_view_px),
+        100.0 * s.fpr,
+        pct(o.shadow_far_fg, o.shadow_far_px),
+        pct(o.chair_far_fg, o.chair_far_px),
+        o.overlap_split,
+        o.overlap_frames,
+        median(&o.disparity_errors),
+    );
+}
+
+/// Both scenes over many seeds (`FUSION_SEEDS`, default 1-10), every method: each seed's
+/// figures and the pooled ones (every count summed over the seeds, as a paper pools its
+/// sequences). The regression tests above score seed 1, on which the rules were tuned with
+/// seeds 2 and 3 beside it; this shows how far those figures carry to seeds nobody tuned on.
+/// Minutes of work, so not run by default:
+/// `cargo test --release -p thermovis-sim --test fusion -- --ignored --nocapture many_seeds`.
+#[test]
+#[ignore = "minutes: run with --ignored (see its doc)"]
+fn many_seeds() {
+    let seeds = seeds_from_env();
+    let methods = [Method::Fused, Method::Color, Method::Thermal, Method::Warp];
+    let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
+    for name in ["stress", "whiteboard"] {
+        // Seeds are independent: one per worker at a time, rows printed in seed order.
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let results = std::sync::Mutex::new(Vec::new());
+        std::thread::scope(|sc| {
+            for _ in 0..workers.min(seeds.len()) {
+                sc.spawn(|| loop {
+                    let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(&seed) = seeds.get(k) else { break };
+                    let r = render(name, seed);
+                    let calib = true_calibration(&r.scene.rig, (1.0, 14.0), 3.0, seed).unwrap();
+                    let outs: Vec<(Method, Outcome)> = methods
+                        .iter()
+                        .map(|&m| (m, run(&r, &calib, m, FusionConfig::default())))
+                        .collect();
+                    results.lock().unwrap().push((seed, outs));
+                });
+            }
+        });
+        let mut results = results.into_inner().unwrap();
+        results.sort_by_key(|(seed, _)| *seed);
+        println!(
+            "\n{:<10} {:<6} {:<8} F1      FNR%   FNR%   FPR%   shadow%  chair%  camou%  occl.    disp.",
+            "scene", "seed", "method"
+        );
+        println!(
+            "{:<10} {:<6} {:<8}                (both                >1 px    >1 px   kept    split    med.",
+            "", "", ""
+        );
+        println!("{:<10} {:<6} {:<8}                views)", "", "", "");
+        let mut pooled: Vec<(Method, Outcome)> =
+            methods.iter().map(|&m| (m, Outcome::default())).collect();
+        let mut fnrs = Vec::new();
+        for (seed, outs) in results {
+            for (k, (m, o)) in outs.into_iter().enumerate() {
+                seed_row(name, &seed.to_string(), m, &o);
+                if m == Method::Fused {
+                    fnrs.push((seed, o.counts.scores().fnr));
+                }
+                pooled[k].1.absorb(o);
+            }
+        }
+        for (m, o) in &pooled {
+            seed_row(name, "pooled", *m, o);
+        }
+        let over: Vec<String> = fnrs
+            .iter()
+            .filter(|(_, f)| *f > 0.02)
+            .map(|(s, f)| format!("{s} ({:.2} %)", 100.0 * f))
+            .collect();
+        println!(
+            "{name}: fused FNR above 2 % on {} of {} seeds{}{}",
+            over.len(),
+            fnrs.len(),
+            if over.is_empty() { "" } else { ": " },
+            over.join(", ")
+        );
+    }
+}
