@@ -1103,3 +1103,49 @@ fn many_seeds() {
         );
     }
 }
+
+/// `fusion.start_border_agree_px` on the seed where it matters, `stress` seed 9: a camouflaged
+/// walker entering at the left border, merged with the seated person from frame 8. Without the
+/// rule their disparity started at frame 5 from the edge alignment's −0.91 px (the range's
+/// far end; Algorithm 1 read −2.10, the truth is −4.7), and no lone observation came to
+/// correct it: 0 of 13 occlusion frames split. With it the walker starts in the merged blob,
+/// searched beside the seated person's box. Pooled over seeds 1–10 (the `many_seeds` test):
+/// 101 -> 113 of 140 frames split, FNR 1.91 -> 1.85 %.
+#[test]
+fn a_border_start_needs_both_witnesses() {
+    let r = render("stress", 9);
+    let calib = true_calibration(&r.scene.rig, (1.0, 14.0), 3.0, 9).unwrap();
+    let on = run(&r, &calib, Method::Fused, FusionConfig::default());
+    let off = run(
+        &r,
+        &calib,
+        Method::Fused,
+        FusionConfig {
+            start_border_agree_px: 0.0,
+            ..FusionConfig::default()
+        },
+    );
+    let (s_on, s_off) = (on.counts.scores(), off.counts.scores());
+    println!(
+        "stress seed 9: start_border_agree_px 0 (off) -> 1: occlusions split {} -> {} of {} frames, FNR {:.2} -> {:.2} %, F1 {:.4} -> {:.4}, median disparity error {:.3} -> {:.3} px",
+        off.overlap_split,
+        on.overlap_split,
+        on.overlap_frames,
+        100.0 * s_off.fnr,
+        100.0 * s_on.fnr,
+        s_off.f1,
+        s_on.f1,
+        median(&off.disparity_errors),
+        median(&on.disparity_errors),
+    );
+    assert_eq!(on.overlap_frames, off.overlap_frames);
+    assert!(
+        off.overlap_split * 4 < off.overlap_frames,
+        "without the rule the walker's wrong start stands"
+    );
+    assert!(
+        10 * on.overlap_split >= 8 * on.overlap_frames,
+        "with it most occlusion frames split"
+    );
+    assert!(s_on.f1 > s_off.f1 && s_on.fnr < s_off.fnr);
+}

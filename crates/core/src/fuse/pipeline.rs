@@ -364,6 +364,19 @@ pub struct FusionConfig {
     /// it starts, the object's own estimate registers it frame by frame, untracked. 0 lets
     /// any observation of it alone start it. 0.3: a person seen whole is about that wide.
     pub start_min_width_ratio: f64,
+    /// Beyond the paper: where its thermal blob is cut by the image's left or right border, an
+    /// object's tracked disparity starts only from a frame where the edge alignment
+    /// ([`FusionConfig::edge_align_window_px`]) and Algorithm 1 agree within this many
+    /// rectified px. A person entering has no silhouette edge on the border side, and there
+    /// each witness can lock on to something else (a camouflaged walker entering at `stress`
+    /// seed 9 started at −0.91 px, the range's far end, where Algorithm 1 read −2.10 and the
+    /// truth is −4.7; merged with the seated person from the next frames on, no lone
+    /// observation came to correct it). Until they agree, the object's own estimate registers
+    /// it frame by frame, untracked, as before a start. 0, or no edge alignment (it off, or
+    /// the colour-free thermal-only method): not checked. 1: `stress` seeds
+    /// 1–10 pooled, occlusions split 101 -> 113 of 140 frames (seed 9: 0 -> 12 of 13), FNR
+    /// 1.91 -> 1.85 %, F1 0.9088 -> 0.9099; `whiteboard` the same to 0.001 px (README).
+    pub start_border_agree_px: f64,
     /// Beyond the paper: the observation of a person alone is refined, within this many
     /// rectified px of Algorithm 1's estimate (or of the tracked disparity once there is one),
     /// to the disparity that lays the thermal silhouette's edges on the colour image's edges
@@ -407,7 +420,7 @@ impl FusionConfig {
         let t = &self.tracker;
         let d = &self.disparity;
         let s = &self.scanline;
-        let checks: [(&str, f64, Allowed); 33] = [
+        let checks: [(&str, f64, Allowed); 34] = [
             ("fusion.tracker.alpha", t.alpha, Fraction),
             (
                 "fusion.tracker.gate_diagonals",
@@ -513,6 +526,11 @@ impl FusionConfig {
             (
                 "fusion.start_min_width_ratio",
                 self.start_min_width_ratio,
+                NonNegative,
+            ),
+            (
+                "fusion.start_border_agree_px",
+                self.start_border_agree_px,
                 NonNegative,
             ),
             (
@@ -631,6 +649,7 @@ impl Default for FusionConfig {
             ring_min_warmth: 0.3,
             ring_min_brightness_change: 0.1,
             start_min_width_ratio: 0.3,
+            start_border_agree_px: 1.0,
             edge_align_window_px: 3.0,
         }
     }
@@ -1332,13 +1351,23 @@ impl Pipeline {
                 // A merged blob's modes say nothing of how each of its people moves in depth.
                 let alone = owners.len() == 1;
                 // What may start an object's disparity (beyond the paper): an observation of
-                // it alone, and not of a sliver cut by the image border.
+                // it alone, not of a sliver cut by the image border, and at the border only
+                // where both witnesses agree.
                 let starts = obj.disparity.disparity().is_some()
                     || may_start(
                         alone,
                         border_t.is_some(),
                         bt.bbox,
                         self.cfg.start_min_width_ratio,
+                    ) && border_start_agrees(
+                        border_t.is_some(),
+                        (edge_obs, obs_for[k]),
+                        // Only where there is a second witness: the edge alignment runs.
+                        if edges.is_some() && self.cfg.edge_align_window_px > 0.0 {
+                            self.cfg.start_border_agree_px
+                        } else {
+                            0.0
+                        },
                     );
                 let obs = edge_obs.or(obs_for[k]).filter(|_| starts).or(band_obs);
                 match obj.disparity.update_moving(obs, alone).or(prior) {
@@ -1761,6 +1790,22 @@ fn may_start(
     alone && !sliver
 }
 
+/// Whether an object cut by the image border may start its disparity
+/// ([`FusionConfig::start_border_agree_px`]): the edge alignment's and Algorithm 1's
+/// observations both there and within `agree_px` of each other. Always where the blob is not
+/// cut, or `agree_px` is 0.
+fn border_start_agrees(
+    cut_by_border: bool,
+    (edge, scan): (Option<f64>, Option<f64>),
+    agree_px: f64,
+) -> bool {
+    match (edge, scan) {
+        _ if !cut_by_border || agree_px <= 0.0 => true,
+        (Some(a), Some(b)) => (a - b).abs() <= agree_px,
+        _ => false,
+    }
+}
+
 fn bbox_of(b: &Blob) -> BBox {
     BBox::new(
         b.bbox.x0 as f64,
@@ -2176,6 +2221,25 @@ mod tests {
         assert!(!may_start(false, false, b(20, 40), 0.25));
         // 0 lets any observation of it alone start it.
         assert!(may_start(true, true, b(0, 1), 0.0));
+    }
+
+    #[test]
+    fn at_the_border_a_disparity_starts_only_where_both_witnesses_agree() {
+        // Not cut by the border, or the check off: whatever the witnesses say.
+        assert!(border_start_agrees(false, (None, None), 1.0));
+        assert!(border_start_agrees(false, (Some(-0.9), Some(-2.1)), 1.0));
+        assert!(border_start_agrees(true, (Some(-0.9), Some(-2.1)), 0.0));
+        // Cut: both must be there, within the tolerance (inclusive).
+        assert!(!border_start_agrees(true, (Some(-0.91), Some(-2.10)), 1.0));
+        assert!(border_start_agrees(true, (Some(-4.7), Some(-5.2)), 1.0));
+        assert!(border_start_agrees(true, (Some(-4.0), Some(-5.0)), 1.0));
+        assert!(!border_start_agrees(true, (Some(-4.7), None), 1.0));
+        assert!(!border_start_agrees(true, (None, Some(-4.7)), 1.0));
+        assert!(!border_start_agrees(
+            true,
+            (Some(f64::NAN), Some(-4.7)),
+            1.0
+        ));
     }
 
     #[test]
