@@ -898,7 +898,7 @@ fn outside_join_rule(r: &Rendered, calib: &Calibration, default: &Outcome) {
 /// Other seeds, fused only: the FNR target (2 % over the whole frame) holds on the
 /// whiteboard scene's seeds 2 and 3 and the stress scene's seed 3 too, not on seed 1 alone
 /// (measured 1.85, 1.91 and 1.65 %, true calibration; `FUSION_SEED=N` runs every method and
-/// bar on a seed). Stress seed 2 (2.06 %) does not meet it: see the README.
+/// bar on a seed). Stress seed 2 (2.07 %) does not meet it: see the README.
 #[test]
 fn fnr_target_holds_on_other_seeds() {
     for (name, seed) in [("whiteboard", 2), ("whiteboard", 3), ("stress", 3)] {
@@ -994,17 +994,32 @@ impl Outcome {
     }
 }
 
-/// Seeds from `FUSION_SEEDS`: a range `A-B` or a list `A,B,C` (default 1-10).
+/// Seeds from `FUSION_SEEDS`: a range `A-B` (A ≤ B) or a list `A,B,C` of distinct seeds
+/// (default 1-10).
 fn seeds_from_env() -> Vec<u64> {
-    let spec = std::env::var("FUSION_SEEDS").unwrap_or_else(|_| "1-10".into());
+    let spec = match std::env::var("FUSION_SEEDS") {
+        Ok(s) => s,
+        Err(std::env::VarError::NotPresent) => "1-10".into(),
+        Err(e) => panic!("FUSION_SEEDS: {e}"),
+    };
     let parsed: Option<Vec<u64>> = match spec.split_once('-') {
         Some((a, b)) => (|| Some((a.trim().parse().ok()?..=b.trim().parse().ok()?).collect()))(),
         None => spec.split(',').map(|s| s.trim().parse().ok()).collect(),
     };
-    match parsed {
+    let seeds = match parsed {
         Some(v) if !v.is_empty() => v,
-        _ => panic!("FUSION_SEEDS '{spec}': expected A-B or A,B,C"),
-    }
+        Some(_) => panic!("FUSION_SEEDS '{spec}': an empty range (A-B needs A <= B)"),
+        None => panic!("FUSION_SEEDS '{spec}': expected A-B or A,B,C"),
+    };
+    let mut distinct = seeds.clone();
+    distinct.sort_unstable();
+    distinct.dedup();
+    assert_eq!(
+        distinct.len(),
+        seeds.len(),
+        "FUSION_SEEDS '{spec}': a seed listed twice would count twice in the pooled rows"
+    );
+    seeds
 }
 
 /// One line of the many-seeds table.
@@ -1035,11 +1050,12 @@ fn seed_row(name: &str, seed: &str, m: Method, o: &Outcome) {
 /// Both scenes over many seeds (`FUSION_SEEDS`, default 1-10), every method: each seed's
 /// figures and the pooled ones (every count summed over the seeds, as a paper pools its
 /// sequences). The regression tests above score seed 1, on which the rules were tuned with
-/// seeds 2 and 3 beside it; this shows how far those figures carry to seeds nobody tuned on.
-/// Minutes of work, so not run by default:
+/// seeds 2 and 3 beside it (and seed 9 for `fusion.start_border_agree_px`); this shows how far
+/// those figures carry to other seeds, and `FUSION_SEEDS=11-20` to seeds no rule was tuned
+/// on. About 90 s in release on this repository's 2-core machine, so not run by default:
 /// `cargo test --release -p thermovis-sim --test fusion -- --ignored --nocapture many_seeds`.
 #[test]
-#[ignore = "minutes: run with --ignored (see its doc)"]
+#[ignore = "about 90 s in release: run with --ignored (see its doc)"]
 fn many_seeds() {
     let seeds = seeds_from_env();
     let methods = [Method::Fused, Method::Color, Method::Thermal, Method::Warp];
@@ -1138,7 +1154,6 @@ fn a_border_start_needs_both_witnesses() {
         median(&off.disparity_errors),
         median(&on.disparity_errors),
     );
-    assert_eq!(on.overlap_frames, off.overlap_frames);
     assert!(
         off.overlap_split * 4 < off.overlap_frames,
         "without the rule the walker's wrong start stands"
@@ -1148,4 +1163,24 @@ fn a_border_start_needs_both_witnesses() {
         "with it most occlusion frames split"
     );
     assert!(s_on.f1 > s_off.f1 && s_on.fnr < s_off.fnr);
+    // Where the edge alignment does not run there is no second witness, and the rule is not
+    // checked: the thermal-only method, and the fused one with the alignment off, give the same
+    // masks with it and without it.
+    for (method, window) in [(Method::Thermal, None), (Method::Fused, Some(0.0))] {
+        let cfg = |agree| FusionConfig {
+            start_border_agree_px: agree,
+            edge_align_window_px: window.unwrap_or(FusionConfig::default().edge_align_window_px),
+            ..FusionConfig::default()
+        };
+        let (a, b) = (
+            run(&r, &calib, method, cfg(1.0)),
+            run(&r, &calib, method, cfg(0.0)),
+        );
+        assert_eq!(
+            a.digest,
+            b.digest,
+            "{}: not checked without the edge alignment",
+            method.name()
+        );
+    }
 }

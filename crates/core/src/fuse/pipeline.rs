@@ -361,21 +361,24 @@ pub struct FusionConfig {
     /// only once that blob is at least this fraction as wide as it is tall. A sliver at the
     /// border measures the border and whatever colour lies beside it, not the person; and in a
     /// merged blob an object with no disparity yet cannot be told which mode is its own. Until
-    /// it starts, the object's own estimate registers it frame by frame, untracked. 0 lets
+    /// it starts, the object's own estimate registers it frame by frame, untracked (on
+    /// registered streams the prior, 0 px, registers it under its track). 0 lets
     /// any observation of it alone start it. 0.3: a person seen whole is about that wide.
     pub start_min_width_ratio: f64,
     /// Beyond the paper: where its thermal blob is cut by the image's left or right border, an
     /// object's tracked disparity starts only from a frame where the edge alignment
-    /// ([`FusionConfig::edge_align_window_px`]) and Algorithm 1 agree within this many
-    /// rectified px. A person entering has no silhouette edge on the border side, and there
-    /// each witness can lock on to something else (a camouflaged walker entering at `stress`
-    /// seed 9 started at −0.91 px, the range's far end, where Algorithm 1 read −2.10 and the
-    /// truth is −4.7; merged with the seated person from the next frames on, no lone
-    /// observation came to correct it). Until they agree, the object's own estimate registers
-    /// it frame by frame, untracked, as before a start. 0, or no edge alignment (it off, or
-    /// the colour-free thermal-only method): not checked. 1: `stress` seeds
-    /// 1–10 pooled, occlusions split 101 -> 113 of 140 frames (seed 9: 0 -> 12 of 13), FNR
-    /// 1.91 -> 1.85 %, F1 0.9088 -> 0.9099; `whiteboard` the same to 0.001 px (README).
+    /// ([`FusionConfig::edge_align_window_px`]) and Algorithm 1 both answer and agree within
+    /// this many rectified px. A person entering has no silhouette edge on the border side, and
+    /// there each witness can lock on to something else (a camouflaged walker entering at
+    /// `stress` seed 9 started at −0.91 px, the range's far end, where Algorithm 1 read −2.10
+    /// and the truth is −4.7; merged with the seated person three frames later, no lone
+    /// observation came to correct it). Until then the object is registered as before a start
+    /// (see [`FusionConfig::start_min_width_ratio`]). Not checked at 0, where the edge
+    /// alignment does not run (`edge_align_window_px = 0`, or the thermal-only method), or on
+    /// registered (pixel-aligned) streams. 1: `stress` seeds 1–10 pooled, occlusions split 101
+    /// -> 113 of 140 frames (seed 9: 0 -> 12 of 13), FNR 1.91 -> 1.85 %, F1 0.9088 -> 0.9099;
+    /// held-out seeds 11–20 123 -> 138, 1.94 -> 1.82 %; `whiteboard` masks unchanged on seeds
+    /// 1–20 (README).
     pub start_border_agree_px: f64,
     /// Beyond the paper: the observation of a person alone is refined, within this many
     /// rectified px of Algorithm 1's estimate (or of the tracked disparity once there is one),
@@ -1353,8 +1356,13 @@ impl Pipeline {
                 // What may start an object's disparity (beyond the paper): an observation of
                 // it alone, not of a sliver cut by the image border, and at the border only
                 // where both witnesses agree.
+                let agree_px = border_agree_tolerance(
+                    self.cfg.start_border_agree_px,
+                    edges.is_some() && self.cfg.edge_align_window_px > 0.0,
+                    self.geometry.is_registered(),
+                );
                 let starts = obj.disparity.disparity().is_some()
-                    || may_start(
+                    || (may_start(
                         alone,
                         border_t.is_some(),
                         bt.bbox,
@@ -1362,13 +1370,8 @@ impl Pipeline {
                     ) && border_start_agrees(
                         border_t.is_some(),
                         (edge_obs, obs_for[k]),
-                        // Only where there is a second witness: the edge alignment runs.
-                        if edges.is_some() && self.cfg.edge_align_window_px > 0.0 {
-                            self.cfg.start_border_agree_px
-                        } else {
-                            0.0
-                        },
-                    );
+                        agree_px,
+                    ));
                 let obs = edge_obs.or(obs_for[k]).filter(|_| starts).or(band_obs);
                 match obj.disparity.update_moving(obs, alone).or(prior) {
                     Some(d) => parts.push(Part {
@@ -1806,6 +1809,17 @@ fn border_start_agrees(
     }
 }
 
+/// The tolerance [`border_start_agrees`] applies: the configured one where the edge alignment
+/// runs (a second witness) on a calibrated rig; 0 (not checked) otherwise, and on registered
+/// streams, where the prior (0 px) registers an unstarted object anyway.
+fn border_agree_tolerance(configured: f64, edge_alignment_runs: bool, registered: bool) -> f64 {
+    if edge_alignment_runs && !registered {
+        configured
+    } else {
+        0.0
+    }
+}
+
 fn bbox_of(b: &Blob) -> BBox {
     BBox::new(
         b.bbox.x0 as f64,
@@ -2240,6 +2254,10 @@ mod tests {
             (Some(f64::NAN), Some(-4.7)),
             1.0
         ));
+        // Checked only with the edge alignment running, on a calibrated rig.
+        assert_eq!(border_agree_tolerance(1.5, true, false), 1.5);
+        assert_eq!(border_agree_tolerance(1.5, false, false), 0.0);
+        assert_eq!(border_agree_tolerance(1.5, true, true), 0.0);
     }
 
     #[test]
