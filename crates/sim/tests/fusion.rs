@@ -469,13 +469,13 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0x1235f7b8f80f56c6),
-    ("stress", "color", 0x8f5d59c188549cbd),
+    ("stress", "fused", 0x78330f8205f274f2),
+    ("stress", "color", 0x74ed31e23d77d6fa),
     ("stress", "thermal", 0x524b6be8aba0cf9b),
     ("stress", "warp", 0x4b083daad6b88e50),
-    ("whiteboard", "fused", 0xab7f726c25374e06),
-    ("whiteboard", "color", 0xa34fa86b9c6d5ed1),
-    ("whiteboard", "thermal", 0x51dfefbb582898cc),
+    ("whiteboard", "fused", 0x09bf08c0dfe7d9f2),
+    ("whiteboard", "color", 0xe6be5f940d4ffd13),
+    ("whiteboard", "thermal", 0x085b9af5b40f82c4),
     ("whiteboard", "warp", 0xa8e1be1a0aef72de),
 ];
 
@@ -732,12 +732,14 @@ fn static_warmth_rule(r: &Rendered, calib: &Calibration, default: &Outcome) {
         "the hull fill leaves the static warm chair out"
     );
     assert!(s0.fnr < s1.fnr + 0.001, "at no more than 0.1 points of FNR");
-    // Off, the masks are the ones recorded before the rule (seed 1).
+    // Off, the masks were the ones recorded before the rule (seed 1, 0xe487a8cd90680b00); the
+    // digest was re-recorded when the local tracker stopped moving border-cut boxes vertically,
+    // which changes the masks with the rule off as much as with it on.
     let seed = std::env::var("FUSION_SEED").unwrap_or_else(|_| "1".into());
     if seed == "1" && std::env::var("FUSION_NO_GOLDEN").is_err() {
         assert_eq!(
-            off.digest, 0xe487a8cd90680b00,
-            "the rule off is the code before it"
+            off.digest, 0xf7dee406c4b94b8c,
+            "the rule off gives the recorded masks"
         );
     }
 }

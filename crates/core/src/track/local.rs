@@ -13,6 +13,13 @@
 //! Beyond the paper: a box cut by the image's left or right border moves at the speed of its
 //! other edge (see `moved_x`); a person entering the view widens their box, whose centre moves
 //! at half their speed, and a track merged on entry would otherwise coast far behind them.
+//! Nor does such a box move vertically (see `moved_y`): as a person comes into view, the part
+//! of them the image holds changes shape, so its box's top and bottom move with the shape
+//! (`stress` seed 8: a walker entering as a head-and-shoulders blob got a velocity 2 px a
+//! frame upwards, coasted out of the blob it merged into, and was lost; its occlusion frames
+//! split 0 -> 15 of 15). Seeds 1–10 pooled: `stress` FNR 1.85 -> 1.74 %, F1 0.9099 ->
+//! 0.9105, occlusions split 113 -> 126 of 140; held-out seeds 11–20: 1.82 -> 1.69 %, 0.9080 ->
+//! 0.9096, 138 -> 134 of 140; `whiteboard` figures the same to the printed digits (README).
 //!
 //! A tracker is a plain value: the two-tier scheme of §6.1 clones it before tier 1 and
 //! restores the clone before tier 2.
@@ -294,7 +301,7 @@ impl LocalTracker {
                 Some(oi) => {
                     let o = &obs[oi];
                     let (c0, c1) = (t.bbox.center(), o.bbox.center());
-                    let v_hat = [moved_x(t, o), c1[1] - c0[1]];
+                    let v_hat = [moved_x(t, o), moved_y(t, o, c1[1] - c0[1])];
                     t.velocity = [
                         alpha * t.velocity[0] + (1.0 - alpha) * v_hat[0],
                         alpha * t.velocity[1] + (1.0 - alpha) * v_hat[1],
@@ -366,6 +373,18 @@ fn moved_x(t: &Track, o: &Observation) -> f64 {
         (true, false) => (b.x + b.w) - (a.x + a.w),
         (false, true) => b.x - a.x,
         _ => b.center()[0] - a.center()[0],
+    }
+}
+
+/// The vertical move of a track's box to an observation: that of its centre, except for a box
+/// cut by the image's left or right border (in this frame or the last), which does not move
+/// vertically (its top and bottom follow the visible part's shape; see the module doc).
+fn moved_y(t: &Track, o: &Observation, centre_dy: f64) -> f64 {
+    let cut = t.cut[0] || t.cut[1] || o.cut[0] || o.cut[1];
+    if cut {
+        0.0
+    } else {
+        centre_dy
     }
 }
 
@@ -448,6 +467,36 @@ mod tests {
             }]);
         }
         assert!((tr.tracks()[0].velocity[0] - 2.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_box_cut_by_the_border_does_not_move_vertically() {
+        let cfg = LocalTrackerConfig {
+            alpha: 0.0,
+            ..LocalTrackerConfig::default()
+        };
+        // Entering at the left border while more of the person comes into view: the box's
+        // top rises 4 px a frame, its centre 2; that is shape, not motion.
+        let mut tr = LocalTracker::new(cfg);
+        for (k, y) in [40.0, 36.0, 32.0].into_iter().enumerate() {
+            tr.update(&[Observation {
+                bbox: BBox::new(0.0, y, 6.0 + 2.0 * k as f64, 60.0 - y),
+                appearance: None,
+                cut: [true, false],
+            }]);
+        }
+        assert_eq!(tr.tracks()[0].velocity[1], 0.0);
+        assert!((tr.tracks()[0].velocity[0] - 2.0).abs() < 1e-9);
+        // Inside the image the centre's vertical move counts (the last box was cut: not yet).
+        let inside = |y: f64| Observation {
+            bbox: BBox::new(20.0, y, 12.0, 40.0),
+            appearance: None,
+            cut: [false; 2],
+        };
+        tr.update(&[inside(20.0)]);
+        assert_eq!(tr.tracks()[0].velocity[1], 0.0);
+        tr.update(&[inside(23.0)]);
+        assert!((tr.tracks()[0].velocity[1] - 3.0).abs() < 1e-9);
     }
 
     #[test]
