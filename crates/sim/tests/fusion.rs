@@ -607,7 +607,8 @@ fn stress_scene_fused_against_every_baseline() {
     );
     // The walker enters at the border already merged with the seated person: split in 0 of 14
     // frames until they were searched beside the others' boxes (12 of 14), 14 of 14 since an
-    // occluded track stays in its blob while the blob covers a quarter of its box (issue: most).
+    // occluded track stays in its blob while the blob covers a quarter of its box, 13 of 14 since
+    // border-cut boxes stopped moving vertically (issue: most).
     assert!(
         fused.overlap_frames > 0 && 10 * fused.overlap_split >= 9 * fused.overlap_frames,
         "stress: occlusions split correctly in {} of {} frames (issue: most)",
@@ -732,9 +733,9 @@ fn static_warmth_rule(r: &Rendered, calib: &Calibration, default: &Outcome) {
         "the hull fill leaves the static warm chair out"
     );
     assert!(s0.fnr < s1.fnr + 0.001, "at no more than 0.1 points of FNR");
-    // Off, the masks were the ones recorded before the rule (seed 1, 0xe487a8cd90680b00); the
-    // digest was re-recorded when the local tracker stopped moving border-cut boxes vertically,
-    // which changes the masks with the rule off as much as with it on.
+    // Off, the masks were the ones recorded before the rule (seed 1, 0xe487a8cd90680b00), which
+    // showed the rule off to be the code before it. Re-recorded when the local trackers stopped
+    // moving border-cut boxes vertically (335aee2): since then it only pins the rule-off masks.
     let seed = std::env::var("FUSION_SEED").unwrap_or_else(|_| "1".into());
     if seed == "1" && std::env::var("FUSION_NO_GOLDEN").is_err() {
         assert_eq!(

@@ -13,7 +13,8 @@
 //! Beyond the paper: a box cut by the image's left or right border moves at the speed of its
 //! other edge (see `moved_x`); a person entering the view widens their box, whose centre moves
 //! at half their speed, and a track merged on entry would otherwise coast far behind them.
-//! Nor does such a box move vertically (see `moved_y`): as a person comes into view, the part
+//! Nor does such a box add a vertical step to the velocity estimate (see `moved_y`; the
+//! velocity already there decays at the rate α): as a person comes into view, the part
 //! of them the image holds changes shape, so its box's top and bottom move with the shape
 //! (`stress` seed 8: a walker entering as a head-and-shoulders blob got a velocity 2 px a
 //! frame upwards, coasted out of the blob it merged into, and was lost; its occlusion frames
@@ -497,6 +498,27 @@ mod tests {
         assert_eq!(tr.tracks()[0].velocity[1], 0.0);
         tr.update(&[inside(23.0)]);
         assert!((tr.tracks()[0].velocity[1] - 3.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_box_reaching_the_right_border_smooths_its_vertical_velocity_towards_zero() {
+        let mut tr = LocalTracker::new(LocalTrackerConfig {
+            alpha: 0.5,
+            ..LocalTrackerConfig::default()
+        });
+        let at = |y: f64, cut: [bool; 2]| Observation {
+            bbox: BBox::new(100.0, y, 12.0, 40.0),
+            appearance: None,
+            cut,
+        };
+        // Inside, walking down 3 px a frame: vy 0 -> 1.5.
+        tr.update(&[at(10.0, [false; 2])]);
+        tr.update(&[at(13.0, [false; 2])]);
+        assert!((tr.tracks()[0].velocity[1] - 1.5).abs() < 1e-9);
+        // Now cut by the right border (only the observation is): its centre's 3 px count as 0,
+        // and the estimate is smoothed towards that, not zeroed.
+        tr.update(&[at(16.0, [false, true])]);
+        assert!((tr.tracks()[0].velocity[1] - 0.75).abs() < 1e-9);
     }
 
     #[test]
