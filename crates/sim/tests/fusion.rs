@@ -499,6 +499,22 @@ fn check_golden(name: &str, outs: &[(Method, Outcome)]) {
     }
 }
 
+/// The methods the comparison tables show, the fused one first.
+const METHODS: [Method; 4] = [Method::Fused, Method::Color, Method::Thermal, Method::Warp];
+
+/// The rig's true calibration over the scenes' depth range, which every test here scores with.
+fn calibration(r: &Rendered, seed: u64) -> Calibration {
+    true_calibration(&r.scene.rig, (1.0, 14.0), 3.0, seed).unwrap()
+}
+
+/// Each of `methods` over a rendered scene, with the default parameters.
+fn each_method(r: &Rendered, calib: &Calibration, methods: &[Method]) -> Vec<(Method, Outcome)> {
+    methods
+        .iter()
+        .map(|&m| (m, run(r, calib, m, FusionConfig::default())))
+        .collect()
+}
+
 fn all_methods(name: &str, seed: u64) -> (Rendered, Calibration, Vec<(Method, Outcome)>) {
     // FUSION_SEED=N looks at another seed (the digests are recorded for the default only).
     let recorded = seed;
@@ -507,11 +523,8 @@ fn all_methods(name: &str, seed: u64) -> (Rendered, Calibration, Vec<(Method, Ou
         .and_then(|s| s.parse().ok())
         .unwrap_or(seed);
     let r = render(name, seed);
-    let calib = true_calibration(&r.scene.rig, (1.0, 14.0), 3.0, seed).unwrap();
-    let outs = [Method::Fused, Method::Color, Method::Thermal, Method::Warp]
-        .into_iter()
-        .map(|m| (m, run(&r, &calib, m, FusionConfig::default())))
-        .collect::<Vec<_>>();
+    let calib = calibration(&r, seed);
+    let outs = each_method(&r, &calib, &METHODS);
     let rows: Vec<(Method, &Outcome)> = outs.iter().map(|(m, o)| (*m, o)).collect();
     table(name, &rows);
     if seed == recorded {
@@ -667,11 +680,8 @@ fn stress_scene_with_a_sunlit_floor_patch() {
         strength: 1.0,
     });
     let r = render_scene(scene);
-    let calib = true_calibration(&r.scene.rig, (1.0, 14.0), 3.0, seed).unwrap();
-    let outs: Vec<(Method, Outcome)> = [Method::Fused, Method::Color, Method::Thermal]
-        .into_iter()
-        .map(|m| (m, run(&r, &calib, m, FusionConfig::default())))
-        .collect();
+    let calib = calibration(&r, seed);
+    let outs = each_method(&r, &calib, &METHODS[..3]);
     let rows: Vec<(Method, &Outcome)> = outs.iter().map(|(m, o)| (*m, o)).collect();
     table("stress+sunlight", &rows);
     let share = |k: u64, n: u64| k as f64 / n.max(1) as f64;
@@ -906,7 +916,7 @@ fn outside_join_rule(r: &Rendered, calib: &Calibration, default: &Outcome) {
 fn fnr_target_holds_on_other_seeds() {
     for (name, seed) in [("whiteboard", 2), ("whiteboard", 3), ("stress", 3)] {
         let r = render(name, seed);
-        let calib = true_calibration(&r.scene.rig, (1.0, 14.0), 3.0, seed).unwrap();
+        let calib = calibration(&r, seed);
         let sc = run(&r, &calib, Method::Fused, FusionConfig::default())
             .counts
             .scores();
@@ -1061,7 +1071,6 @@ fn seed_row(name: &str, seed: &str, m: Method, o: &Outcome) {
 #[ignore = "about 90 s in release: run with --ignored (see its doc)"]
 fn many_seeds() {
     let seeds = seeds_from_env();
-    let methods = [Method::Fused, Method::Color, Method::Thermal, Method::Warp];
     let workers = std::thread::available_parallelism().map_or(1, |n| n.get());
     for name in ["stress", "whiteboard"] {
         // Seeds are independent: one per worker at a time, rows printed in seed order.
@@ -1073,11 +1082,7 @@ fn many_seeds() {
                     let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                     let Some(&seed) = seeds.get(k) else { break };
                     let r = render(name, seed);
-                    let calib = true_calibration(&r.scene.rig, (1.0, 14.0), 3.0, seed).unwrap();
-                    let outs: Vec<(Method, Outcome)> = methods
-                        .iter()
-                        .map(|&m| (m, run(&r, &calib, m, FusionConfig::default())))
-                        .collect();
+                    let outs = each_method(&r, &calibration(&r, seed), &METHODS);
                     results.lock().unwrap().push((seed, outs));
                 });
             }
@@ -1094,7 +1099,7 @@ fn many_seeds() {
         );
         println!("{:<10} {:<6} {:<8}                views)", "", "", "");
         let mut pooled: Vec<(Method, Outcome)> =
-            methods.iter().map(|&m| (m, Outcome::default())).collect();
+            METHODS.iter().map(|&m| (m, Outcome::default())).collect();
         let mut fnrs = Vec::new();
         for (seed, outs) in results {
             for (k, (m, o)) in outs.into_iter().enumerate() {
@@ -1133,7 +1138,7 @@ fn many_seeds() {
 #[test]
 fn a_border_start_needs_both_witnesses() {
     let r = render("stress", 9);
-    let calib = true_calibration(&r.scene.rig, (1.0, 14.0), 3.0, 9).unwrap();
+    let calib = calibration(&r, 9);
     let on = run(&r, &calib, Method::Fused, FusionConfig::default());
     let off = run(
         &r,

@@ -1169,6 +1169,12 @@ impl Pipeline {
             .collect();
         let range = self.geometry.disparity;
         let scan = self.cfg.scanline;
+        // The border start rule's tolerance: the same for every object of the frame.
+        let agree_px = border_agree_tolerance(
+            self.cfg.start_border_agree_px,
+            edges.is_some() && self.cfg.edge_align_window_px > 0.0,
+            self.geometry.is_registered(),
+        );
         let halo = self
             .halo
             .filter(|_| self.cfg.halo_correction)
@@ -1356,11 +1362,6 @@ impl Pipeline {
                 // What may start an object's disparity (beyond the paper): an observation of
                 // it alone, not of a sliver cut by the image border, and at the border only
                 // where both witnesses agree.
-                let agree_px = border_agree_tolerance(
-                    self.cfg.start_border_agree_px,
-                    edges.is_some() && self.cfg.edge_align_window_px > 0.0,
-                    self.geometry.is_registered(),
-                );
                 let starts = obj.disparity.disparity().is_some()
                     || (may_start(
                         alone,

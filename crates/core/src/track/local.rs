@@ -301,8 +301,7 @@ impl LocalTracker {
                 }
                 Some(oi) => {
                     let o = &obs[oi];
-                    let (c0, c1) = (t.bbox.center(), o.bbox.center());
-                    let v_hat = [moved_x(t, o), moved_y(t, o, c1[1] - c0[1])];
+                    let v_hat = [moved_x(t, o), moved_y(t, o)];
                     t.velocity = [
                         alpha * t.velocity[0] + (1.0 - alpha) * v_hat[0],
                         alpha * t.velocity[1] + (1.0 - alpha) * v_hat[1],
@@ -380,12 +379,12 @@ fn moved_x(t: &Track, o: &Observation) -> f64 {
 /// The vertical move of a track's box to an observation: that of its centre, except for a box
 /// cut by the image's left or right border (in this frame or the last), which does not move
 /// vertically (its top and bottom follow the visible part's shape; see the module doc).
-fn moved_y(t: &Track, o: &Observation, centre_dy: f64) -> f64 {
+fn moved_y(t: &Track, o: &Observation) -> f64 {
     let cut = t.cut[0] || t.cut[1] || o.cut[0] || o.cut[1];
     if cut {
         0.0
     } else {
-        centre_dy
+        o.bbox.center()[1] - t.bbox.center()[1]
     }
 }
 
