@@ -9,6 +9,7 @@ use thermovis::bgs::ColorFrame;
 use thermovis::calib::Calibration;
 use thermovis::eval::{BoundaryCounts, Counts};
 use thermovis::fuse::{FusionConfig, Method, Pipeline, RigGeometry};
+use thermovis::track::DisparityTrackerConfig;
 use thermovis_sim::scene::{preset, train_default_models, RenderedFrame, Scene};
 use thermovis_sim::true_calib::true_calibration;
 
@@ -469,13 +470,13 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0x78330f8205f274f2),
+    ("stress", "fused", 0xa6077a0550f098dd),
     ("stress", "color", 0x74ed31e23d77d6fa),
-    ("stress", "thermal", 0x524b6be8aba0cf9b),
+    ("stress", "thermal", 0xa077718b2da84229),
     ("stress", "warp", 0x4b083daad6b88e50),
-    ("whiteboard", "fused", 0x09bf08c0dfe7d9f2),
+    ("whiteboard", "fused", 0x265abd6271e87e3d),
     ("whiteboard", "color", 0xe6be5f940d4ffd13),
-    ("whiteboard", "thermal", 0x085b9af5b40f82c4),
+    ("whiteboard", "thermal", 0x95acb2b6d91e670c),
     ("whiteboard", "warp", 0xa8e1be1a0aef72de),
 ];
 
@@ -745,11 +746,12 @@ fn static_warmth_rule(r: &Rendered, calib: &Calibration, default: &Outcome) {
     assert!(s0.fnr < s1.fnr + 0.001, "at no more than 0.1 points of FNR");
     // Off, the masks were the ones recorded before the rule (seed 1, 0xe487a8cd90680b00), which
     // showed the rule off to be the code before it. Re-recorded when the local trackers stopped
-    // moving border-cut boxes vertically (335aee2): since then it only pins the rule-off masks.
+    // moving border-cut boxes vertically (335aee2), and again with the merged objects' gate
+    // (`fusion.disparity.merged_gate_ratio`): since then it only pins the rule-off masks.
     let seed = std::env::var("FUSION_SEED").unwrap_or_else(|_| "1".into());
     if seed == "1" && std::env::var("FUSION_NO_GOLDEN").is_err() {
         assert_eq!(
-            off.digest, 0xf7dee406c4b94b8c,
+            off.digest, 0x311f89bc709c2a77,
             "the rule off gives the recorded masks"
         );
     }
@@ -1191,4 +1193,46 @@ fn a_border_start_needs_both_witnesses() {
             method.name()
         );
     }
+}
+
+/// `fusion.disparity.merged_gate_ratio` on the seed where it matters, `stress` seed 5: while
+/// the walker passes behind the seated person, Algorithm 1's mode in their merged blob lies
+/// 1.2–1.5 px beyond the seated person's disparity (−8.2 to −8.45 px, true −6.95) frame after
+/// frame. Inside the full gate it dragged the seated person's state there (7 of 13 occlusion
+/// frames split); with the merged gate the state holds until the two part. Pooled over seeds
+/// 1–10 (the `many_seeds` test): 126 -> 130 of 140 frames split, median disparity error
+/// 0.184 -> 0.180 px.
+#[test]
+fn a_merged_object_holds_its_disparity() {
+    let r = render("stress", 5);
+    let calib = calibration(&r, 5);
+    let with_ratio = |ratio| FusionConfig {
+        disparity: DisparityTrackerConfig {
+            merged_gate_ratio: ratio,
+            ..DisparityTrackerConfig::default()
+        },
+        ..FusionConfig::default()
+    };
+    let on = run(&r, &calib, Method::Fused, FusionConfig::default());
+    let off = run(&r, &calib, Method::Fused, with_ratio(1.0));
+    println!(
+        "stress seed 5: merged_gate_ratio 1 (off) -> {}: occlusions split {} -> {} of {} frames, median disparity error {:.3} -> {:.3} px, FNR {:.2} -> {:.2} %",
+        DisparityTrackerConfig::default().merged_gate_ratio,
+        off.overlap_split,
+        on.overlap_split,
+        on.overlap_frames,
+        median(&off.disparity_errors),
+        median(&on.disparity_errors),
+        100.0 * off.counts.scores().fnr,
+        100.0 * on.counts.scores().fnr,
+    );
+    assert!(
+        3 * off.overlap_split <= 2 * off.overlap_frames,
+        "without the merged gate the seated person's state follows the shadow's mode"
+    );
+    assert!(
+        4 * on.overlap_split >= 3 * on.overlap_frames,
+        "with it at least three quarters of the occlusion frames split"
+    );
+    assert!(median(&on.disparity_errors) < median(&off.disparity_errors));
 }

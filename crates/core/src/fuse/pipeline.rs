@@ -423,7 +423,7 @@ impl FusionConfig {
         let t = &self.tracker;
         let d = &self.disparity;
         let s = &self.scanline;
-        let checks: [(&str, f64, Allowed); 34] = [
+        let checks: [(&str, f64, Allowed); 35] = [
             ("fusion.tracker.alpha", t.alpha, Fraction),
             (
                 "fusion.tracker.gate_diagonals",
@@ -545,6 +545,11 @@ impl FusionConfig {
                 "fusion.disparity.reinit_after",
                 d.reinit_after as f64,
                 Positive,
+            ),
+            (
+                "fusion.disparity.merged_gate_ratio",
+                d.merged_gate_ratio,
+                Fraction,
             ),
         ];
         for (key, v, allowed) in checks {

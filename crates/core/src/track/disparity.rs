@@ -26,6 +26,19 @@
 //!   `z` is proportional to depth, so a person at constant speed moves at constant velocity
 //!   in it. The velocity is held while an object is merged with another
 //!   ([`DisparityTracker::update_moving`]): a merged blob's modes jump between its people.
+//! - Beyond the paper: while an object is merged, and if observations of it alone have set
+//!   its state, its observation must also lie within
+//!   [`DisparityTrackerConfig::merged_gate_ratio`] of the gate, and one gated out neither
+//!   moves the state nor counts towards re-initialisation: the state holds. The modes of a
+//!   merged blob pair crossings of either person with either view's edges, and a cast shadow
+//!   beside one person gives a mode 1–1.5 px beyond their disparity in frame after frame
+//!   (`stress` seed 5): inside the full gate it dragged the seated person's state there, and a
+//!   tighter gate alone did not help, because four such rejections in a row re-initialised
+//!   the state on them. A held observation leaves the median window too. A state that only
+//!   merged observations set (a person who entered already merged, started from the edge
+//!   search beside the other) is not held: it needs the modes to refine it. People seldom
+//!   change depth much while they overlap, and the object's observations alone again
+//!   correct it.
 //!   Measured on the stress scene (seeds 1 / 2 / 3, before the start rule of
 //!   `FusionConfig::start_min_width_ratio`): median disparity error 1.25 / 1.54 / 1.03 px with
 //!   β = 0, 1.09 / 0.97 / 1.10 with β = 0.25; whiteboard within 0.0001 F1. β = 0 is eq. 7
@@ -58,6 +71,12 @@ pub struct DisparityTrackerConfig {
     /// Frames without an accepted observation (none, or gated out) over which the velocity
     /// is still extrapolated; the state holds after that.
     pub coast_frames: u32,
+    /// Beyond the paper: while the object is merged with another, once observations of it
+    /// alone have set its state, an observation passes only
+    /// within this fraction of [`Self::gate`], and one gated out neither counts towards
+    /// re-initialisation nor stays in the median window (the state holds). 1: merged objects
+    /// are gated and re-initialised as lone ones.
+    pub merged_gate_ratio: f64,
 }
 
 /// Largest [`DisparityTrackerConfig::window`].
@@ -72,6 +91,7 @@ impl Default for DisparityTrackerConfig {
             window: 7,
             velocity_gain: 0.25,
             coast_frames: 15,
+            merged_gate_ratio: 0.3,
         }
     }
 }
@@ -88,6 +108,10 @@ pub struct DisparityTracker {
     #[serde(default)]
     coasted: u32,
     rejected: Vec<f64>,
+    /// Whether an observation of the object alone has set or moved the state (only such a
+    /// state is held while merged).
+    #[serde(default)]
+    seen_alone: bool,
     /// The last observations in `z`, oldest first.
     recent: VecDeque<f64>,
     cfg: DisparityTrackerConfig,
@@ -101,6 +125,7 @@ impl DisparityTracker {
             v: 0.0,
             coasted: 0,
             rejected: Vec::new(),
+            seen_alone: false,
             recent: VecDeque::new(),
             cfg,
         }
@@ -133,13 +158,20 @@ impl DisparityTracker {
         let zo = observed
             .filter(|d| d.is_finite())
             .map(|d| self.median_of_recent(self.to_z(d)));
+        let held = !moving && self.seen_alone && self.cfg.merged_gate_ratio < 1.0;
+        let gate = if held {
+            self.cfg.gate * self.cfg.merged_gate_ratio
+        } else {
+            self.cfg.gate
+        };
         match (predicted, zo) {
             (None, None) => {}
             (None, Some(zo)) => {
                 self.z = Some(zo);
                 self.coasted = 0;
+                self.seen_alone |= moving;
             }
-            (Some(z), Some(zo)) if (z - zo).abs() <= self.cfg.gate * z => {
+            (Some(z), Some(zo)) if (z - zo).abs() <= gate * z => {
                 // With no velocity `z` is the state itself: eq. 7 exactly.
                 self.z = Some(self.cfg.smoothing * z + (1.0 - self.cfg.smoothing) * zo);
                 if moving {
@@ -147,12 +179,18 @@ impl DisparityTracker {
                 }
                 self.coasted = 0;
                 self.rejected.clear();
+                self.seen_alone |= moving;
             }
             // No observation, or one gated out: the state follows the prediction.
             (Some(z), zo) => {
                 self.z = Some(z);
                 self.coasted = self.coasted.saturating_add(1);
-                if let Some(zo) = zo {
+                if held && zo.is_some() {
+                    // Held: the window forgets it too, so that it does not speak for the
+                    // object once it is alone again.
+                    self.recent.pop_back();
+                }
+                if let Some(zo) = zo.filter(|_| !held) {
                     // Keep only rejected observations that agree with each other.
                     if let Some(&last) = self.rejected.last() {
                         if (last - zo).abs() > self.cfg.gate * last {
@@ -166,6 +204,7 @@ impl DisparityTracker {
                         self.v = 0.0;
                         self.coasted = 0;
                         self.rejected.clear();
+                        self.seen_alone = moving;
                     }
                 }
             }
@@ -223,6 +262,71 @@ mod tests {
             }
         }
         worst
+    }
+
+    /// A track at −7 px alone, then `merged` frames merged with another whose blob's mode
+    /// reads `mode`: the disparity at the end of the merge.
+    fn after_merge(ratio: f64, mode: f64, merged: usize) -> f64 {
+        let cfg = DisparityTrackerConfig {
+            merged_gate_ratio: ratio,
+            ..DisparityTrackerConfig::default()
+        };
+        let mut t = DisparityTracker::new(0.0, cfg);
+        for _ in 0..10 {
+            t.update(Some(-7.0));
+        }
+        let mut d = None;
+        for _ in 0..merged {
+            d = t.update_moving(Some(mode), false);
+        }
+        d.unwrap()
+    }
+
+    #[test]
+    fn a_merged_object_holds_against_a_mode_the_full_gate_would_pass() {
+        // −8.3 px lies inside the full gate (|Δz| = 0.022 against 0.25 · z = 0.036), and
+        // outside 0.3 of it.
+        assert!(
+            (after_merge(1.0, -8.3, 12) + 8.3).abs() < 0.05,
+            "the full gate follows it"
+        );
+        assert_eq!(after_merge(0.3, -8.3, 12), -7.0, "the merged gate holds");
+        // Far outside every gate: alone, four agreeing rejections re-initialise the state;
+        // merged, none counts.
+        assert!((after_merge(1.0, -12.0, 10) + 12.0).abs() < 1e-9);
+        assert_eq!(after_merge(0.3, -12.0, 10), -7.0);
+        // Within the merged gate an observation is still taken.
+        let near = after_merge(0.3, -7.2, 12);
+        assert!(near < -7.15 && near > -7.2 - 1e-9, "{near}");
+    }
+
+    #[test]
+    fn a_state_only_merged_observations_set_is_not_held() {
+        // Started inside a merged blob (a person who entered beside another): its modes must
+        // still refine it, under the full gate.
+        let mut t = DisparityTracker::new(0.0, DisparityTrackerConfig::default());
+        t.update_moving(Some(-7.0), false);
+        let mut d = None;
+        for _ in 0..12 {
+            d = t.update_moving(Some(-8.3), false);
+        }
+        assert!((d.unwrap() + 8.3).abs() < 0.05, "{d:?}");
+    }
+
+    #[test]
+    fn a_held_observation_does_not_speak_for_the_object_once_alone() {
+        let cfg = DisparityTrackerConfig::default();
+        let mut t = DisparityTracker::new(0.0, cfg);
+        for _ in 0..10 {
+            t.update(Some(-7.0));
+        }
+        for _ in 0..12 {
+            t.update_moving(Some(-8.3), false);
+        }
+        // Alone again, at its own disparity: the window holds none of the merged modes, so
+        // the first lone frame already reads −7 (with them its median would be −8.3).
+        let d = t.update(Some(-7.0)).unwrap();
+        assert_eq!(d, -7.0);
     }
 
     #[test]
