@@ -1060,6 +1060,22 @@ fn seed_row(name: &str, seed: &str, m: Method, o: &Outcome) {
         o.overlap_frames,
         median(&o.disparity_errors),
     );
+    if m == Method::Fused {
+        // Where the fused misses lie, as shares of all true pixels (together, about the FNR): in
+        // both views on the silhouette's outer ring (edge placement) or inside it, beyond the
+        // thermal view, and on people whose centre the thermal camera does not see.
+        let all = (o.in_view_px + o.out_of_view_px + o.unmapped_px).max(1) as f64 / 100.0;
+        println!(
+            "{:<10} {:<6} {:<8} misses: both views {:.2} % (ring) + {:.2} % (inside), beyond the thermal view {:.2} %, people it does not see {:.2} %",
+            "",
+            "",
+            "",
+            o.in_view_missed_ring as f64 / all,
+            (o.in_view_missed - o.in_view_missed_ring) as f64 / all,
+            o.out_of_view_missed as f64 / all,
+            o.unmapped_missed as f64 / all,
+        );
+    }
 }
 
 /// Both scenes over many seeds (`FUSION_SEEDS`, default 1-10), every method: each seed's
