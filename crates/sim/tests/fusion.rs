@@ -470,13 +470,13 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0xa6077a0550f098dd),
+    ("stress", "fused", 0xdb47ad3797523898),
     ("stress", "color", 0x74ed31e23d77d6fa),
     ("stress", "thermal", 0xa077718b2da84229),
     ("stress", "warp", 0x4b083daad6b88e50),
-    ("whiteboard", "fused", 0x265abd6271e87e3d),
+    ("whiteboard", "fused", 0xbc6e1870f570d9ff),
     ("whiteboard", "color", 0xe6be5f940d4ffd13),
-    ("whiteboard", "thermal", 0x95acb2b6d91e670c),
+    ("whiteboard", "thermal", 0x08f509e9eeb5c07a),
     ("whiteboard", "warp", 0xa8e1be1a0aef72de),
 ];
 
@@ -747,11 +747,12 @@ fn static_warmth_rule(r: &Rendered, calib: &Calibration, default: &Outcome) {
     // Off, the masks were the ones recorded before the rule (seed 1, 0xe487a8cd90680b00), which
     // showed the rule off to be the code before it. Re-recorded when the local trackers stopped
     // moving border-cut boxes vertically (335aee2), and again with the merged objects' gate
-    // (`fusion.disparity.merged_gate_ratio`): since then it only pins the rule-off masks.
+    // (`fusion.disparity.merged_gate_ratio`) and the parts' foot margin: since then it only pins
+    // the rule-off masks.
     let seed = std::env::var("FUSION_SEED").unwrap_or_else(|_| "1".into());
     if seed == "1" && std::env::var("FUSION_NO_GOLDEN").is_err() {
         assert_eq!(
-            off.digest, 0x311f89bc709c2a77,
+            off.digest, 0x650017af47e73f62,
             "the rule off gives the recorded masks"
         );
     }
@@ -1215,9 +1216,9 @@ fn a_border_start_needs_both_witnesses() {
 /// the walker passes behind the seated person, Algorithm 1's mode in their merged blob lies
 /// 1.2–1.5 px beyond the seated person's disparity (−8.2 to −8.45 px, true −6.95) frame after
 /// frame. Inside the full gate it dragged the seated person's state there (7 of 13 occlusion
-/// frames split); with the merged gate the state holds until the two part. Pooled over seeds
-/// 1–10 (the `many_seeds` test): 126 -> 130 of 140 frames split, median disparity error
-/// 0.184 -> 0.180 px.
+/// frames split; 8 with the parts' foot margin); with the merged gate the state holds until
+/// the two part. Pooled over seeds 1–10 (the `many_seeds` test, before the foot margin):
+/// 126 -> 130 of 140 frames split, median disparity error 0.184 -> 0.180 px.
 #[test]
 fn a_merged_object_holds_its_disparity() {
     let r = render("stress", 5);
@@ -1251,4 +1252,24 @@ fn a_merged_object_holds_its_disparity() {
         "with it at least three quarters of the occlusion frames split"
     );
     assert!(median(&on.disparity_errors) < median(&off.disparity_errors));
+    // `fusion.part_box_foot_px` on the same seed: without it the seated person's feet, inside
+    // the walker's predicted box alone, were the walker's, whose object's box then reached the
+    // floor and was paired with the seated person (frame 16), though both disparities were right.
+    let flat = run(
+        &r,
+        &calib,
+        Method::Fused,
+        FusionConfig {
+            part_box_foot_px: 0.0,
+            ..FusionConfig::default()
+        },
+    );
+    println!(
+        "stress seed 5: part_box_foot_px 0 -> {}: occlusions split {} -> {} of {} frames",
+        FusionConfig::default().part_box_foot_px,
+        flat.overlap_split,
+        on.overlap_split,
+        on.overlap_frames,
+    );
+    assert!(on.overlap_split > flat.overlap_split);
 }

@@ -380,6 +380,16 @@ pub struct FusionConfig {
     /// held-out seeds 11–20 123 -> 138, 1.94 -> 1.82 %; `whiteboard` masks unchanged on seeds
     /// 1–20 (README).
     pub start_border_agree_px: f64,
+    /// Beyond the paper: in a blob several tracked people share, each part's predicted box
+    /// (its thermal track's box in the colour view) reaches this many colour px further down
+    /// when pixels are given to parts (a pixel in one part's box alone is that part's; others
+    /// go to the nearest Algorithm 1 sample). Shoes are cooler than the body, so a thermal box
+    /// ends above the feet in colour, and a seated person's feet fell in the box of a walker
+    /// behind them alone (whose box reaches the floor): the walker's object then reported a box
+    /// down to the floor, which the occlusion check pairs with the seated person. 3: `stress`
+    /// seeds 1–10 pooled, occlusions split 130 -> 137 of 140 frames, FNR and F1 unchanged;
+    /// held-out seeds 11–20 134 -> 137; `whiteboard` 163 -> 162 of 164 and 163 of 163 (README).
+    pub part_box_foot_px: f64,
     /// Beyond the paper: the observation of a person alone is refined, within this many
     /// rectified px of Algorithm 1's estimate (or of the tracked disparity once there is one),
     /// to the disparity that lays the thermal silhouette's edges on the colour image's edges
@@ -423,7 +433,7 @@ impl FusionConfig {
         let t = &self.tracker;
         let d = &self.disparity;
         let s = &self.scanline;
-        let checks: [(&str, f64, Allowed); 35] = [
+        let checks: [(&str, f64, Allowed); 36] = [
             ("fusion.tracker.alpha", t.alpha, Fraction),
             (
                 "fusion.tracker.gate_diagonals",
@@ -539,6 +549,11 @@ impl FusionConfig {
             (
                 "fusion.edge_align_window_px",
                 self.edge_align_window_px,
+                NonNegative,
+            ),
+            (
+                "fusion.part_box_foot_px",
+                self.part_box_foot_px,
                 NonNegative,
             ),
             (
@@ -658,6 +673,7 @@ impl Default for FusionConfig {
             ring_min_brightness_change: 0.1,
             start_min_width_ratio: 0.3,
             start_border_agree_px: 1.0,
+            part_box_foot_px: 3.0,
             edge_align_window_px: 3.0,
         }
     }
@@ -708,8 +724,9 @@ struct Part {
     d: f64,
     /// This part's own track is a moving, person-shaped warm track.
     trusted: bool,
-    /// Its track's thermal box in colour pixels at `d`, `[x0, y0, x1, y1]`, when it has a track
-    /// and shares its blob with others.
+    /// Its track's thermal box in colour pixels at `d`, `[x0, y0, x1, y1]`, with
+    /// [`FusionConfig::part_box_foot_px`] added below, when it has a track and shares its blob
+    /// with others.
     color_box: Option<[f64; 4]>,
 }
 
@@ -1433,9 +1450,10 @@ impl Pipeline {
                         x1: (t.bbox.x + t.bbox.w).max(1.0).ceil() as u32 - 1,
                         y1: (t.bbox.y + t.bbox.h).max(1.0).ceil() as u32 - 1,
                     };
+                    let foot = self.cfg.part_box_foot_px;
                     p.color_box = self
                         .thermal_box_in_color(b, p.d)
-                        .map(|c| [c.x, c.y, c.x + c.w, c.y + c.h]);
+                        .map(|c| [c.x, c.y, c.x + c.w, c.y + c.h + foot]);
                 }
             }
             let mut samples = Vec::new();
