@@ -75,7 +75,7 @@ const DOC: &[(&str, &str, &str)] = &[
     ("fusion.disparity", "window", "observations whose median feeds the gate and the smoothing, 1 to 31 (1: eq. 7 as printed; beyond the paper)"),
     ("fusion.disparity", "velocity_gain", "β of a velocity on z, so the prediction used when no scan line survives moves with the person (0: eq. 7 as printed, the prediction holds; beyond the paper)"),
     ("fusion.disparity", "coast_frames", "frames without an accepted observation (none, or gated out) over which the velocity is still extrapolated; the state holds after that"),
-    ("fusion.disparity", "merged_gate_ratio", "while merged with another object, an observation passes only within this fraction of the gate, and one gated out does not count towards re-initialisation (1: as a lone object; beyond the paper)"),
+    ("fusion.disparity", "merged_gate_ratio", "once observations of an object alone have set its state, while it is merged with another an observation passes only within this fraction of the gate, and one gated out empties the median window and the re-initialisation count: the state holds (0: holds through the merge; 1: as a lone object; beyond the paper)"),
     ("fusion.scanline", "line_step_px", "Algorithm 1: spacing of the scan lines, rectified px"),
     ("fusion.scanline", "bin_px", "Algorithm 1: histogram bin of the disparity mode, rectified px"),
     ("fusion.scanline", "min_samples", "Algorithm 1: fewest disparity samples for an estimate (else the tracker's prediction)"),

@@ -388,7 +388,8 @@ pub struct FusionConfig {
     /// behind them alone (whose box reaches the floor): the walker's object then reported a box
     /// down to the floor, which the occlusion check pairs with the seated person. 3: `stress`
     /// seeds 1–10 pooled, occlusions split 130 -> 137 of 140 frames, FNR and F1 unchanged;
-    /// held-out seeds 11–20 134 -> 137; `whiteboard` 163 -> 162 of 164 and 163 of 163 (README).
+    /// held-out seeds 11–20 134 -> 137; `whiteboard` 163 -> 162 of 164, held-out 163 of 163
+    /// unchanged (README).
     pub part_box_foot_px: f64,
     /// Beyond the paper: the observation of a person alone is refined, within this many
     /// rectified px of Algorithm 1's estimate (or of the tracked disparity once there is one),

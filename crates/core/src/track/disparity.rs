@@ -31,10 +31,12 @@
 //!   [`DisparityTrackerConfig::merged_gate_ratio`] of the gate, and one gated out neither
 //!   moves the state nor counts towards re-initialisation: the state holds. The modes of a
 //!   merged blob pair crossings of either person with either view's edges, and a cast shadow
-//!   beside one person gives a mode 1–1.5 px beyond their disparity in frame after frame
+//!   beside one person gives a mode 1.2–1.5 px beyond their disparity in frame after frame
 //!   (`stress` seed 5): inside the full gate it dragged the seated person's state there, and a
 //!   tighter gate alone did not help, because four such rejections in a row re-initialised
-//!   the state on them. A held observation leaves the median window too. A state that only
+//!   the state on them. A held observation empties the median window: what it held from
+//!   before the merge, and the merged modes it took while their median still passed, say
+//!   nothing of where the object is when alone again. A state that only
 //!   merged observations set (a person who entered already merged, started from the edge
 //!   search beside the other) is not held: it needs the modes to refine it. People seldom
 //!   change depth much while they overlap, and the object's observations alone again
@@ -73,9 +75,9 @@ pub struct DisparityTrackerConfig {
     pub coast_frames: u32,
     /// Beyond the paper: while the object is merged with another, once observations of it
     /// alone have set its state, an observation passes only
-    /// within this fraction of [`Self::gate`], and one gated out neither counts towards
-    /// re-initialisation nor stays in the median window (the state holds). 1: merged objects
-    /// are gated and re-initialised as lone ones.
+    /// within this fraction of [`Self::gate`], and one gated out (held) empties the median
+    /// window and the re-initialisation count: the state holds. 0: the state holds through
+    /// the whole merge. 1: merged objects are gated and re-initialised as lone ones.
     pub merged_gate_ratio: f64,
 }
 
@@ -141,8 +143,10 @@ impl DisparityTracker {
         self.update_moving(observed, true)
     }
 
-    /// [`Self::update`], where `moving = false` holds the velocity (neither extrapolated nor
-    /// updated): for an object merged with another, whose observations are the blob's modes.
+    /// [`Self::update`], where `moving = false` marks an object merged with another, whose
+    /// observations are the blob's modes: the velocity is held (neither extrapolated nor
+    /// updated), and once lone observations have set the state, the merged gate of
+    /// [`DisparityTrackerConfig::merged_gate_ratio`] applies.
     pub fn update_moving(&mut self, observed: Option<f64>, moving: bool) -> Option<f64> {
         let v = if moving { self.v } else { 0.0 };
         // The prediction: one frame of velocity (none once coasting has lasted too long, or
@@ -155,15 +159,27 @@ impl DisparityTracker {
                 z
             }
         });
-        let zo = observed
-            .filter(|d| d.is_finite())
-            .map(|d| self.median_of_recent(self.to_z(d)));
+        let raw = observed.filter(|d| d.is_finite()).map(|d| self.to_z(d));
+        let zo = raw.map(|z| self.median_with(z));
         let held = !moving && self.seen_alone && self.cfg.merged_gate_ratio < 1.0;
         let gate = if held {
             self.cfg.gate * self.cfg.merged_gate_ratio
         } else {
             self.cfg.gate
         };
+        let passes = match (predicted, zo) {
+            (Some(z), Some(zo)) => (z - zo).abs() <= gate * z,
+            _ => true,
+        };
+        if let Some(z) = raw {
+            if passes || !held {
+                self.push_recent(z);
+            } else {
+                // Held: the window starts afresh. Its observations from before the merge, and
+                // the merged modes it took, say nothing of where the object is when alone again.
+                self.recent.clear();
+            }
+        }
         match (predicted, zo) {
             (None, None) => {}
             (None, Some(zo)) => {
@@ -171,7 +187,7 @@ impl DisparityTracker {
                 self.coasted = 0;
                 self.seen_alone |= moving;
             }
-            (Some(z), Some(zo)) if (z - zo).abs() <= gate * z => {
+            (Some(z), Some(zo)) if passes => {
                 // With no velocity `z` is the state itself: eq. 7 exactly.
                 self.z = Some(self.cfg.smoothing * z + (1.0 - self.cfg.smoothing) * zo);
                 if moving {
@@ -186,9 +202,8 @@ impl DisparityTracker {
                 self.z = Some(z);
                 self.coasted = self.coasted.saturating_add(1);
                 if held && zo.is_some() {
-                    // Held: the window forgets it too, so that it does not speak for the
-                    // object once it is alone again.
-                    self.recent.pop_back();
+                    // Re-initialisation needs consecutive rejections of the object alone.
+                    self.rejected.clear();
                 }
                 if let Some(zo) = zo.filter(|_| !held) {
                     // Keep only rejected observations that agree with each other.
@@ -212,21 +227,35 @@ impl DisparityTracker {
         self.disparity()
     }
 
-    /// Adds an observation to the window and returns the window's median (the upper one of
-    /// an even count).
-    fn median_of_recent(&mut self, zo: f64) -> f64 {
-        let n = self.cfg.window.clamp(1, MAX_WINDOW) as usize;
+    fn window_len(&self) -> usize {
+        self.cfg.window.clamp(1, MAX_WINDOW) as usize
+    }
+
+    /// The median (the upper one of an even count) of the window with `zo` added, as
+    /// [`Self::push_recent`] would leave it; the window itself is not changed.
+    fn median_with(&self, zo: f64) -> f64 {
+        let n = self.window_len();
+        let kept = self.recent.len().min(n - 1);
+        let mut sorted = [0.0; MAX_WINDOW as usize];
+        let sorted = &mut sorted[..kept + 1];
+        for (s, z) in sorted
+            .iter_mut()
+            .zip(self.recent.iter().skip(self.recent.len() - kept))
+        {
+            *s = *z;
+        }
+        sorted[kept] = zo;
+        sorted.sort_unstable_by(f64::total_cmp);
+        sorted[sorted.len() / 2]
+    }
+
+    /// Adds an observation to the window, dropping the oldest beyond its length.
+    fn push_recent(&mut self, zo: f64) {
+        let n = self.window_len();
         self.recent.push_back(zo);
         while self.recent.len() > n {
             self.recent.pop_front();
         }
-        let mut sorted = [0.0; MAX_WINDOW as usize];
-        let sorted = &mut sorted[..self.recent.len()];
-        for (s, z) in sorted.iter_mut().zip(&self.recent) {
-            *s = *z;
-        }
-        sorted.sort_unstable_by(f64::total_cmp);
-        sorted[sorted.len() / 2]
     }
 
     /// The current `d̄ = d_max − 1/z`.
@@ -323,10 +352,28 @@ mod tests {
         for _ in 0..12 {
             t.update_moving(Some(-8.3), false);
         }
-        // Alone again, at its own disparity: the window holds none of the merged modes, so
-        // the first lone frame already reads −7 (with them its median would be −8.3).
+        // The first three merged modes entered the window (its median, still −7, passed the
+        // merged gate); the fourth was held, and the window started afresh. The re-
+        // initialisation count starts afresh too.
+        assert!(t.recent.is_empty() && t.rejected.is_empty());
+        // Alone again, at its own disparity: with those modes its median would read −8.3.
         let d = t.update(Some(-7.0)).unwrap();
-        assert_eq!(d, -7.0);
+        assert!((d + 7.0).abs() < 1e-9, "{d}");
+    }
+
+    #[test]
+    fn a_merged_state_re_initialised_by_lone_observations_is_then_held() {
+        let mut t = DisparityTracker::new(0.0, DisparityTrackerConfig::default());
+        t.update_moving(Some(-3.0), false);
+        // Alone at −7, far outside the gate: four agreeing rejections re-initialise the state.
+        for _ in 0..10 {
+            t.update(Some(-7.0));
+        }
+        assert!((t.disparity().unwrap() + 7.0).abs() < 1e-9);
+        for _ in 0..12 {
+            t.update_moving(Some(-8.3), false);
+        }
+        assert!((t.disparity().unwrap() + 7.0).abs() < 1e-9, "held");
     }
 
     #[test]
