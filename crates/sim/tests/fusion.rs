@@ -376,7 +376,7 @@ fn table(name: &str, rows: &[(Method, &Outcome)]) {
             o.unmapped_missed,
             o.unmapped_px,
             100.0 * (o.out_of_view_missed + o.unmapped_missed) as f64
-                / (o.in_view_px + o.out_of_view_px + o.unmapped_px).max(1) as f64
+                / o.true_px().max(1) as f64
         );
     }
     for (m, o) in rows.iter().filter(|(m, _)| *m == Method::Fused) {
@@ -622,7 +622,8 @@ fn stress_scene_fused_against_every_baseline() {
     // The walker enters at the border already merged with the seated person: split in 0 of 14
     // frames until they were searched beside the others' boxes (12 of 14), 14 of 14 since an
     // occluded track stays in its blob while the blob covers a quarter of its box, 13 of 14 since
-    // border-cut boxes stopped moving vertically (issue: most).
+    // border-cut boxes stopped moving vertically, 14 of 14 with the parts' foot margin (issue:
+    // most).
     assert!(
         fused.overlap_frames > 0 && 10 * fused.overlap_split >= 9 * fused.overlap_frames,
         "stress: occlusions split correctly in {} of {} frames (issue: most)",
@@ -963,6 +964,11 @@ fn camouflage_check(outs: &[(Method, Outcome)]) {
 }
 
 impl Outcome {
+    /// True person pixels, in view, beyond it and of people whose centre it does not see.
+    fn true_px(&self) -> u64 {
+        self.in_view_px + self.out_of_view_px + self.unmapped_px
+    }
+
     /// Adds another run's counts to these (pooling over seeds): sums, concatenated disparity
     /// errors, per-person sums by index (the presets give every seed the same cast).
     fn absorb(&mut self, o: Outcome) {
@@ -1065,7 +1071,7 @@ fn seed_row(name: &str, seed: &str, m: Method, o: &Outcome) {
         // Where the fused misses lie, as shares of all true pixels (together, about the FNR): in
         // both views on the silhouette's outer ring (edge placement) or inside it, beyond the
         // thermal view, and on people whose centre the thermal camera does not see.
-        let all = (o.in_view_px + o.out_of_view_px + o.unmapped_px).max(1) as f64;
+        let all = o.true_px().max(1) as f64;
         let pct = |k: u64| 100.0 * k as f64 / all;
         println!(
             "{:<10} {:<6} {:<8} misses: both views {:.2} % (ring) + {:.2} % (inside), beyond the thermal view {:.2} %, people the thermal camera does not see {:.2} %",
@@ -1224,15 +1230,19 @@ fn a_border_start_needs_both_witnesses() {
 fn a_merged_object_holds_its_disparity() {
     let r = render("stress", 5);
     let calib = calibration(&r, 5);
-    let with_ratio = |ratio| FusionConfig {
-        disparity: DisparityTrackerConfig {
-            merged_gate_ratio: ratio,
-            ..DisparityTrackerConfig::default()
-        },
-        ..FusionConfig::default()
-    };
     let on = run(&r, &calib, Method::Fused, FusionConfig::default());
-    let off = run(&r, &calib, Method::Fused, with_ratio(1.0));
+    let off = run(
+        &r,
+        &calib,
+        Method::Fused,
+        FusionConfig {
+            disparity: DisparityTrackerConfig {
+                merged_gate_ratio: 1.0,
+                ..DisparityTrackerConfig::default()
+            },
+            ..FusionConfig::default()
+        },
+    );
     println!(
         "stress seed 5: merged_gate_ratio 1 (off) -> {}: occlusions split {} -> {} of {} frames, median disparity error {:.3} -> {:.3} px, FNR {:.2} -> {:.2} %",
         DisparityTrackerConfig::default().merged_gate_ratio,

@@ -201,26 +201,28 @@ impl DisparityTracker {
             (Some(z), zo) => {
                 self.z = Some(z);
                 self.coasted = self.coasted.saturating_add(1);
-                if held && zo.is_some() {
+                match zo {
                     // Re-initialisation needs consecutive rejections of the object alone.
-                    self.rejected.clear();
-                }
-                if let Some(zo) = zo.filter(|_| !held) {
-                    // Keep only rejected observations that agree with each other.
-                    if let Some(&last) = self.rejected.last() {
-                        if (last - zo).abs() > self.cfg.gate * last {
+                    Some(_) if held => self.rejected.clear(),
+                    Some(zo) => {
+                        // Keep only rejected observations that agree with each other.
+                        if let Some(&last) = self.rejected.last() {
+                            if (last - zo).abs() > self.cfg.gate * last {
+                                self.rejected.clear();
+                            }
+                        }
+                        self.rejected.push(zo);
+                        if self.rejected.len() as u32 >= self.cfg.reinit_after.max(1) {
+                            let mean =
+                                self.rejected.iter().sum::<f64>() / self.rejected.len() as f64;
+                            self.z = Some(mean);
+                            self.v = 0.0;
+                            self.coasted = 0;
                             self.rejected.clear();
+                            self.seen_alone = moving;
                         }
                     }
-                    self.rejected.push(zo);
-                    if self.rejected.len() as u32 >= self.cfg.reinit_after.max(1) {
-                        let mean = self.rejected.iter().sum::<f64>() / self.rejected.len() as f64;
-                        self.z = Some(mean);
-                        self.v = 0.0;
-                        self.coasted = 0;
-                        self.rejected.clear();
-                        self.seen_alone = moving;
-                    }
+                    None => {}
                 }
             }
         }
