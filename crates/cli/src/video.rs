@@ -546,8 +546,8 @@ impl Drop for VideoWriter {
     }
 }
 
-/// Whether `ffmpeg` and `ffprobe` can be run (tests skip without them).
-#[cfg(test)]
+/// Whether `ffmpeg` and `ffprobe` can be run (the demo writes its MP4 only then; tests skip
+/// without them).
 pub fn available() -> bool {
     [ffmpeg_program(), ffprobe_program()].iter().all(|p| {
         Command::new(p)

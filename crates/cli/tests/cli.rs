@@ -402,6 +402,35 @@ fn demo_fused_beats_the_baselines_and_agrees_with_eval() {
 }
 
 #[test]
+fn demo_writes_a_privacy_video() {
+    let (out, _) = demo_output();
+    // An animated PNG of every frame (its acTL chunk: the frame count, big-endian, after the
+    // chunk type), shown in the report.
+    let apng = std::fs::read(out.join("img/privacy.png")).unwrap();
+    let at = apng
+        .windows(4)
+        .position(|w| w == b"acTL")
+        .expect("img/privacy.png is animated");
+    let frames = u32::from_be_bytes(apng[at + 4..at + 8].try_into().unwrap());
+    assert_eq!(frames, 60, "one animation frame per demo frame");
+    let html = std::fs::read_to_string(out.join("report.html")).unwrap();
+    assert!(
+        html.contains("img/privacy.png"),
+        "the report shows the privacy video"
+    );
+    let ffmpeg = std::env::var_os("PATH")
+        .is_some_and(|paths| std::env::split_paths(&paths).any(|d| d.join("ffmpeg").is_file()));
+    if ffmpeg {
+        let mp4 = std::fs::metadata(out.join("privacy.mp4")).expect("privacy.mp4 with ffmpeg");
+        assert!(mp4.len() > 1_000, "privacy.mp4 is {} bytes", mp4.len());
+    } else {
+        thermovis::test_support::skip(format_args!(
+            "skipping the privacy.mp4 check: ffmpeg is not installed (.ci/run installs it)"
+        ));
+    }
+}
+
+#[test]
 fn demo_report_renders_in_headless_chromium_with_every_image() {
     let Some(browser) = chromium() else {
         thermovis::test_support::skip(format_args!(

@@ -267,7 +267,28 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         &anim_frames,
         scene.fps.round().clamp(1.0, 60.0) as u16,
     )?;
-    let privacy = privacy_frames(&args.out, &pairs, fused, &samples)?;
+    let (mut privacy, privacy_anim) = privacy_frames(&args.out, &pairs, fused, &samples)?;
+    // The privacy video: an animated PNG for the report (every browser plays it), and an
+    // MP4 beside it where ffmpeg can write one.
+    let fps = scene.fps.round().clamp(1.0, 60.0);
+    write_apng(&img.join("privacy.png"), &privacy_anim, fps as u16)?;
+    privacy.insert(
+        0,
+        Figure {
+            caption: "the privacy video: first person filled, second removed".into(),
+            src: "img/privacy.png".into(),
+        },
+    );
+    let mp4 = args.out.join("privacy.mp4");
+    if crate::video::available() {
+        let (w, h) = privacy_anim[0].dimensions();
+        let mut v = crate::video::VideoWriter::create(&mp4, w, h, fps)?;
+        for f in &privacy_anim {
+            v.write(f)?;
+        }
+        v.finish()?;
+    }
+    drop(privacy_anim);
 
     // 5. Disparity over time: each reported object matched to the true person it overlaps most.
     let disparity_series = disparity_series(&scene, &calib, fused, &pairs, &seq)?;
@@ -455,13 +476,13 @@ pub fn run(args: Args, global: Global) -> Result<()> {
 
 /// Privacy renderings of the fused result: the first person of each frame filled, the
 /// second removed (painted over with the background), as in the paper's Fig. 14; all frames
-/// under `privacy/`, a few in the report.
+/// under `privacy/`, a few in the report, and every frame returned for the video.
 fn privacy_frames(
     out: &Path,
     pairs: &[FramePaths],
     fused: &MethodResult,
     samples: &[usize],
-) -> Result<Vec<Figure>> {
+) -> Result<(Vec<Figure>, Vec<RgbImage>)> {
     let dir = out.join("privacy");
     std::fs::create_dir_all(&dir).context("cannot create the privacy folder")?;
     let bg = read_color(
@@ -469,6 +490,7 @@ fn privacy_frames(
             .join(first_stem(&out.join("scene/background/color"))?),
     )?;
     let mut figs = Vec::new();
+    let mut frames = Vec::with_capacity(pairs.len());
     for (i, p) in pairs.iter().enumerate() {
         let mut frame = read_color(&p.color)?;
         let mask = read_gray(
@@ -505,8 +527,9 @@ fn privacy_frames(
                 src: format!("privacy/{name}"),
             });
         }
+        frames.push(frame);
     }
-    Ok(figs)
+    Ok((figs, frames))
 }
 
 fn first_stem(dir: &Path) -> Result<String> {
