@@ -223,6 +223,27 @@ pub fn write_atomic(path: &Path, bytes: &[u8], force: bool, inputs: &[&Path]) ->
     Ok(())
 }
 
+/// `path` made absolute with symbolic links and `..` resolved, also where it does not exist
+/// yet: its nearest existing ancestor is canonicalised and the rest appended (so that an
+/// output to be created inside an input folder is recognised as such).
+pub fn resolve(path: &Path) -> PathBuf {
+    let abs = std::path::absolute(path).unwrap_or_else(|_| path.to_path_buf());
+    let mut rest = Vec::new();
+    let mut base = abs.as_path();
+    loop {
+        if let Ok(c) = fs::canonicalize(base) {
+            return rest.iter().rev().fold(c, |p, name| p.join(name));
+        }
+        match (base.parent(), base.file_name()) {
+            (Some(parent), Some(name)) => {
+                rest.push(name.to_os_string());
+                base = parent;
+            }
+            _ => return abs,
+        }
+    }
+}
+
 fn same_file(a: &Path, b: &Path) -> bool {
     match (fs::canonicalize(a), fs::canonicalize(b)) {
         (Ok(x), Ok(y)) => x == y,
@@ -233,6 +254,17 @@ fn same_file(a: &Path, b: &Path) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_path_still_to_be_made_resolves_under_its_existing_ancestor() {
+        let dir = std::env::temp_dir().join(format!("tv-resolve-{}", std::process::id()));
+        fs::create_dir_all(dir.join("seq")).unwrap();
+        let canon = fs::canonicalize(&dir).unwrap();
+        assert_eq!(resolve(&dir.join("seq/out/a")), canon.join("seq/out/a"));
+        assert_eq!(resolve(&dir.join("seq/../x")), canon.join("x"));
+        assert!(resolve(&dir.join("seq/new")).starts_with(resolve(&dir.join("seq"))));
+        fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn csv_with_extra_columns_and_any_order() {

@@ -67,7 +67,10 @@ pub struct Global {
 }
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => return usage_error(e),
+    };
     let global = Global { quiet: cli.quiet };
     let result = match cli.command {
         Command::Bench(args) => commands::bench::run(args, global),
@@ -92,5 +95,61 @@ fn main() -> ExitCode {
             eprintln!("thermovis: error: {e:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// Help and version go out as clap writes them; a usage error becomes one line on stderr, as
+/// the contract asks of every failure (clap's own adds the usage and a hint on more lines).
+fn usage_error(e: clap::Error) -> ExitCode {
+    use clap::error::ErrorKind;
+    match e.kind() {
+        ErrorKind::DisplayHelp | ErrorKind::DisplayVersion => {
+            let _ = e.print();
+            ExitCode::SUCCESS
+        }
+        ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            eprintln!("thermovis: error: a command is required (`thermovis --help` lists them)");
+            ExitCode::from(2)
+        }
+        _ => {
+            eprintln!("thermovis: error: {} (see --help)", one_line(&e));
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// clap's message up to its first blank line (a missing argument's name is on the second
+/// line), on one line and without the "error: " prefix.
+fn one_line(e: &clap::Error) -> String {
+    let text = e.render().to_string();
+    let words: Vec<&str> = text
+        .lines()
+        .skip_while(|l| l.trim().is_empty())
+        .take_while(|l| !l.trim().is_empty())
+        .map(str::trim)
+        .collect();
+    words.join(" ").trim_start_matches("error: ").to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_usage_error_is_one_line_that_keeps_clap_s_reason() {
+        let e = Cli::try_parse_from(["thermovis", "segment", "s", "--calib", "c", "--registered"])
+            .unwrap_err();
+        let line = one_line(&e);
+        assert!(!line.contains('\n') && !line.starts_with("error"), "{line}");
+        assert!(
+            line.contains("--registered") && line.contains("--calib"),
+            "{line}"
+        );
+        let e = Cli::try_parse_from(["thermovis", "segment", "s", "--registered"]).unwrap_err();
+        let line = one_line(&e);
+        assert!(
+            line.contains("not provided") && line.contains("--out"),
+            "{line}"
+        );
     }
 }

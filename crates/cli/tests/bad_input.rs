@@ -378,6 +378,122 @@ fn bad_calibration_config_and_point_files_are_named() {
             expect,
         );
     }
+
+    // Scoring a calibration: points of another rig, or none, are errors, not a score.
+    let mut other = csv.clone();
+    other += "1000,20,30,40\n";
+    let cases: [(&str, &[u8], &str); 2] = [
+        (
+            "other_rig.csv",
+            other.as_bytes(),
+            "lies outside the 640x480 image",
+        ),
+        (
+            "none.csv",
+            b"x_color,y_color,x_thermal,y_thermal\n",
+            "not enough correspondences",
+        ),
+    ];
+    for (name, bytes, expect) in &cases {
+        let p = inputs.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        must_fail(
+            &["check-calib", "--calib", s(&good), "--points", s(&p)],
+            &root.join("no_output"),
+            &inputs,
+            name,
+            expect,
+        );
+    }
+}
+
+#[test]
+fn outputs_in_inputs_and_counts_of_zero_are_refused() {
+    let root = tmpdir("overlap");
+    let seq = root.join("seq");
+    sequence(&seq, 6);
+    // An output folder still to be made inside the input sequence.
+    let inside = seq.join("out");
+    must_fail(
+        &strs(&segment_registered(&seq, &inside)),
+        &inside,
+        &seq,
+        "seq/out",
+        "overlaps the input",
+    );
+    // Per-frame scores written into the predictions' folder.
+    let pf = seq.join("color/pf.csv");
+    let (pred, gt) = (seq.join("color"), seq.join("thermal"));
+    must_fail(
+        &[
+            "eval",
+            "--pred",
+            s(&pred),
+            "--gt",
+            s(&gt),
+            "--per-frame",
+            s(&pf),
+        ],
+        &pf,
+        &seq,
+        "pf.csv",
+        "lies in the --pred folder",
+    );
+    let out = root.join("out");
+    let mut zero = segment_registered(&seq, &out);
+    zero.retain(|a| a != "3");
+    zero.retain(|a| a != "--train-frames");
+    zero.extend(["--train-frames".into(), "0".into()]);
+    must_fail(&strs(&zero), &out, &seq, "--train-frames", "at least 1");
+    must_fail(
+        &["bench", "--frames", "0", "--one-thread"],
+        &out,
+        &seq,
+        "--frames",
+        "at least 1",
+    );
+    // A usage error is one line too (clap's own adds the usage on more lines).
+    let mut both = segment_registered(&seq, &out);
+    both.extend(["--calib".into(), s(&root.join("c.toml")).into()]);
+    must_fail(&strs(&both), &out, &seq, "--calib", "cannot be used with");
+}
+
+#[test]
+fn an_interrupted_run_leaves_nothing_and_a_killed_one_is_cleared_next_time() {
+    let root = tmpdir("interrupt");
+    let seq = root.join("seq");
+    sequence(&seq, 40);
+    let out = root.join("out");
+    // A staging folder of a run killed outright (no such process).
+    let dead = root.join(".out.partial-4000000000");
+    std::fs::create_dir_all(dead.join("mask")).unwrap();
+    let mut args = segment_registered(&seq, &out);
+    args.extend(["--process-delay-ms".into(), "100".into()]);
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_thermovis"))
+        .args(&args)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stage = root.join(format!(".out.partial-{}", child.id()));
+    let t0 = std::time::Instant::now();
+    while !stage.join("mask").is_dir() && t0.elapsed().as_secs() < 30 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert!(stage.is_dir(), "the run never staged its outputs");
+    assert!(!dead.exists(), "the dead run's staging folder is cleared");
+    std::thread::sleep(std::time::Duration::from_millis(300));
+    let kill = std::process::Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("interrupted"), "{err}");
+    assert!(
+        !out.exists() && !stage.exists(),
+        "an interrupted run left outputs"
+    );
 }
 
 #[test]

@@ -119,7 +119,7 @@ fn both_streams_in_one_folder_split_by_name() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(std::fs::read_dir(out.join("mask")).unwrap().count(), 6);
     assert!(out.join("mask/Vis5.png").is_file());
-    // Without the split, the folder's frames cannot pair.
+    // A match no frame has is named.
     let out2 = d.join("out2");
     let o = thermovis(&[
         "segment",
@@ -129,10 +129,30 @@ fn both_streams_in_one_folder_split_by_name() {
         f,
         "--color-match",
         "Nope",
+        "--thermal-match",
+        "IR",
         "--registered",
         "--out",
         out2.to_str().unwrap(),
     ]);
     assert!(!o.status.success() && !out2.exists());
     assert!(String::from_utf8_lossy(&o.stderr).contains("'Nope'"));
+    // One folder for both streams needs both matches: otherwise each frame would pair with
+    // itself and the colour stream would hold the thermal frames too.
+    for only in [
+        &["--color-match", "Vis"][..],
+        &["--thermal-match", "IR"],
+        &[],
+    ] {
+        let mut a = vec!["segment", "--color-dir", f, "--thermal-dir", f];
+        a.extend_from_slice(only);
+        a.extend(["--registered", "--out", out2.to_str().unwrap()]);
+        let o = thermovis(&a);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && !out2.exists(), "{only:?}: {err}");
+        assert!(
+            err.contains("--color-match and --thermal-match") && err.lines().count() == 1,
+            "{only:?}: {err}"
+        );
+    }
 }

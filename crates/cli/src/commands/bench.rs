@@ -21,7 +21,7 @@ pub struct Args {
     #[arg(long, default_value = "whiteboard")]
     preset: String,
     /// Frames per measurement (the scene's frames are cycled).
-    #[arg(long, default_value_t = 300)]
+    #[arg(long, default_value_t = 300, value_parser = crate::commands::segment::at_least_one)]
     frames: usize,
     /// Colour sizes to measure, as scales of the preset's 320x240 (1 = 320x240, 2 = 640x480).
     #[arg(long, value_delimiter = ',', default_values_t = [1.0, 2.0])]

@@ -30,6 +30,18 @@ pub struct Args {
 }
 
 pub fn run(args: Args, global: Global) -> Result<()> {
+    if let Some(path) = &args.per_frame {
+        let at = crate::io::resolve(path);
+        for (flag, dir) in [("--pred", &args.pred), ("--gt", &args.gt)] {
+            if at.starts_with(crate::io::resolve(dir)) {
+                bail!(
+                    "refusing to write {}: it lies in the {flag} folder {}",
+                    path.display(),
+                    dir.display()
+                );
+            }
+        }
+    }
     let gts = list_frames(&args.gt)?;
     if gts.is_empty() {
         bail!("no ground-truth masks in {}", args.gt.display());

@@ -74,7 +74,7 @@ pub struct Args {
     /// recording started earlier), N < 0 skips the first |N| colour frames.
     #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
     pub frame_offset: i64,
-    /// Calibration file (TOML).
+    /// Calibration file (TOML); required unless --registered.
     #[arg(
         long,
         conflicts_with = "registered",
@@ -94,12 +94,14 @@ pub struct Args {
     pub privacy: Option<PrivacyArg>,
     /// Frames used to train the background models when there is no background/ folder
     /// (always, for videos).
-    #[arg(long, alias = "background-frames", default_value_t = 30)]
+    #[arg(long, alias = "background-frames", default_value_t = 30, value_parser = at_least_one)]
     pub train_frames: usize,
     /// Skip frames that have no partner in the other camera.
     #[arg(long)]
     pub allow_unpaired: bool,
-    /// Write into an existing non-empty output folder.
+    /// Write into an existing non-empty output folder: this run's files replace those of the
+    /// same name, and anything else already there (an earlier run's privacy/ folder, say) is
+    /// left as it is.
     #[arg(long)]
     pub force: bool,
     /// Pipeline parameters (TOML with [thermal], [codebook], [fusion]; missing keys keep their
@@ -134,14 +136,23 @@ pub struct Args {
     pub reader: Reader,
     /// Flat-memory check: segment N frames of a synthetic scene rendered in memory (the
     /// preset's frames cycled), with its true calibration; nothing is read from disk.
-    #[arg(long, hide = true, conflicts_with_all = ["seq", "color_video"])]
+    #[arg(long, conflicts_with_all = ["seq", "color_video"])]
     pub synthetic: Option<usize>,
     /// Preset of --synthetic.
-    #[arg(long, hide = true, default_value = "whiteboard")]
+    #[arg(long, default_value = "whiteboard")]
     pub synthetic_preset: String,
     /// With --synthetic: print peak resident memory (VmHWM) every this many frames.
-    #[arg(long, hide = true)]
+    #[arg(long)]
     pub report_memory_every: Option<usize>,
+}
+
+/// A count that must be at least 1.
+pub fn at_least_one(s: &str) -> std::result::Result<usize, String> {
+    match s.parse::<usize>() {
+        Ok(0) => Err("must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(e.to_string()),
+    }
 }
 
 /// The pipeline parameters of `--config FILE` (defaults without one), then each `--set`.
@@ -424,6 +435,22 @@ pub struct StreamOptions {
     pub report_memory_every: Option<usize>,
 }
 
+/// How many of a sequence's `available` frames train the models when it has no background/
+/// folder: the `requested` number, at most all of them. Warns (unless `quiet`) when that is
+/// half the sequence or more: whoever walks through those frames is then part of what the
+/// models learn as background, and the rest of the sequence is short.
+fn train_count(requested: usize, available: usize, quiet: bool) -> usize {
+    let n = requested.clamp(1, available.max(1));
+    if !quiet && 2 * n >= available {
+        eprintln!(
+            "thermovis: warning: {n} of the {available} frames train the background models \
+             (--train-frames {requested}); people in them may be learnt as background. A background/ \
+             folder of empty frames, or a smaller --train-frames, avoids it"
+        );
+    }
+    n
+}
+
 /// Runs the pipeline over a sequence and writes the contract's outputs into `o.out` (which
 /// the caller has prepared).
 pub fn run_sequence(
@@ -434,7 +461,7 @@ pub fn run_sequence(
     let (training, empty_scene) = match background_pairs(o.seq, o.allow_unpaired)? {
         Some(bg) => (read_all(&bg)?, true),
         None => {
-            let n = o.train_frames.max(1).min(pairs.len());
+            let n = train_count(o.train_frames, pairs.len(), o.quiet);
             (read_all(&pairs[..n])?, false)
         }
     };
@@ -613,6 +640,9 @@ pub fn run_stream(
     // One output for the whole stream: each frame's masks reuse the last one's buffers.
     let mut out = FrameOutput::default();
     let mut one = |f: &Frame, pipeline: &mut Pipeline| -> Result<()> {
+        if interrupted() {
+            bail!("interrupted before frame {}; no outputs were kept", f.stem);
+        }
         pipeline
             .process_into(
                 ColorFrame::Rgb(&f.color),
@@ -715,32 +745,79 @@ fn commit_stage(stage: &Path, out: &Path) -> Result<()> {
     std::fs::remove_dir_all(stage).with_context(|| format!("cannot remove {}", stage.display()))
 }
 
+/// Set by the first Ctrl-C or termination signal once [`watch_interrupts`] runs.
+static INTERRUPTED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+fn interrupted() -> bool {
+    INTERRUPTED.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// From now on, Ctrl-C (SIGINT) or SIGTERM stops a run before its next frame, and the run's
+/// error path removes its staging folder; a second signal exits at once (130).
+fn watch_interrupts() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        let _ = ctrlc::set_handler(|| {
+            if INTERRUPTED.swap(true, std::sync::atomic::Ordering::Relaxed) {
+                std::process::exit(130);
+            }
+        });
+    });
+}
+
 /// A staging folder beside `out`: the run writes there and is moved into `out` only when it
-/// succeeds, so a failed or interrupted run leaves no outputs behind.
+/// succeeds, so a failed or interrupted run leaves no outputs behind. Staging folders that
+/// earlier runs left beside `out` when they were killed outright (their process is gone) are
+/// removed first.
 fn stage_for(out: &Path) -> Result<PathBuf> {
     let name = out
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "out".into());
     let parent = existing_parent(out)?;
-    let stage = parent.join(format!(".{name}.partial-{}", std::process::id()));
+    let prefix = format!(".{name}.partial-");
+    remove_dead_stages(&parent, &prefix);
+    let stage = parent.join(format!("{prefix}{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&stage);
     std::fs::create_dir(&stage).with_context(|| format!("cannot create {}", stage.display()))?;
     Ok(stage)
 }
 
+/// Removes `dir`'s folders named `prefix` + a process id whose process no longer runs (Linux:
+/// no `/proc/<pid>`; elsewhere nothing is removed).
+fn remove_dead_stages(dir: &Path, prefix: &str) {
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        let Some(pid) = name
+            .strip_prefix(prefix)
+            .and_then(|p| p.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
+}
+
 /// Refuses an output folder that is an input, is not a folder, or is non-empty (unless
 /// `force`). Creates nothing.
 pub fn check_out(out: &Path, inputs: &[&Path], force: bool) -> Result<()> {
+    let a = crate::io::resolve(out);
     for input in inputs {
-        if let (Ok(a), Ok(b)) = (out.canonicalize(), input.canonicalize()) {
-            if a == b || b.starts_with(&a) || a.starts_with(&b) {
-                bail!(
-                    "refusing to write into {}: it overlaps the input {}",
-                    out.display(),
-                    input.display()
-                );
-            }
+        let b = crate::io::resolve(input);
+        if a.starts_with(&b) || b.starts_with(&a) {
+            bail!(
+                "refusing to write into {}: it overlaps the input {}",
+                out.display(),
+                input.display()
+            );
         }
     }
     if out.exists() {
@@ -814,7 +891,7 @@ struct Input {
     fps: Option<f64>,
 }
 
-fn open_input(args: &Args) -> Result<Input> {
+fn open_input(args: &Args, global: Global) -> Result<Input> {
     if let Some(n) = args.synthetic {
         let scene: &'static thermovis_sim::scene::Scene = Box::leak(Box::new(
             thermovis_sim::scene::preset(&args.synthetic_preset, 1, None)?,
@@ -846,7 +923,7 @@ fn open_input(args: &Args) -> Result<Input> {
         let mut source = VideoSource::open(cv, tv, args.frame_offset)?;
         let fps = source.fps();
         let what = PathBuf::from(format!("{} + {}", cv.display(), tv.display()));
-        let front = take_front(&mut source, args.train_frames.max(1), &what)?;
+        let front = take_front(&mut source, args.train_frames, &what)?;
         let geometry = geometry_for_sizes(
             &what.display().to_string(),
             (front[0].color.dimensions(), &cv.display().to_string()),
@@ -877,6 +954,15 @@ fn open_input(args: &Args) -> Result<Input> {
         }
         _ => bail!("give a sequence folder SEQ, --color-dir with --thermal-dir, or --color-video with --thermal-video"),
     };
+    if crate::io::resolve(&cdir) == crate::io::resolve(&tdir)
+        && (args.color_match.is_none() || args.thermal_match.is_none())
+    {
+        bail!(
+            "the colour and thermal frames are both read from {}: give --color-match and \
+             --thermal-match to tell the two streams apart (e.g. --color-match Vis --thermal-match IR)",
+            cdir.display()
+        );
+    }
     let pairs = if args.color_match.is_some() || args.thermal_match.is_some() {
         let pick = |dir: &Path, m: &Option<String>| -> Result<Vec<PathBuf>> {
             let v: Vec<PathBuf> = list_frames(dir)?
@@ -917,7 +1003,7 @@ fn open_input(args: &Args) -> Result<Input> {
                 Box::new(DirSource::new(pairs)),
             ),
             None => {
-                let n = args.train_frames.max(1).min(pairs.len());
+                let n = train_count(args.train_frames, pairs.len(), global.quiet);
                 let rest = pairs[n..].to_vec();
                 (
                     Training {
@@ -970,8 +1056,9 @@ pub fn run(args: Args, global: Global) -> Result<()> {
     .flatten()
     .collect();
     check_out(&args.out, &inputs, args.force)?;
-    let input = open_input(&args)?;
+    let input = open_input(&args, global)?;
     let stage = stage_for(&args.out)?;
+    watch_interrupts();
     let seq_dir = args.seq.clone().unwrap_or_default();
     let o = RunOptions {
         seq: &seq_dir,

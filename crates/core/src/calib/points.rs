@@ -172,6 +172,16 @@ fn check_input(
             got: points.len(),
         });
     }
+    check_inside(points, color_size, thermal_size)
+}
+
+/// Every point finite and inside its image (pixel centres at integers, edges at −½ and
+/// size − ½).
+fn check_inside(
+    points: &[Correspondence],
+    color_size: [u32; 2],
+    thermal_size: [u32; 2],
+) -> Result<()> {
     for (i, p) in points.iter().enumerate() {
         if !p.is_finite() {
             return Err(Error::NonFinite(format!(
@@ -437,9 +447,19 @@ fn curve_distance(
 /// Per point, the distance in thermal pixels from the raw thermal point to the epipolar curve
 /// of its raw colour point under the full model of `calib` (colour undistortion, the line
 /// `F x_c` in undistorted thermal pixels, that line mapped back through the thermal
-/// distortion). Errors: `NonFinite` naming a bad point, `Invalid` where a point's curve cannot
-/// be formed (F gives no line, or the thermal distortion is not invertible there).
+/// distortion). Errors: `NotEnough` without points, `NonFinite` naming a bad point, `Invalid`
+/// naming a point outside the calibration's images (correspondences of another rig) or one
+/// whose curve cannot be formed (F gives no line, or the thermal distortion is not invertible
+/// there).
 pub fn epipolar_errors(calib: &Calibration, points: &[Correspondence]) -> Result<Vec<f64>> {
+    if points.is_empty() {
+        return Err(Error::NotEnough {
+            what: "correspondences",
+            needed: 1,
+            got: 0,
+        });
+    }
+    check_inside(points, calib.color_size, calib.thermal_size)?;
     points
         .iter()
         .enumerate()

@@ -494,6 +494,33 @@ fn point_outside_the_image_is_named() {
 }
 
 #[test]
+fn scoring_needs_points_of_the_calibrated_rig() {
+    let p = good_points();
+    let (calib, _) = calibrate_points(&p, [640, 480], [160, 120], &Default::default()).unwrap();
+    assert_eq!(epipolar_errors(&calib, &p).unwrap().len(), p.len());
+    assert!(matches!(
+        epipolar_errors(&calib, &[]),
+        Err(Error::NotEnough {
+            needed: 1,
+            got: 0,
+            ..
+        })
+    ));
+    // A point of a bigger rig's colour image: named, not scored as a large distance.
+    let mut other = p.clone();
+    other[4].color.x = 1000.0;
+    match epipolar_errors(&calib, &other) {
+        Err(Error::Invalid { what, why }) => {
+            assert!(
+                what.contains("correspondence 4") && why.contains("640x480"),
+                "{what}: {why}"
+            )
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
 fn collinear_points_are_degenerate() {
     // Colour points on one line (thermal anywhere): F is not determined.
     let mut rng = Rng::new(5);
