@@ -726,22 +726,27 @@ fn real_tno_and_llvip_run_registered_and_find_people() {
         thermovis::test_support::skip(format_args!("skipping: ../shared/data is absent"));
         return;
     };
-    // Bars are what the fused method reaches today (see the fusion issue's notes): TNO's
-    // visual band barely shows the person, and Nato_camp's frames are snapshots.
-    for (name, color, thermal, train, min_frames_with_people) in [
+    // No ground truth: a frame's person is the thermal camera's own cleaned mask (these
+    // night scenes hold one walker, whom thermal sees and the visual band barely does), and
+    // the fused mask finds them where it keeps at least half of that mask. Bars are what
+    // the fused method reaches today, less a margin (measured: see the fusion issue's notes).
+    // Nato_camp's frames are snapshots: the walker jumps twice, and each jump starts a new
+    // track, which must move before the camouflage rule trusts it. LLVIP's 32 frames all
+    // train the models (people stand in most of them), so it is only run end to end.
+    for (name, color, thermal, train, min_found) in [
         (
             "tno_nato",
             "tno/Nato_camp_sequence/visual",
             "tno/Nato_camp_sequence/thermal",
             "8",
-            0.25,
+            0.5,
         ),
         (
             "tno_7400",
             "tno/seq7400/visual",
             "tno/seq7400/thermal",
             "8",
-            0.0,
+            0.9,
         ),
         (
             "llvip",
@@ -774,16 +779,40 @@ fn real_tno_and_llvip_run_registered_and_find_people() {
             .filter(|f| !f["objects"].as_array().unwrap().is_empty())
             .count();
         let thermal_fg = std::fs::read_dir(out.join("mask_thermal")).unwrap().count();
+        assert_eq!(thermal_fg, t.len());
+        // Frames after the training ones where thermal sees someone, and of them those where
+        // the fused mask keeps at least half of what thermal sees.
+        let (mut seen, mut found) = (0, 0);
+        for f in t.iter().skip(train.parse().unwrap()) {
+            let stem = f["stem"].as_str().unwrap();
+            let read = |dir: &str| {
+                image::open(out.join(dir).join(format!("{stem}.png")))
+                    .unwrap()
+                    .to_luma8()
+            };
+            let (fused, warm) = (read("mask"), read("mask_thermal"));
+            let n = warm.pixels().filter(|p| p.0[0] != 0).count();
+            if n < 100 {
+                continue;
+            }
+            let kept = fused
+                .pixels()
+                .zip(warm.pixels())
+                .filter(|(a, b)| a.0[0] != 0 && b.0[0] != 0)
+                .count();
+            seen += 1;
+            found += (2 * kept >= n) as usize;
+        }
         println!(
-            "{name}: {} frames, {with_people} with a fused object; masks in {}",
+            "{name}: {} frames, {with_people} with a fused object; after the {train} training \
+             frames thermal sees someone in {seen}, and the fused mask keeps at least half of \
+             them in {found}; masks in {}",
             t.len(),
             out.display()
         );
-        assert_eq!(thermal_fg, t.len());
         assert!(
-            with_people as f64 >= min_frames_with_people * t.len() as f64,
-            "{name}: people found in only {with_people} of {} frames",
-            t.len()
+            found as f64 >= min_found * seen as f64,
+            "{name}: people found in only {found} of {seen} frames"
         );
         // Inputs are untouched: nothing was written into the dataset folders.
         assert!(!data.join(color).join("mask").exists());

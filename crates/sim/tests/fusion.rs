@@ -474,7 +474,7 @@ const GOLDEN: &[(&str, &str, u64)] = &[
     ("stress", "color", 0x74ed31e23d77d6fa),
     ("stress", "thermal", 0xf6c2792aac502b31),
     ("stress", "warp", 0x4b083daad6b88e50),
-    ("whiteboard", "fused", 0x4879f0403efc8d0a),
+    ("whiteboard", "fused", 0x044f8243a1339a86),
     ("whiteboard", "color", 0xe6be5f940d4ffd13),
     ("whiteboard", "thermal", 0x9d1f634c5bc1b7bc),
     ("whiteboard", "warp", 0xa8e1be1a0aef72de),

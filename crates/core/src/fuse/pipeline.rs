@@ -294,14 +294,25 @@ pub struct FusionConfig {
     /// thermal pixels keeps its thermal pixels.
     pub camouflage_ratio: f64,
     /// A track is trusted once it has moved this many of its own widths from where it appeared...
+    /// (0.25, was 1: TNO's `Nato_camp` walker, far away and slow, moves under a width in each
+    /// of the sequence's two unbroken runs; see README. A warm chair does not move at all, and
+    /// the rule leaves out pixels warm far longer than the person's, as the hull fill does.)
     pub camouflage_min_travel: f64,
     /// ... and is at least this many times taller than wide (person-shaped).
     pub camouflage_min_aspect: f64,
     /// Beyond the paper: a pixel the camouflage rule adds must be at least this fraction as
     /// warm (thermal z-score) as the median of the track's pixels that both modalities confirm
     /// (human temperature, not a warm chair's); in a frame where colour confirms none, the
-    /// median its track last had while trusted. 0 keeps every first-tier thermal pixel.
+    /// median its track last had while trusted; where it never had one, the median of the
+    /// region's pixels where the raised thermal test (ε₂') fires. 0 keeps every first-tier
+    /// thermal pixel.
     pub camouflage_min_warmth: f64,
+    /// Beyond the paper: the pixels both modalities confirm speak for the track's warmth
+    /// (above) only when they are at least this fraction of the region's pixels where the
+    /// raised thermal test fires: a few pixels of colour noise on a person colour does not see
+    /// are no measure of how warm the person is (on TNO they were the hottest, and the rule
+    /// then kept a third of the walker). 0: any confirmed pixel does.
+    pub camouflage_min_confirmed: f64,
     /// Beyond the paper: a shadow-like pixel (the background's colour, darker) stays in the
     /// fused region only where thermal reads at least this fraction of the median z-score of
     /// the region's confirmed, not shadow-like pixels. A cast shadow touching a body is warm
@@ -434,7 +445,7 @@ impl FusionConfig {
         let t = &self.tracker;
         let d = &self.disparity;
         let s = &self.scanline;
-        let checks: [(&str, f64, Allowed); 36] = [
+        let checks: [(&str, f64, Allowed); 37] = [
             ("fusion.tracker.alpha", t.alpha, Fraction),
             (
                 "fusion.tracker.gate_diagonals",
@@ -515,6 +526,11 @@ impl FusionConfig {
                 "fusion.camouflage_min_warmth",
                 self.camouflage_min_warmth,
                 NonNegative,
+            ),
+            (
+                "fusion.camouflage_min_confirmed",
+                self.camouflage_min_confirmed,
+                Fraction,
             ),
             (
                 "fusion.shadow_min_warmth",
@@ -661,9 +677,10 @@ impl Default for FusionConfig {
             hull_static_frames: 20,
             hull_static_ratio: 2.0,
             camouflage_ratio: 0.5,
-            camouflage_min_travel: 1.0,
+            camouflage_min_travel: 0.25,
             camouflage_min_aspect: 1.3,
             camouflage_min_warmth: 0.7,
+            camouflage_min_confirmed: 0.1,
             shadow_min_warmth: 0.3,
             // The codebook's default floor: off.
             outside_shadow_min_ratio: 0.2,
@@ -3371,6 +3388,87 @@ mod tests {
         assert!(
             chair_kept[1] * 10 <= chair_kept[0],
             "chair pixels kept without and with the warmth test: {chair_kept:?}"
+        );
+    }
+
+    /// Recall from frame 8 on of a person colour never sees (three pixels of colour noise on
+    /// the head aside), walking one pixel a frame, warmer at the head (160) than the body
+    /// (120); and the pixels kept of a chair on their path (columns 56..68, reached from frame
+    /// 24 on) that has been as warm as they are from the start.
+    fn slow_camouflaged_walker(cfg: FusionConfig) -> (f64, usize) {
+        let mut p = pipeline_with(Method::Fused, cfg);
+        let mut rng = Rng::new(9);
+        let (mut counts, mut chair_fg) = (Counts::default(), 0);
+        for f in 0..36u32 {
+            let (mut c, mut t) = background(&mut rng);
+            let mut gt = GrayImage::new(W, H);
+            for y in 40..60 {
+                for x in 56..68 {
+                    t.put_pixel(x, y, Luma([120]));
+                }
+            }
+            let x0 = 20 + f;
+            for y in 12..60 {
+                for x in x0..x0 + 12 {
+                    gt.put_pixel(x, y, Luma([255]));
+                    t.put_pixel(x, y, Luma([if y < 20 { 160 } else { 120 }]));
+                }
+            }
+            for k in 0..3 {
+                c.put_pixel(x0 + 4 + k, 15, Rgb([200, 40, 40]));
+            }
+            let out = p
+                .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                .unwrap();
+            if f >= 8 {
+                counts += Counts::of(out.mask.as_gray(), &gt).unwrap();
+                let m = out.mask.as_gray();
+                chair_fg += (40..60)
+                    .flat_map(|y| (56..68).map(move |x| (x, y)))
+                    .filter(|&(x, y)| gt.get_pixel(x, y).0[0] == 0 && m.get_pixel(x, y).0[0] > 0)
+                    .count();
+            }
+        }
+        (counts.scores().recall, chair_fg)
+    }
+
+    /// The camouflage rule trusts a slow walker after a quarter of their width, measures their
+    /// warmth on their own thermal pixels when colour confirms too few (not on three hot pixels
+    /// of noise), and leaves out a chair beside them that has been warm for far longer.
+    #[test]
+    fn a_slow_walker_colour_never_sees_is_kept_and_an_old_warm_chair_is_not() {
+        let (recall, chair) = slow_camouflaged_walker(FusionConfig::default());
+        let old_travel = FusionConfig {
+            camouflage_min_travel: 1.0,
+            ..FusionConfig::default()
+        };
+        let any_confirmed = FusionConfig {
+            camouflage_min_confirmed: 0.0,
+            ..FusionConfig::default()
+        };
+        let no_static = FusionConfig {
+            hull_static_frames: 0,
+            ..FusionConfig::default()
+        };
+        let (r_travel, _) = slow_camouflaged_walker(old_travel);
+        let (r_any, _) = slow_camouflaged_walker(any_confirmed);
+        let (r_static, chair_static) = slow_camouflaged_walker(no_static);
+        eprintln!(
+            "recall {recall:.3} (travel 1: {r_travel:.3}, any confirmed: {r_any:.3}, no static \
+             veto: {r_static:.3}); chair pixels kept {chair} (no static veto: {chair_static})"
+        );
+        assert!(recall >= 0.8, "the slow walker keeps {recall:.3}");
+        assert!(
+            r_travel + 0.2 <= recall,
+            "trusted only after a width: {r_travel:.3}"
+        );
+        assert!(
+            r_any + 0.2 <= recall,
+            "warmth from three hot pixels: {r_any:.3}"
+        );
+        assert!(
+            chair_static >= 50 && chair * 10 <= chair_static,
+            "{chair} / {chair_static}"
         );
     }
 

@@ -211,10 +211,15 @@ impl Pipeline {
             let n_f = s.f.iter().filter(|v| **v).count();
             let trusted = reg.parts.iter().any(|p| p.trusted);
             if trusted && n_t > 0 {
-                warmth = median_z_where(s, |f, fl| f & (fl & T_FG != 0));
+                if n_f as f64 >= self.cfg.camouflage_min_confirmed * n_t as f64 {
+                    warmth = median_z_where(s, |f, fl| f & (fl & T_FG != 0));
+                }
                 if (n_f as f64) < self.cfg.camouflage_ratio * n_t as f64 {
                     // Colour misses most of a moving, person-shaped warm track: camouflage.
-                    self.camouflage_fill(reg, s, warmth.or(reg.warmth));
+                    let own = warmth
+                        .or(reg.warmth)
+                        .or_else(|| median_z_where(s, |_, fl| fl & T_FG != 0));
+                    self.camouflage_fill(reg, s, own, (warm_streak, thermal.dimensions()));
                 }
             }
             // Whether the region reaches beyond the thermal view (no later pass changes that).
@@ -305,16 +310,43 @@ impl Pipeline {
     /// chair just left (cooler than the body that warmed it) stays out even when its blob has
     /// merged with the person's.
     ///
-    /// `warmth` is that median, or, where colour confirms nothing in this frame, the one the
-    /// track last had: otherwise a trusted track that the thermal tracker has handed to the
-    /// chair its person just left (they walk off, the chair's blob is the nearer) would keep the
-    /// whole chair. With neither, any first-tier pixel joins.
+    /// `warmth` is that median, or, where colour confirms too little in this frame
+    /// ([`super::FusionConfig::camouflage_min_confirmed`]), the one the track last had:
+    /// otherwise a trusted track that the thermal tracker has handed to the chair its person
+    /// just left (they walk off, the chair's blob is the nearer) would keep the whole chair.
+    /// With neither (a track colour has never seen), the median over the region's pixels where
+    /// the raised test fires; with none of those, any first-tier pixel joins.
+    ///
+    /// As in the hull fill ([`super::FusionConfig::hull_static_frames`]), a pixel whose thermal
+    /// pixel has been warm far longer than the region's confirmed ones (or, with none, than
+    /// the floor alone) does not join: a chair a person has just stood up from is as warm as
+    /// they are, but has been warm since they sat down.
     #[inline(always)]
-    fn camouflage_fill(&self, reg: &Registered, s: &mut RoiScratch, warmth: Option<f32>) {
+    fn camouflage_fill(
+        &self,
+        reg: &Registered,
+        s: &mut RoiScratch,
+        warmth: Option<f32>,
+        (streak, (tw, th)): (&[u16], (u32, u32)),
+    ) {
         let z_min = warmth.map_or(0.0, |w| w * self.cfg.camouflage_min_warmth as f32);
-        for (((f, &fl), &k), &z) in s.f.iter_mut().zip(&s.flags).zip(&s.part_of).zip(&s.z) {
+        let frames = self.cfg.hull_static_frames;
+        let at = |i: usize| -> Option<u16> {
+            let ix = round_index(*s.at_x.get(i)?, tw)?;
+            let iy = round_index(*s.at_y.get(i)?, th)?;
+            streak.get(iy as usize * tw as usize + ix as usize).copied()
+        };
+        let floor = if frames > 0 {
+            let ratio = self.cfg.hull_static_ratio;
+            static_floor(&s.flags, at, (frames, ratio), &mut s.streaks)
+        } else {
+            f64::INFINITY
+        };
+        let parts = s.flags.iter().zip(&s.part_of).zip(&s.z);
+        for (i, (f, ((&fl, &k), &z))) in s.f.iter_mut().zip(parts).enumerate() {
             if reg.parts[k as usize].trusted {
-                *f = fl & T_LOOSE != 0 && (*f || z >= z_min);
+                let joins = z >= z_min && !at(i).is_some_and(|v| v as f64 >= floor);
+                *f = fl & T_LOOSE != 0 && (*f || joins);
             }
         }
     }
