@@ -8,7 +8,8 @@
 //!   the per-pixel median (a plain mean below 3 frames), exactly as `segment` does for a sequence
 //!   without `background/`. Then every held pair is processed and emitted, so the output has one
 //!   frame per input pair, the training frames included, only later.
-//! - Privacy: the colour frame with the fused mask hidden (`apply_privacy`), or the frame
+//! - Privacy: the colour frame with the fused mask's privacy mask hidden (`privacy_mask`,
+//!   holes filled and grown by the CLI's default margin, then `apply_privacy`), or the frame
 //!   unchanged for [`PrivacyChoice::None`].
 
 use image::{GrayImage, RgbImage};
@@ -16,7 +17,7 @@ use thermovis::bgs::{CodebookModel, ColorFrame, Gray16Image, ThermalFrame, Therm
 use thermovis::calib::Calibration;
 use thermovis::fuse::{Method, ObjectReport, Pipeline, PipelineConfig, RigGeometry};
 use thermovis::geom::{ColorPx, Homography, ThermalPx};
-use thermovis::privacy::{apply_privacy, PrivacyMode};
+use thermovis::privacy::{apply_privacy, privacy_mask, PrivacyMode, DEFAULT_PRIVACY_MARGIN_PX};
 use thermovis::{Error, Mask, Result};
 
 /// Default number of pairs the background models are trained on (the CLI's `--train-frames`).
@@ -316,7 +317,8 @@ impl<T> Fuser<T> {
         let mut video = color;
         if let Some(mode) = self.settings.privacy.mode() {
             let bg = matches!(mode, PrivacyMode::Remove).then(|| pipeline.background_image());
-            apply_privacy(&mut video, out.mask.as_gray(), mode, bg.as_ref())?;
+            let hide = privacy_mask(out.mask.as_gray(), DEFAULT_PRIVACY_MARGIN_PX);
+            apply_privacy(&mut video, &hide, mode, bg.as_ref())?;
         }
         let frame = self.frames;
         self.frames += 1;

@@ -14,7 +14,7 @@ use std::time::Duration;
 use thermovis::bgs::{CodebookModel, ColorFrame, ThermalModel};
 use thermovis::calib::Calibration;
 use thermovis::fuse::{FrameOutput, Method, Pipeline, PipelineConfig, RigGeometry};
-use thermovis::privacy::{apply_privacy, PrivacyMode};
+use thermovis::privacy::{apply_privacy, privacy_mask, PrivacyMode, DEFAULT_PRIVACY_MARGIN_PX};
 use thermovis_sim::scene::ThermalImage;
 use thermovis_sim::true_calib::true_calibration;
 
@@ -449,7 +449,8 @@ fn check_equal(
         fg += e.mask.count_foreground();
         let mut want = color[i].clone();
         if let Some(mode) = privacy {
-            apply_privacy(&mut want, e.mask.as_gray(), mode, None).unwrap();
+            let hide = privacy_mask(e.mask.as_gray(), DEFAULT_PRIVACY_MARGIN_PX);
+            apply_privacy(&mut want, &hide, mode, None).unwrap();
         }
         assert!(run.video[i].1 == want, "frame {i}: privacy frame differs");
         // Compared as text: serde_json's default float parsing may be 1 ulp off.

@@ -13,7 +13,7 @@ use std::process::Command;
 use std::time::{Duration, Instant};
 use thermovis::bgs::{CodebookModel, ColorFrame, ThermalModel};
 use thermovis::fuse::{Method, Pipeline, PipelineConfig, RigGeometry};
-use thermovis::privacy::{apply_privacy, PrivacyMode};
+use thermovis::privacy::{apply_privacy, privacy_mask, PrivacyMode, DEFAULT_PRIVACY_MARGIN_PX};
 use thermovis_sim::scene::ThermalImage;
 use thermovis_sim::true_calib::true_calibration;
 
@@ -171,7 +171,8 @@ fn scene(name: &str) -> Scene {
         let out = p.process(ColorFrame::Rgb(c), t.as_frame()).unwrap();
         let mut v = c.clone();
         let mode = PrivacyMode::Blur { radius: 8 };
-        apply_privacy(&mut v, out.mask.as_gray(), mode, None).unwrap();
+        let hide = privacy_mask(out.mask.as_gray(), DEFAULT_PRIVACY_MARGIN_PX);
+        apply_privacy(&mut v, &hide, mode, None).unwrap();
         expected_masks.push(out.mask.into_gray());
         expected_privacy.push(v);
     }

@@ -1285,3 +1285,97 @@ fn a_merged_object_holds_its_disparity() {
     );
     assert!(on.overlap_split > flat.overlap_split);
 }
+
+/// Privacy (paper §7; issue: fusion core): on the `privacy` scene, the fused mask made into a
+/// privacy mask ([`thermovis::privacy::privacy_mask`]: holes and row-and-column gaps filled,
+/// grown by `segment --privacy-margin`'s default of 2 px) hides the people: with `remove`
+/// every hidden pixel is the background image's, and with `fill` the true person pixels
+/// farther than 1 px inside the person's edge that keep their colour are far fewer than with
+/// the fused mask as it is. They are not none: a trailing leg at the left border (frames
+/// 11-27, dark trousers on a dark floor, a part the fused mask lost) and a few foot pixels.
+#[test]
+fn privacy_hides_the_people_beyond_the_edge_tolerance() {
+    use thermovis::privacy::{apply_privacy, privacy_mask, PrivacyMode};
+    let r = render("privacy", 1);
+    let calib = calibration(&r, 1);
+    let (cb, th) = train_default_models(&r.background).unwrap();
+    let view = RigGeometry::calibrated(&calib).unwrap();
+    let mut p = Pipeline::new(
+        FusionConfig::default(),
+        Method::Fused,
+        view,
+        cb,
+        th,
+        calib.warp,
+    )
+    .unwrap();
+    // Per variant (the fused mask as it is, then privacy masks of margin 0..=3): true pixels
+    // beyond the tolerance, those of them left showing, and those showing on the outer ring.
+    let variants: [Option<u32>; 5] = [None, Some(0), Some(1), Some(2), Some(3)];
+    let mut shown = [(0u64, 0u64, 0u64); 5];
+    let mut frames = 0;
+    for (i, f) in r.frames.iter().enumerate() {
+        let out = p
+            .process(ColorFrame::Rgb(&f.color), f.thermal.as_frame())
+            .unwrap();
+        if i < WARM_UP {
+            continue;
+        }
+        frames += 1;
+        // Distance of each true pixel to the nearest pixel that is not the person's.
+        let outside = GrayImage::from_fn(f.gt_color.width(), f.gt_color.height(), |x, y| {
+            image::Luma([255 * (f.gt_color.get_pixel(x, y).0[0] != 255) as u8])
+        });
+        let inside = chessboard_distance(&outside, 4);
+        let bg = p.background_image();
+        for (k, v) in variants.iter().enumerate() {
+            let hide = match v {
+                None => out.mask.as_gray().clone(),
+                Some(m) => privacy_mask(out.mask.as_gray(), *m),
+            };
+            let mut filled = f.color.clone();
+            apply_privacy(&mut filled, &hide, PrivacyMode::default(), None).unwrap();
+            let mut removed = f.color.clone();
+            apply_privacy(&mut removed, &hide, PrivacyMode::Remove, Some(&bg)).unwrap();
+            let w = f.color.width();
+            for (j, &d) in inside.iter().enumerate() {
+                let (x, y) = (j as u32 % w, j as u32 / w);
+                if hide.get_pixel(x, y).0[0] != 0 {
+                    assert_eq!(
+                        removed.get_pixel(x, y),
+                        bg.get_pixel(x, y),
+                        "remove, {x},{y}"
+                    );
+                }
+                if f.gt_color.get_pixel(x, y).0[0] != 255 {
+                    continue;
+                }
+                let kept = filled.get_pixel(x, y) == f.color.get_pixel(x, y);
+                if d >= 2 {
+                    shown[k].0 += 1;
+                    shown[k].1 += kept as u64;
+                } else {
+                    shown[k].2 += kept as u64;
+                }
+            }
+        }
+    }
+    let share = |k: usize| shown[k].1 as f64 / shown[k].0.max(1) as f64;
+    for (k, v) in variants.iter().enumerate() {
+        let what = v.map_or("the fused mask as it is".to_string(), |m| {
+            format!("privacy mask, margin {m} px")
+        });
+        println!(
+            "privacy: {what}: of {} true person pixels beyond 1 px of the edge, {} ({:.3} %) keep their colour with fill ({} more on the outer ring); {frames} frames",
+            shown[k].0,
+            shown[k].1,
+            100.0 * share(k),
+            shown[k].2
+        );
+    }
+    // The default margin (2 px): under 0.2 % left showing, a third or less of what the fused
+    // mask as it is leaves, and fewer than with no margin.
+    assert!(share(3) <= 0.002, "{:.4} % showing", 100.0 * share(3));
+    assert!(3 * shown[3].1 <= shown[0].1, "{shown:?}");
+    assert!(shown[3].1 < shown[1].1, "{shown:?}");
+}

@@ -20,7 +20,7 @@ use thermovis::eval::{truth_overlay, BoundaryCounts, Counts};
 use thermovis::fuse::{Method, RigGeometry};
 use thermovis::geom::ColorXRow;
 use thermovis::geom::Correspondence;
-use thermovis::privacy::{apply_privacy, PrivacyMode};
+use thermovis::privacy::{apply_privacy, privacy_mask, PrivacyMode, DEFAULT_PRIVACY_MARGIN_PX};
 use thermovis::rng::Rng;
 use thermovis_sim::scene::Scene;
 
@@ -180,6 +180,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
                 out: &out,
                 method,
                 privacy: None,
+                privacy_margin: 0,
                 train_frames: 30,
                 allow_unpaired: false,
                 warp: if method == Method::Warp {
@@ -517,7 +518,8 @@ fn privacy_frames(
                     0
                 }])
             });
-            apply_privacy(&mut frame, &part, mode, Some(&bg))?;
+            let hide = privacy_mask(&part, DEFAULT_PRIVACY_MARGIN_PX);
+            apply_privacy(&mut frame, &hide, mode, Some(&bg))?;
         }
         let name = format!("{}.png", p.stem);
         write_png(&dir.join(&name), &frame)?;

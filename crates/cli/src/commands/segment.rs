@@ -17,7 +17,7 @@ use std::time::Instant;
 use thermovis::bgs::{CodebookModel, ColorFrame, ThermalFrame, ThermalModel};
 use thermovis::eval::mask_overlay;
 use thermovis::fuse::{FrameOutput, Method, Pipeline, PipelineConfig, RigGeometry};
-use thermovis::privacy::{apply_privacy, PrivacyMode};
+use thermovis::privacy::{apply_privacy, privacy_mask, PrivacyMode};
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 pub enum MethodArg {
@@ -92,6 +92,11 @@ pub struct Args {
     /// Also write privacy-rendered colour frames.
     #[arg(long, value_enum)]
     pub privacy: Option<PrivacyArg>,
+    /// With --privacy: the hidden region is the fused mask with its holes (and the gaps
+    /// between its pixels along both a row and a column) filled, grown by this many pixels,
+    /// since a segmentation's edge is uncertain by a pixel or two. 0 still fills the holes.
+    #[arg(long, default_value_t = thermovis::privacy::DEFAULT_PRIVACY_MARGIN_PX)]
+    pub privacy_margin: u32,
     /// Frames used to train the background models when there is no background/ folder
     /// (always, for videos).
     #[arg(long, alias = "background-frames", default_value_t = 30, value_parser = at_least_one)]
@@ -383,6 +388,8 @@ pub struct RunOptions<'a> {
     pub out: &'a Path,
     pub method: Method,
     pub privacy: Option<PrivacyMode>,
+    /// See `--privacy-margin`.
+    pub privacy_margin: u32,
     pub train_frames: usize,
     pub allow_unpaired: bool,
     pub warp:
@@ -561,7 +568,8 @@ impl<'a> Writer<'a> {
         if let Some(mode) = self.o.privacy {
             let mut frame = f.color.clone();
             let bg = pipeline.background_image();
-            apply_privacy(&mut frame, out.mask.as_gray(), mode, Some(&bg))?;
+            let hide = privacy_mask(out.mask.as_gray(), self.o.privacy_margin);
+            apply_privacy(&mut frame, &hide, mode, Some(&bg))?;
             write_png_staged(&self.dirs[3].join(&name), &frame)?;
             if let Some(fps) = self.s.video_fps {
                 if self.privacy_video.is_none() {
@@ -1065,6 +1073,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         out: &stage,
         method,
         privacy: args.privacy.map(privacy_mode),
+        privacy_margin: args.privacy_margin,
         train_frames: args.train_frames,
         allow_unpaired: args.allow_unpaired,
         warp,

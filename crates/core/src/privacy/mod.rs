@@ -1,8 +1,9 @@
 //! Privacy rendering (paper §7, last experiment; Fig. 14): a person's pixels, given by the
 //! fused mask, are hidden in the colour frame by a solid fill, by painting the background
 //! model's image over them (removal: the person becomes transparent), or by a strong blur or
-//! pixelation. The mask is expected to be dilated by the caller by a small safety margin, as
-//! a segmentation is never exact at the boundary.
+//! pixelation. A segmentation is never exact at the boundary, and may miss a person's
+//! inside where both cameras do: [`privacy_mask`] fills the mask's holes and grows it by a
+//! safety margin (beyond the paper), and `thermovis segment --privacy` hides that.
 
 // Channel loops index three parallel arrays; iterator chains would obscure them.
 #![allow(clippy::needless_range_loop)]
@@ -85,6 +86,114 @@ pub fn apply_privacy(
         dst[3 * i..3 * i + 3].copy_from_slice(&px);
     }
     Ok(())
+}
+
+/// The margin [`privacy_mask`] grows a segmentation by in `thermovis segment --privacy`, the
+/// demo and the GStreamer element: the edge's uncertainty, a pixel or two.
+pub const DEFAULT_PRIVACY_MARGIN_PX: u32 = 2;
+
+/// The mask a privacy rendering should hide, from a segmentation's `mask` (beyond the paper):
+/// its holes filled (background pixels that no 4-connected path of background links to the
+/// image border: a person's interior that both cameras missed) and the result grown by
+/// `margin_px` pixels in every direction (a square window), because a segmentation's edge is
+/// uncertain by a pixel or two and a rendering that leaves a person's outline in place still
+/// shows who is there. `margin_px` 0 with no holes returns the mask as it is.
+pub fn privacy_mask(mask: &GrayImage, margin_px: u32) -> GrayImage {
+    let (w, h) = (mask.width() as usize, mask.height() as usize);
+    let fg: Vec<bool> = mask.as_raw().iter().map(|&v| v != 0).collect();
+    // Background reached from the border; whatever background it does not reach is a hole.
+    let mut outside = vec![false; w * h];
+    let mut stack: Vec<usize> = Vec::new();
+    let seed = |i: usize, outside: &mut [bool], stack: &mut Vec<usize>| {
+        if !fg[i] && !outside[i] {
+            outside[i] = true;
+            stack.push(i);
+        }
+    };
+    for x in 0..w {
+        seed(x, &mut outside, &mut stack);
+        seed((h - 1) * w + x, &mut outside, &mut stack);
+    }
+    for y in 0..h {
+        seed(y * w, &mut outside, &mut stack);
+        seed(y * w + w - 1, &mut outside, &mut stack);
+    }
+    while let Some(i) = stack.pop() {
+        let (x, y) = (i % w, i / w);
+        if x > 0 {
+            seed(i - 1, &mut outside, &mut stack);
+        }
+        if x + 1 < w {
+            seed(i + 1, &mut outside, &mut stack);
+        }
+        if y > 0 {
+            seed(i - w, &mut outside, &mut stack);
+        }
+        if y + 1 < h {
+            seed(i + w, &mut outside, &mut stack);
+        }
+    }
+    let mut filled: Vec<bool> = outside.iter().map(|&o| !o).collect();
+    // And every pixel between two of the mask's pixels both along its row and along its
+    // column: a strip of a limb that both cameras missed, open to one side, which is no hole.
+    let mut in_row = vec![false; w * h];
+    for y in 0..h {
+        let row = &filled[y * w..(y + 1) * w];
+        if let (Some(a), Some(b)) = (row.iter().position(|&v| v), row.iter().rposition(|&v| v)) {
+            in_row[y * w + a..y * w + b + 1].fill(true);
+        }
+    }
+    for x in 0..w {
+        let on = |y: usize| filled[y * w + x];
+        if let (Some(a), Some(b)) = ((0..h).find(|&y| on(y)), (0..h).rfind(|&y| on(y))) {
+            for y in a..=b {
+                if in_row[y * w + x] {
+                    filled[y * w + x] = true;
+                }
+            }
+        }
+    }
+    // Grown by a square window: a running count along rows, then along columns.
+    let grow = |src: &[bool], along_rows: bool| -> Vec<bool> {
+        let r = margin_px as usize;
+        let mut out = vec![false; w * h];
+        let (lines, len) = if along_rows { (h, w) } else { (w, h) };
+        let at = |line: usize, k: usize| {
+            if along_rows {
+                line * w + k
+            } else {
+                k * w + line
+            }
+        };
+        for line in 0..lines {
+            let mut count = 0usize;
+            // Window [k - r, k + r]: add the pixel entering at k + r, drop the one leaving.
+            for k in 0..r.min(len) {
+                count += src[at(line, k)] as usize;
+            }
+            for k in 0..len {
+                if k + r < len {
+                    count += src[at(line, k + r)] as usize;
+                }
+                if k > r {
+                    count -= src[at(line, k - r - 1)] as usize;
+                }
+                out[at(line, k)] = count > 0;
+            }
+        }
+        out
+    };
+    let grown = if margin_px == 0 {
+        filled
+    } else {
+        grow(&grow(&filled, true), false)
+    };
+    GrayImage::from_raw(
+        w as u32,
+        h as u32,
+        grown.iter().map(|&v| if v { 255 } else { 0 }).collect(),
+    )
+    .expect("the buffer has the mask's size")
 }
 
 fn box_blur3(img: &RgbImage, r: u32) -> RgbImage {
@@ -174,6 +283,38 @@ mod tests {
         });
         let bg = RgbImage::from_pixel(16, 12, Rgb([1, 2, 3]));
         (frame, mask, bg)
+    }
+
+    #[test]
+    fn the_privacy_mask_fills_holes_and_grows_by_the_margin() {
+        // A ring (a person whose middle both cameras missed) and a lone pixel.
+        let mut mask = GrayImage::new(12, 10);
+        for y in 2..7 {
+            for x in 2..7 {
+                let edge = x == 2 || x == 6 || y == 2 || y == 6;
+                mask.put_pixel(x, y, image::Luma([if edge { 255 } else { 0 }]));
+            }
+        }
+        mask.put_pixel(10, 8, image::Luma([255]));
+        let same = privacy_mask(&mask, 0);
+        assert_eq!(same.get_pixel(4, 4).0[0], 255, "the hole is filled");
+        assert_eq!(same.get_pixel(7, 4).0[0], 0, "nothing grows with no margin");
+        let on = |m: &GrayImage| m.pixels().filter(|p| p.0[0] != 0).count();
+        assert_eq!(on(&same), 25 + 1);
+        let grown = privacy_mask(&mask, 1);
+        // The 5x5 square grows to 7x7 and the lone pixel to a 3x3 clipped at the border
+        // (columns 9..=11, rows 7..=9).
+        assert_eq!(on(&grown), 49 + 9);
+        assert_eq!(grown.get_pixel(1, 1).0[0], 255);
+        assert_eq!(grown.get_pixel(0, 0).0[0], 0);
+        assert_eq!(grown.get_pixel(11, 9).0[0], 255);
+        // A background pocket open to the border is not a hole.
+        let mut cup = GrayImage::new(8, 8);
+        for y in 2..8 {
+            cup.put_pixel(2, y, image::Luma([255]));
+            cup.put_pixel(5, y, image::Luma([255]));
+        }
+        assert_eq!(privacy_mask(&cup, 0).get_pixel(3, 4).0[0], 0);
     }
 
     #[test]
