@@ -1287,12 +1287,13 @@ fn a_merged_object_holds_its_disparity() {
 }
 
 /// Privacy (paper §7; issue: fusion core): on the `privacy` scene, the fused mask made into a
-/// privacy mask ([`thermovis::privacy::privacy_mask`]: holes and row-and-column gaps filled,
-/// grown by `segment --privacy-margin`'s default of 2 px) hides the people: with `remove`
+/// privacy mask ([`thermovis::privacy::privacy_mask`]: holes and short row-and-column gaps
+/// filled, grown by `segment --privacy-margin`'s default of 2 px) hides the people: with `remove`
 /// every hidden pixel is the background image's, and with `fill` the true person pixels
 /// farther than 1 px inside the person's edge that keep their colour are far fewer than with
 /// the fused mask as it is. They are not none: a trailing leg at the left border (frames
-/// 11-27, dark trousers on a dark floor, a part the fused mask lost) and a few foot pixels.
+/// 11-27, dark trousers on a dark floor, a part the fused mask lost), a strip of a leg whose
+/// row gap is wider than the fill's bound, and a few foot pixels.
 #[test]
 fn privacy_hides_the_people_beyond_the_edge_tolerance() {
     use thermovis::privacy::{apply_privacy, privacy_mask, PrivacyMode};
@@ -1373,9 +1374,9 @@ fn privacy_hides_the_people_beyond_the_edge_tolerance() {
             shown[k].2
         );
     }
-    // The default margin (2 px): under 0.2 % left showing, a third or less of what the fused
-    // mask as it is leaves, and fewer than with no margin.
-    assert!(share(3) <= 0.002, "{:.4} % showing", 100.0 * share(3));
+    // The default margin (2 px): at most 0.25 % left showing (0.20 % measured), a third or
+    // less of what the fused mask as it is leaves, and fewer than with no margin.
+    assert!(share(3) <= 0.0025, "{:.4} % showing", 100.0 * share(3));
     assert!(3 * shown[3].1 <= shown[0].1, "{shown:?}");
     assert!(shown[3].1 < shown[1].1, "{shown:?}");
 }

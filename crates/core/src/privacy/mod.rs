@@ -88,18 +88,31 @@ pub fn apply_privacy(
     Ok(())
 }
 
+/// The widest gap along a row (three times this along a column: people are taller than
+/// wide) that [`privacy_mask`] fills between two of a mask's pixels. It bounds how much
+/// background a privacy rendering hides between people; on the `privacy` scene 16 px left
+/// 0.36 % of the inner person pixels showing, 64 px 0.20 %, no bound 0.14 % (README).
+pub const PRIVACY_MAX_GAP_PX: usize = 64;
+
 /// The margin [`privacy_mask`] grows a segmentation by in `thermovis segment --privacy`, the
 /// demo and the GStreamer element: the edge's uncertainty, a pixel or two.
 pub const DEFAULT_PRIVACY_MARGIN_PX: u32 = 2;
 
 /// The mask a privacy rendering should hide, from a segmentation's `mask` (beyond the paper):
 /// its holes filled (background pixels that no 4-connected path of background links to the
-/// image border: a person's interior that both cameras missed) and the result grown by
-/// `margin_px` pixels in every direction (a square window), because a segmentation's edge is
-/// uncertain by a pixel or two and a rendering that leaves a person's outline in place still
-/// shows who is there. `margin_px` 0 with no holes returns the mask as it is.
+/// image border: a person's inside that both cameras missed), then the pixels that lie in a
+/// short gap between two of its pixels both along their row and along their column (at most
+/// [`PRIVACY_MAX_GAP_PX`] and three times that: a missed strip of a limb, open to one side,
+/// which is no hole), and
+/// the result grown by `margin_px` pixels in every direction (a square window), because a
+/// segmentation's edge is uncertain by a pixel or two and an outline left in place still
+/// shows who is there. A hole that touches the image border is not found (it cannot be told
+/// from the background there).
 pub fn privacy_mask(mask: &GrayImage, margin_px: u32) -> GrayImage {
     let (w, h) = (mask.width() as usize, mask.height() as usize);
+    if w == 0 || h == 0 {
+        return mask.clone();
+    }
     let fg: Vec<bool> = mask.as_raw().iter().map(|&v| v != 0).collect();
     // Background reached from the border; whatever background it does not reach is a hole.
     let mut outside = vec![false; w * h];
@@ -134,24 +147,38 @@ pub fn privacy_mask(mask: &GrayImage, margin_px: u32) -> GrayImage {
         }
     }
     let mut filled: Vec<bool> = outside.iter().map(|&o| !o).collect();
-    // And every pixel between two of the mask's pixels both along its row and along its
-    // column: a strip of a limb that both cameras missed, open to one side, which is no hole.
-    let mut in_row = vec![false; w * h];
-    for y in 0..h {
-        let row = &filled[y * w..(y + 1) * w];
-        if let (Some(a), Some(b)) = (row.iter().position(|&v| v), row.iter().rposition(|&v| v)) {
-            in_row[y * w + a..y * w + b + 1].fill(true);
-        }
-    }
-    for x in 0..w {
-        let on = |y: usize| filled[y * w + x];
-        if let (Some(a), Some(b)) = ((0..h).find(|&y| on(y)), (0..h).rfind(|&y| on(y))) {
-            for y in a..=b {
-                if in_row[y * w + x] {
-                    filled[y * w + x] = true;
+    // And the pixels in a short gap between two of its pixels along both their row and their
+    // column.
+    let gaps = |along_rows: bool, max_gap: usize| -> Vec<bool> {
+        let mut out = vec![false; w * h];
+        let (lines, len) = if along_rows { (h, w) } else { (w, h) };
+        let at = |line: usize, k: usize| {
+            if along_rows {
+                line * w + k
+            } else {
+                k * w + line
+            }
+        };
+        for line in 0..lines {
+            let mut last_on: Option<usize> = None;
+            for k in 0..len {
+                if !filled[at(line, k)] {
+                    continue;
                 }
+                if let Some(j) = last_on.filter(|&j| k - j - 1 <= max_gap) {
+                    for g in j + 1..k {
+                        out[at(line, g)] = true;
+                    }
+                }
+                last_on = Some(k);
             }
         }
+        out
+    };
+    let in_row = gaps(true, PRIVACY_MAX_GAP_PX);
+    let in_col = gaps(false, 3 * PRIVACY_MAX_GAP_PX);
+    for (f, (&r, &c)) in filled.iter_mut().zip(in_row.iter().zip(&in_col)) {
+        *f |= r & c;
     }
     // Grown by a square window: a running count along rows, then along columns.
     let grow = |src: &[bool], along_rows: bool| -> Vec<bool> {
@@ -315,6 +342,52 @@ mod tests {
             cup.put_pixel(5, y, image::Luma([255]));
         }
         assert_eq!(privacy_mask(&cup, 0).get_pixel(3, 4).0[0], 0);
+        // A strip missed inside a limb, open at the bottom: in a short gap along its rows and
+        // its columns, so filled; the space beside the limb is in no column gap, and a gap
+        // wider than the limit is left.
+        let mut limb = GrayImage::new(40, 20);
+        for y in 2..14 {
+            for x in (4..12).chain([20]) {
+                let missed = (7..9).contains(&x) && y >= 6;
+                if !missed {
+                    limb.put_pixel(x, y, image::Luma([255]));
+                }
+            }
+        }
+        for x in 4..12 {
+            limb.put_pixel(x, 14, image::Luma([255]));
+        }
+        let m = privacy_mask(&limb, 0);
+        assert_eq!(m.get_pixel(7, 10).0[0], 255, "the missed strip is hidden");
+        assert_eq!(m.get_pixel(15, 10).0[0], 0, "beside the limb is not");
+        let mut far = GrayImage::new(PRIVACY_MAX_GAP_PX as u32 + 8, 6);
+        for y in 0..6 {
+            far.put_pixel(1, y, image::Luma([255]));
+            far.put_pixel(2 + PRIVACY_MAX_GAP_PX as u32 + 1, y, image::Luma([255]));
+        }
+        for x in 1..=(2 + PRIVACY_MAX_GAP_PX as u32 + 1) {
+            far.put_pixel(x, 0, image::Luma([255]));
+            far.put_pixel(x, 5, image::Luma([255]));
+        }
+        // A closed box is a hole: one pixel open at its bottom makes it none, and its inside
+        // then lies in column gaps but in row gaps one pixel wider than the limit.
+        far.put_pixel(2, 5, image::Luma([0]));
+        assert_eq!(
+            privacy_mask(&far, 0).get_pixel(5, 3).0[0],
+            0,
+            "a wide gap stays"
+        );
+        let mut near = far.clone();
+        for y in 0..6 {
+            near.put_pixel(2 + PRIVACY_MAX_GAP_PX as u32 + 1, y, image::Luma([0]));
+            near.put_pixel(2 + PRIVACY_MAX_GAP_PX as u32, y, image::Luma([255]));
+        }
+        assert_eq!(
+            privacy_mask(&near, 0).get_pixel(5, 3).0[0],
+            255,
+            "a gap at the limit"
+        );
+        assert_eq!(privacy_mask(&GrayImage::new(0, 4), 3).dimensions(), (0, 4));
     }
 
     #[test]
