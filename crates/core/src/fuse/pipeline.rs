@@ -3396,10 +3396,21 @@ mod tests {
     /// (120); and the pixels kept of a chair on their path (columns 56..68, reached from frame
     /// 24 on) that has been as warm as they are from the start.
     fn slow_camouflaged_walker(cfg: FusionConfig) -> (f64, usize) {
+        slow_camouflaged_walker_pausing(cfg, 0..0).0
+    }
+
+    /// [`slow_camouflaged_walker`] with the walker standing still over frames `pause` (the
+    /// walk lasts that much longer); also the recall over the pause's last ten frames.
+    fn slow_camouflaged_walker_pausing(
+        cfg: FusionConfig,
+        pause: std::ops::Range<u32>,
+    ) -> ((f64, usize), f64) {
         let mut p = pipeline_with(Method::Fused, cfg);
         let mut rng = Rng::new(9);
         let (mut counts, mut chair_fg) = (Counts::default(), 0);
-        for f in 0..36u32 {
+        let mut late_pause = Counts::default();
+        let paused = |f: u32| f.min(pause.end).saturating_sub(pause.start);
+        for f in 0..36 + pause.len() as u32 {
             let (mut c, mut t) = background(&mut rng);
             let mut gt = GrayImage::new(W, H);
             for y in 40..60 {
@@ -3407,19 +3418,23 @@ mod tests {
                     t.put_pixel(x, y, Luma([120]));
                 }
             }
-            let x0 = 20 + f;
+            let x0 = 20 + f - paused(f);
             for y in 12..60 {
                 for x in x0..x0 + 12 {
                     gt.put_pixel(x, y, Luma([255]));
                     t.put_pixel(x, y, Luma([if y < 20 { 160 } else { 120 }]));
                 }
             }
-            for k in 0..3 {
+            // The noise only while walking: a pause then has nothing colour confirms.
+            for k in (0..3).filter(|_| !pause.contains(&f)) {
                 c.put_pixel(x0 + 4 + k, 15, Rgb([200, 40, 40]));
             }
             let out = p
                 .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
                 .unwrap();
+            if pause.end >= 10 && (pause.end - 10..pause.end).contains(&f) {
+                late_pause += Counts::of(out.mask.as_gray(), &gt).unwrap();
+            }
             if f >= 8 {
                 counts += Counts::of(out.mask.as_gray(), &gt).unwrap();
                 let m = out.mask.as_gray();
@@ -3429,7 +3444,10 @@ mod tests {
                     .count();
             }
         }
-        (counts.scores().recall, chair_fg)
+        (
+            (counts.scores().recall, chair_fg),
+            late_pause.scores().recall,
+        )
     }
 
     /// The camouflage rule trusts a slow walker after a quarter of their width, measures their
@@ -3470,6 +3488,11 @@ mod tests {
             chair_static >= 50 && chair * 10 <= chair_static,
             "{chair} / {chair_static}"
         );
+        // Standing still for 30 frames (before the chair), the walker stays: their pixels have
+        // been warm for long, but no longer than the rest of them.
+        let (_, still) = slow_camouflaged_walker_pausing(FusionConfig::default(), 12..42);
+        eprintln!("recall over the last ten frames of a 30-frame pause: {still:.3}");
+        assert!(still >= 0.8, "a pausing walker keeps {still:.3}");
     }
 
     /// A person walks up to a warm chair and vanishes (behind something) while their blob and

@@ -319,8 +319,9 @@ impl Pipeline {
     ///
     /// As in the hull fill ([`super::FusionConfig::hull_static_frames`]), a pixel whose thermal
     /// pixel has been warm far longer than the region's confirmed ones (or, with none, than
-    /// the floor alone) does not join: a chair a person has just stood up from is as warm as
-    /// they are, but has been warm since they sat down.
+    /// its raised-test pixels: a person colour never sees may stand still) does not join: a
+    /// chair a person has just stood up from is as warm as they are, but has been warm since
+    /// they sat down.
     #[inline(always)]
     fn camouflage_fill(
         &self,
@@ -338,7 +339,7 @@ impl Pipeline {
         };
         let floor = if frames > 0 {
             let ratio = self.cfg.hull_static_ratio;
-            static_floor(&s.flags, at, (frames, ratio), &mut s.streaks)
+            static_floor(&s.flags, at, (frames, ratio), &mut s.streaks, true)
         } else {
             f64::INFINITY
         };
@@ -827,7 +828,7 @@ fn hull_fill_leaving_static(
         let iy = round_index(*at_y.get(i)?, th)?;
         streak.get(iy as usize * tw as usize + ix as usize).copied()
     };
-    let floor = static_floor(&s.flags, at, (frames, ratio), &mut s.streaks);
+    let floor = static_floor(&s.flags, at, (frames, ratio), &mut s.streaks, false);
     hull_fill(s, w, h, max_gap, outside_holes, |i| {
         at(i).is_some_and(|v| v as f64 >= floor)
     });
@@ -836,15 +837,39 @@ fn hull_fill_leaving_static(
 
 /// `max(frames, ratio × median)` of the warm counts (`at`) of the region's confirmed pixels
 /// (both modalities, inside the thermal view) on a grid of at most [`STATIC_GRID`] of its
-/// pixels; of all of them where the grid finds fewer than [`STATIC_MIN_SAMPLES`].
+/// pixels; of all of them where the grid finds fewer than [`STATIC_MIN_SAMPLES`]. With
+/// `warm_if_none` and no confirmed pixel at all, of the pixels where the raised thermal test
+/// fires instead (a person colour never sees, who may have stood still).
 #[inline(always)]
 fn static_floor(
     flags: &[u8],
     at: impl Fn(usize) -> Option<u16>,
     (frames, ratio): (u32, f64),
     streaks: &mut Vec<u16>,
+    warm_if_none: bool,
 ) -> f64 {
-    let confirmed = |fl: u8| fl & (T_FG | C_FG | OUTSIDE) == T_FG | C_FG;
+    let floor = static_floor_of(flags, &at, (frames, ratio), streaks, |fl| {
+        fl & (T_FG | C_FG | OUTSIDE) == T_FG | C_FG
+    });
+    match floor {
+        Some(f) => f,
+        None if warm_if_none => static_floor_of(flags, &at, (frames, ratio), streaks, |fl| {
+            fl & (T_FG | OUTSIDE) == T_FG
+        })
+        .unwrap_or(frames as f64),
+        None => frames as f64,
+    }
+}
+
+/// [`static_floor`] over the pixels `pick` selects; `None` when it selects none.
+#[inline(always)]
+fn static_floor_of(
+    flags: &[u8],
+    at: &impl Fn(usize) -> Option<u16>,
+    (frames, ratio): (u32, f64),
+    streaks: &mut Vec<u16>,
+    confirmed: impl Fn(u8) -> bool,
+) -> Option<f64> {
     let n = flags.len();
     let mut step = n.div_ceil(STATIC_GRID).max(1);
     loop {
@@ -859,12 +884,11 @@ fn static_floor(
         }
         step = 1;
     }
-    let mut floor = frames as f64;
-    if !streaks.is_empty() {
-        let m = streaks.len() / 2;
-        floor = floor.max(ratio * *streaks.select_nth_unstable(m).1 as f64);
+    if streaks.is_empty() {
+        return None;
     }
-    floor
+    let m = streaks.len() / 2;
+    Some((frames as f64).max(ratio * *streaks.select_nth_unstable(m).1 as f64))
 }
 
 /// The region's pixels sampled for the median warm streak of its confirmed ones ...
@@ -1655,7 +1679,7 @@ mod tests {
         let count = |i: usize| Some((i % 100) as u16);
         // Confirmed everywhere: the grid's median of 0..100 (about 50), twice.
         let all = vec![T_FG | C_FG; n];
-        let floor = static_floor(&all, count, (20, 2.0), &mut Vec::new());
+        let floor = static_floor(&all, count, (20, 2.0), &mut Vec::new(), false);
         assert!((96.0..=102.0).contains(&floor), "{floor}");
         // Confirmed only off the grid, and only 40 of them: the median over every pixel.
         let mut sparse = vec![T_FG; n];
@@ -1663,16 +1687,27 @@ mod tests {
             sparse[3 * k + 1] = T_FG | C_FG;
         }
         const { assert!(40 > STATIC_MIN_SAMPLES) };
-        let floor = static_floor(&sparse, |_| Some(30), (20, 2.0), &mut Vec::new());
+        let floor = static_floor(&sparse, |_| Some(30), (20, 2.0), &mut Vec::new(), false);
         assert_eq!(floor, 60.0, "the median of all 40 confirmed pixels");
         // None at all, or none inside the view: the floor alone.
-        let none = static_floor(&vec![T_FG; n], count, (20, 2.0), &mut Vec::new());
+        let none = static_floor(&vec![T_FG; n], count, (20, 2.0), &mut Vec::new(), false);
         assert_eq!(none, 20.0);
         let outside = vec![T_FG | C_FG | OUTSIDE; n];
         assert_eq!(
-            static_floor(&outside, count, (20, 2.0), &mut Vec::new()),
+            static_floor(&outside, count, (20, 2.0), &mut Vec::new(), false),
             20.0
         );
+        // With none confirmed, the camouflage fill's floor comes from the warm pixels.
+        let warm = static_floor(
+            &vec![T_FG; n],
+            |_| Some(30),
+            (20, 2.0),
+            &mut Vec::new(),
+            true,
+        );
+        assert_eq!(warm, 60.0);
+        let cold = static_floor(&vec![0; n], count, (20, 2.0), &mut Vec::new(), true);
+        assert_eq!(cold, 20.0);
     }
 
     #[test]
