@@ -108,7 +108,17 @@ fn usage_error(e: clap::Error) -> ExitCode {
             ExitCode::SUCCESS
         }
         ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
-            eprintln!("thermovis: error: a command is required (`thermovis --help` lists them)");
+            // The command line as given names the command whose subcommand is missing.
+            let given: Vec<String> = std::env::args()
+                .skip(1)
+                .filter(|a| !a.starts_with('-'))
+                .collect();
+            let at = if given.is_empty() {
+                "thermovis".to_string()
+            } else {
+                format!("thermovis {}", given.join(" "))
+            };
+            eprintln!("thermovis: error: a command is required (`{at} --help` lists them)");
             ExitCode::from(2)
         }
         _ => {

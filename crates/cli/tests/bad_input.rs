@@ -421,6 +421,22 @@ fn outputs_in_inputs_and_counts_of_zero_are_refused() {
         "seq/out",
         "overlaps the input",
     );
+    // An output inside a dataset folder that the sequence's color/ links to.
+    let data = root.join("data");
+    sequence(&data, 6);
+    let linked = root.join("linked");
+    std::fs::create_dir_all(&linked).unwrap();
+    for sub in ["color", "thermal"] {
+        std::os::unix::fs::symlink(data.join(sub), linked.join(sub)).unwrap();
+    }
+    let into_data = data.join("color/out");
+    must_fail(
+        &strs(&segment_registered(&linked, &into_data)),
+        &into_data,
+        &data,
+        "color/out",
+        "overlaps the input",
+    );
     // Per-frame scores written into the predictions' folder.
     let pf = seq.join("color/pf.csv");
     let (pred, gt) = (seq.join("color"), seq.join("thermal"));
@@ -467,6 +483,14 @@ fn an_interrupted_run_leaves_nothing_and_a_killed_one_is_cleared_next_time() {
     // A staging folder of a run killed outright (no such process).
     let dead = root.join(".out.partial-4000000000");
     std::fs::create_dir_all(dead.join("mask")).unwrap();
+    // Untouched for an hour (a live run elsewhere would have written to it).
+    let old = std::time::SystemTime::now() - std::time::Duration::from_secs(3600);
+    for d in [dead.join("mask"), dead.clone()] {
+        std::fs::File::open(&d).unwrap().set_modified(old).unwrap();
+    }
+    // A recent one of a process that is not running here is left alone.
+    let recent = root.join(".out.partial-4000000001");
+    std::fs::create_dir_all(&recent).unwrap();
     let mut args = segment_registered(&seq, &out);
     args.extend(["--process-delay-ms".into(), "100".into()]);
     let child = std::process::Command::new(env!("CARGO_BIN_EXE_thermovis"))
@@ -493,6 +517,10 @@ fn an_interrupted_run_leaves_nothing_and_a_killed_one_is_cleared_next_time() {
     assert!(
         !out.exists() && !stage.exists(),
         "an interrupted run left outputs"
+    );
+    assert!(
+        recent.is_dir(),
+        "a recently written staging folder was removed"
     );
 }
 

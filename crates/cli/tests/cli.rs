@@ -418,14 +418,21 @@ fn demo_writes_a_privacy_video() {
         html.contains("img/privacy.png"),
         "the report shows the privacy video"
     );
-    let ffmpeg = std::env::var_os("PATH")
-        .is_some_and(|paths| std::env::split_paths(&paths).any(|d| d.join("ffmpeg").is_file()));
+    // The demo writes the MP4 where both of FFmpeg's programs run (THERMOVIS_FFMPEG and
+    // THERMOVIS_FFPROBE may name them).
+    let runs = |var: &str, default: &str| {
+        Command::new(std::env::var(var).unwrap_or_else(|_| default.into()))
+            .arg("-version")
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    let ffmpeg = runs("THERMOVIS_FFMPEG", "ffmpeg") && runs("THERMOVIS_FFPROBE", "ffprobe");
     if ffmpeg {
         let mp4 = std::fs::metadata(out.join("privacy.mp4")).expect("privacy.mp4 with ffmpeg");
         assert!(mp4.len() > 1_000, "privacy.mp4 is {} bytes", mp4.len());
     } else {
         thermovis::test_support::skip(format_args!(
-            "skipping the privacy.mp4 check: ffmpeg is not installed (.ci/run installs it)"
+            "skipping the privacy.mp4 check: ffmpeg or ffprobe is not installed (.ci/run installs them)"
         ));
     }
 }
@@ -809,6 +816,10 @@ fn real_tno_and_llvip_run_registered_and_find_people() {
              them in {found}; masks in {}",
             t.len(),
             out.display()
+        );
+        assert!(
+            min_found == 0.0 || seen > 0,
+            "{name}: thermal sees no one after training"
         );
         assert!(
             found as f64 >= min_found * seen as f64,

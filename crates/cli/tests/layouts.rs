@@ -139,6 +139,24 @@ fn both_streams_in_one_folder_split_by_name() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("'Nope'"));
     // One folder for both streams needs both matches: otherwise each frame would pair with
     // itself and the colour stream would hold the thermal frames too.
+    // Matches that pick the same frames for both streams.
+    let o = thermovis(&[
+        "segment",
+        "--color-dir",
+        f,
+        "--thermal-dir",
+        f,
+        "--color-match",
+        "5",
+        "--thermal-match",
+        "5",
+        "--registered",
+        "--out",
+        out2.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && !out2.exists(), "{err}");
+    assert!(err.contains("picked for both streams"), "{err}");
     for only in [
         &["--color-match", "Vis"][..],
         &["--thermal-match", "IR"],

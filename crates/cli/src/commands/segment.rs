@@ -92,7 +92,7 @@ pub struct Args {
     /// Also write privacy-rendered colour frames.
     #[arg(long, value_enum)]
     pub privacy: Option<PrivacyArg>,
-    /// With --privacy: the hidden region is the fused mask with its holes (and the gaps
+    /// With --privacy: the hidden region is the fused mask with its holes (and the short gaps
     /// between its pixels along both a row and a column) filled, grown by this many pixels,
     /// since a segmentation's edge is uncertain by a pixel or two. 0 still fills the holes.
     #[arg(long, default_value_t = thermovis::privacy::DEFAULT_PRIVACY_MARGIN_PX)]
@@ -465,6 +465,9 @@ pub fn run_sequence(
     pairs: &[FramePaths],
     geometry: RigGeometry,
 ) -> Result<RunResult> {
+    if pairs.is_empty() {
+        bail!("no frame pairs in {}", o.seq.display());
+    }
     let (training, empty_scene) = match background_pairs(o.seq, o.allow_unpaired)? {
         Some(bg) => (read_all(&bg)?, true),
         None => {
@@ -775,8 +778,8 @@ fn watch_interrupts() {
 
 /// A staging folder beside `out`: the run writes there and is moved into `out` only when it
 /// succeeds, so a failed or interrupted run leaves no outputs behind. Staging folders that
-/// earlier runs left beside `out` when they were killed outright (their process is gone) are
-/// removed first.
+/// earlier runs left beside `out` when they were killed outright (their process is gone and
+/// nothing has written to them for ten minutes) are removed first.
 fn stage_for(out: &Path) -> Result<PathBuf> {
     let name = out
         .file_name()
@@ -791,8 +794,24 @@ fn stage_for(out: &Path) -> Result<PathBuf> {
     Ok(stage)
 }
 
-/// Removes `dir`'s folders named `prefix` + a process id whose process no longer runs (Linux:
-/// no `/proc/<pid>`; elsewhere nothing is removed).
+/// A staging folder untouched this long, whose process is not running here, is a killed
+/// run's (a live run, even one in another PID namespace or on another host sharing the
+/// folder, adds files to it every frame).
+const DEAD_STAGE_AGE: std::time::Duration = std::time::Duration::from_secs(600);
+
+/// The newest modification time of `dir` and the folders directly in it.
+fn newest_mtime(dir: &Path) -> Option<std::time::SystemTime> {
+    let own = std::fs::metadata(dir).and_then(|m| m.modified()).ok();
+    let subs = std::fs::read_dir(dir).ok()?.flatten().filter_map(|e| {
+        let m = e.metadata().ok()?;
+        m.is_dir().then(|| m.modified().ok()).flatten()
+    });
+    own.into_iter().chain(subs).max()
+}
+
+/// Removes `dir`'s folders named `prefix` + a process id whose process no longer runs here
+/// (Linux: no `/proc/<pid>`; elsewhere nothing is removed) and which nothing has written to
+/// for [`DEAD_STAGE_AGE`].
 fn remove_dead_stages(dir: &Path, prefix: &str) {
     if !Path::new("/proc/self").exists() {
         return;
@@ -808,7 +827,10 @@ fn remove_dead_stages(dir: &Path, prefix: &str) {
         else {
             continue;
         };
-        if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+        let idle = newest_mtime(&e.path())
+            .and_then(|t| t.elapsed().ok())
+            .is_some_and(|age| age >= DEAD_STAGE_AGE);
+        if pid != std::process::id() && idle && !Path::new(&format!("/proc/{pid}")).exists() {
             let _ = std::fs::remove_dir_all(e.path());
         }
     }
@@ -962,6 +984,8 @@ fn open_input(args: &Args, global: Global) -> Result<Input> {
         }
         _ => bail!("give a sequence folder SEQ, --color-dir with --thermal-dir, or --color-video with --thermal-video"),
     };
+    // The stream folders as resolved (a SEQ's color/ may link to a dataset's folder).
+    check_out(&args.out, &[cdir.as_path(), tdir.as_path()], args.force)?;
     if crate::io::resolve(&cdir) == crate::io::resolve(&tdir)
         && (args.color_match.is_none() || args.thermal_match.is_none())
     {
@@ -988,11 +1012,18 @@ fn open_input(args: &Args, global: Global) -> Result<Input> {
             }
             Ok(v)
         };
-        pair_frames(
-            &pick(&cdir, &args.color_match)?,
-            &pick(&tdir, &args.thermal_match)?,
-            args.allow_unpaired,
-        )?
+        let (colour, thermal) = (
+            pick(&cdir, &args.color_match)?,
+            pick(&tdir, &args.thermal_match)?,
+        );
+        if let Some(both) = colour.iter().find(|p| thermal.contains(p)) {
+            bail!(
+                "{} is picked for both streams: --color-match and --thermal-match must pick \
+                 different frames",
+                both.display()
+            );
+        }
+        pair_frames(&colour, &thermal, args.allow_unpaired)?
     } else {
         pair_dirs(&cdir, &tdir, args.allow_unpaired)?
     };
