@@ -8,7 +8,8 @@
 // Channel loops index three parallel arrays; iterator chains would obscure them.
 #![allow(clippy::needless_range_loop)]
 
-use crate::{Error, Result};
+use crate::blobs::morphology::{Morphology, StructuringElement, MAX_RADIUS};
+use crate::{Error, Mask, Result};
 use image::{GrayImage, RgbImage};
 use serde::{Deserialize, Serialize};
 
@@ -180,47 +181,26 @@ pub fn privacy_mask(mask: &GrayImage, margin_px: u32) -> GrayImage {
     for (f, (&r, &c)) in filled.iter_mut().zip(in_row.iter().zip(&in_col)) {
         *f |= r & c;
     }
-    // Grown by a square window: a running count along rows, then along columns.
-    let grow = |src: &[bool], along_rows: bool| -> Vec<bool> {
-        let r = margin_px as usize;
-        let mut out = vec![false; w * h];
-        let (lines, len) = if along_rows { (h, w) } else { (w, h) };
-        let at = |line: usize, k: usize| {
-            if along_rows {
-                line * w + k
-            } else {
-                k * w + line
-            }
-        };
-        for line in 0..lines {
-            let mut count = 0usize;
-            // Window [k - r, k + r]: add the pixel entering at k + r, drop the one leaving.
-            for k in 0..r.min(len) {
-                count += src[at(line, k)] as usize;
-            }
-            for k in 0..len {
-                if k + r < len {
-                    count += src[at(line, k + r)] as usize;
-                }
-                if k > r {
-                    count -= src[at(line, k - r - 1)] as usize;
-                }
-                out[at(line, k)] = count > 0;
-            }
-        }
-        out
-    };
-    let grown = if margin_px == 0 {
-        filled
-    } else {
-        grow(&grow(&filled, true), false)
-    };
-    GrayImage::from_raw(
+    let filled = GrayImage::from_raw(
         w as u32,
         h as u32,
-        grown.iter().map(|&v| if v { 255 } else { 0 }).collect(),
+        filled.iter().map(|&v| if v { 255 } else { 0 }).collect(),
     )
-    .expect("the buffer has the mask's size")
+    .expect("the buffer has the mask's size");
+    // Grown by a square window: the blobs' morphology, in steps of at most its largest
+    // element (squares compose: a square of radius a, then b, is one of radius a + b).
+    let mut grown = Mask::from_gray_threshold(filled);
+    let mut left = margin_px;
+    while left > 0 {
+        let r = left.min(MAX_RADIUS);
+        let mut next = Mask::new(grown.width(), grown.height());
+        Morphology::new(StructuringElement::Square(r))
+            .and_then(|mut m| m.dilate(&grown, &mut next))
+            .expect("a square of at most MAX_RADIUS on a mask of the mask's own size");
+        grown = next;
+        left -= r;
+    }
+    grown.into_gray()
 }
 
 fn box_blur3(img: &RgbImage, r: u32) -> RgbImage {
@@ -388,6 +368,12 @@ mod tests {
             "a gap at the limit"
         );
         assert_eq!(privacy_mask(&GrayImage::new(0, 4), 3).dimensions(), (0, 4));
+        // A margin beyond the morphology's largest element grows in steps, to the same square.
+        let mut dot = GrayImage::new(200, 200);
+        dot.put_pixel(100, 100, image::Luma([255]));
+        let big = privacy_mask(&dot, MAX_RADIUS + 6);
+        let side = 2 * (MAX_RADIUS + 6) as usize + 1;
+        assert_eq!(on(&big), side * side);
     }
 
     #[test]
