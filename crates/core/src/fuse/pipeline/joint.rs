@@ -332,11 +332,7 @@ impl Pipeline {
     ) {
         let z_min = warmth.map_or(0.0, |w| w * self.cfg.camouflage_min_warmth as f32);
         let frames = self.cfg.hull_static_frames;
-        let at = |i: usize| -> Option<u16> {
-            let ix = round_index(*s.at_x.get(i)?, tw)?;
-            let iy = round_index(*s.at_y.get(i)?, th)?;
-            streak.get(iy as usize * tw as usize + ix as usize).copied()
-        };
+        let at = warm_count_at((&s.at_x, &s.at_y), streak, (tw, th));
         let floor = if frames > 0 {
             let ratio = self.cfg.hull_static_ratio;
             static_floor(&s.flags, at, (frames, ratio), &mut s.streaks, true)
@@ -823,16 +819,27 @@ fn hull_fill_leaving_static(
     debug_assert_eq!(streak.len(), tw as usize * th as usize);
     // Out of the scratch while the fill borrows it; put back after.
     let (at_x, at_y) = (std::mem::take(&mut s.at_x), std::mem::take(&mut s.at_y));
-    let at = |i: usize| -> Option<u16> {
-        let ix = round_index(*at_x.get(i)?, tw)?;
-        let iy = round_index(*at_y.get(i)?, th)?;
-        streak.get(iy as usize * tw as usize + ix as usize).copied()
-    };
+    let at = warm_count_at((&at_x, &at_y), streak, (tw, th));
     let floor = static_floor(&s.flags, at, (frames, ratio), &mut s.streaks, false);
     hull_fill(s, w, h, max_gap, outside_holes, |i| {
         at(i).is_some_and(|v| v as f64 >= floor)
     });
     (s.at_x, s.at_y) = (at_x, at_y);
+}
+
+/// The warm count (frames in a row in the local thermal mask) of the thermal pixel a region
+/// pixel maps to (`at`: its thermal coordinates); `None` beyond the thermal view.
+#[inline(always)]
+fn warm_count_at<'a>(
+    (at_x, at_y): (&'a [f64], &'a [f64]),
+    streak: &'a [u16],
+    (tw, th): (u32, u32),
+) -> impl Fn(usize) -> Option<u16> + Copy + 'a {
+    move |i| {
+        let ix = round_index(*at_x.get(i)?, tw)?;
+        let iy = round_index(*at_y.get(i)?, th)?;
+        streak.get(iy as usize * tw as usize + ix as usize).copied()
+    }
 }
 
 /// `max(frames, ratio × median)` of the warm counts (`at`) of the region's confirmed pixels
