@@ -839,17 +839,7 @@ fn remove_dead_stages(dir: &Path, prefix: &str) {
 /// Refuses an output folder that is an input, is not a folder, or is non-empty (unless
 /// `force`). Creates nothing.
 pub fn check_out(out: &Path, inputs: &[&Path], force: bool) -> Result<()> {
-    let a = crate::io::resolve(out);
-    for input in inputs {
-        let b = crate::io::resolve(input);
-        if a.starts_with(&b) || b.starts_with(&a) {
-            bail!(
-                "refusing to write into {}: it overlaps the input {}",
-                out.display(),
-                input.display()
-            );
-        }
-    }
+    check_overlap(out, inputs)?;
     if out.exists() {
         if !out.is_dir() {
             bail!("--out {} exists and is not a folder", out.display());
@@ -862,6 +852,23 @@ pub fn check_out(out: &Path, inputs: &[&Path], force: bool) -> Result<()> {
             bail!(
                 "--out {} is not empty (use --force to write into it)",
                 out.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Refuses an output folder inside an input or holding one (paths resolved, also where the
+/// output does not exist yet).
+fn check_overlap(out: &Path, inputs: &[&Path]) -> Result<()> {
+    let a = crate::io::resolve(out);
+    for input in inputs {
+        let b = crate::io::resolve(input);
+        if a.starts_with(&b) || b.starts_with(&a) {
+            bail!(
+                "refusing to write into {}: it overlaps the input {}",
+                out.display(),
+                input.display()
             );
         }
     }
@@ -985,7 +992,7 @@ fn open_input(args: &Args, global: Global) -> Result<Input> {
         _ => bail!("give a sequence folder SEQ, --color-dir with --thermal-dir, or --color-video with --thermal-video"),
     };
     // The stream folders as resolved (a SEQ's color/ may link to a dataset's folder).
-    check_out(&args.out, &[cdir.as_path(), tdir.as_path()], args.force)?;
+    check_overlap(&args.out, &[cdir.as_path(), tdir.as_path()])?;
     if crate::io::resolve(&cdir) == crate::io::resolve(&tdir)
         && (args.color_match.is_none() || args.thermal_match.is_none())
     {
