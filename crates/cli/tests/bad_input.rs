@@ -85,6 +85,21 @@ fn must_fail(args: &[&str], out: &Path, inputs: &Path, file: &str, expect: &str)
     assert_eq!(tree_hash(inputs), before, "inputs changed by {args:?}");
 }
 
+/// Writes each `(name, bytes, expected message)` case into `inputs` and runs [`must_fail`] on
+/// `args(that file)`, which must not create `out`.
+fn each_bad_file(
+    inputs: &Path,
+    out: &Path,
+    cases: &[(&str, &[u8], &str)],
+    args: impl Fn(&str) -> Vec<String>,
+) {
+    for (name, bytes, expect) in cases {
+        let p = inputs.join(name);
+        std::fs::write(&p, bytes).unwrap();
+        must_fail(&strs(&args(s(&p))), out, inputs, name, expect);
+    }
+}
+
 fn segment_registered(seq: &Path, out: &Path) -> Vec<String> {
     [
         "segment",
@@ -288,25 +303,20 @@ fn bad_calibration_config_and_point_files_are_named() {
         ),
         ("garbage.toml", b"[[[ = ".to_vec(), "calibration"),
     ];
-    for (name, bytes, expect) in &calibs {
-        let p = inputs.join(name);
-        std::fs::write(&p, bytes).unwrap();
-        must_fail(
-            &[
-                "segment",
-                s(&seq),
-                "--calib",
-                s(&p),
-                "--out",
-                s(&out),
-                "--quiet",
-            ],
-            &out,
-            &inputs,
-            name,
-            expect,
-        );
-    }
+    let calibs: Vec<(&str, &[u8], &str)> =
+        calibs.iter().map(|(n, b, e)| (*n, &b[..], *e)).collect();
+    each_bad_file(&inputs, &out, &calibs, |p| {
+        let a = [
+            "segment",
+            s(&seq),
+            "--calib",
+            p,
+            "--out",
+            s(&out),
+            "--quiet",
+        ];
+        a.map(String::from).to_vec()
+    });
 
     // Configuration files.
     let configs: [(&str, &[u8], &str); 4] = [
@@ -315,26 +325,19 @@ fn bad_calibration_config_and_point_files_are_named() {
         ("bin_cfg.toml", &[0xc3, 0x28, 0x00], "not a text file"),
         ("unknown_cfg.toml", b"[thermal]\nzz_top = 1\n", "zz_top"),
     ];
-    for (name, bytes, expect) in &configs {
-        let p = inputs.join(name);
-        std::fs::write(&p, bytes).unwrap();
-        must_fail(
-            &[
-                "segment",
-                s(&seq),
-                "--registered",
-                "--config",
-                s(&p),
-                "--out",
-                s(&out),
-                "--quiet",
-            ],
-            &out,
-            &inputs,
-            name,
-            expect,
-        );
-    }
+    each_bad_file(&inputs, &out, &configs, |p| {
+        let a = [
+            "segment",
+            s(&seq),
+            "--registered",
+            "--config",
+            p,
+            "--out",
+            s(&out),
+            "--quiet",
+        ];
+        a.map(String::from).to_vec()
+    });
 
     // Point files (calibrate --points writes nothing on failure).
     let cal_out = root.join("cal_out.toml");
@@ -356,28 +359,19 @@ fn bad_calibration_config_and_point_files_are_named() {
             "not enough correspondences",
         ),
     ];
-    for (name, bytes, expect) in &points {
-        let p = inputs.join(name);
-        std::fs::write(&p, bytes).unwrap();
-        must_fail(
-            &[
-                "calibrate",
-                "--points",
-                s(&p),
-                "--color-size",
-                "16x12",
-                "--thermal-size",
-                "16x12",
-                "--out",
-                s(&cal_out),
-                "--quiet",
-            ],
-            &cal_out,
-            &inputs,
-            name,
-            expect,
-        );
-    }
+    each_bad_file(&inputs, &cal_out, &points, |p| {
+        let a = [
+            "calibrate",
+            "--points",
+            p,
+            "--color-size",
+            "16x12",
+            "--thermal-size",
+            "16x12",
+        ];
+        let a = a.into_iter().chain(["--out", s(&cal_out), "--quiet"]);
+        a.map(String::from).collect()
+    });
 
     // Scoring a calibration: points of another rig, or none, are errors, not a score.
     let mut other = csv.clone();
@@ -394,17 +388,10 @@ fn bad_calibration_config_and_point_files_are_named() {
             "not enough correspondences",
         ),
     ];
-    for (name, bytes, expect) in &cases {
-        let p = inputs.join(name);
-        std::fs::write(&p, bytes).unwrap();
-        must_fail(
-            &["check-calib", "--calib", s(&good), "--points", s(&p)],
-            &root.join("no_output"),
-            &inputs,
-            name,
-            expect,
-        );
-    }
+    each_bad_file(&inputs, &root.join("no_output"), &cases, |p| {
+        let a = ["check-calib", "--calib", s(&good), "--points", p];
+        a.map(String::from).to_vec()
+    });
 }
 
 #[test]

@@ -1154,6 +1154,14 @@ fn many_seeds() {
     }
 }
 
+/// The fused method with the default parameters and with `other` (a rule turned off).
+fn fused_default_and(r: &Rendered, calib: &Calibration, other: FusionConfig) -> (Outcome, Outcome) {
+    (
+        run(r, calib, Method::Fused, FusionConfig::default()),
+        run(r, calib, Method::Fused, other),
+    )
+}
+
 /// `fusion.start_border_agree_px` on the seed where it matters, `stress` seed 9: a camouflaged
 /// walker entering at the left border, merged with the seated person from frame 8. Without the
 /// rule their disparity started at frame 5 from the edge alignment's −0.91 px (the range's
@@ -1165,11 +1173,9 @@ fn many_seeds() {
 fn a_border_start_needs_both_witnesses() {
     let r = render("stress", 9);
     let calib = calibration(&r, 9);
-    let on = run(&r, &calib, Method::Fused, FusionConfig::default());
-    let off = run(
+    let (on, off) = fused_default_and(
         &r,
         &calib,
-        Method::Fused,
         FusionConfig {
             start_border_agree_px: 0.0,
             ..FusionConfig::default()
@@ -1230,11 +1236,9 @@ fn a_border_start_needs_both_witnesses() {
 fn a_merged_object_holds_its_disparity() {
     let r = render("stress", 5);
     let calib = calibration(&r, 5);
-    let on = run(&r, &calib, Method::Fused, FusionConfig::default());
-    let off = run(
+    let (on, off) = fused_default_and(
         &r,
         &calib,
-        Method::Fused,
         FusionConfig {
             disparity: DisparityTrackerConfig {
                 merged_gate_ratio: 1.0,
