@@ -157,7 +157,8 @@ pub fn write_mask_staged(path: &Path, mask: &image::GrayImage) -> Result<()> {
     write_staged(path, &bytes)
 }
 
-fn write_staged(path: &Path, bytes: &[u8]) -> Result<()> {
+/// Writes a file into a folder this run owns (see [`write_png_staged`]).
+pub fn write_staged(path: &Path, bytes: &[u8]) -> Result<()> {
     fs::write(path, bytes).with_context(|| format!("cannot write {}", path.display()))
 }
 

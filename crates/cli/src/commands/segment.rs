@@ -2,7 +2,7 @@
 //! (memory stays flat however long the sequence), and writes the contract's outputs.
 
 use crate::commands::check_calib::load_calibration;
-use crate::io::{existing_parent, write_atomic, write_mask_staged, write_png_staged};
+use crate::io::{existing_parent, write_mask_staged, write_png_staged, write_staged};
 use crate::sequence::{
     list_frames, pair_dirs, pair_frames, read_color, read_thermal, stem, stream_dirs, FramePaths,
     ThermalImage,
@@ -515,7 +515,7 @@ struct Writer<'a> {
     s: &'a StreamOptions,
     dirs: Vec<PathBuf>,
     tracks: std::io::BufWriter<std::fs::File>,
-    tracks_tmp: PathBuf,
+    tracks_path: PathBuf,
     overlay: Option<VideoWriter>,
     privacy_video: Option<VideoWriter>,
 }
@@ -532,17 +532,18 @@ impl<'a> Writer<'a> {
                 Ok(p)
             })
             .collect::<Result<Vec<_>>>()?;
-        let tracks_tmp = o
-            .out
-            .join(format!(".tracks.jsonl.tmp-{}", std::process::id()));
-        let f = std::fs::File::create(&tracks_tmp)
-            .with_context(|| format!("cannot write {}", tracks_tmp.display()))?;
+        // Written in place, without a temporary file or a sync: `o.out` is the run's own
+        // folder (`segment`'s staging folder, moved into place whole when the run ends). A
+        // sync here cost 5 % of a 300-frame run, for ext4 flushes every file written before.
+        let tracks_path = o.out.join("tracks.jsonl");
+        let f = std::fs::File::create(&tracks_path)
+            .with_context(|| format!("cannot write {}", tracks_path.display()))?;
         Ok(Writer {
             o,
             s,
             dirs,
             tracks: std::io::BufWriter::new(f),
-            tracks_tmp,
+            tracks_path,
             overlay: None,
             privacy_video: None,
         })
@@ -590,17 +591,14 @@ impl<'a> Writer<'a> {
         }
         let line = serde_json::json!({ "stem": f.stem, "objects": out.objects });
         writeln!(self.tracks, "{line}")
-            .with_context(|| format!("cannot write {}", self.tracks_tmp.display()))?;
+            .with_context(|| format!("cannot write {}", self.tracks_path.display()))?;
         Ok(())
     }
 
     fn finish(mut self) -> Result<()> {
-        let path = self.o.out.join("tracks.jsonl");
         self.tracks
             .flush()
-            .and_then(|_| self.tracks.get_ref().sync_all())
-            .and_then(|_| std::fs::rename(&self.tracks_tmp, &path))
-            .with_context(|| format!("cannot write {}", path.display()))?;
+            .with_context(|| format!("cannot write {}", self.tracks_path.display()))?;
         if let Some(v) = self.overlay.take() {
             v.finish()?;
         }
@@ -608,12 +606,6 @@ impl<'a> Writer<'a> {
             v.finish()?;
         }
         Ok(())
-    }
-}
-
-impl Drop for Writer<'_> {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.tracks_tmp);
     }
 }
 
@@ -720,12 +712,7 @@ pub fn run_stream(
     if let Some(kb) = peak_rss_kb() {
         summary["peak_rss_kb"] = kb.into();
     }
-    write_atomic(
-        &o.out.join("summary.json"),
-        summary.to_string().as_bytes(),
-        true,
-        &[],
-    )?;
+    write_staged(&o.out.join("summary.json"), summary.to_string().as_bytes())?;
     Ok(RunResult {
         frames,
         seconds,
