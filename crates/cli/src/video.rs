@@ -77,8 +77,23 @@ fn check_file(path: &Path) -> Result<()> {
 
 fn last_lines(s: &str) -> String {
     let lines: Vec<&str> = s.lines().filter(|l| !l.trim().is_empty()).collect();
+    if lines.is_empty() {
+        return "FFmpeg stopped without a message".into();
+    }
     let start = lines.len().saturating_sub(2);
     lines[start..].join(" / ")
+}
+
+/// A command for an FFmpeg process that lives as long as the run: in a process group of its
+/// own, so that Ctrl-C at the terminal (sent to the whole foreground group) reaches only
+/// thermovis, which stops before its next frame and ends the child itself (on drop). In the
+/// terminal's group, FFmpeg stopped first and the run failed on a broken pipe to its video
+/// writer instead of reporting the interruption.
+fn child_command(program: &str) -> Command {
+    let mut cmd = Command::new(program);
+    #[cfg(unix)]
+    std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+    cmd
 }
 
 /// Reads a video's size, pixel format, frame count and rate with `ffprobe`.
@@ -200,7 +215,7 @@ impl VideoReader {
     /// [`VideoReader::open`] with a given `ffmpeg` program.
     fn open_with(path: &Path, decode: Decode, program: &str) -> Result<Self> {
         let info = probe(path)?;
-        let mut child = Command::new(program)
+        let mut child = child_command(program)
             .args(["-nostdin", "-v", "error", "-i"])
             .arg(path)
             .args([
@@ -431,7 +446,7 @@ impl VideoWriter {
         };
         let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
         let program = ffmpeg_program();
-        let mut cmd = Command::new(&program);
+        let mut cmd = child_command(&program);
         cmd.args(["-nostdin", "-v", "error", "-y", "-f", "rawvideo"])
             .args(["-pix_fmt", "rgb24", "-s", &format!("{width}x{height}")])
             .args(["-r", &format!("{fps}"), "-i", "-", "-c:v", encoder]);

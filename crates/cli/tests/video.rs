@@ -489,3 +489,66 @@ fn sixteen_bit_thermal_video_is_read_at_16_bits() {
         );
     }
 }
+
+#[test]
+fn ctrl_c_at_the_terminal_stops_a_video_run_as_interrupted() {
+    if skip_without_ffmpeg() {
+        return;
+    }
+    let sc = scene();
+    let v = encode(sc, "interrupt", FFV1, FFV1_GRAY);
+    let out = sc.root.join("out_interrupt");
+    let _ = std::fs::remove_dir_all(&out);
+    // FFmpeg reading at the videos' own rate (10 frames/s), so that the run mostly waits on
+    // it, as it does on a real-time source: the signal lands while FFmpeg is mid-stream.
+    let slow = sc.root.join("slow-ffmpeg.sh");
+    std::fs::write(&slow, "#!/bin/sh\nexec ffmpeg -re \"$@\"\n").unwrap();
+    std::os::unix::fs::PermissionsExt::set_mode(
+        &mut std::fs::metadata(&slow).unwrap().permissions(),
+        0o755,
+    );
+    std::fs::set_permissions(&slow, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_thermovis"));
+    cmd.args([
+        "segment",
+        "--color-video",
+        s(&v[0]),
+        "--thermal-video",
+        s(&v[1]),
+        "--calib",
+        s(&sc.calib),
+        "--out",
+        s(&out),
+        "--train-frames",
+        "20",
+        // FFmpeg writing the overlay and privacy videos too.
+        "--video-out",
+        "--privacy",
+        "fill",
+    ])
+    .env("THERMOVIS_FFMPEG", &slow)
+    .stderr(std::process::Stdio::piped());
+    // A group of its own, as a shell gives a foreground job: the terminal's Ctrl-C goes to
+    // every process in it, FFmpeg's included.
+    std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+    let child = cmd.spawn().unwrap();
+    let stage = sc
+        .root
+        .join(format!(".out_interrupt.partial-{}", child.id()));
+    let t0 = std::time::Instant::now();
+    while !stage.join("mask").is_dir() && t0.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert!(stage.is_dir(), "the run never staged its outputs");
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let kill = Command::new("kill")
+        .args(["-INT", "--", &format!("-{}", child.id())])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(err.contains("interrupted"), "{err}");
+    assert!(!out.exists() && !stage.exists(), "left outputs: {err}");
+}
