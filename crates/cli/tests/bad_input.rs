@@ -320,7 +320,11 @@ fn bad_calibration_config_and_point_files_are_named() {
 
     // Configuration files.
     let configs: [(&str, &[u8], &str); 4] = [
-        ("zero_cfg.toml", b"", "empty (0 bytes)"),
+        (
+            "zero_cfg.toml",
+            b"",
+            "empty (0 bytes); for the defaults leave out --config",
+        ),
         ("cut_cfg.toml", b"[thermal]\nz_thresh", "configuration"),
         ("bin_cfg.toml", &[0xc3, 0x28, 0x00], "not a text file"),
         ("unknown_cfg.toml", b"[thermal]\nzz_top = 1\n", "zz_top"),

@@ -163,6 +163,12 @@ pub fn at_least_one(s: &str) -> std::result::Result<usize, String> {
 /// The pipeline parameters of `--config FILE` (defaults without one), then each `--set`.
 pub fn load_config(file: Option<&Path>, overrides: &[String]) -> Result<PipelineConfig> {
     Ok(match file {
+        // A zero-byte file is more often a failed write than a wish for the defaults, so it
+        // stays an error (as for every text input), one that says how to get the defaults.
+        Some(p) if std::fs::metadata(p).is_ok_and(|m| m.len() == 0) => bail!(
+            "{} is empty (0 bytes); for the defaults leave out --config",
+            p.display()
+        ),
         Some(p) => PipelineConfig::from_toml_with_overrides(
             &crate::io::read_text(p)?,
             &p.display().to_string(),

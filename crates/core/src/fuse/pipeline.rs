@@ -163,9 +163,13 @@ fn apply_override(table: &mut toml::Table, o: &str) -> Result<()> {
         ));
     };
     let (key, value) = (key.trim(), value.trim());
+    // TOML spells the special floats `nan` and `inf`; Rust's spellings (`NaN`, `inf`,
+    // `infinity`, any case) are read as floats too, so that the parameter's own range check
+    // names what is wrong rather than a type error about a string.
     let parsed: toml::Value = toml::from_str::<toml::Table>(&format!("v = {value}"))
         .ok()
         .and_then(|mut t| t.remove("v"))
+        .or_else(|| value.parse::<f64>().ok().map(toml::Value::Float))
         .unwrap_or_else(|| toml::Value::String(value.to_string()));
     let path: Vec<&str> = key.split('.').collect();
     if path.iter().any(|p| p.is_empty()) {
@@ -2146,6 +2150,9 @@ mod tests {
                 "fusion.scanline.line_step_px",
             ),
             ("fusion.disparity.gate=nan", "fusion.disparity.gate"),
+            // Rust's and other common spellings of the special floats, not only TOML's.
+            ("fusion.disparity.gate=NaN", "fusion.disparity.gate"),
+            ("fusion.scanline.bin_px=-Infinity", "fusion.scanline.bin_px"),
             (
                 "fusion.disparity.smoothing=-3",
                 "fusion.disparity.smoothing",
