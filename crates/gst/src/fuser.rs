@@ -317,7 +317,7 @@ impl<T> Fuser<T> {
         let mut video = color;
         if let Some(mode) = self.settings.privacy.mode() {
             let bg = matches!(mode, PrivacyMode::Remove).then(|| pipeline.background_image());
-            let hide = privacy_mask(out.mask.as_gray(), DEFAULT_PRIVACY_MARGIN_PX);
+            let hide = privacy_mask(&out.privacy_evidence(), DEFAULT_PRIVACY_MARGIN_PX);
             apply_privacy(&mut video, &hide, mode, bg.as_ref())?;
         }
         let frame = self.frames;

@@ -449,7 +449,7 @@ fn check_equal(
         fg += e.mask.count_foreground();
         let mut want = color[i].clone();
         if let Some(mode) = privacy {
-            let hide = privacy_mask(e.mask.as_gray(), DEFAULT_PRIVACY_MARGIN_PX);
+            let hide = privacy_mask(&e.privacy_evidence(), DEFAULT_PRIVACY_MARGIN_PX);
             apply_privacy(&mut want, &hide, mode, None).unwrap();
         }
         assert!(run.video[i].1 == want, "frame {i}: privacy frame differs");

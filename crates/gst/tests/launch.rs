@@ -171,7 +171,7 @@ fn scene(name: &str) -> Scene {
         let out = p.process(ColorFrame::Rgb(c), t.as_frame()).unwrap();
         let mut v = c.clone();
         let mode = PrivacyMode::Blur { radius: 8 };
-        let hide = privacy_mask(out.mask.as_gray(), DEFAULT_PRIVACY_MARGIN_PX);
+        let hide = privacy_mask(&out.privacy_evidence(), DEFAULT_PRIVACY_MARGIN_PX);
         apply_privacy(&mut v, &hide, mode, None).unwrap();
         expected_masks.push(out.mask.into_gray());
         expected_privacy.push(v);

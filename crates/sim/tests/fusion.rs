@@ -1300,7 +1300,7 @@ fn a_merged_object_holds_its_disparity() {
 /// row gap is wider than the fill's bound, and a few foot pixels.
 #[test]
 fn privacy_hides_the_people_beyond_the_edge_tolerance() {
-    use thermovis::privacy::{apply_privacy, privacy_mask, PrivacyMode};
+    use thermovis::privacy::{apply_privacy, privacy_mask, PrivacyMode, DEFAULT_PRIVACY_MARGIN_PX};
     let r = render("privacy", 1);
     let calib = calibration(&r, 1);
     let (cb, th) = train_default_models(&r.background).unwrap();
@@ -1314,10 +1314,20 @@ fn privacy_hides_the_people_beyond_the_edge_tolerance() {
         calib.warp,
     )
     .unwrap();
-    // Per variant (the fused mask as it is, then privacy masks of margin 0..=3): true pixels
-    // beyond the tolerance, those of them left showing, and those showing on the outer ring.
-    let variants: [Option<u32>; 5] = [None, Some(0), Some(1), Some(2), Some(3)];
-    let mut shown = [(0u64, 0u64, 0u64); 5];
+    // Per variant (the fused mask as it is; privacy masks of the fused mask alone, as before
+    // the thermal support joined, margins 0 and 2; of the privacy evidence, margins 0..=3):
+    // true pixels beyond the tolerance, those of them left showing, those showing on the
+    // outer ring, and pixels hidden that are not a person's.
+    let variants: [(bool, Option<u32>); 7] = [
+        (false, None),
+        (false, Some(0)),
+        (false, Some(2)),
+        (true, Some(0)),
+        (true, Some(1)),
+        (true, Some(2)),
+        (true, Some(3)),
+    ];
+    let mut shown = [(0u64, 0u64, 0u64, 0u64); 7];
     let mut frames = 0;
     for (i, f) in r.frames.iter().enumerate() {
         let out = p
@@ -1333,10 +1343,16 @@ fn privacy_hides_the_people_beyond_the_edge_tolerance() {
         });
         let inside = chessboard_distance(&outside, 4);
         let bg = p.background_image();
-        for (k, v) in variants.iter().enumerate() {
-            let hide = match v {
-                None => out.mask.as_gray().clone(),
-                Some(m) => privacy_mask(out.mask.as_gray(), *m),
+        let evidence = out.privacy_evidence();
+        for (k, &(with_support, margin)) in variants.iter().enumerate() {
+            let base = if with_support {
+                &evidence
+            } else {
+                out.mask.as_gray()
+            };
+            let hide = match margin {
+                None => base.clone(),
+                Some(m) => privacy_mask(base, m),
             };
             let mut filled = f.color.clone();
             apply_privacy(&mut filled, &hide, PrivacyMode::default(), None).unwrap();
@@ -1345,7 +1361,8 @@ fn privacy_hides_the_people_beyond_the_edge_tolerance() {
             let w = f.color.width();
             for (j, &d) in inside.iter().enumerate() {
                 let (x, y) = (j as u32 % w, j as u32 / w);
-                if hide.get_pixel(x, y).0[0] != 0 {
+                let hidden = hide.get_pixel(x, y).0[0] != 0;
+                if hidden {
                     assert_eq!(
                         removed.get_pixel(x, y),
                         bg.get_pixel(x, y),
@@ -1353,6 +1370,7 @@ fn privacy_hides_the_people_beyond_the_edge_tolerance() {
                     );
                 }
                 if f.gt_color.get_pixel(x, y).0[0] != 255 {
+                    shown[k].3 += hidden as u64;
                     continue;
                 }
                 let kept = filled.get_pixel(x, y) == f.color.get_pixel(x, y);
@@ -1366,21 +1384,35 @@ fn privacy_hides_the_people_beyond_the_edge_tolerance() {
         }
     }
     let share = |k: usize| shown[k].1 as f64 / shown[k].0.max(1) as f64;
-    for (k, v) in variants.iter().enumerate() {
-        let what = v.map_or("the fused mask as it is".to_string(), |m| {
-            format!("privacy mask, margin {m} px")
-        });
+    for (k, &(with_support, margin)) in variants.iter().enumerate() {
+        let what = match (with_support, margin) {
+            (false, None) => "the fused mask as it is".to_string(),
+            (false, Some(m)) => format!("privacy mask of the fused mask alone, margin {m} px"),
+            (true, m) => format!("privacy mask of the evidence, margin {} px", m.unwrap_or(0)),
+        };
         println!(
-            "privacy: {what}: of {} true person pixels beyond 1 px of the edge, {} ({:.3} %) keep their colour with fill ({} more on the outer ring); {frames} frames",
+            "privacy: {what}: of {} true person pixels beyond 1 px of the edge, {} ({:.3} %) keep their colour with fill ({} more on the outer ring); {} non-person pixels hidden ({:.0} a frame); {frames} frames",
             shown[k].0,
             shown[k].1,
             100.0 * share(k),
-            shown[k].2
+            shown[k].2,
+            shown[k].3,
+            shown[k].3 as f64 / frames.max(1) as f64
         );
     }
-    // The default margin (2 px): at most 0.25 % left showing (0.20 % measured), a third or
-    // less of what the fused mask as it is leaves, and fewer than with no margin.
-    assert!(share(3) <= 0.0025, "{:.4} % showing", 100.0 * share(3));
-    assert!(3 * shown[3].1 <= shown[0].1, "{shown:?}");
-    assert!(shown[3].1 < shown[1].1, "{shown:?}");
+    // The default (the evidence, margin 2 px): at most 0.1 % left showing (0.074 % measured),
+    // half or less of what the fused mask alone leaves at the same margin (0.20 %), and
+    // fewer than with margin 0.
+    let default = 5;
+    assert_eq!(variants[default], (true, Some(DEFAULT_PRIVACY_MARGIN_PX)));
+    assert!(
+        share(default) <= 0.001,
+        "{:.4} % showing",
+        100.0 * share(default)
+    );
+    assert!(2 * shown[default].1 <= shown[2].1, "{shown:?}");
+    assert!(shown[default].1 < shown[3].1, "{shown:?}");
+    // What it hides beyond the people (thermal's blurred edge, the margin) stays below the
+    // people's own area.
+    assert!(shown[default].3 < shown[default].0, "{shown:?}");
 }

@@ -102,7 +102,7 @@ fn one_thread(
         p.process_into(ColorFrame::Rgb(&f.color), f.thermal.as_frame(), &mut out)?;
         let t = Instant::now();
         let mut frame = f.color.clone();
-        let hide = privacy_mask(out.mask.as_gray(), DEFAULT_PRIVACY_MARGIN_PX);
+        let hide = privacy_mask(&out.privacy_evidence(), DEFAULT_PRIVACY_MARGIN_PX);
         apply_privacy(&mut frame, &hide, PrivacyMode::default(), None)?;
         privacy += t.elapsed();
     }

@@ -181,6 +181,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
                 method,
                 privacy: None,
                 privacy_margin: 0,
+                write_privacy_evidence: method == Method::Fused,
                 train_frames: 30,
                 allow_unpaired: false,
                 warp: if method == Method::Warp {
@@ -495,7 +496,7 @@ fn privacy_frames(
     for (i, p) in pairs.iter().enumerate() {
         let mut frame = read_color(&p.color)?;
         let mask = read_gray(
-            &out.join("methods/fused/mask")
+            &out.join("methods/fused/privacy_evidence")
                 .join(format!("{}.png", p.stem)),
         )?;
         let objects = &fused.objects[i].1;

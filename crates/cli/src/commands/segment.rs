@@ -92,7 +92,8 @@ pub struct Args {
     /// Also write privacy-rendered colour frames.
     #[arg(long, value_enum)]
     pub privacy: Option<PrivacyArg>,
-    /// With --privacy: the hidden region is the fused mask with its holes (and the short gaps
+    /// With --privacy: the hidden region is the fused mask together with each object's
+    /// thermal foreground (a limb colour lost is still warm), its holes (and the short gaps
     /// between its pixels along both a row and a column) filled, grown by this many pixels,
     /// since a segmentation's edge is uncertain by a pixel or two. 0 still fills the holes.
     #[arg(long, default_value_t = thermovis::privacy::DEFAULT_PRIVACY_MARGIN_PX)]
@@ -396,6 +397,9 @@ pub struct RunOptions<'a> {
     pub privacy: Option<PrivacyMode>,
     /// See `--privacy-margin`.
     pub privacy_margin: u32,
+    /// Also write each frame's [`FrameOutput::privacy_evidence`] as `privacy_evidence/<stem>.png`
+    /// (the demo renders its per-person privacy frames from them; not a contract output).
+    pub write_privacy_evidence: bool,
     pub train_frames: usize,
     pub allow_unpaired: bool,
     pub warp:
@@ -524,6 +528,7 @@ struct Writer<'a> {
     tracks_path: PathBuf,
     overlay: Option<VideoWriter>,
     privacy_video: Option<VideoWriter>,
+    evidence_dir: Option<PathBuf>,
 }
 
 impl<'a> Writer<'a> {
@@ -538,6 +543,15 @@ impl<'a> Writer<'a> {
                 Ok(p)
             })
             .collect::<Result<Vec<_>>>()?;
+        let evidence_dir = match o.write_privacy_evidence {
+            true => {
+                let p = o.out.join("privacy_evidence");
+                std::fs::create_dir_all(&p)
+                    .with_context(|| format!("cannot create {}", p.display()))?;
+                Some(p)
+            }
+            false => None,
+        };
         // Written in place, without a temporary file or a sync: `o.out` is the run's own
         // folder (`segment`'s staging folder, moved into place whole when the run ends). A
         // sync here cost 5 % of a 300-frame run, for ext4 flushes every file written before.
@@ -552,6 +566,7 @@ impl<'a> Writer<'a> {
             tracks_path,
             overlay: None,
             privacy_video: None,
+            evidence_dir,
         })
     }
 
@@ -559,6 +574,9 @@ impl<'a> Writer<'a> {
         let name = format!("{}.png", f.stem);
         for (dir, m) in self.dirs.iter().zip([&out.mask, &out.color, &out.thermal]) {
             write_mask_staged(&dir.join(&name), m.as_gray())?;
+        }
+        if let Some(dir) = &self.evidence_dir {
+            write_mask_staged(&dir.join(&name), &out.privacy_evidence())?;
         }
         let (w, h) = f.color.dimensions();
         if let Some(fps) = self.s.video_fps {
@@ -578,7 +596,7 @@ impl<'a> Writer<'a> {
         if let Some(mode) = self.o.privacy {
             let mut frame = f.color.clone();
             let bg = pipeline.background_image();
-            let hide = privacy_mask(out.mask.as_gray(), self.o.privacy_margin);
+            let hide = privacy_mask(&out.privacy_evidence(), self.o.privacy_margin);
             apply_privacy(&mut frame, &hide, mode, Some(&bg))?;
             write_png_staged(&self.dirs[3].join(&name), &frame)?;
             if let Some(fps) = self.s.video_fps {
@@ -1105,6 +1123,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         method,
         privacy: args.privacy.map(privacy_mode),
         privacy_margin: args.privacy_margin,
+        write_privacy_evidence: false,
         train_frames: args.train_frames,
         allow_unpaired: args.allow_unpaired,
         warp,

@@ -721,7 +721,29 @@ pub struct FrameOutput {
     pub color: Mask,
     /// Local thermal foreground (after morphology), thermal view.
     pub thermal: Mask,
+    /// In the colour view, the pixels of every registered object's region where the thermal
+    /// test fires, each region mapped by its own blob homography: the thermal-only
+    /// baseline's evidence before its closing. Not a segmentation (it takes a warm chair and
+    /// thermal's blurred edge), but what [`Self::privacy_evidence`] adds to the mask. Filled
+    /// for the fused and thermal methods; empty for the others.
+    pub thermal_support: Mask,
     pub objects: Vec<ObjectReport>,
+}
+
+impl FrameOutput {
+    /// What a privacy rendering should hide before any margin: the mask, and the thermal
+    /// support, which holds a person's limb that colour lost (dark trousers on a dark
+    /// floor) and that the AND of Algorithm 2 therefore dropped. Hiding a little warm
+    /// background too is the safe side of privacy.
+    pub fn privacy_evidence(&self) -> image::GrayImage {
+        let mut m = self.mask.as_gray().clone();
+        if self.thermal_support.dimensions() == self.mask.dimensions() {
+            for (o, &t) in m.iter_mut().zip(self.thermal_support.as_raw()) {
+                *o |= t;
+            }
+        }
+        m
+    }
 }
 
 /// An object followed across frames: a thermal track and its disparity.
@@ -995,6 +1017,7 @@ impl Pipeline {
             mask: fused,
             color: local_c,
             thermal: local_t,
+            thermal_support: support,
             objects,
         } = out;
         for (m, (w, h)) in [
@@ -1005,6 +1028,12 @@ impl Pipeline {
             if m.dimensions() != (w, h) {
                 *m = Mask::new(w, h);
             }
+        }
+        // Not every pixel of this one: cleared, then set inside the objects' regions.
+        if support.dimensions() == (cw, ch) {
+            support.fill(false);
+        } else {
+            *support = Mask::new(cw, ch);
         }
 
         // 1–2. Local background subtraction, morphology, blobs.
@@ -1096,7 +1125,7 @@ impl Pipeline {
                     warm_streak: &self.warm_streak,
                 };
                 let (part_boxes, warmth) =
-                    self.fuse_object(frame, roi, reg, &mut scratch, &mut joint);
+                    self.fuse_object(frame, roi, reg, &mut scratch, (&mut joint, support));
                 if let Some(w) = warmth {
                     for part in reg.parts.iter().filter(|p| p.trusted) {
                         if let Some(o) = self
@@ -2492,6 +2521,7 @@ mod tests {
                 mask: Mask::new(3, 2),
                 color: Mask::new(W, H),
                 thermal: Mask::new(1, 1),
+                thermal_support: Mask::new(5, 5),
                 objects: vec![ObjectReport {
                     id: 99,
                     bbox: [0.0; 4],

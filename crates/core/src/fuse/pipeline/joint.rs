@@ -141,7 +141,7 @@ impl Pipeline {
         roi: [u32; 4],
         reg: &Registered,
         s: &mut RoiScratch,
-        out: &mut Mask,
+        out: (&mut Mask, &mut Mask),
     ) -> (Vec<Option<[u32; 4]>>, Option<f32>) {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
@@ -163,7 +163,7 @@ impl Pipeline {
         roi: [u32; 4],
         reg: &Registered,
         s: &mut RoiScratch,
-        out: &mut Mask,
+        out: (&mut Mask, &mut Mask),
     ) -> (Vec<Option<[u32; 4]>>, Option<f32>) {
         self.fuse_object_body(frame, roi, reg, s, out)
     }
@@ -175,7 +175,7 @@ impl Pipeline {
         roi: [u32; 4],
         reg: &Registered,
         s: &mut RoiScratch,
-        out: &mut Mask,
+        (out, support): (&mut Mask, &mut Mask),
     ) -> (Vec<Option<[u32; 4]>>, Option<f32>) {
         let FrameRefs {
             color,
@@ -199,6 +199,15 @@ impl Pipeline {
         self.thermal_tests(z, thermal.dimensions(), local_t, s);
         self.colour_tests(color, local_c, roi, rw, s);
 
+        // The thermal support (`FrameOutput::thermal_support`): the region's thermal test.
+        let ow = support.width() as usize;
+        let support_raw = support.as_raw_mut();
+        for (yy, row) in s.flags.chunks_exact(rw.max(1)).enumerate() {
+            let start = (roi[1] as usize + yy) * ow + roi[0] as usize;
+            for (o, &fl) in support_raw[start..start + rw].iter_mut().zip(row) {
+                *o |= crate::mask::FG * (fl & T_FG != 0) as u8;
+            }
+        }
         let fused = self.method == Method::Fused;
         let mut warmth = None;
         s.f.clear();
