@@ -93,7 +93,8 @@ pub struct Args {
     #[arg(long, value_enum)]
     pub privacy: Option<PrivacyArg>,
     /// With --privacy: the hidden region is the fused mask together with each object's
-    /// thermal foreground (a limb colour lost is still warm), its holes (and the short gaps
+    /// thermal foreground (a limb colour lost is still warm) and any colour blob past the
+    /// thermal camera's edge that thermal cannot rule out, its holes (and the short gaps
     /// between its pixels along both a row and a column) filled, grown by this many pixels,
     /// since a segmentation's edge is uncertain by a pixel or two. 0 still fills the holes.
     #[arg(long, default_value_t = thermovis::privacy::DEFAULT_PRIVACY_MARGIN_PX)]

@@ -721,24 +721,27 @@ pub struct FrameOutput {
     pub color: Mask,
     /// Local thermal foreground (after morphology), thermal view.
     pub thermal: Mask,
-    /// In the colour view, the pixels of every registered object's region where the thermal
-    /// test fires, each region mapped by its own blob homography: the thermal-only
-    /// baseline's evidence before its closing. Not a segmentation (it takes a warm chair and
-    /// thermal's blurred edge), but what [`Self::privacy_evidence`] adds to the mask. Filled
-    /// for the fused and thermal methods; empty for the others.
-    pub thermal_support: Mask,
+    /// What [`Self::privacy_evidence`] adds to the mask, in the colour view: the pixels of
+    /// every registered object's region where the thermal test fires, each region mapped by
+    /// its own blob homography (the thermal-only baseline's evidence before its closing), and,
+    /// with the fused method, the whole of each colour blob that no thermal blob matched and
+    /// that reaches beyond the thermal camera's view, where thermal cannot rule it out. Not a
+    /// segmentation (it takes a warm chair, thermal's blurred edge and a shadow there).
+    /// Filled for the fused and thermal methods; empty for the others.
+    pub privacy_support: Mask,
     pub objects: Vec<ObjectReport>,
 }
 
 impl FrameOutput {
-    /// What a privacy rendering should hide before any margin: the mask, and the thermal
-    /// support, which holds a person's limb that colour lost (dark trousers on a dark
-    /// floor) and that the AND of Algorithm 2 therefore dropped. Hiding a little warm
-    /// background too is the safe side of privacy.
+    /// What a privacy rendering should hide before any margin: the mask and
+    /// [`Self::privacy_support`], which holds a person's limb that colour lost (dark trousers
+    /// on a dark floor) and that the AND of Algorithm 2 therefore dropped, and a person
+    /// entering past the thermal camera's edge, whom thermal does not see yet. Hiding a
+    /// little background too is the safe side of privacy.
     pub fn privacy_evidence(&self) -> image::GrayImage {
         let mut m = self.mask.as_gray().clone();
-        if self.thermal_support.dimensions() == self.mask.dimensions() {
-            for (o, &t) in m.iter_mut().zip(self.thermal_support.as_raw()) {
+        if self.privacy_support.dimensions() == self.mask.dimensions() {
+            for (o, &t) in m.iter_mut().zip(self.privacy_support.as_raw()) {
                 *o |= t;
             }
         }
@@ -1017,7 +1020,7 @@ impl Pipeline {
             mask: fused,
             color: local_c,
             thermal: local_t,
-            thermal_support: support,
+            privacy_support: support,
             objects,
         } = out;
         for (m, (w, h)) in [
@@ -1146,7 +1149,8 @@ impl Pipeline {
             }
             if self.method == Method::Fused {
                 let frame = (color, (tw, th));
-                self.colour_beyond_thermal(frame, &blobs_c, &registered, &mut scratch, &mut joint);
+                let out = (&mut joint, support);
+                self.colour_beyond_thermal(frame, &blobs_c, &registered, &mut scratch, out);
             }
             self.scratch = scratch;
         }
@@ -1560,13 +1564,14 @@ impl Pipeline {
     /// the fused mask (see the module doc), and, with [`FusionConfig::hull_outside_holes`],
     /// the blob's pixels beyond the view that lie in both a row's gap and a column's of those
     /// (dark clothes, which the per-pixel test calls shadow, as inside an object's region).
+    /// Such a blob goes whole into the privacy support (`FrameOutput::privacy_support`).
     fn colour_beyond_thermal(
         &self,
         (color, (tw, th)): (ColorFrame<'_>, (u32, u32)),
         blobs_c: &[Blob],
         registered: &[Registered],
         s: &mut RoiScratch,
-        out: &mut Mask,
+        (out, support): (&mut Mask, &mut Mask),
     ) {
         let unmatched: Vec<&Blob> = blobs_c
             .iter()
@@ -1594,6 +1599,7 @@ impl Pipeline {
         for b in unmatched {
             let (bw, bh) = (b.bbox.width() as usize, b.bbox.height() as usize);
             s.begin_colour_only(bw, bh);
+            let mut reaches_beyond = false;
             for sp in &b.spans {
                 for x in sp.x0..=sp.x1 {
                     let y = sp.y;
@@ -1610,6 +1616,7 @@ impl Pipeline {
                     if !beyond {
                         continue;
                     }
+                    reaches_beyond = true;
                     let rgb = color_rgb(color, x, y);
                     let (fg, shadow) = self.codebook.relaxed_and_shadowed(x, y, rgb);
                     let kept = fg && !shadow && !self.deep_shadow_alone(x, y, rgb);
@@ -1620,6 +1627,13 @@ impl Pipeline {
             for (i, _) in region.iter().enumerate().filter(|(_, k)| **k) {
                 let (x, y) = b.bbox.pixel_at(i);
                 out.set(x, y, true);
+            }
+            if reaches_beyond {
+                for sp in &b.spans {
+                    for x in sp.x0..=sp.x1 {
+                        support.set(x, sp.y, true);
+                    }
+                }
             }
         }
     }
@@ -2521,7 +2535,7 @@ mod tests {
                 mask: Mask::new(3, 2),
                 color: Mask::new(W, H),
                 thermal: Mask::new(1, 1),
-                thermal_support: Mask::new(5, 5),
+                privacy_support: Mask::new(5, 5),
                 objects: vec![ObjectReport {
                     id: 99,
                     bbox: [0.0; 4],
@@ -3146,7 +3160,9 @@ mod tests {
 
     /// A person the colour camera sees beyond the thermal camera's view has no thermal blob to
     /// be registered with: colour decides alone there too (a shadow-like blob excepted), while
-    /// a colour-only blob inside the thermal view (a highlight, no heat) stays out.
+    /// a colour-only blob inside the thermal view (a highlight, no heat) stays out. The
+    /// privacy evidence takes the blob beyond the view whole, shadow or not (thermal cannot
+    /// rule it out there), and leaves out the highlight, which thermal does rule out.
     #[test]
     fn a_colour_blob_beyond_the_thermal_view_is_kept_without_a_thermal_partner() {
         // Thermal x = colour x − 6 (the registered person sets the disparity): colour columns
@@ -3155,6 +3171,7 @@ mod tests {
             let mut p = pipeline(Method::Fused);
             let mut rng = Rng::new(3);
             let (mut n, mut kept, mut highlight) = (0, 0, 0);
+            let (mut hidden, mut highlight_hidden) = (0, 0);
             for f in 0..12 {
                 let (mut c, mut t) = background(&mut rng);
                 for y in 20..60 {
@@ -3179,17 +3196,24 @@ mod tests {
                 if f < 3 {
                     continue;
                 }
+                let evidence = out.privacy_evidence();
+                let hides = |x: u32, y: u32| evidence.get_pixel(x, y).0[0] != 0;
                 for y in 20..60 {
                     for x in 0..5 {
                         n += 1;
                         kept += out.mask.get(x, y) as u32;
+                        hidden += hides(x, y) as u32;
                     }
                 }
-                highlight += (10..30)
-                    .flat_map(|y| (70..80).map(move |x| (x, y)))
-                    .filter(|&(x, y)| out.mask.get(x, y))
-                    .count();
+                for (x, y) in (10..30).flat_map(|y| (70..80).map(move |x| (x, y))) {
+                    highlight += out.mask.get(x, y) as u32;
+                    highlight_hidden += hides(x, y) as u32;
+                }
             }
+            assert!(
+                hidden as f64 >= 0.9 * n as f64 && highlight_hidden == 0,
+                "privacy evidence: {hidden} of {n} beyond the view, {highlight_hidden} of the highlight"
+            );
             assert_eq!(
                 highlight, 0,
                 "the colour-only highlight in the thermal view"

@@ -4,9 +4,10 @@
 //! pixelation. A segmentation is never exact at the boundary, and may miss a person's
 //! inside where both cameras do: [`privacy_mask`] fills the mask's holes and grows it by a
 //! safety margin (beyond the paper). `thermovis segment --privacy` hides the privacy mask of
-//! the fused mask together with each object's thermal foreground in the colour view
+//! the fused mask together with each object's thermal foreground in the colour view and any
+//! colour blob past the thermal camera's edge that thermal cannot rule out
 //! (`FrameOutput::privacy_evidence`): Algorithm 2's AND drops a limb that colour lost (dark
-//! trousers on a dark floor), though thermal still sees it, and for privacy a little warm
+//! trousers on a dark floor), though thermal still sees it, and for privacy a little
 //! background hidden too is the safe side. On the `privacy` scene that leaves 0.074 % of the
 //! true pixels beyond the edge tolerance showing, against 0.20 % from the fused mask alone.
 

@@ -199,7 +199,7 @@ impl Pipeline {
         self.thermal_tests(z, thermal.dimensions(), local_t, s);
         self.colour_tests(color, local_c, roi, rw, s);
 
-        // The thermal support (`FrameOutput::thermal_support`): the region's thermal test.
+        // The privacy support (`FrameOutput::privacy_support`): the region's thermal test.
         let ow = support.width() as usize;
         let support_raw = support.as_raw_mut();
         for (yy, row) in s.flags.chunks_exact(rw.max(1)).enumerate() {
