@@ -1400,7 +1400,7 @@ fn privacy_hides_the_people_beyond_the_edge_tolerance() {
             shown[k].3 as f64 / frames.max(1) as f64
         );
     }
-    // The default (the evidence, margin 2 px): at most 0.1 % left showing (0.074 % measured),
+    // The default (the evidence, margin 2 px): at most 0.1 % left showing (0.073 % measured),
     // half or less of what the fused mask alone leaves at the same margin (0.20 %), and
     // fewer than with margin 0.
     let default = 5;

@@ -722,8 +722,10 @@ pub struct FrameOutput {
     /// Local thermal foreground (after morphology), thermal view.
     pub thermal: Mask,
     /// What [`Self::privacy_evidence`] adds to the mask, in the colour view: the pixels of
-    /// every registered object's region where the thermal test fires, each region mapped by
-    /// its own blob homography (the thermal-only baseline's evidence before its closing), and,
+    /// every registered object's region whose thermal pixel (by the object's own blob
+    /// homography) the thermal camera's cleaned local mask holds, as the thermal-only
+    /// baseline reads them (not the raw per-pixel test, whose speckle the privacy mask's gap
+    /// fill would join into a block three times a distant person's size), and,
     /// with the fused method, the whole of each colour blob that no thermal blob matched and
     /// that reaches beyond the thermal camera's view, where thermal cannot rule it out. Not a
     /// segmentation (it takes a warm chair, thermal's blurred edge and a shadow there).
@@ -3230,6 +3232,54 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The privacy support is the thermal camera's cleaned mask over an object's region, not
+    /// the raw per-pixel test: single warm pixels beside a person (which the opening removes)
+    /// stay out of the privacy evidence, while the person's warm legs, which colour does not
+    /// see (the floor's colour), are in it.
+    #[test]
+    fn privacy_support_is_the_cleaned_thermal_mask_over_the_region() {
+        let mut p = pipeline(Method::Fused);
+        let mut rng = Rng::new(5);
+        let specks = [(31u32, 30u32), (31, 44), (49, 36)];
+        let (mut legs, mut n, mut specks_hidden, mut specks_warm) = (0, 0, 0, 0);
+        for f in 0..12 {
+            let (mut c, mut t) = background(&mut rng);
+            for y in 20..60 {
+                for x in 40..52 {
+                    if y < 48 {
+                        c.put_pixel(x, y, Rgb([200, 40, 40]));
+                    }
+                    t.put_pixel(x - 6, y, Luma([120]));
+                }
+            }
+            for &(tx, ty) in &specks {
+                t.put_pixel(tx, ty, Luma([120]));
+            }
+            let out = p
+                .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                .unwrap();
+            if f < 3 {
+                continue;
+            }
+            let evidence = out.privacy_evidence();
+            let hides = |x: u32, y: u32| evidence.get_pixel(x, y).0[0] != 0;
+            for y in 49..59 {
+                for x in 41..51 {
+                    n += 1;
+                    legs += hides(x, y) as u32;
+                }
+            }
+            for &(tx, ty) in &specks {
+                specks_hidden += hides(tx + 6, ty) as u32;
+                specks_warm += !out.thermal.get(tx, ty) as u32;
+            }
+        }
+        // The specks are warm in the frame and gone from the cleaned mask.
+        assert_eq!(specks_warm, 27, "specks the thermal mask does not hold");
+        assert_eq!(specks_hidden, 0, "specks in the privacy evidence");
+        assert!(legs as f64 >= 0.9 * n as f64, "legs hidden: {legs} of {n}");
     }
 
     /// The thermal ring: a body's shaded outer column (the background's hue, a fifth darker,

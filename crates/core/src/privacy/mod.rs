@@ -8,7 +8,7 @@
 //! colour blob past the thermal camera's edge that thermal cannot rule out
 //! (`FrameOutput::privacy_evidence`): Algorithm 2's AND drops a limb that colour lost (dark
 //! trousers on a dark floor), though thermal still sees it, and for privacy a little
-//! background hidden too is the safe side. On the `privacy` scene that leaves 0.074 % of the
+//! background hidden too is the safe side. On the `privacy` scene that leaves 0.073 % of the
 //! true pixels beyond the edge tolerance showing, against 0.20 % from the fused mask alone.
 
 // Channel loops index three parallel arrays; iterator chains would obscure them.

@@ -199,13 +199,20 @@ impl Pipeline {
         self.thermal_tests(z, thermal.dimensions(), local_t, s);
         self.colour_tests(color, local_c, roi, rw, s);
 
-        // The privacy support (`FrameOutput::privacy_support`): the region's thermal test.
+        // The privacy support (`FrameOutput::privacy_support`): the thermal camera's cleaned
+        // mask over the region, each pixel at the thermal pixel it maps to.
         let ow = support.width() as usize;
+        let (tw, th) = local_t.dimensions();
         let support_raw = support.as_raw_mut();
-        for (yy, row) in s.flags.chunks_exact(rw.max(1)).enumerate() {
+        for yy in 0..rh {
             let start = (roi[1] as usize + yy) * ow + roi[0] as usize;
-            for (o, &fl) in support_raw[start..start + rw].iter_mut().zip(row) {
-                *o |= crate::mask::FG * (fl & T_FG != 0) as u8;
+            let at = s.at_x[yy * rw..(yy + 1) * rw]
+                .iter()
+                .zip(&s.at_y[yy * rw..(yy + 1) * rw]);
+            for (o, (&tx, &ty)) in support_raw[start..start + rw].iter_mut().zip(at) {
+                if let (Some(ix), Some(iy)) = (round_index(tx, tw), round_index(ty, th)) {
+                    *o |= crate::mask::FG * local_t.get(ix, iy) as u8;
+                }
             }
         }
         let fused = self.method == Method::Fused;
