@@ -342,6 +342,22 @@ fn bad_calibration_config_and_point_files_are_named() {
         ];
         a.map(String::from).to_vec()
     });
+    // A configuration from a pipe (`--config /dev/stdin`, or `<(...)`) is read, not taken for
+    // an empty file because a pipe's size is 0: its unknown key is the error.
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_thermovis"))
+        .args(["segment", s(&seq), "--registered", "--config", "/dev/stdin"])
+        .args(["--out", s(&out), "--quiet"])
+        .stdin(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stdin = child.stdin.take().unwrap();
+    std::io::Write::write_all(&mut stdin, b"[thermal]\nzz_top = 1\n").unwrap();
+    drop(stdin);
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("zz_top"), "{err}");
+    assert!(!out.exists());
 
     // Point files (calibrate --points writes nothing on failure).
     let cal_out = root.join("cal_out.toml");

@@ -167,7 +167,8 @@ pub fn load_config(file: Option<&Path>, overrides: &[String]) -> Result<Pipeline
     Ok(match file {
         // A zero-byte file is more often a failed write than a wish for the defaults, so it
         // stays an error (as for every text input), one that says how to get the defaults.
-        Some(p) if std::fs::metadata(p).is_ok_and(|m| m.len() == 0) => bail!(
+        // Only a regular file's size says so: a pipe's is 0 before it is read.
+        Some(p) if std::fs::metadata(p).is_ok_and(|m| m.is_file() && m.len() == 0) => bail!(
             "{} is empty (0 bytes); for the defaults leave out --config",
             p.display()
         ),
