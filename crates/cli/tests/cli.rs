@@ -401,6 +401,56 @@ fn demo_fused_beats_the_baselines_and_agrees_with_eval() {
     }
 }
 
+/// The demo's privacy frames hide exactly what `segment --privacy` hides (the privacy mask
+/// of each frame's privacy evidence), each hidden pixel filled or painted with the
+/// background, both modes in use, and nothing else changed.
+#[test]
+fn demo_privacy_frames_hide_what_segment_hides() {
+    use thermovis::privacy::{privacy_mask, PrivacyMode, DEFAULT_PRIVACY_MARGIN_PX};
+    let (out, _) = demo_output();
+    let PrivacyMode::Fill { color: fill } = PrivacyMode::default() else {
+        panic!("the default privacy mode fills");
+    };
+    let open = |p: PathBuf| image::open(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let bg_dir = out.join("scene/background/color");
+    let mut bgs: Vec<_> = std::fs::read_dir(&bg_dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .collect();
+    bgs.sort();
+    let bg = open(bgs[0].clone()).to_rgb8();
+    let (mut filled, mut removed, mut frames) = (0u64, 0u64, 0);
+    for e in std::fs::read_dir(out.join("privacy")).unwrap().flatten() {
+        let name = e.file_name();
+        let shown = open(e.path()).to_rgb8();
+        let color = open(out.join("scene/color").join(&name)).to_rgb8();
+        let evidence = open(out.join("methods/fused/privacy_evidence").join(&name)).to_luma8();
+        let hide = privacy_mask(&evidence, DEFAULT_PRIVACY_MARGIN_PX);
+        for (x, y, h) in hide.enumerate_pixels() {
+            let (s, c) = (shown.get_pixel(x, y).0, color.get_pixel(x, y).0);
+            if h.0[0] == 0 {
+                assert_eq!(s, c, "{name:?} {x},{y}: changed, though not hidden");
+            } else if s == fill {
+                filled += 1;
+            } else {
+                assert_eq!(
+                    s,
+                    bg.get_pixel(x, y).0,
+                    "{name:?} {x},{y}: hidden, but neither filled nor removed"
+                );
+                removed += 1;
+            }
+        }
+        frames += 1;
+    }
+    assert_eq!(frames, 60);
+    assert!(
+        filled > 0 && removed > 0,
+        "filled {filled}, removed {removed}"
+    );
+}
+
 #[test]
 fn demo_writes_a_privacy_video() {
     let (out, _) = demo_output();

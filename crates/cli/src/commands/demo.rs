@@ -476,8 +476,10 @@ pub fn run(args: Args, global: Global) -> Result<()> {
     Ok(())
 }
 
-/// Privacy renderings of the fused result: the first person of each frame filled, the
-/// second removed (painted over with the background), as in the paper's Fig. 14; all frames
+/// Privacy renderings of the fused result, over what `segment --privacy` hides: the first
+/// person of each frame with something hidden (by track id) filled, the second removed
+/// (painted over with the background), alternating after that, as in the paper's Fig. 14;
+/// all frames
 /// under `privacy/`, a few in the report, and every frame returned for the video.
 fn privacy_frames(
     out: &Path,
@@ -495,32 +497,54 @@ fn privacy_frames(
     let mut frames = Vec::with_capacity(pairs.len());
     for (i, p) in pairs.iter().enumerate() {
         let mut frame = read_color(&p.color)?;
-        let mask = read_gray(
+        let evidence = read_gray(
             &out.join("methods/fused/privacy_evidence")
                 .join(format!("{}.png", p.stem)),
         )?;
-        let objects = &fused.objects[i].1;
-        let mut ordered: Vec<_> = objects.iter().collect();
+        // Everything `segment --privacy` hides, each pixel in the mode of the person whose box
+        // is nearest (inside a box: distance 0; between overlapping boxes, the nearer centre),
+        // so a limb or a colour blob beyond a box is hidden too; with no person, filled.
+        let hide = privacy_mask(&evidence, DEFAULT_PRIVACY_MARGIN_PX);
+        let mut ordered: Vec<_> = fused.objects[i].1.iter().collect();
         ordered.sort_by_key(|o| o.id);
-        for (k, o) in ordered.iter().enumerate() {
-            let mode = if k % 2 == 0 {
-                PrivacyMode::default()
-            } else {
-                PrivacyMode::Remove
-            };
-            let [x, y, w, h] = o.bbox;
-            let (x0, y0) = ((x - 2.0).max(0.0) as u32, (y - 2.0).max(0.0) as u32);
-            let (x1, y1) = ((x + w + 2.0) as u32, (y + h + 2.0) as u32);
-            let part = GrayImage::from_fn(mask.width(), mask.height(), |px, py| {
-                let inside = px >= x0 && px < x1 && py >= y0 && py < y1;
-                image::Luma([if inside {
-                    mask.get_pixel(px, py).0[0]
-                } else {
-                    0
-                }])
-            });
-            let hide = privacy_mask(&part, DEFAULT_PRIVACY_MARGIN_PX);
-            apply_privacy(&mut frame, &hide, mode, Some(&bg))?;
+        // Per hidden pixel, the index of its person in `ordered` (none without people).
+        let owner: Vec<Option<usize>> = (hide.enumerate_pixels())
+            .map(|(px, py, v)| {
+                if v.0[0] == 0 {
+                    return None;
+                }
+                let (fx, fy) = (px as f64 + 0.5, py as f64 + 0.5);
+                let nearness = |b: [f64; 4]| {
+                    let [x, y, w, h] = b;
+                    let dx = (x - fx).max(fx - (x + w)).max(0.0);
+                    let dy = (y - fy).max(fy - (y + h)).max(0.0);
+                    let (cx, cy) = (x + w / 2.0 - fx, y + h / 2.0 - fy);
+                    (dx * dx + dy * dy, cx * cx + cy * cy)
+                };
+                (ordered.iter().enumerate())
+                    .min_by(|a, b| {
+                        let (da, db) = (nearness(a.1.bbox), nearness(b.1.bbox));
+                        da.0.total_cmp(&db.0).then(da.1.total_cmp(&db.1))
+                    })
+                    .map(|(k, _)| k)
+            })
+            .collect();
+        // Modes alternate over the people who have something hidden, in id order.
+        let mut shown: Vec<usize> = owner.iter().flatten().copied().collect();
+        shown.sort_unstable();
+        shown.dedup();
+        let modes = [PrivacyMode::default(), PrivacyMode::Remove];
+        let mut parts = [0, 1].map(|_| GrayImage::new(hide.width(), hide.height()));
+        for (j, (v, o)) in hide.as_raw().iter().zip(&owner).enumerate() {
+            if *v == 0 {
+                continue;
+            }
+            let rank = o.and_then(|k| shown.binary_search(&k).ok()).unwrap_or(0);
+            let (px, py) = (j as u32 % hide.width(), j as u32 / hide.width());
+            parts[rank % 2].put_pixel(px, py, image::Luma([255]));
+        }
+        for (mode, part) in modes.into_iter().zip(&parts) {
+            apply_privacy(&mut frame, part, mode, Some(&bg))?;
         }
         let name = format!("{}.png", p.stem);
         write_png(&dir.join(&name), &frame)?;
