@@ -1290,19 +1290,18 @@ fn a_merged_object_holds_its_disparity() {
     assert!(on.overlap_split > flat.overlap_split);
 }
 
-/// Privacy (paper §7; issue: fusion core): on the `privacy` scene, the fused mask made into a
-/// privacy mask ([`thermovis::privacy::privacy_mask`]: holes and short row-and-column gaps
-/// filled, grown by `segment --privacy-margin`'s default of 2 px) hides the people: with `remove`
-/// every hidden pixel is the background image's, and with `fill` the true person pixels
-/// farther than 1 px inside the person's edge that keep their colour are far fewer than with
-/// the fused mask as it is. They are not none: a trailing leg at the left border (frames
-/// 11-27, dark trousers on a dark floor, a part the fused mask lost), a strip of a leg whose
-/// row gap is wider than the fill's bound, and a few foot pixels.
-#[test]
-fn privacy_hides_the_people_beyond_the_edge_tolerance() {
-    use thermovis::privacy::{apply_privacy, privacy_mask, PrivacyMode, DEFAULT_PRIVACY_MARGIN_PX};
-    let r = render("privacy", 1);
-    let calib = calibration(&r, 1);
+/// Per privacy variant (`(with the privacy support, margin)`; no margin: the mask as it
+/// is), over the `privacy` scene of `seed` after the warm-up: true person pixels farther
+/// than 1 px inside the edge, those of them `fill` leaves showing, those showing on the
+/// outer ring, and pixels hidden that are not a person's; and the frames scored. Checks on
+/// the way that `remove` paints exactly the background model's image.
+fn privacy_counts(
+    seed: u64,
+    variants: &[(bool, Option<u32>)],
+) -> (Vec<(u64, u64, u64, u64)>, usize) {
+    use thermovis::privacy::{apply_privacy, privacy_mask, PrivacyMode};
+    let r = render("privacy", seed);
+    let calib = calibration(&r, seed);
     let (cb, th) = train_default_models(&r.background).unwrap();
     let view = RigGeometry::calibrated(&calib).unwrap();
     let mut p = Pipeline::new(
@@ -1314,20 +1313,7 @@ fn privacy_hides_the_people_beyond_the_edge_tolerance() {
         calib.warp,
     )
     .unwrap();
-    // Per variant (the fused mask as it is; privacy masks of the fused mask alone, as before
-    // the thermal support joined, margins 0 and 2; of the privacy evidence, margins 0..=3):
-    // true pixels beyond the tolerance, those of them left showing, those showing on the
-    // outer ring, and pixels hidden that are not a person's.
-    let variants: [(bool, Option<u32>); 7] = [
-        (false, None),
-        (false, Some(0)),
-        (false, Some(2)),
-        (true, Some(0)),
-        (true, Some(1)),
-        (true, Some(2)),
-        (true, Some(3)),
-    ];
-    let mut shown = [(0u64, 0u64, 0u64, 0u64); 7];
+    let mut shown = vec![(0u64, 0u64, 0u64, 0u64); variants.len()];
     let mut frames = 0;
     for (i, f) in r.frames.iter().enumerate() {
         let out = p
@@ -1383,6 +1369,34 @@ fn privacy_hides_the_people_beyond_the_edge_tolerance() {
             }
         }
     }
+    (shown, frames)
+}
+
+/// Privacy (paper §7; issue: fusion core): on the `privacy` scene, the fused mask made into a
+/// privacy mask ([`thermovis::privacy::privacy_mask`]: holes and short row-and-column gaps
+/// filled, grown by `segment --privacy-margin`'s default of 2 px) hides the people: with `remove`
+/// every hidden pixel is the background image's, and with `fill` the true person pixels
+/// farther than 1 px inside the person's edge that keep their colour are far fewer than with
+/// the fused mask as it is. They are not none: a trailing leg at the left border (frames
+/// 11-27, dark trousers on a dark floor, a part the fused mask lost), a strip of a leg whose
+/// row gap is wider than the fill's bound, and a few foot pixels.
+#[test]
+fn privacy_hides_the_people_beyond_the_edge_tolerance() {
+    use thermovis::privacy::DEFAULT_PRIVACY_MARGIN_PX;
+    // Per variant (the fused mask as it is; privacy masks of the fused mask alone, as before
+    // the thermal support joined, margins 0 and 2; of the privacy evidence, margins 0..=3):
+    // true pixels beyond the tolerance, those of them left showing, those showing on the
+    // outer ring, and pixels hidden that are not a person's.
+    let variants: [(bool, Option<u32>); 7] = [
+        (false, None),
+        (false, Some(0)),
+        (false, Some(2)),
+        (true, Some(0)),
+        (true, Some(1)),
+        (true, Some(2)),
+        (true, Some(3)),
+    ];
+    let (shown, frames) = privacy_counts(1, &variants);
     let share = |k: usize| shown[k].1 as f64 / shown[k].0.max(1) as f64;
     for (k, &(with_support, margin)) in variants.iter().enumerate() {
         let what = match (with_support, margin) {
@@ -1415,4 +1429,49 @@ fn privacy_hides_the_people_beyond_the_edge_tolerance() {
     // What it hides beyond the people (thermal's blurred edge, the margin) stays below the
     // people's own area.
     assert!(shown[default].3 < shown[default].0, "{shown:?}");
+}
+
+/// The privacy figures of `privacy_hides_the_people_beyond_the_edge_tolerance` (tuned on
+/// seed 1) over many seeds (`FUSION_SEEDS`, default 1-10): per seed and pooled, the true
+/// pixels beyond the edge tolerance that `fill` leaves showing with the privacy mask of the
+/// fused mask alone and of the privacy evidence, both at the default margin. Not run by
+/// default (about 40 s in release):
+/// `cargo test --release -p thermovis-sim --test fusion -- --ignored --nocapture privacy_many_seeds`.
+#[test]
+#[ignore = "about 40 s in release: run with --ignored (see its doc)"]
+fn privacy_many_seeds() {
+    use thermovis::privacy::DEFAULT_PRIVACY_MARGIN_PX;
+    let m = Some(DEFAULT_PRIVACY_MARGIN_PX);
+    let variants = [(false, m), (true, m)];
+    let mut pooled = [(0u64, 0u64, 0u64); 2];
+    println!("privacy scene, margin {DEFAULT_PRIVACY_MARGIN_PX} px: true pixels beyond 1 px of the edge left showing (non-person pixels hidden a frame)");
+    println!("seed  true px  fused mask alone     with the privacy support");
+    for seed in seeds_from_env() {
+        let (shown, frames) = privacy_counts(seed, &variants);
+        let cell = |k: usize| {
+            let (t, s, _, h) = shown[k];
+            format!(
+                "{s:>5} ({:.3} %, {:>4})",
+                100.0 * s as f64 / t.max(1) as f64,
+                h / frames.max(1) as u64
+            )
+        };
+        println!("{seed:>4} {:>8}  {}  {}", shown[0].0, cell(0), cell(1));
+        for (k, p) in pooled.iter_mut().enumerate() {
+            p.0 += shown[k].0;
+            p.1 += shown[k].1;
+            p.2 += shown[k].3;
+        }
+    }
+    let pct = |k: usize| 100.0 * pooled[k].1 as f64 / pooled[k].0.max(1) as f64;
+    println!(
+        "pooled {:>7}  {:>5} ({:.3} %)         {:>5} ({:.3} %)",
+        pooled[0].0,
+        pooled[0].1,
+        pct(0),
+        pooled[1].1,
+        pct(1)
+    );
+    // The support hides more of the people than the mask alone, pooled.
+    assert!(pooled[1].1 < pooled[0].1, "{pooled:?}");
 }
