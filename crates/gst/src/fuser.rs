@@ -8,9 +8,11 @@
 //!   the per-pixel median (a plain mean below 3 frames), exactly as `segment` does for a sequence
 //!   without `background/`. Then every held pair is processed and emitted, so the output has one
 //!   frame per input pair, the training frames included, only later.
-//! - Privacy: the colour frame with the fused mask's privacy mask hidden (`privacy_mask`,
-//!   holes filled and grown by the CLI's default margin, then `apply_privacy`), or the frame
-//!   unchanged for [`PrivacyChoice::None`].
+//! - Privacy: the colour frame with the privacy mask of the frame's privacy evidence hidden
+//!   (`FrameOutput::privacy_evidence`, the fused mask with each object's thermal support;
+//!   `privacy_mask` fills its holes and grows it by the CLI's default margin; then
+//!   `apply_privacy`), as `segment --privacy` hides, or the frame unchanged for
+//!   [`PrivacyChoice::None`].
 
 use image::{GrayImage, RgbImage};
 use thermovis::bgs::{CodebookModel, ColorFrame, Gray16Image, ThermalFrame, ThermalModel};

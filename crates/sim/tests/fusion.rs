@@ -1372,14 +1372,15 @@ fn privacy_counts(
     (shown, frames)
 }
 
-/// Privacy (paper §7; issue: fusion core): on the `privacy` scene, the fused mask made into a
-/// privacy mask ([`thermovis::privacy::privacy_mask`]: holes and short row-and-column gaps
-/// filled, grown by `segment --privacy-margin`'s default of 2 px) hides the people: with `remove`
-/// every hidden pixel is the background image's, and with `fill` the true person pixels
-/// farther than 1 px inside the person's edge that keep their colour are far fewer than with
-/// the fused mask as it is. They are not none: a trailing leg at the left border (frames
-/// 11-27, dark trousers on a dark floor, a part the fused mask lost), a strip of a leg whose
-/// row gap is wider than the fill's bound, and a few foot pixels.
+/// Privacy (paper §7; issue: fusion core): on the `privacy` scene, the privacy evidence
+/// (`FrameOutput::privacy_evidence`: the fused mask with each object's thermal support) made
+/// into a privacy mask ([`thermovis::privacy::privacy_mask`]: holes and short row-and-column
+/// gaps filled, grown by `segment --privacy-margin`'s default of 2 px) hides the people: with
+/// `remove` every hidden pixel is the background image's, and with `fill` the true person
+/// pixels farther than 1 px inside the person's edge that keep their colour are far fewer than
+/// with the fused mask as it is, or with the privacy mask of the fused mask alone. They are not
+/// none: almost all are the dark shoe and trouser leg of a person walking in past the left
+/// border (frames 11-20), which neither camera tells from the floor.
 #[test]
 fn privacy_hides_the_people_beyond_the_edge_tolerance() {
     use thermovis::privacy::DEFAULT_PRIVACY_MARGIN_PX;

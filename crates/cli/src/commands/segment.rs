@@ -92,9 +92,10 @@ pub struct Args {
     /// Also write privacy-rendered colour frames.
     #[arg(long, value_enum)]
     pub privacy: Option<PrivacyArg>,
-    /// With --privacy: the hidden region is the fused mask together with each object's
-    /// thermal foreground (a limb colour lost is still warm) and any colour blob past the
-    /// thermal camera's edge that thermal cannot rule out, its holes (and the short gaps
+    /// With --privacy: the hidden region is the mask together with (for the fused and
+    /// thermal methods) each object's thermal foreground (a limb colour lost is still warm)
+    /// and (fused) any colour blob past the thermal camera's edge that thermal cannot rule
+    /// out, its holes (and the short gaps
     /// between its pixels along both a row and a column) filled, grown by this many pixels,
     /// since a segmentation's edge is uncertain by a pixel or two. 0 still fills the holes.
     #[arg(long, default_value_t = thermovis::privacy::DEFAULT_PRIVACY_MARGIN_PX)]
@@ -555,7 +556,8 @@ impl<'a> Writer<'a> {
             false => None,
         };
         // Written in place, without a temporary file or a sync: `o.out` is the run's own
-        // folder (`segment`'s staging folder, moved into place whole when the run ends). A
+        // folder (`segment`'s staging folder, whose contents move into OUT when the run
+        // ends; the demo's own output folder). A
         // sync here cost 5 % of a 300-frame run, for ext4 flushes every file written before.
         let tracks_path = o.out.join("tracks.jsonl");
         let f = std::fs::File::create(&tracks_path)

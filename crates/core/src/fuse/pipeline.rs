@@ -739,7 +739,7 @@ impl FrameOutput {
     /// [`Self::privacy_support`], which holds a person's limb that colour lost (dark trousers
     /// on a dark floor) and that the AND of Algorithm 2 therefore dropped, and a person
     /// entering past the thermal camera's edge, whom thermal does not see yet. Hiding a
-    /// little background too is the safe side of privacy.
+    /// little background too is the safe side of privacy. A new image each call.
     pub fn privacy_evidence(&self) -> image::GrayImage {
         let mut m = self.mask.as_gray().clone();
         if self.privacy_support.dimensions() == self.mask.dimensions() {
@@ -1002,7 +1002,7 @@ impl Pipeline {
         Ok(out)
     }
 
-    /// [`Self::process`] into `out`: its three masks are overwritten in place where they
+    /// [`Self::process`] into `out`: its four masks are overwritten in place where they
     /// already have this frame's sizes (re-created otherwise) and `out.objects` is replaced,
     /// so nothing of an earlier frame remains. After a stream's first frame no mask is
     /// allocated; the per-frame blob, observation and report vectors still are. On an error
@@ -2537,7 +2537,7 @@ mod tests {
                 mask: Mask::new(3, 2),
                 color: Mask::new(W, H),
                 thermal: Mask::new(1, 1),
-                privacy_support: Mask::new(5, 5),
+                privacy_support: Mask::new(W, H),
                 objects: vec![ObjectReport {
                     id: 99,
                     bbox: [0.0; 4],
@@ -2545,8 +2545,10 @@ mod tests {
                     state: TrackState::Confirmed,
                 }],
             };
+            // Stale pixels where the size is right already: they must be cleared.
             out.color.fill(true);
-            let mut last: Option<[*const u8; 3]> = None;
+            out.privacy_support.fill(true);
+            let mut last: Option<[*const u8; 4]> = None;
             for f in 0..10 {
                 let (c, t, _, _) = frame(&mut rng, 20 + 2 * f, -3);
                 let want = fresh
@@ -2558,7 +2560,8 @@ mod tests {
                 let m = method.name();
                 // After the first frame the buffers stay where they are (compared with the
                 // frame before: a freed block may come back later).
-                let at = [&out.mask, &out.color, &out.thermal].map(|k| k.as_raw().as_ptr());
+                let at = [&out.mask, &out.color, &out.thermal, &out.privacy_support]
+                    .map(|k| k.as_raw().as_ptr());
                 if let Some(prev) = last {
                     assert_eq!(at, prev, "{m} frame {f}: a mask was allocated anew");
                 }
@@ -2566,6 +2569,7 @@ mod tests {
                 assert_eq!(out.mask, want.mask, "{m} frame {f}");
                 assert_eq!(out.color, want.color, "{m} frame {f}");
                 assert_eq!(out.thermal, want.thermal, "{m} frame {f}");
+                assert_eq!(out.privacy_support, want.privacy_support, "{m} frame {f}");
                 assert_eq!(out.objects, want.objects, "{m} frame {f}");
                 if f == 9 {
                     assert!(
@@ -3244,6 +3248,7 @@ mod tests {
         let mut rng = Rng::new(5);
         let specks = [(31u32, 30u32), (31, 44), (49, 36)];
         let (mut legs, mut n, mut specks_hidden, mut specks_warm) = (0, 0, 0, 0);
+        let mut legs_in_mask = 0;
         for f in 0..12 {
             let (mut c, mut t) = background(&mut rng);
             for y in 20..60 {
@@ -3269,6 +3274,7 @@ mod tests {
                 for x in 41..51 {
                     n += 1;
                     legs += hides(x, y) as u32;
+                    legs_in_mask += out.mask.get(x, y) as u32;
                 }
             }
             for &(tx, ty) in &specks {
@@ -3280,6 +3286,11 @@ mod tests {
         assert_eq!(specks_warm, 27, "specks the thermal mask does not hold");
         assert_eq!(specks_hidden, 0, "specks in the privacy evidence");
         assert!(legs as f64 >= 0.9 * n as f64, "legs hidden: {legs} of {n}");
+        // The fused mask does not hold them: the support does.
+        assert!(
+            (legs_in_mask as f64) < 0.5 * n as f64,
+            "legs in the mask: {legs_in_mask} of {n}"
+        );
     }
 
     /// The thermal ring: a body's shaded outer column (the background's hue, a fifth darker,

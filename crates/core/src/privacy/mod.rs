@@ -97,8 +97,9 @@ pub fn apply_privacy(
 
 /// The widest gap along a row (three times this along a column: people are taller than
 /// wide) that [`privacy_mask`] fills between two of a mask's pixels. It bounds how much
-/// background a privacy rendering hides between people; on the `privacy` scene 16 px left
-/// 0.36 % of the inner person pixels showing, 64 px 0.20 %, no bound 0.14 % (README).
+/// background a privacy rendering hides between people; on the `privacy` scene, with the
+/// privacy mask of the fused mask alone, 16 px left 0.36 % of the inner person pixels
+/// showing, 64 px 0.20 %, no bound 0.14 % (docs/measurements.md).
 pub const PRIVACY_MAX_GAP_PX: usize = 64;
 
 /// The margin [`privacy_mask`] grows a segmentation by in `thermovis segment --privacy`, the
