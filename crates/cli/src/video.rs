@@ -96,6 +96,57 @@ fn child_command(program: &str) -> Command {
     cmd
 }
 
+/// The FFmpeg children alive now, by process id (each leads a process group of its own),
+/// so that a forced exit (a second Ctrl-C, which skips every drop) can end them: the
+/// terminal's signal does not reach them, and orphaned, a writer would go on filling its
+/// file in the run's staging folder.
+static CHILDREN: std::sync::Mutex<Vec<u32>> = std::sync::Mutex::new(Vec::new());
+
+fn children() -> std::sync::MutexGuard<'static, Vec<u32>> {
+    CHILDREN.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// An FFmpeg child, listed in [`CHILDREN`] while it lives.
+struct Ffmpeg(Child);
+
+impl Ffmpeg {
+    fn new(child: Child) -> Self {
+        children().push(child.id());
+        Ffmpeg(child)
+    }
+}
+
+impl std::ops::Deref for Ffmpeg {
+    type Target = Child;
+    fn deref(&self) -> &Child {
+        &self.0
+    }
+}
+
+impl std::ops::DerefMut for Ffmpeg {
+    fn deref_mut(&mut self) -> &mut Child {
+        &mut self.0
+    }
+}
+
+impl Drop for Ffmpeg {
+    fn drop(&mut self) {
+        let id = self.0.id();
+        children().retain(|&p| p != id);
+    }
+}
+
+/// Ends every FFmpeg child at once (SIGKILL to its process group), for a forced exit.
+pub fn kill_children() {
+    #[cfg(unix)]
+    for &pid in children().iter() {
+        if let Ok(pid) = i32::try_from(pid) {
+            use nix::sys::signal::{killpg, Signal};
+            let _ = killpg(nix::unistd::Pid::from_raw(pid), Signal::SIGKILL);
+        }
+    }
+}
+
 /// Reads a video's size, pixel format, frame count and rate with `ffprobe`.
 pub fn probe(path: &Path) -> Result<VideoInfo> {
     check_file(path)?;
@@ -199,7 +250,7 @@ pub struct VideoReader {
     path: PathBuf,
     pub info: VideoInfo,
     decode: Decode,
-    child: Option<Child>,
+    child: Option<Ffmpeg>,
     stdout: Option<ChildStdout>,
     stderr: Option<JoinHandle<String>>,
     /// Frames returned so far.
@@ -238,7 +289,7 @@ impl VideoReader {
             path: path.to_path_buf(),
             info,
             decode,
-            child: Some(child),
+            child: Some(Ffmpeg::new(child)),
             stdout,
             stderr,
             index: 0,
@@ -426,7 +477,7 @@ pub struct VideoWriter {
     path: PathBuf,
     tmp: PathBuf,
     size: (u32, u32),
-    child: Option<Child>,
+    child: Option<Ffmpeg>,
     stdin: Option<ChildStdin>,
     stderr: Option<JoinHandle<String>>,
     pub frames: u64,
@@ -481,7 +532,7 @@ impl VideoWriter {
             path: path.to_path_buf(),
             tmp,
             size: (width, height),
-            child: Some(child),
+            child: Some(Ffmpeg::new(child)),
             stdin,
             stderr,
             frames: 0,

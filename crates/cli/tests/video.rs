@@ -503,10 +503,6 @@ fn ctrl_c_at_the_terminal_stops_a_video_run_as_interrupted() {
     // it, as it does on a real-time source: the signal lands while FFmpeg is mid-stream.
     let slow = sc.root.join("slow-ffmpeg.sh");
     std::fs::write(&slow, "#!/bin/sh\nexec ffmpeg -re \"$@\"\n").unwrap();
-    std::os::unix::fs::PermissionsExt::set_mode(
-        &mut std::fs::metadata(&slow).unwrap().permissions(),
-        0o755,
-    );
     std::fs::set_permissions(&slow, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_thermovis"));
     cmd.args([
@@ -551,4 +547,110 @@ fn ctrl_c_at_the_terminal_stops_a_video_run_as_interrupted() {
     assert!(!o.status.success(), "{err}");
     assert!(err.contains("interrupted"), "{err}");
     assert!(!out.exists() && !stage.exists(), "left outputs: {err}");
+}
+
+/// The process ids whose parent is `pid` (from /proc).
+fn children_of(pid: u32) -> Vec<u32> {
+    let Ok(dir) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    dir.flatten()
+        .filter_map(|e| {
+            let child: u32 = e.file_name().to_str()?.parse().ok()?;
+            let stat = std::fs::read_to_string(e.path().join("stat")).ok()?;
+            // After the command's name in parentheses: state, then the parent's id.
+            let after = &stat[stat.rfind(')')? + 1..];
+            let ppid: u32 = after.split_whitespace().nth(1)?.parse().ok()?;
+            (ppid == pid).then_some(child)
+        })
+        .collect()
+}
+
+/// A second Ctrl-C exits at once (status 130) and takes the run's FFmpeg children with it:
+/// they run in process groups of their own, which the terminal's signal does not reach. Here
+/// "FFmpeg" sleeps without sending a frame, so the first Ctrl-C cannot end the run.
+#[test]
+fn a_second_ctrl_c_exits_at_once_and_ends_ffmpeg() {
+    if skip_without_ffmpeg() {
+        return;
+    }
+    if !std::path::Path::new("/proc/self/stat").exists() {
+        thermovis::test_support::skip(format_args!("skipping: no /proc to find FFmpeg's children"));
+        return;
+    }
+    let sc = scene();
+    let v = encode(sc, "interrupt2", FFV1, FFV1_GRAY);
+    let out = sc.root.join("out_interrupt2");
+    let _ = std::fs::remove_dir_all(&out);
+    let stuck = sc.root.join("stuck-ffmpeg.sh");
+    std::fs::write(&stuck, "#!/bin/sh\nexec sleep 60\n").unwrap();
+    std::fs::set_permissions(&stuck, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_thermovis"));
+    cmd.args([
+        "segment",
+        "--color-video",
+        s(&v[0]),
+        "--thermal-video",
+        s(&v[1]),
+        "--calib",
+        s(&sc.calib),
+        "--out",
+        s(&out),
+    ])
+    .env("THERMOVIS_FFMPEG", &stuck)
+    .stderr(std::process::Stdio::piped());
+    std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+    let mut child = cmd.spawn().unwrap();
+    // Until both readers run and nothing else does (ffprobe, which runs in the run's own
+    // group, would take the Ctrl-C itself).
+    let comm = |p: &u32| std::fs::read_to_string(format!("/proc/{p}/comm")).unwrap_or_default();
+    let t0 = std::time::Instant::now();
+    let mut ffmpeg = Vec::new();
+    while !(ffmpeg.len() == 2 && ffmpeg.iter().all(|p| comm(p).trim() == "sleep"))
+        && t0.elapsed().as_secs() < 60
+    {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        ffmpeg = children_of(child.id());
+    }
+    assert_eq!(ffmpeg.len(), 2, "the run never started both readers");
+    for _ in 0..2 {
+        let kill = Command::new("kill")
+            .args(["-INT", "--", &format!("-{}", child.id())])
+            .status()
+            .unwrap();
+        assert!(kill.success());
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    }
+    let t1 = std::time::Instant::now();
+    let status = loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            break st;
+        }
+        assert!(
+            t1.elapsed().as_secs() < 10,
+            "a second Ctrl-C did not end the run"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = std::io::Read::read_to_string(&mut e, &mut err);
+    }
+    assert_eq!(status.code(), Some(130), "{err}");
+    // Killed children of an exited parent are reaped by init: wait for them to go.
+    let alive = |pid: &u32| std::path::Path::new(&format!("/proc/{pid}")).exists();
+    let t2 = std::time::Instant::now();
+    while ffmpeg.iter().any(alive) && t2.elapsed().as_secs() < 5 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let left: Vec<_> = ffmpeg.iter().filter(|p| alive(p)).collect();
+    for p in &left {
+        let _ = Command::new("kill")
+            .args(["-KILL", &p.to_string()])
+            .status();
+    }
+    assert!(
+        left.is_empty(),
+        "FFmpeg children {left:?} of {ffmpeg:?} outlived the run"
+    );
 }

@@ -785,6 +785,8 @@ fn watch_interrupts() {
     ONCE.call_once(|| {
         let _ = ctrlc::set_handler(|| {
             if INTERRUPTED.swap(true, std::sync::atomic::Ordering::Relaxed) {
+                // A forced exit skips the drops that end FFmpeg: end it here.
+                crate::video::kill_children();
                 std::process::exit(130);
             }
         });
@@ -1117,9 +1119,18 @@ pub fn run(args: Args, global: Global) -> Result<()> {
     .flatten()
     .collect();
     check_out(&args.out, &inputs, args.force)?;
-    let input = open_input(&args, global)?;
-    let stage = stage_for(&args.out)?;
+    // Before the inputs open: FFmpeg readers run in process groups of their own, so a
+    // Ctrl-C while the training frames are read must reach a handler that can end them.
     watch_interrupts();
+    // A Ctrl-C while FFprobe runs (in the terminal's group) ends it too: say what happened.
+    let input = match open_input(&args, global) {
+        Err(e) if interrupted() => bail!("interrupted while opening the inputs ({e:#})"),
+        r => r?,
+    };
+    if interrupted() {
+        bail!("interrupted while reading the training frames; nothing was written");
+    }
+    let stage = stage_for(&args.out)?;
     let seq_dir = args.seq.clone().unwrap_or_default();
     let o = RunOptions {
         seq: &seq_dir,
