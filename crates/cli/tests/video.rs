@@ -654,3 +654,60 @@ fn a_second_ctrl_c_exits_at_once_and_ends_ffmpeg() {
         "FFmpeg children {left:?} of {ffmpeg:?} outlived the run"
     );
 }
+
+/// A Ctrl-C while FFprobe reads a video's header (FFprobe runs in the run's own group, so
+/// the signal ends it too) is reported as an interruption, not as an unreadable video.
+#[test]
+fn ctrl_c_while_probing_is_reported_as_an_interruption() {
+    if skip_without_ffmpeg() {
+        return;
+    }
+    if !std::path::Path::new("/proc/self/stat").exists() {
+        thermovis::test_support::skip(format_args!("skipping: no /proc to find FFprobe"));
+        return;
+    }
+    let sc = scene();
+    let v = encode(sc, "interrupt3", FFV1, FFV1_GRAY);
+    let out = sc.root.join("out_interrupt3");
+    let _ = std::fs::remove_dir_all(&out);
+    let stuck = sc.root.join("stuck-ffprobe.sh");
+    std::fs::write(&stuck, "#!/bin/sh\nexec sleep 60\n").unwrap();
+    std::fs::set_permissions(&stuck, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_thermovis"));
+    cmd.args([
+        "segment",
+        "--color-video",
+        s(&v[0]),
+        "--thermal-video",
+        s(&v[1]),
+        "--calib",
+        s(&sc.calib),
+        "--out",
+        s(&out),
+    ])
+    .env("THERMOVIS_FFPROBE", &stuck)
+    .stderr(std::process::Stdio::piped());
+    std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+    let child = cmd.spawn().unwrap();
+    let t0 = std::time::Instant::now();
+    while children_of(child.id()).is_empty() && t0.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert!(
+        !children_of(child.id()).is_empty(),
+        "the run never started FFprobe"
+    );
+    let kill = Command::new("kill")
+        .args(["-INT", "--", &format!("-{}", child.id())])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("interrupted while opening the inputs"),
+        "{err}"
+    );
+    assert!(!out.exists(), "{err}");
+}
