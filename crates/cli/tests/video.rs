@@ -490,20 +490,26 @@ fn sixteen_bit_thermal_video_is_read_at_16_bits() {
     }
 }
 
-#[test]
-fn ctrl_c_at_the_terminal_stops_a_video_run_as_interrupted() {
-    if skip_without_ffmpeg() {
-        return;
-    }
-    let sc = scene();
-    let v = encode(sc, "interrupt", FFV1, FFV1_GRAY);
-    let out = sc.root.join("out_interrupt");
+/// `segment` over the scene's lossless videos `name` into `out_<name>` (removed first), with
+/// `program` (an executable script: `#!/bin/sh` and `body`) standing in for the FFmpeg
+/// program that `env` names, and `extra` arguments; stderr piped. In a process group of its
+/// own, as a shell gives a foreground job: the terminal's Ctrl-C goes to every process in it.
+fn spawn_video_run(
+    sc: &Scene,
+    name: &str,
+    (env, body): (&str, &str),
+    extra: &[&str],
+) -> (std::process::Child, PathBuf) {
+    let v = encode(sc, name, FFV1, FFV1_GRAY);
+    let out = sc.root.join(format!("out_{name}"));
     let _ = std::fs::remove_dir_all(&out);
-    // FFmpeg reading at the videos' own rate (10 frames/s), so that the run mostly waits on
-    // it, as it does on a real-time source: the signal lands while FFmpeg is mid-stream.
-    let slow = sc.root.join("slow-ffmpeg.sh");
-    std::fs::write(&slow, "#!/bin/sh\nexec ffmpeg -re \"$@\"\n").unwrap();
-    std::fs::set_permissions(&slow, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
+    let program = sc.root.join(format!("{name}-{env}.sh"));
+    std::fs::write(&program, format!("#!/bin/sh\n{body}\n")).unwrap();
+    std::fs::set_permissions(
+        &program,
+        std::os::unix::fs::PermissionsExt::from_mode(0o755),
+    )
+    .unwrap();
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_thermovis"));
     cmd.args([
         "segment",
@@ -511,23 +517,45 @@ fn ctrl_c_at_the_terminal_stops_a_video_run_as_interrupted() {
         s(&v[0]),
         "--thermal-video",
         s(&v[1]),
-        "--calib",
-        s(&sc.calib),
-        "--out",
-        s(&out),
-        "--train-frames",
-        "20",
-        // FFmpeg writing the overlay and privacy videos too.
-        "--video-out",
-        "--privacy",
-        "fill",
     ])
-    .env("THERMOVIS_FFMPEG", &slow)
+    .args(["--calib", s(&sc.calib), "--out", s(&out)])
+    .args(extra)
+    .env(env, &program)
     .stderr(std::process::Stdio::piped());
-    // A group of its own, as a shell gives a foreground job: the terminal's Ctrl-C goes to
-    // every process in it, FFmpeg's included.
     std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
-    let child = cmd.spawn().unwrap();
+    (cmd.spawn().unwrap(), out)
+}
+
+/// Ctrl-C at the terminal: SIGINT to the whole process group `pid` leads.
+fn ctrl_c(pid: u32) {
+    let kill = Command::new("kill")
+        .args(["-INT", "--", &format!("-{pid}")])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+}
+
+/// Whether /proc is there to find a run's children; says so where not.
+fn skip_without_proc() -> bool {
+    let absent = !Path::new("/proc/self/stat").exists();
+    if absent {
+        thermovis::test_support::skip(format_args!("skipping: no /proc to find a run's children"));
+    }
+    absent
+}
+
+#[test]
+fn ctrl_c_at_the_terminal_stops_a_video_run_as_interrupted() {
+    if skip_without_ffmpeg() {
+        return;
+    }
+    let sc = scene();
+    // FFmpeg reading at the videos' own rate (10 frames/s), so that the run mostly waits on
+    // it, as it does on a real-time source: the signal lands while FFmpeg is mid-stream.
+    // FFmpeg writes the overlay and privacy videos too.
+    let slow = ("THERMOVIS_FFMPEG", "exec ffmpeg -re \"$@\"");
+    let extra = ["--train-frames", "20", "--video-out", "--privacy", "fill"];
+    let (child, out) = spawn_video_run(sc, "interrupt", slow, &extra);
     let stage = sc
         .root
         .join(format!(".out_interrupt.partial-{}", child.id()));
@@ -537,11 +565,7 @@ fn ctrl_c_at_the_terminal_stops_a_video_run_as_interrupted() {
     }
     assert!(stage.is_dir(), "the run never staged its outputs");
     std::thread::sleep(std::time::Duration::from_millis(500));
-    let kill = Command::new("kill")
-        .args(["-INT", "--", &format!("-{}", child.id())])
-        .status()
-        .unwrap();
-    assert!(kill.success());
+    ctrl_c(child.id());
     let o = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "{err}");
@@ -571,36 +595,11 @@ fn children_of(pid: u32) -> Vec<u32> {
 /// "FFmpeg" sleeps without sending a frame, so the first Ctrl-C cannot end the run.
 #[test]
 fn a_second_ctrl_c_exits_at_once_and_ends_ffmpeg() {
-    if skip_without_ffmpeg() {
+    if skip_without_ffmpeg() || skip_without_proc() {
         return;
     }
-    if !std::path::Path::new("/proc/self/stat").exists() {
-        thermovis::test_support::skip(format_args!("skipping: no /proc to find FFmpeg's children"));
-        return;
-    }
-    let sc = scene();
-    let v = encode(sc, "interrupt2", FFV1, FFV1_GRAY);
-    let out = sc.root.join("out_interrupt2");
-    let _ = std::fs::remove_dir_all(&out);
-    let stuck = sc.root.join("stuck-ffmpeg.sh");
-    std::fs::write(&stuck, "#!/bin/sh\nexec sleep 60\n").unwrap();
-    std::fs::set_permissions(&stuck, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_thermovis"));
-    cmd.args([
-        "segment",
-        "--color-video",
-        s(&v[0]),
-        "--thermal-video",
-        s(&v[1]),
-        "--calib",
-        s(&sc.calib),
-        "--out",
-        s(&out),
-    ])
-    .env("THERMOVIS_FFMPEG", &stuck)
-    .stderr(std::process::Stdio::piped());
-    std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
-    let mut child = cmd.spawn().unwrap();
+    let stuck = ("THERMOVIS_FFMPEG", "exec sleep 60");
+    let (mut child, _out) = spawn_video_run(scene(), "interrupt2", stuck, &[]);
     // Until both readers run and nothing else does (ffprobe, which runs in the run's own
     // group, would take the Ctrl-C itself).
     let comm = |p: &u32| std::fs::read_to_string(format!("/proc/{p}/comm")).unwrap_or_default();
@@ -614,11 +613,7 @@ fn a_second_ctrl_c_exits_at_once_and_ends_ffmpeg() {
     }
     assert_eq!(ffmpeg.len(), 2, "the run never started both readers");
     for _ in 0..2 {
-        let kill = Command::new("kill")
-            .args(["-INT", "--", &format!("-{}", child.id())])
-            .status()
-            .unwrap();
-        assert!(kill.success());
+        ctrl_c(child.id());
         std::thread::sleep(std::time::Duration::from_millis(200));
     }
     let t1 = std::time::Instant::now();
@@ -659,36 +654,11 @@ fn a_second_ctrl_c_exits_at_once_and_ends_ffmpeg() {
 /// the signal ends it too) is reported as an interruption, not as an unreadable video.
 #[test]
 fn ctrl_c_while_probing_is_reported_as_an_interruption() {
-    if skip_without_ffmpeg() {
+    if skip_without_ffmpeg() || skip_without_proc() {
         return;
     }
-    if !std::path::Path::new("/proc/self/stat").exists() {
-        thermovis::test_support::skip(format_args!("skipping: no /proc to find FFprobe"));
-        return;
-    }
-    let sc = scene();
-    let v = encode(sc, "interrupt3", FFV1, FFV1_GRAY);
-    let out = sc.root.join("out_interrupt3");
-    let _ = std::fs::remove_dir_all(&out);
-    let stuck = sc.root.join("stuck-ffprobe.sh");
-    std::fs::write(&stuck, "#!/bin/sh\nexec sleep 60\n").unwrap();
-    std::fs::set_permissions(&stuck, std::os::unix::fs::PermissionsExt::from_mode(0o755)).unwrap();
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_thermovis"));
-    cmd.args([
-        "segment",
-        "--color-video",
-        s(&v[0]),
-        "--thermal-video",
-        s(&v[1]),
-        "--calib",
-        s(&sc.calib),
-        "--out",
-        s(&out),
-    ])
-    .env("THERMOVIS_FFPROBE", &stuck)
-    .stderr(std::process::Stdio::piped());
-    std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
-    let child = cmd.spawn().unwrap();
+    let stuck = ("THERMOVIS_FFPROBE", "exec sleep 60");
+    let (child, out) = spawn_video_run(scene(), "interrupt3", stuck, &[]);
     let t0 = std::time::Instant::now();
     while children_of(child.id()).is_empty() && t0.elapsed().as_secs() < 60 {
         std::thread::sleep(std::time::Duration::from_millis(20));
@@ -697,11 +667,7 @@ fn ctrl_c_while_probing_is_reported_as_an_interruption() {
         !children_of(child.id()).is_empty(),
         "the run never started FFprobe"
     );
-    let kill = Command::new("kill")
-        .args(["-INT", "--", &format!("-{}", child.id())])
-        .status()
-        .unwrap();
-    assert!(kill.success());
+    ctrl_c(child.id());
     let o = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "{err}");
