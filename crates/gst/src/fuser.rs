@@ -297,14 +297,17 @@ impl<T> Fuser<T> {
         let codebook = CodebookModel::train(cfg.codebook, &cf)?;
         // As `segment` without background/: the stream's first frames may show people.
         let thermal = ThermalModel::train_for_scene(cfg.thermal, &tf, false)?;
-        self.pipeline = Some(Pipeline::new(
+        let mut pipeline = Pipeline::new(
             cfg.fusion,
             self.settings.method,
             geometry,
             codebook,
             thermal,
             self.settings.warp()?,
-        )?);
+        )?;
+        // Only the privacy rendering reads the support.
+        pipeline.set_privacy_support(self.settings.privacy.mode().is_some());
+        self.pipeline = Some(pipeline);
         held.into_iter()
             .map(|(c, t, tag)| self.process(c, t, tag))
             .collect()

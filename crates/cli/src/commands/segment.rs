@@ -657,6 +657,8 @@ pub fn run_stream(
         thermal,
         o.warp,
     )?;
+    // Only the privacy renderings read the support.
+    pipeline.set_privacy_support(o.privacy.is_some() || o.write_privacy_evidence);
     let replay: Vec<Frame> = if training.replay {
         training.frames
     } else {

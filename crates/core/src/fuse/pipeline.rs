@@ -898,6 +898,8 @@ pub struct Pipeline {
     edge_scratch: EdgeScratch,
     /// Per thermal pixel, the frames in a row it has been in the local thermal mask.
     warm_streak: Vec<u16>,
+    /// Whether [`FrameOutput::privacy_support`] is filled ([`Pipeline::set_privacy_support`]).
+    privacy_support: bool,
     /// The buffer of Algorithm 2's mask before the closing (cleared each frame; kept only for
     /// its allocation).
     joint: Mask,
@@ -970,7 +972,16 @@ impl Pipeline {
             edge_scratch: EdgeScratch::default(),
             warm_streak: vec![0; tw as usize * th as usize],
             joint: Mask::new(cw, ch),
+            privacy_support: true,
         })
+    }
+
+    /// Whether each frame fills [`FrameOutput::privacy_support`] (on by default). A caller
+    /// that renders no privacy turns it off: the support costs about 4.5 % of
+    /// [`Self::process_into`]'s instructions (callgrind, `whiteboard`), and nothing else reads
+    /// it. Off, the support stays empty and [`FrameOutput::privacy_evidence`] is the mask.
+    pub fn set_privacy_support(&mut self, on: bool) {
+        self.privacy_support = on;
     }
 
     /// Time spent per stage so far.
@@ -1630,7 +1641,7 @@ impl Pipeline {
                 let (x, y) = b.bbox.pixel_at(i);
                 out.set(x, y, true);
             }
-            if reaches_beyond {
+            if reaches_beyond && self.privacy_support {
                 for sp in &b.spans {
                     for x in sp.x0..=sp.x1 {
                         support.set(x, sp.y, true);
@@ -3291,6 +3302,30 @@ mod tests {
             (legs_in_mask as f64) < 0.5 * n as f64,
             "legs in the mask: {legs_in_mask} of {n}"
         );
+    }
+
+    /// With the privacy support off, the support stays empty and nothing else changes.
+    #[test]
+    fn privacy_support_off_leaves_the_rest_unchanged() {
+        let (mut on, mut off) = (pipeline(Method::Fused), pipeline(Method::Fused));
+        off.set_privacy_support(false);
+        let mut rng = Rng::new(9);
+        let mut support = 0;
+        for f in 0..10 {
+            let (c, t, _, _) = frame(&mut rng, 20 + 2 * f, -3);
+            let a = on
+                .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                .unwrap();
+            let b = off
+                .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                .unwrap();
+            support += a.privacy_support.count_foreground();
+            assert_eq!(b.privacy_support.count_foreground(), 0, "frame {f}");
+            assert_eq!(b.privacy_evidence(), *b.mask.as_gray(), "frame {f}");
+            assert_eq!((a.mask, a.color, a.thermal), (b.mask, b.color, b.thermal));
+            assert_eq!(a.objects, b.objects, "frame {f}");
+        }
+        assert!(support > 0, "the support is filled when on");
     }
 
     /// The thermal ring: a body's shaded outer column (the background's hue, a fifth darker,

@@ -199,21 +199,8 @@ impl Pipeline {
         self.thermal_tests(z, thermal.dimensions(), local_t, s);
         self.colour_tests(color, local_c, roi, rw, s);
 
-        // The privacy support (`FrameOutput::privacy_support`): the thermal camera's cleaned
-        // mask over the region, each pixel at the thermal pixel it maps to.
-        let ow = support.width() as usize;
-        let (tw, th) = local_t.dimensions();
-        let support_raw = support.as_raw_mut();
-        for yy in 0..rh {
-            let start = (roi[1] as usize + yy) * ow + roi[0] as usize;
-            let at = s.at_x[yy * rw..(yy + 1) * rw]
-                .iter()
-                .zip(&s.at_y[yy * rw..(yy + 1) * rw]);
-            for (o, (&tx, &ty)) in support_raw[start..start + rw].iter_mut().zip(at) {
-                if let (Some(ix), Some(iy)) = (round_index(tx, tw), round_index(ty, th)) {
-                    *o |= crate::mask::FG * local_t.get(ix, iy) as u8;
-                }
-            }
+        if self.privacy_support {
+            privacy_support(s, roi, local_t, support);
         }
         let fused = self.method == Method::Fused;
         let mut warmth = None;
@@ -1214,6 +1201,26 @@ fn pad_into(f: &[bool], w: usize, h: usize, out: &mut Vec<bool>) {
     out.resize(pw * (h + 2), false);
     for y in 0..h {
         out[(y + 1) * pw + 1..(y + 1) * pw + 1 + w].copy_from_slice(&f[y * w..(y + 1) * w]);
+    }
+}
+
+/// The privacy support (`FrameOutput::privacy_support`) over a region: the thermal
+/// camera's cleaned mask, each pixel at the thermal pixel it maps to.
+fn privacy_support(s: &RoiScratch, roi: [u32; 4], local_t: &Mask, support: &mut Mask) {
+    let (rw, rh) = ((roi[2] - roi[0]) as usize, (roi[3] - roi[1]) as usize);
+    let ow = support.width() as usize;
+    let (tw, th) = local_t.dimensions();
+    let support_raw = support.as_raw_mut();
+    for yy in 0..rh {
+        let start = (roi[1] as usize + yy) * ow + roi[0] as usize;
+        let at = s.at_x[yy * rw..(yy + 1) * rw]
+            .iter()
+            .zip(&s.at_y[yy * rw..(yy + 1) * rw]);
+        for (o, (&tx, &ty)) in support_raw[start..start + rw].iter_mut().zip(at) {
+            if let (Some(ix), Some(iy)) = (round_index(tx, tw), round_index(ty, th)) {
+                *o |= crate::mask::FG * local_t.get(ix, iy) as u8;
+            }
+        }
     }
 }
 
