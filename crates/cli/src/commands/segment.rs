@@ -599,9 +599,10 @@ impl<'a> Writer<'a> {
         }
         if let Some(mode) = self.o.privacy {
             let mut frame = f.color.clone();
-            let bg = pipeline.background_image();
+            // Only `remove` paints the background.
+            let bg = matches!(mode, PrivacyMode::Remove).then(|| pipeline.background_image());
             let hide = privacy_mask(&out.privacy_evidence(), self.o.privacy_margin);
-            apply_privacy(&mut frame, &hide, mode, Some(&bg))?;
+            apply_privacy(&mut frame, &hide, mode, bg.as_ref())?;
             write_png_staged(&self.dirs[3].join(&name), &frame)?;
             if let Some(fps) = self.s.video_fps {
                 if self.privacy_video.is_none() {

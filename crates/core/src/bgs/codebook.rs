@@ -53,7 +53,7 @@
 
 mod fused;
 
-use image::{GrayImage, Rgb, RgbImage};
+use image::{GrayImage, RgbImage};
 
 use super::{check_size, ByteReader, ByteWriter, Learning};
 use crate::mask::Mask;
@@ -483,6 +483,23 @@ fn fill_lanes(
             }
         }
     }
+}
+
+/// `c.round().clamp(0.0, 255.0) as u8`, bit for bit (NaN gives 0), without `f32::round`:
+/// the baseline x86-64 target has no rounding instruction, and the library call it makes
+/// instead was most of [`CodebookModel::background_image`]'s time. Clamped first (which
+/// commutes with rounding at these bounds), `c − trunc(c)` is exact, and rounding half away
+/// from zero is the truncation plus one where that fraction is at least a half.
+#[inline(always)]
+fn round_to_u8(c: f32) -> u8 {
+    // `max` takes 0 for NaN (where `clamp` would keep the NaN), so `c` is a number in
+    // [0, 255] from here.
+    #[allow(clippy::manual_clamp)]
+    let c = c.max(0.0).min(255.0);
+    // SAFETY: `c` is finite and in [0, 255], which i32 holds. (The checked `as` casts do not
+    // vectorise; this one does.)
+    let t = unsafe { c.to_int_unchecked::<i32>() };
+    (t + (c - t as f32 >= 0.5) as i32) as u8
 }
 
 fn norm(x: [f32; 3]) -> f32 {
@@ -1824,13 +1841,27 @@ impl CodebookModel {
     /// Background image: per pixel the colour of the most used background codeword
     /// (black where a pixel has none).
     pub fn background_image(&self) -> RgbImage {
-        let mut img = RgbImage::new(self.width, self.height);
-        for (x, y, px) in img.enumerate_pixels_mut() {
-            if let Some(v) = self.background_colour(x, y) {
-                *px = Rgb(v.map(|c| c.round().clamp(0.0, 255.0) as u8));
+        let n = self.pixels();
+        // Slot 0, the one codeword of most pixels, rounded plane by plane in loops the
+        // compiler vectorises; then interleaved, with the pixels of no codeword black and
+        // those of several their most used one.
+        let planes = self.hot.slot(0).map(|p| {
+            let mut o = vec![0u8; n];
+            for (o, &v) in o.iter_mut().zip(&p[..n]) {
+                *o = round_to_u8(v);
             }
+            o
+        });
+        let mut raw = vec![0u8; 3 * n];
+        let (r, g, b) = (&planes[0][..n], &planes[1][..n], &planes[2][..n]);
+        for (i, px) in raw.chunks_exact_mut(3).enumerate() {
+            px.copy_from_slice(&[r[i], g[i], b[i]]);
         }
-        img
+        for (i, _) in self.n_bg.iter().enumerate().filter(|(_, &k)| k != 1) {
+            let v = self.background_at(i).map_or([0; 3], |v| v.map(round_to_u8));
+            raw[3 * i..3 * i + 3].copy_from_slice(&v);
+        }
+        RgbImage::from_raw(self.width, self.height, raw).expect("three bytes a pixel")
     }
 
     /// Versioned binary form: magic "TVCB", version, width, height, config, learning flag,
@@ -1991,6 +2022,7 @@ impl CodebookModel {
 mod tests {
     use super::*;
     use crate::rng::Rng;
+    use image::Rgb;
 
     fn solid(w: u32, h: u32, c: [u8; 3]) -> RgbImage {
         RgbImage::from_pixel(w, h, Rgb(c))
@@ -2295,6 +2327,36 @@ mod tests {
     }
 
     /// Algorithm 2's shadow-like answer: the background's colour darker than the relaxed range,
+    /// [`round_to_u8`] is `round`, `clamp` and the cast: 256 floats either side of every
+    /// integer and every half from -2 to 258 (where rounding turns), a sample of every
+    /// 4 999th float below 258 of either sign, and the special values.
+    #[test]
+    fn round_to_u8_is_round_clamp_and_cast() {
+        let reference = |c: f32| c.round().clamp(0.0, 255.0) as u8;
+        let check = |c: f32| assert_eq!(round_to_u8(c), reference(c), "{c:e} ({:#x})", c.to_bits());
+        for k in -4..=516 {
+            let b = (k as f32 / 2.0).to_bits();
+            for d in 0..=256 {
+                check(f32::from_bits(b.wrapping_add(d)));
+                check(f32::from_bits(b.wrapping_sub(d)));
+            }
+        }
+        for b in (0..=258.0f32.to_bits()).step_by(4_999) {
+            check(f32::from_bits(b));
+            check(-f32::from_bits(b));
+        }
+        for c in [
+            f32::NAN,
+            -f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::MAX,
+            f32::MIN,
+        ] {
+            check(c);
+        }
+    }
+
     /// but not darker than `shadow_min_ratio` of it (dark clothing), and never another hue.
     #[test]
     fn shadow_like_has_a_brightness_floor() {
@@ -2346,6 +2408,41 @@ mod tests {
         for (got, want) in b.get_pixel(1, 1).0.iter().zip(bg) {
             assert!((*got as f64 - want).abs() <= 2.0);
         }
+    }
+
+    /// The background image is, per pixel, the most used background codeword's colour
+    /// rounded (`background_colour`), black where a pixel has none: on a model whose pixels
+    /// have one codeword, two (a colour that alternates with another, one of them seen more
+    /// often), and none.
+    #[test]
+    fn background_image_is_each_pixel_s_most_used_codeword() {
+        let frames: Vec<RgbImage> = (0..30)
+            .map(|t| {
+                RgbImage::from_fn(5, 3, |x, y| match (x, y) {
+                    // Two colours, the second on every third frame.
+                    (0, 0) if t % 3 == 2 => Rgb([30, 200, 40]),
+                    (0, 0) => Rgb([200, 30, 40]),
+                    // Two colours as often, and a colour that is half a step off integers.
+                    (1, 0) if t % 2 == 0 => Rgb([10, 20, 250]),
+                    (1, 0) => Rgb([250, 240, 10]),
+                    _ => Rgb([(40 * x + t % 2) as u8, (60 * y) as u8, 90]),
+                })
+            })
+            .collect();
+        let refs: Vec<ColorFrame> = frames.iter().map(|f| f.into()).collect();
+        let mut m = CodebookModel::train(CodebookConfig::default(), &refs).unwrap();
+        assert!(m.n_bg[0] >= 2 && m.n_bg[1] >= 2, "{:?}", &m.n_bg[..2]);
+        // A pixel with no background codeword at all.
+        m.n_bg[7] = 0;
+        let img = m.background_image();
+        for (x, y, px) in img.enumerate_pixels() {
+            let want = m
+                .background_colour(x, y)
+                .map_or([0; 3], |v| v.map(|c| c.round().clamp(0.0, 255.0) as u8));
+            assert_eq!(px.0, want, "{x},{y}");
+        }
+        assert_eq!(img.get_pixel(2, 1).0, [0; 3], "no codeword: black");
+        assert_eq!(img.get_pixel(0, 0).0, [200, 30, 40], "the more used of two");
     }
 
     #[test]
