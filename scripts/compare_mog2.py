@@ -9,6 +9,12 @@ thermal); MOG2 runs on the colour stream alone, the usual single-camera baseline
     cargo build --release -p thermovis-cli
     python3 scripts/compare_mog2.py [--frames 300] [--preset whiteboard] [--repeat 3]
 
+Each side is also timed on the background frames and the first frame alone: its fixed
+start-up (for MOG2 mostly the Python interpreter and the OpenCV import, about a quarter of a
+second; for thermovis training its models), and from that its cost per frame after start-up.
+The whole-process ratio grows with the frame count as MOG2's start-up is shared out; the
+per-frame ratio is the one a long run approaches (on frames like these).
+
 Prints a table and writes nothing outside a temporary folder.
 """
 import argparse
@@ -70,21 +76,37 @@ def main():
         worker = os.path.join(tmp, "mog2.py")
         with open(worker, "w") as f:
             f.write(MOG2_WORKER)
-        rows = {"thermovis segment (fused, both streams)": [], "OpenCV MOG2 (colour only)": []}
+        # The start-up sequence: the same background frames and only the first frame.
+        first = os.path.join(tmp, "first")
+        shutil.copytree(os.path.join(seq, "background"), os.path.join(first, "background"))
+        for stream in ("color", "thermal"):
+            os.makedirs(os.path.join(first, stream))
+            name = sorted(os.listdir(os.path.join(seq, stream)))[0]
+            shutil.copy(os.path.join(seq, stream, name), os.path.join(first, stream, name))
+        sides = {
+            "thermovis segment (fused, both streams)":
+                lambda s, out: [tv, "--quiet", "segment", s, "--calib", calib, "--out", out],
+            "OpenCV MOG2 (colour only)": lambda s, out: [sys.executable, worker, s, out],
+        }
+        rows = {k: ([], []) for k in sides}
+        # Interleaved, so that the machine's drifts in speed fall on both sides alike.
         for k in range(a.repeat):
-            out = os.path.join(tmp, f"tv{k}")
-            rows["thermovis segment (fused, both streams)"].append(timed(
-                one_core + [tv, "--quiet", "segment", seq, "--calib", calib, "--out", out], env))
-            rows["OpenCV MOG2 (colour only)"].append(timed(
-                one_core + [sys.executable, worker, seq, os.path.join(tmp, f"mog{k}")], env))
+            for j, (name, cmd) in enumerate(sides.items()):
+                full, start = rows[name]
+                full.append(timed(one_core + cmd(seq, os.path.join(tmp, f"full{j}_{k}")), env))
+                start.append(timed(one_core + cmd(first, os.path.join(tmp, f"first{j}_{k}")), env))
         n = a.frames
         print(f"{a.preset}, {n} frames (plus the background frames), one core, best of {a.repeat}")
-        print(f"{'':42} {'seconds':>8} {'frames/s':>9}")
-        best = {k: min(v) for k, v in rows.items()}
-        for k, s in best.items():
-            print(f"{k:42} {s:8.2f} {n / s:9.1f}")
-        tv_s, cv_s = best.values()
-        print(f"thermovis is {cv_s / tv_s:.2f}x the speed of MOG2")
+        print(f"{'':42} {'seconds':>8} {'frames/s':>9} {'start-up s':>11} {'ms/frame after':>15}")
+        best = {}
+        for name, (full, start) in rows.items():
+            t, t0 = min(full), min(start)
+            per = (t - t0) / max(n - 1, 1)
+            best[name] = (t, per)
+            print(f"{name:42} {t:8.2f} {n / t:9.1f} {t0:11.3f} {1e3 * per:15.3f}")
+        (tv_s, tv_per), (cv_s, cv_per) = best.values()
+        print(f"thermovis is {cv_s / tv_s:.2f}x the speed of MOG2 (whole processes), "
+              f"{cv_per / tv_per:.2f}x per frame after start-up")
 
 
 if __name__ == "__main__":
