@@ -2326,14 +2326,15 @@ mod tests {
         assert!((hi2.sqrt() - 120.0).abs() < 1e-3);
     }
 
-    /// Algorithm 2's shadow-like answer: the background's colour darker than the relaxed range,
     /// [`round_to_u8`] is `round`, `clamp` and the cast: 256 floats either side of every
     /// integer and every half from -2 to 258 (where rounding turns), a sample of every
     /// 4 999th float below 258 of either sign, and the special values.
     #[test]
     fn round_to_u8_is_round_clamp_and_cast() {
         let reference = |c: f32| c.round().clamp(0.0, 255.0) as u8;
-        let check = |c: f32| assert_eq!(round_to_u8(c), reference(c), "{c:e} ({:#x})", c.to_bits());
+        let check = |c: f32| {
+            assert_eq!(round_to_u8(c), reference(c), "{c:e} ({:#x})", c.to_bits());
+        };
         for k in -4..=516 {
             let b = (k as f32 / 2.0).to_bits();
             for d in 0..=256 {
@@ -2357,6 +2358,7 @@ mod tests {
         }
     }
 
+    /// Algorithm 2's shadow-like answer: the background's colour darker than the relaxed range,
     /// but not darker than `shadow_min_ratio` of it (dark clothing), and never another hue.
     #[test]
     fn shadow_like_has_a_brightness_floor() {

@@ -476,26 +476,37 @@ mod tests {
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(96))]
         /// The privacy mask equals the reference's on masks of random rectangles, rings
-        /// (holes), rings open on one side (pockets, not holes) and specks, from a pixel to wider and taller than the gap bounds (64 and
-        /// 192), with margins from none to past the morphology's largest square.
+        /// (holes), rings open on one side (pockets, not holes), outlines broken on every side
+        /// (no hole, but gaps both ways: the gap rule) and specks, from a pixel to wider and
+        /// taller than the gap bounds (64 and 192), with margins from none to past the
+        /// morphology's largest square.
         #[test]
         fn the_privacy_mask_is_the_reference_s(
             w in 1u32..260,
             h in 1u32..280,
-            rects in proptest::collection::vec((0u32..260, 0u32..280, 1u32..90, 1u32..210, 0u8..6), 0..6),
-            specks in proptest::collection::vec((0u32..260, 0u32..280), 0..40),
-            margin in 0u32..10,
+            rects in proptest::collection::vec(
+                (0.0..1.0f64, 0.0..1.0f64, 1u32..90, 1u32..210, 0u8..7),
+                0..6,
+            ),
+            specks in proptest::collection::vec((0.0..1.0f64, 0.0..1.0f64), 0..40),
+            margin in proptest::prop_oneof![0u32..10, MAX_RADIUS - 2..MAX_RADIUS + 8],
         ) {
+            let at = |f: f64, n: u32| ((f * n as f64) as u32).min(n - 1);
             let mut mask = GrayImage::new(w, h);
-            for (x, y, rw, rh, shape) in rects {
+            for (fx, fy, rw, rh, shape) in rects {
+                let (x, y) = (at(fx, w), at(fy, h));
                 let (x1, y1) = ((x + rw).min(w), (y + rh).min(h));
+                let (mx, my) = ((x + x1) / 2, (y + y1) / 2);
                 for yy in y..y1 {
                     for xx in x..x1 {
-                        // Filled, a ring (a hole), or a ring open on one side (a pocket).
                         let sides = [xx == x, yy == y, xx + 1 == x1, yy + 1 == y1];
                         let on = match shape {
                             0 => true,
+                            // A ring (a hole).
                             1 => sides.iter().any(|&v| v),
+                            // The outline with the middle pixel of each side missing.
+                            6 => sides.iter().any(|&v| v) && xx != mx && yy != my,
+                            // A ring open on one side (a pocket).
                             open => sides
                                 .iter()
                                 .enumerate()
@@ -507,10 +518,8 @@ mod tests {
                     }
                 }
             }
-            for (x, y) in specks {
-                if x < w && y < h {
-                    mask.put_pixel(x, y, Luma([255]));
-                }
+            for (fx, fy) in specks {
+                mask.put_pixel(at(fx, w), at(fy, h), Luma([255]));
             }
             let fast = privacy_mask(&mask, margin);
             let reference = privacy_mask_reference(&mask, margin);
