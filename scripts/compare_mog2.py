@@ -78,7 +78,9 @@ def main():
             f.write(MOG2_WORKER)
         # The start-up sequence: the same background frames and only the first frame.
         first = os.path.join(tmp, "first")
-        shutil.copytree(os.path.join(seq, "background"), os.path.join(first, "background"))
+        os.makedirs(first)
+        if os.path.isdir(os.path.join(seq, "background")):
+            shutil.copytree(os.path.join(seq, "background"), os.path.join(first, "background"))
         for stream in ("color", "thermal"):
             os.makedirs(os.path.join(first, stream))
             name = sorted(os.listdir(os.path.join(seq, stream)))[0]
@@ -105,8 +107,10 @@ def main():
             best[name] = (t, per)
             print(f"{name:42} {t:8.2f} {n / t:9.1f} {t0:11.3f} {1e3 * per:15.3f}")
         (tv_s, tv_per), (cv_s, cv_per) = best.values()
+        # With one frame, or timings within the noise, there is no cost a frame to compare.
+        per = f"{cv_per / tv_per:.2f}x" if n > 1 and tv_per > 0 and cv_per > 0 else "-"
         print(f"thermovis is {cv_s / tv_s:.2f}x the speed of MOG2 (whole processes), "
-              f"{cv_per / tv_per:.2f}x per frame after start-up")
+              f"{per} per frame after start-up")
 
 
 if __name__ == "__main__":
