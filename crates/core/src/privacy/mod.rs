@@ -156,9 +156,13 @@ pub fn privacy_mask(mask: &GrayImage, margin_px: u32) -> GrayImage {
             *v = 255 * f as u8;
         }
     }
-    // Grown by a square window: the blobs' morphology, in steps of at most its largest
-    // element (squares compose: a square of radius a, then b, is one of radius a + b).
-    let mut grown = Mask::from_gray_threshold(out);
+    grown_by(Mask::from_gray_threshold(out), margin_px).into_gray()
+}
+
+/// `mask` grown by a square window of radius `margin_px`: the blobs' morphology, in steps of
+/// at most its largest element (squares compose: a square of radius a, then b, is one of
+/// radius a + b).
+fn grown_by(mut grown: Mask, margin_px: u32) -> Mask {
     let mut left = margin_px;
     while left > 0 {
         let r = left.min(MAX_RADIUS);
@@ -169,7 +173,7 @@ pub fn privacy_mask(mask: &GrayImage, margin_px: u32) -> GrayImage {
         grown = next;
         left -= r;
     }
-    grown.into_gray()
+    grown
 }
 
 /// The box `[x0, y0, x1, y1)` of a mask's non-zero pixels; `None` where it has none.
@@ -365,7 +369,8 @@ mod tests {
     use image::{Luma, Rgb};
 
     /// [`privacy_mask`] as first written (a flood fill from the image border over every
-    /// pixel, the gaps over whole rows and columns), which the box-and-runs version must equal.
+    /// pixel, the gaps over whole rows and columns), which the box-and-runs version must
+    /// equal; only the margin's growth is shared.
     fn privacy_mask_reference(mask: &GrayImage, margin_px: u32) -> GrayImage {
         let (w, h) = (mask.width() as usize, mask.height() as usize);
         if w == 0 || h == 0 {
@@ -444,20 +449,8 @@ mod tests {
             filled.iter().map(|&v| if v { 255 } else { 0 }).collect(),
         )
         .expect("the buffer has the mask's size");
-        // Grown by a square window: the blobs' morphology, in steps of at most its largest
-        // element (squares compose: a square of radius a, then b, is one of radius a + b).
-        let mut grown = Mask::from_gray_threshold(filled);
-        let mut left = margin_px;
-        while left > 0 {
-            let r = left.min(MAX_RADIUS);
-            let mut next = Mask::new(grown.width(), grown.height());
-            Morphology::new(StructuringElement::Square(r))
-                .and_then(|mut m| m.dilate(&grown, &mut next))
-                .expect("a square of at most MAX_RADIUS on a mask of the mask's own size");
-            grown = next;
-            left -= r;
-        }
-        grown.into_gray()
+        // The growth is the one thing unchanged, and shared.
+        grown_by(Mask::from_gray_threshold(filled), margin_px).into_gray()
     }
 
     fn scene() -> (RgbImage, GrayImage, RgbImage) {
