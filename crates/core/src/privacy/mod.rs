@@ -292,48 +292,113 @@ fn column_gaps(f: &[bool], w: usize, h: usize, max_gap: usize) -> Vec<bool> {
     out
 }
 
+/// Three box-filter passes of radius `r` each way (edges clamp). Written by hand for speed and
+/// checked against the plain version it replaced (the tests keep it): the vertical passes run
+/// along the rows with a running sum per column, and each window's mean comes from a table,
+/// where a division per byte made `--privacy blur` cost 45 M instructions a 320×240 frame.
+/// The sums are integers, so the order they are taken in changes nothing.
 fn box_blur3(img: &RgbImage, r: u32) -> RgbImage {
-    let mut a = img.clone();
-    for _ in 0..3 {
-        a = box_blur_pass(&a, r, true);
-        a = box_blur_pass(&a, r, false);
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    if w == 0 || h == 0 {
+        return img.clone();
     }
-    a
+    let mean = WindowMean::new(r);
+    let mut a = img.as_raw().clone();
+    let mut b = vec![0u8; a.len()];
+    let mut sums = vec![0u32; 3 * w];
+    for _ in 0..3 {
+        blur_rows(&a, &mut b, w, r, &mean);
+        blur_columns(&b, &mut a, (w, h), r, &mean, &mut sums);
+    }
+    RgbImage::from_raw(w as u32, h as u32, a).expect("the image's own size")
 }
 
-/// One separable box-filter pass with a running sum (edges clamp).
-fn box_blur_pass(img: &RgbImage, r: u32, horizontal: bool) -> RgbImage {
-    let (w, h) = img.dimensions();
-    let (n_lines, len) = if horizontal { (h, w) } else { (w, h) };
-    let mut out = RgbImage::new(w, h);
-    let src = img.as_raw();
-    let idx = |line: u32, k: u32| -> usize {
-        let (x, y) = if horizontal { (k, line) } else { (line, k) };
-        3 * (y as usize * w as usize + x as usize)
-    };
+/// The rounded mean `(sum + win / 2) / win` of a window of `win = 2r + 1` bytes: from a table
+/// of every possible sum where that is small, else by division.
+struct WindowMean {
+    win: u32,
+    table: Vec<u8>,
+}
+
+impl WindowMean {
+    /// Windows up to this many pixels use the table (at most 255 × this + 1 bytes).
+    const MAX_TABLE_WINDOW: u32 = 4097;
+
+    fn new(r: u32) -> Self {
+        let win = 2 * r + 1;
+        let table = if win <= Self::MAX_TABLE_WINDOW {
+            (0..=255 * win)
+                .map(|s| ((s + win / 2) / win) as u8)
+                .collect()
+        } else {
+            Vec::new()
+        };
+        WindowMean { win, table }
+    }
+
+    #[inline(always)]
+    fn of(&self, sum: u32) -> u8 {
+        match self.table.get(sum as usize) {
+            Some(&m) => m,
+            None => ((sum + self.win / 2) / self.win) as u8,
+        }
+    }
+}
+
+/// One horizontal pass: along each row, a running sum over the window (edges clamp).
+fn blur_rows(src: &[u8], dst: &mut [u8], w: usize, r: u32, mean: &WindowMean) {
     let r = r as i64;
-    let win = (2 * r + 1) as u32;
-    for line in 0..n_lines {
-        let at = |k: i64| idx(line, k.clamp(0, len as i64 - 1) as u32);
+    let at = |k: i64| 3 * k.clamp(0, w as i64 - 1) as usize;
+    for (s, d) in src.chunks_exact(3 * w).zip(dst.chunks_exact_mut(3 * w)) {
         let mut sum = [0u32; 3];
         for k in -r..=r {
             let i = at(k);
             for c in 0..3 {
-                sum[c] += src[i + c] as u32;
+                sum[c] += s[i + c] as u32;
             }
         }
-        for k in 0..len as i64 {
-            let o = idx(line, k as u32);
+        for (k, o) in d.chunks_exact_mut(3).enumerate() {
             for c in 0..3 {
-                out.as_mut()[o + c] = ((sum[c] + win / 2) / win) as u8;
+                o[c] = mean.of(sum[c]);
             }
-            let (add, sub) = (at(k + r + 1), at(k - r));
+            let (add, sub) = (at(k as i64 + r + 1), at(k as i64 - r));
             for c in 0..3 {
-                sum[c] = sum[c] + src[add + c] as u32 - src[sub + c] as u32;
+                sum[c] = sum[c] + s[add + c] as u32 - s[sub + c] as u32;
             }
         }
     }
-    out
+}
+
+/// One vertical pass, row by row: a running sum per column over the window of rows (edges
+/// clamp), so the image is read in its memory order.
+fn blur_columns(
+    src: &[u8],
+    dst: &mut [u8],
+    (w, h): (usize, usize),
+    r: u32,
+    mean: &WindowMean,
+    sums: &mut [u32],
+) {
+    let r = r as i64;
+    let row = |y: i64| {
+        let y = y.clamp(0, h as i64 - 1) as usize;
+        &src[3 * w * y..3 * w * (y + 1)]
+    };
+    sums.fill(0);
+    for k in -r..=r {
+        for (s, &v) in sums.iter_mut().zip(row(k)) {
+            *s += v as u32;
+        }
+    }
+    for (y, d) in dst.chunks_exact_mut(3 * w).enumerate() {
+        for (o, &s) in d.iter_mut().zip(sums.iter()) {
+            *o = mean.of(s);
+        }
+        let (add, sub) = (row(y as i64 + r + 1), row(y as i64 - r));
+        for ((s, &a), &b) in sums.iter_mut().zip(add).zip(sub) {
+            *s = *s + a as u32 - b as u32;
+        }
+    }
 }
 
 fn pixelate(img: &RgbImage, block: u32) -> RgbImage {
@@ -453,6 +518,52 @@ mod tests {
         grown_by(Mask::from_gray_threshold(filled), margin_px).into_gray()
     }
 
+    /// The box blur as first written (a division per byte, columns read across rows), which
+    /// [`box_blur3`] must equal.
+    fn box_blur3_reference(img: &RgbImage, r: u32) -> RgbImage {
+        let mut a = img.clone();
+        for _ in 0..3 {
+            a = box_blur_pass_reference(&a, r, true);
+            a = box_blur_pass_reference(&a, r, false);
+        }
+        a
+    }
+
+    /// One separable box-filter pass with a running sum (edges clamp).
+    fn box_blur_pass_reference(img: &RgbImage, r: u32, horizontal: bool) -> RgbImage {
+        let (w, h) = img.dimensions();
+        let (n_lines, len) = if horizontal { (h, w) } else { (w, h) };
+        let mut out = RgbImage::new(w, h);
+        let src = img.as_raw();
+        let idx = |line: u32, k: u32| -> usize {
+            let (x, y) = if horizontal { (k, line) } else { (line, k) };
+            3 * (y as usize * w as usize + x as usize)
+        };
+        let r = r as i64;
+        let win = (2 * r + 1) as u32;
+        for line in 0..n_lines {
+            let at = |k: i64| idx(line, k.clamp(0, len as i64 - 1) as u32);
+            let mut sum = [0u32; 3];
+            for k in -r..=r {
+                let i = at(k);
+                for c in 0..3 {
+                    sum[c] += src[i + c] as u32;
+                }
+            }
+            for k in 0..len as i64 {
+                let o = idx(line, k as u32);
+                for c in 0..3 {
+                    out.as_mut()[o + c] = ((sum[c] + win / 2) / win) as u8;
+                }
+                let (add, sub) = (at(k + r + 1), at(k - r));
+                for c in 0..3 {
+                    sum[c] = sum[c] + src[add + c] as u32 - src[sub + c] as u32;
+                }
+            }
+        }
+        out
+    }
+
     fn scene() -> (RgbImage, GrayImage, RgbImage) {
         let frame = RgbImage::from_fn(16, 12, |x, y| Rgb([(x * 15) as u8, (y * 20) as u8, 77]));
         let mask = GrayImage::from_fn(16, 12, |x, y| {
@@ -517,6 +628,31 @@ mod tests {
             let fast = privacy_mask(&mask, margin);
             let reference = privacy_mask_reference(&mask, margin);
             proptest::prop_assert!(fast == reference, "{w}x{h}, margin {margin}");
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        /// The box blur equals the reference's on random images from a pixel to 60 × 50,
+        /// with radii from 1 to past the image's size, and one radius past the table's.
+        #[test]
+        fn the_box_blur_is_the_reference_s(
+            w in 1u32..60,
+            h in 1u32..50,
+            seed in proptest::prelude::any::<u64>(),
+            r in proptest::prop_oneof![1u32..80, proptest::strategy::Just(WindowMean::MAX_TABLE_WINDOW / 2 + 1)],
+        ) {
+            let mut state = seed | 1;
+            let img = RgbImage::from_fn(w, h, |_, _| {
+                let mut byte = || {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    (state >> 56) as u8
+                };
+                Rgb([byte(), byte(), byte()])
+            });
+            proptest::prop_assert!(box_blur3(&img, r) == box_blur3_reference(&img, r), "{w}x{h}, r {r}");
         }
     }
 
