@@ -69,6 +69,12 @@ pub fn apply_privacy(
             check_size("background image", bg.width(), bg.height(), frame)?;
             None
         }
+        PrivacyMode::Blur { radius } if radius > MAX_BLUR_RADIUS => {
+            return Err(Error::invalid(
+                "privacy blur radius",
+                format!("{radius} px is more than the {MAX_BLUR_RADIUS} px allowed"),
+            ));
+        }
         PrivacyMode::Blur { radius } => Some(box_blur3(frame, radius.max(1))),
         PrivacyMode::Pixelate { block } => Some(pixelate(frame, block.max(2))),
     };
@@ -292,12 +298,14 @@ fn column_gaps(f: &[bool], w: usize, h: usize, max_gap: usize) -> Vec<bool> {
     out
 }
 
-/// Three box-filter passes of radius `r` each way (edges clamp). Written by hand for speed and
-/// checked against the plain version it replaced (the tests keep it): the vertical passes run
-/// along the rows with a running sum per column, and each window's mean comes from a table,
-/// where a division per byte made `--privacy blur` cost 45 M instructions a 320×240 frame.
-/// The sums are integers, so the order they are taken in changes nothing.
+/// Three box-filter passes of radius `r` (at most [`MAX_BLUR_RADIUS`]) each way (edges clamp).
+/// Written by hand for speed and checked against the plain version it replaced (the tests
+/// keep it): the vertical passes run along the rows with a running sum per column, and each
+/// window's mean comes from a table, where a division per byte made `--privacy blur` cost
+/// 45 M instructions a 320×240 frame. The sums are integers, so the order they are taken in
+/// changes nothing.
 fn box_blur3(img: &RgbImage, r: u32) -> RgbImage {
+    debug_assert!(r <= MAX_BLUR_RADIUS, "apply_privacy checks the radius");
     let (w, h) = (img.width() as usize, img.height() as usize);
     if w == 0 || h == 0 {
         return img.clone();
@@ -313,35 +321,28 @@ fn box_blur3(img: &RgbImage, r: u32) -> RgbImage {
     RgbImage::from_raw(w as u32, h as u32, a).expect("the image's own size")
 }
 
-/// The rounded mean `(sum + win / 2) / win` of a window of `win = 2r + 1` bytes: from a table
-/// of every possible sum where that is small, else by division.
-struct WindowMean {
-    win: u32,
-    table: Vec<u8>,
-}
+/// The largest radius [`PrivacyMode::Blur`] takes (a window of 4 097 pixels, far past any
+/// face): larger ones are an error, not hours of summing.
+pub const MAX_BLUR_RADIUS: u32 = 2048;
+
+/// The rounded mean `(sum + win / 2) / win` of a window of `win = 2r + 1` samples (one
+/// channel's values), from a table of every possible sum (at most 255 × 4 097 + 1 bytes).
+struct WindowMean(Vec<u8>);
 
 impl WindowMean {
-    /// Windows up to this many pixels use the table (at most 255 × this + 1 bytes).
-    const MAX_TABLE_WINDOW: u32 = 4097;
-
     fn new(r: u32) -> Self {
-        let win = 2 * r + 1;
-        let table = if win <= Self::MAX_TABLE_WINDOW {
+        let win = 2 * r.min(MAX_BLUR_RADIUS) + 1;
+        WindowMean(
             (0..=255 * win)
                 .map(|s| ((s + win / 2) / win) as u8)
-                .collect()
-        } else {
-            Vec::new()
-        };
-        WindowMean { win, table }
+                .collect(),
+        )
     }
 
+    /// The mean of a window's sum (at most 255 × the window, which the table holds).
     #[inline(always)]
     fn of(&self, sum: u32) -> u8 {
-        match self.table.get(sum as usize) {
-            Some(&m) => m,
-            None => ((sum + self.win / 2) / self.win) as u8,
-        }
+        self.0[sum as usize]
     }
 }
 
@@ -633,14 +634,14 @@ mod tests {
 
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
-        /// The box blur equals the reference's on random images from a pixel to 60 × 50,
-        /// with radii from 1 to past the image's size, and one radius past the table's.
+        /// The box blur equals the reference's on random images from a pixel to 59 × 49,
+        /// with radii from 1 to past the image's size, and the largest radius allowed.
         #[test]
-        fn the_box_blur_is_the_reference_s(
+        fn box_blur3_matches_the_reference(
             w in 1u32..60,
             h in 1u32..50,
             seed in proptest::prelude::any::<u64>(),
-            r in proptest::prop_oneof![1u32..80, proptest::strategy::Just(WindowMean::MAX_TABLE_WINDOW / 2 + 1)],
+            r in proptest::prop_oneof![1u32..80, proptest::strategy::Just(MAX_BLUR_RADIUS)],
         ) {
             let mut state = seed | 1;
             let img = RgbImage::from_fn(w, h, |_, _| {
@@ -654,6 +655,37 @@ mod tests {
             });
             proptest::prop_assert!(box_blur3(&img, r) == box_blur3_reference(&img, r), "{w}x{h}, r {r}");
         }
+    }
+
+    /// Images one pixel wide, high or both, blurred with small radii and the largest allowed,
+    /// equal the reference's; a larger radius is an error naming it, and leaves the frame.
+    #[test]
+    fn box_blur3_on_thin_images_and_the_radius_bound() {
+        for (w, h) in [(1, 1), (1, 7), (7, 1)] {
+            let img =
+                RgbImage::from_fn(w, h, |x, y| Rgb([(40 * x + 3) as u8, (30 * y) as u8, 200]));
+            for r in [1, 5, MAX_BLUR_RADIUS] {
+                assert_eq!(
+                    box_blur3(&img, r),
+                    box_blur3_reference(&img, r),
+                    "{w}x{h}, r {r}"
+                );
+            }
+        }
+        let (mut frame, mask, _) = scene();
+        let before = frame.clone();
+        let e = apply_privacy(
+            &mut frame,
+            &mask,
+            PrivacyMode::Blur {
+                radius: MAX_BLUR_RADIUS + 1,
+            },
+            None,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("blur radius") && e.contains("2049"), "{e}");
+        assert_eq!(frame, before);
     }
 
     /// A ring open on one side, in each of the four directions: its pocket reaches the
