@@ -27,7 +27,8 @@ pub enum PrivacyMode {
     Fill { color: [u8; 3] },
     /// The background image painted over the person.
     Remove,
-    /// A box blur of this radius applied three times (close to a Gaussian of σ ≈ radius).
+    /// A box blur of this radius applied three times (close to a Gaussian of σ ≈ radius); at
+    /// most [`MAX_BLUR_RADIUS`], which `apply_privacy` enforces.
     Blur { radius: u32 },
     /// Blocks of this size each replaced by their mean colour.
     Pixelate { block: u32 },
