@@ -9,17 +9,16 @@
 //!   without `background/`. Then every held pair is processed and emitted, so the output has one
 //!   frame per input pair, the training frames included, only later.
 //! - Privacy: the colour frame with the privacy mask of the frame's privacy evidence hidden
-//!   (`FrameOutput::privacy_evidence`, the fused mask with each object's thermal support;
-//!   `privacy_mask` fills its holes and grows it by the CLI's default margin; then
-//!   `apply_privacy`), as `segment --privacy` hides, or the frame unchanged for
-//!   [`PrivacyChoice::None`].
+//!   (`Pipeline::hide_people`: `FrameOutput::privacy_evidence`, the fused mask with each
+//!   object's thermal support, its holes filled and grown by the CLI's default margin), as
+//!   `segment --privacy` hides, or the frame unchanged for [`PrivacyChoice::None`].
 
 use image::{GrayImage, RgbImage};
 use thermovis::bgs::{CodebookModel, ColorFrame, Gray16Image, ThermalFrame, ThermalModel};
 use thermovis::calib::Calibration;
 use thermovis::fuse::{Method, ObjectReport, Pipeline, PipelineConfig, RigGeometry};
 use thermovis::geom::{ColorPx, Homography, ThermalPx};
-use thermovis::privacy::{apply_privacy, privacy_mask, PrivacyMode, DEFAULT_PRIVACY_MARGIN_PX};
+use thermovis::privacy::{PrivacyMode, DEFAULT_PRIVACY_MARGIN_PX};
 use thermovis::{Error, Mask, Result};
 
 /// Default number of pairs the background models are trained on (the CLI's `--train-frames`).
@@ -321,9 +320,7 @@ impl<T> Fuser<T> {
         let out = pipeline.process(ColorFrame::Rgb(&color), thermal.as_frame())?;
         let mut video = color;
         if let Some(mode) = self.settings.privacy.mode() {
-            let bg = matches!(mode, PrivacyMode::Remove).then(|| pipeline.background_image());
-            let hide = privacy_mask(&out.privacy_evidence(), DEFAULT_PRIVACY_MARGIN_PX);
-            apply_privacy(&mut video, &hide, mode, bg.as_ref())?;
+            pipeline.hide_people(&mut video, &out, mode, DEFAULT_PRIVACY_MARGIN_PX)?;
         }
         let frame = self.frames;
         self.frames += 1;

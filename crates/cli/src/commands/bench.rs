@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use std::time::Instant;
 use thermovis::bgs::ColorFrame;
 use thermovis::fuse::{FrameOutput, Method, Pipeline, PipelineConfig, RigGeometry};
-use thermovis::privacy::{apply_privacy, privacy_mask, PrivacyMode, DEFAULT_PRIVACY_MARGIN_PX};
+use thermovis::privacy::{PrivacyMode, DEFAULT_PRIVACY_MARGIN_PX};
 use thermovis_sim::scene::{preset, train_models, RenderedFrame};
 use thermovis_sim::true_calib::true_calibration;
 
@@ -102,8 +102,12 @@ fn one_thread(
         p.process_into(ColorFrame::Rgb(&f.color), f.thermal.as_frame(), &mut out)?;
         let t = Instant::now();
         let mut frame = f.color.clone();
-        let hide = privacy_mask(&out.privacy_evidence(), DEFAULT_PRIVACY_MARGIN_PX);
-        apply_privacy(&mut frame, &hide, PrivacyMode::default(), None)?;
+        p.hide_people(
+            &mut frame,
+            &out,
+            PrivacyMode::default(),
+            DEFAULT_PRIVACY_MARGIN_PX,
+        )?;
         privacy += t.elapsed();
     }
     let total = started.elapsed() - privacy;

@@ -17,7 +17,7 @@ use std::time::Instant;
 use thermovis::bgs::{CodebookModel, ColorFrame, ThermalFrame, ThermalModel};
 use thermovis::eval::mask_overlay;
 use thermovis::fuse::{FrameOutput, Method, Pipeline, PipelineConfig, RigGeometry};
-use thermovis::privacy::{apply_privacy, privacy_mask, PrivacyMode};
+use thermovis::privacy::PrivacyMode;
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 pub enum MethodArg {
@@ -95,9 +95,9 @@ pub struct Args {
     /// With --privacy: the hidden region is the mask together with (for the fused and
     /// thermal methods) each object's thermal foreground (a limb colour lost is still warm)
     /// and (fused) any colour blob past the thermal camera's edge that thermal cannot rule
-    /// out, its holes (and the short gaps
-    /// between its pixels along both a row and a column) filled, grown by this many pixels,
-    /// since a segmentation's edge is uncertain by a pixel or two. 0 still fills the holes.
+    /// out, its holes (and the short gaps between its pixels along both a row and a column)
+    /// filled, grown by this many pixels, since a segmentation's edge is uncertain by a pixel
+    /// or two. 0 still fills the holes.
     #[arg(long, default_value_t = thermovis::privacy::DEFAULT_PRIVACY_MARGIN_PX)]
     pub privacy_margin: u32,
     /// Frames used to train the background models when there is no background/ folder
@@ -599,10 +599,7 @@ impl<'a> Writer<'a> {
         }
         if let Some(mode) = self.o.privacy {
             let mut frame = f.color.clone();
-            // Only `remove` paints the background.
-            let bg = matches!(mode, PrivacyMode::Remove).then(|| pipeline.background_image());
-            let hide = privacy_mask(&out.privacy_evidence(), self.o.privacy_margin);
-            apply_privacy(&mut frame, &hide, mode, bg.as_ref())?;
+            pipeline.hide_people(&mut frame, out, mode, self.o.privacy_margin)?;
             write_png_staged(&self.dirs[3].join(&name), &frame)?;
             if let Some(fps) = self.s.video_fps {
                 if self.privacy_video.is_none() {

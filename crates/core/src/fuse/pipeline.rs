@@ -54,6 +54,7 @@ use crate::bgs::{CodebookModel, ColorFrame, ThermalFrame, ThermalModel};
 use crate::blobs::{Blob, BlobConfig, BlobExtractor, Morphology, StructuringElement};
 use crate::geom::{ColorPx, Homography, Pt, RectPx, ThermalPx};
 use crate::mask::Mask;
+use crate::privacy::{apply_privacy, privacy_mask, PrivacyMode};
 use crate::register::{
     disparity_modes, estimate_disparity_clipped, estimate_disparity_with_halo, Borders,
     BoundarySegments, ScanLineConfig,
@@ -1000,6 +1001,22 @@ impl Pipeline {
     /// The colour background model's image (for privacy `remove`).
     pub fn background_image(&self) -> RgbImage {
         self.codebook.background_image()
+    }
+
+    /// Hides in `frame` (this output's colour frame) what `segment --privacy` hides: the
+    /// privacy mask ([`crate::privacy::privacy_mask`], grown by `margin_px`) of
+    /// [`FrameOutput::privacy_evidence`], by `mode`. The background image is built only for
+    /// [`PrivacyMode::Remove`], the one mode that paints it.
+    pub fn hide_people(
+        &self,
+        frame: &mut RgbImage,
+        out: &FrameOutput,
+        mode: PrivacyMode,
+        margin_px: u32,
+    ) -> Result<()> {
+        let bg = matches!(mode, PrivacyMode::Remove).then(|| self.background_image());
+        let hide = privacy_mask(&out.privacy_evidence(), margin_px);
+        apply_privacy(frame, &hide, mode, bg.as_ref())
     }
 
     /// Processes one frame pair.
