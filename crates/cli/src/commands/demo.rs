@@ -479,8 +479,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
 /// Privacy renderings of the fused result, over what `segment --privacy` hides: the first
 /// person of each frame with something hidden (by track id) filled, the second removed
 /// (painted over with the background), alternating after that, as in the paper's Fig. 14;
-/// all frames
-/// under `privacy/`, a few in the report, and every frame returned for the video.
+/// all frames under `privacy/`, a few in the report, and every frame returned for the video.
 fn privacy_frames(
     out: &Path,
     pairs: &[FramePaths],
