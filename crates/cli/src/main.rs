@@ -4,6 +4,22 @@
 //! Raw arguments are validated into typed values here, in one place; each command module
 //! then works with checked inputs. `anyhow` is used only in this binary.
 
+/// `print!` to standard output that returns the write's error ([`StdoutError`]) from the
+/// enclosing function instead of panicking, as `print!` does, when the output cannot be
+/// written (a full disk, a reader that closed the pipe).
+macro_rules! out {
+    ($($arg:tt)*) => {
+        crate::write_stdout(format_args!($($arg)*))?
+    };
+}
+
+/// [`out!`] with a newline, as `println!`.
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        out!("{}\n", format_args!($($arg)*))
+    };
+}
+
 mod anim;
 mod commands;
 mod config_doc;
@@ -76,13 +92,10 @@ fn main() -> ExitCode {
         Command::Bench(args) => commands::bench::run(args, global),
         Command::Calibrate(args) => commands::calibrate::run(args, global),
         Command::CheckCalib(args) => commands::check_calib::run(args, global),
-        Command::Config { default: _ } => {
-            print!(
-                "{}",
-                config_doc::commented_toml(&thermovis::fuse::PipelineConfig::default())
-            );
-            Ok(())
-        }
+        Command::Config { default: _ } => write_stdout(format_args!(
+            "{}",
+            config_doc::commented_toml(&thermovis::fuse::PipelineConfig::default())
+        )),
         Command::Demo(args) => commands::demo::run(args, global),
         Command::Segment(args) => commands::segment::run(*args, global),
         Command::Eval(args) => commands::eval::run(args, global),
@@ -90,12 +103,42 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        // The reader has stopped reading (`thermovis eval --json | head -c 100`): what it
+        // read is what it wanted, so a quiet end, as a pipeline's tools make it.
+        Err(e)
+            if e.downcast_ref::<StdoutError>()
+                .is_some_and(|s| s.0.kind() == std::io::ErrorKind::BrokenPipe) =>
+        {
+            ExitCode::SUCCESS
+        }
         Err(e) => {
             // One line, the whole causal chain: "cannot read x.csv: line 4: ...".
             eprintln!("thermovis: error: {e:#}");
             ExitCode::FAILURE
         }
     }
+}
+
+/// A write to standard output that failed.
+#[derive(Debug)]
+pub struct StdoutError(std::io::Error);
+
+impl std::fmt::Display for StdoutError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "cannot write to standard output: {}", self.0)
+    }
+}
+
+impl std::error::Error for StdoutError {}
+
+/// Writes to standard output and flushes it, so that a failed write is this call's error (a
+/// buffered one would fail later, at exit, where nothing reports it).
+pub fn write_stdout(args: std::fmt::Arguments<'_>) -> anyhow::Result<()> {
+    use std::io::Write as _;
+    let mut out = std::io::stdout().lock();
+    out.write_fmt(args)
+        .and_then(|()| out.flush())
+        .map_err(|e| StdoutError(e).into())
 }
 
 /// Help and version go out as clap writes them; a usage error becomes one line on stderr, as

@@ -1377,3 +1377,40 @@ fn bench_json_has_the_contract_fields_and_one_thread_is_not_a_nan() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("ring_pixels"), "{err}");
 }
+
+/// Standard output that cannot be written is an error of one line, not a panic (`print!`'s);
+/// a reader that closed the pipe ends the run quietly, as a pipeline's tools do.
+#[test]
+fn a_failed_write_to_standard_output_is_an_error_and_a_closed_pipe_a_quiet_end() {
+    let run = |stdout: std::process::Stdio| {
+        Command::new(env!("CARGO_BIN_EXE_thermovis"))
+            .args(["config", "--default"])
+            .stdout(stdout)
+            .output()
+            .expect("run thermovis")
+    };
+    // The pipe's read end is closed before the run starts, so its first write fails.
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let o = run(writer.into());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.success() && err.is_empty(),
+        "{:?}: {err}",
+        o.status
+    );
+    if Path::new("/dev/full").exists() {
+        let full = std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/full")
+            .unwrap();
+        let o = run(full.into());
+        assert_eq!(o.status.code(), Some(1), "{}", stderr_line(&o));
+        assert_eq!(
+            stderr_line(&o).trim_end(),
+            "thermovis: error: cannot write to standard output: No space left on device (os error 28)"
+        );
+    } else {
+        println!("skipped the full-disk case: this system has no /dev/full");
+    }
+}

@@ -241,20 +241,20 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         let mut top = sizes[0].as_object().cloned().unwrap_or_default();
         top.insert("sizes".into(), serde_json::Value::Array(sizes.clone()));
         top.insert("peak_rss_mib".into(), serde_json::json!(rss));
-        println!("{}", serde_json::Value::Object(top));
+        outln!("{}", serde_json::Value::Object(top));
     } else {
         let of_runs = if args.repeat > 1 {
             format!(", best (median) of {} runs", args.repeat)
         } else {
             String::new()
         };
-        println!(
+        outln!(
             "frames/s, one thread (decode excluded){of_runs}; preset '{}'",
             args.preset
         );
         for s in &sizes {
             let fps = &s["fps"];
-            println!("{}x{}:", s["width"], s["height"]);
+            outln!("{}x{}:", s["width"], s["height"]);
             for k in [
                 "thermal",
                 "codebook",
@@ -266,12 +266,12 @@ pub fn run(args: Args, global: Global) -> Result<()> {
             ] {
                 let best = fps[k].as_f64().unwrap_or(f64::NAN);
                 match s["fps_median"][k].as_f64() {
-                    Some(m) => println!("  {k:<13} {best:>10.0} ({m:.0})"),
-                    None => println!("  {k:<13} {best:>10.0}"),
+                    Some(m) => outln!("  {k:<13} {best:>10.0} ({m:.0})"),
+                    None => outln!("  {k:<13} {best:>10.0}"),
                 }
             }
             let rss = &s["rss_mib"];
-            println!(
+            outln!(
                 "  resident memory {:.1} MiB after {} frames, {:.1} MiB after {}",
                 rss["after_tenth"].as_f64().unwrap_or(f64::NAN),
                 args.frames / 10,
@@ -279,15 +279,15 @@ pub fn run(args: Args, global: Global) -> Result<()> {
                 args.frames
             );
             match s["all_threads"]["pipeline_fps"].as_f64() {
-                Some(all) => println!(
+                Some(all) => outln!(
                     "  pipeline on {} threads (one pipeline each): {all:.0}",
                     s["all_threads"]["threads"]
                 ),
-                None => println!("  pipeline on all threads: not measured (--one-thread)"),
+                None => outln!("  pipeline on all threads: not measured (--one-thread)"),
             }
         }
         if let Some(r) = rss {
-            println!("peak RSS {r:.1} MiB");
+            outln!("peak RSS {r:.1} MiB");
         }
     }
     Ok(())

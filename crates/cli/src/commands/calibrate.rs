@@ -406,18 +406,21 @@ pub fn run(args: Args, global: Global) -> Result<()> {
             "rectified_size": calib.rectified_size,
             "distortion": lens_json(&calib),
         });
-        println!("{v}");
+        outln!("{v}");
     } else if !global.quiet {
-        println!(
+        outln!(
             "calibrated from {} points: {} inliers, epipolar error rms {:.3} / median {:.3} thermal px",
             report.points, report.inliers, report.rms_epipolar_px, report.median_epipolar_px
         );
-        println!(
+        outln!(
             "disparity range [{:.2}, {:.2}] rectified px; rectified frame {}x{}",
-            d.min, d.max, calib.rectified_size[0], calib.rectified_size[1]
+            d.min,
+            d.max,
+            calib.rectified_size[0],
+            calib.rectified_size[1]
         );
-        print_lens(&calib);
-        println!("wrote {}", args.out.display());
+        print_lens(&calib)?;
+        outln!("wrote {}", args.out.display());
     }
     Ok(())
 }
@@ -452,7 +455,7 @@ fn run_video(args: &Args, global: Global) -> Result<()> {
             .iter()
             .map(|(s, w)| serde_json::json!({"frame": s, "reason": w}))
             .collect();
-        println!(
+        outln!(
             "{}",
             serde_json::json!({
                 "out": args.out.display().to_string(), "frames_used": report.used, "frames_rejected": rejected,
@@ -462,7 +465,7 @@ fn run_video(args: &Args, global: Global) -> Result<()> {
             })
         );
     } else if !global.quiet {
-        println!(
+        outln!(
             "target frames: {} used, {} rejected{}",
             report.used,
             report.rejected.len(),
@@ -472,22 +475,23 @@ fn run_video(args: &Args, global: Global) -> Result<()> {
                 .unwrap_or_default()
         );
         for (stem, why) in &report.rejected {
-            println!("  rejected {stem}: {why}");
+            outln!("  rejected {stem}: {why}");
         }
-        println!(
+        outln!(
             "{} inliers of {} correspondences, epipolar error rms {:.3} thermal px; disparity range [{:.2}, {:.2}]",
             calib.quality.inliers, calib.quality.points, calib.quality.rms_epipolar_px, d.min, d.max
         );
-        print_lens(&calib);
-        println!("wrote {}", args.out.display());
+        print_lens(&calib)?;
+        outln!("wrote {}", args.out.display());
     }
     Ok(())
 }
 
 /// Each camera's fitted lens model (the model choice is automatic, so say what it chose).
-fn print_lens(calib: &Calibration) {
-    println!("colour lens: {}", lens_text(&calib.distortion.color));
-    println!("thermal lens: {}", lens_text(&calib.distortion.thermal));
+fn print_lens(calib: &Calibration) -> Result<()> {
+    outln!("colour lens: {}", lens_text(&calib.distortion.color));
+    outln!("thermal lens: {}", lens_text(&calib.distortion.thermal));
+    Ok(())
 }
 
 /// One camera's lens model in words (the demo's report shows it too).

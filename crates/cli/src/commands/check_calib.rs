@@ -44,11 +44,14 @@ pub fn run(args: Args, global: Global) -> Result<()> {
             "mean_epipolar_px": s.mean,
             "p90_epipolar_px": s.p90,
         });
-        println!("{v}");
+        outln!("{v}");
     } else if !global.quiet {
-        println!(
+        outln!(
             "{} points: epipolar distance median {:.3}, mean {:.3}, p90 {:.3} thermal px",
-            s.points, s.median, s.mean, s.p90
+            s.points,
+            s.median,
+            s.mean,
+            s.p90
         );
     }
     Ok(())

@@ -430,7 +430,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
                 })
             })
             .collect();
-        println!(
+        outln!(
             "{}",
             serde_json::json!({
                 "preset": scene.name, "seed": args.seed, "frames": pairs.len(), "seconds": seconds,
@@ -441,25 +441,32 @@ pub fn run(args: Args, global: Global) -> Result<()> {
             })
         );
     } else if !global.quiet {
-        println!(
+        outln!(
             "thermovis demo: preset '{}', {} frames, {:.1} s",
             scene.name,
             pairs.len(),
             seconds
         );
-        println!(
+        outln!(
             "calibration: {} disc frames used, {} rejected; unseen-point epipolar error median {:.3} thermal px",
             vreport.used,
             vreport.rejected.len(),
             check.median
         );
-        println!(
+        outln!(
             "{:<8} {:>9} {:>7} {:>7} {:>7} {:>7} {:>7} {:>10}",
-            "method", "precision", "recall", "F1", "FNR%", "FPR%", "IoU", "boundaryF1"
+            "method",
+            "precision",
+            "recall",
+            "F1",
+            "FNR%",
+            "FPR%",
+            "IoU",
+            "boundaryF1"
         );
         for r in &results {
             let s = r.counts.scores();
-            println!(
+            outln!(
                 "{:<8} {:>9.4} {:>7.4} {:>7.4} {:>7.2} {:>7.2} {:>7.4} {:>10.4}",
                 r.method.name(),
                 s.precision,
@@ -471,7 +478,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
                 r.boundary.f1()
             );
         }
-        println!("report: {}", report_path.display());
+        outln!("report: {}", report_path.display());
     }
     Ok(())
 }

@@ -89,9 +89,9 @@ pub fn run(args: Args, global: Global) -> Result<()> {
             "frames": gts.len(), "tp": total.tp, "fp": total.fp, "fn": total.fn_, "tn": total.tn,
             "precision": s.precision, "recall": s.recall, "f1": s.f1, "fnr": s.fnr, "fpr": s.fpr, "iou": s.iou,
         });
-        println!("{v}");
+        outln!("{v}");
     } else if !global.quiet {
-        println!(
+        outln!(
             "{} frames: precision {:.4}  recall {:.4}  F1 {:.4}  FNR {:.2} %  FPR {:.2} %  IoU {:.4}",
             gts.len(),
             s.precision,

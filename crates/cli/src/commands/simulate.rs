@@ -68,9 +68,9 @@ pub fn run(cmd: SimulateCommand, global: Global) -> Result<()> {
         SimulateCommand::WarpingError { json, seed } => {
             let rows = thermovis_sim::warping::warping_error(seed)?;
             if json {
-                println!("{}", serde_json::json!({ "rows": rows }));
+                outln!("{}", serde_json::json!({ "rows": rows }));
             } else {
-                print!("{}", thermovis_sim::warping::format_table(&rows));
+                out!("{}", thermovis_sim::warping::format_table(&rows));
             }
             Ok(())
         }
