@@ -162,7 +162,7 @@ impl Calibration {
             }
             None => None,
         };
-        Ok(Calibration {
+        let c = Calibration {
             warp,
             color_size: file.color_size,
             thermal_size: file.thermal_size,
@@ -173,7 +173,95 @@ impl Calibration {
             disparity: d,
             distortion: Pair::new(dc, dt),
             quality: file.quality.unwrap_or_default(),
-        })
+        };
+        c.check_geometry().map_err(parse_err)?;
+        Ok(c)
+    }
+
+    /// Checks that the numbers describe a rig the pipeline can use, beyond each being finite:
+    /// a hand-edited or corrupt file whose lens folds or flings the image's corners far away,
+    /// whose rectification sends part of an image through the line at infinity, or whose
+    /// disparity range shifts one view past the other would otherwise run and find no one,
+    /// without a word. The bounds are loose (far beyond any lens or rig `calibrate` fits).
+    fn check_geometry(&self) -> std::result::Result<(), String> {
+        let rect_w = self.rectified_size[0] as f64;
+        let far = 100.0 * self.rectified_size[0].max(self.rectified_size[1]) as f64;
+        let d = self.disparity;
+        if d.min.abs().max(d.max.abs()) > rect_w {
+            return Err(format!(
+                "disparity range [{}, {}] reaches beyond the rectified width ({rect_w} px): \
+                 the two views would not overlap",
+                d.min, d.max
+            ));
+        }
+        let cameras = [
+            (
+                "color",
+                self.color_size,
+                &self.distortion.color,
+                self.h_color.matrix(),
+            ),
+            (
+                "thermal",
+                self.thermal_size,
+                &self.distortion.thermal,
+                self.h_thermal.matrix(),
+            ),
+        ];
+        for (cam, [w, h], dist, m) in cameras {
+            let (w, h) = (w as f64, h as f64);
+            let corners = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)];
+            let undistorted = match dist {
+                Some(dist) => {
+                    let [cx, cy] = dist.center;
+                    if !((-w..=2.0 * w).contains(&cx) && (-h..=2.0 * h).contains(&cy)) {
+                        return Err(format!(
+                            "distortion.{cam}.center [{cx}, {cy}] is far outside the \
+                             {w}x{h} image"
+                        ));
+                    }
+                    let r_max = corners
+                        .iter()
+                        .map(|&(x, y)| (x - cx).hypot(y - cy))
+                        .fold(0.0, f64::max);
+                    if let Some(r) = dist.folds_within(r_max) {
+                        return Err(format!(
+                            "distortion.{cam}.k folds back {r:.0} px from the centre, inside \
+                             the image (the lens model has no inverse there)"
+                        ));
+                    }
+                    let stretch = dist.factor(r_max * r_max);
+                    if !(0.1..=10.0).contains(&stretch) {
+                        return Err(format!(
+                            "distortion.{cam}.k scales the image's farthest corner by {stretch:.3e} \
+                             (a lens model stays within 0.1 to 10)"
+                        ));
+                    }
+                    corners.map(|(x, y)| dist.undistort(x, y))
+                }
+                None => corners,
+            };
+            let ws = undistorted.map(|(x, y)| m[(2, 0)] * x + m[(2, 1)] * y + m[(2, 2)]);
+            let side = ws[0].signum();
+            for (&(x, y), &wz) in undistorted.iter().zip(&ws) {
+                let rx = (m[(0, 0)] * x + m[(0, 1)] * y + m[(0, 2)]) / wz;
+                let ry = (m[(1, 0)] * x + m[(1, 1)] * y + m[(1, 2)]) / wz;
+                if wz == 0.0 || wz.signum() != side {
+                    return Err(format!(
+                        "rectify.{cam} sends part of the {w}x{h} image through the line at \
+                         infinity"
+                    ));
+                }
+                if !(rx.abs() <= far && ry.abs() <= far) {
+                    return Err(format!(
+                        "rectify.{cam} maps the image's corner ({x:.0}, {y:.0}) to \
+                         ({rx:.3e}, {ry:.3e}), far outside the {}x{} rectified frame",
+                        self.rectified_size[0], self.rectified_size[1]
+                    ));
+                }
+            }
+        }
+        Ok(())
     }
 }
 
@@ -289,5 +377,66 @@ mod tests {
         let bad = text.replace("min = -80.0", "min = nan");
         let e = Calibration::from_toml(&bad, "z.toml").unwrap_err();
         assert!(e.to_string().contains("disparity"), "{e}");
+    }
+
+    /// Finite numbers that describe no usable rig are refused, naming the key; the bounds
+    /// sit just past what they allow.
+    #[test]
+    fn rejects_a_geometry_no_rig_has() {
+        let ok = sample();
+        let check = |c: &Calibration, expect: &str| {
+            let e = Calibration::from_toml(&c.to_toml(), "g.toml").unwrap_err();
+            let e = e.to_string();
+            assert!(e.contains("g.toml") && e.contains(expect), "{e}");
+        };
+        // The disparity range: up to the rectified width (700 px).
+        let mut c = ok.clone();
+        c.disparity.min = -700.0;
+        Calibration::from_toml(&c.to_toml(), "g.toml").unwrap();
+        c.disparity.min = -700.5;
+        check(&c, "disparity range [-700.5");
+        let mut c = ok.clone();
+        c.disparity.max = 701.0;
+        check(&c, "beyond the rectified width");
+
+        // The lens centre: within an image size of the 640x480 image.
+        let lens = |center: [f64; 2], k: Vec<f64>| {
+            let mut c = ok.clone();
+            c.distortion.color = Some(RadialDistortion::new(center, k).unwrap());
+            c
+        };
+        Calibration::from_toml(&lens([-640.0, 960.0], vec![1e-9]).to_toml(), "g.toml").unwrap();
+        check(
+            &lens([-641.0, 240.0], vec![1e-9]),
+            "distortion.color.center",
+        );
+        check(&lens([320.0, 961.0], vec![1e-9]), "distortion.color.center");
+        // A fold inside the image: 1 − 3·1e-5·r² reaches 0 at r ≈ 183 px, short of the
+        // corner's 400.
+        check(&lens([320.0, 240.0], vec![-1e-5]), "folds back");
+        // A corner scaled past 10 (r = 400: 1 + k·160 000), and one just within.
+        check(
+            &lens([320.0, 240.0], vec![1e-4]),
+            "scales the image's farthest corner",
+        );
+        Calibration::from_toml(&lens([320.0, 240.0], vec![5e-5]).to_toml(), "g.toml").unwrap();
+
+        // A rectification whose line at infinity crosses the thermal image (w = 1 − x/80).
+        let mut c = ok.clone();
+        c.h_thermal = Homography::from_matrix(Matrix3::new(
+            4.0, 0.0, 1.0, 0.0, 4.0, 0.0, -0.0125, 0.0, 1.0,
+        ))
+        .unwrap();
+        check(
+            &c,
+            "rectify.thermal sends part of the 160x120 image through the line at infinity",
+        );
+        // One that flings a corner 100 rectified frames away (w = 1e-4 at x = 160, y = 120).
+        let mut c = ok.clone();
+        c.h_thermal = Homography::from_matrix(Matrix3::new(
+            4.0, 0.0, 1.0, 0.0, 4.0, 0.0, -0.0062497, 0.0, 1.0,
+        ))
+        .unwrap();
+        check(&c, "far outside the 700x500 rectified frame");
     }
 }

@@ -47,6 +47,17 @@ impl RadialDistortion {
         d
     }
 
+    /// The smallest radius in `[0, max_radius]` (px, from the centre) at which the map from raw
+    /// to undistorted radius stops growing (the polynomial folds back: two raw radii would
+    /// share an undistorted one), sampled every `max_radius / 256`; `None` where it grows
+    /// throughout.
+    pub fn folds_within(&self, max_radius: f64) -> Option<f64> {
+        const SAMPLES: u32 = 256;
+        (0..=SAMPLES)
+            .map(|k| max_radius.max(0.0) * k as f64 / SAMPLES as f64)
+            .find(|&r| self.radius_derivative(r) <= 0.0)
+    }
+
     /// Raw (distorted) pixel to undistorted pixel.
     pub fn undistort(&self, x: f64, y: f64) -> (f64, f64) {
         let (dx, dy) = (x - self.center[0], y - self.center[1]);
