@@ -217,7 +217,8 @@ pub struct FusionConfig {
     pub halo_correction: bool,
     /// Margin around each object's region in which Algorithm 2 runs, colour px.
     pub roi_margin_px: u32,
-    /// Width of the boundary band in which colour alone decides, colour px (0 = the paper's AND).
+    /// Width of the boundary band in which colour alone decides, colour px (0 = the paper's AND;
+    /// at most 64).
     pub edge_band_px: u32,
     /// Beyond the paper: each pixel on the fused boundary is finally given to whichever it is
     /// nearer in colour, the person's colour just inside (the mean of the interior pixels
@@ -413,6 +414,11 @@ pub struct FusionConfig {
     /// (see `fuse::edge_align`). 0: Algorithm 1's estimate as it is (the paper).
     pub edge_align_window_px: f64,
 }
+
+/// Finest scan-line spacing of [`ScanLineConfig::line_step_px`] (rectified px).
+const MIN_LINE_STEP_PX: f64 = 0.1;
+/// Finest histogram bin of [`ScanLineConfig::bin_px`] (rectified px).
+const MIN_BIN_PX: f64 = 0.01;
 
 /// Most passes of [`FusionConfig::edge_outside_passes`]: each grows the region by at most a
 /// pixel, and a rim is about two wide.
@@ -617,12 +623,41 @@ impl FusionConfig {
                 self.outside_support_px,
                 crate::blobs::morphology::MAX_RADIUS,
             ),
+            // The band's cost grows with its width (a width of 10⁵ took a minute a frame).
+            (
+                "fusion.edge_band_px",
+                self.edge_band_px,
+                crate::blobs::morphology::MAX_RADIUS,
+            ),
         ];
         for (key, v, max) in counts {
             if v > max {
                 return Err(Error::invalid(
                     key,
                     format!("{v}; must be within [0, {max}]"),
+                ));
+            }
+        }
+        // Floors on Algorithm 1's steps: the work grows as their inverse (scan lines a rectified
+        // row, histogram bins a pixel), and finer steps than these find nothing more.
+        for (key, v, min, why) in [
+            (
+                "fusion.scanline.line_step_px",
+                s.line_step_px,
+                MIN_LINE_STEP_PX,
+                "ten scan lines a rectified row",
+            ),
+            (
+                "fusion.scanline.bin_px",
+                s.bin_px,
+                MIN_BIN_PX,
+                "a hundredth of a pixel",
+            ),
+        ] {
+            if v < min {
+                return Err(Error::invalid(
+                    key,
+                    format!("{v}; must be at least {min} ({why})"),
                 ));
             }
         }
@@ -2248,6 +2283,12 @@ mod tests {
                 "fusion.edge_outside_passes",
             ),
             ("fusion.outside_support_px=65", "fusion.outside_support_px"),
+            ("fusion.edge_band_px=65", "fusion.edge_band_px"),
+            (
+                "fusion.scanline.line_step_px=0.099",
+                "fusion.scanline.line_step_px",
+            ),
+            ("fusion.scanline.bin_px=0.0099", "fusion.scanline.bin_px"),
             (
                 "fusion.edge_outside_join_ratio=0",
                 "fusion.edge_outside_join_ratio",
@@ -2275,10 +2316,13 @@ mod tests {
             let e = try_pipeline_with(Method::Fused, cfg.fusion).err();
             assert!(e.is_some_and(|e| e.to_string().contains(key)), "{o}");
         }
-        // Infinity turns a check off where the key says so.
+        // Infinity turns a check off where the key says so; the bounds themselves are allowed.
         for o in [
             "fusion.match_margin_px=inf",
             "fusion.scanline.max_width_mismatch_px=inf",
+            "fusion.edge_band_px=64",
+            "fusion.scanline.line_step_px=0.1",
+            "fusion.scanline.bin_px=0.01",
         ] {
             let cfg = PipelineConfig::from_toml_with_overrides("", "f.toml", &[o.into()]).unwrap();
             assert!(cfg.fusion.validate().is_ok(), "{o}");

@@ -168,9 +168,11 @@ pub fn privacy_mask(mask: &GrayImage, margin_px: u32) -> GrayImage {
 
 /// `mask` grown by a square window of radius `margin_px`: the blobs' morphology, in steps of
 /// at most its largest element (squares compose: a square of radius a, then b, is one of
-/// radius a + b).
+/// radius a + b). A radius past the mask's longer side is that side: from any pixel the
+/// window already covers the whole mask, so the result is the same, and the work stays
+/// bounded however large the margin asked for.
 fn grown_by(mut grown: Mask, margin_px: u32) -> Mask {
-    let mut left = margin_px;
+    let mut left = margin_px.min(grown.width().max(grown.height()));
     while left > 0 {
         let r = left.min(MAX_RADIUS);
         let mut next = Mask::new(grown.width(), grown.height());
@@ -687,6 +689,22 @@ mod tests {
         .to_string();
         assert!(e.contains("blur radius") && e.contains("2049"), "{e}");
         assert_eq!(frame, before);
+    }
+
+    /// The margin is a square window of its radius, up to and past the image's longer side
+    /// (where the growth stops early: the window covers the image already), and the largest
+    /// margin there is ends as quickly.
+    #[test]
+    fn a_margin_is_a_square_window_up_to_and_past_the_image() {
+        let mut mask = GrayImage::new(23, 9);
+        mask.put_pixel(1, 2, Luma([255]));
+        for m in [0, 1, 5, 20, 21, 22, 23, 24, 60, u32::MAX] {
+            let want = GrayImage::from_fn(23, 9, |x, y| {
+                let d = x.abs_diff(1).max(y.abs_diff(2));
+                Luma([if d <= m { 255 } else { 0 }])
+            });
+            assert_eq!(privacy_mask(&mask, m), want, "margin {m}");
+        }
     }
 
     /// A ring open on one side, in each of the four directions: its pocket reaches the

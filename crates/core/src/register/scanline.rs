@@ -42,9 +42,10 @@ use crate::geom::RectPx;
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ScanLineConfig {
-    /// Spacing of scan lines, rectified px.
+    /// Spacing of scan lines, rectified px (the pipeline's configuration takes at least 0.1).
     pub line_step_px: f64,
-    /// Histogram bin width for the mode, rectified px.
+    /// Histogram bin width for the mode, rectified px (the pipeline's configuration takes at
+    /// least 0.01).
     pub bin_px: f64,
     /// Fewest surviving disparity samples for an estimate; below it the caller falls back to
     /// the tracker's prediction.
