@@ -191,20 +191,7 @@ pub fn existing_parent(path: &Path) -> Result<PathBuf> {
 /// interrupted run never leaves a half-written file. Refuses to replace an existing file
 /// unless `force`, and never replaces one of `inputs`.
 pub fn write_atomic(path: &Path, bytes: &[u8], force: bool, inputs: &[&Path]) -> Result<()> {
-    for input in inputs {
-        if same_file(path, input) {
-            bail!(
-                "refusing to write {}: it is one of the inputs",
-                path.display()
-            );
-        }
-    }
-    if path.exists() && !force {
-        bail!(
-            "{} already exists (use --force to replace it)",
-            path.display()
-        );
-    }
+    check_output_file(path, force, inputs)?;
     let dir = existing_parent(path)?;
     let name = path
         .file_name()
@@ -220,6 +207,52 @@ pub fn write_atomic(path: &Path, bytes: &[u8], force: bool, inputs: &[&Path]) ->
     if let Err(e) = result {
         let _ = fs::remove_file(&tmp);
         return Err(e).with_context(|| format!("cannot write {}", path.display()));
+    }
+    Ok(())
+}
+
+/// Errors unless `path` may take a new output file (see [`write_atomic`]): it is none of
+/// `inputs` (files or folders) and lies inside none of them, even with `force`; where
+/// something is there already, it is replaced only with `force`, and only a regular file: a
+/// symbolic link, a device or a pipe stays (the rename would put a file in its place, and a
+/// link's target, perhaps an input, would not get the output).
+pub fn check_output_file(path: &Path, force: bool, inputs: &[&Path]) -> Result<()> {
+    let target = resolve(path);
+    for input in inputs {
+        let input_at = resolve(input);
+        if target == input_at {
+            bail!(
+                "refusing to write {}: it is one of the inputs",
+                path.display()
+            );
+        }
+        if target.starts_with(&input_at) {
+            bail!(
+                "refusing to write {}: it lies inside the input {}",
+                path.display(),
+                input.display()
+            );
+        }
+    }
+    let Ok(meta) = fs::symlink_metadata(path) else {
+        return Ok(());
+    };
+    let kind = meta.file_type();
+    if !kind.is_file() {
+        let what = if kind.is_symlink() {
+            "a symbolic link (give the path it points to)"
+        } else if kind.is_dir() {
+            "a folder"
+        } else {
+            "not a regular file (a device, a pipe or a socket)"
+        };
+        bail!("refusing to replace {}: it is {what}", path.display());
+    }
+    if !force {
+        bail!(
+            "{} already exists (use --force to replace it)",
+            path.display()
+        );
     }
     Ok(())
 }
@@ -242,13 +275,6 @@ pub fn resolve(path: &Path) -> PathBuf {
             }
             _ => return abs,
         }
-    }
-}
-
-fn same_file(a: &Path, b: &Path) -> bool {
-    match (fs::canonicalize(a), fs::canonicalize(b)) {
-        (Ok(x), Ok(y)) => x == y,
-        _ => false,
     }
 }
 

@@ -479,6 +479,112 @@ fn outputs_in_inputs_and_counts_of_zero_are_refused() {
     let mut both = segment_registered(&seq, &out);
     both.extend(["--calib".into(), s(&root.join("c.toml")).into()]);
     must_fail(&strs(&both), &out, &seq, "--calib", "cannot be used with");
+    // Values whose cost or meaning has no bound: the bench's scales (a scale of 100 asked
+    // for 74 GB and aborted), frame rates.
+    for (scale, shown) in [("100", "100"), ("0.2", "0.2"), ("nan", "nan")] {
+        must_fail(
+            &["bench", "--one-thread", "--scales", scale],
+            &out,
+            &seq,
+            "--scales",
+            &format!("{shown} is outside [0.25, 4]"),
+        );
+    }
+    for (flag, v) in [("--fps", "0"), ("--fps", "1e30"), ("--live-fps", "nan")] {
+        let mut args = segment_registered(&seq, &out);
+        args.extend(["--live".into(), flag.into(), v.into()]);
+        must_fail(
+            &strs(&args),
+            &out,
+            &seq,
+            flag,
+            &format!("{v} frames/s is outside (0, 1000]"),
+        );
+    }
+}
+
+/// `calibrate --force` replaces an earlier output, and nothing else: not a file inside its
+/// input folders, nor the folders, nor a symbolic link (whose target might be an input), a
+/// device, a pipe or a socket, which the rename would have put a file in place of. Without
+/// `--force` an existing file stays. Each refusal comes before any work, in one line.
+#[test]
+fn calibrate_replaces_only_its_own_regular_file_outside_its_inputs() {
+    let root = tmpdir("calibrate_out");
+    let seq = root.join("seq");
+    sequence(&seq, 4);
+    let kept = root.join("kept.toml");
+    std::fs::write(&kept, "an earlier calibration\n").unwrap();
+    let link = root.join("link.toml");
+    std::os::unix::fs::symlink(&kept, &link).unwrap();
+    let socket = root.join("socket.toml");
+    let _listener = std::os::unix::net::UnixListener::bind(&socket).unwrap();
+    let (color, thermal) = (seq.join("color"), seq.join("thermal"));
+    let inside = color.join("000000.png");
+    let cases: [(&Path, bool, &str); 6] = [
+        (&inside, true, "lies inside the input"),
+        (&color, true, "it is one of the inputs"),
+        (&link, true, "it is a symbolic link"),
+        (&socket, true, "not a regular file"),
+        (&root, true, "it is a folder"),
+        (&kept, false, "already exists (use --force to replace it)"),
+    ];
+    for (out, force, expect) in cases {
+        let before = (tree_hash(&seq), std::fs::read(&kept).unwrap());
+        let mut args = vec![
+            "calibrate",
+            "--color",
+            s(&color),
+            "--thermal",
+            s(&thermal),
+            "--out",
+            s(out),
+        ];
+        if force {
+            args.push("--force");
+        }
+        let o = thermovis(&args);
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(!o.status.success(), "{args:?} succeeded");
+        assert_eq!(err.trim_end().lines().count(), 1, "one line: {err}");
+        assert!(
+            err.contains(expect),
+            "{args:?}: expected '{expect}' in: {err}"
+        );
+        assert_eq!(
+            (tree_hash(&seq), std::fs::read(&kept).unwrap()),
+            before,
+            "{args:?}"
+        );
+        assert!(std::fs::symlink_metadata(&link)
+            .unwrap()
+            .file_type()
+            .is_symlink());
+        assert!(!std::fs::symlink_metadata(&socket).unwrap().is_file());
+    }
+    // From point correspondences, the CSV is the input.
+    let csv = root.join("points.csv");
+    std::fs::write(&csv, "x_color,y_color,x_thermal,y_thermal\n").unwrap();
+    let o = thermovis(&[
+        "calibrate",
+        "--points",
+        s(&csv),
+        "--color-size",
+        "16x12",
+        "--thermal-size",
+        "16x12",
+        "--out",
+        s(&csv),
+        "--force",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("it is one of the inputs"),
+        "{err}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(&csv).unwrap(),
+        "x_color,y_color,x_thermal,y_thermal\n"
+    );
 }
 
 #[test]

@@ -23,8 +23,9 @@ pub struct Args {
     /// Frames per measurement (the scene's frames are cycled).
     #[arg(long, default_value_t = 300, value_parser = crate::commands::segment::at_least_one)]
     frames: usize,
-    /// Colour sizes to measure, as scales of the preset's 320x240 (1 = 320x240, 2 = 640x480).
-    #[arg(long, value_delimiter = ',', default_values_t = [1.0, 2.0])]
+    /// Colour sizes to measure, as scales of the preset's 320x240 (1 = 320x240, 2 = 640x480),
+    /// each within [0.25, 4].
+    #[arg(long, value_delimiter = ',', default_values_t = [1.0, 2.0], value_parser = scale)]
     scales: Vec<f64>,
     /// Skip the all-threads measurement.
     #[arg(long)]
@@ -42,6 +43,26 @@ pub struct Args {
     /// to measure what a rule costs). Repeatable.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     overrides: Vec<String>,
+}
+
+/// Smallest and largest `--scales`: below, the rendered scene's people are a few pixels and
+/// its calibration degenerates; above, the frames held in memory pass a few GiB (2.5 GiB at 4).
+const SCALES: std::ops::RangeInclusive<f64> = 0.25..=4.0;
+
+fn scale(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}' is not a number"))?;
+    if !SCALES.contains(&v) {
+        return Err(format!(
+            "{} is outside [{}, {}] (1 = 320x240)",
+            s.trim(),
+            SCALES.start(),
+            SCALES.end()
+        ));
+    }
+    Ok(v)
 }
 
 struct Scene {

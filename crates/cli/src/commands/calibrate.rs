@@ -1,7 +1,7 @@
 //! `thermovis calibrate`: a calibration file from correspondences (paper §4), written
 //! atomically; nothing is written when calibration fails.
 
-use crate::io::{parse_size, read_points_csv, write_atomic};
+use crate::io::{check_output_file, parse_size, read_points_csv, write_atomic};
 use crate::sequence::{pair_dirs, read_color, read_thermal, ThermalImage};
 use crate::Global;
 use anyhow::{bail, Context, Result};
@@ -377,12 +377,8 @@ pub fn run(args: Args, global: Global) -> Result<()> {
     let thermal_size = args
         .thermal_size
         .context("--points needs --thermal-size WxH")?;
-    if args.out.exists() && !args.force {
-        bail!(
-            "{} already exists (use --force to replace it)",
-            args.out.display()
-        );
-    }
+    // Before the work, so that a refused output costs nothing (checked again at the write).
+    check_output_file(&args.out, args.force, &[points_path.as_path()])?;
     let table = read_points_csv(points_path)?;
     let cfg = args.point_config();
     let (calib, report) = calibrate_points(&table.points, color_size, thermal_size, &cfg)
@@ -429,12 +425,7 @@ fn run_video(args: &Args, global: Global) -> Result<()> {
     let (Some(color), Some(thermal)) = (&args.color, &args.thermal) else {
         bail!("give --points FILE.csv (with --color-size and --thermal-size), or --color DIR --thermal DIR");
     };
-    if args.out.exists() && !args.force {
-        bail!(
-            "{} already exists (use --force to replace it)",
-            args.out.display()
-        );
-    }
+    check_output_file(&args.out, args.force, &[color.as_path(), thermal.as_path()])?;
     let (calib, report) = calibrate_video(
         color,
         thermal,

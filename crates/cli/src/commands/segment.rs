@@ -125,15 +125,17 @@ pub struct Args {
     /// --privacy, OUT/privacy.mp4.
     #[arg(long)]
     pub video_out: bool,
-    /// Frame rate of the written videos (default: the colour video's, else 25).
-    #[arg(long)]
+    /// Frame rate of the written videos (default: the colour video's, else 25), frames/s
+    /// within (0, 1000].
+    #[arg(long, value_parser = frame_rate)]
     pub fps: Option<f64>,
     /// Live: a reader keeps only the newest frame pair; when processing falls behind,
     /// pairs are dropped (and counted) instead of queued.
     #[arg(long)]
     pub live: bool,
-    /// With --live, deliver pairs at this rate like a camera (default: as fast as they decode).
-    #[arg(long, requires = "live")]
+    /// With --live, deliver pairs at this rate like a camera (default: as fast as they decode),
+    /// frames/s within (0, 1000].
+    #[arg(long, requires = "live", value_parser = frame_rate)]
     pub live_fps: Option<f64>,
     /// Testing aid: sleep this long after each frame (processing slower than the input).
     #[arg(long, hide = true, default_value_t = 0)]
@@ -161,6 +163,22 @@ pub fn at_least_one(s: &str) -> std::result::Result<usize, String> {
         Ok(n) => Ok(n),
         Err(e) => Err(e.to_string()),
     }
+}
+
+/// Fastest frame rate `--fps` and `--live-fps` take: beyond any camera's, and FFmpeg's
+/// encoders refuse much higher ones.
+const MAX_FPS: f64 = 1000.0;
+
+/// A frame rate (frames/s) in (0, [`MAX_FPS`]].
+fn frame_rate(s: &str) -> std::result::Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}' is not a number"))?;
+    if !(v > 0.0 && v <= MAX_FPS) {
+        return Err(format!("{} frames/s is outside (0, {MAX_FPS}]", s.trim()));
+    }
+    Ok(v)
 }
 
 /// The pipeline parameters of `--config FILE` (defaults without one), then each `--set`.
