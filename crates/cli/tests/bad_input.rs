@@ -207,6 +207,32 @@ fn bad_frames_are_named_and_nothing_is_written() {
         "000000.png",
         "empty",
     );
+
+    // A background/ folder whose frames all have another size than the sequence's (one
+    // alone is told apart by the others): the error names a background file and a frame of
+    // the sequence, for either stream.
+    for stream in ["color", "thermal"] {
+        let seq = root.join(format!("background_{stream}_size"));
+        sequence(&seq, 8);
+        sequence(&seq.join("background"), 3);
+        for i in 0..3 {
+            let p = seq.join(format!("background/{stream}/{i:06}.png"));
+            match stream {
+                "color" => image::RgbImage::new(8, 6).save(&p).unwrap(),
+                _ => image::GrayImage::new(8, 6).save(&p).unwrap(),
+            }
+        }
+        must_fail(
+            &strs(&segment_registered(&seq, &out)),
+            &out,
+            &seq,
+            &format!("background/{stream}/000000.png is 8x6"),
+            &format!(
+                "the sequence's frames ({}",
+                s(&seq.join(stream).join("000000.png"))
+            ),
+        );
+    }
 }
 
 #[test]

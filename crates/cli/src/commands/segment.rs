@@ -270,6 +270,39 @@ fn read_all(pairs: &[FramePaths]) -> Result<Vec<Frame>> {
     Ok(v)
 }
 
+/// The `background/` frames, which must have the sequence's sizes (`first`: its first pair,
+/// which `geometry` was made for): the reader checks them against each other, and here the
+/// first against the sequence, naming both files (training would name neither).
+fn read_background(
+    bg: &[FramePaths],
+    first: &FramePaths,
+    geometry: &RigGeometry,
+) -> Result<Vec<Frame>> {
+    let frames = read_all(bg)?;
+    if let (Some(f), Some(p)) = (frames.first(), bg.first()) {
+        let color = [f.color.width(), f.color.height()];
+        let (tw, th) = f.thermal.dimensions();
+        for (got, want, path, theirs) in [
+            (color, geometry.color_size, &p.color, &first.color),
+            ([tw, th], geometry.thermal_size, &p.thermal, &first.thermal),
+        ] {
+            if got != want {
+                bail!(
+                    "{} is {}x{}, but the sequence's frames ({} and the rest) are {}x{}: \
+                     background/ must hold frames of the sequence's size",
+                    path.display(),
+                    got[0],
+                    got[1],
+                    theirs.display(),
+                    want[0],
+                    want[1]
+                );
+            }
+        }
+    }
+    Ok(frames)
+}
+
 /// What a run over a sequence produced, for the demo and the summary.
 pub struct RunResult {
     pub frames: usize,
@@ -1077,7 +1110,7 @@ fn open_input(args: &Args, global: Global) -> Result<Input> {
         match background_pairs(seq, args.allow_unpaired)? {
             Some(bg) => (
                 Training {
-                    frames: read_all(&bg)?,
+                    frames: read_background(&bg, &pairs[0], &geometry)?,
                     empty_scene: true,
                     replay: false,
                 },
