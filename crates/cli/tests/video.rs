@@ -232,6 +232,31 @@ fn lossless_videos_give_the_directory_masks_and_lossy_ones_nearly() {
         "only {fg} foreground pixels in the directory run"
     );
     let v = encode(sc, "ffv1", FFV1, FFV1_GRAY);
+    // Videos that end among the training frames: every frame trains the models, which is
+    // warned of, as for a folder.
+    let short = sc.root.join("out_short");
+    let _ = std::fs::remove_dir_all(&short);
+    let more = (sc.frames + 5).to_string();
+    let o = thermovis(&[
+        "segment",
+        "--color-video",
+        s(&v[0]),
+        "--thermal-video",
+        s(&v[1]),
+        "--calib",
+        s(&sc.calib),
+        "--out",
+        s(&short),
+        "--train-frames",
+        &more,
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let warning = format!(
+        "thermovis: warning: {0} of the {0} frames train the background models (--train-frames {more})",
+        sc.frames
+    );
+    assert!(err.contains(&warning), "{err}");
     let out = sc.root.join("out_ffv1");
     let _ = std::fs::remove_dir_all(&out);
     ok(&segment_video(

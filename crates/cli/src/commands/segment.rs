@@ -533,7 +533,7 @@ pub fn run_sequence(
         bail!("no frame pairs in {}", o.seq.display());
     }
     let (training, empty_scene) = match background_pairs(o.seq, o.allow_unpaired)? {
-        Some(bg) => (read_all(&bg)?, true),
+        Some(bg) => (read_background(&bg, &pairs[0], &geometry)?, true),
         None => {
             let n = train_count(o.train_frames, pairs.len(), o.quiet);
             (read_all(&pairs[..n])?, false)
@@ -1029,6 +1029,11 @@ fn open_input(args: &Args, global: Global) -> Result<Input> {
         let fps = source.fps();
         let what = PathBuf::from(format!("{} + {}", cv.display(), tv.display()));
         let front = take_front(&mut source, args.train_frames, &what)?;
+        // A video's length is known once it ends: here, when it ends among the training
+        // frames, which then are all of it (warned of as for a folder).
+        if front.len() < args.train_frames {
+            train_count(args.train_frames, front.len(), global.quiet);
+        }
         let geometry = geometry_for_sizes(
             &what.display().to_string(),
             (front[0].color.dimensions(), &cv.display().to_string()),
