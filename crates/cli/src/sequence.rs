@@ -61,20 +61,31 @@ pub fn stem(p: &Path) -> String {
         .unwrap_or_default()
 }
 
-/// The last run of ASCII digits in a stem, as a number (`1815v` -> 1815).
-pub fn last_digits(stem: &str) -> Option<u64> {
+/// The last run of ASCII digits in a stem, as the number it writes: without its leading
+/// zeros, of any length (`1815v` -> "1815", `frame_0042` -> "42", `f000` -> "0"). Kept as
+/// digits, not parsed, so that runs past 20 digits (a timestamp in nanoseconds with a
+/// counter) pair and sort as the shorter ones do.
+pub fn last_digits(stem: &str) -> Option<&str> {
     let bytes = stem.as_bytes();
     let end = bytes.iter().rposition(|b| b.is_ascii_digit())? + 1;
     let start = bytes[..end]
         .iter()
         .rposition(|b| !b.is_ascii_digit())
         .map_or(0, |i| i + 1);
-    stem[start..end].parse().ok()
+    let run = &stem[start..end];
+    let zeros = run.bytes().take_while(|&b| b == b'0').count();
+    // All zeros: the last one stands for the number.
+    Some(&run[zeros.min(run.len() - 1)..])
+}
+
+/// Numeric order of digits without leading zeros: shorter is smaller, then digit by digit.
+fn numeric_cmp(x: &str, y: &str) -> std::cmp::Ordering {
+    (x.len(), x).cmp(&(y.len(), y))
 }
 
 fn natural_cmp(a: &str, b: &str) -> std::cmp::Ordering {
     match (last_digits(a), last_digits(b)) {
-        (Some(x), Some(y)) if x != y => x.cmp(&y),
+        (Some(x), Some(y)) if x != y => numeric_cmp(x, y),
         _ => a.cmp(b),
     }
 }
@@ -89,22 +100,29 @@ pub fn pair_frames(
 ) -> Result<Vec<FramePaths>> {
     let cs: Vec<String> = color.iter().map(|p| stem(p)).collect();
     let ts: Vec<String> = thermal.iter().map(|p| stem(p)).collect();
-    let by_stem = cs.iter().any(|c| ts.contains(c));
+    let thermal_stems: std::collections::HashSet<&str> = ts.iter().map(|s| s.as_str()).collect();
+    let by_stem = cs.iter().any(|c| thermal_stems.contains(c.as_str()));
     let key = |s: &str| -> Option<String> {
         if by_stem {
             Some(s.to_string())
         } else {
-            last_digits(s).map(|d| d.to_string())
+            last_digits(s).map(str::to_string)
         }
     };
+    // Each key's thermal frames in their order, taken from the front (one look-up a colour
+    // frame, where a scan of every thermal frame made 10 000 pairs a minute's work).
+    let mut by_key: std::collections::HashMap<String, std::collections::VecDeque<usize>> =
+        std::collections::HashMap::new();
+    for (ti, t) in ts.iter().enumerate() {
+        if let Some(k) = key(t) {
+            by_key.entry(k).or_default().push_back(ti);
+        }
+    }
     let mut pairs = Vec::new();
     let mut unpaired: Vec<String> = Vec::new();
     let mut used = vec![false; thermal.len()];
     for (ci, c) in cs.iter().enumerate() {
-        let k = key(c);
-        let found = k
-            .as_ref()
-            .and_then(|k| (0..ts.len()).find(|&ti| !used[ti] && key(&ts[ti]).as_ref() == Some(k)));
+        let found = key(c).and_then(|k| by_key.get_mut(&k)?.pop_front());
         match found {
             Some(ti) => {
                 used[ti] = true;
@@ -394,12 +412,56 @@ mod tests {
 
     #[test]
     fn digits_and_natural_order() {
-        assert_eq!(last_digits("frame_0042"), Some(42));
-        assert_eq!(last_digits("20251006_103617"), Some(103617));
+        assert_eq!(last_digits("frame_0042"), Some("42"));
+        assert_eq!(last_digits("20251006_103617"), Some("103617"));
+        assert_eq!(last_digits("f000"), Some("0"));
         assert_eq!(last_digits("abc"), None);
-        let mut v = vec!["f10".to_string(), "f9".to_string()];
+        let mut v = vec!["f10".to_string(), "f9".to_string(), "f009".to_string()];
         v.sort_by(|a, b| natural_cmp(a, b));
-        assert_eq!(v, vec!["f9", "f10"]);
+        assert_eq!(v, vec!["f009", "f9", "f10"]);
+        // Past u64 (20 digits and more): still numbers, in their order.
+        let big = "v18446744073709551616";
+        assert_eq!(last_digits(big), Some("18446744073709551616"));
+        let mut v: Vec<String> = ["f100000000000000000000", "f99999999999999999999", "f2"]
+            .map(String::from)
+            .to_vec();
+        v.sort_by(|a, b| natural_cmp(a, b));
+        assert_eq!(
+            v,
+            vec!["f2", "f99999999999999999999", "f100000000000000000000"]
+        );
+    }
+
+    /// Frames pair by the number their last digits write, however long, leading zeros aside;
+    /// a number twice in one camera pairs in order.
+    #[test]
+    fn pairs_by_long_digit_runs_and_leading_zeros() {
+        let c = [
+            p("c/v18446744073709551616.png"),
+            p("c/v18446744073709551617.png"),
+            p("c/v0007.png"),
+            p("c/w0007.png"),
+        ];
+        let t = [
+            p("t/i18446744073709551617.png"),
+            p("t/i7.png"),
+            p("t/i18446744073709551616.png"),
+            p("t/j07.png"),
+        ];
+        let pairs = pair_frames(&c, &t, false).unwrap();
+        let got: Vec<(&str, PathBuf)> = pairs
+            .iter()
+            .map(|f| (f.stem.as_str(), f.thermal.clone()))
+            .collect();
+        assert_eq!(
+            got,
+            vec![
+                ("v18446744073709551616", p("t/i18446744073709551616.png")),
+                ("v18446744073709551617", p("t/i18446744073709551617.png")),
+                ("v0007", p("t/i7.png")),
+                ("w0007", p("t/j07.png")),
+            ]
+        );
     }
 
     fn real_data() -> Option<PathBuf> {
