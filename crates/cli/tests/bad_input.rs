@@ -686,3 +686,37 @@ fn an_existing_output_folder_is_refused_unless_forced() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(std::fs::read_dir(out.join("mask")).unwrap().count(), 6);
 }
+
+/// Ground truth that is "don't care" everywhere scores nothing: an error naming the folder,
+/// where the scores of nothing read as perfect. One scored pixel is enough to score.
+#[test]
+fn eval_with_nothing_to_score_is_an_error() {
+    let root = tmpdir("eval_nothing");
+    let (pred, gt) = (root.join("pred"), root.join("gt"));
+    for d in [&pred, &gt] {
+        std::fs::create_dir_all(d).unwrap();
+    }
+    for i in 0..2 {
+        image::GrayImage::from_pixel(4, 3, image::Luma([255]))
+            .save(pred.join(format!("{i:06}.png")))
+            .unwrap();
+        image::GrayImage::from_pixel(4, 3, image::Luma([128]))
+            .save(gt.join(format!("{i:06}.png")))
+            .unwrap();
+    }
+    let args = ["eval", "--pred", s(&pred), "--gt", s(&gt), "--json"];
+    must_fail(
+        &args,
+        &root.join("none"),
+        &root,
+        &format!("2 ground-truth mask(s) in {}", s(&gt)),
+        "no pixel was scored",
+    );
+    let mut one = image::GrayImage::from_pixel(4, 3, image::Luma([128]));
+    one.put_pixel(0, 0, image::Luma([255]));
+    one.save(gt.join("000001.png")).unwrap();
+    let o = thermovis(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!((v["tp"].as_u64(), v["fn"].as_u64()), (Some(1), Some(0)));
+}

@@ -46,13 +46,17 @@ pub fn run(args: Args, global: Global) -> Result<()> {
     if gts.is_empty() {
         bail!("no ground-truth masks in {}", args.gt.display());
     }
-    let preds = list_frames(&args.pred)?;
+    // Each predicted mask by stem (one look-up a ground-truth frame).
+    let preds: std::collections::HashMap<String, PathBuf> = list_frames(&args.pred)?
+        .into_iter()
+        .map(|p| (stem(&p), p))
+        .collect();
     let mut total = Counts::default();
     let mut rows = String::from("stem,tp,fp,fn,tn,dont_care,precision,recall,f1,iou\n");
     let mut missing = Vec::new();
     for g in &gts {
         let s = stem(g);
-        let Some(p) = preds.iter().find(|p| stem(p) == s) else {
+        let Some(p) = preds.get(&s) else {
             missing.push(s);
             continue;
         };
@@ -78,6 +82,15 @@ pub fn run(args: Args, global: Global) -> Result<()> {
                 .cloned()
                 .collect::<Vec<_>>()
                 .join(", ")
+        );
+    }
+    // Scores of nothing would read as perfect (0/0 is 1 for a frame with no one in it).
+    if total.tp + total.fp + total.fn_ + total.tn == 0 {
+        bail!(
+            "no pixel was scored: every pixel of the {} ground-truth mask(s) in {} is \
+             \"don't care\" (ground truth is 0 for background and 255 for foreground)",
+            gts.len(),
+            args.gt.display()
         );
     }
     if let Some(path) = &args.per_frame {
