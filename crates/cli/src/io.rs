@@ -92,12 +92,18 @@ pub fn read_text(path: &Path) -> Result<String> {
     if bytes.is_empty() {
         bail!("{} is empty (0 bytes)", path.display());
     }
-    String::from_utf8(bytes).map_err(|e| {
+    let text = String::from_utf8(bytes).map_err(|e| {
         anyhow::anyhow!(
             "{} is not a text file (invalid UTF-8 at byte {})",
             path.display(),
             e.utf8_error().valid_up_to()
         )
+    })?;
+    // A byte-order mark (spreadsheets and some editors write one) is no part of the text: in
+    // a CSV it was read into the first column's name, which then went missing.
+    Ok(match text.strip_prefix('\u{feff}') {
+        Some(rest) => rest.to_string(),
+        None => text,
     })
 }
 
@@ -312,6 +318,25 @@ mod tests {
         let e = parse_points_csv("x_color,y_color,x_thermal,y_thermal\n1,2,abc,4\n").unwrap_err();
         assert!(format!("{e:#}").contains("x_thermal"), "{e:#}");
         assert!(parse_points_csv("").is_err());
+    }
+
+    /// A CSV saved with a byte-order mark reads as without one (the mark was read into the
+    /// first column's name, which then went missing).
+    #[test]
+    fn a_byte_order_mark_is_not_text() {
+        let dir = std::env::temp_dir().join(format!("tv-bom-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let csv = dir.join("points.csv");
+        fs::write(
+            &csv,
+            "\u{feff}x_color,y_color,x_thermal,y_thermal\n1,2,3,4\n",
+        )
+        .unwrap();
+        let t = read_points_csv(&csv).unwrap();
+        assert_eq!(t.points, vec![Correspondence::new(1.0, 2.0, 3.0, 4.0)]);
+        fs::write(&csv, "\u{feff}").unwrap();
+        assert_eq!(read_text(&csv).unwrap(), "");
+        fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -47,8 +47,21 @@ pub fn list_frames(dir: &Path) -> Result<Vec<PathBuf>> {
             .extension()
             .and_then(|e| e.to_str())
             .map(|e| e.to_ascii_lowercase());
-        if path.is_file() && ext.is_some_and(|e| FRAME_EXTENSIONS.contains(&e.as_str())) {
+        if !ext.is_some_and(|e| FRAME_EXTENSIONS.contains(&e.as_str())) {
+            continue;
+        }
+        if path.is_file() {
             files.push(path);
+        } else if !path.exists() {
+            // A link to nothing: a frame that went missing (say, a moved dataset), not a
+            // file to pass over; skipped, the pairs would shift without a word.
+            bail!(
+                "{} is a symbolic link to a missing file ({})",
+                path.display(),
+                std::fs::read_link(&path)
+                    .map(|t| t.display().to_string())
+                    .unwrap_or_else(|e| e.to_string())
+            );
         }
     }
     files.sort_by(|a, b| natural_cmp(&stem(a), &stem(b)));
@@ -430,6 +443,27 @@ mod tests {
             v,
             vec!["f2", "f99999999999999999999", "f100000000000000000000"]
         );
+    }
+
+    /// A frame that is a link to nothing is an error naming it and its target (skipped, the
+    /// pairs shifted without a word); a link to a frame is read as the frame.
+    #[test]
+    fn a_link_to_a_missing_frame_is_an_error() {
+        let dir = std::env::temp_dir().join(format!("tv-dangling-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        image::GrayImage::new(2, 2)
+            .save(dir.join("000000.png"))
+            .unwrap();
+        std::os::unix::fs::symlink(dir.join("000000.png"), dir.join("000001.png")).unwrap();
+        assert_eq!(list_frames(&dir).unwrap().len(), 2);
+        std::os::unix::fs::symlink(dir.join("gone.png"), dir.join("000002.png")).unwrap();
+        let e = list_frames(&dir).unwrap_err().to_string();
+        assert!(
+            e.contains("000002.png is a symbolic link to a missing file") && e.contains("gone.png"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     /// Frames pair by the number their last digits write, however long, leading zeros aside;
