@@ -184,7 +184,8 @@ fn encode(sc: &Scene, name: &str, color_codec: &[&str], thermal_codec: &[&str]) 
     [made[0].clone(), made[1].clone()]
 }
 
-fn segment_video(sc: &Scene, v: &[PathBuf; 2], out: &Path, extra: &[&str]) -> Output {
+/// `segment` on the two videos with the scene's calibration, then `extra`.
+fn segment_videos(sc: &Scene, v: &[PathBuf; 2], out: &Path, extra: &[&str]) -> Output {
     let mut a = vec![
         "segment",
         "--color-video",
@@ -195,12 +196,16 @@ fn segment_video(sc: &Scene, v: &[PathBuf; 2], out: &Path, extra: &[&str]) -> Ou
         s(&sc.calib),
         "--out",
         s(out),
-        "--train-frames",
-        "20",
-        "--quiet",
     ];
     a.extend_from_slice(extra);
     thermovis(&a)
+}
+
+/// [`segment_videos`] training on 20 frames, quietly.
+fn segment_video(sc: &Scene, v: &[PathBuf; 2], out: &Path, extra: &[&str]) -> Output {
+    let mut a = vec!["--train-frames", "20", "--quiet"];
+    a.extend_from_slice(extra);
+    segment_videos(sc, v, out, &a)
 }
 
 #[test]
@@ -237,19 +242,7 @@ fn lossless_videos_give_the_directory_masks_and_lossy_ones_nearly() {
     let short = sc.root.join("out_short");
     let _ = std::fs::remove_dir_all(&short);
     let more = (sc.frames + 5).to_string();
-    let o = thermovis(&[
-        "segment",
-        "--color-video",
-        s(&v[0]),
-        "--thermal-video",
-        s(&v[1]),
-        "--calib",
-        s(&sc.calib),
-        "--out",
-        s(&short),
-        "--train-frames",
-        &more,
-    ]);
+    let o = segment_videos(sc, &v, &short, &["--train-frames", &more]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
     let warning = format!(
