@@ -179,11 +179,13 @@ impl Calibration {
     }
 
     /// Checks that the numbers describe a rig the pipeline can use, beyond each being finite:
-    /// a hand-edited or corrupt file whose lens folds or flings the image's corners far away,
-    /// whose rectification sends part of an image through the line at infinity, or whose
-    /// disparity range shifts one view past the other would otherwise run and find no one,
-    /// without a word. The bounds are loose (far beyond any lens or rig `calibrate` fits).
-    fn check_geometry(&self) -> std::result::Result<(), String> {
+    /// a hand-edited or corrupt file whose lens folds or flings the image away, whose
+    /// rectification sends part of an image through the line at infinity, or whose disparity
+    /// range shifts one view past the other would otherwise run and find no one, without a
+    /// word. `calibrate` checks what it fits the same way, so every file it writes loads. The
+    /// bounds are loose: a lens may fold between its image's inscribed circle and the corners
+    /// (those pixels stay unmapped), and scale its farthest corner by 0.1 to 10.
+    pub(crate) fn check_geometry(&self) -> std::result::Result<(), String> {
         let rect_w = self.rectified_size[0] as f64;
         let far = 100.0 * self.rectified_size[0].max(self.rectified_size[1]) as f64;
         let d = self.disparity;
@@ -210,8 +212,18 @@ impl Calibration {
         ];
         for (cam, [w, h], dist, m) in cameras {
             let (w, h) = (w as f64, h as f64);
-            let corners = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)];
-            let undistorted = match dist {
+            // The corners and the edges' midpoints: a lens bends the edges between corners.
+            let outline = [
+                (0.0, 0.0),
+                (w / 2.0, 0.0),
+                (w, 0.0),
+                (w, h / 2.0),
+                (w, h),
+                (w / 2.0, h),
+                (0.0, h),
+                (0.0, h / 2.0),
+            ];
+            let (undistorted, through) = match dist {
                 Some(dist) => {
                     let [cx, cy] = dist.center;
                     if !((-w..=2.0 * w).contains(&cx) && (-h..=2.0 * h).contains(&cy)) {
@@ -220,42 +232,46 @@ impl Calibration {
                              {w}x{h} image"
                         ));
                     }
-                    let r_max = corners
+                    let r_max = outline
                         .iter()
                         .map(|&(x, y)| (x - cx).hypot(y - cy))
                         .fold(0.0, f64::max);
-                    if let Some(r) = dist.folds_within(r_max) {
+                    let r_in = cx.min(w - cx).min(cy).min(h - cy).max(0.0);
+                    if let Some(r) = dist.folds_within(r_in) {
                         return Err(format!(
                             "distortion.{cam}.k folds back {r:.0} px from the centre, inside \
-                             the image (the lens model has no inverse there)"
+                             the image's inscribed circle (the lens model has no inverse there)"
                         ));
                     }
                     let stretch = dist.factor(r_max * r_max);
                     if !(0.1..=10.0).contains(&stretch) {
                         return Err(format!(
-                            "distortion.{cam}.k scales the image's farthest corner by {stretch:.3e} \
-                             (a lens model stays within 0.1 to 10)"
+                            "distortion.{cam}.k scales the image's farthest corner by \
+                             {stretch:.3e} (a lens model stays within 0.1 to 10)"
                         ));
                     }
-                    corners.map(|(x, y)| dist.undistort(x, y))
+                    (
+                        outline.map(|(x, y)| dist.undistort(x, y)),
+                        format!(" (after distortion.{cam})"),
+                    )
                 }
-                None => corners,
+                None => (outline, String::new()),
             };
             let ws = undistorted.map(|(x, y)| m[(2, 0)] * x + m[(2, 1)] * y + m[(2, 2)]);
             let side = ws[0].signum();
             for (&(x, y), &wz) in undistorted.iter().zip(&ws) {
-                let rx = (m[(0, 0)] * x + m[(0, 1)] * y + m[(0, 2)]) / wz;
-                let ry = (m[(1, 0)] * x + m[(1, 1)] * y + m[(1, 2)]) / wz;
                 if wz == 0.0 || wz.signum() != side {
                     return Err(format!(
-                        "rectify.{cam} sends part of the {w}x{h} image through the line at \
-                         infinity"
+                        "rectify.{cam} sends part of the {w}x{h} image{through} through the \
+                         line at infinity"
                     ));
                 }
+                let rx = (m[(0, 0)] * x + m[(0, 1)] * y + m[(0, 2)]) / wz;
+                let ry = (m[(1, 0)] * x + m[(1, 1)] * y + m[(1, 2)]) / wz;
                 if !(rx.abs() <= far && ry.abs() <= far) {
                     return Err(format!(
-                        "rectify.{cam} maps the image's corner ({x:.0}, {y:.0}) to \
-                         ({rx:.3e}, {ry:.3e}), far outside the {}x{} rectified frame",
+                        "rectify.{cam} maps the image's outline point ({x:.0}, {y:.0}){through} \
+                         to ({rx:.3e}, {ry:.3e}), far outside the {}x{} rectified frame",
                         self.rectified_size[0], self.rectified_size[1]
                     ));
                 }
@@ -379,8 +395,8 @@ mod tests {
         assert!(e.to_string().contains("disparity"), "{e}");
     }
 
-    /// Finite numbers that describe no usable rig are refused, naming the key; the bounds
-    /// sit just past what they allow.
+    /// Finite numbers that describe no usable rig are refused, naming the key; the disparity
+    /// and lens-centre bounds are checked on both sides.
     #[test]
     fn rejects_a_geometry_no_rig_has() {
         let ok = sample();
@@ -389,10 +405,11 @@ mod tests {
             let e = e.to_string();
             assert!(e.contains("g.toml") && e.contains(expect), "{e}");
         };
+        let loads = |c: &Calibration| Calibration::from_toml(&c.to_toml(), "g.toml").unwrap();
         // The disparity range: up to the rectified width (700 px).
         let mut c = ok.clone();
         c.disparity.min = -700.0;
-        Calibration::from_toml(&c.to_toml(), "g.toml").unwrap();
+        loads(&c);
         c.disparity.min = -700.5;
         check(&c, "disparity range [-700.5");
         let mut c = ok.clone();
@@ -405,38 +422,53 @@ mod tests {
             c.distortion.color = Some(RadialDistortion::new(center, k).unwrap());
             c
         };
-        Calibration::from_toml(&lens([-640.0, 960.0], vec![1e-9]).to_toml(), "g.toml").unwrap();
+        loads(&lens([-640.0, 960.0], vec![1e-9]));
         check(
             &lens([-641.0, 240.0], vec![1e-9]),
             "distortion.color.center",
         );
         check(&lens([320.0, 961.0], vec![1e-9]), "distortion.color.center");
-        // A fold inside the image: 1 − 3·1e-5·r² reaches 0 at r ≈ 183 px, short of the
-        // corner's 400.
+        // A fold inside the inscribed circle (240 px): 1 − 3·k·r² reaches 0 at r ≈ 183 px for
+        // k = −1e-5; for k = −4e-6 at r ≈ 289 px, between that circle and the corner's 400 (the
+        // corners stay unmapped), which is allowed.
         check(&lens([320.0, 240.0], vec![-1e-5]), "folds back");
-        // A corner scaled past 10 (r = 400: 1 + k·160 000), and one just within.
+        loads(&lens([320.0, 240.0], vec![-4e-6]));
+        // The farthest corner (r = 400) scaled by 1 + k·160 000: 10.6 is refused, 9.8 is not.
         check(
-            &lens([320.0, 240.0], vec![1e-4]),
+            &lens([320.0, 240.0], vec![6e-5]),
             "scales the image's farthest corner",
         );
-        Calibration::from_toml(&lens([320.0, 240.0], vec![5e-5]).to_toml(), "g.toml").unwrap();
+        loads(&lens([320.0, 240.0], vec![5.5e-5]));
 
         // A rectification whose line at infinity crosses the thermal image (w = 1 − x/80).
-        let mut c = ok.clone();
-        c.h_thermal = Homography::from_matrix(Matrix3::new(
-            4.0, 0.0, 1.0, 0.0, 4.0, 0.0, -0.0125, 0.0, 1.0,
+        let thermal = |w_x: f64| {
+            let mut c = ok.clone();
+            c.h_thermal =
+                Homography::from_matrix(Matrix3::new(4.0, 0.0, 1.0, 0.0, 4.0, 0.0, w_x, 0.0, 1.0))
+                    .unwrap();
+            c
+        };
+        check(
+            &thermal(-0.0125),
+            "rectify.thermal sends part of the 160x120 image through the line at infinity",
+        );
+        // One that flings a corner past 100 rectified frames: w ≈ 5e-5 at x = 160 puts it
+        // 1.3e7 px out, past the bound of 70 000; w = 0.02 puts it 32 000 px out, within it.
+        check(
+            &thermal(-0.0062497),
+            "far outside the 700x500 rectified frame",
+        );
+        loads(&thermal(-0.006125));
+        // A lens that carries the colour image's corners through the line at infinity of a
+        // rectification its raw corners clear: the message names the lens too.
+        let mut c = lens([320.0, 240.0], vec![5e-5]);
+        c.h_color = Homography::from_matrix(Matrix3::new(
+            1.0, 0.0, 0.0, 0.0, 1.0, 0.0, -1.1e-3, 0.0, 1.0,
         ))
         .unwrap();
         check(
             &c,
-            "rectify.thermal sends part of the 160x120 image through the line at infinity",
+            "image (after distortion.color) through the line at infinity",
         );
-        // One that flings a corner 100 rectified frames away (w = 1e-4 at x = 160, y = 120).
-        let mut c = ok.clone();
-        c.h_thermal = Homography::from_matrix(Matrix3::new(
-            4.0, 0.0, 1.0, 0.0, 4.0, 0.0, -0.0062497, 0.0, 1.0,
-        ))
-        .unwrap();
-        check(&c, "far outside the 700x500 rectified frame");
     }
 }

@@ -367,6 +367,10 @@ pub fn calibrate_points(
         quality: CalibrationQuality::default(),
         warp,
     };
+    // What a calibration file must hold to load: a fit that fails it is no usable rig.
+    calib
+        .check_geometry()
+        .map_err(|why| Error::degenerate(format!("the fitted calibration's {why}")))?;
     let errors = epipolar_errors(&calib, &inliers)?;
     let rms = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len().max(1) as f64).sqrt();
     calib.quality = CalibrationQuality {
