@@ -1389,10 +1389,11 @@ fn a_failed_write_to_standard_output_is_an_error_and_a_closed_pipe_a_quiet_end()
             .output()
             .expect("run thermovis")
     };
-    // The pipe's read end is closed before the run starts, so its first write fails.
-    let (reader, writer) = std::io::pipe().unwrap();
+    // The reading end is closed before the run starts, so its first write fails (a socket
+    // pair rather than `std::io::pipe`, which is newer than the declared Rust version).
+    let (reader, writer) = std::os::unix::net::UnixStream::pair().unwrap();
     drop(reader);
-    let o = run(writer.into());
+    let o = run(std::os::fd::OwnedFd::from(writer).into());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         o.status.success() && err.is_empty(),
