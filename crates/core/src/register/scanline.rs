@@ -300,8 +300,13 @@ fn histogram_modes(
     range: DisparityRange,
     cfg: &ScanLineConfig,
 ) -> Vec<DisparityMode> {
-    let bin = if cfg.bin_px > 0.0 { cfg.bin_px } else { 0.5 };
-    let nbins = (((range.max - range.min) / bin).ceil() as usize).clamp(1, 1 << 16);
+    const MAX_BINS: usize = 1 << 16;
+    // Wider where the range would need more bins than that (a range past 655 px at the
+    // configuration's finest 0.01): capping the count instead piled the samples beyond it
+    // into the last bin.
+    let bin = (if cfg.bin_px > 0.0 { cfg.bin_px } else { 0.5 })
+        .max((range.max - range.min) / MAX_BINS as f64);
+    let nbins = (((range.max - range.min) / bin).ceil() as usize).clamp(1, MAX_BINS);
     let mut hist = vec![0.0f64; nbins + 2];
     for s in samples {
         let b = (((s.d - range.min) / bin) as usize).min(nbins - 1);
@@ -387,6 +392,25 @@ mod tests {
         let paper = paper();
         let e = estimate_disparity(&c, &t, RANGE, &paper).unwrap();
         assert_eq!(e.samples.len(), 2 * e.lines);
+    }
+
+    /// A range wider than the histogram's 65 536 bins at the finest bin the configuration
+    /// takes: the bins widen, and a shift 1 900 px from the range's start still comes out
+    /// where it is (capping the count put every sample past 655 px in the last bin).
+    #[test]
+    fn a_range_wider_than_the_bins_widens_them() {
+        let wide = DisparityRange {
+            min: -2000.0,
+            max: 0.0,
+        };
+        let fine = ScanLineConfig {
+            bin_px: 0.01,
+            ..ScanLineConfig::default()
+        };
+        let c = rect_blob(1900, 20, 30, 80);
+        let t = rect_blob(1900, 20, 30, 80).map(|p| Some(Pt::<RectPx>::new(p.x - 100.0, p.y)));
+        let e = estimate_disparity(&c, &t, wide, &fine).unwrap();
+        assert!((e.disparity + 100.0).abs() < 0.05, "{}", e.disparity);
     }
 
     /// The part of a boundary on the vertical line `x = bx` (a border, for these tests).
