@@ -101,10 +101,14 @@ pub fn read_text(path: &Path) -> Result<String> {
     })?;
     // A byte-order mark (spreadsheets and some editors write one) is no part of the text: in
     // a CSV it was read into the first column's name, which then went missing.
-    Ok(match text.strip_prefix('\u{feff}') {
+    let text = match text.strip_prefix('\u{feff}') {
         Some(rest) => rest.to_string(),
         None => text,
-    })
+    };
+    if text.is_empty() {
+        bail!("{} is empty (a byte-order mark alone)", path.display());
+    }
+    Ok(text)
 }
 
 /// Parses `WxH` (e.g. `640x480`).
@@ -195,7 +199,8 @@ pub fn existing_parent(path: &Path) -> Result<PathBuf> {
 
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename, so an
 /// interrupted run never leaves a half-written file. Refuses to replace an existing file
-/// unless `force`, and never replaces one of `inputs`.
+/// unless `force`, and never writes one of `inputs`, into one of them, or over anything but a
+/// regular file ([`check_output_file`]).
 pub fn write_atomic(path: &Path, bytes: &[u8], force: bool, inputs: &[&Path]) -> Result<()> {
     check_output_file(path, force, inputs)?;
     let dir = existing_parent(path)?;
@@ -335,7 +340,8 @@ mod tests {
         let t = read_points_csv(&csv).unwrap();
         assert_eq!(t.points, vec![Correspondence::new(1.0, 2.0, 3.0, 4.0)]);
         fs::write(&csv, "\u{feff}").unwrap();
-        assert_eq!(read_text(&csv).unwrap(), "");
+        let e = read_text(&csv).unwrap_err().to_string();
+        assert!(e.contains("is empty (a byte-order mark alone)"), "{e}");
         fs::remove_dir_all(&dir).unwrap();
     }
 

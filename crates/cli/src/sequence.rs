@@ -50,18 +50,20 @@ pub fn list_frames(dir: &Path) -> Result<Vec<PathBuf>> {
         if !ext.is_some_and(|e| FRAME_EXTENSIONS.contains(&e.as_str())) {
             continue;
         }
-        if path.is_file() {
-            files.push(path);
-        } else if !path.exists() {
+        match std::fs::metadata(&path) {
+            Ok(m) if m.is_file() => files.push(path),
+            Ok(_) => {}
             // A link to nothing: a frame that went missing (say, a moved dataset), not a
             // file to pass over; skipped, the pairs would shift without a word.
-            bail!(
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => bail!(
                 "{} is a symbolic link to a missing file ({})",
                 path.display(),
                 std::fs::read_link(&path)
                     .map(|t| t.display().to_string())
                     .unwrap_or_else(|e| e.to_string())
-            );
+            ),
+            // A link loop, a permission refused: the frame cannot be read.
+            Err(e) => bail!("cannot read {}: {e}", path.display()),
         }
     }
     files.sort_by(|a, b| natural_cmp(&stem(a), &stem(b)));

@@ -688,7 +688,8 @@ fn an_existing_output_folder_is_refused_unless_forced() {
 }
 
 /// Ground truth that is "don't care" everywhere scores nothing: an error naming the folder,
-/// where the scores of nothing read as perfect. One scored pixel is enough to score.
+/// where the scores of nothing read as perfect. One scored pixel is enough to score. Two
+/// predicted masks of one stem are an error too.
 #[test]
 fn eval_with_nothing_to_score_is_an_error() {
     let root = tmpdir("eval_nothing");
@@ -719,4 +720,15 @@ fn eval_with_nothing_to_score_is_an_error() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!((v["tp"].as_u64(), v["fn"].as_u64()), (Some(1), Some(0)));
+    // Two predictions of one stem: which is meant cannot be told.
+    image::GrayImage::new(4, 3)
+        .save(pred.join("000001.bmp"))
+        .unwrap();
+    must_fail(
+        &args,
+        &root.join("none"),
+        &root,
+        "000001.",
+        "are both predictions for frame '000001'",
+    );
 }

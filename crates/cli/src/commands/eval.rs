@@ -46,11 +46,19 @@ pub fn run(args: Args, global: Global) -> Result<()> {
     if gts.is_empty() {
         bail!("no ground-truth masks in {}", args.gt.display());
     }
-    // Each predicted mask by stem (one look-up a ground-truth frame).
-    let preds: std::collections::HashMap<String, PathBuf> = list_frames(&args.pred)?
-        .into_iter()
-        .map(|p| (stem(&p), p))
-        .collect();
+    // Each predicted mask by stem (one look-up a ground-truth frame); two files of one stem
+    // (`000001.png` and `000001.bmp`) leave no way to tell which is meant.
+    let mut preds: std::collections::HashMap<String, PathBuf> = std::collections::HashMap::new();
+    for p in list_frames(&args.pred)? {
+        if let Some(other) = preds.insert(stem(&p), p.clone()) {
+            bail!(
+                "{} and {} are both predictions for frame '{}': keep one",
+                other.display(),
+                p.display(),
+                stem(&p)
+            );
+        }
+    }
     let mut total = Counts::default();
     let mut rows = String::from("stem,tp,fp,fn,tn,dont_care,precision,recall,f1,iou\n");
     let mut missing = Vec::new();
