@@ -415,9 +415,11 @@ pub struct FusionConfig {
     pub edge_align_window_px: f64,
 }
 
-/// Finest scan-line spacing of [`ScanLineConfig::line_step_px`] (rectified px).
+/// Finest scan-line spacing of [`ScanLineConfig::line_step_px`] (rectified px): ten lines a
+/// rectified row. Algorithm 1's work grows as the inverse, and finer lines find nothing more.
 const MIN_LINE_STEP_PX: f64 = 0.1;
-/// Finest histogram bin of [`ScanLineConfig::bin_px`] (rectified px).
+/// Finest histogram bin of [`ScanLineConfig::bin_px`] (rectified px): a hundredth of a pixel,
+/// for the same reason.
 const MIN_BIN_PX: f64 = 0.01;
 
 /// Most passes of [`FusionConfig::edge_outside_passes`]: each grows the region by at most a
@@ -445,6 +447,8 @@ enum Allowed {
     NonNegativeOrInf,
     /// In [0, 1].
     Fraction,
+    /// Finite and ≥ this floor.
+    AtLeast(f64),
 }
 
 impl FusionConfig {
@@ -474,8 +478,12 @@ impl FusionConfig {
             ("fusion.disparity.gate", d.gate, Positive),
             ("fusion.disparity.smoothing", d.smoothing, Fraction),
             ("fusion.disparity.velocity_gain", d.velocity_gain, Fraction),
-            ("fusion.scanline.line_step_px", s.line_step_px, Positive),
-            ("fusion.scanline.bin_px", s.bin_px, Positive),
+            (
+                "fusion.scanline.line_step_px",
+                s.line_step_px,
+                AtLeast(MIN_LINE_STEP_PX),
+            ),
+            ("fusion.scanline.bin_px", s.bin_px, AtLeast(MIN_BIN_PX)),
             (
                 "fusion.scanline.min_mode_fraction",
                 s.min_mode_fraction,
@@ -597,10 +605,11 @@ impl FusionConfig {
         ];
         for (key, v, allowed) in checks {
             let (ok, want) = match allowed {
-                Positive => (v.is_finite() && v > 0.0, "finite and > 0"),
-                NonNegative => (v.is_finite() && v >= 0.0, "finite and >= 0"),
-                NonNegativeOrInf => (v >= 0.0, ">= 0 (inf turns it off)"),
-                Fraction => ((0.0..=1.0).contains(&v), "within [0, 1]"),
+                Positive => (v.is_finite() && v > 0.0, "finite and > 0".into()),
+                NonNegative => (v.is_finite() && v >= 0.0, "finite and >= 0".into()),
+                NonNegativeOrInf => (v >= 0.0, ">= 0 (inf turns it off)".into()),
+                Fraction => ((0.0..=1.0).contains(&v), "within [0, 1]".into()),
+                AtLeast(min) => (v.is_finite() && v >= min, format!("finite and >= {min}")),
             };
             if !ok {
                 return Err(Error::invalid(key, format!("{v}; must be {want}")));
@@ -635,29 +644,6 @@ impl FusionConfig {
                 return Err(Error::invalid(
                     key,
                     format!("{v}; must be within [0, {max}]"),
-                ));
-            }
-        }
-        // Floors on Algorithm 1's steps: the work grows as their inverse (scan lines a rectified
-        // row, histogram bins a pixel), and finer steps than these find nothing more.
-        for (key, v, min, why) in [
-            (
-                "fusion.scanline.line_step_px",
-                s.line_step_px,
-                MIN_LINE_STEP_PX,
-                "ten scan lines a rectified row",
-            ),
-            (
-                "fusion.scanline.bin_px",
-                s.bin_px,
-                MIN_BIN_PX,
-                "a hundredth of a pixel",
-            ),
-        ] {
-            if v < min {
-                return Err(Error::invalid(
-                    key,
-                    format!("{v}; must be at least {min} ({why})"),
                 ));
             }
         }
