@@ -111,6 +111,13 @@ pub fn read_text(path: &Path) -> Result<String> {
     Ok(text)
 }
 
+/// Parses a number given on the command line (the ranges are the caller's).
+pub fn parse_number(s: &str) -> Result<f64, String> {
+    s.trim()
+        .parse()
+        .map_err(|_| format!("'{s}' is not a number"))
+}
+
 /// Parses `WxH` (e.g. `640x480`).
 pub fn parse_size(s: &str) -> Result<[u32; 2], String> {
     let (w, h) = s

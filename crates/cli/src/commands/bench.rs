@@ -50,10 +50,7 @@ pub struct Args {
 const SCALES: std::ops::RangeInclusive<f64> = 0.25..=4.0;
 
 fn scale(s: &str) -> Result<f64, String> {
-    let v: f64 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("'{s}' is not a number"))?;
+    let v = crate::io::parse_number(s)?;
     if !SCALES.contains(&v) {
         return Err(format!(
             "{} is outside [{}, {}] (1 = 320x240)",

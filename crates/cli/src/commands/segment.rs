@@ -171,10 +171,7 @@ const MAX_FPS: f64 = 1000.0;
 
 /// A frame rate (frames/s) in (0, [`MAX_FPS`]].
 fn frame_rate(s: &str) -> std::result::Result<f64, String> {
-    let v: f64 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("'{s}' is not a number"))?;
+    let v = crate::io::parse_number(s)?;
     if !(v > 0.0 && v <= MAX_FPS) {
         return Err(format!("{} frames/s is outside (0, {MAX_FPS}]", s.trim()));
     }
