@@ -83,8 +83,14 @@ impl RigGeometry {
             ("thermal frame", thermal, self.thermal_size),
         ] {
             if [got.0, got.1] != want {
+                // A registered rig's size is its streams' first pair, not a calibration's.
+                let whose = if self.registered {
+                    "these registered streams are"
+                } else {
+                    "the calibration is for"
+                };
                 return Err(Error::SizeMismatch {
-                    what: format!("{what} (the calibration is for {}x{})", want[0], want[1]),
+                    what: format!("{what} ({whose} {}x{})", want[0], want[1]),
                     got_w: got.0,
                     got_h: got.1,
                     want_w: want[0],
@@ -412,7 +418,13 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("640x480") && e.contains("320x240"), "{e}");
+        assert!(e.contains("calibration"), "{e}");
         let r = RigGeometry::registered([100, 80]);
         assert_eq!(r.object_map(0.0).apply(5.0, 6.0), Some((5.0, 6.0)));
+        let e = r.check_sizes((100, 80), (90, 80)).unwrap_err().to_string();
+        assert!(
+            e.contains("thermal frame") && e.contains("registered") && !e.contains("calibration"),
+            "{e}"
+        );
     }
 }
