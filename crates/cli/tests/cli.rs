@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 mod common;
-use common::{shared_data, thermovis, tmpdir};
+use common::{s, shared_data, thermovis, tmpdir};
 
 /// `thermovis calibrate --points CSV --color-size C --thermal-size T --out OUT`.
 fn calibrate_points(csv: &Path, color: &str, thermal: &str, out: &Path) -> Output {
@@ -1413,5 +1413,78 @@ fn a_failed_write_to_standard_output_is_an_error_and_a_closed_pipe_a_quiet_end()
         );
     } else {
         println!("skipped the full-disk case: this system has no /dev/full");
+    }
+}
+
+/// `--privacy-shape box` fills a box around each part of what the outline fills (so all of
+/// it, and more); `--privacy-box-grow` is refused without it, and outside [0, 1].
+#[test]
+fn segment_privacy_boxes_hold_the_outline() {
+    let d = tmpdir("privacy_shape");
+    let seq = d.join("seq");
+    simulate_scene(&seq, "hallway", "16", &["--calib-frames", "2"]);
+    let seg = |out: &str, extra: &[&str]| {
+        let out = d.join(out);
+        let mut a = vec![
+            "segment",
+            s(&seq),
+            "--registered",
+            "--train-frames",
+            "8",
+            "--out",
+            s(&out),
+            "--quiet",
+            "--privacy",
+            "fill",
+        ];
+        a.extend_from_slice(extra);
+        (thermovis(&a), out)
+    };
+    let (o, outline) = seg("outline", &[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (o, boxes) = seg(
+        "boxes",
+        &["--privacy-shape", "box", "--privacy-box-grow", "0.1"],
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let fill = image::Rgb(match thermovis::privacy::PrivacyMode::default() {
+        thermovis::privacy::PrivacyMode::Fill { color } => color,
+        _ => panic!("the default privacy mode fills"),
+    });
+    let (mut n_outline, mut n_boxes) = (0, 0);
+    for e in std::fs::read_dir(outline.join("privacy"))
+        .unwrap()
+        .flatten()
+    {
+        let name = e.file_name();
+        let a = image::open(e.path()).unwrap().to_rgb8();
+        let b = image::open(boxes.join("privacy").join(&name))
+            .unwrap()
+            .to_rgb8();
+        for (x, y, p) in a.enumerate_pixels() {
+            let hid = *p == fill;
+            n_outline += hid as usize;
+            n_boxes += (*b.get_pixel(x, y) == fill) as usize;
+            assert!(!hid || *b.get_pixel(x, y) == fill, "{name:?} ({x}, {y})");
+        }
+    }
+    assert!(
+        n_outline > 0 && n_boxes > n_outline,
+        "{n_outline} {n_boxes}"
+    );
+    for (extra, want) in [
+        (&["--privacy-box-grow", "0.1"][..], "--privacy-shape box"),
+        (
+            &["--privacy-shape", "box", "--privacy-box-grow", "1.5"][..],
+            "[0, 1]",
+        ),
+    ] {
+        let (o, out) = seg("refused", extra);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains(want),
+            "{extra:?}: {err}"
+        );
+        assert!(!out.exists(), "{extra:?}");
     }
 }

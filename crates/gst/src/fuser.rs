@@ -320,7 +320,13 @@ impl<T> Fuser<T> {
         let out = pipeline.process(ColorFrame::Rgb(&color), thermal.as_frame())?;
         let mut video = color;
         if let Some(mode) = self.settings.privacy.mode() {
-            pipeline.hide_people(&mut video, &out, mode, DEFAULT_PRIVACY_MARGIN_PX)?;
+            pipeline.hide_people(
+                &mut video,
+                &out,
+                mode,
+                DEFAULT_PRIVACY_MARGIN_PX,
+                Default::default(),
+            )?;
         }
         let frame = self.frames;
         self.frames += 1;

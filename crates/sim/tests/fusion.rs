@@ -1297,9 +1297,9 @@ fn a_merged_object_holds_its_disparity() {
 /// the way that `remove` paints exactly the background model's image.
 fn privacy_counts(
     seed: u64,
-    variants: &[(bool, Option<u32>)],
+    variants: &[(bool, Option<u32>, Option<f64>)],
 ) -> (Vec<(u64, u64, u64, u64)>, usize) {
-    use thermovis::privacy::{apply_privacy, privacy_mask, PrivacyMode};
+    use thermovis::privacy::{apply_privacy, privacy_boxes, privacy_mask, PrivacyMode};
     let r = render("privacy", seed);
     let calib = calibration(&r, seed);
     let (cb, th) = train_default_models(&r.background).unwrap();
@@ -1330,15 +1330,16 @@ fn privacy_counts(
         let inside = chessboard_distance(&outside, 4);
         let bg = p.background_image();
         let evidence = out.privacy_evidence();
-        for (k, &(with_support, margin)) in variants.iter().enumerate() {
+        for (k, &(with_support, margin, boxes)) in variants.iter().enumerate() {
             let base = if with_support {
                 &evidence
             } else {
                 out.mask.as_gray()
             };
-            let hide = match margin {
-                None => base.clone(),
-                Some(m) => privacy_mask(base, m),
+            let hide = match (margin, boxes) {
+                (None, _) => base.clone(),
+                (Some(m), None) => privacy_mask(base, m),
+                (Some(m), Some(g)) => privacy_boxes(base, m, g).unwrap(),
             };
             let mut filled = f.color.clone();
             apply_privacy(&mut filled, &hide, PrivacyMode::default(), None).unwrap();
@@ -1380,30 +1381,39 @@ fn privacy_counts(
 /// pixels farther than 1 px inside the person's edge that keep their colour are far fewer than
 /// with the fused mask as it is, or with the privacy mask of the fused mask alone. They are not
 /// none: almost all are the dark shoe and trouser leg of a person walking in past the left
-/// border (frames 11-20), which neither camera tells from the floor.
+/// border (frames 11-20), which neither camera tells from the floor. The box shape
+/// (`segment --privacy-shape box`, [`thermovis::privacy::privacy_boxes`] at the default
+/// growth) hides those too: none left showing.
 #[test]
 fn privacy_hides_the_people_beyond_the_edge_tolerance() {
-    use thermovis::privacy::DEFAULT_PRIVACY_MARGIN_PX;
+    use thermovis::privacy::{DEFAULT_PRIVACY_BOX_GROW, DEFAULT_PRIVACY_MARGIN_PX};
     // Per variant (the fused mask as it is; privacy masks of the fused mask alone, as before
     // the thermal support joined, margins 0 and 2; of the privacy evidence, margins 0..=3):
     // true pixels beyond the tolerance, those of them left showing, those showing on the
     // outer ring, and pixels hidden that are not a person's.
-    let variants: [(bool, Option<u32>); 7] = [
-        (false, None),
-        (false, Some(0)),
-        (false, Some(2)),
-        (true, Some(0)),
-        (true, Some(1)),
-        (true, Some(2)),
-        (true, Some(3)),
+    let variants: [(bool, Option<u32>, Option<f64>); 8] = [
+        (false, None, None),
+        (false, Some(0), None),
+        (false, Some(2), None),
+        (true, Some(0), None),
+        (true, Some(1), None),
+        (true, Some(2), None),
+        (true, Some(3), None),
+        (true, Some(2), Some(DEFAULT_PRIVACY_BOX_GROW)),
     ];
     let (shown, frames) = privacy_counts(1, &variants);
     let share = |k: usize| shown[k].1 as f64 / shown[k].0.max(1) as f64;
-    for (k, &(with_support, margin)) in variants.iter().enumerate() {
-        let what = match (with_support, margin) {
-            (false, None) => "the fused mask as it is".to_string(),
-            (false, Some(m)) => format!("privacy mask of the fused mask alone, margin {m} px"),
-            (true, m) => format!("privacy mask of the evidence, margin {} px", m.unwrap_or(0)),
+    for (k, &(with_support, margin, boxes)) in variants.iter().enumerate() {
+        let what = match (with_support, margin, boxes) {
+            (false, None, _) => "the fused mask as it is".to_string(),
+            (false, Some(m), _) => format!("privacy mask of the fused mask alone, margin {m} px"),
+            (true, m, None) => {
+                format!("privacy mask of the evidence, margin {} px", m.unwrap_or(0))
+            }
+            (true, m, Some(g)) => format!(
+                "boxes around the evidence's privacy mask, margin {} px, grown by {g} of their height",
+                m.unwrap_or(0)
+            ),
         };
         println!(
             "privacy: {what}: of {} true person pixels beyond 1 px of the edge, {} ({:.3} %) keep their colour with fill ({} more on the outer ring); {} non-person pixels hidden ({:.0} a frame); {frames} frames",
@@ -1419,7 +1429,10 @@ fn privacy_hides_the_people_beyond_the_edge_tolerance() {
     // half or less of what the fused mask alone leaves at the same margin (0.20 %), and
     // fewer than with margin 0.
     let default = 5;
-    assert_eq!(variants[default], (true, Some(DEFAULT_PRIVACY_MARGIN_PX)));
+    assert_eq!(
+        variants[default],
+        (true, Some(DEFAULT_PRIVACY_MARGIN_PX), None)
+    );
     assert!(
         share(default) <= 0.001,
         "{:.4} % showing",
@@ -1430,6 +1443,19 @@ fn privacy_hides_the_people_beyond_the_edge_tolerance() {
     // What it hides beyond the people (thermal's blurred edge, the margin) stays below the
     // people's own area.
     assert!(shown[default].3 < shown[default].0, "{shown:?}");
+    // Boxes hide every true pixel beyond the tolerance, for more background (about 24 000
+    // pixels a frame against the outline's 3 000).
+    let boxes = 7;
+    assert_eq!(
+        variants[boxes],
+        (
+            true,
+            Some(DEFAULT_PRIVACY_MARGIN_PX),
+            Some(DEFAULT_PRIVACY_BOX_GROW)
+        )
+    );
+    assert_eq!(shown[boxes].1, 0, "{shown:?}");
+    assert!(shown[boxes].3 > shown[default].3, "{shown:?}");
 }
 
 /// The privacy figures of `privacy_hides_the_people_beyond_the_edge_tolerance` (tuned on
@@ -1441,12 +1467,16 @@ fn privacy_hides_the_people_beyond_the_edge_tolerance() {
 #[test]
 #[ignore = "about 40 s in release: run with --ignored (see its doc)"]
 fn privacy_many_seeds() {
-    use thermovis::privacy::DEFAULT_PRIVACY_MARGIN_PX;
+    use thermovis::privacy::{DEFAULT_PRIVACY_BOX_GROW, DEFAULT_PRIVACY_MARGIN_PX};
     let m = Some(DEFAULT_PRIVACY_MARGIN_PX);
-    let variants = [(false, m), (true, m)];
-    let mut pooled = [(0u64, 0u64, 0u64); 2];
+    let variants = [
+        (false, m, None),
+        (true, m, None),
+        (true, m, Some(DEFAULT_PRIVACY_BOX_GROW)),
+    ];
+    let mut pooled = [(0u64, 0u64, 0u64); 3];
     println!("privacy scene, margin {DEFAULT_PRIVACY_MARGIN_PX} px: true pixels beyond 1 px of the edge left showing (non-person pixels hidden a frame)");
-    println!("seed  true px  fused mask alone     with the privacy support");
+    println!("seed  true px  fused mask alone     with the privacy support  boxes around that, grown by {DEFAULT_PRIVACY_BOX_GROW}");
     for seed in seeds_from_env() {
         let (shown, frames) = privacy_counts(seed, &variants);
         let cell = |k: usize| {
@@ -1457,7 +1487,13 @@ fn privacy_many_seeds() {
                 h / frames.max(1) as u64
             )
         };
-        println!("{seed:>4} {:>8}  {}  {}", shown[0].0, cell(0), cell(1));
+        println!(
+            "{seed:>4} {:>8}  {}  {}  {}",
+            shown[0].0,
+            cell(0),
+            cell(1),
+            cell(2)
+        );
         for (k, p) in pooled.iter_mut().enumerate() {
             p.0 += shown[k].0;
             p.1 += shown[k].1;
@@ -1466,13 +1502,16 @@ fn privacy_many_seeds() {
     }
     let pct = |k: usize| 100.0 * pooled[k].1 as f64 / pooled[k].0.max(1) as f64;
     println!(
-        "pooled {:>7}  {:>5} ({:.3} %)         {:>5} ({:.3} %)",
+        "pooled {:>7}  {:>5} ({:.3} %)         {:>5} ({:.3} %)        {:>5} ({:.4} %)",
         pooled[0].0,
         pooled[0].1,
         pct(0),
         pooled[1].1,
-        pct(1)
+        pct(1),
+        pooled[2].1,
+        pct(2)
     );
-    // The support hides more of the people than the mask alone, pooled.
+    // The support hides more of the people than the mask alone, pooled, and boxes more still.
     assert!(pooled[1].1 < pooled[0].1, "{pooled:?}");
+    assert!(pooled[2].1 < pooled[1].1, "{pooled:?}");
 }

@@ -125,6 +125,7 @@ fn one_thread(
             &out,
             PrivacyMode::default(),
             DEFAULT_PRIVACY_MARGIN_PX,
+            Default::default(),
         )?;
         privacy += t.elapsed();
     }

@@ -181,6 +181,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
                 method,
                 privacy: None,
                 privacy_margin: 0,
+                privacy_shape: Default::default(),
                 write_privacy_evidence: method == Method::Fused,
                 train_frames: 30,
                 allow_unpaired: false,

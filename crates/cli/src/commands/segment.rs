@@ -17,7 +17,7 @@ use std::time::Instant;
 use thermovis::bgs::{CodebookModel, ColorFrame, ThermalFrame, ThermalModel};
 use thermovis::eval::mask_overlay;
 use thermovis::fuse::{FrameOutput, Method, Pipeline, PipelineConfig, RigGeometry};
-use thermovis::privacy::PrivacyMode;
+use thermovis::privacy::{PrivacyMode, PrivacyShape};
 
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 pub enum MethodArg {
@@ -33,6 +33,12 @@ pub enum PrivacyArg {
     Remove,
     Blur,
     Pixelate,
+}
+
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PrivacyShapeArg {
+    Outline,
+    Box,
 }
 
 #[derive(clap::Args, Debug, Clone)]
@@ -100,6 +106,16 @@ pub struct Args {
     /// or two. 0 still fills the holes.
     #[arg(long, default_value_t = thermovis::privacy::DEFAULT_PRIVACY_MARGIN_PX)]
     pub privacy_margin: u32,
+    /// With --privacy: hide that region (outline), or a box around each of its parts grown
+    /// on every side by --privacy-box-grow times the box's height (box), which also hides
+    /// what neither camera told from the background (a shoe on a floor of its colour) at
+    /// the cost of more background.
+    #[arg(long, value_enum, default_value = "outline")]
+    pub privacy_shape: PrivacyShapeArg,
+    /// With --privacy-shape box: the growth, a fraction of each box's height in [0, 1]
+    /// [default: 0.2].
+    #[arg(long, value_parser = box_growth)]
+    pub privacy_box_grow: Option<f64>,
     /// Frames used to train the background models when there is no background/ folder
     /// (always, for videos).
     #[arg(long, alias = "background-frames", default_value_t = 30, value_parser = at_least_one)]
@@ -176,6 +192,28 @@ fn frame_rate(s: &str) -> std::result::Result<f64, String> {
         return Err(format!("{} frames/s is outside (0, {MAX_FPS}]", s.trim()));
     }
     Ok(v)
+}
+
+/// A box growth in [0, 1] (`--privacy-box-grow`).
+fn box_growth(s: &str) -> std::result::Result<f64, String> {
+    let v = crate::io::parse_number(s)?;
+    if !(0.0..=1.0).contains(&v) {
+        return Err(format!("{} is outside [0, 1]", s.trim()));
+    }
+    Ok(v)
+}
+
+/// The privacy shape `--privacy-shape` and `--privacy-box-grow` ask for.
+pub fn privacy_shape(shape: PrivacyShapeArg, grow: Option<f64>) -> Result<PrivacyShape> {
+    Ok(match (shape, grow) {
+        (PrivacyShapeArg::Outline, None) => PrivacyShape::Outline,
+        (PrivacyShapeArg::Outline, Some(_)) => {
+            bail!("--privacy-box-grow is for --privacy-shape box")
+        }
+        (PrivacyShapeArg::Box, g) => PrivacyShape::Box {
+            grow: g.unwrap_or(thermovis::privacy::DEFAULT_PRIVACY_BOX_GROW),
+        },
+    })
 }
 
 /// The pipeline parameters of `--config FILE` (defaults without one), then each `--set`.
@@ -448,6 +486,8 @@ pub struct RunOptions<'a> {
     pub privacy: Option<PrivacyMode>,
     /// See `--privacy-margin`.
     pub privacy_margin: u32,
+    /// See `--privacy-shape`.
+    pub privacy_shape: PrivacyShape,
     /// Also write each frame's [`FrameOutput::privacy_evidence`] as `privacy_evidence/<stem>.png`
     /// (the demo renders its per-person privacy frames from them; not a contract output).
     pub write_privacy_evidence: bool,
@@ -647,7 +687,13 @@ impl<'a> Writer<'a> {
         }
         if let Some(mode) = self.o.privacy {
             let mut frame = f.color.clone();
-            pipeline.hide_people(&mut frame, out, mode, self.o.privacy_margin)?;
+            pipeline.hide_people(
+                &mut frame,
+                out,
+                mode,
+                self.o.privacy_margin,
+                self.o.privacy_shape,
+            )?;
             write_png_staged(&self.dirs[3].join(&name), &frame)?;
             if let Some(fps) = self.s.video_fps {
                 if self.privacy_video.is_none() {
@@ -1141,6 +1187,8 @@ fn open_input(args: &Args, global: Global) -> Result<Input> {
 }
 
 pub fn run(args: Args, global: Global) -> Result<()> {
+    // Before any batch job starts: each would refuse the same options alike.
+    let privacy_shape = privacy_shape(args.privacy_shape, args.privacy_box_grow)?;
     if !args.more_seqs.is_empty() {
         return run_batch(args, global);
     }
@@ -1191,6 +1239,7 @@ pub fn run(args: Args, global: Global) -> Result<()> {
         method,
         privacy: args.privacy.map(privacy_mode),
         privacy_margin: args.privacy_margin,
+        privacy_shape,
         write_privacy_evidence: false,
         train_frames: args.train_frames,
         allow_unpaired: args.allow_unpaired,

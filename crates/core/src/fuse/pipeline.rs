@@ -54,7 +54,7 @@ use crate::bgs::{CodebookModel, ColorFrame, ThermalFrame, ThermalModel};
 use crate::blobs::{Blob, BlobConfig, BlobExtractor, Morphology, StructuringElement};
 use crate::geom::{ColorPx, Homography, Pt, RectPx, ThermalPx};
 use crate::mask::Mask;
-use crate::privacy::{apply_privacy, privacy_mask, PrivacyMode};
+use crate::privacy::{apply_privacy, privacy_region, PrivacyMode, PrivacyShape};
 use crate::register::{
     disparity_modes, estimate_disparity_clipped, estimate_disparity_with_halo, Borders,
     BoundarySegments, ScanLineConfig,
@@ -1025,18 +1025,20 @@ impl Pipeline {
     }
 
     /// Hides in `frame` (this output's colour frame) what `segment --privacy` hides: the
-    /// privacy mask ([`crate::privacy::privacy_mask`], grown by `margin_px`) of
-    /// [`FrameOutput::privacy_evidence`], by `mode`. The background image is built only for
-    /// [`PrivacyMode::Remove`], the one mode that paints it.
+    /// privacy region ([`crate::privacy::privacy_region`]: the privacy mask grown by
+    /// `margin_px`, or boxes around it, by `shape`) of [`FrameOutput::privacy_evidence`], by
+    /// `mode`. The background image is built only for [`PrivacyMode::Remove`], the one mode
+    /// that paints it.
     pub fn hide_people(
         &self,
         frame: &mut RgbImage,
         out: &FrameOutput,
         mode: PrivacyMode,
         margin_px: u32,
+        shape: PrivacyShape,
     ) -> Result<()> {
         let bg = matches!(mode, PrivacyMode::Remove).then(|| self.background_image());
-        let hide = privacy_mask(&out.privacy_evidence(), margin_px);
+        let hide = privacy_region(&out.privacy_evidence(), margin_px, shape)?;
         apply_privacy(frame, &hide, mode, bg.as_ref())
     }
 

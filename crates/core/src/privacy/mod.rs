@@ -10,11 +10,14 @@
 //! trousers on a dark floor), though thermal still sees it, and for privacy a little
 //! background hidden too is the safe side. On the `privacy` scene that leaves 0.073 % of the
 //! true pixels beyond the edge tolerance showing, against 0.20 % from the fused mask alone.
+//! [`privacy_boxes`] (`--privacy-shape box`) hides a box around each part of the privacy
+//! mask instead: none showing there, for about 7.5 times the hidden background.
 
 // Channel loops index three parallel arrays; iterator chains would obscure them.
 #![allow(clippy::needless_range_loop)]
 
 use crate::blobs::morphology::{Morphology, StructuringElement, MAX_RADIUS};
+use crate::blobs::{Connectivity, Labeler};
 use crate::{Error, Mask, Result};
 use image::{GrayImage, RgbImage};
 use serde::{Deserialize, Serialize};
@@ -164,6 +167,76 @@ pub fn privacy_mask(mask: &GrayImage, margin_px: u32) -> GrayImage {
         }
     }
     grown_by(Mask::from_gray_threshold(out), margin_px).into_gray()
+}
+
+/// What shape a privacy rendering hides (beyond the paper).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase", tag = "shape")]
+pub enum PrivacyShape {
+    /// The person's outline: [`privacy_mask`].
+    #[default]
+    Outline,
+    /// A box around each part of the outline: [`privacy_boxes`] with this growth.
+    Box { grow: f64 },
+}
+
+/// The growth [`PrivacyShape::Box`] takes unless told (`segment --privacy-box-grow`): a fifth
+/// of each box's height on every side. On the `privacy` scene it leaves no true person pixel
+/// beyond the edge tolerance showing on seeds 1 and 2 where the outline leaves 239 and 331,
+/// for about 24 000 background pixels hidden a frame against 3 000 (docs/measurements.md).
+pub const DEFAULT_PRIVACY_BOX_GROW: f64 = 0.2;
+
+/// The region a privacy rendering of `evidence` (a segmentation, or
+/// `FrameOutput::privacy_evidence`) hides: [`privacy_mask`] or [`privacy_boxes`] by `shape`.
+pub fn privacy_region(
+    evidence: &GrayImage,
+    margin_px: u32,
+    shape: PrivacyShape,
+) -> Result<GrayImage> {
+    match shape {
+        PrivacyShape::Outline => Ok(privacy_mask(evidence, margin_px)),
+        PrivacyShape::Box { grow } => privacy_boxes(evidence, margin_px, grow),
+    }
+}
+
+/// A box-shaped privacy mask: each 8-connected part of [`privacy_mask`]`(mask, margin_px)`
+/// replaced by its bounding box, grown on every side by `grow` times the box's height
+/// (rounded up). A segmentation misses parts of a person that neither camera tells from the
+/// background (a shoe on a floor of its colour, hair against a dark wall); those lie within a
+/// fraction of the person's size from what it found, so a box hides them at the cost of the
+/// background around the person. `grow` must be finite and in [0, 1].
+pub fn privacy_boxes(mask: &GrayImage, margin_px: u32, grow: f64) -> Result<GrayImage> {
+    if !(0.0..=1.0).contains(&grow) {
+        return Err(Error::invalid(
+            "privacy box growth",
+            format!("{grow} must be finite and within [0, 1] of the box's height"),
+        ));
+    }
+    let base = Mask::from_gray_threshold(privacy_mask(mask, margin_px));
+    let (w, h) = (base.width(), base.height());
+    let mut out = GrayImage::new(w, h);
+    let mut boxes = Vec::new();
+    Labeler::new().label(&base, Connectivity::Eight, |_, _, spans| {
+        let mut b: Option<[u32; 4]> = None;
+        for s in spans {
+            b = Some(match b {
+                None => [s.x0, s.y, s.x1, s.y],
+                Some([x0, y0, x1, _]) => [x0.min(s.x0), y0, x1.max(s.x1), s.y],
+            });
+        }
+        boxes.extend(b);
+    });
+    for [x0, y0, x1, y1] in boxes {
+        // Inclusive corners; the fill's ends are exclusive.
+        let g = (grow * f64::from(y1 - y0 + 1)).ceil() as u32;
+        let (x0, y0) = (x0.saturating_sub(g), y0.saturating_sub(g));
+        let (x1, y1) = ((x1 + 1 + g).min(w), (y1 + 1 + g).min(h));
+        for y in y0..y1 {
+            let row = (y * w) as usize;
+            out.as_mut()[row + x0 as usize..row + x1 as usize].fill(255);
+        }
+    }
+    Ok(out)
 }
 
 /// `mask` grown by a square window of radius `margin_px`: the blobs' morphology, in steps of
@@ -637,6 +710,43 @@ mod tests {
 
     proptest::proptest! {
         #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        /// Boxes hide all the outline hides, and nothing farther from the outline's own box
+        /// than the growth of the tallest part allows.
+        #[test]
+        fn boxes_hold_the_outline_and_stay_near_it(
+            w in 1u32..120,
+            h in 1u32..120,
+            specks in proptest::collection::vec((0u32..120, 0u32..120, 1u32..30), 0..12),
+            margin in 0u32..4,
+            grow in 0.0..=1.0f64,
+        ) {
+            let mut mask = GrayImage::new(w, h);
+            for (x, y, len) in specks {
+                for yy in y.min(h - 1)..(y + len).min(h) {
+                    mask.put_pixel(x.min(w - 1), yy, Luma([255]));
+                }
+            }
+            let outline = privacy_mask(&mask, margin);
+            let boxes = privacy_boxes(&mask, margin, grow).unwrap();
+            let g = (grow * h as f64).ceil() as usize;
+            let near = foreground_box(&outline).map(|[x0, y0, x1, y1]| {
+                [x0.saturating_sub(g), y0.saturating_sub(g), x1 + g, y1 + g]
+            });
+            for (x, y, p) in boxes.enumerate_pixels() {
+                let (x, y) = (x as usize, y as usize);
+                if outline.get_pixel(x as u32, y as u32).0[0] != 0 {
+                    proptest::prop_assert!(p.0[0] != 0, "({x}, {y}) left out");
+                }
+                if p.0[0] != 0 {
+                    let [x0, y0, x1, y1] = near.unwrap();
+                    proptest::prop_assert!(x >= x0 && x < x1 && y >= y0 && y < y1, "({x}, {y})");
+                }
+            }
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
         /// The box blur equals the reference's on random images from a pixel to 59 × 49,
         /// with radii from 1 to past the image's size, and the largest radius allowed.
         #[test]
@@ -819,6 +929,57 @@ mod tests {
                 assert_eq!(out, privacy_mask_reference(&m, 0));
             }
         }
+    }
+
+    #[test]
+    fn boxes_cover_each_part_grown_by_a_share_of_its_height() {
+        let mut mask = GrayImage::new(100, 100);
+        let mut rect = |x0: u32, y0: u32, w: u32, h: u32| {
+            for y in y0..y0 + h {
+                for x in x0..x0 + w {
+                    mask.put_pixel(x, y, Luma([255]));
+                }
+            }
+        };
+        // A person 40 px tall (its box grows by 4 px at 0.1), an L-shaped part (its box holds
+        // the corner it leaves empty) and a part at the image's corner (clamped).
+        rect(10, 20, 20, 40);
+        rect(60, 10, 4, 20);
+        rect(60, 26, 20, 4);
+        rect(0, 90, 3, 10);
+        let on = |m: &GrayImage| m.pixels().filter(|p| p.0[0] != 0).count();
+        let exact = privacy_boxes(&mask, 0, 0.0).unwrap();
+        assert_eq!(on(&exact), 20 * 40 + 20 * 20 + 3 * 10);
+        assert_eq!(exact.get_pixel(79, 10).0[0], 255, "the L's empty corner");
+        let grown = privacy_boxes(&mask, 0, 0.1).unwrap();
+        let want = |x: u32, y: u32| {
+            (6..34).contains(&x) && (16..64).contains(&y)
+                || (58..82).contains(&x) && (8..32).contains(&y)
+                || x < 4 && y >= 89
+        };
+        for (x, y, p) in grown.enumerate_pixels() {
+            assert_eq!(p.0[0] != 0, want(x, y), "({x}, {y})");
+        }
+        // The margin grows the outline before its box is taken.
+        let margin = privacy_boxes(&mask, 2, 0.0).unwrap();
+        assert_eq!(margin.get_pixel(8, 18).0[0], 255);
+        assert_eq!(margin.get_pixel(7, 18).0[0], 0);
+        assert_eq!(
+            privacy_region(&mask, 2, PrivacyShape::Box { grow: 0.0 }).unwrap(),
+            margin
+        );
+        assert_eq!(
+            privacy_region(&mask, 2, PrivacyShape::Outline).unwrap(),
+            privacy_mask(&mask, 2)
+        );
+        for bad in [-0.1, 1.5, f64::NAN, f64::INFINITY] {
+            let e = privacy_boxes(&mask, 0, bad).unwrap_err().to_string();
+            assert!(e.contains("growth"), "{bad}: {e}");
+        }
+        assert_eq!(
+            on(&privacy_boxes(&GrayImage::new(5, 4), 3, 1.0).unwrap()),
+            0
+        );
     }
 
     #[test]
