@@ -470,11 +470,11 @@ fn on_outer_ring(gt: &GrayImage, x: f64, y: f64) -> bool {
 /// work (issue: performance — "no accuracy change"). Optimisations must keep them bit for bit;
 /// a deliberate change of the algorithm updates them (the test prints the new digests).
 const GOLDEN: &[(&str, &str, u64)] = &[
-    ("stress", "fused", 0x643f47a00a431cbd),
+    ("stress", "fused", 0xd234c5ba3f146d6b),
     ("stress", "color", 0x74ed31e23d77d6fa),
     ("stress", "thermal", 0xf6c2792aac502b31),
     ("stress", "warp", 0x4b083daad6b88e50),
-    ("whiteboard", "fused", 0x044f8243a1339a86),
+    ("whiteboard", "fused", 0xb4cfb4ba2436da24),
     ("whiteboard", "color", 0xe6be5f940d4ffd13),
     ("whiteboard", "thermal", 0x9d1f634c5bc1b7bc),
     ("whiteboard", "warp", 0xa8e1be1a0aef72de),
@@ -748,12 +748,13 @@ fn static_warmth_rule(r: &Rendered, calib: &Calibration, default: &Outcome) {
     // Off, the masks were the ones recorded before the rule (seed 1, 0xe487a8cd90680b00), which
     // showed the rule off to be the code before it. Re-recorded when the local trackers stopped
     // moving border-cut boxes vertically (335aee2), and again with the merged objects' gate
-    // (`fusion.disparity.merged_gate_ratio`) and the parts' foot margin: since then it only pins
-    // the rule-off masks.
+    // (`fusion.disparity.merged_gate_ratio`) and the parts' foot margin, and with the
+    // silhouette memory beyond the view (`fusion.outside_memory_frames`): since then it only
+    // pins the rule-off masks.
     let seed = std::env::var("FUSION_SEED").unwrap_or_else(|_| "1".into());
     if seed == "1" && std::env::var("FUSION_NO_GOLDEN").is_err() {
         assert_eq!(
-            off.digest, 0x2caf13b43ffe6c22,
+            off.digest, 0x44ba6951c2e2ad6c,
             "the rule off gives the recorded masks"
         );
     }
@@ -1425,7 +1426,7 @@ fn privacy_hides_the_people_beyond_the_edge_tolerance() {
             shown[k].3 as f64 / frames.max(1) as f64
         );
     }
-    // The default (the evidence, margin 2 px): at most 0.1 % left showing (0.073 % measured),
+    // The default (the evidence, margin 2 px): at most 0.1 % left showing (0.072 % measured),
     // half or less of what the fused mask alone leaves at the same margin (0.20 %), and
     // fewer than with margin 0.
     let default = 5;

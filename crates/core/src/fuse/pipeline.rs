@@ -28,6 +28,13 @@
 //!   With [`FusionConfig::hull_outside_holes`] (on), a pixel there that colour rejects still
 //!   joins where it lies in a gap (at most [`FusionConfig::hull_max_gap_px`]) of both its row
 //!   and its column of the pixels colour keeps (dark clothes), in either case.
+//! - Beyond the paper: a silhouette memory beyond the thermal view
+//!   ([`FusionConfig::outside_memory_frames`]). A person walking out of the thermal view had
+//!   a silhouette that thermal vouched for, and colour alone then loses the dark clothes of
+//!   it (shadow-like there). Over such a colour blob followed by a confirmed colour track,
+//!   a pixel beyond the view that colour's relaxed test does not call background joins where
+//!   the last frame's fused mask, moved by the track's velocity, held a pixel, for at most
+//!   that many frames since thermal or colour's own answer last held it.
 //! - Beyond the paper: the hull fill (thermal pixels in the gaps of the region's fused rows and
 //!   columns) leaves out a pixel that has been warm for at least
 //!   [`FusionConfig::hull_static_frames`] frames and at least
@@ -283,6 +290,14 @@ pub struct FusionConfig {
     /// bit for bit). true: `stress` FNR 1.47 -> 1.35 %, 2.24 -> 2.06, 1.90 -> 1.65 % on seeds
     /// 1 / 2 / 3 (README).
     pub hull_outside_holes: bool,
+    /// Beyond the paper: the silhouette memory beyond the thermal view (module doc): how many
+    /// frames a pixel of the fused mask is carried, moved by its colour track's velocity,
+    /// where colour alone does not call it background. 0 turns it off (the previous masks,
+    /// bit for bit). 5: `stress` FNR 1.74 -> 1.60 % pooled over seeds 1-10 (2.24 -> 1.92 %
+    /// on seed 6, where a person in a black suit walks out past the left border; no seed
+    /// above 2 % where four were), F1 0.9105 -> 0.9110, shadow beyond 1 px 5.49 -> 5.58 %;
+    /// `whiteboard` within 0.01 points (README).
+    pub outside_memory_frames: u32,
     /// Beyond the paper: the hull fill leaves out a warm pixel whose thermal pixel has been in
     /// the local thermal mask for at least this many frames in a row and at least
     /// [`FusionConfig::hull_static_ratio`] times as long as the median of the region's
@@ -639,6 +654,11 @@ impl FusionConfig {
                 crate::blobs::morphology::MAX_RADIUS,
             ),
         ];
+        let counts = counts.into_iter().chain([(
+            "fusion.outside_memory_frames",
+            self.outside_memory_frames,
+            MAX_MEMORY_FRAMES,
+        )]);
         for (key, v, max) in counts {
             if v > max {
                 return Err(Error::invalid(
@@ -700,6 +720,7 @@ impl Default for FusionConfig {
             hull_min_support: 0.3,
             hull_max_gap_px: 30,
             hull_outside_holes: true,
+            outside_memory_frames: 5,
             hull_static_frames: 20,
             hull_static_ratio: 2.0,
             camouflage_ratio: 0.5,
@@ -925,7 +946,24 @@ pub struct Pipeline {
     /// The buffer of Algorithm 2's mask before the closing (cleared each frame; kept only for
     /// its allocation).
     joint: Mask,
+    /// Per colour pixel, the last frame's fused mask (before its closing) as a memory age: 0
+    /// where the pixel was fused from that frame's own evidence, k where the silhouette
+    /// memory beyond the view had carried it k frames, [`NOT_FUSED`] where it was not fused.
+    /// Not after the closing: a pixel that only the closing added would come back fresh
+    /// beside carried ones, and the memory would never end.
+    memory: Vec<u8>,
+    /// This frame's memory ages of the pixels the memory rule adds (0 elsewhere).
+    memory_next: Vec<u8>,
 }
+
+/// [`Pipeline`]'s memory age of a pixel the last frame did not fuse.
+const NOT_FUSED: u8 = u8::MAX;
+/// The longest [`FusionConfig::outside_memory_frames`]: ages are bytes, one value of which
+/// is [`NOT_FUSED`].
+const MAX_MEMORY_FRAMES: u32 = NOT_FUSED as u32 - 1;
+/// How far around a colour blob the silhouette memory looks, pixels: a limb colour lost
+/// lies beside the blob's box.
+const MEMORY_REACH_PX: i64 = 4;
 
 /// Wall time spent in each stage, summed over the frames processed (for `thermovis bench`).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -995,6 +1033,8 @@ impl Pipeline {
             warm_streak: vec![0; tw as usize * th as usize],
             joint: Mask::new(cw, ch),
             privacy_support: true,
+            memory: vec![NOT_FUSED; cw as usize * ch as usize],
+            memory_next: vec![0; cw as usize * ch as usize],
         })
     }
 
@@ -1204,11 +1244,27 @@ impl Pipeline {
                 let frame = (color, (tw, th));
                 let out = (&mut joint, support);
                 self.colour_beyond_thermal(frame, &blobs_c, &registered, &mut scratch, out);
+                if self.cfg.outside_memory_frames > 0 {
+                    let mut next = std::mem::take(&mut self.memory_next);
+                    self.silhouette_memory(frame, &blobs_c, &registered, &mut joint, &mut next);
+                    self.memory_next = next;
+                }
             }
             self.scratch = scratch;
         }
         self.z_img = z_img;
         let closed = self.morph.close(&joint, fused);
+        if self.cfg.outside_memory_frames > 0 {
+            for ((m, n), &f) in self
+                .memory
+                .iter_mut()
+                .zip(self.memory_next.iter_mut())
+                .zip(joint.as_gray().as_raw())
+            {
+                *m = if f != 0 { *n } else { NOT_FUSED };
+                *n = 0;
+            }
+        }
         self.joint = joint;
         closed?;
 
@@ -1635,16 +1691,7 @@ impl Pipeline {
         if unmatched.is_empty() {
             return;
         }
-        let mut ds: Vec<f64> = (self.objects.iter())
-            .filter_map(|o| o.disparity.disparity())
-            .collect();
-        ds.sort_by(f64::total_cmp);
-        let range = self.geometry.disparity;
-        let d = (ds.get(ds.len() / 2).copied()).unwrap_or(0.5 * (range.min + range.max));
-        let map = self
-            .geometry
-            .object_map(d)
-            .with_distort_table(self.tables.thermal_distort.as_ref());
+        let map = self.median_object_map();
         let max_gap = self
             .cfg
             .hull_outside_holes
@@ -1689,6 +1736,108 @@ impl Pipeline {
                 }
             }
         }
+    }
+
+    /// Colour → thermal at the median tracked disparity (the range's middle before any): where
+    /// a pixel no object's own map places lies in thermal, as the colour-only rules beyond
+    /// the view read it.
+    fn median_object_map(&self) -> crate::fuse::geometry::ObjectMap<'_> {
+        let mut ds: Vec<f64> = (self.objects.iter())
+            .filter_map(|o| o.disparity.disparity())
+            .collect();
+        ds.sort_by(f64::total_cmp);
+        let range = self.geometry.disparity;
+        let d = (ds.get(ds.len() / 2).copied()).unwrap_or(0.5 * (range.min + range.max));
+        self.geometry
+            .object_map(d)
+            .with_distort_table(self.tables.thermal_distort.as_ref())
+    }
+
+    /// The silhouette memory beyond the thermal view ([`FusionConfig::outside_memory_frames`])
+    /// over each colour blob that no thermal blob matched: [`Self::remember_beyond_view`].
+    fn silhouette_memory(
+        &self,
+        (color, (tw, th)): (ColorFrame<'_>, (u32, u32)),
+        blobs_c: &[Blob],
+        registered: &[Registered],
+        out: &mut Mask,
+        memory_next: &mut [u8],
+    ) {
+        let map = self.median_object_map();
+        for (ci, b) in blobs_c.iter().enumerate() {
+            // A blob matched to a thermal blob is an object's, whose region the thermal
+            // camera still sees. Remembering there too (even only where the blob's centre
+            // lies beyond the view) kept more of the left wall's shadow in `stress` (shadow
+            // beyond 1 px 5.58 -> 5.76 %, seed 6's FNR 1.92 -> 2.04 %).
+            if registered.iter().any(|r| r.color_blobs.contains(&ci)) {
+                continue;
+            }
+            self.remember_beyond_view(color, (tw, th), &map, b, out, memory_next);
+        }
+    }
+
+    /// Over `b` and [`MEMORY_REACH_PX`] around it, the pixels beyond the thermal view (at the
+    /// median disparity) where the last frame's fused mask, moved by the velocity of the
+    /// confirmed colour track whose predicted box overlaps `b` most, held a pixel younger
+    /// than the limit, and that colour's relaxed test does not call background (shadow-like
+    /// counts: dark clothes are) join `out`.
+    fn remember_beyond_view(
+        &self,
+        color: ColorFrame<'_>,
+        (tw, th): (u32, u32),
+        map: &crate::fuse::geometry::ObjectMap<'_>,
+        b: &Blob,
+        out: &mut Mask,
+        memory_next: &mut [u8],
+    ) {
+        let bb = bbox_of(b);
+        let Some(t) = self
+            .trackers
+            .color
+            .tracks()
+            .iter()
+            .filter(|t| t.is_confirmed())
+            .max_by(|a, c| {
+                a.predicted()
+                    .intersection_area(&bb)
+                    .total_cmp(&c.predicted().intersection_area(&bb))
+            })
+            .filter(|t| t.predicted().intersection_area(&bb) > 0.0)
+        else {
+            return;
+        };
+        let r = MEMORY_REACH_PX;
+        let window = [
+            b.bbox.x0 as i64 - r,
+            b.bbox.y0 as i64 - r,
+            b.bbox.x1 as i64 + r,
+            b.bbox.y1 as i64 + r,
+        ];
+        let shift = [t.velocity[0].round() as i64, t.velocity[1].round() as i64];
+        let limit = self.cfg.outside_memory_frames.min(MAX_MEMORY_FRAMES) as u8;
+        let joins = |x: u32, y: u32| {
+            let beyond = self
+                .tables
+                .color_undistorted
+                .get(x as usize, y as usize)
+                .and_then(|(ux, uy)| map.apply_undistorted(ux, uy))
+                .is_some_and(|(tx, ty)| {
+                    round_index(tx, tw).is_none() || round_index(ty, th).is_none()
+                });
+            beyond
+                && self
+                    .codebook
+                    .relaxed_and_shadowed(x, y, color_rgb(color, x, y))
+                    .0
+        };
+        carry_memory(
+            &self.memory,
+            window,
+            shift,
+            limit,
+            joins,
+            (out, memory_next),
+        );
     }
 
     /// Folds one frame's width excesses (thermal − colour run width, people alone) into the
@@ -1959,6 +2108,35 @@ fn border_agree_tolerance(configured: f64, edge_alignment_runs: bool, registered
         configured
     } else {
         0.0
+    }
+}
+
+/// One frame of the silhouette memory over `window` (inclusive corners, clipped to the
+/// mask): each pixel that `out` does not hold, whose source `shift` back held a pixel of
+/// `memory` (ages as [`Pipeline`] keeps them) younger than `limit`, and that `joins` takes,
+/// joins `out` with its source's age plus one in `next`.
+fn carry_memory(
+    memory: &[u8],
+    [x0, y0, x1, y1]: [i64; 4],
+    [vx, vy]: [i64; 2],
+    limit: u8,
+    joins: impl Fn(u32, u32) -> bool,
+    (out, next): (&mut Mask, &mut [u8]),
+) {
+    let (w, h) = (out.width() as i64, out.height() as i64);
+    for y in y0.max(0)..=y1.min(h - 1) {
+        for x in x0.max(0)..=x1.min(w - 1) {
+            let (sx, sy) = (x - vx, y - vy);
+            if sx < 0 || sy < 0 || sx >= w || sy >= h {
+                continue;
+            }
+            let age = memory[(sy * w + sx) as usize];
+            let (ux, uy) = (x as u32, y as u32);
+            if age < limit && !out.get(ux, uy) && joins(ux, uy) {
+                out.set(ux, uy, true);
+                next[(y * w + x) as usize] = age + 1;
+            }
+        }
     }
 }
 
@@ -3296,6 +3474,214 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The silhouette memory beyond the thermal view (`outside_memory_frames`): a person 6 px
+    /// wide (red top, dark trousers the background's colour at 0.35 of its brightness, which
+    /// colour alone calls shadow) walks left at 6 px a frame out of the thermal view (colour
+    /// columns 0-5 lie beyond it, thermal x = colour x - 6), then stands at the border. With
+    /// the memory their trousers stay fused in the first frames beyond the view, and leave
+    /// once the memory's frames since thermal last saw them have run out; without it they
+    /// are lost at once.
+    #[test]
+    fn beyond_the_thermal_view_the_silhouette_memory_keeps_dark_trousers_a_few_frames() {
+        let run = |frames: u32| {
+            let cfg = FusionConfig {
+                outside_memory_frames: frames,
+                ..FusionConfig::default()
+            };
+            let mut p = pipeline_with(Method::Fused, cfg);
+            let mut rng = Rng::new(11);
+            // Per frame: trouser pixels beyond the view, and those of them fused.
+            let mut kept = Vec::new();
+            for f in 0..24u32 {
+                let x0 = 60u32.saturating_sub(6 * f);
+                let (mut c, mut t) = background(&mut rng);
+                for y in 20..60 {
+                    for x in x0..x0 + 6 {
+                        let rgb = if y < 42 {
+                            [200, 40, 40]
+                        } else {
+                            c.get_pixel(x, y).0.map(|v| (v as f32 * 0.35) as u8)
+                        };
+                        c.put_pixel(x, y, Rgb(rgb));
+                        if x >= 6 {
+                            t.put_pixel(x - 6, y, Luma([120]));
+                        }
+                    }
+                }
+                let out = p
+                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                    .unwrap();
+                let (mut n, mut k) = (0, 0);
+                for y in 42..60 {
+                    for x in x0..(x0 + 6).min(6) {
+                        n += 1;
+                        k += out.mask.get(x, y) as u32;
+                    }
+                }
+                kept.push((x0, n, k));
+            }
+            kept
+        };
+        let (on, off) = (run(5), run(0));
+        eprintln!("trousers beyond the view (x0, pixels, kept): memory 5 {on:?}, off {off:?}");
+        let sum = |v: &[(u32, u32, u32)], frames: std::ops::Range<usize>| {
+            v[frames]
+                .iter()
+                .fold((0, 0), |(n, k), e| (n + e.1, k + e.2))
+        };
+        // Just past the view (frame 10, columns 0..6; frame 9 was all in the view).
+        assert_eq!(on[9].1, 0);
+        let (n, k_on) = sum(&on, 10..11);
+        let (_, k_off) = sum(&off, 10..11);
+        assert!(
+            n == 108 && k_on as f64 >= 0.9 * n as f64,
+            "memory: {k_on} of {n}"
+        );
+        assert!((k_off as f64) <= 0.1 * n as f64, "off: {k_off} of {n}");
+        // Standing at the border: the memory, moved by the walk's velocity, misses them.
+        let (n, k) = sum(&on, 18..24);
+        assert!(n > 0 && k == 0, "standing: {k} of {n}");
+    }
+
+    /// The memory's limit in a run: with a rig whose thermal camera sees colour column x at
+    /// x - 40 (colour columns 0-39 lie beyond its view, most of them away from the image's
+    /// border, so the colour track keeps its velocity), a person 6 px wide (red top, dark
+    /// trousers that colour alone calls shadow) walks left at 6 px a frame, from wholly in
+    /// the view to wholly beyond it in one step. The trousers stay fused beyond the view for
+    /// exactly `outside_memory_frames` frames (the carried silhouette ages each frame), then
+    /// leave; with 0 they are never fused there.
+    #[test]
+    fn the_silhouette_memory_lasts_its_frames_beyond_the_view() {
+        use crate::calib::{Calibration, CalibrationQuality, DisparityRange};
+        let calib = Calibration {
+            color_size: [W, H],
+            thermal_size: [W, H],
+            rectified_size: [W, H],
+            fundamental: nalgebra::Matrix3::zeros(),
+            h_color: Homography::identity(),
+            h_thermal: Homography::identity(),
+            disparity: DisparityRange {
+                min: -50.0,
+                max: -30.0,
+            },
+            distortion: Pair::new(None, None),
+            quality: CalibrationQuality::default(),
+            warp: None,
+        };
+        let run = |frames: u32| {
+            let mut rng = Rng::new(5);
+            let bgs: Vec<(RgbImage, GrayImage)> = (0..20).map(|_| background(&mut rng)).collect();
+            let cf: Vec<ColorFrame> = bgs.iter().map(|(c, _)| ColorFrame::Rgb(c)).collect();
+            let tf: Vec<ThermalFrame> = bgs.iter().map(|(_, t)| ThermalFrame::U8(t)).collect();
+            let cb = CodebookModel::train(CodebookConfig::default(), &cf).unwrap();
+            let th = ThermalModel::train(ThermalConfig::default(), &tf).unwrap();
+            let cfg = FusionConfig {
+                outside_memory_frames: frames,
+                ..FusionConfig::default()
+            };
+            let geometry = RigGeometry::calibrated(&calib).unwrap();
+            let mut p = Pipeline::new(cfg, Method::Fused, geometry, cb, th, None).unwrap();
+            let mut rng = Rng::new(13);
+            // Frames whose trousers lie wholly beyond the view, and whether most are fused.
+            let mut fused = Vec::new();
+            for f in 0..30u32 {
+                let x0 = 64u32.saturating_sub(6 * f);
+                let (mut c, mut t) = background(&mut rng);
+                for y in 20..60 {
+                    for x in x0..x0 + 6 {
+                        let rgb = if y < 42 {
+                            [200, 40, 40]
+                        } else {
+                            c.get_pixel(x, y).0.map(|v| (v as f32 * 0.35) as u8)
+                        };
+                        c.put_pixel(x, y, Rgb(rgb));
+                        if x >= 40 {
+                            t.put_pixel(x - 40, y, Luma([120]));
+                        }
+                    }
+                }
+                let out = p
+                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
+                    .unwrap();
+                if x0 + 6 <= 40 && x0 >= 4 {
+                    let k = (42..60)
+                        .flat_map(|y| (x0..x0 + 6).map(move |x| (x, y)))
+                        .filter(|&(x, y)| out.mask.get(x, y))
+                        .count();
+                    fused.push(k >= 54);
+                }
+            }
+            fused
+        };
+        for frames in [0, 1, 3, 5] {
+            let fused = run(frames);
+            eprintln!("memory {frames}: frames beyond the view with the trousers fused {fused:?}");
+            // Six frames wholly beyond the view (x0 = 34, 28, ..., 4): the first `frames` of
+            // them fused, the rest not.
+            let want: Vec<bool> = (0..6).map(|k| k < frames).collect();
+            assert_eq!(fused, want, "memory {frames}");
+        }
+    }
+
+    /// The memory's ages: a pixel carried one frame is one frame old, and one as old as the
+    /// limit is not carried; only pixels `joins` takes and `out` lacks join, in the window.
+    #[test]
+    fn the_silhouette_memory_ages_each_carried_pixel_and_ends_at_its_limit() {
+        let (w, h) = (8u32, 6u32);
+        let mut memory = vec![NOT_FUSED; (w * h) as usize];
+        memory[(2 * w + 1) as usize] = 0;
+        memory[(2 * w + 2) as usize] = 2;
+        memory[(2 * w + 3) as usize] = 3;
+        memory[(4 * w + 1) as usize] = 0;
+        let mut out = Mask::new(w, h);
+        out.set(3, 4, true);
+        let mut next = vec![0u8; (w * h) as usize];
+        // Moving right by 2; row 3 refused by `joins`; the limit 3.
+        let joins = |_x: u32, y: u32| y != 3;
+        carry_memory(
+            &memory,
+            [0, 0, 7, 5],
+            [2, 0],
+            3,
+            joins,
+            (&mut out, &mut next),
+        );
+        let on: Vec<(u32, u32)> = (0..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .filter(|&(x, y)| out.get(x, y))
+            .collect();
+        // (3, 2) from age 0, (4, 2) from age 2; not (5, 2) (its source is at the limit);
+        // (3, 4) was already in `out`, so its age stays 0.
+        assert_eq!(on, vec![(3, 2), (4, 2), (3, 4)]);
+        assert_eq!(
+            (next[(2 * w + 3) as usize], next[(2 * w + 4) as usize]),
+            (1, 3)
+        );
+        assert_eq!(next[(4 * w + 3) as usize], 0);
+        // The window clips: nothing lands outside it.
+        let mut out = Mask::new(w, h);
+        carry_memory(
+            &memory,
+            [4, 0, 7, 5],
+            [2, 0],
+            3,
+            |_, _| true,
+            (&mut out, &mut next),
+        );
+        assert!(!out.get(3, 2) && out.get(4, 2));
+        // Ages are bytes with one value kept for "not fused": a longer memory is refused.
+        let cfg = |frames| FusionConfig {
+            outside_memory_frames: frames,
+            ..FusionConfig::default()
+        };
+        assert!(cfg(MAX_MEMORY_FRAMES).validate().is_ok());
+        let e = cfg(MAX_MEMORY_FRAMES + 1)
+            .validate()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("fusion.outside_memory_frames"), "{e}");
     }
 
     /// The privacy support is the thermal camera's cleaned mask over an object's region, not

@@ -8,7 +8,7 @@
 //! colour blob past the thermal camera's edge that thermal cannot rule out
 //! (`FrameOutput::privacy_evidence`): Algorithm 2's AND drops a limb that colour lost (dark
 //! trousers on a dark floor), though thermal still sees it, and for privacy a little
-//! background hidden too is the safe side. On the `privacy` scene that leaves 0.073 % of the
+//! background hidden too is the safe side. On the `privacy` scene that leaves 0.072 % of the
 //! true pixels beyond the edge tolerance showing, against 0.20 % from the fused mask alone.
 //! [`privacy_boxes`] (`--privacy-shape box`) hides a box around each part of the privacy
 //! mask instead: none showing there, for about 7.5 times the hidden background.
@@ -182,7 +182,7 @@ pub enum PrivacyShape {
 
 /// The growth [`PrivacyShape::Box`] takes unless told (`segment --privacy-box-grow`): a fifth
 /// of each box's height on every side. On the `privacy` scene it leaves no true person pixel
-/// beyond the edge tolerance showing on seeds 1 and 2 where the outline leaves 239 and 331,
+/// beyond the edge tolerance showing on seeds 1 and 2 where the outline leaves 236 and 329,
 /// for about 24 000 background pixels hidden a frame against 3 000 (docs/measurements.md).
 pub const DEFAULT_PRIVACY_BOX_GROW: f64 = 0.2;
 
