@@ -872,6 +872,18 @@ fn interrupted() -> bool {
     INTERRUPTED.load(std::sync::atomic::Ordering::Relaxed)
 }
 
+/// Whether a Ctrl-C came, waiting a little for the handler's thread when `video`: a signal
+/// to the group ends FFprobe at once, and its failure can reach the main thread before the
+/// handler has set the flag (seen under load), which would misreport the Ctrl-C as an
+/// unreadable video.
+fn interrupted_by_now(video: bool) -> bool {
+    let started = Instant::now();
+    while !interrupted() && video && started.elapsed() < std::time::Duration::from_millis(300) {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    interrupted()
+}
+
 /// From now on, Ctrl-C (SIGINT) or SIGTERM stops a run before its next frame, and the run's
 /// error path removes its staging folder; a second signal exits at once (130).
 fn watch_interrupts() {
@@ -1225,7 +1237,9 @@ pub fn run(args: Args, global: Global) -> Result<()> {
     watch_interrupts();
     // A Ctrl-C while FFprobe runs (in the terminal's group) ends it too: say what happened.
     let input = match open_input(&args, global) {
-        Err(e) if interrupted() => bail!("interrupted while opening the inputs ({e:#})"),
+        Err(e) if interrupted_by_now(args.color_video.is_some()) => {
+            bail!("interrupted while opening the inputs ({e:#})")
+        }
         r => r?,
     };
     if interrupted() {
