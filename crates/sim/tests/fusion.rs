@@ -613,6 +613,7 @@ fn stress_scene_fused_against_every_baseline() {
     let (r, calib, outs) = all_methods("stress", 1);
     outside_shadow_rules(&r, &calib, &outs[0].1);
     static_warmth_rule(&r, &calib, &outs[0].1);
+    memory_off_gives_the_previous_masks(&r, &calib, &outs[0].1, 0x643f47a00a431cbd);
     camouflage_check(&outs);
     let fused = &outs[0].1;
     println!(
@@ -869,6 +870,7 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
         "the scene must contain occlusions"
     );
     outside_join_rule(&r, &calib, fused);
+    memory_off_gives_the_previous_masks(&r, &calib, fused, 0x044f8243a1339a86);
     // 16 of 17 frames, 17 of 17 since an occluded track stays in its blob while the blob covers
     // a quarter of its box (issue: most).
     assert!(
@@ -877,6 +879,44 @@ fn whiteboard_scene_fused_against_every_baseline_and_occlusions() {
         fused.overlap_split,
         fused.overlap_frames
     );
+}
+
+/// The silhouette memory beyond the thermal view (`fusion.outside_memory_frames`) off gives
+/// the fused masks recorded before it (`previous`, seed 1 of the scene), bit for bit, and on
+/// (the default) lowers the FNR. Measured on seeds 1-10 (docs/measurements.md): `stress`
+/// FNR 1.74 -> 1.60 % pooled, no seed above 2 % where four were.
+fn memory_off_gives_the_previous_masks(
+    r: &Rendered,
+    calib: &Calibration,
+    default: &Outcome,
+    previous: u64,
+) {
+    let off = run(
+        r,
+        calib,
+        Method::Fused,
+        FusionConfig {
+            outside_memory_frames: 0,
+            ..FusionConfig::default()
+        },
+    );
+    let (s0, s1) = (default.counts.scores(), off.counts.scores());
+    println!(
+        "{}: default -> outside_memory_frames 0 (off): FNR {:.2} -> {:.2} %, F1 {:.4} -> {:.4}",
+        r.scene.name,
+        100.0 * s0.fnr,
+        100.0 * s1.fnr,
+        s0.f1,
+        s1.f1
+    );
+    assert!(s0.fnr <= s1.fnr, "the memory keeps more of the people");
+    let seed = std::env::var("FUSION_SEED").unwrap_or_else(|_| "1".into());
+    if seed == "1" && std::env::var("FUSION_NO_GOLDEN").is_err() {
+        assert_eq!(
+            off.digest, previous,
+            "the memory off gives the recorded masks"
+        );
+    }
 }
 
 /// The boundary rule beyond the thermal view, on the whiteboard scene of the run's seed (1 in

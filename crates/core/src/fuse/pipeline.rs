@@ -31,10 +31,11 @@
 //! - Beyond the paper: a silhouette memory beyond the thermal view
 //!   ([`FusionConfig::outside_memory_frames`]). A person walking out of the thermal view had
 //!   a silhouette that thermal vouched for, and colour alone then loses the dark clothes of
-//!   it (shadow-like there). Over such a colour blob followed by a confirmed colour track,
-//!   a pixel beyond the view that colour's relaxed test does not call background joins where
-//!   the last frame's fused mask, moved by the track's velocity, held a pixel, for at most
-//!   that many frames since thermal or colour's own answer last held it.
+//!   it (shadow-like there). Over a colour blob that no thermal blob matched, followed by a
+//!   confirmed colour track, and [`MEMORY_REACH_PX`] around it, a pixel beyond the view that
+//!   colour's relaxed test does not call background joins where the last frame's fused mask,
+//!   moved by the track's velocity, held a pixel, for at most that many frames since thermal
+//!   or colour's own answer last held it.
 //! - Beyond the paper: the hull fill (thermal pixels in the gaps of the region's fused rows and
 //!   columns) leaves out a pixel that has been warm for at least
 //!   [`FusionConfig::hull_static_frames`] frames and at least
@@ -55,7 +56,7 @@
 //!   and the nearest one was their neighbour's.
 
 use super::edge_align::{edge_disparity, EdgeInputs, EdgeScratch, EdgeSearch};
-use super::geometry::RigGeometry;
+use super::geometry::{ObjectMap, RigGeometry};
 use super::tables::{GeometryTables, PointGrid};
 use crate::bgs::{CodebookModel, ColorFrame, ThermalFrame, ThermalModel};
 use crate::blobs::{Blob, BlobConfig, BlobExtractor, Morphology, StructuringElement};
@@ -290,13 +291,17 @@ pub struct FusionConfig {
     /// bit for bit). true: `stress` FNR 1.47 -> 1.35 %, 2.24 -> 2.06, 1.90 -> 1.65 % on seeds
     /// 1 / 2 / 3 (README).
     pub hull_outside_holes: bool,
-    /// Beyond the paper: the silhouette memory beyond the thermal view (module doc): how many
-    /// frames a pixel of the fused mask is carried, moved by its colour track's velocity,
-    /// where colour alone does not call it background. 0 turns it off (the previous masks,
-    /// bit for bit). 5: `stress` FNR 1.74 -> 1.60 % pooled over seeds 1-10 (2.24 -> 1.92 %
-    /// on seed 6, where a person in a black suit walks out past the left border; no seed
-    /// above 2 % where four were), F1 0.9105 -> 0.9110, shadow beyond 1 px 5.49 -> 5.58 %;
-    /// `whiteboard` within 0.01 points (README).
+    /// Beyond the paper: a silhouette memory where the thermal camera does not look. Over a
+    /// colour blob that no thermal blob matched (and 4 px around it), a pixel beyond the
+    /// view that colour's relaxed test does not call background joins where the last frame's
+    /// fused mask, moved by the velocity of the confirmed colour track over the blob, held a
+    /// pixel, for at most this many frames since that pixel's own evidence (thermal's, or
+    /// colour's alone) last held it: a person walking out of the thermal view keeps the dark
+    /// clothes colour alone calls shadow. 0 turns it off (the previous masks, bit for bit).
+    /// 5: `stress` FNR 1.74 -> 1.60 % pooled over seeds 1-10 (2.24 -> 1.92 % on seed 6, where
+    /// a person in a black suit walks out past the left border; no seed above 2 % where four
+    /// were), F1 0.9105 -> 0.9110, shadow beyond 1 px 5.49 -> 5.58 %; `whiteboard` within
+    /// 0.01 points (docs/measurements.md). At most 254.
     pub outside_memory_frames: u32,
     /// Beyond the paper: the hull fill leaves out a warm pixel whose thermal pixel has been in
     /// the local thermal mask for at least this many frames in a row and at least
@@ -653,12 +658,12 @@ impl FusionConfig {
                 self.edge_band_px,
                 crate::blobs::morphology::MAX_RADIUS,
             ),
+            (
+                "fusion.outside_memory_frames",
+                self.outside_memory_frames,
+                MAX_MEMORY_FRAMES,
+            ),
         ];
-        let counts = counts.into_iter().chain([(
-            "fusion.outside_memory_frames",
-            self.outside_memory_frames,
-            MAX_MEMORY_FRAMES,
-        )]);
         for (key, v, max) in counts {
             if v > max {
                 return Err(Error::invalid(
@@ -1254,7 +1259,7 @@ impl Pipeline {
         }
         self.z_img = z_img;
         let closed = self.morph.close(&joint, fused);
-        if self.cfg.outside_memory_frames > 0 {
+        if self.method == Method::Fused && self.cfg.outside_memory_frames > 0 {
             for ((m, n), &f) in self
                 .memory
                 .iter_mut()
@@ -1703,17 +1708,7 @@ impl Pipeline {
             for sp in &b.spans {
                 for x in sp.x0..=sp.x1 {
                     let y = sp.y;
-                    // Where the map fails (no thermal point at all) the pixel is background, as
-                    // in an object's region.
-                    let beyond = self
-                        .tables
-                        .color_undistorted
-                        .get(x as usize, y as usize)
-                        .and_then(|(ux, uy)| map.apply_undistorted(ux, uy))
-                        .is_some_and(|(tx, ty)| {
-                            round_index(tx, tw).is_none() || round_index(ty, th).is_none()
-                        });
-                    if !beyond {
+                    if !self.beyond_view(&map, (tw, th), x, y) {
                         continue;
                     }
                     reaches_beyond = true;
@@ -1738,10 +1733,21 @@ impl Pipeline {
         }
     }
 
+    /// Whether colour pixel (x, y) lies beyond the thermal view (`tw` x `th`) by `map`. Where
+    /// the map fails (no thermal point at all) it does not: the pixel is background there,
+    /// as in an object's region.
+    fn beyond_view(&self, map: &ObjectMap<'_>, (tw, th): (u32, u32), x: u32, y: u32) -> bool {
+        self.tables
+            .color_undistorted
+            .get(x as usize, y as usize)
+            .and_then(|(ux, uy)| map.apply_undistorted(ux, uy))
+            .is_some_and(|(tx, ty)| round_index(tx, tw).is_none() || round_index(ty, th).is_none())
+    }
+
     /// Colour → thermal at the median tracked disparity (the range's middle before any): where
     /// a pixel no object's own map places lies in thermal, as the colour-only rules beyond
     /// the view read it.
-    fn median_object_map(&self) -> crate::fuse::geometry::ObjectMap<'_> {
+    fn median_object_map(&self) -> ObjectMap<'_> {
         let mut ds: Vec<f64> = (self.objects.iter())
             .filter_map(|o| o.disparity.disparity())
             .collect();
@@ -1785,7 +1791,7 @@ impl Pipeline {
         &self,
         color: ColorFrame<'_>,
         (tw, th): (u32, u32),
-        map: &crate::fuse::geometry::ObjectMap<'_>,
+        map: &ObjectMap<'_>,
         b: &Blob,
         out: &mut Mask,
         memory_next: &mut [u8],
@@ -1813,18 +1819,15 @@ impl Pipeline {
             b.bbox.x1 as i64 + r,
             b.bbox.y1 as i64 + r,
         ];
-        let shift = [t.velocity[0].round() as i64, t.velocity[1].round() as i64];
+        // A shift past the frame carries nothing; clamped, it cannot overflow either.
+        let (w, h) = (out.width() as f64, out.height() as f64);
+        let shift = [
+            t.velocity[0].round().clamp(-w, w) as i64,
+            t.velocity[1].round().clamp(-h, h) as i64,
+        ];
         let limit = self.cfg.outside_memory_frames.min(MAX_MEMORY_FRAMES) as u8;
         let joins = |x: u32, y: u32| {
-            let beyond = self
-                .tables
-                .color_undistorted
-                .get(x as usize, y as usize)
-                .and_then(|(ux, uy)| map.apply_undistorted(ux, uy))
-                .is_some_and(|(tx, ty)| {
-                    round_index(tx, tw).is_none() || round_index(ty, th).is_none()
-                });
-            beyond
+            self.beyond_view(map, (tw, th), x, y)
                 && self
                     .codebook
                     .relaxed_and_shadowed(x, y, color_rgb(color, x, y))
@@ -2846,13 +2849,41 @@ mod tests {
     }
 
     fn try_pipeline_with(method: Method, cfg: FusionConfig) -> Result<Pipeline> {
+        try_pipeline_on(method, cfg, RigGeometry::registered([W, H]))
+    }
+
+    /// [`try_pipeline_with`] on another rig of `W` x `H` streams.
+    fn try_pipeline_on(
+        method: Method,
+        cfg: FusionConfig,
+        geometry: RigGeometry,
+    ) -> Result<Pipeline> {
         let mut rng = Rng::new(5);
         let bgs: Vec<(RgbImage, GrayImage)> = (0..20).map(|_| background(&mut rng)).collect();
         let cf: Vec<ColorFrame> = bgs.iter().map(|(c, _)| ColorFrame::Rgb(c)).collect();
         let tf: Vec<ThermalFrame> = bgs.iter().map(|(_, t)| ThermalFrame::U8(t)).collect();
         let cb = CodebookModel::train(CodebookConfig::default(), &cf).unwrap();
         let th = ThermalModel::train(ThermalConfig::default(), &tf).unwrap();
-        Pipeline::new(cfg, method, RigGeometry::registered([W, H]), cb, th, None)
+        Pipeline::new(cfg, method, geometry, cb, th, None)
+    }
+
+    /// A person 6 px wide at column `x0`, rows 20..60: a red top over dark trousers (rows
+    /// 42..60, the background's colour at 0.35 of its brightness, which colour alone calls
+    /// shadow), warm in thermal `shift` columns to the left (where that is in the image).
+    fn paint_walker(c: &mut RgbImage, t: &mut GrayImage, x0: u32, shift: u32) {
+        for y in 20..60 {
+            for x in x0..x0 + 6 {
+                let rgb = if y < 42 {
+                    [200, 40, 40]
+                } else {
+                    c.get_pixel(x, y).0.map(|v| (v as f32 * 0.35) as u8)
+                };
+                c.put_pixel(x, y, Rgb(rgb));
+                if x >= shift {
+                    t.put_pixel(x - shift, y, Luma([120]));
+                }
+            }
+        }
     }
 
     /// Paints a person: colour box (or nothing where `camo`), warm thermal box shifted by d.
@@ -3476,75 +3507,6 @@ mod tests {
         }
     }
 
-    /// The silhouette memory beyond the thermal view (`outside_memory_frames`): a person 6 px
-    /// wide (red top, dark trousers the background's colour at 0.35 of its brightness, which
-    /// colour alone calls shadow) walks left at 6 px a frame out of the thermal view (colour
-    /// columns 0-5 lie beyond it, thermal x = colour x - 6), then stands at the border. With
-    /// the memory their trousers stay fused in the first frames beyond the view, and leave
-    /// once the memory's frames since thermal last saw them have run out; without it they
-    /// are lost at once.
-    #[test]
-    fn beyond_the_thermal_view_the_silhouette_memory_keeps_dark_trousers_a_few_frames() {
-        let run = |frames: u32| {
-            let cfg = FusionConfig {
-                outside_memory_frames: frames,
-                ..FusionConfig::default()
-            };
-            let mut p = pipeline_with(Method::Fused, cfg);
-            let mut rng = Rng::new(11);
-            // Per frame: trouser pixels beyond the view, and those of them fused.
-            let mut kept = Vec::new();
-            for f in 0..24u32 {
-                let x0 = 60u32.saturating_sub(6 * f);
-                let (mut c, mut t) = background(&mut rng);
-                for y in 20..60 {
-                    for x in x0..x0 + 6 {
-                        let rgb = if y < 42 {
-                            [200, 40, 40]
-                        } else {
-                            c.get_pixel(x, y).0.map(|v| (v as f32 * 0.35) as u8)
-                        };
-                        c.put_pixel(x, y, Rgb(rgb));
-                        if x >= 6 {
-                            t.put_pixel(x - 6, y, Luma([120]));
-                        }
-                    }
-                }
-                let out = p
-                    .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
-                    .unwrap();
-                let (mut n, mut k) = (0, 0);
-                for y in 42..60 {
-                    for x in x0..(x0 + 6).min(6) {
-                        n += 1;
-                        k += out.mask.get(x, y) as u32;
-                    }
-                }
-                kept.push((x0, n, k));
-            }
-            kept
-        };
-        let (on, off) = (run(5), run(0));
-        eprintln!("trousers beyond the view (x0, pixels, kept): memory 5 {on:?}, off {off:?}");
-        let sum = |v: &[(u32, u32, u32)], frames: std::ops::Range<usize>| {
-            v[frames]
-                .iter()
-                .fold((0, 0), |(n, k), e| (n + e.1, k + e.2))
-        };
-        // Just past the view (frame 10, columns 0..6; frame 9 was all in the view).
-        assert_eq!(on[9].1, 0);
-        let (n, k_on) = sum(&on, 10..11);
-        let (_, k_off) = sum(&off, 10..11);
-        assert!(
-            n == 108 && k_on as f64 >= 0.9 * n as f64,
-            "memory: {k_on} of {n}"
-        );
-        assert!((k_off as f64) <= 0.1 * n as f64, "off: {k_off} of {n}");
-        // Standing at the border: the memory, moved by the walk's velocity, misses them.
-        let (n, k) = sum(&on, 18..24);
-        assert!(n > 0 && k == 0, "standing: {k} of {n}");
-    }
-
     /// The memory's limit in a run: with a rig whose thermal camera sees colour column x at
     /// x - 40 (colour columns 0-39 lie beyond its view, most of them away from the image's
     /// border, so the colour track keeps its velocity), a person 6 px wide (red top, dark
@@ -3571,37 +3533,19 @@ mod tests {
             warp: None,
         };
         let run = |frames: u32| {
-            let mut rng = Rng::new(5);
-            let bgs: Vec<(RgbImage, GrayImage)> = (0..20).map(|_| background(&mut rng)).collect();
-            let cf: Vec<ColorFrame> = bgs.iter().map(|(c, _)| ColorFrame::Rgb(c)).collect();
-            let tf: Vec<ThermalFrame> = bgs.iter().map(|(_, t)| ThermalFrame::U8(t)).collect();
-            let cb = CodebookModel::train(CodebookConfig::default(), &cf).unwrap();
-            let th = ThermalModel::train(ThermalConfig::default(), &tf).unwrap();
             let cfg = FusionConfig {
                 outside_memory_frames: frames,
                 ..FusionConfig::default()
             };
             let geometry = RigGeometry::calibrated(&calib).unwrap();
-            let mut p = Pipeline::new(cfg, Method::Fused, geometry, cb, th, None).unwrap();
+            let mut p = try_pipeline_on(Method::Fused, cfg, geometry).unwrap();
             let mut rng = Rng::new(13);
             // Frames whose trousers lie wholly beyond the view, and whether most are fused.
             let mut fused = Vec::new();
             for f in 0..30u32 {
                 let x0 = 64u32.saturating_sub(6 * f);
                 let (mut c, mut t) = background(&mut rng);
-                for y in 20..60 {
-                    for x in x0..x0 + 6 {
-                        let rgb = if y < 42 {
-                            [200, 40, 40]
-                        } else {
-                            c.get_pixel(x, y).0.map(|v| (v as f32 * 0.35) as u8)
-                        };
-                        c.put_pixel(x, y, Rgb(rgb));
-                        if x >= 40 {
-                            t.put_pixel(x - 40, y, Luma([120]));
-                        }
-                    }
-                }
+                paint_walker(&mut c, &mut t, x0, 40);
                 let out = p
                     .process(ColorFrame::Rgb(&c), ThermalFrame::U8(&t))
                     .unwrap();
@@ -3638,8 +3582,10 @@ mod tests {
         let mut out = Mask::new(w, h);
         out.set(3, 4, true);
         let mut next = vec![0u8; (w * h) as usize];
-        // Moving right by 2; row 3 refused by `joins`; the limit 3.
-        let joins = |_x: u32, y: u32| y != 3;
+        // Moving right by 2; (5, 4) refused by `joins`, though its source (3, 4) is young;
+        // the limit 3.
+        memory[(4 * w + 3) as usize] = 1;
+        let joins = |x: u32, y: u32| (x, y) != (5, 4);
         carry_memory(
             &memory,
             [0, 0, 7, 5],
@@ -3653,13 +3599,16 @@ mod tests {
             .filter(|&(x, y)| out.get(x, y))
             .collect();
         // (3, 2) from age 0, (4, 2) from age 2; not (5, 2) (its source is at the limit);
-        // (3, 4) was already in `out`, so its age stays 0.
+        // (3, 4) was already in `out`, so its age stays 0; (5, 4) was refused.
         assert_eq!(on, vec![(3, 2), (4, 2), (3, 4)]);
         assert_eq!(
             (next[(2 * w + 3) as usize], next[(2 * w + 4) as usize]),
             (1, 3)
         );
-        assert_eq!(next[(4 * w + 3) as usize], 0);
+        assert_eq!(
+            (next[(4 * w + 3) as usize], next[(4 * w + 5) as usize]),
+            (0, 0)
+        );
         // The window clips: nothing lands outside it.
         let mut out = Mask::new(w, h);
         carry_memory(
