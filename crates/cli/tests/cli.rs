@@ -1417,7 +1417,8 @@ fn a_failed_write_to_standard_output_is_an_error_and_a_closed_pipe_a_quiet_end()
 }
 
 /// `--privacy-shape box` fills a box around each part of what the outline fills (so all of
-/// it, and more); `--privacy-box-grow` is refused without it, and outside [0, 1].
+/// it, and more); `--privacy-box-grow` is refused without it, and outside [0, 1], and both
+/// without `--privacy`.
 #[test]
 fn segment_privacy_boxes_hold_the_outline() {
     let d = tmpdir("privacy_shape");
@@ -1472,6 +1473,25 @@ fn segment_privacy_boxes_hold_the_outline() {
         n_outline > 0 && n_boxes > n_outline,
         "{n_outline} {n_boxes}"
     );
+    // The help's default is the library's.
+    let help = String::from_utf8_lossy(&thermovis(&["segment", "--help"]).stdout).to_string();
+    let default = format!(
+        "[default: {}]",
+        thermovis::privacy::DEFAULT_PRIVACY_BOX_GROW
+    );
+    assert!(help.contains(&default), "{help}");
+    // The shape without --privacy has nothing to shape.
+    let o = thermovis(&[
+        "segment",
+        s(&seq),
+        "--registered",
+        "--out",
+        s(&d.join("no_privacy")),
+        "--privacy-shape",
+        "box",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("--privacy"), "{err}");
     for (extra, want) in [
         (&["--privacy-box-grow", "0.1"][..], "--privacy-shape box"),
         (

@@ -53,7 +53,7 @@
 //! // The last frame's person covers 22 x 70 = 1540 pixels.
 //! let found = out.mask.count_foreground();
 //! assert!((1500..1600).contains(&found), "{found} pixels");
-//! let person = &out.objects[0];
+//! let person = out.objects.first().expect("one person tracked");
 //! assert!(person.disparity_px.is_some_and(|d| d.abs() < 1.0), "{person:?}");
 //! # Ok::<(), thermovis::Error>(())
 //! ```

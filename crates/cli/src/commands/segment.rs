@@ -106,15 +106,15 @@ pub struct Args {
     /// or two. 0 still fills the holes.
     #[arg(long, default_value_t = thermovis::privacy::DEFAULT_PRIVACY_MARGIN_PX)]
     pub privacy_margin: u32,
-    /// With --privacy: hide that region (outline), or a box around each of its parts grown
-    /// on every side by --privacy-box-grow times the box's height (box), which also hides
-    /// what neither camera told from the background (a shoe on a floor of its colour) at
-    /// the cost of more background.
-    #[arg(long, value_enum, default_value = "outline")]
+    /// With --privacy: hide the region --privacy-margin describes (outline), or a box around
+    /// each of its parts grown on every side by --privacy-box-grow times the box's height
+    /// (box), which also hides what neither camera told from the background (a shoe on a
+    /// floor of its colour) at the cost of more background.
+    #[arg(long, value_enum, default_value = "outline", requires = "privacy")]
     pub privacy_shape: PrivacyShapeArg,
     /// With --privacy-shape box: the growth, a fraction of each box's height in [0, 1]
     /// [default: 0.2].
-    #[arg(long, value_parser = box_growth)]
+    #[arg(long, value_parser = box_growth, requires = "privacy")]
     pub privacy_box_grow: Option<f64>,
     /// Frames used to train the background models when there is no background/ folder
     /// (always, for videos).

@@ -83,14 +83,14 @@ impl RigGeometry {
             ("thermal frame", thermal, self.thermal_size),
         ] {
             if [got.0, got.1] != want {
-                // A registered rig's size is its streams' first pair, not a calibration's.
-                let whose = if self.registered {
-                    "these registered streams are"
+                // A registered rig has no calibration to blame.
+                let what = if self.registered {
+                    format!("{what} of a registered rig")
                 } else {
-                    "the calibration is for"
+                    format!("{what} (the calibration is for {}x{})", want[0], want[1])
                 };
                 return Err(Error::SizeMismatch {
-                    what: format!("{what} ({whose} {}x{})", want[0], want[1]),
+                    what,
                     got_w: got.0,
                     got_h: got.1,
                     want_w: want[0],

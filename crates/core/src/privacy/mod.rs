@@ -11,7 +11,8 @@
 //! background hidden too is the safe side. On the `privacy` scene that leaves 0.072 % of the
 //! true pixels beyond the edge tolerance showing, against 0.20 % from the fused mask alone.
 //! [`privacy_boxes`] (`--privacy-shape box`) hides a box around each part of the privacy
-//! mask instead: none showing there, for about 7.5 times the hidden background.
+//! mask instead: none showing there (seed 1; 28 of 3.38 M pixels over seeds 1-10), for about
+//! 7.5 times the hidden background.
 
 // Channel loops index three parallel arrays; iterator chains would obscure them.
 #![allow(clippy::needless_range_loop)]
@@ -170,8 +171,7 @@ pub fn privacy_mask(mask: &GrayImage, margin_px: u32) -> GrayImage {
 }
 
 /// What shape a privacy rendering hides (beyond the paper).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase", tag = "shape")]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub enum PrivacyShape {
     /// The person's outline: [`privacy_mask`].
     #[default]
@@ -181,9 +181,10 @@ pub enum PrivacyShape {
 }
 
 /// The growth [`PrivacyShape::Box`] takes unless told (`segment --privacy-box-grow`): a fifth
-/// of each box's height on every side. On the `privacy` scene it leaves no true person pixel
-/// beyond the edge tolerance showing on seeds 1 and 2 where the outline leaves 236 and 329,
-/// for about 24 000 background pixels hidden a frame against 3 000 (docs/measurements.md).
+/// of each box's height on every side. On the `privacy` scene (seed 1) it leaves no true
+/// person pixel beyond the edge tolerance showing where the outline leaves 236, for 23 616
+/// background pixels hidden a frame against 3 148, about 7.5 times as many; over seeds 1-10,
+/// 28 of 3.38 M against 3 078 (README).
 pub const DEFAULT_PRIVACY_BOX_GROW: f64 = 0.2;
 
 /// The region a privacy rendering of `evidence` (a segmentation, or
@@ -228,7 +229,8 @@ pub fn privacy_boxes(mask: &GrayImage, margin_px: u32, grow: f64) -> Result<Gray
     });
     for [x0, y0, x1, y1] in boxes {
         // Inclusive corners; the fill's ends are exclusive.
-        let g = (grow * f64::from(y1 - y0 + 1)).ceil() as u32;
+        // Less a hair before rounding up: 0.7 × 10 is 7.000000000000001 in floats.
+        let g = (grow * f64::from(y1 - y0 + 1) - 1e-9).ceil().max(0.0) as u32;
         let (x0, y0) = (x0.saturating_sub(g), y0.saturating_sub(g));
         let (x1, y1) = ((x1 + 1 + g).min(w), (y1 + 1 + g).min(h));
         for y in y0..y1 {
@@ -728,8 +730,9 @@ mod tests {
             }
             let outline = privacy_mask(&mask, margin);
             let boxes = privacy_boxes(&mask, margin, grow).unwrap();
-            let g = (grow * h as f64).ceil() as usize;
+            // No part is taller than the outline's own box.
             let near = foreground_box(&outline).map(|[x0, y0, x1, y1]| {
+                let g = (grow * (y1 - y0) as f64).ceil() as usize;
                 [x0.saturating_sub(g), y0.saturating_sub(g), x1 + g, y1 + g]
             });
             for (x, y, p) in boxes.enumerate_pixels() {
