@@ -1418,7 +1418,7 @@ fn a_failed_write_to_standard_output_is_an_error_and_a_closed_pipe_a_quiet_end()
 
 /// `--privacy-shape box` fills a box around each part of what the outline fills (so all of
 /// it, and more); `--privacy-box-grow` is refused without it, and outside [0, 1], and both
-/// without `--privacy`.
+/// (and `--privacy-margin`) without `--privacy`.
 #[test]
 fn segment_privacy_boxes_hold_the_outline() {
     let d = tmpdir("privacy_shape");
@@ -1480,18 +1480,19 @@ fn segment_privacy_boxes_hold_the_outline() {
         thermovis::privacy::DEFAULT_PRIVACY_BOX_GROW
     );
     assert!(help.contains(&default), "{help}");
-    // The shape without --privacy has nothing to shape.
-    let o = thermovis(&[
-        "segment",
-        s(&seq),
-        "--registered",
-        "--out",
-        s(&d.join("no_privacy")),
-        "--privacy-shape",
-        "box",
-    ]);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && err.contains("--privacy"), "{err}");
+    // A shape or a margin without --privacy has nothing to shape.
+    for extra in [["--privacy-shape", "box"], ["--privacy-margin", "3"]] {
+        let out = d.join("no_privacy");
+        let mut a = vec!["segment", s(&seq), "--registered", "--out", s(&out)];
+        a.extend_from_slice(&extra);
+        let o = thermovis(&a);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(
+            !o.status.success() && err.contains("--privacy <"),
+            "{extra:?}: {err}"
+        );
+        assert!(!out.exists(), "{extra:?}");
+    }
     for (extra, want) in [
         (&["--privacy-box-grow", "0.1"][..], "--privacy-shape box"),
         (

@@ -104,7 +104,7 @@ pub struct Args {
     /// out, its holes (and the short gaps between its pixels along both a row and a column)
     /// filled, grown by this many pixels, since a segmentation's edge is uncertain by a pixel
     /// or two. 0 still fills the holes.
-    #[arg(long, default_value_t = thermovis::privacy::DEFAULT_PRIVACY_MARGIN_PX)]
+    #[arg(long, default_value_t = thermovis::privacy::DEFAULT_PRIVACY_MARGIN_PX, requires = "privacy")]
     pub privacy_margin: u32,
     /// With --privacy: hide the region --privacy-margin describes (outline), or a box around
     /// each of its parts grown on every side by --privacy-box-grow times the box's height
