@@ -18,7 +18,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::blobs::morphology::{Morphology, StructuringElement, MAX_RADIUS};
-use crate::blobs::{Connectivity, Labeler};
+use crate::blobs::{blobs, BBox, BlobConfig, Connectivity};
 use crate::{Error, Mask, Result};
 use image::{GrayImage, RgbImage};
 use serde::{Deserialize, Serialize};
@@ -216,18 +216,13 @@ pub fn privacy_boxes(mask: &GrayImage, margin_px: u32, grow: f64) -> Result<Gray
     let base = Mask::from_gray_threshold(privacy_mask(mask, margin_px));
     let (w, h) = (base.width(), base.height());
     let mut out = GrayImage::new(w, h);
-    let mut boxes = Vec::new();
-    Labeler::new().label(&base, Connectivity::Eight, |_, _, spans| {
-        let mut b: Option<[u32; 4]> = None;
-        for s in spans {
-            b = Some(match b {
-                None => [s.x0, s.y, s.x1, s.y],
-                Some([x0, y0, x1, _]) => [x0.min(s.x0), y0, x1.max(s.x1), s.y],
-            });
-        }
-        boxes.extend(b);
-    });
-    for [x0, y0, x1, y1] in boxes {
+    let parts = BlobConfig {
+        min_area: 1,
+        connectivity: Connectivity::Eight,
+        contours: false,
+    };
+    for part in blobs(&base, parts)? {
+        let BBox { x0, y0, x1, y1 } = part.bbox;
         // Inclusive corners; the fill's ends are exclusive.
         // Less a hair before rounding up: 0.7 × 10 is 7.000000000000001 in floats.
         let g = (grow * f64::from(y1 - y0 + 1) - 1e-9).ceil().max(0.0) as u32;
