@@ -1248,12 +1248,10 @@ impl Pipeline {
             if self.method == Method::Fused {
                 let frame = (color, (tw, th));
                 let out = (&mut joint, support);
-                self.colour_beyond_thermal(frame, &blobs_c, &registered, &mut scratch, out);
-                if self.cfg.outside_memory_frames > 0 {
-                    let mut next = std::mem::take(&mut self.memory_next);
-                    self.silhouette_memory(frame, &blobs_c, &registered, &mut joint, &mut next);
-                    self.memory_next = next;
-                }
+                let mut next = std::mem::take(&mut self.memory_next);
+                let memory = (self.cfg.outside_memory_frames > 0).then_some(&mut next[..]);
+                self.colour_beyond_thermal(frame, &blobs_c, &registered, &mut scratch, out, memory);
+                self.memory_next = next;
             }
             self.scratch = scratch;
         }
@@ -1679,6 +1677,12 @@ impl Pipeline {
     /// the blob's pixels beyond the view that lie in both a row's gap and a column's of those
     /// (dark clothes, which the per-pixel test calls shadow, as inside an object's region).
     /// Such a blob goes whole into the privacy support (`FrameOutput::privacy_support`).
+    /// Then, given `memory_next` ([`FusionConfig::outside_memory_frames`] above 0), the
+    /// silhouette memory over each such blob ([`Self::remember_beyond_view`]), once every
+    /// blob's own pixels are in: a blob that thermal matched is an object's, whose region
+    /// the thermal camera still sees. (Remembering over those too, even only where the blob's
+    /// centre lies beyond the view, kept more of the left wall's shadow in `stress`: shadow
+    /// beyond 1 px 5.58 -> 5.76 %, seed 6's FNR 1.92 -> 2.04 %.)
     fn colour_beyond_thermal(
         &self,
         (color, (tw, th)): (ColorFrame<'_>, (u32, u32)),
@@ -1686,6 +1690,7 @@ impl Pipeline {
         registered: &[Registered],
         s: &mut RoiScratch,
         (out, support): (&mut Mask, &mut Mask),
+        memory_next: Option<&mut [u8]>,
     ) {
         let unmatched: Vec<&Blob> = blobs_c
             .iter()
@@ -1701,7 +1706,7 @@ impl Pipeline {
             .cfg
             .hull_outside_holes
             .then_some(self.cfg.hull_max_gap_px);
-        for b in unmatched {
+        for &b in &unmatched {
             let (bw, bh) = (b.bbox.width() as usize, b.bbox.height() as usize);
             s.begin_colour_only(bw, bh);
             let mut reaches_beyond = false;
@@ -1731,6 +1736,11 @@ impl Pipeline {
                 }
             }
         }
+        if let Some(next) = memory_next {
+            for b in unmatched {
+                self.remember_beyond_view(color, (tw, th), &map, b, out, next);
+            }
+        }
     }
 
     /// Whether colour pixel (x, y) lies beyond the thermal view (`tw` x `th`) by `map`. Where
@@ -1757,29 +1767,6 @@ impl Pipeline {
         self.geometry
             .object_map(d)
             .with_distort_table(self.tables.thermal_distort.as_ref())
-    }
-
-    /// The silhouette memory beyond the thermal view ([`FusionConfig::outside_memory_frames`])
-    /// over each colour blob that no thermal blob matched: [`Self::remember_beyond_view`].
-    fn silhouette_memory(
-        &self,
-        (color, (tw, th)): (ColorFrame<'_>, (u32, u32)),
-        blobs_c: &[Blob],
-        registered: &[Registered],
-        out: &mut Mask,
-        memory_next: &mut [u8],
-    ) {
-        let map = self.median_object_map();
-        for (ci, b) in blobs_c.iter().enumerate() {
-            // A blob matched to a thermal blob is an object's, whose region the thermal
-            // camera still sees. Remembering there too (even only where the blob's centre
-            // lies beyond the view) kept more of the left wall's shadow in `stress` (shadow
-            // beyond 1 px 5.58 -> 5.76 %, seed 6's FNR 1.92 -> 2.04 %).
-            if registered.iter().any(|r| r.color_blobs.contains(&ci)) {
-                continue;
-            }
-            self.remember_beyond_view(color, (tw, th), &map, b, out, memory_next);
-        }
     }
 
     /// Over `b` and [`MEMORY_REACH_PX`] around it, the pixels beyond the thermal view (at the
